@@ -13,7 +13,15 @@ from .errors import FormatError, InfeasibleError, TourplanError
 from .instance import Instance
 from .io import load, save
 from .plan import Plan, plan
-from .results import CoverResult, EnergyResult, Result, Status, TourResult
+from .results import (
+    BoundResult,
+    CoverResult,
+    EnergyResult,
+    RelocateResult,
+    Result,
+    Status,
+    TourResult,
+)
 from .route import Kind, Route, Waypoint
 from .simulate import Simulation, simulate
 from .tour import TOUR_METHODS, tour
@@ -40,6 +48,8 @@ __all__ = [
     "CoverResult",
     "TourResult",
     "EnergyResult",
+    "RelocateResult",
+    "BoundResult",
     "Status",
     "TourplanError",
     "InfeasibleError",

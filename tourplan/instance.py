@@ -38,6 +38,14 @@ class Instance:
         ``stations``.
     name
         Free-text label carried into reports and files.
+    reserve
+        Fraction of ``B`` that is never used, ``0 <= reserve < 1`` (default 0,
+        the paper's setting): the battery model requires the charge to stay
+        ``>= reserve * B``, so the usable budget is ``(1 - reserve) * B``.
+    depot_charges
+        When True the start ``s`` is a charging station too (as a drone's base
+        usually is): a route may return to ``s`` mid-tour to recharge.
+        Default False, the paper's setting.
 
     Raises
     ------
@@ -59,6 +67,8 @@ class Instance:
     stations: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     start: np.ndarray = field(default_factory=lambda: np.zeros(2))
     name: str = ""
+    reserve: float = 0.0
+    depot_charges: bool = False
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -70,6 +80,22 @@ class Instance:
         if not isinstance(self.name, str):
             raise ValueError(f"Instance.name must be a string, got {self.name!r}")
         check_scale(self.pois, self.radius, "Instance.pois")
+        try:
+            reserve = float(self.reserve)
+        except (TypeError, ValueError):
+            raise ValueError(f"Instance.reserve must be a number, got {self.reserve!r}") from None
+        if isinstance(self.reserve, bool) or not (0.0 <= reserve < 1.0):
+            raise ValueError(f"Instance.reserve must be in [0, 1), got {self.reserve!r}")
+        set_(self, "reserve", reserve)
+        if not isinstance(self.depot_charges, (bool, np.bool_)):
+            raise ValueError(f"Instance.depot_charges must be True or False, "
+                             f"got {self.depot_charges!r}")
+        set_(self, "depot_charges", bool(self.depot_charges))
+
+    @property
+    def usable_budget(self) -> float:
+        """``(1 - reserve) * B``: the distance one charge may cover in the battery model."""
+        return (1.0 - self.reserve) * self.budget
 
     # ------------------------------------------------------------------ sizes
     @property
@@ -94,6 +120,8 @@ class Instance:
             self.radius == other.radius
             and self.budget == other.budget
             and self.name == other.name
+            and self.reserve == other.reserve
+            and self.depot_charges == other.depot_charges
             and np.array_equal(self.pois, other.pois)
             and np.array_equal(self.stations, other.stations)
             and np.array_equal(self.start, other.start)
@@ -103,9 +131,11 @@ class Instance:
 
     def __repr__(self) -> str:
         label = f"{self.name!r}, " if self.name else ""
+        extra = (f", reserve={self.reserve:g}" if self.reserve else "") + (
+            ", depot_charges=True" if self.depot_charges else "")
         return (
             f"Instance({label}n={self.n}, radius={self.radius:g}, k={self.k}, "
-            f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}))"
+            f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}){extra})"
         )
 
     # --------------------------------------------------------------- builders

@@ -58,6 +58,8 @@ def instance_to_dict(inst: Instance) -> dict:
         "start": inst.start.tolist(),
         "pois": inst.pois.tolist(),
         "stations": inst.stations.tolist(),
+        "reserve": inst.reserve,
+        "depot_charges": inst.depot_charges,
     }
 
 
@@ -71,12 +73,13 @@ def instance_from_dict(data: Any, where: str = "instance") -> Instance:
     missing = [key for key in ("pois", "radius", "budget") if key not in data]
     if missing:
         raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
-    known = {"format", "version", "name", "radius", "budget", "start", "pois", "stations"}
+    known = {"format", "version", "name", "radius", "budget", "start", "pois", "stations",
+             "reserve", "depot_charges"}
     unknown = sorted(set(data) - known)
     if unknown:
         raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
-    kwargs = {key: data[key] for key in ("pois", "radius", "budget", "stations", "start", "name")
-              if key in data}
+    kwargs = {key: data[key] for key in ("pois", "radius", "budget", "stations", "start", "name",
+                                         "reserve", "depot_charges") if key in data}
     for key in ("pois", "stations"):
         if key in kwargs and kwargs[key] == []:
             kwargs[key] = np.empty((0, 2))

@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Status", "Result", "CoverResult", "TourResult", "EnergyResult", "Stopwatch"]
+__all__ = ["Status", "Result", "CoverResult", "TourResult", "EnergyResult", "RelocateResult",
+           "BoundResult", "Stopwatch"]
 
 
 class Status(enum.Enum):
@@ -183,6 +184,10 @@ class EnergyResult(Result):
         locations (``len(order) - 1`` legs).
     model
         The energy model the route satisfies (``"leg"`` or ``"battery"``).
+    order
+        The closed order flown (over ``0..m``, 0 the start) when the method
+        chose the order itself (``battery-search``, the exact models); None when
+        it flew the order it was given.
     cost
         Total route length.
     """
@@ -190,6 +195,68 @@ class EnergyResult(Result):
     route: object = None
     legs: np.ndarray = field(default_factory=lambda: np.empty(0))
     model: str = "leg"
+    order: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "legs", _readonly(self.legs, float))
+        if self.order is not None:
+            object.__setattr__(self, "order", _readonly(self.order, np.intp))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class RelocateResult(Result):
+    """Service locations moved inside their coverage regions, and the order through them.
+
+    Attributes
+    ----------
+    locations
+        ``(m, 2)`` read-only array of the moved service locations (``m`` may be
+        smaller than the input's when locations were dropped).
+    assignment
+        ``(n,)`` read-only int array: index into ``locations`` serving each POI.
+    order
+        Closed order over ``0..m`` (0 the start) through the moved locations.
+    cost
+        Length of the tour (or routed length, see the method) after relocation.
+    """
+
+    locations: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    assignment: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
+    order: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.intp))
+
+    def __post_init__(self):
+        object.__setattr__(self, "locations", _readonly(self.locations, float, (2,)))
+        object.__setattr__(self, "assignment", _readonly(self.assignment, np.intp))
+        object.__setattr__(self, "order", _readonly(self.order, np.intp))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class BoundResult:
+    """A lower bound on an optimum: its value, how it was found, and whether it is complete.
+
+    ``float(bound)`` is its value, so a BoundResult compares like a number.
+
+    Attributes
+    ----------
+    value
+        The proven lower bound.
+    method
+        The bound's name (``"lp"``, ``"packing"``, ``"held-karp"``, ...).
+    runtime
+        Wall-clock seconds.
+    status
+        OPTIMAL when the bounding problem was solved to completion, TIME_LIMIT
+        when a time limit stopped it (``value`` is still a valid bound).
+    """
+
+    value: float
+    method: str = ""
+    runtime: float = 0.0
+    status: Status = Status.OPTIMAL
+
+    def __float__(self) -> float:
+        return float(self.value)
+
+    def __repr__(self) -> str:
+        return (f"BoundResult({self.method or '?'}: {self.value:.6g}, {self.status.value}, "
+                f"{self.runtime:.3f} s)")
