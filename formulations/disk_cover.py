@@ -51,9 +51,9 @@ from ._highs import new_highs
 # this module and needs only numpy and highspy, which keeps its start-up near 0.2 s, not 0.7 s.
 if TYPE_CHECKING:
     from tourplan.cover.candidates import CandidateSet
-    from tourplan.results import CoverResult
+    from tourplan.results import BoundResult, CoverResult
 
-__all__ = ["solve", "lower_bound", "candidates", "packing", "LOWER_BOUNDS"]
+__all__ = ["solve", "lower_bound", "ilp", "candidates", "packing", "LOWER_BOUNDS"]
 
 LOWER_BOUNDS = ("lp", "packing")
 # Integer objective: a dual bound within this of an integer proves that integer.
@@ -135,7 +135,7 @@ def _ceil(x: float) -> int:
     return int(math.ceil(x - _INT_TOL))
 
 
-def lower_bound(points, radius: float, method: str = "lp") -> float:
+def lower_bound(points, radius: float, method: str = "lp") -> BoundResult:
     """A lower bound on the minimum number of radius-``radius`` disks covering ``points``.
 
     Parameters
@@ -157,8 +157,8 @@ def lower_bound(points, radius: float, method: str = "lp") -> float:
 
     Returns
     -------
-    float
-        An integer-valued lower bound.
+    BoundResult
+        An integer-valued lower bound, its method and runtime.
 
     References
     ----------
@@ -167,16 +167,20 @@ def lower_bound(points, radius: float, method: str = "lp") -> float:
     if method not in LOWER_BOUNDS:
         raise ValueError(f"unknown lower bound method {method!r}; valid: {', '.join(LOWER_BOUNDS)}")
     from tourplan.cover.candidates import build
+    from tourplan.results import BoundResult
 
+    t0 = time.perf_counter()
     pts, r = _validate(points, radius)
     cs = build(pts, r)
     if method == "packing":
-        return float(len(packing(cs)))
-    groups = cs.comp_points()
-    big = [k for k, g in enumerate(groups) if len(g) > 2]
-    small = len(groups) - len(big)
-    lp = _lp_bounds(cs, big, groups)
-    return float(small + sum(max(1, _ceil(v)) for v in lp))
+        value = float(len(packing(cs)))
+    else:
+        groups = cs.comp_points()
+        big = [k for k, g in enumerate(groups) if len(g) > 2]
+        small = len(groups) - len(big)
+        lp = _lp_bounds(cs, big, groups)
+        value = float(small + sum(max(1, _ceil(v)) for v in lp))
+    return BoundResult(value=value, method=method, runtime=time.perf_counter() - t0)
 
 
 # --------------------------------------------------------------------------- exact ILP
@@ -468,3 +472,17 @@ def _validate(points, radius) -> tuple[np.ndarray, float]:
     r = check_positive(radius, "radius")
     check_scale(pts, r)
     return pts, r
+
+
+def ilp(points: np.ndarray, radius: float, *, time_limit: float | None = None,
+        threads: int | None = None) -> CoverResult:
+    """The cover method ``"ilp"``: the minimum number of disks, by :func:`solve`.
+
+    Registered lazily (entry point ``tourplan.cover``).  Status OPTIMAL with
+    ``bound == cost`` when proven, else TIME_LIMIT with the best cover and bound found.
+
+    References
+    ----------
+    D. S. Hochbaum, W. Maass, J. ACM 32(1), 1985 (the candidate centres).
+    """
+    return solve(points, radius, time_limit=time_limit, threads=threads)

@@ -55,14 +55,14 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
 
-from tourplan.results import Status, Stopwatch, TourResult
-from tourplan.tour import distances
-from tourplan.tour.base import make_result, rotate_to_zero, tour_length, trivial_tour
+from tourplan.distances import cycle_from_edges, distances, tour_length
+from tourplan.results import BoundResult, Status, Stopwatch, TourResult
+from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
 
 from ._highs import new_highs
 
-__all__ = ["solve", "lower_bound", "LOWER_BOUNDS"]
+__all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
 LOWER_BOUNDS = ("held-karp", "one-tree")
 
@@ -411,7 +411,7 @@ def _heuristic(D: np.ndarray, seed, initial, time_limit: float | None) -> np.nda
 
 
 def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
-                time_limit: float | None = None, seed=0) -> float:
+                time_limit: float | None = None, seed=0) -> BoundResult:
     """A proven lower bound on the shortest tour through ``X``.
 
     Parameters
@@ -435,16 +435,25 @@ def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
 
     Returns
     -------
-    float
-        The bound; rounded up to an integer when every distance is an integer.
+    BoundResult
+        The bound (rounded up to an integer when every distance is an
+        integer), its method and runtime; status TIME_LIMIT when the time limit
+        stopped the bounding before it converged (the value is still proven).
     """
     if method not in LOWER_BOUNDS:
         raise ValueError(f"unknown lower-bound method {method!r}; valid: {', '.join(LOWER_BOUNDS)}")
+    with Stopwatch() as sw:
+        value, complete = _lower_bound(X, method, metric, time_limit)
+    return BoundResult(value=value, method=method, runtime=sw.elapsed,
+                       status=Status.OPTIMAL if complete else Status.TIME_LIMIT)
+
+
+def _lower_bound(X, method, metric, time_limit) -> tuple[float, bool]:
     D = _matrix(X, metric)
     m = len(D)
     small = trivial_tour(D)
     if small is not None:
-        return tour_length(D, small)
+        return tour_length(D, small), True
     deadline = None if time_limit is None else time.perf_counter() + float(time_limit)
     integral = _is_integral(D)
     order = improve(D, "greedy", kicks=0)
@@ -456,7 +465,8 @@ def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
         value = lp.bound
         if not np.isfinite(value):
             value = 0.0
-    return _round_bound(value, integral, float(D.max()) if m else 1.0)
+    complete = deadline is None or time.perf_counter() < deadline
+    return _round_bound(value, integral, float(D.max()) if m else 1.0), complete
 
 
 def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
@@ -504,6 +514,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     best_order, best = upper_order, upper
     bound = lp.bound
     seen_cuts: set[bytes] = {np.packbits(s).tobytes() for s in lp.cuts}
+    use_hint = True
     while True:
         left = _remaining(deadline)
         if left is not None:
@@ -513,7 +524,8 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
         hint = np.zeros(n)
         for u, v in zip(best_order[:-1].tolist(), best_order[1:].tolist(), strict=True):
             hint[pos[(min(u, v), max(u, v))]] = 1.0
-        h.setSolution(n, np.arange(n, dtype=np.int32), hint)
+        if use_hint:
+            h.setSolution(n, np.arange(n, dtype=np.int32), hint)
         h.run()
         status = h.getModelStatus()
         info = h.getInfo()
@@ -527,6 +539,15 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
             if ncomp == 1:
                 order = _cycle_order(m, ei[sel], ej[sel])
                 cost = tour_length(D, order)
+                claimed = float(info.objective_function_value)
+                if use_hint and cost > claimed + 1e-6 * max(1.0, abs(claimed)):
+                    # highspy can return the hint's vector with a better objective than it
+                    # has (seen with 1.16): solve again from scratch rather than trust it
+                    log(f"mip: solution costs {cost:.6g}, objective {claimed:.6g}; re-solving "
+                        f"without the start solution")
+                    use_hint = False
+                    h.clearSolver()
+                    continue
                 if cost < best:
                     best_order, best = order, cost
                 # the MIP's dual bound covers every tour on the kept edges; the dropped
@@ -555,17 +576,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
 
 
 def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    adj = [[] for _ in range(m)]
-    for u, v in zip(a.tolist(), b.tolist(), strict=True):
-        adj[u].append(v)
-        adj[v].append(u)
-    cycle = [0]
-    prev, cur = -1, 0
-    for _ in range(m - 1):
-        nxt = adj[cur][0] if adj[cur][0] != prev else adj[cur][1]
-        cycle.append(nxt)
-        prev, cur = cur, nxt
-    return rotate_to_zero(cycle)
+    return cycle_from_edges(m, a, b)
 
 
 def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed=0,
@@ -655,3 +666,15 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
     best_order, best, bound, proven = _mip(D, lp, order, upper, integral=integral,
                                            deadline=deadline, log=log)
     return result(best_order, best, max(bound, lp.bound), proven)
+
+
+def exact(D: np.ndarray, *, points=None, seed=0, time_limit: float | None = None,
+          verbose: bool = False) -> TourResult:
+    """The tour method ``"exact"``: :func:`solve` on the stage's distance matrix.
+
+    Registered lazily (entry point ``tourplan.tour``); ``status`` is OPTIMAL with
+    ``bound == cost`` when the optimum was proven, TIME_LIMIT with the best tour
+    and bound found otherwise.
+    """
+    return solve(D, metric="precomputed", time_limit=time_limit,
+                 seed=0 if seed is None else seed, verbose=verbose)

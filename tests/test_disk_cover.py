@@ -79,7 +79,7 @@ def _grid_min(points, radius, step, cover_radius):
 
 
 def _covers(points, radius, res):
-    check_cover(np.asarray(points, float), radius, res, res.method)
+    check_cover(res, np.asarray(points, float), radius, name=res.method)
 
 
 # ----------------------------------------------------------------------------- known optima

@@ -33,7 +33,7 @@ def test_simulate_accepts_every_leg_plan(seed, n, budget, stations, tour):
 
 def with_route(plan, waypoints):
     route = Route.from_waypoints(waypoints)
-    return dataclasses.replace(plan, route=route, length=route.length)
+    return plan.with_state(route=route, length=route.length)
 
 
 def test_rejects_missing_location(paper_plan):
@@ -72,7 +72,7 @@ def test_rejects_fake_station_and_open_route(paper_plan):
 
 
 def test_rejects_wrong_claimed_length(paper_plan):
-    sim = tp.simulate(dataclasses.replace(paper_plan, length=paper_plan.length - 1), "leg")
+    sim = tp.simulate(paper_plan.with_state(length=paper_plan.length - 1), "leg")
     assert any("claims length" in p for p in sim.problems)
 
 

@@ -84,7 +84,7 @@ def test_held_karp_bounds(instance):
     assert hk >= 0.98 * opt
     one = tsp.lower_bound(points, "one-tree", metric="tsplib")
     assert one <= opt
-    assert one <= hk + 1e-9  # both are rounded up; the 1-tree bound never beats the LP
+    assert one <= hk.value + 1e-9  # both are rounded up; the 1-tree bound never beats the LP
     assert one >= 0.97 * opt
 
 

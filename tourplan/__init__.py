@@ -9,9 +9,10 @@ True
 
 from .cover import COVER_METHODS, cover
 from .energy import ENERGY_METHODS
-from .errors import FormatError, InfeasibleError, TourplanError
+from .errors import FormatError, InfeasibleError, MethodError, NoSolutionError, TourplanError
 from .instance import Instance
 from .io import load, save
+from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
 from .results import (
     BoundResult,
@@ -54,4 +55,9 @@ __all__ = [
     "TourplanError",
     "InfeasibleError",
     "FormatError",
+    "MethodError",
+    "NoSolutionError",
+    "State",
+    "STAGES",
+    "PIPELINE",
 ]

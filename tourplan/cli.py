@@ -8,7 +8,6 @@ arguments), never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -18,7 +17,7 @@ from .cover import cover as run_cover
 from .energy import ENERGY_METHODS
 from .errors import TourplanError
 from .instance import Instance
-from .io import load, read_points_csv, save, to_jsonable
+from .io import load, read_points_csv, save
 from .plan import DEFAULT_ENERGY, PAPER_TOUR, Plan, plan
 from .simulate import simulate
 from .tour import TOUR_METHODS
@@ -75,7 +74,7 @@ def describe(inst: Instance) -> str:
 
 
 def print_plan(p: Plan) -> None:
-    print(table(p.summary_rows(), ("stage", "method", "result", "time (s)")))
+    print(p.summary())
     for model in ("leg", "battery"):
         sim = simulate(p, model)
         ratio = sim.max_between_charges / p.instance.budget
@@ -121,11 +120,7 @@ def cmd_cover(args) -> None:
     res = run_cover(pts, radius, method=args.method)
     print(f"{len(pts)} points, radius {radius:g}: {res.summary()}")
     if args.out:
-        data = {"format": "tourplan.cover", "version": 1, "method": res.method,
-                "radius": radius, "cost": res.cost, "bound": res.bound,
-                "status": res.status.value, "runtime": res.runtime,
-                "centres": res.centres, "assignment": res.assignment}
-        Path(args.out).write_text(json.dumps(to_jsonable(data), indent=1) + "\n")
+        save(res, args.out)
         print(f"wrote {args.out}")
     if args.plot:
         from . import plot

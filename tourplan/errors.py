@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["TourplanError", "InfeasibleError", "FormatError"]
+__all__ = ["TourplanError", "InfeasibleError", "FormatError", "MethodError", "NoSolutionError"]
 
 
 class TourplanError(Exception):
@@ -42,3 +42,19 @@ class InfeasibleError(TourplanError):
 
 class FormatError(TourplanError, ValueError):
     """A file could not be read: says which file, where, and what is wrong."""
+
+
+class MethodError(TourplanError, RuntimeError):
+    """A stage method returned a result that fails its stage's check (a cost that is not
+    its solution's, a bound above the cost, a tour that is not a cycle, a route that
+    disagrees with its order...): the method is wrong, not the input."""
+
+
+class NoSolutionError(TourplanError):
+    """A stage ended without a solution (e.g. a time limit too short), so no plan exists.
+
+    ``result`` is the stage result (its status and any bound it proved)."""
+
+    def __init__(self, message: str, *, result=None):
+        super().__init__(message)
+        self.result = result

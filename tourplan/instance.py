@@ -8,9 +8,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import FormatError
 from .geometry import as_point, as_points, check_positive, check_scale
+from .serial import FORMAT_VERSION, check_header
 
-__all__ = ["Instance"]
+__all__ = ["Instance", "INSTANCE_FORMAT"]
+
+INSTANCE_FORMAT = "tourplan.instance"
+_FIELDS = ("pois", "radius", "budget", "stations", "start", "name", "reserve", "depot_charges")
 
 PAPER_SIDE = 50.0
 
@@ -138,6 +143,56 @@ class Instance:
             f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}){extra})"
         )
 
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        """The JSON form (``format`` ``"tourplan.instance"``); :meth:`from_dict` reads it."""
+        return {
+            "format": INSTANCE_FORMAT,
+            "version": FORMAT_VERSION,
+            "name": self.name,
+            "radius": self.radius,
+            "budget": self.budget,
+            "start": self.start.tolist(),
+            "pois": self.pois.tolist(),
+            "stations": self.stations.tolist(),
+            "reserve": self.reserve,
+            "depot_charges": self.depot_charges,
+        }
+
+    @classmethod
+    def from_dict(cls, data, where: str = "instance") -> Instance:
+        """Build an instance from its JSON form; FormatError says what is wrong and where.
+
+        ``format`` and ``version`` may be left out (a hand-written file).
+        """
+        check_header(data, INSTANCE_FORMAT, where, default_format=True)
+        missing = [key for key in ("pois", "radius", "budget") if key not in data]
+        if missing:
+            raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
+        unknown = sorted(set(data) - set(_FIELDS) - {"format", "version"})
+        if unknown:
+            raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
+        kwargs = {key: data[key] for key in _FIELDS if key in data}
+        for key in ("radius", "budget", "reserve"):
+            if key in kwargs and (isinstance(kwargs[key], (bool, str)) or kwargs[key] is None):
+                raise FormatError(f"{where}: {key} must be a number, got {kwargs[key]!r:.60}")
+        if "depot_charges" in kwargs and not isinstance(kwargs["depot_charges"], bool):
+            raise FormatError(f"{where}: depot_charges must be true or false, "
+                              f"got {kwargs['depot_charges']!r:.60}")
+        for key in ("pois", "stations", "start"):
+            if key in kwargs and not isinstance(kwargs[key], list):
+                raise FormatError(f"{where}: {key} must be an array, got "
+                                  f"{type(kwargs[key]).__name__}")
+            if key in kwargs and _has_non_numbers(kwargs[key]):
+                raise FormatError(f"{where}: {key} must hold numbers only")
+        for key in ("pois", "stations"):
+            if key in kwargs and kwargs[key] == []:
+                kwargs[key] = np.empty((0, 2))
+        try:
+            return cls(**kwargs)
+        except (ValueError, OverflowError) as exc:
+            raise FormatError(f"{where}: {exc}") from None
+
     # --------------------------------------------------------------- builders
     @classmethod
     def paper(
@@ -188,3 +243,15 @@ class Instance:
         budget = budget_pct / 100 * side * math.sqrt(2)
         name = f"paper n={n} B={budget_pct:g}% C={stations_pct:g}% seed={seed}"
         return cls(pois=pois, radius=radius, budget=budget, stations=stations, name=name)
+
+
+def _has_non_numbers(value) -> bool:
+    """True when a nested list holds anything but numbers (strings, booleans, None...)."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, list):
+            stack.extend(v)
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+            return True
+    return False

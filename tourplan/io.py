@@ -4,14 +4,17 @@ TSPLIB files are read by :func:`read_tsplib` (points, name, metadata; through
 vrplib) and :func:`read_tsplib_tour`, from :mod:`tourplan.tsplib`.
 
 JSON files carry a ``"format"`` key (``"tourplan.instance"``, ``"tourplan.plan"``,
-``"tourplan.cover"``) and a ``"version"``.  Floats are written with Python's
-shortest round-trip representation, so ``load(save(x))`` is exact.
+``"tourplan.cover"``, ``"tourplan.tour"``, ``"tourplan.energy"``,
+``"tourplan.relocate"``, ``"tourplan.bound"``) and a ``"version"``.  Each type
+serialises itself (``to_dict`` / ``from_dict``); this module only dispatches
+on the format, so serialisation flows one way (io -> plan -> results).
+Floats are written with Python's shortest round-trip representation, so
+``load(save(x))`` is exact.
 """
 
 from __future__ import annotations
 
 import csv
-import enum
 import json
 import os
 from pathlib import Path
@@ -20,90 +23,54 @@ from typing import Any
 import numpy as np
 
 from .errors import FormatError
-from .instance import Instance
+from .instance import INSTANCE_FORMAT, Instance
+from .plan import PLAN_FORMAT, Plan
+from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
+from .serial import FORMAT_VERSION, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
-__all__ = ["save", "load", "instance_to_dict", "instance_from_dict", "read_points_csv",
-           "read_tsplib", "read_tsplib_tour", "to_jsonable"]
-
-FORMAT_VERSION = 1
-INSTANCE_FORMAT = "tourplan.instance"
-
-
-def to_jsonable(obj: Any) -> Any:
-    """Convert numpy arrays, scalars, enums and tuples into plain JSON values."""
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating,)):
-        return float(obj)
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, enum.Enum):
-        return obj.value
-    return obj
+__all__ = ["save", "load", "from_dict", "instance_to_dict", "instance_from_dict",
+           "read_points_csv", "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
+           "FORMAT_VERSION"]
 
 
 def instance_to_dict(inst: Instance) -> dict:
-    """The JSON form of an instance."""
-    return {
-        "format": INSTANCE_FORMAT,
-        "version": FORMAT_VERSION,
-        "name": inst.name,
-        "radius": inst.radius,
-        "budget": inst.budget,
-        "start": inst.start.tolist(),
-        "pois": inst.pois.tolist(),
-        "stations": inst.stations.tolist(),
-        "reserve": inst.reserve,
-        "depot_charges": inst.depot_charges,
-    }
+    """The JSON form of an instance (:meth:`Instance.to_dict`)."""
+    return inst.to_dict()
 
 
 def instance_from_dict(data: Any, where: str = "instance") -> Instance:
-    """Build an instance from its JSON form, with errors that say what and where."""
-    if not isinstance(data, dict):
-        raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
-    fmt = data.get("format", INSTANCE_FORMAT)
-    if fmt != INSTANCE_FORMAT:
-        raise FormatError(f"{where}: 'format' is {fmt!r}, expected {INSTANCE_FORMAT!r}")
-    missing = [key for key in ("pois", "radius", "budget") if key not in data]
-    if missing:
-        raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
-    known = {"format", "version", "name", "radius", "budget", "start", "pois", "stations",
-             "reserve", "depot_charges"}
-    unknown = sorted(set(data) - known)
-    if unknown:
-        raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
-    kwargs = {key: data[key] for key in ("pois", "radius", "budget", "stations", "start", "name",
-                                         "reserve", "depot_charges") if key in data}
-    for key in ("pois", "stations"):
-        if key in kwargs and kwargs[key] == []:
-            kwargs[key] = np.empty((0, 2))
-    try:
-        return Instance(**kwargs)
-    except ValueError as exc:
-        raise FormatError(f"{where}: {exc}") from exc
+    """Build an instance from its JSON form (:meth:`Instance.from_dict`)."""
+    return Instance.from_dict(data, where=where)
+
+
+FORMATS = {
+    INSTANCE_FORMAT: Instance.from_dict,
+    PLAN_FORMAT: Plan.from_dict,
+    CoverResult.FORMAT: CoverResult.from_dict,
+    TourResult.FORMAT: TourResult.from_dict,
+    EnergyResult.FORMAT: EnergyResult.from_dict,
+    RelocateResult.FORMAT: RelocateResult.from_dict,
+    BoundResult.FORMAT: BoundResult.from_dict,
+}
+"""What :func:`load` reads, by the file's ``"format"``: every type :func:`save` writes."""
 
 
 def save(obj, path: str | os.PathLike) -> Path:
-    """Write an :class:`Instance`, a ``Plan`` or a result with ``to_dict()`` to JSON."""
+    """Write an :class:`Instance`, a :class:`Plan` or any result to JSON (:func:`load` reads it)."""
     path = Path(path)
-    if isinstance(obj, Instance):
-        data = instance_to_dict(obj)
-    elif hasattr(obj, "to_dict"):
-        data = obj.to_dict()
-    else:
-        raise TypeError(f"cannot save a {type(obj).__name__}; expected an Instance or a Plan")
-    path.write_text(json.dumps(to_jsonable(data), indent=1) + "\n")
+    if not hasattr(obj, "to_dict"):
+        raise TypeError(f"cannot save a {type(obj).__name__}; expected an Instance, a Plan or "
+                        f"a result")
+    data = obj.to_dict()
+    if not isinstance(data, dict) or data.get("format") not in FORMATS:
+        raise TypeError(f"cannot save a {type(obj).__name__}: not a tourplan type")
+    path.write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n")
     return path
 
 
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save` (an instance or a plan).
+    """Read a file written by :func:`save`: an instance, a plan or a result.
 
     Raises
     ------
@@ -121,12 +88,19 @@ def load(path: str | os.PathLike):
         raise FormatError(
             f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
         ) from exc
-    fmt = data.get("format", INSTANCE_FORMAT) if isinstance(data, dict) else None
-    if fmt == "tourplan.plan":
-        from .plan import Plan
+    return from_dict(data, where=str(path))
 
-        return Plan.from_dict(data, where=str(path))
-    return instance_from_dict(data, where=str(path))
+
+def from_dict(data: Any, where: str = "data"):
+    """The object a JSON form describes, by its ``"format"`` (an instance when absent)."""
+    if not isinstance(data, dict):
+        raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
+    fmt = data.get("format", INSTANCE_FORMAT)
+    reader = FORMATS.get(fmt) if isinstance(fmt, str) else None
+    if reader is None:
+        raise FormatError(f"{where}: unknown format {fmt!r}; tourplan reads "
+                          f"{', '.join(sorted(FORMATS))}")
+    return reader(data, where=where)
 
 
 def read_points_csv(path: str | os.PathLike) -> np.ndarray:

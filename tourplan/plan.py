@@ -2,115 +2,177 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cover import COVER_METHODS, DEFAULT_COVER
-from .cover import cover as run_cover
-from .energy import ENERGY_METHODS
+from .cover import DEFAULT_COVER
 from .errors import FormatError
 from .instance import Instance
-from .io import instance_from_dict, instance_to_dict, to_jsonable
-from .results import CoverResult, EnergyResult, Status, Stopwatch, TourResult
+from .pipeline import PIPELINE, STAGES, State, run_stage
+from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
-from .tour import TOUR_METHODS
-from .tour import tour as run_tour
+from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 
-__all__ = ["Plan", "plan", "PLAN_FORMAT"]
+__all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 
 PLAN_FORMAT = "tourplan.plan"
 DEFAULT_ENERGY = "leg"
 PAPER_TOUR = "christofides"  # tp.plan's default is the paper's pipeline, to reproduce it
+MODES = ("heuristic", "exact")
+_RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
+                 "energy": EnergyResult}
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Plan:
-    """A complete coverage tour: service locations, their order and the routed path.
+    """A complete coverage tour: the instance, the final pipeline state and the stage results.
 
     Attributes
     ----------
     instance
         The instance planned for.
-    locations
-        ``(m, 2)`` service locations (the cover's centres).
-    order
-        Closed tour over ``0..m`` (0 is the start, ``i >= 1`` is ``locations[i - 1]``).
-    route
-        All waypoints in travel order, including charging stations.
-    length
-        Total distance travelled along ``route``.
-    energy_model
-        The model the route was planned for (``"leg"`` or ``"battery"``).
-    cover, tour, energy
-        The stage results (:class:`CoverResult`, :class:`TourResult`, :class:`EnergyResult`).
+    state
+        The final :class:`~tourplan.pipeline.State`: locations, assignment,
+        order and route, which always agree (:func:`~tourplan.simulate` checks it).
+    results
+        The stage results in the order the stages ran, by stage name.
     runtimes
-        Seconds per stage: ``{"cover": ..., "tour": ..., "energy": ..., "total": ...}``.
+        Seconds per stage and ``"total"``.
+
+    The state's fields are also attributes: ``locations`` (``(m, 2)`` service
+    locations), ``assignment``, ``order`` (the order flown: closed over ``0..m``,
+    0 the start, ``i >= 1`` the location ``i - 1``), ``route`` (every waypoint
+    in travel order, stations included) and ``length``; so are the stage
+    results (``cover``, ``tour``, ``relocate``, ``energy``; None for a stage
+    that did not run).
     """
 
     instance: Instance
-    locations: np.ndarray
-    order: np.ndarray
-    route: Route
-    length: float
-    energy_model: str
-    cover: CoverResult
-    tour: TourResult
-    energy: EnergyResult
+    state: State
+    results: dict = field(default_factory=dict)
     runtimes: dict = field(default_factory=dict)
+
+    # ------------------------------------------------------------ the state
+    @property
+    def locations(self) -> np.ndarray:
+        return self.state.locations
+
+    @property
+    def assignment(self) -> np.ndarray:
+        return self.state.assignment
+
+    @property
+    def order(self) -> np.ndarray:
+        return self.state.order
+
+    @property
+    def route(self) -> Route:
+        return self.state.route
+
+    @property
+    def length(self) -> float:
+        return self.state.length
+
+    @property
+    def cover(self) -> CoverResult | None:
+        return self.results.get("cover")
+
+    @property
+    def tour(self) -> TourResult | None:
+        return self.results.get("tour")
+
+    @property
+    def relocate(self) -> RelocateResult | None:
+        return self.results.get("relocate")
+
+    @property
+    def energy(self) -> EnergyResult | None:
+        return self.results.get("energy")
+
+    @property
+    def energy_model(self) -> str:
+        """The model the route was planned for (``"leg"`` or ``"battery"``)."""
+        return self.energy.model
 
     @property
     def points(self) -> np.ndarray:
         """``(m + 1, 2)``: the start followed by the locations (what ``order`` indexes)."""
-        return np.vstack([self.instance.start, self.locations])
+        return self.state.points(self.instance)
 
     @property
     def n_charges(self) -> int:
         """Number of station waypoints on the route."""
         return int(self.route.mask(Kind.STATION).sum())
 
-    def summary_rows(self) -> list[tuple[str, str, str, str]]:
-        """``(stage, method, result, seconds)`` rows for a summary table."""
-        rt = self.runtimes
-        return [
-            ("cover", self.cover.method, f"{self.cover.cost} locations",
-             f"{rt.get('cover', 0):.3f}"),
-            ("tour", self.tour.method, f"length {self.tour.cost:.2f}", f"{rt.get('tour', 0):.3f}"),
-            ("energy", self.energy.method,
-             f"length {self.length:.2f}, {self.n_charges} station stops",
-             f"{rt.get('energy', 0):.3f}"),
-            ("total", "", f"{self.energy_model} model", f"{rt.get('total', 0):.3f}"),
-        ]
+    def with_state(self, **changes) -> Plan:
+        """A copy whose state has some fields changed (the results are kept as they were)."""
+        return Plan(instance=self.instance, state=self.state.replace(**changes),
+                    results=dict(self.results), runtimes=dict(self.runtimes))
+
+    def flights(self) -> list:
+        """The route split at charging stops (see :func:`tourplan.flights.split_flights`)."""
+        from .flights import split_flights
+
+        return split_flights(self.instance, self.route)
+
+    # ------------------------------------------------------------ reading
+    def __repr__(self) -> str:
+        name = f"{self.instance.name!r}, " if self.instance.name else ""
+        return (f"Plan({name}{len(self.locations)} locations, length {self.length:.6g}, "
+                f"{self.n_charges} station stops, {self.energy_model} model, stages "
+                f"{'/'.join(r.method for r in self.results.values())})")
+
+    def summary_rows(self) -> list[tuple[str, str, str, str, str, str, str]]:
+        """``(stage, method, result, status, bound, gap, seconds)`` rows for a summary table."""
+        rows = []
+        for stage, res in self.results.items():
+            if stage == "cover":
+                what = f"{res.cost} locations"
+            elif stage == "energy":
+                what = f"length {res.cost:.2f}, {self.n_charges} station stops"
+            else:
+                what = f"length {res.cost:.2f}"
+            bound = "-" if res.bound is None else f"{res.bound:.6g}"
+            gap = "-" if res.gap is None else f"{100 * res.gap:.2f}%"
+            rows.append((stage, res.method, what, res.status.value, bound, gap,
+                         f"{self.runtimes.get(stage, res.runtime):.3f}"))
+        rows.append(("total", "", f"{self.energy_model} model", "", "", "",
+                     f"{self.runtimes.get('total', 0):.3f}"))
+        return rows
+
+    def summary(self) -> str:
+        """A short table of the stages (method, result, status, bound, gap, time)."""
+        rows = [tuple(map(str, r)) for r in self.summary_rows()]
+        header = ("stage", "method", "result", "status", "bound", "gap", "time (s)")
+        widths = [max(len(x) for x in col) for col in zip(header, *rows, strict=True)]
+
+        def line(r):
+            return "  ".join(x.ljust(w) for x, w in zip(r, widths, strict=True)).rstrip()
+
+        return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)])
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
         """JSON-ready form (see :meth:`from_dict`)."""
-        def stage(res):
-            return {"method": res.method, "cost": res.cost, "bound": res.bound,
-                    "status": res.status.value, "runtime": res.runtime}
-
+        st = self.state
         return to_jsonable({
             "format": PLAN_FORMAT,
-            "version": 1,
-            "instance": instance_to_dict(self.instance),
-            "energy_model": self.energy_model,
-            "length": self.length,
-            "locations": self.locations,
-            "order": self.order,
-            "route": self.route.to_dict()["waypoints"],
-            "assignment": self.cover.assignment,
-            "legs": self.energy.legs,
-            "stages": {"cover": stage(self.cover), "tour": stage(self.tour),
-                       "energy": stage(self.energy)},
+            "version": FORMAT_VERSION,
+            "instance": self.instance.to_dict(),
+            "state": {"locations": st.locations, "assignment": st.assignment,
+                      "order": st.order, "route": st.route.to_dict()["waypoints"],
+                      "length": st.length},
+            "stages": [{"stage": name, "result": res.to_dict()}
+                       for name, res in self.results.items()],
             "runtimes": self.runtimes,
         })
 
     def to_json(self, indent: int | None = 1) -> str:
         """The plan as a JSON string; ``Plan.from_json`` reads it back exactly."""
-        return json.dumps(self.to_dict(), indent=indent)
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)
 
     @classmethod
     def from_json(cls, text: str) -> Plan:
@@ -124,54 +186,98 @@ class Plan:
 
     @classmethod
     def from_dict(cls, data, where: str = "plan") -> Plan:
-        """Inverse of :meth:`to_dict`, with errors that say what is missing where."""
-        if not isinstance(data, dict) or data.get("format") != PLAN_FORMAT:
-            raise FormatError(f"{where}: not a tourplan plan (expected format {PLAN_FORMAT!r})")
-        need = ("instance", "energy_model", "length", "locations", "order", "route",
-                "assignment", "legs", "stages")
-        missing = [k for k in need if k not in data]
+        """Inverse of :meth:`to_dict`, with errors that say what is wrong where."""
+        check_header(data, PLAN_FORMAT, where)
+        missing = [k for k in ("instance", "state", "stages") if k not in data]
         if missing:
             raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
+        unknown = sorted(set(data) - {"format", "version", "instance", "state", "stages",
+                                      "runtimes"})
+        if unknown:
+            raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
+        inst = Instance.from_dict(data["instance"], where=f"{where}: instance")
+        st = data["state"]
+        if not isinstance(st, dict) or set(st) != {"locations", "assignment", "order", "route",
+                                                   "length"}:
+            raise FormatError(f"{where}: state must hold locations, assignment, order, route "
+                              f"and length")
         try:
-            inst = instance_from_dict(data["instance"], where=f"{where}: instance")
-            locations = np.array(data["locations"], dtype=float).reshape(-1, 2)
-            order = np.array(data["order"], dtype=np.intp)
-            route = Route.from_waypoints(data["route"])
-            stages = data["stages"]
-
-            def common(name):
-                s = stages[name]
-                return dict(method=s["method"], cost=s["cost"], bound=s["bound"],
-                            status=Status(s["status"]), runtime=s["runtime"])
-
-            cov = CoverResult(centres=locations, assignment=data["assignment"],
-                              radius=inst.radius, **common("cover"))
-            tr = TourResult(order=order, **common("tour"))
-            en = EnergyResult(route=route, legs=data["legs"], model=data["energy_model"],
-                              **common("energy"))
-        except (KeyError, TypeError, ValueError) as exc:
+            state = State(locations=_array(st["locations"], "locations", float).reshape(-1, 2),
+                          assignment=_array(st["assignment"], "assignment", int),
+                          order=_array(st["order"], "order", int),
+                          route=_route(st["route"]),
+                          length=number(st["length"], "state: length"))
+        except (TypeError, ValueError) as exc:
             if isinstance(exc, FormatError):
-                raise
-            raise FormatError(f"{where}: malformed plan: {exc!r}") from exc
-        return cls(instance=inst, locations=locations, order=order, route=route,
-                   length=float(data["length"]), energy_model=data["energy_model"], cover=cov,
-                   tour=tr, energy=en, runtimes=dict(data.get("runtimes", {})))
+                raise FormatError(f"{where}: {exc}") from None
+            raise FormatError(f"{where}: state: {exc}") from None
+        stages = data["stages"]
+        if not isinstance(stages, list):
+            raise FormatError(f"{where}: stages must be a list")
+        results: dict[str, Result] = {}
+        for t, entry in enumerate(stages):
+            if not isinstance(entry, dict) or entry.get("stage") not in _RESULT_TYPES:
+                raise FormatError(f"{where}: stages[{t}] must name a stage among "
+                                  f"{', '.join(_RESULT_TYPES)}")
+            name = entry["stage"]
+            results[name] = _RESULT_TYPES[name].from_dict(entry.get("result"),
+                                                          where=f"{where}: stages[{t}]")
+        if "energy" not in results:
+            raise FormatError(f"{where}: no energy stage result")
+        runtimes = data.get("runtimes", {})
+        if not isinstance(runtimes, dict):
+            raise FormatError(f"{where}: runtimes must be an object")
+        runtimes = {str(k): number(v, f"{where}: runtimes[{k!r}]") for k, v in runtimes.items()}
+        return cls(instance=inst, state=state, results=results, runtimes=runtimes)
+
+
+def _array(value, name: str, kind) -> np.ndarray:
+    if not isinstance(value, list):
+        raise FormatError(f"state: {name} must be an array, got {type(value).__name__}")
+    arr = np.array(value)
+    if arr.size and (arr.dtype.kind not in ("iu" if kind is int else "iuf")):
+        raise FormatError(f"state: {name} must hold {'integers' if kind is int else 'numbers'}")
+    if arr.size and arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise FormatError(f"state: {name} must hold finite numbers")
+    return arr
+
+
+def _route(value) -> Route:
+    if not isinstance(value, list):
+        raise FormatError("state: route must be a list of [kind, index, x, y]")
+    for t, w in enumerate(value):
+        if (not isinstance(w, list) or len(w) != 4 or not isinstance(w[0], str)
+                or isinstance(w[1], bool) or not isinstance(w[1], int)
+                or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in w[2:])):
+            raise FormatError(f"state: route[{t}] must be [kind, index, x, y]")
+        if not all(np.isfinite(w[2:])):
+            raise FormatError(f"state: route[{t}] has non-finite coordinates")
+    return Route.from_waypoints(value)
 
 
 def plan(
     inst: Instance,
-    cover: str | Callable = DEFAULT_COVER,
-    tour: str | Callable = PAPER_TOUR,
-    energy: str | Callable = DEFAULT_ENERGY,
+    cover: str | Callable | None = None,
+    tour: str | Callable | None = None,
+    energy: str | Callable | None = None,
     *,
+    relocate: bool | str | Callable | None = None,
+    mode: str = "heuristic",
+    model: str | None = None,
+    time_limit: float | None = None,
+    seed: int | None = None,
     cover_options: dict | None = None,
     tour_options: dict | None = None,
+    relocate_options: dict | None = None,
     energy_options: dict | None = None,
+    stages: dict | None = None,
 ) -> Plan:
     """Plan a coverage tour: cover the POIs, order the locations, route every leg.
 
     The paper's Algorithm 4: ``L = cover(S)``, ``T = tour(L + {s})``,
-    ``T_e = route(T, B, C)``.
+    ``T_e = route(T, B, C)``; each stage runs through the stage contract
+    (:class:`~tourplan.registry.Registry`), which checks options and results,
+    and updates one pipeline state (:mod:`tourplan.pipeline`).
 
     Parameters
     ----------
@@ -183,8 +289,28 @@ def plan(
         pipeline, so that ``plan(inst)`` reproduces it: FastCover+,
         Christofides, per-leg shortest paths.  ``tour="local-search"`` (the
         default of :func:`~tourplan.tour.tour`) gives shorter tours in less time.
-    cover_options, tour_options, energy_options
-        Keyword options passed to each stage's method.
+    relocate
+        Run the relocation stage after the tour: True for its default method,
+        or a method name or callable (default: no relocation).
+    mode
+        ``"heuristic"`` (default): the methods above.  ``"exact"``: the ILP
+        cover (``"ilp"``) then the exact energy TSP of ``model``
+        (``"exact-battery"`` or ``"exact-leg"``), each stage with its own
+        proven bound and status; methods given explicitly still win.
+        Stage-wise exactness is not joint optimality: the fewest locations do
+        not always give the shortest tour.
+    model
+        ``"leg"`` or ``"battery"``, the energy model of ``mode="exact"`` (default
+        ``"battery"``).
+    time_limit, seed
+        Common options given to every stage whose method takes them (an
+        explicit entry in a stage's options wins).
+    cover_options, tour_options, relocate_options, energy_options
+        Keyword options for each stage's method; an option the method does not
+        take is a TypeError listing the valid ones.
+    stages
+        Methods of further registered stages, ``{name: method}`` or
+        ``{name: (method, options)}`` (see :func:`tourplan.pipeline.register_stage`).
 
     Returns
     -------
@@ -193,9 +319,14 @@ def plan(
     Raises
     ------
     InfeasibleError
-        When the energy stage cannot route the tour; the message names the leg.
+        When a stage proves that no plan exists (the error names what cannot be
+        routed and carries the stage result).
+    NoSolutionError
+        When a stage ends without a solution (e.g. its time limit was too short).
+    MethodError
+        When a method returns a result that fails its stage's check.
     ValueError
-        For an unknown method name (listing the valid ones).
+        For an unknown method name (listing the valid ones) or mode.
 
     References
     ----------
@@ -204,19 +335,47 @@ def plan(
     """
     if not isinstance(inst, Instance):
         raise TypeError(f"plan() needs a tourplan.Instance, got {type(inst).__name__}")
-    # resolve every name first, so a typo fails before any work is done
-    COVER_METHODS.resolve(cover)
-    TOUR_METHODS.resolve(tour)
-    energy_name, energy_fn = ENERGY_METHODS.resolve(energy)
+    if mode not in MODES:
+        raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
+    if model is not None and model not in ("leg", "battery"):
+        raise ValueError(f"unknown energy model {model!r}; valid: leg, battery")
+    if mode == "exact":
+        cover = "ilp" if cover is None else cover
+        energy = f"exact-{model or 'battery'}" if energy is None else energy
+    elif model is not None and energy is None:
+        energy = model
+    chosen = {
+        "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
+        "tour": (PAPER_TOUR if tour is None else tour, tour_options),
+        "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
+    }
+    if relocate not in (None, False):
+        chosen["relocate"] = ("socp" if relocate is True else relocate, relocate_options)
+    for name, spec in (stages or {}).items():
+        chosen[name] = spec if isinstance(spec, tuple) else (spec, None)
+    unknown = sorted(set(chosen) - set(STAGES))
+    if unknown:
+        raise ValueError(f"unknown stage(s) {', '.join(unknown)}; registered: "
+                         f"{', '.join(PIPELINE)}")
+    common = {k: v for k, v in (("time_limit", time_limit), ("seed", seed)) if v is not None}
+    # resolve every name and check every option first, so a typo fails before any work
+    calls = []
+    for name in PIPELINE:
+        if name not in chosen:
+            continue
+        method, options = chosen[name]
+        options = {**common, **(options or {})}
+        registry = STAGES[name].registry
+        key, fn = registry.resolve(method)
+        registry.check_options(key, fn, options)
+        calls.append((name, method, options))
+    state = State()
+    results: dict[str, Result] = {}
+    runtimes: dict[str, float] = {}
     with Stopwatch() as total:
-        cov = run_cover(inst.pois, inst.radius, method=cover, **(cover_options or {}))
-        points = np.vstack([inst.start, cov.centres])
-        tr = run_tour(points, method=tour, **(tour_options or {}))
-        with Stopwatch() as sw:
-            en = energy_fn(inst, points, tr.order, **(energy_options or {}))
-        en = dataclasses.replace(en, runtime=sw.elapsed, method=energy_name)
-    runtimes = {"cover": cov.runtime, "tour": tr.runtime, "energy": en.runtime,
-                "total": total.elapsed}
-    return Plan(instance=inst, locations=cov.centres, order=tr.order, route=en.route,
-                length=float(en.cost), energy_model=en.model, cover=cov, tour=tr, energy=en,
-                runtimes=runtimes)
+        for name, method, options in calls:
+            res, state = run_stage(name, inst, state, method, options)
+            results[name] = res
+            runtimes[name] = res.runtime
+    runtimes["total"] = total.elapsed
+    return Plan(instance=inst, state=state, results=results, runtimes=runtimes)

@@ -1,28 +1,87 @@
-"""Registries of methods by name (one per pipeline stage)."""
+"""Registries of methods by name, and the one contract every stage method is called through.
+
+Each pipeline stage (cover, tour, relocate, energy) has a :class:`Registry`.
+:meth:`Registry.call` is the stage contract: it
+
+1. resolves the method (a registered name, a plugin's name, or a callable);
+2. validates the options against the method's signature: an option the
+   method does not name is a ``TypeError`` listing the ones it takes, for any
+   input size (``seed`` and ``time_limit`` are common options: passed to the
+   methods that name them, dropped for the others);
+3. times the call and stamps the registry name and runtime on the result;
+4. checks the result: its type, that cost and bound are finite numbers with
+   ``bound <= cost`` (:data:`BOUND_TOL`), and, when the status says there is
+   a solution, the stage's own check (every POI covered, one Hamiltonian
+   cycle of the claimed length, a route that agrees with its order...).  A
+   result that fails raises :class:`~tourplan.errors.MethodError`.
+
+Plugins
+-------
+Packages outside ``tourplan`` (``formulations``, a user's own) register
+methods lazily through the entry-point groups ``tourplan.cover``,
+``tourplan.tour``, ``tourplan.relocate`` and ``tourplan.energy``
+(``pyproject.toml``): the name is listed at once, the module is imported only
+when the method is first used, so ``import tourplan`` never imports a solver
+it does not need, and ``tourplan`` never imports ``formulations``.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
+import math
 from collections.abc import Callable
+from importlib.metadata import entry_points
 from typing import Any
 
-__all__ = ["Registry"]
+from .errors import MethodError
+from .results import Result, Status, Stopwatch
+
+__all__ = ["Registry", "COMMON_OPTIONS", "BOUND_TOL", "check_result_numbers"]
+
+COMMON_OPTIONS = ("seed", "time_limit")
+"""Options every method accepts: passed to the methods whose signature names them."""
+
+BOUND_TOL = 1e-9
+"""Relative slack allowed in ``bound <= cost`` (``bound <= cost + BOUND_TOL * max(1, |cost|)``)."""
 
 
 class Registry:
-    """A name -> function table with helpful errors for unknown names.
+    """A name -> method table for one stage, and the contract its methods are called through.
 
     Parameters
     ----------
     kind
-        What the registry holds, used in error messages ("cover method").
+        What the registry holds, used in messages (``"cover method"``).
+    stage_args
+        Names of the arguments the stage itself supplies (positional first,
+        then keyword): they are not options.
+    result_type
+        The result class every method must return.
+    check
+        ``check(result, *args, **stage_kwargs)``: the stage's own check of a
+        result that carries a solution; raises :class:`MethodError`.
+    group
+        Entry-point group of plugin methods (``"tourplan.cover"``...).
+    positional
+        How many of ``stage_args`` are passed positionally (the rest by keyword).
     """
 
-    def __init__(self, kind: str):
+    def __init__(self, kind: str, *, stage_args: tuple[str, ...] = (),
+                 result_type: type = Result, check: Callable | None = None,
+                 group: str | None = None, positional: int | None = None):
         self.kind = kind
+        self.stage_args = tuple(stage_args)
+        self.positional = len(self.stage_args) if positional is None else positional
+        self.result_type = result_type
+        self.check = check
+        self.group = group
         self._methods: dict[str, Callable[..., Any]] = {}
+        self._lazy: dict[str, Any] | None = None
 
+    # ------------------------------------------------------------- names
     def register(self, name: str) -> Callable[[Callable], Callable]:
-        """Decorator registering a function under ``name`` (lower-case)."""
+        """Decorator registering a function under ``name`` (case-insensitive)."""
 
         def deco(fn: Callable) -> Callable:
             key = name.lower()
@@ -34,31 +93,114 @@ class Registry:
 
         return deco
 
+    def _plugins(self) -> dict[str, Any]:
+        if self._lazy is None:
+            self._lazy = {}
+            if self.group:
+                for ep in entry_points(group=self.group):
+                    self._lazy.setdefault(ep.name.lower(), ep)
+        return self._lazy
+
     def resolve(self, method: str | Callable) -> tuple[str, Callable]:
-        """Return ``(name, function)`` for a registered name or a callable."""
+        """Return ``(name, function)`` for a registered or plugin name, or a callable."""
         if callable(method):
             return getattr(method, "method_name", getattr(method, "__name__", "custom")), method
         if not isinstance(method, str):
             raise TypeError(f"{self.kind} must be a name or a callable, got {method!r}")
         key = method.lower()
         if key not in self._methods:
-            raise ValueError(
-                f"unknown {self.kind} {method!r}; valid: {', '.join(self.names())}"
-            )
+            ep = self._plugins().get(key)
+            if ep is None:
+                raise ValueError(
+                    f"unknown {self.kind} {method!r}; valid: {', '.join(self.names())}")
+            fn = ep.load()
+            if key not in self._methods:  # loading may have registered it already
+                self._methods[key] = fn
+                fn.method_name = key
         return key, self._methods[key]
 
-    def reject_options(self, name: str, options: dict) -> None:
-        """Raise TypeError for options the method ``name`` does not take, so a typo
-        never passes silently.  ``seed`` and ``time_limit`` are accepted by every
-        method (and ignored by those without use for them)."""
-        unused = {k for k, v in options.items()
-                  if v is not None and k not in ("seed", "time_limit")}
-        if unused:
-            raise TypeError(f"{self.kind} {name!r} takes no option(s) {', '.join(sorted(unused))}")
-
     def names(self) -> list[str]:
-        """Registered names, sorted."""
-        return sorted(self._methods)
+        """Registered and plugin names, sorted."""
+        return sorted(set(self._methods) | set(self._plugins()))
 
     def __contains__(self, name: str) -> bool:
-        return isinstance(name, str) and name.lower() in self._methods
+        return isinstance(name, str) and name.lower() in self.names()
+
+    # ------------------------------------------------------------- options
+    def options(self, fn: Callable) -> tuple[str, ...] | None:
+        """Option names ``fn`` takes (None when it takes ``**kwargs``: anything goes)."""
+        params = list(inspect.signature(fn).parameters.values())
+        if any(p.kind is p.VAR_KEYWORD for p in params):
+            return None
+        positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY,
+                                                      p.POSITIONAL_OR_KEYWORD)]
+        skip = {p.name for p in positional[:self.positional]} | set(self.stage_args)
+        return tuple(p.name for p in params
+                     if p.name not in skip and p.kind is not p.VAR_POSITIONAL)
+
+    def check_options(self, name: str, fn: Callable, options: dict) -> dict:
+        """The options to pass to ``fn``: unknown ones raise TypeError listing the valid ones;
+        the common options (:data:`COMMON_OPTIONS`) are dropped where ``fn`` has no use for them."""
+        accepted = self.options(fn)
+        if accepted is None:
+            return {k: v for k, v in options.items()
+                    if k not in COMMON_OPTIONS or v is not None}
+        unknown = sorted(k for k in options if k not in accepted and k not in COMMON_OPTIONS)
+        if unknown:
+            valid = ", ".join(sorted(set(accepted) | set(COMMON_OPTIONS))) or "none"
+            raise TypeError(f"{self.kind} {name!r} takes no option(s) {', '.join(unknown)}; "
+                            f"valid: {valid}")
+        return {k: v for k, v in options.items() if k in accepted}
+
+    # ------------------------------------------------------------- the contract
+    def call(self, method: str | Callable, *args, **options) -> Result:
+        """Run ``method`` under the stage contract (see the module docstring).
+
+        ``args`` are the stage arguments (:attr:`stage_args`, in order); the
+        rest are the method's options.
+        """
+        name, fn = self.resolve(method)
+        stage_kw = dict(zip(self.stage_args[self.positional:], args[self.positional:],
+                            strict=False))
+        pos = args[:self.positional]
+        opts = self.check_options(name, fn, options)
+        with Stopwatch() as sw:
+            result = fn(*pos, **stage_kw, **opts)
+        return self.accept(name, result, sw.elapsed, *args)
+
+    def accept(self, name: str, result, runtime: float, *args) -> Result:
+        """Check a result returned by method ``name`` and stamp its name and runtime."""
+        if not isinstance(result, self.result_type):
+            raise MethodError(f"{self.kind} {name!r} returned {type(result).__name__}, "
+                              f"not {self.result_type.__name__}")
+        check_result_numbers(result, f"{self.kind} {name!r}")
+        if result.status.has_solution and self.check is not None:
+            stage_kw = dict(zip(self.stage_args[self.positional:], args[self.positional:],
+                                strict=False))
+            self.check(result, *args[:self.positional], name=name, **stage_kw)
+        return dataclasses.replace(result, runtime=runtime, method=name)
+
+
+def check_result_numbers(result: Result, who: str) -> None:
+    """Raise MethodError unless cost and bound are finite numbers with ``bound <= cost``."""
+    if not isinstance(result.status, Status):
+        raise MethodError(f"{who} returned status {result.status!r}, not a tourplan.Status")
+    cost, bound = result.cost, result.bound
+    if result.status.has_solution:
+        if not _finite_number(cost):
+            raise MethodError(f"{who} claims a solution ({result.status.value}) but its cost "
+                              f"is {cost!r}")
+        if cost < 0:
+            raise MethodError(f"{who} returned a negative cost {cost!r}")
+    if bound is not None:
+        if not _finite_number(bound):
+            raise MethodError(f"{who} returned bound {bound!r}; a bound must be a finite number")
+        if result.status.has_solution and bound > cost + BOUND_TOL * max(1.0, abs(cost)):
+            raise MethodError(f"{who} returned bound {bound!r} above its cost {cost!r}")
+
+
+def _finite_number(x) -> bool:
+    try:
+        return not isinstance(x, bool) and math.isfinite(float(x))
+    except (TypeError, ValueError):
+        return False

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import enum
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
+
+from .errors import FormatError
+from .serial import FORMAT_VERSION, check_header, to_jsonable
 
 __all__ = ["Status", "Result", "CoverResult", "TourResult", "EnergyResult", "RelocateResult",
            "BoundResult", "Stopwatch"]
@@ -77,10 +80,54 @@ class Result:
     runtime: float = 0.0
     method: str = ""
 
+    FORMAT = "tourplan.result"
+
     @property
     def gap(self) -> float | None:
         """Relative gap ``|cost - bound| / |cost|`` (None without a bound)."""
         return relative_gap(self.cost, self.bound)
+
+    def __repr__(self) -> str:
+        size = ""
+        for attr in ("centres", "order", "locations", "route"):
+            v = getattr(self, attr, None)
+            if v is not None and hasattr(v, "__len__"):
+                size = f"{len(v)} {attr}, "
+                break
+        return f"{type(self).__name__}({size}{self.summary()})"
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        """JSON-ready form with ``format`` and ``version`` (see :meth:`from_dict`)."""
+        out = {"format": self.FORMAT, "version": FORMAT_VERSION}
+        for f in fields(self):
+            out[f.name] = to_jsonable(getattr(self, f.name))
+        return out
+
+    @classmethod
+    def from_dict(cls, data, where: str | None = None):
+        """Inverse of :meth:`to_dict`; FormatError names the field that is wrong."""
+        where = where or cls.FORMAT
+        check_header(data, cls.FORMAT, where)
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - names - {"format", "version"})
+        if unknown:
+            raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
+        kw = {}
+        for name in names & set(data):
+            value = data[name]
+            try:
+                kw[name] = _decode(cls, name, value)
+            except (TypeError, ValueError, OverflowError) as exc:
+                if isinstance(exc, FormatError):
+                    raise
+                raise FormatError(f"{where}: field {name!r}: {exc}") from None
+        if "cost" not in kw:
+            raise FormatError(f"{where}: missing field 'cost'")
+        try:
+            return cls(**kw)
+        except (TypeError, ValueError) as exc:
+            raise FormatError(f"{where}: {exc}") from None
 
     def summary(self) -> str:
         """One line: method, cost, bound, gap, status and runtime."""
@@ -91,6 +138,45 @@ class Result:
         parts.append(self.status.value)
         parts.append(f"{self.runtime:.3f} s")
         return ", ".join(parts)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float, np.integer, np.floating, BoundResult)) and not isinstance(
+        x, bool)
+
+
+def _decode(cls, name: str, value):
+    """One field of a result's JSON form, checked for its type."""
+    from .serial import number
+
+    if name == "status":
+        return Status(value)
+    if name in ("cost", "bound", "runtime", "radius"):
+        return number(value, name, allow_none=name in ("cost", "bound"))
+    if name in ("method", "model"):
+        if not isinstance(value, str):
+            raise ValueError(f"must be a string, got {value!r:.60}")
+        return value
+    if name == "route":
+        if value is None:
+            return None
+        from .route import Route
+
+        if not isinstance(value, dict) or set(value) != {"waypoints"}:
+            raise ValueError("must be an object {'waypoints': [[kind, index, x, y], ...]}")
+        return Route.from_waypoints(value["waypoints"])
+    if value is None:
+        return None
+    if isinstance(value, (str, bool, dict)) or not isinstance(value, list):
+        raise ValueError(f"must be an array, got {type(value).__name__}")
+    arr = np.array(value)
+    if arr.dtype.kind not in "iuf" and arr.size:
+        raise ValueError(f"must hold numbers only, got {arr.dtype}")
+    if name in ("assignment", "order") and arr.size and arr.dtype.kind == "f":
+        raise ValueError("must hold integers")
+    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ValueError("must hold finite numbers")
+    return arr
 
 
 def _fmt(x: float | None) -> str:
@@ -107,7 +193,7 @@ def _readonly(a, dtype, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class CoverResult(Result):
     """A set of disk centres covering a point set.
 
@@ -127,6 +213,8 @@ class CoverResult(Result):
     assignment: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
     radius: float = float("nan")
 
+    FORMAT = "tourplan.cover"
+
     def __post_init__(self):
         object.__setattr__(self, "centres", _readonly(self.centres, float, (2,)))
         object.__setattr__(self, "assignment", _readonly(self.assignment, np.intp))
@@ -135,7 +223,7 @@ class CoverResult(Result):
         return len(self.centres)
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class TourResult(Result):
     """A closed tour through points ``0..m-1``.
 
@@ -149,6 +237,8 @@ class TourResult(Result):
     """
 
     order: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.intp))
+
+    FORMAT = "tourplan.tour"
 
     def __post_init__(self):
         object.__setattr__(self, "order", _readonly(self.order, np.intp))
@@ -171,7 +261,7 @@ class Stopwatch:
         return time.perf_counter() - self._t0
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class EnergyResult(Result):
     """The energy stage's result: the full route of a fixed tour order.
 
@@ -197,13 +287,15 @@ class EnergyResult(Result):
     model: str = "leg"
     order: np.ndarray | None = None
 
+    FORMAT = "tourplan.energy"
+
     def __post_init__(self):
         object.__setattr__(self, "legs", _readonly(self.legs, float))
         if self.order is not None:
             object.__setattr__(self, "order", _readonly(self.order, np.intp))
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class RelocateResult(Result):
     """Service locations moved inside their coverage regions, and the order through them.
 
@@ -224,13 +316,15 @@ class RelocateResult(Result):
     assignment: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
     order: np.ndarray = field(default_factory=lambda: np.zeros(1, dtype=np.intp))
 
+    FORMAT = "tourplan.relocate"
+
     def __post_init__(self):
         object.__setattr__(self, "locations", _readonly(self.locations, float, (2,)))
         object.__setattr__(self, "assignment", _readonly(self.assignment, np.intp))
         object.__setattr__(self, "order", _readonly(self.order, np.intp))
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class BoundResult:
     """A lower bound on an optimum: its value, how it was found, and whether it is complete.
 
@@ -254,8 +348,52 @@ class BoundResult:
     runtime: float = 0.0
     status: Status = Status.OPTIMAL
 
+    FORMAT = "tourplan.bound"
+
     def __float__(self) -> float:
         return float(self.value)
+
+    # a bound compares like its value, so ``bound <= cost`` reads as it should
+    def __eq__(self, other):
+        return float(self) == float(other) if _is_number(other) else NotImplemented
+
+    def __lt__(self, other):
+        return float(self) < float(other) if _is_number(other) else NotImplemented
+
+    def __le__(self, other):
+        return float(self) <= float(other) if _is_number(other) else NotImplemented
+
+    def __gt__(self, other):
+        return float(self) > float(other) if _is_number(other) else NotImplemented
+
+    def __ge__(self, other):
+        return float(self) >= float(other) if _is_number(other) else NotImplemented
+
+    __hash__ = None
+
+    def to_dict(self) -> dict:
+        """JSON-ready form (see :meth:`from_dict`)."""
+        return {"format": self.FORMAT, "version": FORMAT_VERSION, "value": self.value,
+                "method": self.method, "runtime": self.runtime, "status": self.status.value}
+
+    @classmethod
+    def from_dict(cls, data, where: str | None = None) -> BoundResult:
+        """Inverse of :meth:`to_dict`."""
+        from .serial import number
+
+        where = where or cls.FORMAT
+        check_header(data, cls.FORMAT, where)
+        unknown = sorted(set(data) - {"format", "version", "value", "method", "runtime",
+                                      "status"})
+        if unknown:
+            raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
+        try:
+            return cls(value=number(data.get("value"), f"{where}: value"),
+                       method=str(data.get("method", "")),
+                       runtime=number(data.get("runtime", 0.0), f"{where}: runtime"),
+                       status=Status(data.get("status", "optimal")))
+        except ValueError as exc:
+            raise FormatError(f"{where}: {exc}") from None
 
     def __repr__(self) -> str:
         return (f"BoundResult({self.method or '?'}: {self.value:.6g}, {self.status.value}, "

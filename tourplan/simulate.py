@@ -80,16 +80,21 @@ class Simulation:
                 + "".join(f"\n  - {p}" for p in self.problems))
 
 
-def simulate(plan, model: str | None = None) -> Simulation:
+def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     """Replay ``plan.route`` and check it under an energy model.
 
     Parameters
     ----------
     plan
         A :class:`~tourplan.plan.Plan` (anything with ``instance``, ``locations``,
-        ``route`` and ``length``).
+        ``route`` and ``length``; ``order`` and ``assignment`` are checked too
+        where present).
     model
         ``"leg"`` or ``"battery"``; default the plan's own ``energy_model``.
+    instance
+        An instance the caller trusts.  The plan is then checked against it, not
+        against the plan's own copy, and every difference between the two is
+        reported as a problem (a plan file edited to raise its budget fails).
 
     Returns
     -------
@@ -98,10 +103,13 @@ def simulate(plan, model: str | None = None) -> Simulation:
     model = plan.energy_model if model is None else model
     if model not in MODELS:
         raise ValueError(f"unknown energy model {model!r}; valid: {', '.join(MODELS)}")
+    problems: list[str] = []
+    if instance is not None:
+        problems += _differences(plan.instance, instance)
+        plan = _Trusted(plan, instance)
     inst = plan.instance
     B = inst.budget
     route = plan.route
-    problems: list[str] = []
     if len(route) < 2:
         problems.append(f"the route has {len(route)} waypoint(s); it must leave s and return")
     pts = route.points
@@ -141,6 +149,45 @@ def simulate(plan, model: str | None = None) -> Simulation:
     return Simulation(feasible=not problems, model=model, max_segment=max_segment,
                       max_between_charges=worst, deficit=deficit, length=length, soc=soc,
                       problems=tuple(problems))
+
+
+class _Trusted:
+    """A view of ``plan`` with its instance replaced by a trusted one."""
+
+    def __init__(self, plan, instance):
+        self._plan = plan
+        self.instance = instance
+
+    def __getattr__(self, name):
+        return getattr(self._plan, name)
+
+
+def _differences(claimed, trusted) -> list[str]:
+    """The fields in which a plan's instance differs from the trusted one."""
+    out = []
+    for field in ("radius", "budget", "reserve", "depot_charges"):
+        a, b = getattr(claimed, field, None), getattr(trusted, field, None)
+        if a != b:
+            out.append(f"the plan's instance has {field} = {a!r}, the trusted instance {b!r}")
+    for field in ("pois", "stations", "start"):
+        a, b = np.asarray(getattr(claimed, field)), np.asarray(getattr(trusted, field))
+        if a.shape != b.shape or not np.array_equal(a, b):
+            out.append(f"the plan's instance has other {field} than the trusted instance")
+    return out
+
+
+def _order_problems(order, route, m: int) -> list[str]:
+    """The plan's order must be one closed tour over 0..m and the order the route serves."""
+    order = np.asarray(order)
+    if not (order.ndim == 1 and len(order) == m + 2 and order[0] == 0 and order[-1] == 0
+            and np.array_equal(np.sort(order[:-1]), np.arange(m + 1))):
+        return [f"the plan's order is not a closed tour over the start and its {m} locations"]
+    served = route.indices[route.mask(Kind.SERVICE)]
+    if not np.array_equal(served, order[1:-1] - 1):
+        t = int(np.argmax(served != order[1:-1] - 1)) if len(served) == m else 0
+        return [f"the route serves the locations in another order than the plan's order "
+                f"(first difference at visit {t})"]
+    return []
 
 
 def _wp(route, t: int) -> str:
@@ -208,6 +255,22 @@ def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
             out.append(f"{len(unserved)} POI(s) not within r = {inst.radius:g} of a visited "
                        f"location, first: POI {i} {tuple(np.round(inst.pois[i], 6))} at "
                        f"{dist[i]:.6g}")
-    if abs(length - plan.length) > 1e-9 * max(1.0, length):
+    order = getattr(plan, "order", None)
+    if order is not None:
+        out += _order_problems(order, route, len(locs))
+    assignment = getattr(plan, "assignment", None)
+    if assignment is not None and len(locs):
+        a = np.asarray(assignment)
+        if a.shape != (inst.n,) or a.min() < 0 or a.max() >= len(locs):
+            out.append(f"the plan's assignment does not map the {inst.n} POIs to its "
+                       f"{len(locs)} locations")
+        else:
+            off = np.hypot(*(inst.pois - locs[a]).T)
+            lim = inst.radius + coverage_tolerance(inst.radius, scale)
+            if (off > lim).any():
+                i = int(np.argmax(off))
+                out.append(f"POI {i} is assigned to location {int(a[i])}, {off[i]:.6g} away, "
+                           f"more than r = {inst.radius:g}")
+    if not np.isfinite(plan.length) or abs(length - plan.length) > 1e-9 * max(1.0, length):
         out.append(f"the plan claims length {plan.length:.9g} but its route is {length:.9g} long")
     return out

@@ -1,15 +1,43 @@
-"""The cover-method registry and what every cover method shares."""
+"""The cover-method registry and the cover stage's result check."""
 
 from __future__ import annotations
 
+import numpy as np
+
+from ..errors import MethodError
+from ..geometry import coordinate_scale, coverage_tolerance
 from ..registry import Registry
+from ..results import CoverResult
 
-__all__ = ["COVER_METHODS", "reject_options"]
-
-COVER_METHODS = Registry("cover method")
-"""Cover methods by name.  Each is ``fn(points, radius, **options) -> CoverResult``
-where ``points`` is a validated ``(n, 2)`` float array and ``radius > 0``."""
+__all__ = ["COVER_METHODS", "check_cover"]
 
 
-reject_options = COVER_METHODS.reject_options
-"""``reject_options(name, options)``: TypeError for options a cover method does not take."""
+def check_cover(result: CoverResult, points: np.ndarray, radius: float, *, name: str = "") -> None:
+    """Raise MethodError unless the centres are finite, ``cost`` is their number and
+    every point lies within ``radius`` (plus the coverage tolerance) of its assigned centre."""
+    who = f"cover method {name!r}"
+    c = result.centres
+    if not np.isfinite(c).all():
+        raise MethodError(f"{who} returned non-finite centres")
+    a = result.assignment
+    if a.shape != (len(points),) or (len(a) and (a.min() < 0 or a.max() >= len(c))):
+        raise MethodError(f"{who} returned an invalid assignment")
+    if result.cost != len(c):
+        raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
+    diff = points - c[a]
+    d2 = np.einsum("ij,ij->i", diff, diff)
+    lim = radius + coverage_tolerance(radius, coordinate_scale(points, c))
+    bad = np.flatnonzero(d2 > lim * lim)
+    if len(bad):
+        i = int(bad[0])
+        raise MethodError(
+            f"{who} left point {i} {tuple(points[i])} uncovered: "
+            f"{float(np.hypot(*diff[i])):.12g} from its centre, radius {radius!r}"
+        )
+
+
+COVER_METHODS = Registry("cover method", stage_args=("points", "radius"),
+                         result_type=CoverResult, check=check_cover, group="tourplan.cover")
+"""Cover methods by name.  Each is ``fn(points, radius, *, option=...) -> CoverResult``
+where ``points`` is a validated ``(n, 2)`` float array and ``radius > 0``; every
+option is a named keyword parameter (the contract validates them)."""

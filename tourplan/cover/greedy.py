@@ -19,7 +19,7 @@ import numpy as np
 
 from ..results import CoverResult, Status
 from . import candidates as cand_mod
-from .base import COVER_METHODS, reject_options
+from .base import COVER_METHODS
 
 __all__ = ["greedy", "greedy_cover", "greedy_packing"]
 
@@ -187,7 +187,7 @@ def greedy_cover(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
 
 
 @COVER_METHODS.register("greedy")
-def greedy(points: np.ndarray, radius: float, **options) -> CoverResult:
+def greedy(points: np.ndarray, radius: float) -> CoverResult:
     """Greedy set cover over the exact candidate centres, with a lazy priority queue.
 
     Builds the candidate centres of :mod:`tourplan.cover.candidates` (POIs and
@@ -218,7 +218,6 @@ def greedy(points: np.ndarray, radius: float, **options) -> CoverResult:
     D. S. Johnson, J. Comput. System Sci. 1974; V. Chvatal, Math. Oper. Res.
     1979; M. Minoux, LNCS 7, 1978 (lazy greedy).
     """
-    reject_options("greedy", options)
     cs = cand_mod.build(points, radius)
     chosen = greedy_cover(cs.indptr, cs.indices, len(cs.points))
     chosen = np.sort(chosen)

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..geometry import coordinate_scale, coverage_tolerance
 from ..results import CoverResult, Status
-from .base import COVER_METHODS, reject_options
+from .base import COVER_METHODS
 
 __all__ = ["fastcover", "fastcover_plus", "fastcover_plus_reference", "cell_size"]
 
@@ -118,7 +118,7 @@ def _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2):
 
 
 @COVER_METHODS.register("fastcover+")
-def fastcover_plus(points: np.ndarray, radius: float, **options) -> CoverResult:
+def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     """The paper's Algorithm 1: grid disks, skipping points a placed neighbour covers.
 
     Points are taken in input order.  A point is skipped when the grid disk of
@@ -150,7 +150,6 @@ def fastcover_plus(points: np.ndarray, radius: float, **options) -> CoverResult:
     A. Ghosh, B. Hicks, R. Shevchenko, SEA 2019 (FastCover+); Ghosh, Dutta,
     Sotolongo, Algorithm 1.
     """
-    reject_options("fastcover+", options)
     points = np.ascontiguousarray(points, dtype=np.float64)
     ij, s, lim2 = _cells(points, radius)
     ids = _dense_ids(ij) or _sparse_ids(ij)
@@ -161,7 +160,7 @@ def fastcover_plus(points: np.ndarray, radius: float, **options) -> CoverResult:
 
 
 @COVER_METHODS.register("fastcover")
-def fastcover(points: np.ndarray, radius: float, **options) -> CoverResult:
+def fastcover(points: np.ndarray, radius: float) -> CoverResult:
     """One grid disk per occupied cell (FastCover), in order of first occupation.
 
     Every point is assigned to its own cell's disk.  Never fewer disks than
@@ -171,7 +170,6 @@ def fastcover(points: np.ndarray, radius: float, **options) -> CoverResult:
     ----------
     A. Ghosh, B. Hicks, R. Shevchenko, SEA 2019 (FastCover).
     """
-    reject_options("fastcover", options)
     points = np.asarray(points, dtype=np.float64)
     ij, s, _ = _cells(points, radius)
     lo, hi = _bounds(ij)

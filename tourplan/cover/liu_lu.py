@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from ..results import CoverResult, Status
-from .base import COVER_METHODS, reject_options
+from .base import COVER_METHODS
 
 __all__ = ["liu_lu", "SHIFTS"]
 
@@ -72,7 +72,7 @@ def _one_shift(points: np.ndarray, radius: float, x0: float) -> tuple[np.ndarray
 
 
 @COVER_METHODS.register("liu-lu")
-def liu_lu(points: np.ndarray, radius: float, **options) -> CoverResult:
+def liu_lu(points: np.ndarray, radius: float) -> CoverResult:
     """Liu and Lu's strip algorithm: best of six shifted strip partitions, each solved exactly.
 
     For shift ``k = 0..5`` the strips are ``[x0 + j w, x0 + (j + 1) w)`` with
@@ -102,7 +102,6 @@ def liu_lu(points: np.ndarray, radius: float, **options) -> CoverResult:
     ----------
     P. Liu, D. Lu, arXiv:1406.3838, 2014.
     """
-    reject_options("liu-lu", options)
     points = np.ascontiguousarray(points, dtype=np.float64)
     w = SQRT3 * radius
     xmin = float(points[:, 0].min())

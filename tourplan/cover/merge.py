@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from ..results import CoverResult, Status
 from ..unionfind import find
-from .base import COVER_METHODS, reject_options
+from .base import COVER_METHODS
 from .candidates import pois_tolerance
 from .grid import fastcover_plus
 
@@ -142,7 +142,7 @@ def _merge_kernel(points, head, nxt, tail, centres, pairs, radius, lim):
 
 
 @COVER_METHODS.register("fastcover++")
-def fastcover_plus_plus(points: np.ndarray, radius: float, **options) -> CoverResult:
+def fastcover_plus_plus(points: np.ndarray, radius: float) -> CoverResult:
     """FastCover+ followed by merging neighbouring disks whose points fit in one disk.
 
     Starts from :func:`~tourplan.cover.grid.fastcover_plus`.  Then, for every
@@ -171,7 +171,6 @@ def fastcover_plus_plus(points: np.ndarray, radius: float, **options) -> CoverRe
     the bounding-box test only and with the 8 neighbouring cells); E. Welzl,
     LNCS 555, 1991 (smallest enclosing circle).
     """
-    reject_options("fastcover++", options)
     points = np.ascontiguousarray(points, dtype=np.float64)
     base = fastcover_plus(points, radius)
     m = len(base.centres)

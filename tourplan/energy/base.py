@@ -3,21 +3,62 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import shortest_path
 
+from ..errors import MethodError
 from ..geometry import distance_matrix
 from ..registry import Registry
+from ..results import EnergyResult
+from ..route import Route
 
-__all__ = ["ENERGY_METHODS", "StationGraph", "station_graph"]
+__all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy", "MODELS"]
 
-ENERGY_METHODS = Registry("energy method")
-"""Energy methods by name.  Each is ``fn(instance, points, order, **options) -> EnergyResult``:
-``points`` is ``(m + 1, 2)``, the start followed by the service locations, and
-``order`` a closed tour over its indices starting at 0.  The method routes every
-leg and returns the full route, or raises :class:`~tourplan.errors.InfeasibleError`."""
+MODELS = ("leg", "battery")
+
+
+def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarray, *,
+                 name: str = "") -> None:
+    """The energy stage's check, by the independent simulator.
+
+    The route must start and end at ``s``, visit every location of ``points``
+    once in the order flown (``result.order``, or ``order`` when the method kept
+    it), stop only at real stations, be ``cost`` long (legs summing to it), and
+    satisfy the result's energy model; otherwise MethodError lists what is wrong.
+    """
+    from ..simulate import simulate  # simulate is core; imported here to keep base light
+
+    who = f"energy method {name!r}"
+    if result.model not in MODELS:
+        raise MethodError(f"{who} returned model {result.model!r}; valid: {', '.join(MODELS)}")
+    if not isinstance(result.route, Route):
+        raise MethodError(f"{who} claims a solution ({result.status.value}) but returned no route")
+    flown = order if result.order is None else result.order
+    legs = np.asarray(result.legs, dtype=float)
+    if len(legs) != len(flown) - 1 or not np.isfinite(legs).all() or abs(
+            legs.sum() - result.cost) > 1e-9 * max(1.0, abs(result.cost)):
+        raise MethodError(f"{who}: its {len(legs)} leg lengths do not sum to its cost "
+                          f"{result.cost!r} over {len(flown) - 1} legs")
+    view = SimpleNamespace(instance=inst, locations=np.asarray(points)[1:], order=flown,
+                           route=result.route, length=result.cost, energy_model=result.model,
+                           assignment=None)
+    sim = simulate(view, result.model)
+    if not sim.feasible:
+        raise MethodError(f"{who} returned a route the {result.model} model rejects: "
+                          + "; ".join(sim.problems))
+
+
+ENERGY_METHODS = Registry("energy method", stage_args=("inst", "points", "order"),
+                          result_type=EnergyResult, check=check_energy, group="tourplan.energy")
+"""Energy methods by name.  Each is ``fn(instance, points, order, *, option=...) ->
+EnergyResult``: ``points`` is ``(m + 1, 2)``, the start followed by the service
+locations, and ``order`` a closed tour over its indices starting at 0.  The
+method routes every leg and returns the full route (and ``order`` when it chose
+its own), a result with status INFEASIBLE, or raises
+:class:`~tourplan.errors.InfeasibleError`."""
 
 
 @dataclass(frozen=True)

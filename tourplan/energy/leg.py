@@ -104,7 +104,7 @@ def _infeasible_leg(inst, points, u, v, dTC, reach_u) -> InfeasibleError:
 
 
 @ENERGY_METHODS.register("leg")
-def route_legs(inst, points: np.ndarray, order: np.ndarray, **options) -> EnergyResult:
+def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     """Route every leg along a shortest path of ``G_e`` (Algorithm 3), vectorised.
 
     Parameters
@@ -126,7 +126,6 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray, **options) -> Energy
     InfeasibleError
         When a leg cannot be routed with segments ``<= B``; names the leg.
     """
-    ENERGY_METHODS.reject_options("leg", options)
     order = np.asarray(order, dtype=np.intp)
     B = inst.budget
     U, V = order[:-1], order[1:]
@@ -184,14 +183,13 @@ def _astar(xy: np.ndarray, budget: float) -> tuple[float, list[int]] | None:
 
 
 @ENERGY_METHODS.register("leg-astar")
-def route_legs_astar(inst, points: np.ndarray, order: np.ndarray, **options) -> EnergyResult:
+def route_legs_astar(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     """The paper's Algorithm 3 as written: A* with the Euclidean heuristic per leg.
 
     For each leg ``u, v`` a graph on ``{u, v}`` and the stations with edges
     ``<= B`` is searched from ``u`` to ``v``.  Same leg lengths as
     :func:`route_legs`, much slower; kept as the reference.
     """
-    ENERGY_METHODS.reject_options("leg-astar", options)
     order = np.asarray(order, dtype=np.intp)
     B = inst.budget
     stations_of, legs_len = [], []

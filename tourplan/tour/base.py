@@ -1,30 +1,23 @@
-"""The tour-method registry and helpers every tour method shares."""
+"""The tour-method registry, the tour stage's result check, and helpers tour methods share."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from ..distances import rotate_to_zero, tour_length
+from ..errors import MethodError
 from ..registry import Registry
 from ..results import Status, TourResult
 
-__all__ = ["TOUR_METHODS", "tour_length", "check_tour", "trivial_tour", "make_result"]
+__all__ = ["TOUR_METHODS", "tour_length", "check_tour", "check_tour_result", "trivial_tour",
+           "make_result", "rotate_to_zero", "COST_RTOL"]
 
-TOUR_METHODS = Registry("tour method")
-"""Tour methods by name.  Each is ``fn(D, *, points=None, seed=None, time_limit=None,
-**options) -> TourResult`` where ``D`` is a validated symmetric ``(m, m)`` distance
-matrix with ``m >= 3`` (smaller inputs never reach a method) and ``points`` the
-``(m, 2)`` coordinates when the metric is geometric (None for a precomputed matrix).
-The returned ``order`` is closed and starts at 0."""
-
-
-def tour_length(D: np.ndarray, order: np.ndarray) -> float:
-    """Length of the closed tour ``order`` (first == last) under ``D``."""
-    order = np.asarray(order)
-    return float(D[order[:-1], order[1:]].sum())
+COST_RTOL = 1e-9
+"""Relative slack between a method's claimed cost and the cost recomputed from its solution."""
 
 
 def check_tour(order: np.ndarray, m: int, name: str = "") -> None:
-    """Raise RuntimeError unless ``order`` is a closed Hamiltonian cycle on ``0..m-1`` from 0."""
+    """Raise MethodError unless ``order`` is a closed Hamiltonian cycle on ``0..m-1`` from 0."""
     order = np.asarray(order)
     ok = (
         order.ndim == 1
@@ -34,17 +27,27 @@ def check_tour(order: np.ndarray, m: int, name: str = "") -> None:
         and np.array_equal(np.sort(order[:-1]), np.arange(m))
     )
     if not ok:
-        raise RuntimeError(
+        raise MethodError(
             f"tour method {name!r} returned an invalid tour {order.tolist()[:20]}..."
         )
 
 
-def rotate_to_zero(cycle) -> np.ndarray:
-    """Turn a cyclic sequence of the vertices into a closed order starting at 0."""
-    cycle = np.asarray(cycle, dtype=np.intp)
-    k = int(np.flatnonzero(cycle == 0)[0])
-    rolled = np.roll(cycle, -k)
-    return np.append(rolled, 0)
+def check_tour_result(result: TourResult, D: np.ndarray, *, points=None, name: str = "") -> None:
+    """The tour stage's check: one Hamiltonian cycle whose length under ``D`` is the cost."""
+    check_tour(result.order, len(D), name)
+    length = tour_length(D, result.order)
+    if abs(length - result.cost) > COST_RTOL * max(1.0, length):
+        raise MethodError(f"tour method {name!r} claims cost {result.cost!r} but its tour is "
+                          f"{length!r} long")
+
+
+TOUR_METHODS = Registry("tour method", stage_args=("D", "points"), positional=1,
+                        result_type=TourResult, check=check_tour_result, group="tourplan.tour")
+"""Tour methods by name.  Each is ``fn(D, *, points=None, option=...) -> TourResult`` where
+``D`` is a validated symmetric ``(m, m)`` distance matrix with ``m >= 4`` (smaller
+inputs never reach a method) and ``points`` the ``(m, 2)`` coordinates when the
+metric is geometric (None for a precomputed matrix).  The returned ``order`` is
+closed and starts at 0; every option is a named keyword parameter."""
 
 
 def trivial_tour(D: np.ndarray) -> np.ndarray | None:

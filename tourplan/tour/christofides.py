@@ -114,7 +114,7 @@ def euler_circuit(m: int, edges: np.ndarray, start: int = 0) -> list[int]:
 
 
 @TOUR_METHODS.register("christofides")
-def christofides(D: np.ndarray, *, points=None, **options):
+def christofides(D: np.ndarray, *, points=None):
     """Christofides' 1.5-approximation (the paper's Algorithm 2).
 
     Minimum spanning tree, minimum-weight perfect matching on its odd-degree
@@ -123,7 +123,6 @@ def christofides(D: np.ndarray, *, points=None, **options):
 
     Guarantee: at most 1.5 x optimal for metric distances.
     """
-    TOUR_METHODS.reject_options("christofides", options)
     m = len(D)
     tree = spanning_tree(D)
     deg = np.bincount(tree.ravel(), minlength=m)

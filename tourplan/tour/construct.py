@@ -13,8 +13,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..distances import cycle_from_neighbours
 from ..unionfind import find
-from .base import TOUR_METHODS, make_result, rotate_to_zero
+from .base import TOUR_METHODS, make_result
 
 __all__ = ["nearest_neighbour", "greedy"]
 
@@ -42,12 +43,11 @@ def _nearest_neighbour(D, start):
 
 
 @TOUR_METHODS.register("nearest-neighbour")
-def nearest_neighbour(D: np.ndarray, *, points=None, **options):
+def nearest_neighbour(D: np.ndarray, *, points=None):
     """Nearest-neighbour tour from vertex 0 (ties to the lowest index); O(m^2).
 
     Guarantee: at most ``(ceil(log2 m) + 1) / 2`` times optimal (Rosenkrantz et al. 1977).
     """
-    TOUR_METHODS.reject_options("nearest-neighbour", options)
     return make_result(D, _nearest_neighbour(np.ascontiguousarray(D), 0), "nearest-neighbour")
 
 
@@ -79,26 +79,19 @@ def _greedy_edges(D, iu, ju, order):
     a, b = ends[0], ends[1]
     adj[a, 1] = b
     adj[b, 1] = a
-    cycle = np.empty(m, np.int64)
-    prev, cur = -1, 0
-    for t in range(m):
-        cycle[t] = cur
-        nxt = adj[cur, 0] if adj[cur, 0] != prev else adj[cur, 1]
-        prev, cur = cur, nxt
-    return cycle
+    return adj
 
 
 @TOUR_METHODS.register("greedy")
-def greedy(D: np.ndarray, *, points=None, **options):
+def greedy(D: np.ndarray, *, points=None):
     """Greedy edge tour: add edges shortest first unless they make a vertex of degree 3
     or close a cycle early; O(m^2 log m).
 
     Guarantee: at most ``(log2 m) / 2 + 1`` times optimal (Ong and Moore 1984); in
     practice 15-20 % above optimal on random uniform instances (Johnson and McGeoch 1997).
     """
-    TOUR_METHODS.reject_options("greedy", options)
     m = len(D)
     iu, ju = np.triu_indices(m, 1)
     order = np.argsort(D[iu, ju], kind="stable")
-    cycle = _greedy_edges(np.ascontiguousarray(D), iu, ju, order)
-    return make_result(D, rotate_to_zero(cycle), "greedy")
+    adj = _greedy_edges(np.ascontiguousarray(D), iu, ju, order)
+    return make_result(D, cycle_from_neighbours(adj), "greedy")

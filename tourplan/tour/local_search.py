@@ -496,9 +496,7 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
     return order
 
 
-def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit,
-            options):
-    TOUR_METHODS.reject_options(name, options)
+def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit):
     order = improve(D, start, points=points, moves=moves, neighbours=neighbours, kicks=kicks,
                     segment=segment, seed=seed, time_limit=time_limit)
     return make_result(D, order, name)
@@ -507,7 +505,7 @@ def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, 
 @TOUR_METHODS.register("2-opt")
 def two_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="greedy",
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
-            segment: int = DEFAULT_SEGMENT, **options):
+            segment: int = DEFAULT_SEGMENT):
     """2-opt local search from ``start`` to a local optimum (Croes 1958).
 
     Neighbour lists of ``neighbours`` nearest locations and don't-look bits
@@ -526,14 +524,13 @@ def two_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="gr
     Guarantee: never longer than the start tour; no approximation ratio.
     """
     return _method(D, "2-opt", "2-opt", points=points, start=start, neighbours=neighbours,
-                   kicks=kicks, segment=segment, seed=seed, time_limit=time_limit,
-                   options=options)
+                   kicks=kicks, segment=segment, seed=seed, time_limit=time_limit)
 
 
 @TOUR_METHODS.register("or-opt")
 def or_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="greedy",
            neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
-           segment: int = DEFAULT_SEGMENT, **options):
+           segment: int = DEFAULT_SEGMENT):
     """Or-opt local search from ``start``: move segments of 1-3 locations (Or 1976).
 
     A segment is reinserted, in either orientation, next to a neighbour of one
@@ -542,14 +539,13 @@ def or_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="gre
     Guarantee: never longer than the start tour; no approximation ratio.
     """
     return _method(D, "or-opt", "or-opt", points=points, start=start, neighbours=neighbours,
-                   kicks=kicks, segment=segment, seed=seed, time_limit=time_limit,
-                   options=options)
+                   kicks=kicks, segment=segment, seed=seed, time_limit=time_limit)
 
 
 @TOUR_METHODS.register("local-search")
 def local_search(D: np.ndarray, *, points=None, seed=0, time_limit=None, start="greedy",
                  neighbours: int = DEFAULT_NEIGHBOURS, kicks: int | None = None,
-                 segment: int = DEFAULT_SEGMENT, **options):
+                 segment: int = DEFAULT_SEGMENT):
     """Default tour method: greedy start, 2-opt + Or-opt descent, then kicks.
 
     The 2-opt and Or-opt moves share one queue of active locations, so the
@@ -577,4 +573,4 @@ def local_search(D: np.ndarray, *, points=None, seed=0, time_limit=None, start="
         kicks = min(20 * m, 40000)
     return _method(D, "local-search", "2-opt+or-opt", points=points, start=start,
                    neighbours=neighbours, kicks=kicks, segment=segment, seed=seed,
-                   time_limit=time_limit, options=options)
+                   time_limit=time_limit)

@@ -56,7 +56,7 @@ def integer_matrix(D: np.ndarray) -> tuple[np.ndarray, float]:
 @TOUR_METHODS.register("ortools")
 def ortools_tour(D: np.ndarray, *, points=None, seed=None, time_limit=None,
                  first_solution: str = "christofides",
-                 metaheuristic: str = "guided-local-search", **options):
+                 metaheuristic: str = "guided-local-search"):
     """OR-Tools routing solver on the TSP (one vehicle, depot 0).
 
     Parameters
@@ -78,8 +78,6 @@ def ortools_tour(D: np.ndarray, *, points=None, seed=None, time_limit=None,
     run to run when the limit is hit.
     """
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
-
-    TOUR_METHODS.reject_options("ortools", options)
 
     if first_solution not in _FIRST:
         raise ValueError(f"unknown first_solution {first_solution!r}; valid: {', '.join(_FIRST)}")
