@@ -102,7 +102,7 @@ from .tour import TOUR_METHODS
 from .tour import tour as run_tour
 from .tour.base import tour_length
 
-__all__ = ["relocate", "Relocation", "MODELS", "RADIUS_SHRINK", "serviceability"]
+__all__ = ["relocate", "place", "Relocation", "MODELS", "RADIUS_SHRINK", "serviceability"]
 
 MODELS = ("leg", "battery", "euclidean")
 RADIUS_SHRINK = 1e-7
@@ -308,6 +308,37 @@ def _step_back(inst, X_old, X_new, assign, lim):
     return X
 
 
+def place(inst, locations, assignment, order) -> tuple[np.ndarray, float]:
+    """The exact placement for a fixed order: one SOCP, no reordering, no energy model.
+
+    Minimises the Euclidean length of the closed tour ``order`` (over the start
+    and ``locations``) subject to every POI staying within ``r`` of its
+    location, with the tolerance handling of the module docstring.
+
+    Parameters
+    ----------
+    inst
+        The instance (POIs, radius, start).
+    locations, assignment, order
+        As for :func:`relocate`.
+
+    Returns
+    -------
+    locations, length
+        The ``(m, 2)`` optimal positions and the tour length through them.
+    """
+    X, assign, order = _validate(inst, locations, assignment, order, "euclidean", 1, 0.0)
+    scale = coordinate_scale(inst.pois, X, inst.start[None, :])
+    lim = inst.radius + coverage_tolerance(inst.radius, scale)
+    _check_cover(inst, X, assign, lim)
+    X_new = _socp(inst, X, assign, _rhs(inst, X, assign), _segments(inst, order, None), None, None)
+    if X_new is None:
+        raise RuntimeError("Clarabel did not solve the placement SOCP")
+    X_new = _step_back(inst, X, X_new, assign, lim)
+    pts = np.vstack([inst.start, X_new])
+    return X_new, float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
+
+
 # ---------------------------------------------------------------------------
 # battery-model serviceability
 
@@ -356,7 +387,7 @@ def _pull(inst, X, assign, rhs, lim):
             if lb[c] > half:
                 break
             a.value = A[c]
-            reach.solve(solver=cp.CLARABEL)
+            reach.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
             if reach.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and reach.value < best:
                 cand = np.asarray(x.value, dtype=float)
                 if (np.hypot(*(P - cand).T).max(initial=0.0) <= lim
@@ -374,7 +405,7 @@ def _pull(inst, X, assign, rhs, lim):
             if lb[c] >= best:
                 break
             a.value = A[c]
-            near.solve(solver=cp.CLARABEL)
+            near.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
             if near.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 cand = np.asarray(x.value, dtype=float)
                 dc = float(np.hypot(*(A - cand).T).min())
