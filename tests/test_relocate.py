@@ -53,7 +53,8 @@ def test_every_poi_stays_within_r_and_the_tour_never_grows(case, model, drop):
     X = res.locations
     assert len(X) <= len(p.locations) and (drop or len(X) == len(p.locations))
     d = np.hypot(*(X[res.assignment] - inst.pois).T)
-    assert d.max() <= coverage_limit(inst, X)
+    d_in = np.hypot(*(p.locations[p.cover.assignment] - inst.pois).T)
+    assert d.max() <= max(inst.radius, d_in.max())  # never beyond r, nor beyond the input
     assert res.order[0] == res.order[-1] == 0
     assert np.array_equal(np.sort(res.order[:-1]), np.arange(len(X) + 1))
     assert res.cost == pytest.approx(euclid_tour(inst, X, res.order) if model != "leg"
@@ -83,6 +84,18 @@ def test_paper_instance_gets_shorter_and_passes_the_simulator():
     assert res.cost < 0.9 * p.length  # grid centres leave much to gain
     assert res.status is tp.Status.FEASIBLE and res.method == "socp"
     assert tp.simulate(relocated_plan(p, res), "leg").feasible
+
+
+def test_ilp_centres_on_disk_boundaries_stay_covered_for_the_simulator():
+    # ILP centres have POIs exactly at distance r; relocation must not creep past the
+    # simulator's tolerance (this instance once ended 1.0000000010 r away, rejected)
+    inst = tp.Instance.paper(n=200, budget_pct=8, stations_pct=5, seed=6)
+    p = tp.plan(inst, cover="ilp", tour="local-search")
+    res = relocate(inst, p)
+    d = np.hypot(*(res.locations[res.assignment] - inst.pois).T)
+    assert d.max() <= inst.radius
+    sim = tp.simulate(relocated_plan(p, res), "leg")
+    assert sim.feasible, sim.problems
 
 
 def test_deterministic_for_a_seed():

@@ -53,17 +53,19 @@ Energy models
 
 Coverage tolerance
 ------------------
-The SOCP is solved with the radius shrunk to ``r (1 - 1e-7)`` (POIs that are
-already farther, up to the tolerance below, keep their current distance as
-the limit, so the current positions are always feasible), which absorbs
-Clarabel's feasibility error (about ``1e-8``).  After each solve every moved
-location is checked against ``r + coverage_tolerance(r, scale)``
-(:mod:`tourplan.geometry`) for each of its POIs; a location that fails is
-moved back along the segment to its previous (checked) position by bisection.
-Every returned location therefore serves its POIs within
-``r + coverage_tolerance(r, scale)``, the same test :func:`tourplan.simulate`
-applies, provided the input did (it is checked: a POI farther than that from
-its location raises ValueError).
+The SOCP is solved with the radius shrunk to ``r (1 - 1e-7)``
+(:data:`RADIUS_SHRINK`), which absorbs Clarabel's feasibility error (about
+``1e-8``); only when that shrunk problem has no solution (a region that is a
+single point, e.g. two POIs exactly ``2 r`` apart) are the POIs already farther
+than ``r (1 - 1e-7)`` given their current distance as the limit.  After each
+solve, a location any of whose POIs is farther than ``max(r, w)``, ``w`` its
+previous largest POI distance, is moved back along the segment to its
+previous position by bisection.  A location therefore never serves a POI
+farther than ``r``, or than the input already did when that was more than
+``r``; the input itself is checked against ``r + coverage_tolerance(r,
+scale)`` (:mod:`tourplan.geometry`, the test :func:`tourplan.simulate`
+applies; a POI farther than that raises ValueError).  Drops reassign a POI
+only to a location within ``r`` of it.
 
 References
 ----------
@@ -288,13 +290,36 @@ def _socp(inst, X, assign, rhs, segs, cap, anchors):
     return np.asarray(Y.value, dtype=float)
 
 
-def _step_back(inst, X_old, X_new, assign, lim):
-    """Move every location that violates coverage back towards its old (valid) position."""
-    d = np.hypot(*(X_new[assign] - inst.pois).T)
-    worst = np.zeros(len(X_new))
-    np.maximum.at(worst, assign, d)
+def _worst(inst, X, assign) -> np.ndarray:
+    """Largest distance from each location to the POIs it serves (0 for none)."""
+    worst = np.zeros(len(X))
+    np.maximum.at(worst, assign, np.hypot(*(X[assign] - inst.pois).T))
+    return worst
+
+
+def _limits(inst, X, assign) -> np.ndarray:
+    """Per location, the largest POI distance a move may reach: ``max(r, current)``."""
+    return np.maximum(inst.radius, _worst(inst, X, assign))
+
+
+def _place(inst, X, assign, segs, cap, anchors):
+    """The placement SOCP with the shrunk radius (the current distances where that fails),
+    checked and stepped back; None when Clarabel solves neither."""
+    shrunk = np.full(inst.n, inst.radius * (1 - RADIUS_SHRINK))
+    X_new = _socp(inst, X, assign, shrunk, segs, cap, anchors)
+    if X_new is None:
+        X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors)
+    if X_new is None:
+        return None
+    return _step_back(inst, X, X_new, assign, _limits(inst, X, assign))
+
+
+def _step_back(inst, X_old, X_new, assign, limits):
+    """Move every location that violates its limit back towards its old (valid) position."""
+    worst = _worst(inst, X_new, assign)
     X = X_new.copy()
-    for i in np.flatnonzero(worst > lim):
+    for i in np.flatnonzero(worst > limits):
+        lim = limits[i]
         P = inst.pois[assign == i]
         lo, hi = 0.0, 1.0  # fraction of the move kept; 0 is valid
         for _ in range(60):
@@ -331,10 +356,9 @@ def place(inst, locations, assignment, order) -> tuple[np.ndarray, float]:
     scale = coordinate_scale(inst.pois, X, inst.start[None, :])
     lim = inst.radius + coverage_tolerance(inst.radius, scale)
     _check_cover(inst, X, assign, lim)
-    X_new = _socp(inst, X, assign, _rhs(inst, X, assign), _segments(inst, order, None), None, None)
+    X_new = _place(inst, X, assign, _segments(inst, order, None), None, None)
     if X_new is None:
         raise RuntimeError("Clarabel did not solve the placement SOCP")
-    X_new = _step_back(inst, X, X_new, assign, lim)
     pts = np.vstack([inst.start, X_new])
     return X_new, float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
 
@@ -365,17 +389,18 @@ def serviceability(inst, locations) -> tuple[np.ndarray, np.ndarray]:
     return D[np.arange(len(X)), a], a
 
 
-def _pull(inst, X, assign, rhs, lim):
+def _pull(inst, X, assign):
     """Move unservable locations within reach of an anchor; report those that cannot be."""
     half = inst.usable_budget / 2
     half_c = half * (1 - _CAP_SHRINK)
     A = _anchors(inst)
     dist, _ = serviceability(inst, X)
+    limits = _limits(inst, X, assign)
     X = X.copy()
     pulled, unservable = 0, []
     for i in np.flatnonzero(dist > half):
         mask = assign == i
-        P, ri = inst.pois[mask], rhs[mask]
+        P, ri, lim = inst.pois[mask], inst.radius * (1 - RADIUS_SHRINK), limits[i]
         # a lower bound on the distance from an anchor to the region, to prune anchors
         lb = (distance_matrix(A, P) - inst.radius).max(axis=1) if len(P) else np.full(len(A), -1.0)
         x = cp.Variable(2)
@@ -549,22 +574,27 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
                 route_legs(inst, pb.points(X), order)  # raises the InfeasibleError that says why
         else:
             input_cost, energy = pb.evaluate(X, order)
+        X0, assign0, order0, energy0 = X, assign, order, energy
         pulled, unservable = 0, []
         if model == "battery":
-            X, pulled, unservable = _pull(inst, X, assign, _rhs(inst, X, assign), lim)
+            X, pulled, unservable = _pull(inst, X, assign)
+        moved_to_serve = not np.array_equal(X, X0)
         cost, energy = pb.evaluate(X, order)
         iterations = dropped = 0
         for _ in range(max_iter):
             X, order, cost, energy, its = _alternate(pb, X, assign, order, cost, energy,
-                                                     max_iter, tol, lim)
+                                                     max_iter, tol)
             iterations += its
             if not drop:
                 break
-            X, assign, order, gone = _drop(pb, X, assign, order, lim)
+            X, assign, order, gone = _drop(pb, X, assign, order)
             if not gone:
                 break
             dropped += gone
             cost, energy = pb.evaluate(X, order)
+        if not moved_to_serve and not cost < input_cost:
+            # nothing gained (the shrunk radius can cost a hair): the input is returned as is
+            X, assign, order, energy, cost, dropped = X0, assign0, order0, energy0, input_cost, 0
         if model == "battery":
             dist, _ = serviceability(inst, X)
             half = inst.usable_budget / 2
@@ -585,7 +615,7 @@ def _rhs(inst, X, assign):
     return np.maximum(inst.radius * (1 - RADIUS_SHRINK), d)
 
 
-def _alternate(pb, X, assign, order, cost, energy, max_iter, tol, lim):
+def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
     inst = pb.inst
     its = 0
     for _ in range(max_iter):
@@ -600,11 +630,10 @@ def _alternate(pb, X, assign, order, cost, energy, max_iter, tol, lim):
             dist, a = serviceability(inst, X)
             half_c = inst.usable_budget / 2 * (1 - _CAP_SHRINK)
             anchors = (_anchors(inst)[a], np.maximum(half_c, dist))
-        X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors)
+        X_new = _place(inst, X, assign, segs, cap, anchors)
         its += 1
         if X_new is None:
             break
-        X_new = _step_back(inst, X, X_new, assign, lim)
         new_order = pb.reorder(X_new, order)
         c_new, e_new = pb.evaluate(X_new, new_order)
         if new_order is not order:
@@ -620,12 +649,12 @@ def _alternate(pb, X, assign, order, cost, energy, max_iter, tol, lim):
     return X, order, cost, energy, its
 
 
-def _drop(pb, X, assign, order, lim):
+def _drop(pb, X, assign, order):
     """Remove locations whose POIs other locations serve; return the compacted state."""
     inst = pb.inst
     m = len(X)
     D = distance_matrix(inst.pois, X)  # n x m
-    covers = D <= lim
+    covers = D <= inst.radius  # strictly r: a reassigned POI never needs the tolerance
     kept = np.ones(m, dtype=bool)
     assign = assign.copy()
     counts = np.bincount(assign, minlength=m)

@@ -1,0 +1,166 @@
+"""Relocation of service locations (issue 11) on the paper's setup.
+
+Run:  python benchmarks/relocate.py [--seeds 10] [--big-seeds 3] [--quick]
+
+Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
+the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
+routed in the per-leg model) are planned with ``tp.plan(inst, cover="ilp",
+tour="local-search")`` (the peer: today's best pipeline) and then relocated
+with ``relocate(inst, plan, model="leg")``.  Prints the mean routed length of
+both, their ratio, the locations dropped and the relocation time beside the
+plan's.  Target: <= 440 at (10, 7) % (peer 494.6, paper 513.5).
+
+Part 2 (speed).  n = 1000, (B, C) = (10, 7) %: relocation time, and the time
+of one placement SOCP built the obvious way (one cvxpy constraint per POI and
+per leg, in a Python loop) beside the vectorised build ``relocate`` uses.
+Target: <= 2 s.
+
+Part 3 (battery model).  n = 200, the first ``--seeds`` seeds (feasible or
+not in the leg model) for every (B, C), with the FastCover+ grid cover and the
+ILP cover, each with a local-search tour: the share of instances with an
+unservable location (no station or start pair ``a, b`` with
+``d(a, v) + d(v, b) <= B``), the share of those that relocation makes all
+servable, and the mean change of the Euclidean tour length.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from itertools import count
+
+import cvxpy as cp
+import numpy as np
+
+import tourplan as tp
+from tourplan.relocate import relocate, serviceability
+
+CONFIGS = [(8, 5), (8, 7), (10, 5), (10, 7)]
+PAPER_N200 = {(8, 5): 562.7, (8, 7): 529.9, (10, 5): 514.5, (10, 7): 513.5}
+
+
+def valid_plans(n, b, c, k, cover="ilp"):
+    """The first k seeds whose plan routes in the leg model."""
+    out = []
+    for seed in count():
+        inst = tp.Instance.paper(n, b, c, seed)
+        try:
+            p = tp.plan(inst, cover=cover, tour="local-search")
+        except tp.InfeasibleError:
+            continue
+        out.append((seed, p))
+        if len(out) == k:
+            return out
+
+
+def part1(seeds):
+    print(f"Part 1: leg model, n = 200, mean over the first {seeds} valid seeds")
+    print(f"{'(B, C) %':>9} {'paper':>7} {'ILP+LS':>8} {'relocated':>10} {'ratio':>6} "
+          f"{'locs':>12} {'dropped':>7} {'plan s':>7} {'reloc s':>8} {'feasible':>8}")
+    for b, c in CONFIGS:
+        base, new, locs0, locs1, drops, tp_s, tr_s, ok = [], [], [], [], [], [], [], 0
+        for _, p in valid_plans(200, b, c, seeds):
+            t = time.perf_counter()
+            res = relocate(p.instance, p, model="leg")
+            tr_s.append(time.perf_counter() - t)
+            tp_s.append(p.runtimes["total"])
+            base.append(p.length)
+            new.append(res.cost)
+            locs0.append(len(p.locations))
+            locs1.append(len(res.locations))
+            drops.append(res.dropped)
+            ok += tp.simulate(_plan(p, res), "leg").feasible
+        mb, mn = statistics.mean(base), statistics.mean(new)
+        print(f"{f'({b}, {c})':>9} {PAPER_N200[(b, c)]:>7.1f} {mb:>8.1f} {mn:>10.1f} "
+              f"{mn / mb:>6.3f} {statistics.mean(locs0):>5.1f}->{statistics.mean(locs1):<5.1f} "
+              f"{sum(drops):>7d} {statistics.mean(tp_s):>7.2f} {statistics.mean(tr_s):>8.2f} "
+              f"{ok:>5d}/{len(base)}")
+
+
+def _plan(p, res):
+    import dataclasses
+    cover = dataclasses.replace(p.cover, centres=res.locations, assignment=res.assignment,
+                                cost=len(res.locations))
+    return dataclasses.replace(p, locations=res.locations, order=res.order, cover=cover,
+                               route=res.energy.route, length=res.energy.cost,
+                               energy=res.energy)
+
+
+def naive_socp(inst, X, assign, order):
+    """One placement SOCP built constraint by constraint (the obvious cvxpy model)."""
+    m = len(X)
+    Y = [cp.Variable(2) for _ in range(m)]
+    pts = [inst.start] + Y
+    cons = [cp.norm(Y[assign[j]] - inst.pois[j]) <= inst.radius for j in range(inst.n)]
+    obj = sum(cp.norm(pts[a] - pts[b]) for a, b in zip(order[:-1], order[1:], strict=True))
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    prob.solve(solver=cp.CLARABEL)
+    return prob.value
+
+
+def part2(big_seeds):
+    print(f"\nPart 2: n = 1000, (B, C) = (10, 7) %, first {big_seeds} valid seeds")
+    print(f"{'seed':>5} {'m':>5} {'ILP+LS':>8} {'relocated':>10} {'ratio':>6} {'reloc s':>8} "
+          f"{'its':>4} {'naive SOCP s':>13} {'place s':>8} {'speed-up':>8}")
+    from tourplan.relocate import place
+    for seed, p in valid_plans(1000, 10, 7, big_seeds):
+        t = time.perf_counter()
+        res = relocate(p.instance, p, model="leg")
+        tr = time.perf_counter() - t
+        t = time.perf_counter()
+        v_naive = naive_socp(p.instance, p.locations, p.cover.assignment, p.order)
+        tn = time.perf_counter() - t
+        t = time.perf_counter()
+        _, v_ours = place(p.instance, p.locations, p.cover.assignment, p.order)
+        to = time.perf_counter() - t
+        assert abs(v_naive - v_ours) <= 1e-5 * v_ours, (v_naive, v_ours)
+        print(f"{seed:>5} {len(p.locations):>5} {p.length:>8.1f} {res.cost:>10.1f} "
+              f"{res.cost / p.length:>6.3f} {tr:>8.2f} {res.iterations:>4} {tn:>13.2f} "
+              f"{to:>8.3f} {tn / to:>7.1f}x")
+
+
+def part3(seeds):
+    print(f"\nPart 3: battery model, n = 200, seeds 0..{seeds - 1} (leg-feasible or not)")
+    print(f"{'cover':>10} {'(B, C) %':>9} {'unservable':>11} {'made servable':>14} "
+          f"{'locs unserv.':>13} {'length change':>14} {'reloc s':>8}")
+    for cover in ("fastcover+", "ilp"):
+        for b, c in CONFIGS:
+            bad, fixed, before, after, change, secs = 0, 0, 0, 0, [], []
+            for seed in range(seeds):
+                inst = tp.Instance.paper(200, b, c, seed)
+                cov = tp.cover(inst.pois, inst.radius, method=cover)
+                order = tp.tour(np.vstack([inst.start, cov.centres]), method="local-search").order
+                d, _ = serviceability(inst, cov.centres)
+                n_bad = int((d > inst.usable_budget / 2).sum())
+                t = time.perf_counter()
+                res = relocate(inst, cov.centres, cov.assignment, order, model="battery")
+                secs.append(time.perf_counter() - t)
+                bad += n_bad > 0
+                fixed += n_bad > 0 and not res.unservable
+                before += n_bad
+                after += len(res.unservable)
+                change.append(res.cost / res.input_cost - 1)
+            print(f"{cover:>10} {f'({b}, {c})':>9} {bad:>5d}/{seeds:<5d} {fixed:>7d}/{bad:<6d} "
+                  f"{before:>5d}->{after:<7d} {100 * statistics.mean(change):>13.1f}% "
+                  f"{statistics.mean(secs):>8.2f}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--big-seeds", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="2 seeds, 1 big seed")
+    args = ap.parse_args()
+    if args.quick:
+        args.seeds, args.big_seeds = 2, 1
+    # compile the numba kernels and warm cvxpy up outside the timings
+    p = tp.plan(tp.Instance.paper(60, 10, 7, 0), cover="ilp", tour="local-search")
+    relocate(p.instance, p, model="leg")
+    part1(args.seeds)
+    part2(args.big_seeds)
+    part3(args.seeds)
+
+
+if __name__ == "__main__":
+    main()
