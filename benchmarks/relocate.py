@@ -20,7 +20,9 @@ not in the leg model) for every (B, C), with the FastCover+ grid cover and the
 ILP cover, each with a local-search tour: the share of instances with an
 unservable location (no station or start pair ``a, b`` with
 ``d(a, v) + d(v, b) <= B``), the share of those that relocation makes all
-servable, and the mean change of the Euclidean tour length.
+servable, the mean change of the Euclidean tour length, and (POI-bound) the
+instances where some POI is farther than ``B / 2 + r`` from every station and
+the start, which no cover and no relocation can serve.
 """
 
 from __future__ import annotations
@@ -123,10 +125,10 @@ def part2(big_seeds):
 def part3(seeds):
     print(f"\nPart 3: battery model, n = 200, seeds 0..{seeds - 1} (leg-feasible or not)")
     print(f"{'cover':>10} {'(B, C) %':>9} {'unservable':>11} {'made servable':>14} "
-          f"{'locs unserv.':>13} {'length change':>14} {'reloc s':>8}")
+          f"{'locs unserv.':>13} {'length change':>14} {'reloc s':>8} {'POI-bound':>10}")
     for cover in ("fastcover+", "ilp"):
         for b, c in CONFIGS:
-            bad, fixed, before, after, change, secs = 0, 0, 0, 0, [], []
+            bad, fixed, before, after, change, secs, hopeless = 0, 0, 0, 0, [], [], 0
             for seed in range(seeds):
                 inst = tp.Instance.paper(200, b, c, seed)
                 cov = tp.cover(inst.pois, inst.radius, method=cover)
@@ -136,6 +138,9 @@ def part3(seeds):
                 t = time.perf_counter()
                 res = relocate(inst, cov.centres, cov.assignment, order, model="battery")
                 secs.append(time.perf_counter() - t)
+                # a POI farther than B/2 + r from every anchor defeats every cover
+                dp, _ = serviceability(inst, inst.pois)
+                hopeless += bool((dp > inst.usable_budget / 2 + inst.radius).any())
                 bad += n_bad > 0
                 fixed += n_bad > 0 and not res.unservable
                 before += n_bad
@@ -143,7 +148,7 @@ def part3(seeds):
                 change.append(res.cost / res.input_cost - 1)
             print(f"{cover:>10} {f'({b}, {c})':>9} {bad:>5d}/{seeds:<5d} {fixed:>7d}/{bad:<6d} "
                   f"{before:>5d}->{after:<7d} {100 * statistics.mean(change):>13.1f}% "
-                  f"{statistics.mean(secs):>8.2f}")
+                  f"{statistics.mean(secs):>8.2f} {hopeless:>5d}/{seeds}")
 
 
 def main():
@@ -151,15 +156,19 @@ def main():
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--big-seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 big seed")
+    ap.add_argument("--parts", default="123", help="which parts to run (default 123)")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.big_seeds = 2, 1
     # compile the numba kernels and warm cvxpy up outside the timings
     p = tp.plan(tp.Instance.paper(60, 10, 7, 0), cover="ilp", tour="local-search")
     relocate(p.instance, p, model="leg")
-    part1(args.seeds)
-    part2(args.big_seeds)
-    part3(args.seeds)
+    if "1" in args.parts:
+        part1(args.seeds)
+    if "2" in args.parts:
+        part2(args.big_seeds)
+    if "3" in args.parts:
+        part3(args.seeds)
 
 
 if __name__ == "__main__":

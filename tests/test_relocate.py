@@ -252,3 +252,27 @@ def test_unroutable_leg_input_raises_infeasible():
     inst = tp.Instance(pois=[[20.0, 0.0]], radius=1.0, budget=5.0)
     with pytest.raises(tp.InfeasibleError, match="cannot route the leg"):
         relocate(inst, [[20.0, 0.0]], [0], [0, 1, 0], model="leg")
+
+
+def test_draw_relocation_regions_contain_the_pois_distance(tmp_path):
+    from matplotlib.collections import PatchCollection
+
+    from tourplan import plot
+    from tourplan.plot import _region_polygon
+
+    inst, p = paper_case(60, 10, 7, 1)
+    assert p is not None
+    res = relocate(inst, p, drop=False)
+    ax = plot.draw_relocation(None, inst, p.locations, res.locations, res.assignment,
+                              order=res.order)
+    [regions] = [c for c in ax.collections if isinstance(c, PatchCollection)]
+    assert len(regions.get_paths()) == len(res.locations)
+    # every vertex of a drawn region is within r of all that location's POIs, and on the
+    # boundary of at least one of their disks
+    for i, x in enumerate(res.locations[:10]):
+        P = inst.pois[res.assignment == i]
+        d = np.hypot(*(_region_polygon(x, P, inst.radius)[:, None, :] - P[None]).T)
+        assert d.max() <= inst.radius * (1 + 1e-9)
+        np.testing.assert_allclose(d.max(axis=0), inst.radius, rtol=1e-9)
+    out = plot.save(ax, tmp_path / "relocation.png")
+    assert out.read_bytes()[:4] == b"\x89PNG"

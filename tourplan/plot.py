@@ -14,7 +14,7 @@ from matplotlib.patches import Circle
 
 from .route import Kind
 
-__all__ = ["plot_instance", "plot_plan", "save"]
+__all__ = ["plot_instance", "plot_plan", "draw_relocation", "save"]
 
 POI_STYLE = dict(marker="s", s=9, color="#c0392b", zorder=3, label="POI")
 STATION_STYLE = dict(marker="x", s=22, color="#555555", linewidths=1.0, zorder=2,
@@ -118,3 +118,83 @@ def save(ax, path, dpi: int = 130):
     """Write the figure holding ``ax`` to ``path`` (PNG); returns the path."""
     ax.figure.savefig(path, dpi=dpi)
     return path
+
+
+def _region_polygon(centre, pois, radius, angles=96):
+    """The boundary of the intersection of radius-``radius`` disks around ``pois``.
+
+    The region is convex and contains ``centre``, so it is star-shaped from it:
+    along each direction ``u`` the boundary is at the smallest ``rho`` with
+    ``|centre + rho u - p| = radius`` over the POIs ``p``.
+    """
+    t = np.linspace(0.0, 2 * np.pi, angles, endpoint=False)
+    u = np.column_stack([np.cos(t), np.sin(t)])
+    if len(pois) == 0:
+        return None
+    w = centre - pois  # (k, 2)
+    b = u @ w.T  # (angles, k)
+    c = np.sum(w * w, axis=1) - radius**2
+    rho = (-b + np.sqrt(np.maximum(b * b - c, 0.0))).min(axis=1)
+    return centre + np.maximum(rho, 0.0)[:, None] * u
+
+
+def draw_relocation(ax, inst, before, after, assignment, *, regions: bool = True,
+                    order=None, title: str | None = None):
+    """Draw service locations before and after relocation, and their coverage regions.
+
+    Parameters
+    ----------
+    ax
+        Matplotlib axes (a new figure's when None).
+    inst
+        The instance.
+    before
+        ``(m0, 2)`` locations before relocation (hollow markers).
+    after
+        ``(m, 2)`` moved locations (filled), e.g. ``Relocation.locations``.
+    assignment
+        ``(n,)`` index into ``after`` of the location serving each POI.
+    regions
+        Shade each moved location's region: the intersection of the radius-r
+        disks around its POIs, where it may sit and still serve them.
+    order
+        Optional closed order over ``0..m`` (0 the start) to draw the tour
+        through ``after``.
+
+    When ``before`` and ``after`` have the same length, a thin line joins each
+    location to where it moved.
+    """
+    from matplotlib.patches import Polygon
+
+    ax = _axes(ax)
+    before = np.asarray(before, dtype=float).reshape(-1, 2)
+    after = np.asarray(after, dtype=float).reshape(-1, 2)
+    assignment = np.asarray(assignment)
+    if regions:
+        polys = []
+        for i, x in enumerate(after):
+            poly = _region_polygon(x, inst.pois[assignment == i], inst.radius)
+            if poly is not None:
+                polys.append(Polygon(poly, closed=True))
+        ax.add_collection(PatchCollection(polys, facecolor="#aed6f1", edgecolor="#5dade2",
+                                          alpha=0.5, linewidth=0.5, zorder=1,
+                                          label="coverage region"))
+    ax.scatter(*inst.pois.T, **{**POI_STYLE, "s": 5})
+    if inst.k:
+        ax.scatter(*inst.stations.T, **{**STATION_STYLE, "s": 14})
+    if order is not None:
+        pts = np.vstack([inst.start, after])[np.asarray(order)]
+        ax.plot(*pts.T, color="#2471a3", linewidth=1.0, zorder=3, label="tour")
+    if len(before) == len(after):
+        ax.add_collection(LineCollection(list(zip(before, after, strict=True)),
+                                         colors="#7f8c8d", linewidths=0.8, zorder=4,
+                                         label="move"))
+    ax.scatter(*before.T, s=14, facecolors="none", edgecolors="#7f8c8d", linewidths=0.8,
+               zorder=4, label=f"before ({len(before)})")
+    ax.scatter(*after.T, s=10, color="#1b2631", zorder=5, label=f"after ({len(after)})")
+    ax.scatter(*inst.start, **START_STYLE)
+    ax.set_aspect("equal")
+    ax.autoscale_view()
+    ax.set_title(title if title is not None else f"{inst.name or 'relocation'}", fontsize=10)
+    _legend(ax)
+    return ax
