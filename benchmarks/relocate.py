@@ -22,7 +22,8 @@ unservable location (no station or start pair ``a, b`` with
 ``d(a, v) + d(v, b) <= B``), the share of those that relocation makes all
 servable, the mean change of the Euclidean tour length, and (POI-bound) the
 instances where some POI is farther than ``B / 2 + r`` from every station and
-the start, which no cover and no relocation can serve.
+the start, which no cover and no relocation can serve.  Part 4: the same at
+B = 12 and 14 % (C = 7 %, FastCover+), beyond the paper's budgets.
 """
 
 from __future__ import annotations
@@ -122,12 +123,12 @@ def part2(big_seeds):
               f"{to:>8.3f} {tn / to:>7.1f}x")
 
 
-def part3(seeds):
-    print(f"\nPart 3: battery model, n = 200, seeds 0..{seeds - 1} (leg-feasible or not)")
+def part3(seeds, configs=CONFIGS, covers=("fastcover+", "ilp"), label="3"):
+    print(f"\nPart {label}: battery model, n = 200, seeds 0..{seeds - 1} (leg-feasible or not)")
     print(f"{'cover':>10} {'(B, C) %':>9} {'unservable':>11} {'made servable':>14} "
           f"{'locs unserv.':>13} {'length change':>14} {'reloc s':>8} {'POI-bound':>10}")
-    for cover in ("fastcover+", "ilp"):
-        for b, c in CONFIGS:
+    for cover in covers:
+        for b, c in configs:
             bad, fixed, before, after, change, secs, hopeless = 0, 0, 0, 0, [], [], 0
             for seed in range(seeds):
                 inst = tp.Instance.paper(200, b, c, seed)
@@ -156,7 +157,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--big-seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 big seed")
-    ap.add_argument("--parts", default="123", help="which parts to run (default 123)")
+    ap.add_argument("--parts", default="1234", help="which parts to run (default 1234)")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.big_seeds = 2, 1
@@ -169,6 +170,8 @@ def main():
         part2(args.big_seeds)
     if "3" in args.parts:
         part3(args.seeds)
+    if "4" in args.parts:  # budgets above the paper's, where part of the instances can be fixed
+        part3(args.seeds, configs=[(12, 7), (14, 7)], covers=("fastcover+",), label="4")
 
 
 if __name__ == "__main__":
