@@ -11,7 +11,13 @@ with neighbourhoods for a fixed order)::
 where ``y`` is the sequence of route waypoints (the start ``s`` and the
 charging stations are fixed points, the service locations ``x_i`` are the
 variables).  :func:`relocate` solves it with cvxpy and Clarabel, re-optimises
-the order on the new positions with a tour heuristic, and repeats.
+the order on the new positions with a tour heuristic, and repeats.  The
+placement SOCP is built afresh for every order: the order and the charging
+stops change its structure (which variables each cone joins), and its
+vectorised build costs about as much as the solve (0.05 s at 340 locations and
+1000 POIs); the per-location pull problems of the battery model, which are
+re-solved for many anchors, are built once with the anchor as a cvxpy
+``Parameter``.
 
 What is exact and what is heuristic
 -----------------------------------
