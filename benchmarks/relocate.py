@@ -37,7 +37,7 @@ import cvxpy as cp
 import numpy as np
 
 import tourplan as tp
-from tourplan.relocate import relocate, serviceability
+from tourplan.relocation import relocate, serviceability
 
 CONFIGS = [(8, 5), (8, 7), (10, 5), (10, 7)]
 PAPER_N200 = {(8, 5): 562.7, (8, 7): 529.9, (10, 5): 514.5, (10, 7): 513.5}
@@ -106,7 +106,7 @@ def part2(big_seeds):
     print(f"\nPart 2: n = 1000, (B, C) = (10, 7) %, first {big_seeds} valid seeds")
     print(f"{'seed':>5} {'m':>5} {'ILP+LS':>8} {'relocated':>10} {'ratio':>6} {'reloc s':>8} "
           f"{'its':>4} {'naive SOCP s':>13} {'place s':>8} {'speed-up':>8}")
-    from tourplan.relocate import place
+    from tourplan.relocation import place
     for seed, p in valid_plans(1000, 10, 7, big_seeds):
         t = time.perf_counter()
         res = relocate(p.instance, p, model="leg")

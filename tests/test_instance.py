@@ -116,7 +116,8 @@ def test_json_round_trip_no_stations(tmp_path):
         ('{"pois": [[0, 0]], "radius": 1, "budget": 1, "colour": 3}', "unknown field(s) 'colour'"),
         ('{"pois": [[0, 0]], "radius": -1, "budget": 1}', "Instance.radius must be finite and > 0"),
         ('{"pois": [[0]], "radius": 1, "budget": 1}', "Instance.pois must have shape"),
-        ('{"format": "tourplan.other", "pois": [], "radius": 1, "budget": 1}', "unknown format 'tourplan.other'"),
+        ('{"format": "tourplan.other", "pois": [], "radius": 1, "budget": 1}',
+         "unknown format 'tourplan.other'"),
     ],
 )
 def test_malformed_files_say_what_and_where(tmp_path, text, words):

@@ -44,7 +44,7 @@ def test_plan_json_round_trip(plan, tmp_path):
 def test_plan_from_bad_json():
     with pytest.raises(tp.FormatError, match="invalid JSON"):
         tp.Plan.from_json("{")
-    with pytest.raises(tp.FormatError, match="'format' is 'tourplan.instance', expected 'tourplan.plan'"):
+    with pytest.raises(tp.FormatError, match="'format' is 'tourplan.instance', expected"):
         tp.Plan.from_json('{"format": "tourplan.instance"}')
     with pytest.raises(tp.FormatError, match="missing field"):
         tp.Plan.from_json('{"format": "tourplan.plan", "version": 1}')

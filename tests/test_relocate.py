@@ -1,4 +1,3 @@
-import dataclasses
 
 import numpy as np
 import pytest
@@ -8,7 +7,7 @@ from scipy.optimize import minimize
 
 import tourplan as tp
 from tourplan.geometry import coordinate_scale, coverage_tolerance
-from tourplan.relocate import place, relocate, serviceability
+from tourplan.relocation import place, relocate, serviceability
 
 
 def coverage_limit(inst, X):
@@ -32,12 +31,10 @@ def paper_case(n, budget, stations, seed, tour="local-search"):
 
 def relocated_plan(p, res):
     """A Plan with the relocated locations and the leg-model route (what the stage will do)."""
-    cover = dataclasses.replace(p.cover, centres=res.locations, assignment=res.assignment,
-                                cost=len(res.locations))
-    tour = dataclasses.replace(p.tour, order=res.order)
-    return dataclasses.replace(p, locations=res.locations, order=res.order, cover=cover,
-                               tour=tour, route=res.energy.route, length=res.energy.cost,
-                               energy=res.energy)
+    results = {**p.results, "energy": res.energy}
+    state = tp.State(locations=res.locations, assignment=res.assignment, order=res.order,
+                     route=res.energy.route, length=res.energy.cost)
+    return tp.Plan(instance=p.instance, state=state, results=results)
 
 
 cases = st.tuples(st.integers(1, 60), st.sampled_from([8, 10]), st.sampled_from([5, 7]),

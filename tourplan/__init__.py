@@ -14,6 +14,7 @@ from .instance import Instance
 from .io import load, save
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
+from .relocation import RELOCATE_METHODS, relocate
 from .results import (
     BoundResult,
     CoverResult,
@@ -58,6 +59,8 @@ __all__ = [
     "MethodError",
     "NoSolutionError",
     "State",
+    "relocate",
+    "RELOCATE_METHODS",
     "STAGES",
     "PIPELINE",
 ]

@@ -28,6 +28,7 @@ from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .errors import InfeasibleError, NoSolutionError
 from .registry import Registry
+from .relocation import RELOCATE_METHODS
 from .results import Result, Status, _readonly
 from .route import Route
 from .tour import TOUR_METHODS
@@ -154,6 +155,12 @@ def _tour(inst, state, method, options):
     return res, state.replace(order=res.order, route=None, length=None)
 
 
+def _relocate(inst, state, method, options):
+    res = RELOCATE_METHODS.call(method, inst, state.locations, state.assignment, state.order,
+                                **options)
+    return res, State(locations=res.locations, assignment=res.assignment, order=res.order)
+
+
 def _energy(inst, state, method, options):
     res = ENERGY_METHODS.call(method, inst, state.points(inst), state.order, **options)
     order = state.order if res.order is None else res.order
@@ -162,4 +169,6 @@ def _energy(inst, state, method, options):
 
 register_stage(Stage("cover", COVER_METHODS, _cover))
 register_stage(Stage("tour", TOUR_METHODS, _tour, needs=("locations",)))
+register_stage(Stage("relocate", RELOCATE_METHODS, _relocate,
+                     needs=("locations", "assignment", "order")))
 register_stage(Stage("energy", ENERGY_METHODS, _energy, needs=("locations", "order")))

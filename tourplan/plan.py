@@ -350,7 +350,12 @@ def plan(
         "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
     }
     if relocate not in (None, False):
-        chosen["relocate"] = ("socp" if relocate is True else relocate, relocate_options)
+        options = dict(relocate_options or {})
+        energy_name = chosen["energy"][0]
+        if isinstance(energy_name, str) and (relocate is True or relocate == "socp"):
+            # relocate for the energy model the route will be planned in
+            options.setdefault("model", "battery" if "battery" in energy_name else "leg")
+        chosen["relocate"] = ("socp" if relocate is True else relocate, options)
     for name, spec in (stages or {}).items():
         chosen[name] = spec if isinstance(spec, tuple) else (spec, None)
     unknown = sorted(set(chosen) - set(STAGES))

@@ -101,14 +101,14 @@ import cvxpy as cp
 import numba
 import numpy as np
 
-from .energy.base import station_graph
-from .energy.leg import route_legs
-from .errors import InfeasibleError
-from .geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
-from .results import EnergyResult, RelocateResult, Status, Stopwatch
-from .tour import TOUR_METHODS
-from .tour import tour as run_tour
-from .tour.base import tour_length
+from ..energy.base import station_graph
+from ..energy.leg import route_legs
+from ..errors import InfeasibleError
+from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
+from ..results import EnergyResult, RelocateResult, Status, Stopwatch
+from ..tour import TOUR_METHODS
+from ..tour import tour as run_tour
+from ..tour.base import tour_length
 
 __all__ = ["relocate", "place", "Relocation", "MODELS", "RADIUS_SHRINK", "serviceability"]
 
