@@ -25,6 +25,7 @@ import numpy as np
 from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
+from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
 from .serial import FORMAT_VERSION, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
@@ -51,6 +52,7 @@ FORMATS = {
     TourResult.FORMAT: TourResult.from_dict,
     EnergyResult.FORMAT: EnergyResult.from_dict,
     RelocateResult.FORMAT: RelocateResult.from_dict,
+    Relocation.FORMAT: Relocation.from_dict,
     BoundResult.FORMAT: BoundResult.from_dict,
 }
 """What :func:`load` reads, by the file's ``"format"``: every type :func:`save` writes."""

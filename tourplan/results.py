@@ -151,8 +151,18 @@ def _decode(cls, name: str, value):
 
     if name == "status":
         return Status(value)
-    if name in ("cost", "bound", "runtime", "radius"):
-        return number(value, name, allow_none=name in ("cost", "bound"))
+    if name in ("cost", "bound", "runtime", "radius", "input_cost"):
+        return number(value, name, allow_none=name in ("cost", "bound", "input_cost"))
+    if name in ("pulled", "dropped", "iterations"):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"must be an integer, got {value!r:.60}")
+        return value
+    if name == "energy":
+        return None if value is None else EnergyResult.from_dict(value, where="energy")
+    if name == "unservable":
+        if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+            raise ValueError("must be a list of objects")
+        return tuple(value)
     if name in ("method", "model"):
         if not isinstance(value, str):
             raise ValueError(f"must be a string, got {value!r:.60}")

@@ -118,7 +118,7 @@ RADIUS_SHRINK = 1e-7
 _CAP_SHRINK = 1e-6  # same for the budget caps: a segment of B + 1e-8 would be re-routed
 
 
-@dataclass(frozen=True, kw_only=True, eq=False)
+@dataclass(frozen=True, kw_only=True, eq=False, repr=False)
 class Relocation(RelocateResult):
     """:class:`~tourplan.results.RelocateResult` with what the relocation found on the way.
 
@@ -145,6 +145,8 @@ class Relocation(RelocateResult):
     iterations
         Number of SOCPs solved in the alternation (all rounds).
     """
+
+    FORMAT = "tourplan.relocation"
 
     model: str = "leg"
     input_cost: float | None = None
