@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
@@ -149,13 +149,12 @@ def csr_rows(indptr: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def transpose(indptr: np.ndarray, indices: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """CSR transpose: for each of the ``n`` POIs, the sorted candidates covering it."""
+    """CSR transpose (scipy's): for each of the ``n`` POIs, the sorted candidates covering it."""
     m = len(indptr) - 1
-    rows = np.repeat(np.arange(m, dtype=np.int64), np.diff(indptr))
-    order = np.lexsort((rows, indices))
-    tptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(indices, minlength=n), out=tptr[1:])
-    return tptr, rows[order]
+    a = csr_matrix((np.ones(len(indices), dtype=np.int8), indices, indptr), shape=(m, n))
+    t = a.T.tocsr()
+    t.sort_indices()
+    return t.indptr.astype(np.int64), t.indices.astype(np.int64)
 
 
 @numba.njit(cache=True)

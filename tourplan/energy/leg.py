@@ -13,7 +13,7 @@ Two methods compute the same leg lengths:
   every leg as one vectorised minimum over its last station.  O(k^2 log k +
   m k a) for ``m`` tour points, ``k`` stations, ``a`` stations within ``B``.
 - ``"leg-astar"``: the paper's method, A* with the Euclidean heuristic on
-  ``G_e`` for every leg, in plain Python (the reference).
+  ``G_e`` for every leg, by ``networkx.astar_path`` (the reference).
 
 References
 ----------
@@ -24,8 +24,7 @@ determination of minimum cost paths", IEEE Trans. SSC 4(2), 1968.
 
 from __future__ import annotations
 
-import heapq
-
+import networkx as nx
 import numba
 import numpy as np
 
@@ -154,32 +153,21 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
 
 
 def _astar(xy: np.ndarray, budget: float) -> tuple[float, list[int]] | None:
-    """A* from node 0 to node 1 on the graph of ``xy`` with edges ``<= budget``."""
+    """``networkx.astar_path`` from node 0 to node 1 on the graph of ``xy`` with edges
+    ``<= budget`` and the Euclidean heuristic (the paper's Algorithm 3 as written)."""
+    D = distance_matrix(xy)
+    rows, cols = np.nonzero(np.triu(D <= budget, 1))
+    G = nx.Graph()
+    G.add_nodes_from(range(len(xy)))
+    G.add_weighted_edges_from(zip(rows.tolist(), cols.tolist(), D[rows, cols].tolist(),
+                                  strict=True))
     goal = xy[1]
-    h = np.hypot(*(xy - goal).T).tolist()
-    g = {0: 0.0}
-    parent = {0: -1}
-    heap = [(h[0], 0.0, 0)]
-    closed = set()
-    while heap:
-        _, gu, u = heapq.heappop(heap)
-        if u in closed:
-            continue
-        if u == 1:
-            path = [1]
-            while parent[path[-1]] != -1:
-                path.append(parent[path[-1]])
-            return gu, path[::-1]
-        closed.add(u)
-        d = np.hypot(*(xy - xy[u]).T).tolist()
-        for v, duv in enumerate(d):
-            if v != u and v not in closed and duv <= budget:
-                gv = gu + duv
-                if gv < g.get(v, np.inf):
-                    g[v] = gv
-                    parent[v] = u
-                    heapq.heappush(heap, (gv + h[v], gv, v))
-    return None
+    try:
+        path = nx.astar_path(G, 0, 1, heuristic=lambda u, _v: float(np.hypot(*(xy[u] - goal))),
+                             weight="weight")
+    except nx.NetworkXNoPath:
+        return None
+    return float(sum(D[a, b] for a, b in zip(path[:-1], path[1:], strict=True))), path
 
 
 @ENERGY_METHODS.register("leg-astar")
