@@ -1,0 +1,270 @@
+"""Write a gap sweep's rows as ``runs.csv``, ``report.md`` and a self-contained ``report.html``.
+
+The report has three plots (ratio-to-reference distributions per method;
+mean ratio against n; mean runtime against n), a table of mean and worst
+ratios per method, the status counts of the exact models and bounds, and
+the settings the instances were generated with.  The HTML embeds the plots
+as base64 PNGs and has no script, so it opens anywhere without a network.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from .sweep import Row, write_rows
+
+__all__ = ["render", "ratio_table", "status_table", "PLOTS"]
+
+PLOTS = ("ratio_distribution.png", "ratio_vs_n.png", "runtime_vs_n.png")
+
+
+def _group_label(stage: str, model: str) -> str:
+    return f"{stage} ({model} model)" if model else stage
+
+
+def _groups(rows) -> dict[tuple, list[Row]]:
+    out: dict[tuple, list[Row]] = defaultdict(list)
+    for r in rows:
+        out[(r.stage, r.model)].append(r)
+    order = {"cover": 0, "tour": 1, "energy": 2}
+    return dict(sorted(out.items(), key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])))
+
+
+def _methods(rows) -> list[str]:
+    seen = []
+    for r in rows:
+        if r.method not in seen:
+            seen.append(r.method)
+    return seen
+
+
+def ratio_table(rows) -> list[dict]:
+    """Per (stage, model, method): runs, runs with a ratio, mean and worst ratio, mean runtime."""
+    out = []
+    for (stage, model), grp in _groups(rows).items():
+        for m in _methods(grp):
+            rs = [r for r in grp if r.method == m]
+            ratios = [r.ratio for r in rs if r.ratio is not None]
+            out.append({
+                "stage": stage, "model": model, "method": m, "kind": rs[0].kind,
+                "runs": len(rs), "with_ratio": len(ratios),
+                "mean_ratio": float(np.mean(ratios)) if ratios else None,
+                "worst_ratio": float(np.max(ratios)) if ratios else None,
+                "mean_runtime": float(np.mean([r.runtime for r in rs])),
+                "infeasible": sum(r.status == "infeasible" for r in rs),
+            })
+    return out
+
+
+def status_table(rows) -> list[dict]:
+    """Status counts of the exact models and bounds, per (stage, model, method)."""
+    out = []
+    for (stage, model), grp in _groups(rows).items():
+        for m in _methods(grp):
+            rs = [r for r in grp if r.method == m and r.kind in ("exact", "bound")]
+            if rs:
+                c = Counter(r.status for r in rs)
+                out.append({"stage": stage, "model": model, "method": m, "runs": len(rs),
+                            **{k: c[k] for k in sorted(c)}})
+    return out
+
+
+def _fmt(v, digits: int = 4) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        if math.isnan(v):
+            return ""
+        return f"{v:.{digits}f}"
+    return str(v)
+
+
+# ----------------------------------------------------------------------- plots
+def _figures(rows):
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    groups = {k: v for k, v in _groups(rows).items()}
+    figs = {}
+
+    # 1: ratio distributions per method
+    with_ratio = {k: v for k, v in groups.items() if any(r.ratio is not None for r in v)}
+    nplots = max(1, len(with_ratio))
+    fig, axes = plt.subplots(nplots, 1, figsize=(8, 2.6 * nplots + 0.6), squeeze=False)
+    for ax, ((stage, model), grp) in zip(axes[:, 0], with_ratio.items(), strict=False):
+        meths = [m for m in _methods(grp) if any(r.ratio is not None
+                                                 for r in grp if r.method == m)]
+        data = [[r.ratio for r in grp if r.method == m and r.ratio is not None] for m in meths]
+        ax.boxplot(data, vert=False, tick_labels=meths, whis=(0, 100))
+        ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
+        ax.set_title(_group_label(stage, model), fontsize=10)
+        ax.set_xlabel("cost / best proven bound")
+    if not with_ratio:
+        axes[0, 0].text(0.5, 0.5, "no run has a proven reference", ha="center", va="center")
+        axes[0, 0].set_axis_off()
+    fig.tight_layout()
+    figs["ratio_distribution.png"] = fig
+
+    # 2: mean ratio against n; 3: mean runtime against n
+    for fname, field, ylabel, logy in (
+            ("ratio_vs_n.png", "ratio", "mean cost / bound", False),
+            ("runtime_vs_n.png", "runtime", "mean runtime (s)", True)):
+        use = with_ratio if field == "ratio" else groups
+        nplots = max(1, len(use))
+        fig, axes = plt.subplots(1, nplots, figsize=(4.2 * nplots, 3.6), squeeze=False)
+        for ax, ((stage, model), grp) in zip(axes[0], use.items(), strict=False):
+            for m in _methods(grp):
+                by_n = defaultdict(list)
+                for r in grp:
+                    v = getattr(r, field)
+                    if r.method == m and v is not None:
+                        by_n[r.n].append(v)
+                if not by_n:
+                    continue
+                ns = sorted(by_n)
+                ax.plot(ns, [np.mean(by_n[k]) for k in ns], marker="o", ms=3, label=m)
+            ax.set_title(_group_label(stage, model), fontsize=10)
+            ax.set_xlabel("n (POIs)")
+            ax.set_ylabel(ylabel)
+            if logy:
+                ax.set_yscale("log")
+            ax.legend(fontsize=7)
+        if not use:
+            axes[0, 0].set_axis_off()
+        fig.tight_layout()
+        figs[fname] = fig
+    return figs
+
+
+# --------------------------------------------------------------------- writers
+def _md_table(header, rows) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_fmt(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _html_table(header, rows) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _sections(rows, settings):
+    rt = ratio_table(rows)
+    ratio_hdr = ("stage", "model", "method", "kind", "runs", "with ratio", "mean ratio",
+                 "worst ratio", "mean runtime (s)", "infeasible")
+    ratio_rows = [(d["stage"], d["model"], d["method"], d["kind"], d["runs"], d["with_ratio"],
+                   d["mean_ratio"], d["worst_ratio"], d["mean_runtime"], d["infeasible"])
+                  for d in rt]
+    st = status_table(rows)
+    statuses = sorted({k for d in st for k in d} - {"stage", "model", "method", "runs"})
+    status_hdr = ("stage", "model", "method", "runs", *statuses)
+    status_rows = [(d["stage"], d["model"], d["method"], d["runs"],
+                    *[d.get(s, 0) for s in statuses]) for d in st]
+    sett = dict(settings or {})
+    fam = Counter(r.family for r in rows)
+    sett.setdefault("instances", len({(r.family, r.instance) for r in rows}))
+    sett.setdefault("families", ", ".join(f"{k} ({v} rows)" for k, v in fam.items()))
+    sett.setdefault("n", ", ".join(str(v) for v in sorted({r.n for r in rows})))
+    sett_rows = [(k, v if not isinstance(v, (list, tuple)) else ", ".join(map(str, v)))
+                 for k, v in sett.items()]
+    notes = Counter(r.note.split(":")[0] for r in rows if r.note)
+    return (ratio_hdr, ratio_rows), (status_hdr, status_rows), (("setting", "value"), sett_rows), \
+        notes
+
+
+_INTRO = ("Ratio = cost / the best proven lower bound of the same instance, stage and energy "
+          "model (the optimum where the exact model proved one), so every ratio is >= 1; "
+          "empty where no bound was proven. Tour and energy stages run on the paper's "
+          "FastCover+ locations.")
+
+
+def render(rows, out_dir, settings=None) -> dict[str, Path]:
+    """Write the report of a sweep.
+
+    Parameters
+    ----------
+    rows
+        :class:`~tourplan.report.sweep.Row` objects (from :func:`~tourplan.report.sweep`
+        or :func:`~tourplan.report.read_rows`).
+    out_dir
+        Directory (created): ``runs.csv``, ``report.md``, ``report.html`` and the
+        PNGs of :data:`PLOTS`.
+    settings
+        The generator and sweep settings to show (a flat dict).
+
+    Returns
+    -------
+    dict
+        File name -> path of everything written.
+    """
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = list(rows)
+    written = {}
+    write_rows(rows, out / "runs.csv")
+    written["runs.csv"] = out / "runs.csv"
+    figs = _figures(rows)
+    pngs = {}
+    for name, fig in figs.items():
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        plt.close(fig)
+        data = buf.getvalue()
+        (out / name).write_bytes(data)
+        written[name] = out / name
+        pngs[name] = base64.b64encode(data).decode("ascii")
+    (r_hdr, r_rows), (s_hdr, s_rows), (g_hdr, g_rows), notes = _sections(rows, settings)
+    captions = {"ratio_distribution.png": "Ratio to the best proven bound, per method "
+                                          "(box: quartiles, whiskers: min and max)",
+                "ratio_vs_n.png": "Mean ratio against n",
+                "runtime_vs_n.png": "Mean runtime against n (log scale)"}
+    note_lines = [f"- {k}: {v} rows" for k, v in notes.items()]
+
+    md = ["# Gap analysis report", "", _INTRO, "", "## Ratios", "",
+          _md_table(r_hdr, r_rows), "", "## Exact models and bounds: status counts", "",
+          _md_table(s_hdr, s_rows), ""]
+    for name in PLOTS:
+        md += [f"![{captions[name]}]({name})", "", f"*{captions[name]}*", ""]
+    md += ["## Settings", "", _md_table(g_hdr, g_rows), ""]
+    if note_lines:
+        md += ["## Notes", "", *note_lines, ""]
+    (out / "report.md").write_text("\n".join(md))
+    written["report.md"] = out / "report.md"
+
+    style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
+             "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"
+             "th{background:#eee}td:nth-child(-n+3){text-align:left}"
+             "img{max-width:100%}figcaption{font-style:italic;font-size:13px}")
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             "<title>tourplan gap analysis</title>",
+             '<link rel="icon" href="data:,">',
+             f"<style>{style}</style></head><body>",
+             "<h1>Gap analysis report</h1>", f"<p>{html.escape(_INTRO)}</p>",
+             "<h2>Ratios</h2>", _html_table(r_hdr, r_rows),
+             "<h2>Exact models and bounds: status counts</h2>", _html_table(s_hdr, s_rows)]
+    for name in PLOTS:
+        parts.append(f'<figure><img alt="{html.escape(captions[name])}" '
+                     f'src="data:image/png;base64,{pngs[name]}">'
+                     f"<figcaption>{html.escape(captions[name])}</figcaption></figure>")
+    parts += ["<h2>Settings</h2>", _html_table(g_hdr, g_rows)]
+    if note_lines:
+        parts.append("<h2>Notes</h2><ul>" + "".join(
+            f"<li>{html.escape(line[2:])}</li>" for line in note_lines) + "</ul>")
+    parts.append("</body></html>")
+    (out / "report.html").write_text("\n".join(parts))
+    written["report.html"] = out / "report.html"
+    return written
