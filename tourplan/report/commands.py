@@ -52,8 +52,7 @@ def cmd_gap(args) -> None:
 def cmd_experiment_paper(args) -> None:
     from .experiment import paper_experiment
 
-    files = paper_experiment(args.out, quick=args.quick, progress=not args.no_progress,
-                             jobs=args.jobs)
+    files = paper_experiment(args.out, quick=args.quick, progress=not args.no_progress)
     print(f"wrote {', '.join(str(p) for p in files.values())}")
 
 
@@ -90,7 +89,6 @@ def add_commands(subparsers) -> None:
         "paper", help="the paper's section V: Figures 4-6 with our methods beside the paper's")
     paper.add_argument("--out", required=True, help="output directory")
     paper.add_argument("--quick", action="store_true", help="a reduced version (under a minute)")
-    paper.add_argument("--jobs", type=int, default=1, help="parallel workers")
     paper.add_argument("--no-progress", action="store_true", help="no progress bar")
     paper.set_defaults(func=cmd_experiment_paper)
 
