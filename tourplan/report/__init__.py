@@ -14,15 +14,15 @@ paper`` to the command line.
 """
 
 from .families import FAMILIES, clustered, instances, tsplib
-from .sweep import FIELDS, STAGES, Row, read_rows, sweep, write_rows
+from .sweeps import FIELDS, STAGES, Row, read_rows, sweep, write_rows
 
 __all__ = ["sweep", "render", "Row", "read_rows", "write_rows", "FIELDS", "STAGES", "FAMILIES",
            "clustered", "tsplib", "instances", "paper_experiment"]
 
 
 def render(rows, out_dir, settings=None):
-    """Write ``runs.csv``, ``report.md``, ``report.html`` and the plots (see :mod:`.render`)."""
-    from .render import render as _render
+    """Write ``runs.csv``, ``report.md``, ``report.html`` and the plots (see :mod:`.rendering`)."""
+    from .rendering import render as _render
 
     return _render(rows, out_dir, settings)
 

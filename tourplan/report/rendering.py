@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .sweep import Row, write_rows
+from .sweeps import Row, write_rows
 
 __all__ = ["render", "ratio_table", "status_table", "PLOTS"]
 
@@ -104,7 +104,10 @@ def _figures(rows):
         meths = [m for m in _methods(grp) if any(r.ratio is not None
                                                  for r in grp if r.method == m)]
         data = [[r.ratio for r in grp if r.method == m and r.ratio is not None] for m in meths]
-        ax.boxplot(data, vert=False, tick_labels=meths, whis=(0, 100))
+        try:
+            ax.boxplot(data, orientation="horizontal", tick_labels=meths, whis=(0, 100))
+        except TypeError:  # matplotlib < 3.10
+            ax.boxplot(data, vert=False, labels=meths, whis=(0, 100))
         ax.axvline(1.0, color="0.5", lw=0.8, ls="--")
         ax.set_title(_group_label(stage, model), fontsize=10)
         ax.set_xlabel("cost / best proven bound")
@@ -195,7 +198,7 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
     Parameters
     ----------
     rows
-        :class:`~tourplan.report.sweep.Row` objects (from :func:`~tourplan.report.sweep`
+        :class:`~tourplan.report.sweeps.Row` objects (from :func:`~tourplan.report.sweep`
         or :func:`~tourplan.report.read_rows`).
     out_dir
         Directory (created): ``runs.csv``, ``report.md``, ``report.html`` and the
