@@ -44,6 +44,8 @@ def cmd_gap(args) -> None:
                      jobs=args.jobs, out=args.out, backend=args.backend,
                      scheduler=args.scheduler, progress=not args.no_progress)
     for w in caught:
+        if w.category is not UserWarning:
+            continue  # ResourceWarnings and the like from libraries are not the user's news
         print(f"tourplan gap: {w.message}", file=sys.stderr)
     files = render(rows, args.out, settings)
     print(f"{len(rows)} rows; wrote {', '.join(str(p) for p in files.values())}")

@@ -63,6 +63,21 @@ def ratio_table(rows) -> list[dict]:
     return out
 
 
+def ratio_by_n(rows) -> tuple[list[int], list[tuple]]:
+    """Mean ratio per (stage, model, method) and n: the n values and one row per method."""
+    ns = sorted({r.n for r in rows if r.ratio is not None})
+    out = []
+    for (stage, model), grp in _groups(rows).items():
+        for m in _methods(grp):
+            cells = []
+            for n in ns:
+                vals = [r.ratio for r in grp if r.method == m and r.n == n and r.ratio is not None]
+                cells.append(float(np.mean(vals)) if vals else None)
+            if any(c is not None for c in cells):
+                out.append((stage, model, m, *cells))
+    return ns, out
+
+
 def status_table(rows) -> list[dict]:
     """Status counts of the exact models and bounds, per (stage, model, method)."""
     out = []
@@ -174,6 +189,8 @@ def _sections(rows, settings):
     status_hdr = ("stage", "model", "method", "runs", *statuses)
     status_rows = [(d["stage"], d["model"], d["method"], d["runs"],
                     *[d.get(s, 0) for s in statuses]) for d in st]
+    ns, by_n = ratio_by_n(rows)
+    by_n_hdr = ("stage", "model", "method", *[f"n = {n}" for n in ns])
     sett = dict(settings or {})
     fam = Counter(r.family for r in rows)
     sett.setdefault("instances", len({(r.family, r.instance) for r in rows}))
@@ -182,8 +199,8 @@ def _sections(rows, settings):
     sett_rows = [(k, v if not isinstance(v, (list, tuple)) else ", ".join(map(str, v)))
                  for k, v in sett.items()]
     notes = Counter(r.note.split(":")[0] for r in rows if r.note)
-    return (ratio_hdr, ratio_rows), (status_hdr, status_rows), (("setting", "value"), sett_rows), \
-        notes
+    return (ratio_hdr, ratio_rows), (by_n_hdr, by_n), (status_hdr, status_rows), \
+        (("setting", "value"), sett_rows), notes
 
 
 _INTRO = ("Ratio = cost / the best proven lower bound of the same instance, stage and energy "
@@ -229,7 +246,8 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
         (out / name).write_bytes(data)
         written[name] = out / name
         pngs[name] = base64.b64encode(data).decode("ascii")
-    (r_hdr, r_rows), (s_hdr, s_rows), (g_hdr, g_rows), notes = _sections(rows, settings)
+    (r_hdr, r_rows), (n_hdr, n_rows), (s_hdr, s_rows), (g_hdr, g_rows), notes = \
+        _sections(rows, settings)
     captions = {"ratio_distribution.png": "Ratio to the best proven bound, per method "
                                           "(box: quartiles, whiskers: min and max)",
                 "ratio_vs_n.png": "Mean ratio against n",
@@ -237,7 +255,8 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
     note_lines = [f"- {k}: {v} rows" for k, v in notes.items()]
 
     md = ["# Gap analysis report", "", _INTRO, "", "## Ratios", "",
-          _md_table(r_hdr, r_rows), "", "## Exact models and bounds: status counts", "",
+          _md_table(r_hdr, r_rows), "", "## Mean ratio by n", "", _md_table(n_hdr, n_rows), "",
+          "## Exact models and bounds: status counts", "",
           _md_table(s_hdr, s_rows), ""]
     for name in PLOTS:
         md += [f"![{captions[name]}]({name})", "", f"*{captions[name]}*", ""]
@@ -258,6 +277,7 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
              f"<style>{style}</style></head><body>",
              "<h1>Gap analysis report</h1>", f"<p>{html.escape(_INTRO)}</p>",
              "<h2>Ratios</h2>", _html_table(r_hdr, r_rows),
+             "<h2>Mean ratio by n</h2>", _html_table(n_hdr, n_rows),
              "<h2>Exact models and bounds: status counts</h2>", _html_table(s_hdr, s_rows)]
     for name in PLOTS:
         parts.append(f'<figure><img alt="{html.escape(captions[name])}" '
