@@ -64,17 +64,20 @@ def ratio_table(rows) -> list[dict]:
 
 
 def ratio_by_n(rows) -> tuple[list[int], list[tuple]]:
-    """Mean ratio per (stage, model, method) and n: the n values and one row per method."""
+    """Mean ratio per (stage, model, method, family) and n: the n values and one row each."""
     ns = sorted({r.n for r in rows if r.ratio is not None})
+    fams = list(dict.fromkeys(r.family for r in rows))
     out = []
     for (stage, model), grp in _groups(rows).items():
         for m in _methods(grp):
-            cells = []
-            for n in ns:
-                vals = [r.ratio for r in grp if r.method == m and r.n == n and r.ratio is not None]
-                cells.append(float(np.mean(vals)) if vals else None)
-            if any(c is not None for c in cells):
-                out.append((stage, model, m, *cells))
+            for fam in fams:
+                cells = []
+                for n in ns:
+                    vals = [r.ratio for r in grp if r.method == m and r.n == n
+                            and r.family == fam and r.ratio is not None]
+                    cells.append(float(np.mean(vals)) if vals else None)
+                if any(c is not None for c in cells):
+                    out.append((stage, model, m, fam, *cells))
     return ns, out
 
 
@@ -190,15 +193,22 @@ def _sections(rows, settings):
     status_rows = [(d["stage"], d["model"], d["method"], d["runs"],
                     *[d.get(s, 0) for s in statuses]) for d in st]
     ns, by_n = ratio_by_n(rows)
-    by_n_hdr = ("stage", "model", "method", *[f"n = {n}" for n in ns])
+    by_n_hdr = ("stage", "model", "method", "family", *[f"n = {n}" for n in ns])
     sett = dict(settings or {})
     fam = Counter(r.family for r in rows)
     sett.setdefault("instances", len({(r.family, r.instance) for r in rows}))
     sett.setdefault("families", ", ".join(f"{k} ({v} rows)" for k, v in fam.items()))
     sett.setdefault("n", ", ".join(str(v) for v in sorted({r.n for r in rows})))
-    sett_rows = [(k, v if not isinstance(v, (list, tuple)) else ", ".join(map(str, v)))
-                 for k, v in sett.items()]
-    notes = Counter(r.note.split(":")[0] for r in rows if r.note)
+    sett_rows = [(k, ", ".join(map(str, v)) if isinstance(v, (list, tuple)) else
+                  (f"{v:g}" if isinstance(v, float) else str(v))) for k, v in sett.items()]
+    notes = Counter()
+    example = {}
+    for r in rows:
+        if r.note:
+            key = f"{r.stage} {r.method}: {r.status}"
+            notes[key] += 1
+            example.setdefault(key, r.note)
+    notes = {f"{k} ({example[k][:120]})": v for k, v in notes.items()}
     return (ratio_hdr, ratio_rows), (by_n_hdr, by_n), (status_hdr, status_rows), \
         (("setting", "value"), sett_rows), notes
 
