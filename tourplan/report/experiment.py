@@ -274,6 +274,7 @@ def _plots(records, out: Path) -> dict[str, Path]:
                 ax.errorbar(ns, [scale * _mean_sd(by_n[k])[0] for k in ns],
                             yerr=[scale * _mean_sd(by_n[k])[1] for k in ns], marker="o", ms=3,
                             capsize=2, label=f"C {c_} %: {label}",
+                            color=f"C{list(PIPELINES).index(label)}",
                             ls="-" if c_ == 7 else "--")
             if value == "length":
                 for (b_, c_), v in paper_len.items():

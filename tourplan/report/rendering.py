@@ -158,7 +158,7 @@ def _figures(rows):
             ax.set_ylabel(ylabel)
             if logy:
                 ax.set_yscale("log")
-            ax.legend(fontsize=7)
+            ax.legend(fontsize=7, framealpha=0.5)
         if not use:
             axes[0, 0].set_axis_off()
         fig.tight_layout()
