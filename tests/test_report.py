@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import csv
-import importlib
 import dataclasses
+import importlib
 import shutil
 import subprocess
 import types
@@ -254,3 +254,22 @@ def test_report_opens_in_headless_chromium(small_report, tmp_path):
     console = [line for line in proc.stderr.splitlines() if "CONSOLE" in line]
     assert not console, console
     assert shot.exists() and shot.stat().st_size > 10_000
+
+
+def test_commands_wire_into_a_parser(tmp_path, capsys):
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="tourplan")
+    commands.add_commands(ap.add_subparsers(dest="command", required=True))
+    args = ap.parse_args(["experiment", "paper", "--out", "x", "--quick"])
+    assert args.func is commands.cmd_experiment_paper and args.quick
+    args = ap.parse_args(["gap", "--family", "paper", "--n", "8,9", "--out", "y"])
+    assert args.func is commands.cmd_gap and args.n == [8, 9]
+    with pytest.raises(SystemExit):
+        ap.parse_args(["gap", "--n", "0", "--out", "y"])
+    capsys.readouterr()
+    out = tmp_path / "cli"
+    assert commands.main(["gap", "--family", "paper", "--n", "8", "--seeds", "1", "--stages",
+                          "cover", "--time-limit", "2", "--out", str(out), "--no-progress"]) == 0
+    assert "rows; wrote" in capsys.readouterr().out
+    assert (out / "report.html").exists() and len(report.read_rows(out / "runs.csv")) == 8

@@ -207,8 +207,6 @@ def _kwargs(fn, **wanted) -> dict:
         params = inspect.signature(fn).parameters
     except (TypeError, ValueError):
         return {}
-    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return {k: v for k, v in wanted.items() if k in params}
     return {k: v for k, v in wanted.items() if k in params}
 
 
