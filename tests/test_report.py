@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import importlib
+import re
 import shutil
 import subprocess
 import types
@@ -64,7 +65,9 @@ def test_small_sweep_writes_csv_html_and_plots(small_report):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     page = (out / "report.html").read_text()
     assert page.count('src="data:image/png;base64,') == 3
-    assert "http" not in page.replace("http-equiv", "")  # self-contained
+    # self-contained: nothing is fetched (base64 data may spell "http" by chance: drop it first)
+    bare = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", page)
+    assert "http" not in bare and "<script" not in bare
     md = (out / "report.md").read_text()
     assert "| cover |  | fastcover+ | heuristic | 4 | 4 |" in md
     assert "status counts" in md and "budget" in md
