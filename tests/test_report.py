@@ -276,3 +276,17 @@ def test_commands_wire_into_a_parser(tmp_path, capsys):
                           "cover", "--time-limit", "2", "--out", str(out), "--no-progress"]) == 0
     assert "rows; wrote" in capsys.readouterr().out
     assert (out / "report.html").exists() and len(report.read_rows(out / "runs.csv")) == 8
+
+
+def test_a_failing_method_becomes_an_error_row(monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("solver crashed\nsecond line")
+
+    monkeypatch.setattr(tsp, "lower_bound", broken)
+    rows = report.sweep("paper", n=[10], seeds=1, stages=("tour",), time_limit=2.0,
+                        progress=False)
+    bad = [r for r in rows if r.method == "held-karp"]
+    assert len(bad) == 1 and bad[0].status == "error"
+    assert bad[0].note == "RuntimeError: solver crashed" and bad[0].bound is None
+    # the other runs of the task still ran, and their ratios use the exact model alone
+    assert all(r.ratio >= 1 - 1e-9 for r in rows if r.kind != "bound")

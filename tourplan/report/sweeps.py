@@ -211,10 +211,11 @@ def _kwargs(fn, **wanted) -> dict:
 
 
 def _timed(fn, *args, **kwargs):
+    """``(result, exception, seconds)``: a failing method becomes a row, not a dead sweep."""
     t0 = time.perf_counter()
     try:
         return fn(*args, **kwargs), None, time.perf_counter() - t0
-    except InfeasibleError as exc:
+    except Exception as exc:  # noqa: BLE001  (recorded in the row's status and note)
         return None, exc, time.perf_counter() - t0
 
 
@@ -230,6 +231,31 @@ def _base(spec: InstanceSpec, stage: str) -> dict:
     return dict(family=spec.family, instance=spec.label, n=spec.n, seed=spec.seed, stage=stage)
 
 
+def _failed_row(base, model, method, kind, exc, runtime, m) -> Row:
+    """The row of a call that raised: ``infeasible`` for InfeasibleError, else ``error``."""
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    if isinstance(exc, InfeasibleError):
+        status = "infeasible"
+    else:
+        status, text = "error", f"{type(exc).__name__}: {text}"
+    return Row(**base, model=model, method=method, kind=kind, cost=None, bound=None,
+               status=status, runtime=runtime, locations=m, note=text[:200])
+
+
+def _result_row(base, model, method, kind, res, exc, dt, m) -> Row:
+    if res is None:
+        return _failed_row(base, model, method, kind, exc, dt, m)
+    return Row(**base, model=model, method=method, kind=kind, cost=_f(res.cost),
+               bound=_f(res.bound), status=_status(res), runtime=dt, locations=m)
+
+
+def _bound_row(base, method, value, exc, dt, m) -> Row:
+    if exc is not None:
+        return _failed_row(base, "", method, "bound", exc, dt, m)
+    return Row(**base, model="", method=method, kind="bound", cost=None, bound=float(value),
+               status="optimal", runtime=dt, locations=m)
+
+
 def _run_cover(spec: InstanceSpec, cfg: dict) -> list[Row]:
     from formulations import disk_cover
 
@@ -240,22 +266,18 @@ def _run_cover(spec: InstanceSpec, cfg: dict) -> list[Row]:
     rows = []
     for m in cfg["cover_methods"]:
         _, fn = COVER_METHODS.resolve(m)
-        t0 = time.perf_counter()
-        res = cover(inst.pois, inst.radius, method=m, **_kwargs(fn, seed=spec.seed))
-        rows.append(Row(**base, model="", method=m, kind="heuristic", cost=_f(res.cost),
-                        bound=_f(res.bound), status=_status(res),
-                        runtime=time.perf_counter() - t0, locations=int(res.cost)))
+        res, exc, dt = _timed(cover, inst.pois, inst.radius, method=m,
+                              **_kwargs(fn, seed=spec.seed))
+        rows.append(_result_row(base, "", m, "heuristic", res, exc, dt,
+                                None if res is None else int(res.cost)))
     if cfg["exact"]:
-        t0 = time.perf_counter()
-        res = disk_cover.solve(inst.pois, inst.radius, time_limit=cfg["time_limit"], threads=1)
-        rows.append(Row(**base, model="", method="ilp", kind="exact", cost=_f(res.cost),
-                        bound=_f(res.bound), status=_status(res),
-                        runtime=time.perf_counter() - t0, locations=int(res.cost)))
+        res, exc, dt = _timed(disk_cover.solve, inst.pois, inst.radius,
+                              time_limit=cfg["time_limit"], threads=1)
+        rows.append(_result_row(base, "", "ilp", "exact", res, exc, dt,
+                                None if res is None else int(res.cost)))
     for b in cfg["cover_bounds"]:
-        t0 = time.perf_counter()
-        value = float(disk_cover.lower_bound(inst.pois, inst.radius, method=b))
-        rows.append(Row(**base, model="", method=b, kind="bound", cost=None, bound=value,
-                        status="optimal", runtime=time.perf_counter() - t0))
+        value, exc, dt = _timed(disk_cover.lower_bound, inst.pois, inst.radius, method=b)
+        rows.append(_bound_row(base, b, value, exc, dt, None))
     return rows
 
 
@@ -277,22 +299,14 @@ def _run_tour(spec: InstanceSpec, cfg: dict) -> list[Row]:
     rows = []
     for name in cfg["tour_methods"]:
         _, fn = TOUR_METHODS.resolve(name)
-        t0 = time.perf_counter()
-        res = tour(X, method=name, **_kwargs(fn, seed=spec.seed))
-        rows.append(Row(**base, model="", method=name, kind="heuristic", cost=_f(res.cost),
-                        bound=_f(res.bound), status=_status(res),
-                        runtime=time.perf_counter() - t0, locations=m))
+        res, exc, dt = _timed(tour, X, method=name, **_kwargs(fn, seed=spec.seed))
+        rows.append(_result_row(base, "", name, "heuristic", res, exc, dt, m))
     if cfg["exact"]:
-        t0 = time.perf_counter()
-        res = tsp.solve(X, time_limit=cfg["time_limit"], seed=spec.seed)
-        rows.append(Row(**base, model="", method="exact", kind="exact", cost=_f(res.cost),
-                        bound=_f(res.bound), status=_status(res),
-                        runtime=time.perf_counter() - t0, locations=m))
+        res, exc, dt = _timed(tsp.solve, X, time_limit=cfg["time_limit"], seed=spec.seed)
+        rows.append(_result_row(base, "", "exact", "exact", res, exc, dt, m))
     for b in cfg["tour_bounds"]:
-        t0 = time.perf_counter()
-        value = float(tsp.lower_bound(X, method=b, time_limit=cfg["time_limit"]))
-        rows.append(Row(**base, model="", method=b, kind="bound", cost=None, bound=value,
-                        status="optimal", runtime=time.perf_counter() - t0, locations=m))
+        value, exc, dt = _timed(tsp.lower_bound, X, method=b, time_limit=cfg["time_limit"])
+        rows.append(_bound_row(base, b, value, exc, dt, m))
     return rows
 
 
@@ -320,12 +334,6 @@ def _simulate_note(inst, X, res) -> str:
     return "" if sim.feasible else f"simulate: infeasible in the {res.model} model"
 
 
-def _infeasible_row(base, model, method, kind, exc, runtime, m) -> Row:
-    msg = str(exc).splitlines()[0] if str(exc) else "infeasible"
-    return Row(**base, model=model, method=method, kind=kind, cost=None,
-               bound=None, status="infeasible", runtime=runtime, locations=m, note=msg[:200])
-
-
 def _run_energy(spec: InstanceSpec, cfg: dict) -> list[Row]:
     from ..energy import ENERGY_METHODS
     from ..tour import TOUR_METHODS, tour
@@ -348,7 +356,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict) -> list[Row]:
             method = f"{tname}+{en}"
             res, exc, dt = _timed(fn, inst, X, order, **_kwargs(fn, seed=spec.seed))
             if res is None:
-                rows.append(_infeasible_row(base, model, method, "heuristic", exc, dt, m))
+                rows.append(_failed_row(base, model, method, "heuristic", exc, dt, m))
                 continue
             model = res.model
             note = _simulate_note(inst, X, res) if res.status.has_solution else ""
@@ -360,7 +368,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict) -> list[Row]:
         res, exc, dt = _timed(fn, inst, X, orders["local-search"],
                               **_kwargs(fn, seed=spec.seed, time_limit=cfg["time_limit"]))
         if res is None:
-            rows.append(_infeasible_row(base, "battery", "battery-search", "heuristic", exc, dt,
+            rows.append(_failed_row(base, "battery", "battery-search", "heuristic", exc, dt,
                                         m))
         else:
             rows.append(Row(**base, model=res.model, method="battery-search", kind="heuristic",
@@ -372,7 +380,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict) -> list[Row]:
             res, exc, dt = _timed(mod.solve, inst, X[1:], model=model,
                                   time_limit=cfg["time_limit"])
             if res is None:
-                rows.append(_infeasible_row(base, model, "exact", "exact", exc, dt, m))
+                rows.append(_failed_row(base, model, "exact", "exact", exc, dt, m))
                 continue
             note = (_simulate_note(inst, X, res)
                     if res.status.has_solution and res.route is not None else "")
