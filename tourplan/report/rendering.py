@@ -175,8 +175,12 @@ def _md_table(header, rows) -> str:
 
 def _html_table(header, rows) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in r) + "</tr>"
-                   for r in rows)
+    def cell(c):
+        # numbers align right, text left
+        cls = "" if isinstance(c, (int, float)) or c is None else ' class="t"'
+        return f"<td{cls}>{html.escape(_fmt(c))}</td>"
+
+    body = "".join("<tr>" + "".join(cell(c) for c in r) + "</tr>" for r in rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -279,7 +283,7 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
     style = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}"
              "table{border-collapse:collapse;margin:1em 0;font-size:13px}"
              "td,th{border:1px solid #bbb;padding:2px 6px;text-align:right}"
-             "th{background:#eee}td:nth-child(-n+3){text-align:left}"
+             "th{background:#eee}td.t{text-align:left}"
              "img{max-width:100%}figcaption{font-style:italic;font-size:13px}")
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              "<title>tourplan gap analysis</title>",
