@@ -181,6 +181,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
     pl.set_defaults(func=cmd_plan)
+
+    from .report.commands import add_commands
+
+    add_commands(sub)
     return ap
 
 
