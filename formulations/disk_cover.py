@@ -85,9 +85,9 @@ def packing(cs: CandidateSet) -> np.ndarray:
     No disk of radius ``r`` (even with the coverage tolerance) covers two of
     them, so their number is a lower bound on the optimum, per component too.
     Chosen by the min-degree greedy rule on the graph of :attr:`CandidateSet.pairs`
-    (:func:`tourplan.cover.greedy.greedy_packing`).
+    (:func:`formulations.packing.greedy_packing`).
     """
-    from tourplan.cover.greedy import greedy_packing
+    from .packing import greedy_packing
 
     return greedy_packing(cs.pairs, len(cs.points))
 

@@ -21,7 +21,7 @@ from ..results import CoverResult, Status
 from . import candidates as cand_mod
 from .base import COVER_METHODS
 
-__all__ = ["greedy", "greedy_cover", "greedy_packing"]
+__all__ = ["greedy", "greedy_cover", "heap_push", "heap_pop"]
 
 
 # ---------------------------------------------------------------- a binary min-heap of int64 keys
@@ -116,57 +116,6 @@ def _greedy_kernel(indptr, indices, n):
             for s in range(indptr[c], indptr[c + 1]):
                 count[indices[s]] -= 1
     return chosen[:k][keep]
-
-
-@numba.njit(cache=True)
-def _packing_kernel(adjptr, adj, u):
-    """Min-degree greedy independent set of the graph ``(adjptr, adj)`` on ``u`` vertices."""
-    deg = np.empty(u, np.int64)
-    for v in range(u):
-        deg[v] = adjptr[v + 1] - adjptr[v]
-    alive = np.ones(u, np.bool_)
-    chosen = np.zeros(u, np.bool_)
-    heap = np.empty(u + len(adj) + 1, np.int64)
-    size = 0
-    for v in range(u):
-        size = heap_push(heap, size, deg[v] * u + v)
-    while size > 0:
-        key, size = heap_pop(heap, size)
-        v = key % u
-        if not alive[v]:
-            continue
-        if key // u != deg[v]:
-            size = heap_push(heap, size, deg[v] * u + v)
-            continue
-        chosen[v] = True
-        alive[v] = False
-        for t in range(adjptr[v], adjptr[v + 1]):
-            w = adj[t]
-            if alive[w]:
-                alive[w] = False
-                for s in range(adjptr[w], adjptr[w + 1]):
-                    x = adj[s]
-                    if alive[x]:
-                        deg[x] -= 1
-                        size = heap_push(heap, size, deg[x] * u + x)
-    return chosen
-
-
-def greedy_packing(pairs: np.ndarray, u: int) -> np.ndarray:
-    """Vertices of a maximal independent set of the graph on ``0..u-1`` with edges ``pairs``.
-
-    Min-degree greedy: repeatedly take a vertex of least current degree
-    (lowest index on ties) and delete it and its neighbours.  On the graph
-    joining POIs at most ``2 (r + tol)`` apart this is a packing: no disk
-    covers two of the chosen POIs, so their number bounds the optimum below.
-    """
-    pairs = np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-    src = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    dst = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    order = np.lexsort((dst, src))
-    adjptr = np.zeros(u + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=u), out=adjptr[1:])
-    return np.flatnonzero(_packing_kernel(adjptr, dst[order], u))
 
 
 def greedy_cover(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
