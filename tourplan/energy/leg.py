@@ -205,3 +205,96 @@ def route_legs_astar(inst, points: np.ndarray, order: np.ndarray, **options) -> 
         stations_of.append([c - 2 for c in path[1:-1]])
         legs_len.append(length)
     return _build(inst, points, order, stations_of, np.array(legs_len))
+
+
+@numba.njit(cache=True)
+def _all_legs(reach, first, dTC, direct, budget):
+    """Shortest leg between every pair of tour points, with its first and last station."""
+    p, k = reach.shape
+    dist = np.full((p, p), np.inf)
+    fst = np.full((p, p), -1, np.int64)
+    lst = np.full((p, p), -1, np.int64)
+    for u in range(p):
+        dist[u, u] = 0.0
+        for v in range(u + 1, p):
+            if direct[u, v] <= budget:
+                dist[u, v] = direct[u, v]
+                dist[v, u] = direct[u, v]
+                continue
+            best = np.inf
+            bb = -1
+            for b in range(k):
+                if dTC[v, b] <= budget:
+                    val = reach[u, b] + dTC[v, b]
+                    if val < best:
+                        best = val
+                        bb = b
+            if bb >= 0:
+                # one path serves both directions, so the matrix is exactly symmetric
+                dist[u, v] = best
+                dist[v, u] = best
+                fst[u, v] = first[u, bb]
+                lst[u, v] = bb
+                fst[v, u] = bb
+                lst[v, u] = first[u, bb]
+    return dist, fst, lst
+
+
+class LegMatrix:
+    """All-pairs shortest feasible leg lengths of the ``"leg"`` model (see :func:`leg_matrix`).
+
+    Attributes
+    ----------
+    dist
+        ``(p, p)`` symmetric leg lengths between the tour points, ``inf`` where
+        no path with segments ``<= B`` exists.
+    first, last
+        ``(p, p)`` first and last station of the leg ``u -> v`` (``-1`` for a
+        direct leg or none).
+    graph
+        The station graph the legs were routed on.
+    """
+
+    def __init__(self, dist, first, last, graph):
+        self.dist, self.first, self.last, self.graph = dist, first, last, graph
+
+    def stations(self, u: int, v: int) -> list[int]:
+        """Stations passed on the leg ``u -> v``, in travel order (empty for a direct leg)."""
+        a = int(self.first[u, v])
+        if a < 0:
+            return []
+        return self.graph.path(a, int(self.last[u, v]))
+
+
+def leg_matrix(inst, points: np.ndarray) -> LegMatrix:
+    """Per-leg shortest feasible path lengths between all pairs of tour points.
+
+    The same legs :func:`route_legs` routes, for every pair at once: a leg is
+    direct when its length is ``<= B`` (a straight segment is the shortest
+    path), else the shortest ``u -> a -> ... -> b -> v`` over stations ``a, b``
+    within ``B`` of ``u, v`` joined in the station graph.  O(p k a + p^2 k)
+    for ``p`` points and ``k`` stations.
+
+    Parameters
+    ----------
+    inst
+        The instance (stations and ``B``).
+    points
+        ``(p, 2)`` tour points (the start, then the service locations).
+
+    Returns
+    -------
+    LegMatrix
+    """
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    B = inst.budget
+    direct = distance_matrix(points)
+    graph = station_graph(inst.stations, B)
+    if inst.k == 0:
+        dist = np.where(direct <= B, direct, np.inf)
+        neg = np.full(dist.shape, -1, np.int64)
+        return LegMatrix(dist, neg, neg.copy(), graph)
+    dTC = distance_matrix(points, inst.stations)
+    reach, first = _reach(dTC, graph.dist, B)
+    dist, fst, lst = _all_legs(reach, first, dTC, direct, B)
+    return LegMatrix(dist, fst, lst, graph)

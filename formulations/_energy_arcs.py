@@ -1,0 +1,253 @@
+"""The battery model's multigraph of non-dominated station paths, and fixed-order charging.
+
+Between two tour points ``u, v`` a battery-feasible route either flies straight
+or passes a non-empty sequence of charging points.  Only its first charging
+point ``a`` and its last ``b`` matter for the energy: the robot needs
+``d(u, a)`` on departure and arrives at ``v`` having spent ``d(b, v)`` since
+its last charge; in between every stop refills the battery, so a shortest
+``a -> b`` path in the graph of charging points with hops ``<= Q`` is as good
+as any.  Of the ``(a, b)`` pairs only the Pareto-minimal ones in (energy on
+departure, length, energy on arrival) are kept: a dominated path can be
+swapped for its dominator without breaking the rest of the route, since
+arriving with more charge never hurts.
+
+``Q`` is the usable budget ``(1 - reserve) B``; the charging points are the
+stations, plus ``s`` when ``inst.depot_charges``.
+
+References
+----------
+C. Andelmin, E. Bartolini, "An exact algorithm for the green vehicle routing
+problem", Transportation Science 51(4), 2017 (the multigraph of
+non-dominated station paths).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from tourplan.energy.base import station_graph
+from tourplan.geometry import distance_matrix
+from tourplan.route import Kind, Route
+
+__all__ = ["Arcs", "build_arcs", "charge_order", "route_of", "ENERGY_TOL"]
+
+ENERGY_TOL = 1e-10
+"""Relative slack (of ``Q``) on every energy comparison: far below the simulator's 1e-9."""
+
+
+@dataclass(frozen=True, eq=False)
+class Arcs:
+    """The multigraph: one direct arc per pair within reach, plus the station arcs.
+
+    Attributes
+    ----------
+    tail, head
+        Tour-point indices of each arc.
+    station
+        True for an arc through charging points.
+    length
+        Arc length.
+    dep
+        Energy the arc needs on departure before its first charge (its
+        length for a direct arc).
+    arr
+        Energy spent since the last charge on arrival (station arcs; for a
+        direct arc it is the departure energy plus the length).
+    stops
+        Number of charging stops on the arc (0 for a direct arc).
+    first, last
+        First and last charging point of a station arc (-1 for direct).
+    reach
+        ``(p,)`` distance from each tour point to its nearest charging point or
+        ``s`` (0 for ``s``): the least energy spent since the last charge on
+        arrival there, and the least still needed after it.
+    Q
+        Usable budget.
+    """
+
+    tail: np.ndarray
+    head: np.ndarray
+    station: np.ndarray
+    length: np.ndarray
+    dep: np.ndarray
+    arr: np.ndarray
+    stops: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    reach: np.ndarray
+    Q: float
+    points: np.ndarray
+    charge_xy: np.ndarray
+    depot_index: int
+    graph: object
+    by_pair: dict
+
+    def __len__(self) -> int:
+        return len(self.tail)
+
+    def charge_points(self, a: int, b: int) -> list[int]:
+        """Charging points on the station arc from ``a`` to ``b`` (a shortest path)."""
+        return self.graph.path(int(a), int(b))
+
+
+def _pareto(dep, length, arr):
+    """Indices of the Pareto-minimal triples (ties: the first of equal triples)."""
+    order = np.lexsort((arr, dep, length))
+    keep = []
+    for i in order.tolist():
+        dominated = False
+        for j in keep:
+            if dep[j] <= dep[i] and arr[j] <= arr[i]:
+                dominated = True
+                break
+        if not dominated:
+            keep.append(i)
+    return keep
+
+
+def build_arcs(inst, points: np.ndarray) -> Arcs:
+    """The multigraph of the battery model over ``points`` (row 0 the start ``s``)."""
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = len(points)
+    Q = inst.usable_budget
+    tol = ENERGY_TOL * Q
+    cxy = inst.stations
+    depot_index = -1
+    if inst.depot_charges:
+        depot_index = len(cxy)
+        cxy = np.vstack([cxy, inst.start[None, :]])
+    kc = len(cxy)
+    D = distance_matrix(points)
+    reach = np.zeros(p)
+    if p > 1:
+        near = D[1:, 0].copy()
+        if kc:
+            near = np.minimum(near, distance_matrix(points[1:], cxy).min(axis=1))
+        reach[1:] = near
+    graph = station_graph(cxy, Q)
+    dPC = distance_matrix(points, cxy) if kc else np.empty((p, 0))
+    SP = graph.dist
+    cols = {k: [] for k in ("tail", "head", "station", "length", "dep", "arr", "stops",
+                            "first", "last")}
+    by_pair: dict[tuple[int, int], list[int]] = {}
+
+    def add(u, v, station, length, dep, arr, stops, a, b):
+        by_pair.setdefault((u, v), []).append(len(cols["tail"]))
+        for key, val in zip(cols, (u, v, station, length, dep, arr, stops, a, b), strict=True):
+            cols[key].append(val)
+
+    hops = None
+    if kc:
+        # number of stops on each shortest path between charging points
+        hops = np.full((kc, kc), -1, np.int64)
+        for a in range(kc):
+            for b in range(kc):
+                if np.isfinite(SP[a, b]):
+                    hops[a, b] = len(graph.path(a, b))
+    for u in range(p):
+        for v in range(p):
+            if u == v:
+                continue
+            duv = D[u, v]
+            if reach[u] + duv + reach[v] <= Q + tol:
+                add(u, v, False, duv, duv, np.nan, 0, -1, -1)
+            if not kc:
+                continue
+            ok_a = reach[u] + dPC[u] <= Q + tol
+            ok_b = dPC[v] + reach[v] <= Q + tol
+            if depot_index >= 0:
+                # leaving s through s (or arriving at s through s) is no stop at all
+                ok_a[depot_index] &= u != 0
+                ok_b[depot_index] &= v != 0
+            A, Bs = np.flatnonzero(ok_a), np.flatnonzero(ok_b)
+            if not len(A) or not len(Bs):
+                continue
+            sub = SP[np.ix_(A, Bs)]
+            ia, ib = np.nonzero(np.isfinite(sub))
+            if not len(ia):
+                continue
+            dep = dPC[u, A[ia]]
+            arr = dPC[v, Bs[ib]]
+            length = dep + sub[ia, ib] + arr
+            for t in _pareto(dep, length, arr):
+                a, b = int(A[ia[t]]), int(Bs[ib[t]])
+                add(u, v, True, float(length[t]), float(dep[t]), float(arr[t]),
+                    int(hops[a, b]), a, b)
+    arr_ = {key: np.array(val) for key, val in cols.items()}
+    return Arcs(tail=arr_["tail"].astype(np.intp), head=arr_["head"].astype(np.intp),
+                station=arr_["station"].astype(bool), length=arr_["length"].astype(float),
+                dep=arr_["dep"].astype(float), arr=arr_["arr"].astype(float),
+                stops=arr_["stops"].astype(np.intp), first=arr_["first"].astype(np.intp),
+                last=arr_["last"].astype(np.intp), reach=reach, Q=Q, points=points,
+                charge_xy=cxy, depot_index=depot_index, graph=graph, by_pair=by_pair)
+
+
+def charge_order(arcs: Arcs, order) -> tuple[float, list[int]] | None:
+    """Shortest battery-feasible choice of arcs for a fixed closed ``order``.
+
+    A label-setting pass along the order: a label is (energy spent since the
+    last charge, length so far); per tour point only the Pareto-minimal labels
+    survive, since less energy spent and less length are never worse.  Exact
+    over the multigraph's arcs.
+
+    Returns
+    -------
+    ``(length, arc indices)`` or None when no choice is feasible.
+    """
+    Q = arcs.Q
+    tol = ENERGY_TOL * Q
+    order = [int(i) for i in order]
+    # labels: (energy, length, parent label, arc)
+    labels = [(0.0, 0.0, -1, -1)]
+    history = [labels]
+    for u, v in zip(order[:-1], order[1:], strict=True):
+        cand = []
+        lim_v = Q - arcs.reach[v] + tol
+        for li, (e, L, _, _) in enumerate(labels):
+            for a in arcs.by_pair.get((u, v), ()):
+                if arcs.station[a]:
+                    if e + arcs.dep[a] <= Q + tol:
+                        cand.append((arcs.arr[a], L + arcs.length[a], li, a))
+                else:
+                    ne = e + arcs.length[a]
+                    if ne <= lim_v:
+                        cand.append((ne, L + arcs.length[a], li, a))
+        if not cand:
+            return None
+        cand.sort()
+        labels = []
+        best_len = np.inf
+        for lab in cand:
+            if lab[1] < best_len - 1e-12 * max(1.0, abs(lab[1])):
+                labels.append(lab)
+                best_len = lab[1]
+        history.append(labels)
+    li = min(range(len(labels)), key=lambda i: labels[i][1])
+    total = labels[li][1]
+    chosen = []
+    for t in range(len(history) - 1, 0, -1):
+        _, _, parent, a = history[t][li]
+        chosen.append(a)
+        li = parent
+    return float(total), chosen[::-1]
+
+
+def route_of(arcs: Arcs, order, chosen) -> tuple[Route, np.ndarray]:
+    """The route and per-leg lengths of the arcs ``chosen`` along ``order``."""
+    pts = arcs.points
+    wps = [(Kind.START, 0, *pts[0])]
+    legs = []
+    for v, a in zip(list(order)[1:], chosen, strict=True):
+        if arcs.station[a]:
+            for c in arcs.charge_points(arcs.first[a], arcs.last[a]):
+                if c == arcs.depot_index:
+                    # a mid-route recharge at s (depot_charges)
+                    wps.append((Kind.START, 0, *arcs.charge_xy[c]))
+                else:
+                    wps.append((Kind.STATION, c, *arcs.charge_xy[c]))
+        v = int(v)
+        wps.append((Kind.START, 0, *pts[0]) if v == 0 else (Kind.SERVICE, v - 1, *pts[v]))
+        legs.append(arcs.length[a])
+    return Route.from_waypoints(wps), np.array(legs, dtype=float)

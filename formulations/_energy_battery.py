@@ -1,0 +1,217 @@
+"""The battery model's exact MILP on HiGHS (see :mod:`formulations.energy_tsp` for the model).
+
+Columns: ``x_a`` (binary, arc ``a`` of the multigraph is flown) and ``g_a``
+(continuous, energy spent since the last charge when the robot leaves the
+tail of ``a``; zero when ``x_a = 0``).  Rows: in- and out-degree 1 at every
+tour point, the energy bounds and conservation of ``g``, the aggregate cut
+``length <= Q (1 + stops)``, 2-cycle cuts, and connectivity cuts
+``x(delta^-(S)) >= 1`` separated in rounds, first on the LP relaxation by
+maximum flow, then on the integer solutions by their cycles.
+"""
+
+from __future__ import annotations
+
+import time
+
+import highspy
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_flow
+
+from ._energy_arcs import Arcs
+from ._highs import new_highs
+
+__all__ = ["BatteryMILP"]
+
+_CUT_TOL = 1e-4
+_FLOW_SCALE = 1 << 20
+_INF = highspy.kHighsInf
+
+
+class BatteryMILP:
+    """The MILP over an arc set; ``run`` returns the best arcs found and the bound."""
+
+    def __init__(self, arcs: Arcs, p: int, log=None):
+        self.arcs, self.p = arcs, p
+        self.log = log or (lambda msg: None)
+        n = len(arcs)
+        self.n = n
+        h = self.h = new_highs()
+        h.setOptionValue("random_seed", 0)
+        h.setOptionValue("mip_rel_gap", 1e-9)
+        h.setOptionValue("mip_abs_gap", 1e-9)
+        Q = arcs.Q
+        tail, head = arcs.tail, arcs.head
+        # columns 0..n-1: x; n..2n-1: g
+        ub_g = np.where(tail == 0, 0.0, Q)
+        h.addVars(2 * n, np.zeros(2 * n), np.concatenate([np.ones(n), ub_g]))
+        h.changeColsCost(n, np.arange(n, dtype=np.int32), arcs.length)
+        h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
+                                np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))
+        rows = []  # (lo, hi, idx, val)
+        for u in range(p):
+            rows.append((1.0, 1.0, np.flatnonzero(tail == u), None))
+            rows.append((1.0, 1.0, np.flatnonzero(head == u), None))
+        xs = np.arange(n)
+        reach_tail = arcs.reach[tail]
+        # g_a >= reach(u) x_a: the robot reached u from a charge at least that far away
+        for a in np.flatnonzero((tail != 0) & (reach_tail > 0)).tolist():
+            rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -reach_tail[a]])))
+        # g_a <= cap_a x_a: enough charge left for the arc's first stretch (and, for a
+        # direct arc, for the way from its head to the nearest charge)
+        cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
+        cap = np.maximum(cap, 0.0)
+        for a in np.flatnonzero(tail != 0).tolist():
+            rows.append((-_INF, 0.0, np.array([n + a, a]), np.array([1.0, -cap[a]])))
+        # conservation at every location: leave with what was spent on arrival
+        for v in range(1, p):
+            out = np.flatnonzero(tail == v)
+            ind = np.flatnonzero((head == v) & ~arcs.station)
+            ins = np.flatnonzero((head == v) & arcs.station)
+            idx = np.concatenate([n + out, n + ind, ind, ins])
+            val = np.concatenate([np.ones(len(out)), -np.ones(len(ind)), -arcs.length[ind],
+                                  -arcs.arr[ins]])
+            rows.append((0.0, 0.0, idx, val))
+        # every stretch between charges is <= Q: length <= Q (1 + number of stops)
+        rows.append((-_INF, Q, xs, arcs.length - Q * arcs.stops))
+        if p >= 3:
+            for u in range(1, p):
+                for v in range(u + 1, p):
+                    idx = arcs.by_pair.get((u, v), []) + arcs.by_pair.get((v, u), [])
+                    if idx:
+                        rows.append((-_INF, 1.0, np.array(idx), None))
+        self._add_rows(rows)
+        self.cuts: set[bytes] = set()
+
+    def _add_rows(self, rows):
+        if not rows:
+            return
+        lo = np.array([r[0] for r in rows], dtype=float)
+        hi = np.array([r[1] for r in rows], dtype=float)
+        idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
+        val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
+               for r, i in zip(rows, idx, strict=True)]
+        starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
+        self.h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
+                       np.concatenate(idx), np.concatenate(val))
+
+    def add_cut(self, side: np.ndarray) -> bool:
+        """``x(delta^-(S)) >= 1`` for the set ``side`` (not holding 0); False if known."""
+        key = np.packbits(side).tobytes()
+        if key in self.cuts or side[0] or not side.any():
+            return False
+        self.cuts.add(key)
+        a = self.arcs
+        idx = np.flatnonzero(side[a.head] & ~side[a.tail])
+        self._add_rows([(1.0, _INF, idx, None)])
+        return True
+
+    # ------------------------------------------------------------------ LP rounds
+    def _violated_lp(self, x: np.ndarray) -> list[np.ndarray]:
+        p, a = self.p, self.arcs
+        y = np.zeros((p, p))
+        np.add.at(y, (a.tail, a.head), x)
+        cap = np.rint(y * _FLOW_SCALE).astype(np.int32)
+        g = csr_matrix(cap)
+        sides = []
+        covered = np.zeros(p, dtype=bool)
+        for v in range(1, p):
+            if covered[v]:
+                continue
+            res = maximum_flow(g, 0, v, method="dinic")
+            if res.flow_value >= (1 - _CUT_TOL) * _FLOW_SCALE:
+                continue
+            residual = (g - res.flow).toarray()
+            # sink side: the points that can still reach v in the residual graph
+            side = np.zeros(p, dtype=bool)
+            side[v] = True
+            stack = [v]
+            while stack:
+                w = stack.pop()
+                for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
+                    side[z] = True
+                    stack.append(z)
+            if side[0]:
+                continue
+            covered |= side
+            sides.append(side)
+        return sides
+
+    def lp_rounds(self, deadline: float, max_rounds: int = 200) -> float:
+        """Cut the LP relaxation until no connectivity cut is violated; its bound."""
+        h = self.h
+        n = self.n
+        h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
+                                np.full(n, highspy.HighsVarType.kContinuous, dtype=np.uint8))
+        bound = -np.inf
+        try:
+            for rnd in range(max_rounds):
+                left = deadline - time.perf_counter()
+                if left <= 0:
+                    break
+                h.setOptionValue("time_limit", float(left))
+                h.run()
+                if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
+                    if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
+                        return np.inf
+                    break
+                bound = float(h.getInfo().objective_function_value)
+                x = np.asarray(h.getSolution().col_value)[:n]
+                sides = self._violated_lp(x)
+                added = sum(self.add_cut(s) for s in sides)
+                self.log(f"LP round {rnd}: bound {bound:.6g}, {added} cut(s)")
+                if not added:
+                    break
+        finally:
+            h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
+                                    np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))
+        return bound
+
+    # ----------------------------------------------------------------- MIP rounds
+    def cycles(self, chosen: np.ndarray) -> list[np.ndarray]:
+        """The cycles of the successor map of the arcs ``chosen`` (boolean sets)."""
+        succ = np.full(self.p, -1)
+        succ[self.arcs.tail[chosen]] = self.arcs.head[chosen]
+        seen = np.zeros(self.p, dtype=bool)
+        out = []
+        for s in range(self.p):
+            if seen[s]:
+                continue
+            side = np.zeros(self.p, dtype=bool)
+            w = s
+            while not side[w]:
+                side[w] = True
+                w = succ[w]
+            seen |= side
+            out.append(side)
+        return out
+
+    def hint(self, chosen, energy):
+        """Start the MIP from the arcs ``chosen`` with departure energies ``energy``."""
+        col = np.zeros(2 * self.n)
+        col[chosen] = 1.0
+        col[self.n + np.asarray(chosen, dtype=np.intp)] = energy
+        self.h.setSolution(2 * self.n, np.arange(2 * self.n, dtype=np.int32), col)
+
+    def mip(self, deadline: float):
+        """One MIP solve: ``(status, chosen arcs or None, dual bound)``."""
+        h = self.h
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return "time", None, -np.inf
+        h.setOptionValue("time_limit", float(left))
+        h.run()
+        st = h.getModelStatus()
+        info = h.getInfo()
+        bound = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -np.inf
+        if st == highspy.HighsModelStatus.kInfeasible:
+            return "infeasible", None, np.inf
+        chosen = None
+        if info.primal_solution_status == 2:  # kSolutionStatusFeasible
+            x = np.asarray(h.getSolution().col_value)[: self.n]
+            chosen = np.flatnonzero(x > 0.5)
+            if len(chosen) != self.p:
+                chosen = None
+        if st == highspy.HighsModelStatus.kOptimal:
+            return "optimal", chosen, bound
+        return "time", chosen, bound

@@ -1,0 +1,463 @@
+r"""The exact energy-constrained TSP over given service locations, in both energy models.
+
+:func:`solve` finds the shortest closed route from the start ``s`` through
+every service location and back, with the charging stations it needs, and
+proves it optimal (or proves that none exists) unless the time limit stops it.
+
+``model="leg"`` (the paper's)
+    A leg between consecutive locations ``u, v`` is a shortest path in the
+    graph on ``{u, v}`` and the stations with edges ``<= B``
+    (:func:`tourplan.energy.leg.leg_matrix`).  Every leg is independent of the
+    others, so the optimum is the exact TSP (:func:`formulations.tsp.solve`)
+    on the matrix ``L`` of leg lengths.  Legs that cannot be routed are
+    infinite; they get the finite cost ``M`` instead, with ``M`` above the
+    cost of a known route (the warm start) or, without one, above the sum of
+    the ``m + 1`` largest finite entries (which bounds every Hamiltonian cycle
+    of finite legs).  So an optimum that uses a penalised leg proves that no
+    route exists; when the finite legs form a disconnected graph, or a point
+    has fewer than two finite legs, infeasibility is proven at once.
+
+``model="battery"`` (state of charge)
+    The battery leaves ``s`` full, drains by the distance flown, is refilled
+    at a station (and at ``s`` mid-route when ``inst.depot_charges``), and
+    must keep ``inst.reserve * B``: every stretch between two charges is at
+    most ``Q = inst.usable_budget``.  Stations may be used any number of
+    times.
+
+    *Multigraph.*  Between two tour points the arcs are the direct flight
+    and the non-dominated station paths (Andelmin and Bartolini): a path
+    through charging points ``a, ..., b`` is characterised by the energy it
+    needs on departure, ``d(u, a)``, its length ``d(u, a) + SP(a, b) + d(b,
+    v)`` with ``SP`` the shortest path in the graph of charging points with
+    hops ``<= Q``, and the energy spent on arrival, ``d(b, v)``.  Any feasible
+    route's stretch from ``u`` to ``v`` can be replaced by the shortest path
+    between its own first and last charging points (every intermediate stop
+    refills the battery, so only the endpoints' energies matter) and then by
+    a Pareto-minimal ``(a, b)`` pair (arriving with more charge never makes
+    the rest of the route infeasible), never longer.  Hence some optimal
+    route uses only these arcs.
+
+    *MILP.*  ``x_a`` binary, ``g_a >= 0`` the energy spent since the last
+    charge when leaving the tail of arc ``a`` (zero unless ``x_a = 1``):
+
+    .. math::
+
+        \min \sum_a \ell_a x_a \quad\text{s.t.}\quad
+        x(\delta^+(v)) = x(\delta^-(v)) = 1 \;\; \forall v, \qquad
+        g_a = 0 \;\; (a \in \delta^+(s)),
+
+        \rho_u x_a \le g_a \le c_a x_a, \qquad
+        c_a = Q - \ell_a - \rho_v \;(\text{direct}),\;\;
+        c_a = Q - \mathrm{dep}_a \;(\text{station}),
+
+        \sum_{a \in \delta^+(v)} g_a = \sum_{a \in \delta^-(v)\,\text{direct}} (g_a + \ell_a x_a)
+        + \sum_{a \in \delta^-(v)\,\text{station}} \mathrm{arr}_a x_a \quad \forall v \ne s,
+
+        \sum_a (\ell_a - Q\,\mathrm{stops}_a) x_a \le Q, \qquad
+        x(\delta^-(S)) \ge 1 \;\; \forall S \subseteq V \setminus \{s\}, S \ne \emptyset,
+
+    where ``rho_v`` is the distance from ``v`` to its nearest charging point
+    or ``s`` (energy at least that much has been spent on arrival at ``v``,
+    and at least that much is still needed after it).  Exactness: for a
+    feasible route on the multigraph, set ``g`` to its true departure
+    energies; every row holds (the bounds by ``rho``, the caps because no
+    stretch exceeds ``Q``, conservation because a location does not charge,
+    the aggregate cut because each of the ``1 + stops`` stretches is ``<=
+    Q``, connectivity because the route is one cycle through ``s``).
+    Conversely an integer solution is one cycle through ``s`` by the
+    degree and connectivity rows, and ``g`` along it is the energy spent
+    since the last charge, within ``Q`` on every stretch by the caps.  So
+    integer solutions are exactly the feasible routes of the multigraph.
+    Arcs that no feasible route can fly (``rho_u + l + rho_v > Q`` and the
+    like) are dropped before the model is built.
+
+    *Search.*  A warm start from a fixed-order charging DP (label setting on
+    (energy spent, length), exact for a fixed order) over the leg-model
+    optimum's order, the caller's order and their local-search neighbours;
+    connectivity cuts separated by maximum flow on the LP relaxation in
+    rounds, then on the MIP's integer solutions by their cycles until the
+    optimum is one cycle.  The bound reported is the larger of HiGHS's dual
+    bound and the leg-model optimum with hops ``<= Q`` over the same charging
+    points (every battery route is such a leg route, so that optimum is a
+    lower bound).
+
+Time limits return the best route and bound found (TIME_LIMIT, or
+NO_SOLUTION with ``route=None``); proven infeasibility is ``Status.INFEASIBLE``
+with ``route=None``.  Neither raises.
+
+References
+----------
+A. Ghosh, A. Dutta, B. Sotolongo, "Minimalist Coverage and Energy-Aware Tour
+Planning for a Mobile Robot", Algorithm 3 (the leg model).
+C. Andelmin, E. Bartolini, "An exact algorithm for the green vehicle routing
+problem", Transportation Science 51(4), 2017.
+K. Sundar, S. Rathinam, "Algorithms for routing an unmanned aerial vehicle in
+the presence of refueling depots", IEEE T-ASE 11(1), 2014.
+B. Gavish, S. C. Graves, "The travelling salesman problem and related
+problems", MIT Working Paper OR-078-78, 1978 (arc-based flow variables).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from tourplan.energy.leg import leg_matrix
+from tourplan.geometry import as_points
+from tourplan.results import EnergyResult, Status, Stopwatch
+from tourplan.route import Kind, Route
+
+from . import tsp
+from ._energy_arcs import build_arcs, charge_order, route_of
+from ._energy_battery import BatteryMILP
+
+__all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
+
+MODELS = ("leg", "battery")
+_OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
+
+
+def _check_time_limit(time_limit) -> float:
+    try:
+        t = float(time_limit)
+    except (TypeError, ValueError):
+        raise ValueError(f"time_limit must be a finite number > 0, got {time_limit!r}") from None
+    if isinstance(time_limit, bool) or not math.isfinite(t) or t <= 0:
+        raise ValueError(f"time_limit must be a finite number > 0, got {time_limit!r}")
+    return t
+
+
+def _check_order(order, p: int, name: str = "warm_start") -> np.ndarray | None:
+    if order is None:
+        return None
+    o = np.asarray(order, dtype=np.intp).ravel()
+    if (len(o) != p + 1 or o[0] != 0 or o[-1] != 0
+            or not np.array_equal(np.sort(o[:-1]), np.arange(p))):
+        raise ValueError(f"{name} must be a closed order over 0..{p - 1} starting and ending "
+                         f"at 0, got {np.asarray(order).tolist()!r}")
+    return o
+
+
+def _status(cost, bound) -> Status:
+    if cost is None:
+        return Status.NO_SOLUTION
+    if bound is not None and cost - bound <= _OPT_TOL * max(1.0, abs(cost)):
+        return Status.OPTIMAL
+    return Status.TIME_LIMIT
+
+
+def _hamiltonian_impossible(finite: np.ndarray) -> bool:
+    """True when the graph of finite legs surely has no Hamiltonian cycle."""
+    p = len(finite)
+    if p <= 1:
+        return False
+    off = finite & ~np.eye(p, dtype=bool)
+    if p == 2:
+        return not off[0, 1]
+    if (off.sum(axis=1) < 2).any():
+        return True
+    ncomp, _ = connected_components(csr_matrix(off), directed=False)
+    return ncomp > 1
+
+
+def _empty(model: str, runtime: float = 0.0) -> EnergyResult:
+    return EnergyResult(cost=None, bound=None, status=Status.INFEASIBLE, route=None,
+                        legs=np.empty(0), model=model, order=None, runtime=runtime,
+                        method=f"exact-{model}")
+
+
+# ---------------------------------------------------------------------------
+# leg model
+
+
+def _leg_route(inst, points, L, order) -> tuple[Route, np.ndarray]:
+    wps = [(Kind.START, 0, *points[0])]
+    legs = []
+    for u, v in zip(order[:-1].tolist(), order[1:].tolist(), strict=True):
+        for c in L.stations(u, v):
+            wps.append((Kind.STATION, c, *inst.stations[c]))
+        wps.append((Kind.START, 0, *points[0]) if v == 0 else (Kind.SERVICE, v - 1, *points[v]))
+        legs.append(L.dist[u, v])
+    return Route.from_waypoints(wps), np.array(legs, dtype=float)
+
+
+def _solve_leg(inst, points, time_limit, warm, seed, verbose, L=None):
+    """``(order, cost, bound, status)`` of the exact TSP on the leg matrix."""
+    p = len(points)
+    if L is None:
+        L = leg_matrix(inst, points)
+    finite = np.isfinite(L.dist)
+    if _hamiltonian_impossible(finite):
+        return L, None, None, None, Status.INFEASIBLE
+    if p <= 3:
+        order = np.array([*range(p), 0], dtype=np.intp)
+        cost = float(L.dist[order[:-1], order[1:]].sum())
+        if not np.isfinite(cost):
+            return L, None, None, None, Status.INFEASIBLE
+        return L, order, cost, cost, Status.OPTIMAL
+    if warm is not None and np.isfinite(L.dist[warm[:-1], warm[1:]]).all():
+        # any route through a penalised leg is longer than this one
+        M = float(L.dist[warm[:-1], warm[1:]].sum()) + 1.0
+        proves_infeasible = False
+    else:
+        vals = np.sort(L.dist[finite & ~np.eye(p, dtype=bool)])
+        M = float(vals[-p:].sum()) + 1.0
+        proves_infeasible = True
+        warm = None
+    D = np.where(finite, L.dist, M)
+    np.fill_diagonal(D, 0.0)
+    res = tsp.solve(D, metric="precomputed", time_limit=time_limit, seed=seed,
+                    initial=None if warm is None else warm, verbose=verbose)
+    order = np.asarray(res.order, dtype=np.intp)
+    bound = None if res.bound is None else float(res.bound)
+    if not np.isfinite(L.dist[order[:-1], order[1:]]).all():
+        if proves_infeasible and res.status is Status.OPTIMAL:
+            return L, None, None, None, Status.INFEASIBLE
+        # no finite route known yet; the penalised problem's bound still holds
+        return L, None, None, bound, Status.NO_SOLUTION
+    cost = float(L.dist[order[:-1], order[1:]].sum())
+    return L, order, cost, bound, _status(cost, bound)
+
+
+# ---------------------------------------------------------------------------
+# battery model
+
+
+def _departure_energies(arcs, chosen) -> np.ndarray:
+    e = 0.0
+    out = []
+    for a in chosen:
+        out.append(e)
+        e = arcs.arr[a] if arcs.station[a] else e + arcs.length[a]
+    return np.array(out)
+
+
+def _neighbours(order: np.ndarray):
+    """2-opt reversals and single-point moves of a closed order (first fixed at 0)."""
+    inner = order[1:-1].tolist()
+    m = len(inner)
+    for i in range(m - 1):
+        for j in range(i + 1, m):
+            new = inner[:i] + inner[i:j + 1][::-1] + inner[j + 1:]
+            yield [0, *new, 0]
+    for i in range(m):
+        rest = inner[:i] + inner[i + 1:]
+        for j in range(m):
+            if j != i:
+                yield [0, *rest[:j], inner[i], *rest[j:], 0]
+
+
+def _local_search(arcs, order, cost, chosen, deadline):
+    """First-improvement descent with the fixed-order DP as the evaluator."""
+    improved = True
+    while improved and time.perf_counter() < deadline:
+        improved = False
+        for cand in _neighbours(np.asarray(order)):
+            if time.perf_counter() >= deadline:
+                break
+            got = charge_order(arcs, cand)
+            if got is not None and got[0] < cost - 1e-9 * max(1.0, cost):
+                order, (cost, chosen) = np.array(cand, dtype=np.intp), got
+                improved = True
+                break
+    return order, cost, chosen
+
+
+def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
+    t0 = time.perf_counter()
+    deadline = t0 + time_limit
+    p = len(points)
+    Q = inst.usable_budget
+    # the leg model with hops <= Q over the same charging points relaxes the battery model
+    cxy = inst.stations if not inst.depot_charges else np.vstack([inst.stations, inst.start])
+    relaxed = inst.replace(budget=Q, reserve=0.0, stations=cxy)
+    Lq = leg_matrix(relaxed, points)
+    if _hamiltonian_impossible(np.isfinite(Lq.dist)):
+        return None, None, None, None, Status.INFEASIBLE
+    arcs = build_arcs(inst, points)
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations), "
+        f"{time.perf_counter() - t0:.2f} s")
+    # every point needs an arc in and out
+    if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
+            np.bincount(arcs.head, minlength=p) == 0).any():
+        return None, None, None, None, Status.INFEASIBLE
+    _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, 0.2 * time_limit, warm, seed,
+                                               False, L=Lq)
+    leg_bound = lbound if lbound is not None else -np.inf
+    log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
+
+    best = None  # (cost, order, chosen)
+    for cand in (lorder, warm):
+        if cand is None:
+            continue
+        got = charge_order(arcs, cand)
+        if got is not None and (best is None or got[0] < best[0]):
+            best = (got[0], np.asarray(cand, dtype=np.intp), got[1])
+    if best is not None:
+        ls_deadline = min(deadline, time.perf_counter() + 0.1 * time_limit)
+        order, cost, chosen = _local_search(arcs, best[1], best[0], best[2], ls_deadline)
+        best = (cost, order, chosen)
+        log(f"heuristic {cost:.6g}")
+    if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
+        return arcs, best[1], best[2], leg_bound, Status.OPTIMAL
+
+    milp = BatteryMILP(arcs, p, log=log)
+    bound = leg_bound
+    lp = milp.lp_rounds(deadline)
+    if lp == np.inf:
+        return arcs, None, None, None, Status.INFEASIBLE
+    bound = max(bound, lp)
+    status = None
+    while True:
+        if best is not None:
+            milp.hint(best[2], _departure_energies(arcs, best[2]))
+        kind, chosen, mbound = milp.mip(deadline)
+        log(f"MIP {kind}: bound {mbound:.6g}")
+        if kind == "infeasible":
+            if best is None:
+                return arcs, None, None, None, Status.INFEASIBLE
+            # cannot happen: the incumbent is feasible in the MIP (say so, do not loop)
+            break
+        bound = max(bound, mbound)
+        if chosen is not None:
+            cycles = milp.cycles(chosen)
+            if len(cycles) == 1:
+                order = _order_of(arcs, chosen)
+                got = charge_order(arcs, order)
+                if got is not None and (best is None or got[0] < best[0]):
+                    best = (got[0], order, got[1])
+            elif kind == "optimal" or time.perf_counter() < deadline:
+                added = sum(milp.add_cut(c) for c in cycles if not c[0])
+                log(f"{len(cycles)} cycles, {added} cut(s)")
+                if added and time.perf_counter() < deadline:
+                    continue
+        if kind == "optimal" and chosen is not None and len(milp.cycles(chosen)) == 1:
+            status = "optimal"
+        break
+    if best is None:
+        return arcs, None, None, (bound if np.isfinite(bound) else None), Status.NO_SOLUTION
+    cost = best[0]
+    if status == "optimal":
+        bound = max(bound, min(cost, bound))
+    return arcs, best[1], best[2], bound, _status(cost, bound)
+
+
+def _order_of(arcs, chosen) -> np.ndarray:
+    succ = {int(arcs.tail[a]): int(arcs.head[a]) for a in chosen}
+    order = [0]
+    while True:
+        order.append(succ[order[-1]])
+        if order[-1] == 0:
+            return np.array(order, dtype=np.intp)
+
+
+# ---------------------------------------------------------------------------
+# public API
+
+
+def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
+          warm_start=None, seed=0, verbose: bool = False) -> EnergyResult:
+    """Shortest energy-feasible route through ``locations``, proven optimal or infeasible.
+
+    Parameters
+    ----------
+    inst
+        The instance: start ``s``, stations, budget ``B`` (and ``reserve``,
+        ``depot_charges`` in the battery model).
+    locations
+        ``(m, 2)`` service locations (the POIs are not looked at).
+    model
+        ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
+    time_limit
+        Seconds (finite, > 0).  When hit, the best route and bound found are
+        returned (status TIME_LIMIT, or NO_SOLUTION with ``route=None``).
+    warm_start
+        Optional closed order over ``0..m`` (0 the start, ``i`` the location
+        ``i - 1``) to start from.
+    seed
+        Seed of the TSP solver's local search.
+    verbose
+        Print the phases.
+
+    Returns
+    -------
+    EnergyResult
+        ``order`` the closed order flown, ``route``, ``legs``, ``cost``,
+        ``bound``, ``status`` (OPTIMAL, TIME_LIMIT, NO_SOLUTION or
+        INFEASIBLE), ``model``, ``method`` ``"exact-leg"`` or ``"exact-battery"``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``model``, a bad ``time_limit`` or ``warm_start``, bad locations.
+    """
+    if model not in MODELS:
+        raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
+    time_limit = _check_time_limit(time_limit)
+    locations = as_points(locations, "locations")
+    points = np.vstack([inst.start[None, :], locations])
+    p = len(points)
+    warm = _check_order(warm_start, p)
+
+    with Stopwatch() as sw:
+        def log(msg):
+            if verbose:
+                print(f"[energy_tsp {sw.now:7.2f}s] {msg}")
+
+        if p == 1:
+            route = Route.from_waypoints([(Kind.START, 0, *points[0]), (Kind.START, 0, *points[0])])
+            res = EnergyResult(cost=0.0, bound=0.0, status=Status.OPTIMAL, route=route,
+                               legs=np.zeros(1), model=model, order=np.zeros(2, np.intp))
+        elif model == "leg":
+            L, order, cost, bound, status = _solve_leg(inst, points, time_limit, warm, seed,
+                                                       verbose)
+            res = _result(model, order, bound, status,
+                          None if order is None else _leg_route(inst, points, L, order))
+        else:
+            arcs, order, chosen, bound, status = _solve_battery(inst, points, time_limit, warm,
+                                                                seed, verbose, log)
+            res = _result(model, order, bound, status,
+                          None if order is None else route_of(arcs, order, chosen))
+    return dataclasses.replace(res, runtime=sw.elapsed, method=f"exact-{model}")
+
+
+def _result(model, order, bound, status, built) -> EnergyResult:
+    if status is Status.INFEASIBLE:
+        return _empty(model)
+    if built is None:
+        return EnergyResult(cost=None, bound=bound, status=status, route=None,
+                            legs=np.empty(0), model=model, order=None)
+    route, legs = built
+    cost = route.length
+    if bound is not None:
+        # the bound never exceeds a cost it proved (round-off of a re-summed route)
+        bound = min(float(bound), cost) if cost - bound <= _OPT_TOL * max(1.0, cost) else bound
+    return EnergyResult(cost=cost, bound=bound, status=_status(cost, bound)
+                        if status is not Status.OPTIMAL else Status.OPTIMAL,
+                        route=route, legs=legs, model=model, order=order)
+
+
+def exact_leg(inst, points, order, *, time_limit: float = 60.0, seed=0) -> EnergyResult:
+    """Energy method ``"exact-leg"``: the leg model's optimum, ``order`` as the warm start.
+
+    ``points`` is ``(m + 1, 2)`` (row 0 the start), ``order`` a closed order
+    over ``0..m``.  See :func:`solve`.
+    """
+    points = np.asarray(points, dtype=float)
+    return solve(inst, points[1:], "leg", time_limit, warm_start=order, seed=seed)
+
+
+def exact_battery(inst, points, order, *, time_limit: float = 60.0, seed=0) -> EnergyResult:
+    """Energy method ``"exact-battery"``: the battery model's optimum, ``order`` as the warm start.
+
+    ``points`` is ``(m + 1, 2)`` (row 0 the start), ``order`` a closed order
+    over ``0..m``.  See :func:`solve`.
+    """
+    points = np.asarray(points, dtype=float)
+    return solve(inst, points[1:], "battery", time_limit, warm_start=order, seed=seed)
+
