@@ -193,19 +193,47 @@ class BatteryMILP:
         col[self.n + np.asarray(chosen, dtype=np.intp)] = energy
         self.h.setSolution(2 * self.n, np.arange(2 * self.n, dtype=np.int32), col)
 
-    def mip(self, deadline: float):
-        """One MIP solve: ``(status, chosen arcs or None, dual bound)``."""
+    def mip(self, deadline: float, interrupt: bool = False):
+        """One MIP solve: ``(status, chosen arcs or None, dual bound, subtour sides seen)``.
+
+        Every improving solution HiGHS finds is checked for subtours; their
+        cycles come back as cuts for the next round.  With ``interrupt`` the
+        solve stops at the first improving solution that is not one cycle.
+        """
         h = self.h
         left = deadline - time.perf_counter()
         if left <= 0:
-            return "time", None, -np.inf
+            return "time", None, -np.inf, []
         h.setOptionValue("time_limit", float(left))
-        h.run()
+        seen: list[np.ndarray] = []
+        state = {"stop": False}
+
+        def on_solution(e):
+            x = np.asarray(e.data_out.mip_solution)[: self.n]
+            chosen = np.flatnonzero(x > 0.5)
+            if len(chosen) != self.p:
+                return
+            cyc = self.cycles(chosen)
+            if len(cyc) > 1:
+                seen.extend(c for c in cyc if not c[0])
+                state["stop"] = interrupt
+
+        def on_interrupt(e):
+            # HiGHS keeps the flag between solves: set it every time
+            e.interrupt(state["stop"])
+
+        h.cbMipImprovingSolution.subscribe(on_solution)
+        h.cbMipInterrupt.subscribe(on_interrupt)
+        try:
+            h.run()
+        finally:
+            h.cbMipImprovingSolution.unsubscribe(on_solution)
+            h.cbMipInterrupt.unsubscribe(on_interrupt)
         st = h.getModelStatus()
         info = h.getInfo()
         bound = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -np.inf
         if st == highspy.HighsModelStatus.kInfeasible:
-            return "infeasible", None, np.inf
+            return "infeasible", None, np.inf, seen
         chosen = None
         if info.primal_solution_status == 2:  # kSolutionStatusFeasible
             x = np.asarray(h.getSolution().col_value)[: self.n]
@@ -213,5 +241,7 @@ class BatteryMILP:
             if len(chosen) != self.p:
                 chosen = None
         if st == highspy.HighsModelStatus.kOptimal:
-            return "optimal", chosen, bound
-        return "time", chosen, bound
+            return "optimal", chosen, bound, seen
+        if state["stop"]:
+            return "interrupted", chosen, bound, seen
+        return "time", chosen, bound, seen

@@ -120,6 +120,7 @@ __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
 MODELS = ("leg", "battery")
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
+_INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 
 
 def _check_time_limit(time_limit) -> float:
@@ -316,28 +317,31 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     while True:
         if best is not None:
             milp.hint(best[2], _departure_energies(arcs, best[2]))
-        kind, chosen, mbound = milp.mip(deadline)
-        log(f"MIP {kind}: bound {mbound:.6g}")
+        kind, chosen, mbound, seen = milp.mip(deadline, interrupt=_INTERRUPT)
         if kind == "infeasible":
             if best is None:
                 return arcs, None, None, None, Status.INFEASIBLE
-            # cannot happen: the incumbent is feasible in the MIP (say so, do not loop)
+            # the incumbent satisfies every row, so this is solver trouble: stop honestly
             break
         bound = max(bound, mbound)
+        added = sum(milp.add_cut(c) for c in seen)
+        one_cycle = False
         if chosen is not None:
             cycles = milp.cycles(chosen)
-            if len(cycles) == 1:
+            one_cycle = len(cycles) == 1
+            if one_cycle:
                 order = _order_of(arcs, chosen)
                 got = charge_order(arcs, order)
                 if got is not None and (best is None or got[0] < best[0]):
                     best = (got[0], order, got[1])
-            elif kind == "optimal" or time.perf_counter() < deadline:
-                added = sum(milp.add_cut(c) for c in cycles if not c[0])
-                log(f"{len(cycles)} cycles, {added} cut(s)")
-                if added and time.perf_counter() < deadline:
-                    continue
-        if kind == "optimal" and chosen is not None and len(milp.cycles(chosen)) == 1:
+            else:
+                added += sum(milp.add_cut(c) for c in cycles if not c[0])
+        log(f"MIP {kind}: bound {mbound:.6g}, {added} cut(s)")
+        if kind == "optimal" and one_cycle:
             status = "optimal"
+            break
+        if kind in ("optimal", "interrupted") and added and time.perf_counter() < deadline:
+            continue
         break
     if best is None:
         return arcs, None, None, (bound if np.isfinite(bound) else None), Status.NO_SOLUTION
