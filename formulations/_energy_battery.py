@@ -31,7 +31,7 @@ _INF = highspy.kHighsInf
 class BatteryMILP:
     """The MILP over an arc set; ``run`` returns the best arcs found and the bound."""
 
-    def __init__(self, arcs: Arcs, p: int, log=None):
+    def __init__(self, arcs: Arcs, p: int, log=None, symmetry: bool = True):
         self.arcs, self.p = arcs, p
         self.log = log or (lambda msg: None)
         n = len(arcs)
@@ -80,6 +80,12 @@ class BatteryMILP:
                     idx = arcs.by_pair.get((u, v), []) + arcs.by_pair.get((v, u), [])
                     if idx:
                         rows.append((-_INF, 1.0, np.array(idx), None))
+        if symmetry and p >= 3:
+            # a route flown backwards is as feasible and as long (the multigraph is
+            # mirror-symmetric): keep the direction whose first location has the smaller index
+            out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
+            rows.append((-_INF, -1.0, np.concatenate([out0, in0]),
+                         np.concatenate([head[out0], -tail[in0]]).astype(float)))
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
 

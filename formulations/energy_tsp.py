@@ -121,6 +121,7 @@ __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 MODELS = ("leg", "battery")
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
+_SYMMETRY = True  # fly each route in one direction only
 
 
 def _check_time_limit(time_limit) -> float:
@@ -307,7 +308,12 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
         return arcs, best[1], best[2], leg_bound, Status.OPTIMAL
 
-    milp = BatteryMILP(arcs, p, log=log)
+    milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY)
+    if _SYMMETRY and best is not None and best[1][1] > best[1][-2]:
+        back = best[1][::-1].copy()
+        got = charge_order(arcs, back)
+        if got is not None:
+            best = (got[0], back, got[1])
     bound = leg_bound
     lp = milp.lp_rounds(deadline)
     if lp == np.inf:
