@@ -122,6 +122,8 @@ MODELS = ("leg", "battery")
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
+_SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
+_KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
 
 def _check_time_limit(time_limit) -> float:
@@ -270,6 +272,52 @@ def _local_search(arcs, order, cost, chosen, deadline):
     return order, cost, chosen
 
 
+def _nearest_neighbour(D: np.ndarray) -> np.ndarray:
+    """Nearest-neighbour order from 0 on ``D`` (inf entries last)."""
+    p = len(D)
+    left = set(range(1, p))
+    order = [0]
+    while left:
+        u = order[-1]
+        v = min(left, key=lambda w: D[u, w])
+        order.append(v)
+        left.remove(v)
+    return np.array([*order, 0], dtype=np.intp)
+
+
+def _perturb(order: np.ndarray, rng) -> np.ndarray:
+    """A double bridge of the inner sequence (a random reversal when it is short)."""
+    inner = order[1:-1]
+    m = len(inner)
+    if m >= 8:
+        i, j, k = np.sort(rng.choice(np.arange(1, m), size=3, replace=False))
+        new = np.concatenate([inner[:i], inner[j:k], inner[i:j], inner[k:]])
+    else:
+        i, j = np.sort(rng.choice(m, size=2, replace=False))
+        new = np.concatenate([inner[:i], inner[i:j + 1][::-1], inner[j + 1:]])
+    return np.concatenate([[0], new, [0]]).astype(np.intp)
+
+
+def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
+    """Iterated local search: descend, kick (double bridge), descend, keep the better."""
+    rng = np.random.default_rng(seed)
+    best = _local_search(arcs, order, cost, chosen, deadline)
+    cur = best
+    for _ in range(kicks):
+        if time.perf_counter() >= deadline:
+            break
+        cand = _perturb(cur[0], rng)
+        got = charge_order(arcs, cand)
+        if got is None:
+            continue
+        res = _local_search(arcs, cand, got[0], got[1], deadline)
+        if res[1] < cur[1] - 1e-9 * max(1.0, cur[1]):
+            cur = res
+            if cur[1] < best[1]:
+                best = cur
+    return best
+
+
 def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     t0 = time.perf_counter()
     deadline = t0 + time_limit
@@ -294,15 +342,17 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
 
     best = None  # (cost, order, chosen)
-    for cand in (lorder, warm):
+    for cand in (lorder, warm, _nearest_neighbour(Lq.dist)):
         if cand is None:
             continue
         got = charge_order(arcs, cand)
         if got is not None and (best is None or got[0] < best[0]):
             best = (got[0], np.asarray(cand, dtype=np.intp), got[1])
     if best is not None:
-        ls_deadline = min(deadline, time.perf_counter() + 0.1 * time_limit)
-        order, cost, chosen = _local_search(arcs, best[1], best[0], best[2], ls_deadline)
+        ls_deadline = min(deadline, time.perf_counter()
+                          + min(0.1 * time_limit, _SEARCH_SECONDS_PER_POINT2 * p * p))
+        order, cost, chosen = _iterated_search(arcs, best[1], best[0], best[2], ls_deadline,
+                                               kicks=_KICKS_PER_POINT * p, seed=seed)
         best = (cost, order, chosen)
         log(f"heuristic {cost:.6g}")
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
