@@ -369,7 +369,6 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     if lp == np.inf:
         return arcs, None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
-    status = None
     while True:
         if best is not None:
             milp.hint(best[2], _departure_energies(arcs, best[2]))
@@ -394,7 +393,6 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
                 added += sum(milp.add_cut(c) for c in cycles if not c[0])
         log(f"MIP {kind}: bound {mbound:.6g}, {added} cut(s)")
         if kind == "optimal" and one_cycle:
-            status = "optimal"
             break
         if kind in ("optimal", "interrupted") and added and time.perf_counter() < deadline:
             continue
@@ -402,8 +400,7 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     if best is None:
         return arcs, None, None, (bound if np.isfinite(bound) else None), Status.NO_SOLUTION
     cost = best[0]
-    if status == "optimal":
-        bound = max(bound, min(cost, bound))
+    bound = float(bound) if np.isfinite(bound) else None
     return arcs, best[1], best[2], bound, _status(cost, bound)
 
 
@@ -490,16 +487,17 @@ def _result(model, order, bound, status, built) -> EnergyResult:
     if status is Status.INFEASIBLE:
         return _empty(model)
     if built is None:
-        return EnergyResult(cost=None, bound=bound, status=status, route=None,
+        return EnergyResult(cost=None, bound=bound, status=Status.NO_SOLUTION, route=None,
                             legs=np.empty(0), model=model, order=None)
     route, legs = built
+    # the cost is the route's own length, which is what the simulator measures
     cost = route.length
-    if bound is not None:
-        # the bound never exceeds a cost it proved (round-off of a re-summed route)
-        bound = min(float(bound), cost) if cost - bound <= _OPT_TOL * max(1.0, cost) else bound
-    return EnergyResult(cost=cost, bound=bound, status=_status(cost, bound)
-                        if status is not Status.OPTIMAL else Status.OPTIMAL,
-                        route=route, legs=legs, model=model, order=order)
+    status = _status(cost, bound)
+    if status is Status.OPTIMAL:
+        # the bound never exceeds the cost it proved (round-off of a re-summed route)
+        bound = min(float(bound), cost)
+    return EnergyResult(cost=cost, bound=bound, status=status, route=route, legs=legs,
+                        model=model, order=order)
 
 
 def exact_leg(inst, points, order, *, time_limit: float = 60.0, seed=0) -> EnergyResult:

@@ -1,6 +1,5 @@
 """Tests of the exact energy-constrained TSP (formulations.energy_tsp), both energy models."""
 
-import dataclasses
 import itertools
 from types import SimpleNamespace
 
@@ -9,7 +8,7 @@ import pytest
 
 import tourplan as tp
 from formulations import energy_tsp
-from tourplan.energy.leg import _astar, leg_matrix
+from tourplan.energy.leg import _astar
 
 SIDE = 10.0
 
@@ -55,7 +54,7 @@ def brute_leg(inst, locs):
     best = np.inf
     for perm in itertools.permutations(range(1, p)):
         o = (0, *perm, 0)
-        best = min(best, sum(L[a, b] for a, b in zip(o[:-1], o[1:])))
+        best = min(best, sum(L[a, b] for a, b in zip(o[:-1], o[1:], strict=True)))
     return best
 
 
@@ -71,7 +70,8 @@ def brute_battery(inst, locs):
     pts = np.vstack([inst.start, locs])
     p = len(pts)
     cps = [tuple(c) for c in inst.stations] + ([tuple(inst.start)] if inst.depot_charges else [])
-    seqs = [seq for j in range(1, len(cps) + 1) for seq in itertools.permutations(range(len(cps)), j)]
+    seqs = [seq for j in range(1, len(cps) + 1)
+            for seq in itertools.permutations(range(len(cps)), j)]
     d = lambda a, b: float(np.hypot(a[0] - b[0], a[1] - b[1]))  # noqa: E731
     options = {}
     for u in range(p):
@@ -82,7 +82,7 @@ def brute_battery(inst, locs):
             if d(pts[u], pts[v]) <= Q:
                 opts.append(("direct", d(pts[u], pts[v])))
             for seq in seqs:
-                hops = [d(cps[a], cps[b]) for a, b in zip(seq[:-1], seq[1:])]
+                hops = [d(cps[a], cps[b]) for a, b in zip(seq[:-1], seq[1:], strict=True)]
                 if all(h <= Q for h in hops):
                     dep, arr = d(pts[u], cps[seq[0]]), d(cps[seq[-1]], pts[v])
                     if arr <= Q:
@@ -92,7 +92,7 @@ def brute_battery(inst, locs):
     for perm in itertools.permutations(range(1, p)):
         o = (0, *perm, 0)
         labels = [(0.0, 0.0)]
-        for u, v in zip(o[:-1], o[1:]):
+        for u, v in zip(o[:-1], o[1:], strict=True):
             new = []
             for e, length in labels:
                 for opt in options[u, v]:
@@ -122,7 +122,9 @@ def check_plan(inst, locs, res):
     ``B = usable_budget`` so that the reserve is checked too.
     """
     route = res.route
-    trusted = inst.replace(budget=inst.usable_budget, reserve=0.0) if res.model == "battery" else inst
+    trusted = inst
+    if res.model == "battery":
+        trusted = inst.replace(budget=inst.usable_budget, reserve=0.0)
     kinds = route.kinds()
     mid = [t for t in range(1, len(route) - 1) if kinds[t] is tp.route.Kind.START]
     if mid:
@@ -298,15 +300,15 @@ def medium(seed=0, m=25, k=10):
 
 def test_tiny_time_limit_returns_best_and_bound():
     inst, locs = medium()
-    for model in ("battery", "leg"):
-        res = energy_tsp.solve(inst, locs, model, 0.05)
+    for model, limit in itertools.product(("battery", "leg"), (0.01, 0.05, 0.3)):
+        res = energy_tsp.solve(inst, locs, model, limit)
         assert res.status in (tp.Status.TIME_LIMIT, tp.Status.NO_SOLUTION, tp.Status.OPTIMAL)
         if res.status is tp.Status.NO_SOLUTION:
             assert res.route is None and res.cost is None
         else:
             check_plan(inst, locs, res)
             if res.bound is not None:
-                assert res.bound <= res.cost * (1 + 1e-9)
+                assert np.isfinite(res.bound) and res.bound <= res.cost * (1 + 1e-9)
             if res.status is tp.Status.TIME_LIMIT:
                 assert res.bound is None or res.bound < res.cost
 
