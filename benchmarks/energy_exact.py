@@ -1,0 +1,177 @@
+"""The exact energy-constrained TSP (formulations.energy_tsp): how often and how fast it proves.
+
+Part 1, small instances: ``m`` = 10, 15, 20, 25 service locations and ``k``
+stations uniform in a 10 x 10 square, start at its centre, ``B`` = 5 (half
+the side), so that a tour needs several charges.  Locations are drawn
+uniformly among the points within ``0.45 B`` of a station or the start, so
+that each can be served on its own in the battery model (uniform locations
+make most instances trivially infeasible there).  Per model it reports the
+share proven (optimal or infeasible), the mean and worst time, and the gap
+of heuristics to the optimum:
+
+- ``paper``: the paper's pipeline, Christofides order + per-leg routing
+  (Algorithm 3), measured in the leg model; in the battery model its route
+  is replayed and the share that is battery-feasible is reported.
+- ``chr+dp``: the Christofides order with optimal charging stops for that
+  order (the fixed-order label-setting DP), battery model.
+
+Times are also given as a ratio to the exact Euclidean TSP
+(``formulations.tsp.solve``) on the same points, run in the same process.
+
+Part 2: the leg model on the paper's n = 200 instances (FastCover+ cover,
+about 180 locations), and the paper pipeline's gap to it.
+
+Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import tourplan as tp  # noqa: E402
+from formulations import energy_tsp, tsp  # noqa: E402
+from formulations._energy_arcs import build_arcs, charge_order  # noqa: E402
+from tourplan.energy.leg import route_legs  # noqa: E402
+
+SIDE = 10.0
+BUDGET = 0.5 * SIDE
+
+
+def instance(m: int, k: int, seed: int):
+    """Stations uniform, then locations uniform among the points a charge can serve alone."""
+    rng = np.random.default_rng(seed)
+    stations = rng.uniform(0, SIDE, (k, 2))
+    start = np.array([SIDE / 2, SIDE / 2])
+    charge = np.vstack([stations, start])
+    locs = []
+    while len(locs) < m:
+        x = rng.uniform(0, SIDE, 2)
+        if np.hypot(*(charge - x).T).min() <= 0.45 * BUDGET:
+            locs.append(x)
+    locs = np.array(locs)
+    inst = tp.Instance(pois=locs, radius=0.01 * SIDE, budget=BUDGET, stations=stations,
+                       start=start, name=f"m{m}-k{k}-s{seed}")
+    return inst, locs
+
+
+def replay(inst, locs, route, length, model):
+    plan = SimpleNamespace(instance=inst, locations=locs, route=route, length=length,
+                           energy_model=model)
+    return tp.simulate(plan, model)
+
+
+def small(sizes, seeds, time_limit):
+    print(f"## Small instances: 10 x 10 square, B = {BUDGET:g}, time limit {time_limit:g} s\n")
+    print("| model | m | k | proven | optimal | infeasible | mean s | worst s | "
+          "x TSP time | charges | paper gap | paper battery-ok | chr+dp gap |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for m in sizes:
+        k = 5 if m == 10 else 10
+        rows = {model: [] for model in ("leg", "battery")}
+        for seed in range(seeds):
+            inst, locs = instance(m, k, seed)
+            points = np.vstack([inst.start, locs])
+            t0 = time.perf_counter()
+            tsp.solve(points, time_limit=60)
+            t_tsp = time.perf_counter() - t0
+            chris = tp.tour(points, method="christofides").order
+            try:
+                paper = route_legs(inst, points, chris)
+            except tp.InfeasibleError:
+                paper = None
+            arcs = build_arcs(inst, points)
+            dp = charge_order(arcs, chris)
+            for model in ("leg", "battery"):
+                res = energy_tsp.solve(inst, locs, model, time_limit, seed=seed)
+                if res.route is not None:
+                    sim = replay(inst, locs, res.route, res.cost, model)
+                    assert sim.feasible, (inst.name, model, sim.problems)
+                row = dict(status=res.status, time=res.runtime, ratio=res.runtime / t_tsp,
+                           cost=res.cost, gap=res.gap)
+                if res.status is tp.Status.OPTIMAL:
+                    row["charges"] = int(res.route.mask(tp.route.Kind.STATION).sum())
+                    if model == "leg" and paper is not None:
+                        row["paper_gap"] = paper.cost / res.cost - 1
+                    if model == "battery":
+                        if paper is not None:
+                            ok = replay(inst, locs, paper.route, paper.cost, "battery").feasible
+                            row["paper_ok"] = ok
+                        if dp is not None:
+                            row["dp_gap"] = dp[0] / res.cost - 1
+                rows[model].append(row)
+                print(f"  {inst.name} {model}: {res.summary()}", file=sys.stderr, flush=True)
+        for model, rs in rows.items():
+            st = [r["status"] for r in rs]
+            proven = sum(s in (tp.Status.OPTIMAL, tp.Status.INFEASIBLE) for s in st)
+            opt = sum(s is tp.Status.OPTIMAL for s in st)
+            inf = sum(s is tp.Status.INFEASIBLE for s in st)
+            times = np.array([r["time"] for r in rs])
+            ratio = np.array([r["ratio"] for r in rs])
+
+            def mean(key, rs=rs):
+                vals = [r[key] for r in rs if key in r]
+                return f"{100 * np.mean(vals):.1f} %" if vals else "-"
+
+            charges = [r["charges"] for r in rs if "charges" in r]
+            ok = [r["paper_ok"] for r in rs if "paper_ok" in r]
+            unproven = [r["gap"] for r in rs if r["status"] is tp.Status.TIME_LIMIT]
+            note = f" (open gaps {', '.join(f'{100 * g:.2f} %' for g in unproven)})" \
+                if unproven else ""
+            print(f"| {model} | {m} | {k} | {proven}/{len(rs)}{note} | {opt} | {inf} | "
+                  f"{times.mean():.2f} | {times.max():.2f} | {np.median(ratio):.1f} | "
+                  f"{np.mean(charges) if charges else float('nan'):.1f} | "
+                  f"{mean('paper_gap') if model == 'leg' else '-'} | "
+                  f"{f'{sum(ok)}/{len(ok)}' if model == 'battery' and ok else '-'} | "
+                  f"{mean('dp_gap') if model == 'battery' else '-'} |", flush=True)
+    print()
+
+
+def paper_scale(seeds, time_limit):
+    print(f"## Leg model on the paper's instances (n = 200, B = 10 %, C = 7 %), "
+          f"time limit {time_limit:g} s\n")
+    print("| seed | locations | status | time s | optimum | paper (Christofides + legs) | "
+          "paper gap | exact Euclidean TSP s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for seed in range(seeds):
+        inst = tp.Instance.paper(200, 10, 7, seed)
+        plan = tp.plan(inst)
+        points = np.vstack([inst.start, plan.locations])
+        t0 = time.perf_counter()
+        tsp.solve(points, time_limit=60)
+        t_tsp = time.perf_counter() - t0
+        res = energy_tsp.exact_leg(inst, points, plan.order, time_limit=time_limit)
+        sim = replay(inst, plan.locations, res.route, res.cost, "leg")
+        assert sim.feasible, sim.problems
+        print(f"| {seed} | {len(plan.locations)} | {res.status.value} | {res.runtime:.2f} | "
+              f"{res.cost:.2f} | {plan.length:.2f} | {100 * (plan.length / res.cost - 1):.2f} % | "
+              f"{t_tsp:.2f} |", flush=True)
+    print()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="3 seeds, sizes 10 and 15, 2 paper seeds")
+    ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--sizes", default=None, help="comma-separated location counts")
+    ap.add_argument("--time-limit", type=float, default=120.0)
+    ap.add_argument("--paper-seeds", type=int, default=None)
+    args = ap.parse_args(argv)
+    seeds = args.seeds or (3 if args.quick else 10)
+    sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
+        [10, 15] if args.quick else [10, 15, 20, 25])
+    paper_seeds = args.paper_seeds if args.paper_seeds is not None else (2 if args.quick else 10)
+    small(sizes, seeds, args.time_limit)
+    if paper_seeds:
+        paper_scale(paper_seeds, 60.0)
+
+
+if __name__ == "__main__":
+    main()
