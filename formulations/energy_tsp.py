@@ -285,6 +285,31 @@ def _nearest_neighbour(D: np.ndarray) -> np.ndarray:
     return np.array([*order, 0], dtype=np.intp)
 
 
+def _cheapest_insertion(arcs, p: int, D: np.ndarray, deadline: float):
+    """Insert the locations one by one where the fixed-order DP grows the route least.
+
+    Dropping a location from a battery-feasible route keeps it feasible (the
+    shortcut is no longer), so every partial route on the way to a feasible
+    full one can be feasible; locations are taken farthest from ``s`` first.
+    Returns ``(order, cost, arcs chosen)`` or None.
+    """
+    order = [0, 0]
+    for v in np.argsort(-D[0, 1:]).tolist():
+        v += 1
+        best = None
+        for pos in range(1, len(order)):
+            if time.perf_counter() >= deadline:
+                return None
+            cand = order[:pos] + [v] + order[pos:]
+            got = charge_order(arcs, cand)
+            if got is not None and (best is None or got[0] < best[1]):
+                best = (cand, got[0], got[1])
+        if best is None:
+            return None
+        order = best[0]
+    return np.array(order, dtype=np.intp), best[1], best[2]
+
+
 def _perturb(order: np.ndarray, rng) -> np.ndarray:
     """A double bridge of the inner sequence (a random reversal when it is short)."""
     inner = order[1:-1]
@@ -348,6 +373,10 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
         got = charge_order(arcs, cand)
         if got is not None and (best is None or got[0] < best[0]):
             best = (got[0], np.asarray(cand, dtype=np.intp), got[1])
+    if best is None:
+        ins = _cheapest_insertion(arcs, p, Lq.dist, t0 + 0.1 * time_limit)
+        if ins is not None:
+            best = (ins[1], ins[0], ins[2])
     if best is not None:
         ls_deadline = min(deadline, time.perf_counter()
                           + min(0.1 * time_limit, _SEARCH_SECONDS_PER_POINT2 * p * p))
