@@ -328,7 +328,7 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
     rng = np.random.default_rng(seed)
     best = _local_search(arcs, order, cost, chosen, deadline)
     cur = best
-    for _ in range(kicks):
+    for _ in range(kicks if len(order) > 3 else 0):
         if time.perf_counter() >= deadline:
             break
         cand = _perturb(cur[0], rng)

@@ -343,3 +343,17 @@ def test_adapters_have_the_stage_signature():
         assert res.status is direct.status
         if res.status is tp.Status.OPTIMAL:
             assert res.order is not None and res.cost == pytest.approx(direct.cost, rel=1e-9)
+
+
+def test_smallest_instances():
+    """No location, one location, and a triangle: optima by hand."""
+    one = np.array([[1.0, 0.0]])
+    inst = tp.Instance(pois=one, radius=0.1, budget=2.5, start=(0.0, 0.0))
+    for model in ("leg", "battery"):
+        assert solved(inst, one, model).cost == pytest.approx(2.0)
+        assert energy_tsp.solve(inst, np.empty((0, 2)), model, 5).cost == 0.0
+    three = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    inst = tp.Instance(pois=three, radius=0.1, budget=2.5, start=(0.0, 0.0))
+    assert solved(inst, three, "leg").cost == pytest.approx(4.0)
+    assert solved(inst, three, "battery").status is tp.Status.INFEASIBLE  # 4 > B
+    assert solved(inst.replace(budget=4.0), three, "battery").cost == pytest.approx(4.0)
