@@ -5,6 +5,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tourplan as tp
 from formulations import energy_tsp
@@ -357,3 +359,21 @@ def test_smallest_instances():
     assert solved(inst, three, "leg").cost == pytest.approx(4.0)
     assert solved(inst, three, "battery").status is tp.Status.INFEASIBLE  # 4 > B
     assert solved(inst.replace(budget=4.0), three, "battery").cost == pytest.approx(4.0)
+
+
+@settings(max_examples=12)
+@given(st.integers(0, 10**6), st.integers(2, 5), st.integers(0, 3),
+       st.sampled_from([0.35, 0.5, 0.65]), st.sampled_from([0.0, 0.2]), st.booleans())
+def test_property_battery_equals_brute_force(seed, m, k, budget, reserve, depot):
+    inst, locs = tiny(seed, m=m, k=k, budget=budget, reserve=reserve, depot_charges=depot)
+    ref = brute_battery(inst, locs)
+    res = solved(inst, locs, "battery")
+    if np.isinf(ref):
+        assert res.status is tp.Status.INFEASIBLE
+    else:
+        assert res.cost == pytest.approx(ref, rel=1e-9)
+        # the leg model with hops <= Q over the same chargers relaxes the battery model
+        chargers = np.vstack([inst.stations, inst.start]) if depot else inst.stations
+        relaxed = inst.replace(budget=inst.usable_budget, reserve=0.0, stations=chargers)
+        leg = solved(relaxed, locs, "leg")
+        assert leg.cost <= res.cost * (1 + 1e-9)
