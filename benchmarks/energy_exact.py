@@ -137,22 +137,35 @@ def small(sizes, seeds, time_limit):
 def paper_scale(seeds, time_limit):
     print(f"## Leg model on the paper's instances (n = 200, B = 10 %, C = 7 %), "
           f"time limit {time_limit:g} s\n")
-    print("| seed | locations | status | time s | optimum | paper (Christofides + legs) | "
+    print("| seed | locations | status | time s | optimum | bound | paper (Christofides + legs) | "
           "paper gap | exact Euclidean TSP s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for seed in range(seeds):
         inst = tp.Instance.paper(200, 10, 7, seed)
-        plan = tp.plan(inst)
-        points = np.vstack([inst.start, plan.locations])
+        cover = tp.cover(inst.pois, inst.radius, method="fastcover+")
+        locs = cover.centres
+        points = np.vstack([inst.start, locs])
+        chris = tp.tour(points, method="christofides").order
+        try:
+            paper = route_legs(inst, points, chris)
+        except tp.InfeasibleError:
+            paper = None  # the paper's order holds a leg that cannot be routed
         t0 = time.perf_counter()
         tsp.solve(points, time_limit=60)
         t_tsp = time.perf_counter() - t0
-        res = energy_tsp.exact_leg(inst, points, plan.order, time_limit=time_limit)
-        sim = replay(inst, plan.locations, res.route, res.cost, "leg")
-        assert sim.feasible, sim.problems
-        print(f"| {seed} | {len(plan.locations)} | {res.status.value} | {res.runtime:.2f} | "
-              f"{res.cost:.2f} | {plan.length:.2f} | {100 * (plan.length / res.cost - 1):.2f} % | "
-              f"{t_tsp:.2f} |", flush=True)
+        res = energy_tsp.exact_leg(inst, points, chris, time_limit=time_limit)
+        if res.route is not None:
+            sim = replay(inst, locs, res.route, res.cost, "leg")
+            assert sim.feasible, sim.problems
+        opt = f"{res.cost:.2f}" if res.cost is not None else "-"
+        bound = f"{res.bound:.2f}" if res.bound is not None else "-"
+        if paper is None:
+            paper_len, gap = "no route", "-"
+        else:
+            paper_len = f"{paper.cost:.2f}"
+            gap = f"{100 * (paper.cost / res.cost - 1):.2f} %" if res.cost else "-"
+        print(f"| {seed} | {len(locs)} | {res.status.value} | {res.runtime:.2f} | {opt} | "
+              f"{bound} | {paper_len} | {gap} | {t_tsp:.2f} |", flush=True)
     print()
 
 
@@ -160,15 +173,16 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="3 seeds, sizes 10 and 15, 2 paper seeds")
     ap.add_argument("--seeds", type=int, default=None)
-    ap.add_argument("--sizes", default=None, help="comma-separated location counts")
+    ap.add_argument("--sizes", default=None, help="comma-separated location counts ('' for none)")
     ap.add_argument("--time-limit", type=float, default=120.0)
     ap.add_argument("--paper-seeds", type=int, default=None)
     args = ap.parse_args(argv)
     seeds = args.seeds or (3 if args.quick else 10)
-    sizes = [int(s) for s in args.sizes.split(",")] if args.sizes else (
+    sizes = [int(s) for s in args.sizes.split(",") if s] if args.sizes is not None else (
         [10, 15] if args.quick else [10, 15, 20, 25])
     paper_seeds = args.paper_seeds if args.paper_seeds is not None else (2 if args.quick else 10)
-    small(sizes, seeds, args.time_limit)
+    if sizes:
+        small(sizes, seeds, args.time_limit)
     if paper_seeds:
         paper_scale(paper_seeds, 60.0)
 
