@@ -191,7 +191,7 @@ def _leg_route(inst, points, L, order) -> tuple[Route, np.ndarray]:
 
 
 def _solve_leg(inst, points, time_limit, warm, seed, verbose, L=None):
-    """``(order, cost, bound, status)`` of the exact TSP on the leg matrix."""
+    """``(L, order, cost, bound, status)``: the exact TSP on the leg matrix ``L``."""
     p = len(points)
     if L is None:
         L = leg_matrix(inst, points)
