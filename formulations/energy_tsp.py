@@ -75,11 +75,17 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     (energy spent, length), exact for a fixed order) over the leg-model
     optimum's order, the caller's order and their local-search neighbours;
     connectivity cuts separated by maximum flow on the LP relaxation in
-    rounds, then on the MIP's integer solutions by their cycles until the
-    optimum is one cycle.  The bound reported is the larger of HiGHS's dual
-    bound and the leg-model optimum with hops ``<= Q`` over the same charging
-    points (every battery route is such a leg route, so that optimum is a
-    lower bound).
+    rounds, then from the MIP's subtour incumbents (the solve stops at the
+    first one, adds the cycles of every subtour incumbent seen, and starts
+    again) until the optimum is one cycle.  One more row keeps one
+    direction of each route (the first location's index below the last's):
+    reversing a route keeps it feasible and as long, since the multigraph
+    is mirror-symmetric, so some optimum satisfies it.  The bound reported
+    is the larger of HiGHS's dual bound and the leg-model optimum with hops
+    ``<= Q`` over the same charging points (every battery route is such a
+    leg route, so that optimum is a lower bound).  The warm start also
+    tries cheapest insertion (fixed-order DP as the evaluator) when no
+    candidate order can be charged.
 
 Time limits return the best route and bound found (TIME_LIMIT, or
 NO_SOLUTION with ``route=None``); proven infeasibility is ``Status.INFEASIBLE``
@@ -344,6 +350,7 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
 
 
 def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
+    """``(arcs, order, arcs chosen, bound, status)``: leg bound, warm start, then the MILP."""
     t0 = time.perf_counter()
     deadline = t0 + time_limit
     p = len(points)
