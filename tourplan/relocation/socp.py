@@ -98,11 +98,10 @@ import inspect
 from dataclasses import dataclass
 
 import cvxpy as cp
-import numba
 import numpy as np
 
 from ..energy.base import station_graph
-from ..energy.leg import route_legs
+from ..energy.leg import leg_matrix, route_legs
 from ..errors import InfeasibleError
 from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
 from ..results import EnergyResult, RelocateResult, Status, Stopwatch
@@ -202,47 +201,6 @@ def _check_cover(inst, X, assign, lim) -> np.ndarray:
                          f"location {int(assign[j])}, more than r = {inst.radius:g} "
                          f"(+ tolerance {lim - inst.radius:.3g}); {len(bad)} such POI(s)")
     return d
-
-
-# ---------------------------------------------------------------------------
-# the per-leg metric of the leg model, for the order
-
-
-@numba.njit(cache=True)
-def _leg_matrix(direct, dTC, SP, budget):
-    """Routed length of the leg model between every pair of tour points (inf if none)."""
-    p, k = dTC.shape
-    reach = np.full((p, k), np.inf)
-    for u in range(p):
-        for a in range(k):
-            da = dTC[u, a]
-            if da <= budget:
-                for b in range(k):
-                    val = da + SP[a, b]
-                    if val < reach[u, b]:
-                        reach[u, b] = val
-    D = np.zeros((p, p))
-    for u in range(p):
-        for v in range(u + 1, p):
-            best = direct[u, v]
-            if best > budget:
-                best = np.inf
-                for b in range(k):
-                    if dTC[v, b] <= budget:
-                        val = reach[u, b] + dTC[v, b]
-                        if val < best:
-                            best = val
-            D[u, v] = best
-            D[v, u] = best
-    return D
-
-
-def _leg_distances(inst, points, graph) -> np.ndarray:
-    direct = distance_matrix(points)
-    if inst.k == 0:
-        return np.where(direct <= inst.budget, direct, np.inf)
-    dTC = distance_matrix(points, inst.stations)
-    return _leg_matrix(direct, dTC, graph.dist, inst.budget)
 
 
 # ---------------------------------------------------------------------------
@@ -487,7 +445,7 @@ class _Problem:
     def metric(self, X):
         pts = self.points(X)
         if self.model == "leg":
-            D = _leg_distances(self.inst, pts, self.graph)
+            D = leg_matrix(self.inst, pts).dist
         else:
             D = distance_matrix(pts)
         return D
