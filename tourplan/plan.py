@@ -294,8 +294,9 @@ def plan(
         or a method name or callable (default: no relocation).
     mode
         ``"heuristic"`` (default): the methods above.  ``"exact"``: the ILP
-        cover (``"ilp"``) then the exact energy TSP of ``model``
-        (``"exact-battery"`` or ``"exact-leg"``), each stage with its own
+        cover (``"ilp"``), a local-search order as the warm start, then the
+        exact energy TSP of ``model`` (``"exact-battery"`` or ``"exact-leg"``),
+        which chooses the order itself; each stage with its own
         proven bound and status; methods given explicitly still win.
         Stage-wise exactness is not joint optimality: the fewest locations do
         not always give the shortest tour.
@@ -341,6 +342,7 @@ def plan(
         raise ValueError(f"unknown energy model {model!r}; valid: leg, battery")
     if mode == "exact":
         cover = "ilp" if cover is None else cover
+        tour = "local-search" if tour is None else tour  # the exact stage's warm start
         energy = f"exact-{model or 'battery'}" if energy is None else energy
     elif model is not None and energy is None:
         energy = model

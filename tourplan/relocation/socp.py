@@ -100,7 +100,6 @@ from dataclasses import dataclass
 import cvxpy as cp
 import numpy as np
 
-from ..energy.base import station_graph
 from ..energy.leg import leg_matrix, route_legs
 from ..errors import InfeasibleError
 from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
@@ -426,7 +425,6 @@ class _Problem:
             self.takes_start = "start" in inspect.signature(fn).parameters
         except (TypeError, ValueError):
             self.takes_start = False
-        self.graph = station_graph(inst.stations, inst.budget) if model == "leg" else None
 
     def points(self, X):
         return np.vstack([self.inst.start, X])
