@@ -6,7 +6,7 @@ the two energy models.
 
 from __future__ import annotations
 
-from . import leg  # noqa: F401  (registers leg, leg-astar)
+from . import battery, leg  # noqa: F401  (registers battery, leg, leg-astar)
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph"]

@@ -1,0 +1,404 @@
+"""Optimal charging stops for a fixed visiting order (the ``battery`` model).
+
+The battery model (``docs/battery.md``): the robot leaves ``s`` full, the
+charge drains by the distance travelled, it is refilled to ``B`` at a
+charging station (and at ``s`` mid-route when ``inst.depot_charges``), and
+it never drops below ``reserve * B``.  Only the usable part
+``U = (1 - reserve) * B`` matters, so the charge is counted as the usable
+energy ``e`` in ``[0, U]``.
+
+For a given closed order ``0 = o_0, o_1, ..., o_m, o_{m+1} = 0`` every leg
+``o_i -> o_{i+1}`` is flown either straight, or as ``o_i -> a ~> b ->
+o_{i+1}`` where ``a ~> b`` is a shortest path in the graph on the charge
+nodes whose edges are ``<= U`` (the robot charges at every node of it, so a
+hop between two of them is feasible exactly when it is ``<= U``; ``a = b``
+is one stop).  Any other route of the leg is dominated: between two charges
+the robot flies straight, and between the first and the last charge of the
+leg its charge on leaving is full whatever it did before, so the shortest
+chain is optimal.
+
+The dynamic programme runs over (position in the order, charge on arrival)
+with labels ``(length so far, charge)``.  A label ``(c1, e1)`` dominates
+``(c2, e2)`` when ``c1 <= c2`` and ``e1 >= e2``: every continuation open
+from ``e2`` is open from ``e1`` (each move only asks ``e >= distance``) at
+the same cost, so dropping dominated labels keeps an optimum.  After the
+station move the charge on arrival at ``v`` is ``U - d(b, v)``, which
+depends only on ``b``, so a position holds at most (stations within ``U``
+of it) + (labels carried straight from the previous position) labels.
+
+References
+----------
+A. Ghosh, A. Dutta, B. Sotolongo, "Minimalist Coverage and Energy-Aware Tour
+Planning for a Mobile Robot" (the per-leg model this one replaces).
+A. Froger, J. E. Mendoza, O. Jabali, G. Laporte, "Improved formulations and
+algorithmic components for the electric vehicle routing problem with
+nonlinear charging functions", Computers & Operations Research 104, 2019
+(the fixed-route vehicle charging problem, ``frvcpy``).
+M. Desrochers, F. Soumis, "A generalized permanent labelling algorithm for
+the shortest path problem with time windows", INFOR 26(3), 1988 (label
+setting with dominance).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..errors import InfeasibleError
+from ..geometry import distance_matrix
+from ..results import EnergyResult, Status
+from ..route import Kind, Route
+from .base import ENERGY_METHODS, StationGraph, station_graph
+
+__all__ = ["BatteryContext", "battery_cost", "route_battery", "TOL"]
+
+TOL = 1e-11
+"""Relative tolerance (of ``U``) on every energy comparison; far inside the
+simulator's ``1e-9 B``, and only there so that plans exactly at a budget
+computed by :func:`~tourplan.energy.budget.min_budget` stay feasible."""
+
+
+class BatteryContext:
+    """What the battery DP needs about an instance and its points, computed once.
+
+    Build one per ``(inst, points)`` and call :meth:`cost` or :meth:`solve`
+    for as many orders as wanted (a local search over orders does this).
+
+    Parameters
+    ----------
+    inst
+        The instance: stations, ``budget``, ``reserve``, ``depot_charges``.
+    points
+        ``(m + 1, 2)``: the start, then the service locations.
+
+    Attributes
+    ----------
+    usable
+        ``U = (1 - reserve) * B``.
+    nodes
+        ``(K, 2)`` charge nodes: the stations, then ``s`` when ``depot_charges``.
+    graph
+        :class:`~tourplan.energy.base.StationGraph` of the charge nodes with
+        edges ``<= U``.
+    to_nodes
+        ``(m + 1, K)`` distance from every point to every charge node.
+    """
+
+    def __init__(self, inst, points: np.ndarray):
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        self.inst = inst
+        self.points = points
+        self.usable = float(inst.usable_budget)
+        self.tol = TOL * self.usable
+        nodes = inst.stations
+        if inst.depot_charges:
+            nodes = np.vstack([nodes, inst.start[None, :]])
+        self.nodes = np.ascontiguousarray(nodes, dtype=float).reshape(-1, 2)
+        self.k = inst.k
+        K = len(self.nodes)
+        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol)
+        self.sp = np.ascontiguousarray(self.graph.dist if K else np.zeros((0, 0)))
+        self.to_nodes = (distance_matrix(points, self.nodes) if K
+                         else np.zeros((len(points), 0)))
+        # per point, the charge nodes within U sorted by distance (the only ones a
+        # straight hop can reach), padded with -1
+        near = np.where(self.to_nodes <= self.usable + self.tol, self.to_nodes, np.inf)
+        srt = np.argsort(near, axis=1, kind="stable")
+        cnt = np.isfinite(near).sum(axis=1)
+        width = max(int(cnt.max()) if len(cnt) else 0, 1)
+        idx = np.full((len(points), width), -1, np.int64)
+        dist = np.full((len(points), width), np.inf)
+        if K:
+            idx[:, :min(width, K)] = srt[:, :width]
+            dist[:, :min(width, K)] = np.take_along_axis(near, srt[:, :width], axis=1)
+        idx[~np.isfinite(dist)] = -1
+        self.near_idx = np.ascontiguousarray(idx)
+        self.near_dist = np.ascontiguousarray(dist)
+        self.near_cnt = cnt.astype(np.int64)
+
+    def _run(self, order, reconstruct: bool):
+        order = np.asarray(order, dtype=np.int64)
+        P = self.points[order]
+        legs = np.hypot(*np.diff(P, axis=0).T)
+        return _dp(legs, self.near_idx[order], self.near_dist[order], self.near_cnt[order],
+                   self.sp, self.usable, self.tol, reconstruct)
+
+    def cost(self, order) -> float:
+        """Length of the best charging plan for the closed ``order``, or ``inf``.
+
+        Parameters
+        ----------
+        order
+            Closed tour over ``0..m`` starting and ending at 0.
+        """
+        return float(self._run(order, False)[0])
+
+    def solve(self, order):
+        """Best plan for ``order``: ``(length, stops, leg_lengths, failed_at)``.
+
+        ``stops[t]`` is ``(a, b)`` (leg ``t`` flies via the chain ``a ~> b``)
+        or ``None`` (straight); ``failed_at`` is the first leg with no label,
+        -1 when feasible (then length is ``inf`` and stops empty).
+        """
+        best, la, lb, leglen, fail = self._run(order, True)
+        if not np.isfinite(best):
+            return float("inf"), [], np.empty(0), int(fail)
+        stops = [None if a < 0 else (int(a), int(b)) for a, b in zip(la, lb, strict=True)]
+        return float(best), stops, leglen, -1
+
+
+def battery_cost(ctx: BatteryContext, order) -> float:
+    """Length of ``order`` with optimal charging stops, ``inf`` when none is feasible.
+
+    The fast cost function for searches over orders: ``ctx`` is a
+    :class:`BatteryContext` built once for ``(inst, points)``.  About 10 us
+    per leg at the paper's density (see ``benchmarks/battery.py``).
+    """
+    return ctx.cost(order)
+
+
+@numba.njit(cache=True)
+def _prune(cc, ee, pp, aa, bb, n):
+    """Pareto front (less cost, more charge) of n candidate labels, by charge ascending."""
+    # sort by charge descending, cost ascending; keep labels strictly cheaper than
+    # every label with at least as much charge
+    keys = np.empty(n)
+    for t in range(n):
+        keys[t] = -ee[t]
+    o = np.argsort(keys, kind="mergesort")
+    keep = np.empty(n, np.int64)
+    nk = 0
+    best = np.inf
+    t = 0
+    while t < n:
+        # a run of equal charges: the cheapest of it only
+        u = t
+        j = o[t]
+        while u + 1 < n and ee[o[u + 1]] == ee[j]:
+            u += 1
+            if cc[o[u]] < cc[j]:
+                j = o[u]
+        if cc[j] < best:
+            best = cc[j]
+            keep[nk] = j
+            nk += 1
+        t = u + 1
+    return keep[:nk][::-1]
+
+
+@numba.njit(cache=True)
+def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
+    L = len(legs)
+    cap = 64
+    lc = np.empty(cap)
+    le = np.empty(cap)
+    lp = np.empty(cap, np.int64)
+    la = np.empty(cap, np.int64)
+    lb = np.empty(cap, np.int64)
+    lc[0] = 0.0
+    le[0] = U
+    lp[0] = -1
+    la[0] = -1
+    lb[0] = -1
+    s0, s1 = 0, 1
+    W = nidx.shape[1]
+    M = np.empty(W)
+    Marg = np.empty(W, np.int64)
+    best = np.empty(W)
+    bestlab = np.empty(W, np.int64)
+    besta = np.empty(W, np.int64)
+    for i in range(L):
+        d = legs[i]
+        nu = ncnt[i]
+        nv = ncnt[i + 1]
+        nl = s1 - s0
+        ncand = nl + nv
+        cc = np.empty(ncand)
+        ee = np.empty(ncand)
+        pp = np.empty(ncand, np.int64)
+        aa = np.empty(ncand, np.int64)
+        bb = np.empty(ncand, np.int64)
+        n = 0
+        # straight
+        for q in range(s0, s1):
+            if d <= le[q] + tol:
+                cc[n] = lc[q] + d
+                ee[n] = le[q] - d
+                pp[n] = q
+                aa[n] = -1
+                bb[n] = -1
+                n += 1
+        # via a chain of charge nodes; labels come in increasing charge, so the
+        # set of first nodes they reach only grows
+        if nu > 0 and nv > 0:
+            for j in range(nv):
+                M[j] = np.inf
+                Marg[j] = -1
+                best[j] = np.inf
+                bestlab[j] = -1
+                besta[j] = -1
+            p = 0
+            for q in range(s0, s1):
+                while p < nu and ndist[i, p] <= le[q] + tol:
+                    a = nidx[i, p]
+                    da = ndist[i, p]
+                    for j in range(nv):
+                        val = da + sp[a, nidx[i + 1, j]]
+                        if val < M[j]:
+                            M[j] = val
+                            Marg[j] = a
+                    p += 1
+                if p == 0:
+                    continue
+                c = lc[q]
+                for j in range(nv):
+                    v = c + M[j]
+                    if v < best[j]:
+                        best[j] = v
+                        bestlab[j] = q
+                        besta[j] = Marg[j]
+                if p == nu:
+                    # every later label is dearer and reaches no more nodes
+                    break
+            for j in range(nv):
+                if best[j] < np.inf:
+                    dv = ndist[i + 1, j]
+                    cc[n] = best[j] + dv
+                    ee[n] = U - dv
+                    pp[n] = bestlab[j]
+                    aa[n] = besta[j]
+                    bb[n] = nidx[i + 1, j]
+                    n += 1
+        if n == 0:
+            return np.inf, la[:0], lb[:0], lc[:0], i
+        keep = _prune(cc, ee, pp, aa, bb, n)
+        nk = len(keep)
+        if s1 + nk > cap:
+            while s1 + nk > cap:
+                cap *= 2
+            lc2 = np.empty(cap)
+            le2 = np.empty(cap)
+            lp2 = np.empty(cap, np.int64)
+            la2 = np.empty(cap, np.int64)
+            lb2 = np.empty(cap, np.int64)
+            lc2[:s1] = lc[:s1]
+            le2[:s1] = le[:s1]
+            lp2[:s1] = lp[:s1]
+            la2[:s1] = la[:s1]
+            lb2[:s1] = lb[:s1]
+            lc, le, lp, la, lb = lc2, le2, lp2, la2, lb2
+        for t in range(nk):
+            j = keep[t]
+            lc[s1 + t] = cc[j]
+            le[s1 + t] = ee[j]
+            lp[s1 + t] = pp[j]
+            la[s1 + t] = aa[j]
+            lb[s1 + t] = bb[j]
+        s0, s1 = s1, s1 + nk
+    # labels are sorted by charge ascending, so cost ascending: the first is best
+    q = s0
+    total = lc[q]
+    outa = np.empty(L, np.int64)
+    outb = np.empty(L, np.int64)
+    outl = np.empty(L)
+    if reconstruct:
+        for i in range(L - 1, -1, -1):
+            outa[i] = la[q]
+            outb[i] = lb[q]
+            outl[i] = lc[q] - lc[lp[q]]
+            q = lp[q]
+    return total, outa, outb, outl, -1
+
+
+def _waypoint(ctx: BatteryContext, node: int):
+    """The waypoint of charge node ``node`` (a station, or ``s`` when it charges)."""
+    if node >= ctx.k:
+        return (Kind.START, 0, *ctx.inst.start)
+    return (Kind.STATION, node, *ctx.inst.stations[node])
+
+
+def _point(points, i: int):
+    return (Kind.START, 0, *points[0]) if i == 0 else (Kind.SERVICE, i - 1, *points[i])
+
+
+def _route(ctx: BatteryContext, order, stops) -> Route:
+    wps = [_point(ctx.points, int(order[0]))]
+    for t, v in enumerate(order[1:]):
+        if stops[t] is not None:
+            a, b = stops[t]
+            wps.extend(_waypoint(ctx, c) for c in ctx.graph.path(a, b))
+        wps.append(_point(ctx.points, int(v)))
+    return Route.from_waypoints(wps)
+
+
+@ENERGY_METHODS.register("battery")
+def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
+    """Optimal charging stops for the given order in the battery model (exact DP).
+
+    Parameters
+    ----------
+    inst
+        The instance (stations, ``budget``, ``reserve``, ``depot_charges``).
+    points
+        ``(m + 1, 2)``: the start, then the service locations.
+    order
+        Closed tour over ``0..m``, starting and ending at 0.
+
+    Returns
+    -------
+    EnergyResult
+        ``model="battery"``, ``legs`` the routed length of each leg (charging
+        detours included), ``cost`` their sum.  ``status`` is
+        ``Status.OPTIMAL`` with ``bound = cost``: the labels enumerate every
+        non-dominated charging plan of this order, so no shorter plan of the
+        same order exists (the optimum is over charging stops for the given
+        order, not over orders).
+
+    Raises
+    ------
+    InfeasibleError
+        When no charging plan exists for this order.  ``err.locations`` lists
+        every location that cannot be served at all
+        (:func:`~tourplan.energy.budget.diagnose`), ``err.min_budget`` the
+        smallest budget with a plan over these locations in any order (None
+        when it cannot be proven, see :func:`~tourplan.energy.budget.min_budget`),
+        ``err.details["leg"]`` the first leg of the order no plan gets past.
+
+    Notes
+    -----
+    O(sum over legs of (labels x near stations)) after the all-pairs shortest
+    paths of the charge-node graph (scipy, O(K^2 log K)).
+    """
+    order = np.asarray(order, dtype=np.intp)
+    ctx = BatteryContext(inst, points)
+    total, stops, leglen, failed = ctx.solve(order)
+    if failed >= 0:
+        raise _infeasible(inst, ctx.points, order, failed)
+    route = _route(ctx, order, stops)
+    return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model="battery",
+                        status=Status.OPTIMAL)
+
+
+def _infeasible(inst, points, order, failed: int) -> InfeasibleError:
+    from .budget import MinBudgetUnproven, diagnose, min_budget
+
+    locs = points[1:]
+    bad = diagnose(inst, locs, "battery")
+    try:
+        need = min_budget(inst, locs, "battery")
+    except MinBudgetUnproven:
+        need = None
+    u, v = int(order[failed]), int(order[failed + 1])
+    U = inst.usable_budget
+    what = (f"{len(bad)} of {len(locs)} location(s) cannot be served at all "
+            f"(usable budget {U:.6g}): " + "; ".join(
+                f"location {d['index']} ({d['x']:.6g}, {d['y']:.6g}) needs a round trip "
+                f"of {d['round_trip']:.6g} ({d['excess']:.6g} over)" for d in bad[:5])
+            + ("; ..." if len(bad) > 5 else "")) if bad else (
+        f"every location can be served on its own, but this order cannot: no charging plan "
+        f"gets past the leg {u} -> {v} (position {failed})")
+    msg = f"battery model infeasible: {what}"
+    if need is not None:
+        msg += f"; the smallest budget with a plan over these locations is {need:.6g}"
+    return InfeasibleError(msg, locations=bad, min_budget=need, leg=(u, v), position=failed,
+                           budget=inst.budget, usable_budget=U)
