@@ -12,9 +12,12 @@ Energy models
     Feasible when every straight segment is ``<= B``.
 ``"battery"`` (state of charge)
     The battery leaves ``s`` full (``B``), drains by the distance travelled, is
-    refilled to ``B`` at a station waypoint only, and must never go below 0.
-    (A route touches ``s`` only at its two ends, so ``s`` being a station too
-    changes nothing; a stop at a station placed at ``s`` is a station waypoint.)
+    refilled to ``B`` at a station waypoint, and must never go below
+    ``inst.reserve * B`` (so at most ``inst.usable_budget`` is flown between
+    two charges).  When ``inst.depot_charges`` a ``start`` waypoint in the
+    middle of the route is a recharge at ``s`` too; otherwise passing ``s``
+    recharges nothing (a stop at a station placed at ``s`` is a station
+    waypoint).
 
 Distances are compared with a relative slack of ``1e-9`` (``B (1 + 1e-9)``),
 since the planner and this replay may round the same distance differently.
@@ -50,10 +53,12 @@ class Simulation:
         Longest straight segment between consecutive waypoints.
     max_between_charges
         Largest distance travelled between two charges (leaving ``s`` full
-        counts as a charge; so does every station waypoint).
+        counts as a charge; so does every station waypoint, and a mid-route
+        ``start`` waypoint when ``depot_charges``).
     deficit
         How far the route falls short under ``model``: ``max_segment - B``
-        (leg) or ``max_between_charges - B`` (battery) when positive, else 0.
+        (leg) or ``max_between_charges - usable_budget`` (battery) when
+        positive, else 0.
     length
         Total distance travelled.
     soc
@@ -109,10 +114,11 @@ def simulate(plan, model: str | None = None) -> Simulation:
     length = float(seg.sum())
     problems += _structure(plan, pts, length)
 
-    # the battery replay (also gives max_between_charges for the leg model's report)
-    # s appears only at the two ends of a route, so whether s is also a station
-    # never matters: the robot leaves it full and the replay ends on arrival
+    # the battery replay (also gives max_between_charges for the leg model's report);
+    # a mid-route pass through s recharges only when s is a charging station
     charges = route.mask(Kind.STATION)
+    if inst.depot_charges:
+        charges = charges | route.mask(Kind.START)
     since = 0.0
     worst = 0.0
     soc = np.empty(len(route))
@@ -133,11 +139,13 @@ def simulate(plan, model: str | None = None) -> Simulation:
             problems.append(f"segment {t} ({_wp(route, t)} -> {_wp(route, t + 1)}) is "
                             f"{max_segment:.6g} long, more than B = {B:.6g}")
     else:
-        deficit = max(0.0, worst - B)
-        if worst > B + slack:
+        usable = inst.usable_budget
+        deficit = max(0.0, worst - usable)
+        if worst > usable + slack:
             t = int(np.argmin(soc))
+            held = f", usable {usable:.6g} (reserve {inst.reserve:g})" if inst.reserve else ""
             problems.append(f"the battery runs out before {_wp(route, t)}: {worst:.6g} "
-                            f"travelled since the last charge, B = {B:.6g}")
+                            f"travelled since the last charge, B = {B:.6g}{held}")
     return Simulation(feasible=not problems, model=model, max_segment=max_segment,
                       max_between_charges=worst, deficit=deficit, length=length, soc=soc,
                       problems=tuple(problems))
@@ -162,6 +170,12 @@ def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
         if w.kind is not Kind.START or np.hypot(w.x - inst.start[0], w.y - inst.start[1]) > close:
             out.append(f"the route must {'start' if t == 0 else 'end'} at s, "
                        f"but waypoint {t} is {_wp(route, t)}")
+    mid = np.flatnonzero(route.mask(Kind.START))
+    if len(mid):
+        off = np.hypot(*(pts[mid] - inst.start).T)
+        if (off > close).any():
+            t = int(mid[np.argmax(off)])
+            out.append(f"waypoint {t} claims to be the start but is {off.max():.3g} away from s")
     locs = np.asarray(plan.locations).reshape(-1, 2)
     svc = np.flatnonzero(route.mask(Kind.SERVICE))
     idx = route.indices[svc]
