@@ -1,0 +1,515 @@
+"""The smallest battery budget with a plan, and which locations cannot be served.
+
+:func:`min_budget` answers "how large must ``B`` be for these service
+locations to have a plan at all, in the best visiting order?", exactly, in
+either energy model; :func:`diagnose` lists the locations that cannot be
+served on their own.  Both are what :class:`~tourplan.errors.InfeasibleError`
+carries (``err.min_budget``, ``err.locations``).  The arguments are in the
+docstrings and in ``docs/battery.md``.
+
+Terms: ``U = (1 - reserve) * B`` is the distance one charge covers in the
+battery model; the *charge nodes* are the stations, and ``s`` too when
+``depot_charges``; a *flight* is a part of a route between two charges
+(or from leaving ``s`` full, or up to the final arrival at ``s``).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+from ..errors import TourplanError
+from ..geometry import as_points, distance_matrix
+
+__all__ = ["min_budget", "diagnose", "MinBudgetUnproven", "EXACT_LIMIT"]
+
+EXACT_LIMIT = 16
+"""Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
+
+MODELS = ("battery", "leg")
+
+
+class MinBudgetUnproven(TourplanError):
+    """:func:`min_budget` could only bound the answer, not prove it.
+
+    Attributes
+    ----------
+    lower, upper
+        ``lower <= B* <= upper`` (``upper`` may be ``inf``).
+    reason
+        Which sub-problem was too large to solve exactly.
+    """
+
+    def __init__(self, message: str, *, lower: float, upper: float, reason: str):
+        super().__init__(message)
+        self.lower = lower
+        self.upper = upper
+        self.reason = reason
+
+
+def _locations(inst, locations):
+    if locations is None:
+        from ..cover import cover
+
+        return np.asarray(cover(inst.pois, inst.radius, method="fastcover+").centres)
+    return as_points(locations, "locations")
+
+
+def _check_model(model):
+    if model not in MODELS:
+        raise ValueError(f"unknown energy model {model!r}; valid: {', '.join(MODELS)}")
+
+
+# ------------------------------------------------------------------ diagnose
+def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
+    """The service locations that no plan can serve, whatever the order.
+
+    Battery model: location ``v`` can only be served in a flight that starts
+    at a charge point ``x`` (a station, or ``s`` left full) and ends at one
+    ``y`` (a station, or ``s`` reached at the end), so it needs
+    ``d(x, v) + d(v, y) <= U`` for some pair.  Flying ``s -> v -> s`` as one
+    flight is possible only when ``v`` is the only location or
+    ``depot_charges`` (``s`` is left full once and reached once).  Leg model:
+    ``v`` needs some station, other location or ``s`` within ``B`` (two of
+    them, or ``s`` within ``B`` when it is the only location).
+
+    Passing this test is necessary, not sufficient: the charge points a
+    location needs may be unreachable from ``s``; :func:`min_budget` is the
+    exact test.
+
+    Parameters
+    ----------
+    inst
+        The instance.
+    locations
+        ``(m, 2)`` service locations; default the ``fastcover+`` cover's centres.
+    model
+        ``"battery"`` or ``"leg"``.
+
+    Returns
+    -------
+    list of dict
+        One per unservable location, by index: ``index``, ``x``, ``y``,
+        ``round_trip`` (battery: the shortest charge point -> location ->
+        charge point flight; leg: twice the distance to its second nearest
+        neighbour, the shortest way in and out), ``excess`` (``round_trip``
+        minus ``U`` or ``2 B``), ``nearest_station`` (distance, ``inf``
+        without stations).
+    """
+    _check_model(model)
+    L = _locations(inst, locations)
+    m = len(L)
+    if m == 0:
+        return []
+    s = inst.start
+    dS = np.hypot(*(L - s).T)
+    dC = distance_matrix(L, inst.stations).min(axis=1) if inst.k else np.full(m, np.inf)
+    if model == "battery":
+        # nearest charge point on each side; s both ways only when allowed
+        both_s = inst.depot_charges or m == 1
+        trip = np.minimum(2 * dC, dS + dC)
+        if both_s:
+            trip = np.minimum(trip, 2 * dS)
+        limit = inst.usable_budget
+        bad = trip > limit * (1 + 1e-11)
+    else:
+        B = inst.budget
+        nbr = np.column_stack([dS, dC[:, None].repeat(2, axis=1)])  # a station serves in and out
+        if m > 1:
+            DL = distance_matrix(L)
+            np.fill_diagonal(DL, np.inf)
+            nbr = np.column_stack([nbr, DL])
+        if m == 1:
+            second = np.minimum(dS, dC)  # s -> v -> s, or via stations
+        else:
+            second = np.sort(nbr, axis=1)[:, 1]
+        trip = 2 * second
+        limit = 2 * B
+        bad = second > B * (1 + 1e-11)
+    return [{"index": int(i), "x": float(L[i, 0]), "y": float(L[i, 1]),
+             "round_trip": float(trip[i]), "excess": float(trip[i] - limit),
+             "nearest_station": float(dC[i])} for i in np.flatnonzero(bad)]
+
+
+# ---------------------------------------------------------------- min_budget
+def min_budget(inst, locations=None, model: str = "battery") -> float:
+    """The smallest budget ``B*`` for which a plan over ``locations`` exists.
+
+    The visiting order is free; the stations, ``s``, ``reserve`` and
+    ``depot_charges`` are the instance's.  The result is exact (no bound):
+    when a sub-problem is too large to solve exactly,
+    :class:`MinBudgetUnproven` is raised with the bounds found.
+
+    Parameters
+    ----------
+    inst
+        The instance (its own ``budget`` is ignored).
+    locations
+        ``(m, 2)`` service locations; default the ``fastcover+`` cover's centres.
+    model
+        ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
+
+    Returns
+    -------
+    float
+        ``B*``: a plan exists for every ``B >= B*`` and for no ``B < B*``
+        (0 without locations).  ``inf`` when no budget helps (it never is:
+        one flight through everything always exists).
+
+    Raises
+    ------
+    MinBudgetUnproven
+        Only in the cases listed under Notes, with ``lower`` and ``upper``.
+
+    Notes
+    -----
+    **Shortcutting.**  If a flight ``x -> v_1 ... v_j -> y`` is ``<= U`` then
+    so is ``x -> v_i -> y`` for every ``i``, and ``d(x, y) <= U`` (triangle
+    inequality).  So in any plan, consecutive charge points of the route are
+    within ``U`` of each other: they lie in one component of the graph
+    ``G_U`` on the charge nodes with edges ``<= U``.
+
+    **Battery, depot_charges.**  ``s`` is a charge node.  A plan exists iff
+    every location ``v`` has a charge node ``x`` in the component of ``s``
+    with ``2 d(x, v) <= U``: necessity by shortcutting (the flight serving
+    ``v`` gives ``x -> v -> y <= U`` with ``x, y`` in ``s``'s component, and
+    the nearer of the two gives ``2 d <= U``); sufficiency by flying from
+    ``s`` through ``G_U`` to each ``x``, out to ``v`` and back, then home.
+    With ``beta(x)`` the bottleneck (minimax edge) distance from ``s`` to
+    ``x`` over the charge nodes (read off a minimum spanning tree),
+    ``U* = max_v min_x max(beta(x), 2 d(x, v))``.
+
+    **Battery, s not a station.**  ``s`` is left full once and reached once.
+    Either the whole tour is one flight (``U >= TSP(s + L)``), or the route
+    charges at least once; then all its charge points lie in one component
+    ``K`` of ``G_U`` (stations only), every location served by a middle
+    flight needs ``2 d(v, K) <= U`` (as above), and the others, ``R_K``,
+    are split between the first flight ``s -> S_1 -> K`` and the last
+    ``K -> S_2 -> s``.  Both have the length ``f(S)`` of the shortest path
+    from ``s`` through ``S`` to the nearest station of ``K`` (reversed for
+    the last), and putting a location of ``L \\ R_K`` in them only
+    lengthens them, so this case needs
+    ``U >= need(K) = min over S_1 + S_2 = R_K of max(f(S_1), f(S_2))``
+    (``f`` by a Held-Karp DP).  The structure (``G_U``'s components and
+    ``R_K``) only changes at the thresholds ``t`` = station-station
+    distances and ``2 d(v, c)``; on ``[t_j, t_{j+1})`` it is fixed, so the
+    smallest feasible ``U`` there is ``max(t_j, min_K need(K))`` if that is
+    below ``t_{j+1}``.  "Feasible below ``t_{j+1}``" is monotone in ``j``,
+    so a binary search over the thresholds finds the first such interval.
+    Components whose lower bound ``max(d(s, K), max_{r in R_K} d(s, r) +
+    d(r, K))`` is already ``>= t_{j+1}`` are skipped unsolved.
+    ``B* = U* / (1 - reserve)``.
+
+    **Leg model.**  Every segment ``<= B`` and a leg may pass stations only,
+    so ``u`` and ``v`` can be consecutive iff ``d(u, v) <= B`` or both are
+    within ``B`` of stations of one component of the station graph ``G_B``.
+    A plan exists iff this graph on ``s + L`` has a Hamiltonian cycle (for
+    one location: ``s`` and it are adjacent).  ``B*`` is one of the
+    point-point, point-station and station-station distances.  A binary
+    search over them with the necessary test (connected, every degree
+    ``>= 2``) gives ``B_lo``; a Hamiltonian cycle found there (a tour of the
+    0/1 non-adjacency matrix of length 0) proves ``B* = B_lo``.  Otherwise,
+    for at most ``EXACT_LIMIT`` locations, an exact Hamiltonian-cycle DP
+    decides each threshold.  ``reserve`` does not apply to the leg model
+    (its segments are compared with ``B``, as in the paper and ``simulate``).
+
+    **When it raises.**  Battery without ``depot_charges``: when the
+    one-flight case matters (its lower bound, the larger of ``2 max d(s, v)``
+    and the minimum spanning tree of ``s + L``, is below the charging
+    answer) with more than ``EXACT_LIMIT`` locations, or when a component's
+    ``R_K`` that its lower bound cannot rule out has more than
+    ``EXACT_LIMIT`` locations.  Leg model: when the necessary test's
+    ``B_lo`` has no Hamiltonian cycle found and there are more than
+    ``EXACT_LIMIT`` locations.  On the paper's setup none of these occurs
+    in ``benchmarks/battery.py``.
+    """
+    _check_model(model)
+    L = _locations(inst, locations)
+    if len(L) == 0:
+        return 0.0
+    if model == "leg":
+        return _leg_min_budget(inst, L)
+    keep = 1.0 - inst.reserve
+    if inst.depot_charges:
+        return _depot_charging(inst, L) / keep
+    return _battery_no_depot(inst, L) / keep
+
+
+def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
+    """Minimax path value from ``root`` to every node of the complete graph ``D``."""
+    K = len(D)
+    if K == 1:
+        return np.zeros(1)
+    # minimax paths run along a minimum spanning tree; csgraph drops zero weights
+    W = np.where(D > 0, D, np.finfo(float).tiny)
+    np.fill_diagonal(W, 0)
+    T = minimum_spanning_tree(csr_matrix(W)).tocoo()
+    adj = [[] for _ in range(K)]
+    for a, b, w in zip(T.row.tolist(), T.col.tolist(), T.data.tolist(), strict=True):
+        w = float(D[a, b])
+        adj[a].append((b, w))
+        adj[b].append((a, w))
+    beta = np.full(K, np.inf)
+    beta[root] = 0.0
+    stack = [root]
+    while stack:
+        a = stack.pop()
+        for b, w in adj[a]:
+            if beta[b] == np.inf:
+                beta[b] = max(beta[a], w)
+                stack.append(b)
+    return beta
+
+
+def _depot_charging(inst, L) -> float:
+    nodes = np.vstack([inst.stations, inst.start[None, :]])
+    beta = _bottleneck_from(distance_matrix(nodes), len(nodes) - 1)
+    dLN = distance_matrix(L, nodes)
+    return float(np.max(np.min(np.maximum(beta[None, :], 2 * dLN), axis=1)))
+
+
+@numba.njit(cache=True)
+def _paths(ds, D, dend):
+    """Held-Karp: ``f[S]`` = shortest path from s through exactly the set S to an end.
+
+    ``ds[i]`` is s -> i, ``D`` the distances among the q points, ``dend[i]``
+    the distance from i to the end (the nearest station of a component, or s).
+    ``f[0]`` is ``inf``; callers put the empty flight's length there.
+    """
+    q = len(ds)
+    full = 1 << q
+    h = np.full((full, q), np.inf)
+    for i in range(q):
+        h[1 << i, i] = ds[i]
+    for S in range(1, full):
+        for w in range(q):
+            hw = h[S, w]
+            if hw == np.inf or not (S >> w) & 1:
+                continue
+            for x in range(q):
+                if (S >> x) & 1:
+                    continue
+                val = hw + D[w, x]
+                T = S | (1 << x)
+                if val < h[T, x]:
+                    h[T, x] = val
+    f = np.full(full, np.inf)
+    for S in range(1, full):
+        for w in range(q):
+            val = h[S, w] + dend[w]
+            if val < f[S]:
+                f[S] = val
+    return f
+
+
+def _tsp_length(s, L) -> float:
+    """Exact shortest closed tour through ``s`` and ``L`` (Held-Karp, ``len(L) <= EXACT_LIMIT``)."""
+    ds = np.hypot(*(L - s).T)
+    f = _paths(ds, distance_matrix(L), ds)
+    return float(f[-1])
+
+
+def _one_flight_lower(s, L) -> float:
+    """Lower bound on the closed tour through ``s + L``: max of 2 max d(s, v) and the MST."""
+    X = np.vstack([s[None, :], L])
+    D = distance_matrix(X)
+    W = np.where(D > 0, D, np.finfo(float).tiny)
+    np.fill_diagonal(W, 0)
+    mst = float(minimum_spanning_tree(csr_matrix(W)).sum())
+    return max(2 * float(np.hypot(*(L - s).T).max()), mst)
+
+
+def _battery_no_depot(inst, L) -> float:
+    s = inst.start
+    m = len(L)
+    U_st = _charging_case(inst, L) if inst.k else np.inf
+    lo1 = _one_flight_lower(s, L)
+    if lo1 >= U_st:
+        return U_st
+    if m <= EXACT_LIMIT:
+        return min(U_st, _tsp_length(s, L))
+    raise MinBudgetUnproven(
+        f"min_budget: with {m} locations the one-flight tour (no charging) may beat the "
+        f"charging plans (usable budget {U_st:.6g}) and is too large to solve exactly "
+        f"(more than {EXACT_LIMIT} locations)",
+        lower=lo1 / (1 - inst.reserve), upper=U_st / (1 - inst.reserve), reason="one-flight tsp")
+
+
+def _level(DS, dLS, dsS, t):
+    """The charging case's structure at threshold ``t``: per component of ``G_t``,
+    the distance from every location and from ``s`` to its nearest station."""
+    k = len(DS)
+    i, j = np.nonzero(np.triu(DS <= t, 1))
+    ncomp, lab = connected_components(csr_matrix((np.ones(len(i)), (i, j)), shape=(k, k)),
+                                      directed=False)
+    by = np.argsort(lab, kind="stable")
+    starts = np.flatnonzero(np.r_[True, np.diff(lab[by]) != 0])
+    dK = np.minimum.reduceat(dLS[:, by], starts, axis=1)
+    dsK = np.minimum.reduceat(dsS[by], starts)
+    return dK, dsK
+
+
+def _charging_case(inst, L) -> float:
+    """``U*`` over the plans that charge at least once (s not a station)."""
+    S = inst.stations
+    s = inst.start
+    dLS = distance_matrix(L, S)
+    dsS = np.hypot(*(S - s).T)
+    dsL = np.hypot(*(L - s).T)
+    DL = distance_matrix(L)
+    DS = distance_matrix(S)
+    iu = np.triu_indices(len(S), 1)
+    T = np.unique(np.concatenate([[0.0], DS[iu], 2 * dLS.ravel()]))
+
+    def need_at(j, solve_all):
+        """Best need over the components that may beat the next threshold, and the
+        lower bounds of those too large to solve."""
+        t = T[j]
+        nxt = T[j + 1] if j + 1 < len(T) else np.inf
+        dK, dsK = _level(DS, dLS, dsS, t)
+        far = dK > t / 2                            # R_K as a mask (m, ncomp); t / 2 is exact
+        reach = np.where(far, dsL[:, None] + dK, -np.inf).max(axis=0, initial=-np.inf)
+        lower = np.maximum(dsK, reach)
+        best = np.inf
+        hard = []
+        for c in np.argsort(lower):
+            if lower[c] >= min(nxt, best):
+                break
+            R = np.flatnonzero(far[:, c])
+            if len(R) > EXACT_LIMIT:
+                hard.append(float(lower[c]))
+                continue
+            best = min(best, _need(dsL[R], DL[np.ix_(R, R)], dK[R, c], dsK[c]))
+            if not solve_all and best < nxt:
+                break
+        return best, hard, t, nxt
+
+    def feasible_below_next(j):
+        best, hard, t, nxt = need_at(j, False)
+        if best < nxt:
+            return True
+        if hard:
+            raise MinBudgetUnproven(
+                f"min_budget: at usable budget {t:.6g} a component leaves more than "
+                f"{EXACT_LIMIT} locations to the first and last flights",
+                lower=float(t) / (1 - inst.reserve), upper=np.inf, reason="first/last flights")
+        return False
+
+    lo, hi = 0, len(T) - 1
+    if not feasible_below_next(hi):
+        return np.inf
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if feasible_below_next(mid):
+            hi = mid
+        else:
+            lo = mid + 1
+    best, hard, t, nxt = need_at(lo, True)
+    value = max(float(t), best)
+    if hard and min(hard) < value:
+        raise MinBudgetUnproven(
+            f"min_budget: a component with more than {EXACT_LIMIT} locations for the first "
+            f"and last flights may give less than {value:.6g}",
+            lower=max(float(t), min(hard)) / (1 - inst.reserve),
+            upper=value / (1 - inst.reserve), reason="first/last flights")
+    return value
+
+
+def _need(ds, D, dK, dsK) -> float:
+    """``min over S_1 + S_2 = R of max(f(S_1), f(S_2))`` for one component."""
+    q = len(ds)
+    if q == 0:
+        return float(dsK)
+    f = _paths(ds, D, dK)
+    f[0] = dsK
+    full = (1 << q) - 1
+    S = np.arange(full + 1)
+    return float(np.min(np.maximum(f[S], f[full ^ S])))
+
+
+# ------------------------------------------------------------------- leg model
+def _leg_adjacency(inst, X, B) -> np.ndarray:
+    """Which points of ``X`` (s first) may be consecutive in a leg-model tour at budget B."""
+    A = distance_matrix(X) <= B
+    if inst.k:
+        S = inst.stations
+        i, j = np.nonzero(np.triu(distance_matrix(S) <= B, 1))
+        g = csr_matrix((np.ones(len(i)), (i, j)), shape=(inst.k, inst.k))
+        ncomp, lab = connected_components(g, directed=False)
+        near = distance_matrix(X, S) <= B
+        att = np.zeros((len(X), ncomp), bool)
+        for c in range(ncomp):
+            att[:, c] = near[:, lab == c].any(axis=1)
+        A |= (att.astype(np.int64) @ att.T.astype(np.int64)) > 0
+    np.fill_diagonal(A, False)
+    return A
+
+
+def _necessary(A) -> bool:
+    if len(A) == 2:
+        return bool(A[0, 1])
+    if A.sum(axis=1).min() < 2:
+        return False
+    return connected_components(csr_matrix(A), directed=False)[0] == 1
+
+
+def _found_cycle(A) -> bool:
+    """A Hamiltonian cycle found heuristically: a tour of cost 0 on the non-adjacency matrix."""
+    from ..tour import tour
+
+    D = np.where(A, 0.0, 1.0)
+    np.fill_diagonal(D, 0.0)
+    return tour(D, method="local-search", metric="precomputed", seed=0).cost == 0
+
+
+@numba.njit(cache=True)
+def _hamiltonian(A):
+    """Exact Hamiltonian-cycle test (Held-Karp over subsets containing vertex 0)."""
+    n = A.shape[0]
+    full = 1 << n
+    reach = np.zeros((full, n), np.bool_)
+    reach[1, 0] = True
+    for S in range(1, full, 2):
+        for w in range(n):
+            if not reach[S, w]:
+                continue
+            for x in range(1, n):
+                if not (S >> x) & 1 and A[w, x]:
+                    reach[S | (1 << x), x] = True
+    for w in range(1, n):
+        if reach[full - 1, w] and A[w, 0]:
+            return True
+    return False
+
+
+def _leg_min_budget(inst, L) -> float:
+    X = np.vstack([inst.start[None, :], L])
+    parts = [distance_matrix(X)[np.triu_indices(len(X), 1)]]
+    if inst.k:
+        parts += [distance_matrix(X, inst.stations).ravel(),
+                  distance_matrix(inst.stations)[np.triu_indices(inst.k, 1)]]
+    T = np.unique(np.concatenate(parts))
+
+    def first(pred, lo, hi):
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if pred(T[mid]):
+                hi = mid
+            else:
+                lo = mid + 1
+        return lo
+
+    adj = lambda t: _leg_adjacency(inst, X, t)  # noqa: E731
+    j = first(lambda t: _necessary(adj(t)), 0, len(T) - 1)
+    # on 2 or 3 points the necessary test (adjacent; a triangle) is sufficient
+    if len(X) <= 3 or _found_cycle(adj(T[j])):
+        return float(T[j])
+    if len(L) <= EXACT_LIMIT:
+        return float(T[first(lambda t: _hamiltonian(adj(t)), j, len(T) - 1)])
+    hi = first(lambda t: _found_cycle(adj(t)), j, len(T) - 1)
+    raise MinBudgetUnproven(
+        f"min_budget (leg): {len(L)} locations; a plan exists at B = {T[hi]:.6g}, the "
+        f"necessary test fails below {T[j]:.6g}, and no Hamiltonian cycle was found in between",
+        lower=float(T[j]), upper=float(T[hi]), reason="hamiltonian cycle")
