@@ -323,10 +323,16 @@ def _point(points, i: int):
 
 def _route(ctx: BatteryContext, order, stops) -> Route:
     wps = [_point(ctx.points, int(order[0]))]
+    depot = ctx.k  # the charge node of s, when depot_charges
     for t, v in enumerate(order[1:]):
         if stops[t] is not None:
-            a, b = stops[t]
-            wps.extend(_waypoint(ctx, c) for c in ctx.graph.path(a, b))
+            path = ctx.graph.path(*stops[t])
+            # charging at s on leaving or on reaching it is no stop at all
+            if order[t] == 0 and path[0] == depot:
+                path = path[1:]
+            if v == 0 and path and path[-1] == depot:
+                path = path[:-1]
+            wps.extend(_waypoint(ctx, c) for c in path)
         wps.append(_point(ctx.points, int(v)))
     return Route.from_waypoints(wps)
 

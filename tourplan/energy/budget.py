@@ -448,20 +448,35 @@ def _leg_adjacency(inst, X, B) -> np.ndarray:
 
 
 def _necessary(A) -> bool:
-    if len(A) == 2:
+    """Tests every Hamiltonian graph passes: biconnected, and the edges forced by the
+    vertices of degree 2 give no vertex three of them and close no short cycle."""
+    n = len(A)
+    if n == 2:
         return bool(A[0, 1])
-    if A.sum(axis=1).min() < 2:
+    deg = A.sum(axis=1)
+    if deg.min() < 2:
         return False
-    return connected_components(csr_matrix(A), directed=False)[0] == 1
+    import networkx as nx
+
+    G = nx.from_numpy_array(A.astype(np.int8))
+    if not nx.is_biconnected(G):
+        return False
+    forced = nx.Graph()
+    for v in np.flatnonzero(deg == 2).tolist():
+        forced.add_edges_from((v, int(u)) for u in np.flatnonzero(A[v]))
+    if forced.number_of_edges() and max(d for _, d in forced.degree()) > 2:
+        return False
+    return not any(len(c) < n for c in nx.cycle_basis(forced))
 
 
-def _found_cycle(A) -> bool:
+def _found_cycle(A, tries: int = 4) -> bool:
     """A Hamiltonian cycle found heuristically: a tour of cost 0 on the non-adjacency matrix."""
     from ..tour import tour
 
     D = np.where(A, 0.0, 1.0)
     np.fill_diagonal(D, 0.0)
-    return tour(D, method="local-search", metric="precomputed", seed=0).cost == 0
+    return any(tour(D, method="local-search", metric="precomputed", seed=seed).cost == 0
+               for seed in range(tries))
 
 
 @numba.njit(cache=True)

@@ -1,0 +1,287 @@
+"""The battery model's optimal charging stops (energy="battery"), against brute force."""
+
+from functools import lru_cache
+from itertools import permutations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import tourplan as tp
+from tourplan.energy.battery import BatteryContext, battery_cost, route_battery
+from tourplan.energy.leg import route_legs
+from tourplan.flights import split_flights
+
+SLACK = 1e-9  # the simulator's relative slack
+
+
+def charge_nodes(inst):
+    nodes = [tuple(c) for c in inst.stations]
+    if inst.depot_charges:
+        nodes.append(tuple(inst.start))
+    return np.array(nodes, dtype=float).reshape(-1, 2)
+
+
+def leg_options(u, v, nodes, U):
+    """Every way to fly u -> v: straight, or through any simple sequence of charge nodes
+    whose inner hops and last hop fit one charge.  (first hop, length, charge on arrival
+    or None for straight)."""
+    d = lambda a, b: float(np.hypot(*(np.asarray(a) - np.asarray(b))))  # noqa: E731
+    out = [(d(u, v), d(u, v), None)]
+    lim = U * (1 + SLACK)
+    for r in range(1, len(nodes) + 1):
+        for seq in permutations(range(len(nodes)), r):
+            hops = [d(nodes[a], nodes[b]) for a, b in zip(seq[:-1], seq[1:], strict=True)]
+            last = d(nodes[seq[-1]], v)
+            if all(h <= lim for h in hops) and last <= lim:
+                first = d(u, nodes[seq[0]])
+                out.append((first, first + sum(hops) + last, U - last))
+    return out
+
+
+def brute_cost(inst, points, order):
+    """Shortest charging plan of ``order`` by exhaustive search over every leg's options
+    (memoised on the exact state (leg, charge), which determines the rest)."""
+    U = inst.usable_budget
+    nodes = charge_nodes(inst)
+    opts = [leg_options(points[a], points[b], nodes, U)
+            for a, b in zip(order[:-1], order[1:], strict=True)]
+
+    @lru_cache(maxsize=None)
+    def rest(t, e):
+        if t == len(opts):
+            return 0.0
+        best = np.inf
+        for first, length, arrive in opts[t]:
+            if first <= e + SLACK * U:
+                left = e - length if arrive is None else arrive
+                best = min(best, length + rest(t + 1, left))
+        return best
+
+    return rest(0, U)
+
+
+@st.composite
+def tiny(draw, max_locs=5, max_stations=4):
+    seed = draw(st.integers(0, 10**6))
+    rng = np.random.default_rng(seed)
+    m = draw(st.integers(1, max_locs))
+    k = draw(st.integers(0, max_stations))
+    pts = rng.uniform(0, 10, size=(m + 1, 2))
+    inst = tp.Instance(pois=pts[1:], radius=0.5, budget=draw(st.floats(3.0, 14.0)),
+                       stations=rng.uniform(0, 10, size=(k, 2)), start=pts[0],
+                       reserve=draw(st.sampled_from([0.0, 0.0, 0.1, 0.3])),
+                       depot_charges=draw(st.booleans()))
+    order = np.r_[0, rng.permutation(np.arange(1, m + 1)), 0]
+    return inst, pts, order
+
+
+@settings(max_examples=150)
+@given(tiny(max_locs=4, max_stations=3))
+def test_battery_equals_brute_force(case):
+    inst, pts, order = case
+    ref = brute_cost(inst, pts, order)
+    got = battery_cost(BatteryContext(inst, pts), order)
+    if np.isinf(ref):
+        assert np.isinf(got)
+        with pytest.raises(tp.InfeasibleError):
+            route_battery(inst, pts, order)
+        return
+    assert got == pytest.approx(ref, rel=1e-9)
+    res = route_battery(inst, pts, order)
+    assert res.cost == pytest.approx(ref, rel=1e-9)
+    assert res.route.length == pytest.approx(res.cost, rel=1e-9)
+    assert res.legs.sum() == pytest.approx(res.cost, rel=1e-9)
+    assert res.model == "battery" and res.status is tp.Status.OPTIMAL and res.gap == 0
+
+
+@settings(max_examples=25)
+@given(tiny(max_locs=6, max_stations=4))
+def test_battery_equals_brute_force_six_locations_four_stations(case):
+    inst, pts, order = case
+    ref = brute_cost(inst, pts, order)
+    got = battery_cost(BatteryContext(inst, pts), order)
+    assert (np.isinf(ref) and np.isinf(got)) or got == pytest.approx(ref, rel=1e-9)
+
+
+def test_brute_force_is_not_trivial():
+    """The brute force must see both straight legs and multi-station detours win."""
+    inst = tp.Instance(pois=[[10.0, 0.0]], radius=0.5, budget=4.0,
+                       stations=[[3.0, 0.0], [6.0, 0.0], [9.0, 1.0]], start=(0.0, 0.0))
+    pts = np.array([[0.0, 0.0], [10.0, 0.0]])
+    order = np.array([0, 1, 0])
+    # out: s -> 3 -> 6 -> 9,1 -> v (3 + 3 + sqrt10 + sqrt2), back the same way
+    one_way = 3 + 3 + np.sqrt(10) + np.sqrt(2)
+    assert brute_cost(inst, pts, order) == pytest.approx(2 * one_way)
+    res = route_battery(inst, pts, order)
+    assert res.cost == pytest.approx(2 * one_way)
+    assert [w.kind for w in res.route].count(tp.Kind.STATION) == 6
+    assert brute_cost(inst.replace(budget=3.0), pts, order) == np.inf
+
+
+def instance_from(inst, seed):
+    """A POI set around which the pipeline builds its own cover (for tp.plan)."""
+    rng = np.random.default_rng(seed)
+    return inst.replace(pois=rng.uniform(0, 10, size=(4, 2)), radius=1.2,
+                        budget=1.5 * inst.budget)
+
+
+@settings(max_examples=40)
+@given(tiny(max_locs=2, max_stations=4), st.integers(0, 1000))
+def test_every_battery_plan_passes_the_simulator(case, seed):
+    inst = instance_from(case[0], seed)
+    try:
+        plan = tp.plan(inst, tour="local-search", energy="battery")
+    except tp.InfeasibleError:
+        # the DP is exact, so the brute force must agree that the order is infeasible
+        pts = np.vstack([inst.start, tp.cover(inst.pois, inst.radius).centres])
+        order = tp.tour(pts, method="local-search").order
+        assert brute_cost(inst, pts, order) == np.inf
+        return
+    sim = tp.simulate(plan, "battery")
+    assert sim.feasible, sim.problems
+    assert sim.length == pytest.approx(plan.length, rel=1e-9)
+    assert sim.max_between_charges <= inst.usable_budget * (1 + 1e-9)
+    # and a tampered plan is rejected: drop its charging stops
+    stations = plan.route.mask(tp.Kind.STATION)
+    if inst.depot_charges:
+        stations[1:-1] |= plan.route.mask(tp.Kind.START)[1:-1]
+    if stations.any():
+        keep = ~stations
+        stripped = tp.Route(plan.route.codes[keep], plan.route.indices[keep],
+                            plan.route.points[keep])
+        fake = _with_route(plan, stripped)
+        assert not tp.simulate(fake, "battery").feasible
+
+
+def _with_route(plan, route):
+    import dataclasses
+
+    return dataclasses.replace(plan, route=route, length=route.length)
+
+
+def test_depot_charging_route_recharges_at_s():
+    # one station far away; s itself charges: the best plan comes home between the two far
+    # locations, and the simulator accepts a mid-route start waypoint as a recharge
+    inst = tp.Instance(pois=[[4.0, 0.0], [-4.0, 0.0]], radius=0.1, budget=9.0,
+                       stations=[[50.0, 50.0]], start=(0.0, 0.0), depot_charges=True)
+    pts = np.array([[0.0, 0.0], [4.0, 0.0], [-4.0, 0.0]])
+    order = np.array([0, 1, 2, 0])
+    res = route_battery(inst, pts, order)
+    assert res.cost == pytest.approx(16.0)
+    kinds = [w.kind for w in res.route]
+    assert kinds == [tp.Kind.START, tp.Kind.SERVICE, tp.Kind.START, tp.Kind.SERVICE,
+                     tp.Kind.START]
+    with pytest.raises(tp.InfeasibleError):
+        route_battery(inst.replace(depot_charges=False), pts, order)
+    plan = tp.plan(inst, tour="local-search", energy="battery")
+    assert tp.simulate(plan, "battery").feasible
+    # the same route replayed without depot charging runs out
+    assert not tp.simulate(_replan(plan, inst.replace(depot_charges=False)), "battery").feasible
+
+
+def _replan(plan, inst):
+    import dataclasses
+
+    return dataclasses.replace(plan, instance=inst)
+
+
+def test_reserve_is_honoured():
+    # 5 out and 5 back fits B = 10 only without reserve
+    inst = tp.Instance(pois=[[5.0, 0.0]], radius=0.1, budget=10.0, start=(0.0, 0.0))
+    pts = np.array([[0.0, 0.0], [5.0, 0.0]])
+    order = np.array([0, 1, 0])
+    assert route_battery(inst, pts, order).cost == pytest.approx(10.0)
+    with pytest.raises(tp.InfeasibleError):
+        route_battery(inst.replace(reserve=0.05), pts, order)
+    inst = inst.replace(budget=10.1)  # the grid cover's centre is 10.04 out and back
+    plan = tp.plan(inst, energy="battery")
+    assert tp.simulate(plan, "battery").feasible
+    assert not tp.simulate(_replan(plan, inst.replace(reserve=0.05)), "battery").feasible
+
+
+@settings(max_examples=40)
+@given(tiny(max_locs=6, max_stations=4))
+def test_battery_route_never_shorter_than_leg_route(case):
+    inst, pts, order = case
+    # the leg model may not pass through s, so compare without depot charging
+    inst = inst.replace(depot_charges=False)
+    try:
+        bat = route_battery(inst, pts, order)
+    except tp.InfeasibleError:
+        return
+    leg = route_legs(inst, pts, order)  # every battery leg is a leg-model path: never raises
+    assert bat.cost >= leg.cost * (1 - 1e-12)
+    assert np.all(bat.legs >= leg.legs * (1 - 1e-12))
+
+
+def test_infeasible_error_names_the_unservable_locations():
+    # stations near the origin; locations 1 and 3 are too far from any charge point
+    stations = [[0.0, 2.0], [2.0, 0.0]]
+    locs = np.array([[1.0, 1.0], [12.0, 0.0], [0.0, 3.0], [0.0, -11.0]])
+    inst = tp.Instance(pois=locs, radius=0.1, budget=10.0, stations=stations, start=(0.0, 0.0))
+    pts = np.vstack([inst.start, locs])
+    order = np.array([0, 1, 2, 3, 4, 0])
+    with pytest.raises(tp.InfeasibleError) as info:
+        route_battery(inst, pts, order)
+    err = info.value
+    assert [d["index"] for d in err.locations] == [1, 3]
+    # independent: the shortest charge point -> location -> charge point flight
+    for d in err.locations:
+        v = locs[d["index"]]
+        starts = [inst.start, *inst.stations]
+        ends = list(inst.stations) + [inst.start]
+        trips = [np.hypot(*(v - a)) + np.hypot(*(v - b)) for a in starts for b in ends
+                 if not (a is inst.start and b is inst.start)]
+        assert d["round_trip"] == pytest.approx(min(trips))
+        assert d["excess"] == pytest.approx(min(trips) - 10.0)
+        assert (d["x"], d["y"]) == tuple(v)
+    assert err.min_budget is not None and err.min_budget > 10.0
+    assert "location 1 (12, 0)" in str(err)
+    # at the minimum budget this order is not necessarily feasible, but some order is
+    fixed = route_battery(inst.replace(budget=err.min_budget * 1.5), pts, order)
+    assert fixed.cost > 0
+
+
+def test_order_infeasible_but_locations_fine():
+    # location 1 is reachable only on a flight from s (s -> v1 -> c is 8, c -> v1 -> c is 14):
+    # flown first it works, in the middle of the order it cannot be served
+    inst = tp.Instance(pois=[[-1.0, 0.0], [6.0, 2.0], [6.0, -2.0]], radius=0.1, budget=10.0,
+                       stations=[[6.0, 0.0]], start=(0.0, 0.0))
+    pts = np.vstack([inst.start, inst.pois])
+    good = np.array([0, 1, 2, 3, 0])
+    bad = np.array([0, 2, 1, 3, 0])
+    res = route_battery(inst, pts, good)
+    assert res.cost == pytest.approx(brute_cost(inst, pts, good))
+    assert tp.simulate(_fake_plan(inst, pts, res.route), "battery").feasible
+    assert brute_cost(inst, pts, bad) == np.inf
+    with pytest.raises(tp.InfeasibleError) as info:
+        route_battery(inst, pts, bad)
+    err = info.value
+    assert err.locations == []
+    assert err.min_budget is not None and err.min_budget <= 10.0
+    assert err.details["position"] == 2 and err.details["leg"] == (1, 3) and "cannot" in str(err)
+
+
+def _fake_plan(inst, pts, route):
+    class P:
+        pass
+
+    p = P()
+    p.instance, p.locations, p.route, p.length, p.energy_model = (
+        inst, pts[1:], route, route.length, "battery")
+    return p
+
+
+def test_paper_size_plan_is_feasible_and_flights_add_up():
+    inst = tp.Instance.paper(n=1000, budget_pct=25, stations_pct=7, seed=0)
+    plan = tp.plan(inst, tour="local-search", energy="battery")
+    sim = tp.simulate(plan, "battery")
+    assert sim.feasible and plan.energy.model == "battery"
+    assert plan.length >= tp.plan(inst, tour="local-search", energy="leg").length
+    flights = split_flights(inst, plan.route)
+    assert sum(f.length for f in flights) == pytest.approx(plan.length, rel=1e-12)
+    assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)
+    assert all(f.charge_left >= inst.reserve * inst.budget - 1e-9 for f in flights)
+    assert max(f.energy for f in flights) == pytest.approx(sim.max_between_charges)

@@ -1,0 +1,95 @@
+"""A route split at its charging stops: the flights a robot makes on one charge each.
+
+A *flight* runs from a charge (leaving ``s`` full, or a charging stop) to the
+next charging stop or the final arrival at ``s``.  Charging stops are the
+station waypoints, and mid-route ``start`` waypoints when
+``inst.depot_charges``, the same rule as :func:`tourplan.simulate`'s battery
+replay, so the energies of the flights are what the simulator checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .route import Kind, Route
+
+__all__ = ["Flight", "split_flights"]
+
+
+@dataclass(frozen=True, eq=False)
+class Flight:
+    """One flight of a route, from one charge to the next.
+
+    Attributes
+    ----------
+    start, stop
+        Indices of its first and last waypoint in the route (both included:
+        a charging stop ends one flight and starts the next).
+    waypoints
+        ``route[start:stop + 1]`` as a :class:`~tourplan.route.Route`.
+    length
+        Distance flown.
+    energy
+        Energy used: the distance flown (the battery model drains by distance).
+    charge_left
+        Charge on landing, ``B - energy`` (the reserve ``reserve * B`` is part
+        of it; it is ``>= reserve * B`` on a feasible route).
+    from_kind, to_kind
+        Kind of the first and last waypoint (``START`` or ``STATION``, and
+        ``SERVICE`` only for a route that does not end at ``s``).
+    """
+
+    start: int
+    stop: int
+    waypoints: Route
+    length: float
+    energy: float
+    charge_left: float
+    from_kind: Kind
+    to_kind: Kind
+
+    @property
+    def services(self) -> np.ndarray:
+        """Indices of the service locations visited on this flight."""
+        return self.waypoints.indices[self.waypoints.mask(Kind.SERVICE)]
+
+
+def split_flights(inst, route: Route) -> list[Flight]:
+    """Split ``route`` at its charging stops.
+
+    Parameters
+    ----------
+    inst
+        The instance (``budget``, and ``depot_charges``: whether a mid-route
+        pass through ``s`` recharges).
+    route
+        The route, e.g. ``plan.route``.
+
+    Returns
+    -------
+    list of Flight
+        In travel order; their lengths add up to the route's length.  Empty
+        for a route of fewer than two waypoints.
+    """
+    w = len(route)
+    if w < 2:
+        return []
+    charge = route.mask(Kind.STATION).copy()
+    if inst.depot_charges:
+        charge |= route.mask(Kind.START)
+    cuts = np.flatnonzero(charge[1:-1]) + 1
+    bounds = np.r_[0, cuts, w - 1]
+    seg = route.segments()
+    csum = np.r_[0.0, np.cumsum(seg)]
+    kinds = route.kinds()
+    out = []
+    for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
+        # several charging stops in a row make zero-waypoint flights of a hop each
+        length = float(csum[b] - csum[a])
+        part = Route(route.codes[a:b + 1], route.indices[a:b + 1], route.points[a:b + 1])
+        out.append(Flight(start=a, stop=b, waypoints=part, length=length, energy=length,
+                          charge_left=float(inst.budget - length), from_kind=kinds[a],
+                          to_kind=kinds[b]))
+    return out
