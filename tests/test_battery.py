@@ -143,6 +143,12 @@ def test_every_battery_plan_passes_the_simulator(case, seed):
     assert sim.feasible, sim.problems
     assert sim.length == pytest.approx(plan.length, rel=1e-9)
     assert sim.max_between_charges <= inst.usable_budget * (1 + 1e-9)
+    flights = split_flights(inst, plan.route)
+    assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)
+    assert min(f.charge_left for f in flights) >= inst.reserve * inst.budget - 1e-9
+    assert max(f.energy for f in flights) == pytest.approx(sim.max_between_charges, rel=1e-12)
+    assert flights[0].start == 0 and flights[-1].stop == len(plan.route) - 1
+    assert all(a.stop == b.start for a, b in zip(flights[:-1], flights[1:], strict=True))
     # and a tampered plan is rejected: drop its charging stops
     stations = plan.route.mask(tp.Kind.STATION)
     if inst.depot_charges:
@@ -285,3 +291,20 @@ def test_paper_size_plan_is_feasible_and_flights_add_up():
     assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)
     assert all(f.charge_left >= inst.reserve * inst.budget - 1e-9 for f in flights)
     assert max(f.energy for f in flights) == pytest.approx(sim.max_between_charges)
+
+
+def test_flights_split_at_stations_and_at_s_when_it_charges():
+    wps = [("start", 0, 0, 0), ("service", 0, 3, 0), ("station", 0, 3, 4), ("station", 1, 0, 4),
+           ("start", 0, 0, 0), ("service", 1, 0, -2), ("start", 0, 0, 0)]
+    route = tp.Route.from_waypoints(wps)
+    inst = tp.Instance(pois=[[3.0, 0.0]], radius=1.0, budget=10.0, stations=[[3, 4], [0, 4]],
+                       reserve=0.1)
+    fl = split_flights(inst, route)
+    assert [(f.start, f.stop) for f in fl] == [(0, 2), (2, 3), (3, 6)]
+    assert [f.length for f in fl] == pytest.approx([7.0, 3.0, 8.0])
+    assert [f.charge_left for f in fl] == pytest.approx([3.0, 7.0, 2.0])
+    assert fl[2].services.tolist() == [1] and fl[0].to_kind is tp.Kind.STATION
+    fl = split_flights(inst.replace(depot_charges=True), route)
+    assert [(f.start, f.stop) for f in fl] == [(0, 2), (2, 3), (3, 4), (4, 6)]
+    assert fl[-1].from_kind is tp.Kind.START and fl[-1].length == pytest.approx(4.0)
+    assert split_flights(inst, tp.Route.from_waypoints(wps[:1])) == []
