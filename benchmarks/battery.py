@@ -19,9 +19,9 @@ charging that never changes the length.
 
 Usage::
 
-    python benchmarks/battery.py                 # the full table (minutes: frvcpy is slow)
-    python benchmarks/battery.py --quick         # n = 200 only, fewer seeds
-    python benchmarks/battery.py --frvcpy-max 3  # frvcpy on at most 3 routes per row
+    PYTHONPATH=. python benchmarks/battery.py    # the full table (minutes: frvcpy is slow)
+    PYTHONPATH=. python benchmarks/battery.py --quick          # n = 200 only, 3 seeds
+    PYTHONPATH=. python benchmarks/battery.py --frvcpy-max 3   # frvcpy on 3 seeds per row
 """
 
 from __future__ import annotations
@@ -134,9 +134,15 @@ def main():
             rows = []
             frv_left = args.frvcpy_max
             for seed in range(seeds):
-                rows.append(one(n, bpct, cpct, seed, frv_left > 0))
-                if "paper_frv" in rows[-1]:
-                    frv_left -= 1
+                # frvcpy on the first seed (whatever it is) and on the first seeds whose
+                # routes admit a plan (where the lengths can be compared)
+                row = one(n, bpct, cpct, seed, False)
+                if frv_left > 0 and (seed == 0 or np.isfinite(row["paper_bat"])
+                                     or np.isfinite(row["ls_bat"])):
+                    row = one(n, bpct, cpct, seed, True)
+                    frv_left -= seed > 0 or np.isfinite(row["paper_bat"]) or np.isfinite(
+                        row["ls_bat"])
+                rows.append(row)
             print(_line(n, bpct, cpct, rows), flush=True)
 
 
@@ -158,10 +164,10 @@ def _line(n, bpct, cpct, rows):
            for r in rows for nm in ("paper", "ls") if f"{nm}_frv" in r]
     if frv:
         ratios = [f[0] for f in frv]
-        diffs = [f[1] - f[2] for f in frv if np.isfinite(f[1]) or np.isfinite(f[2])]
+        diffs = [f[1] - f[2] for f in frv if np.isfinite(f[1]) and np.isfinite(f[2])]
         agree_inf = all(np.isfinite(f[1]) == np.isfinite(f[2]) for f in frv)
-        worst = max((d for d in diffs if np.isfinite(d)), default=float("nan"))
-        fcol = (f"{len(frv)}, {min(ratios):.0f}-{max(ratios):.0f}x, {worst:+.2e}"
+        worst = f"{max(diffs):+.3g} ({len(diffs)} feasible)" if diffs else "all infeasible"
+        fcol = (f"{len(frv)}, {min(ratios):.0f}-{max(ratios):.0f}x, {worst}"
                 + ("" if agree_inf else " (feasibility differs!)"))
     else:
         fcol = "-"
