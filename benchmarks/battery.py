@@ -74,8 +74,13 @@ def timed(fn, *args, repeat=3):
     return out, best
 
 
-def one(n, bpct, cpct, seed, frv: bool):
+def one(n, bpct, cpct, seed, frv: bool, station_at_s: bool = False):
     inst = tp.Instance.paper(n=n, budget_pct=bpct, stations_pct=cpct, seed=seed)
+    if station_at_s:
+        # frvcpy asks every node to be left with the energy to reach its nearest station
+        # (solver._compute_min_soc_at_departure), s included; with a station at s that
+        # rule is implied by ours, so both solve the same problem
+        inst = inst.replace(stations=np.vstack([inst.stations, inst.start]))
     cov = tp.cover(inst.pois, inst.radius, method="fastcover+")
     pts = np.vstack([inst.start, cov.centres])
     row = {"m": len(cov.centres)}
@@ -117,11 +122,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--station-at-s", action="store_true",
+                    help="add a station at s (frvcpy's model and ours then coincide)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=None)
+    ap.add_argument("--budgets", type=float, nargs="+", default=None,
+                    help="B %% values (with C = 7 %%) instead of the default grid")
     ap.add_argument("--frvcpy-max", type=int, default=1,
                     help="seeds per row whose two routes frvcpy solves (it is slow)")
     args = ap.parse_args()
-    sizes = (200,) if args.quick else (200, 1000)
+    sizes = args.sizes or ((200,) if args.quick else (200, 1000))
     configs = [(b, c) for b in (8, 10) for c in (5, 7)] + [(15, 7), (20, 7), (25, 7)]
+    if args.budgets:
+        configs = [(b, 7) for b in args.budgets]
     # warm the compiled kernels so no row pays for compilation
     one(30, 20, 7, 0, False)
     print("| n | B % | C % | seeds | m | leg feasible | battery feasible | B*/B leg | "
@@ -136,10 +148,10 @@ def main():
             for seed in range(seeds):
                 # frvcpy on the first seed (whatever it is) and on the first seeds whose
                 # routes admit a plan (where the lengths can be compared)
-                row = one(n, bpct, cpct, seed, False)
+                row = one(n, bpct, cpct, seed, False, args.station_at_s)
                 if frv_left > 0 and (seed == 0 or np.isfinite(row["paper_bat"])
                                      or np.isfinite(row["ls_bat"])):
-                    row = one(n, bpct, cpct, seed, True)
+                    row = one(n, bpct, cpct, seed, True, args.station_at_s)
                     frv_left -= seed > 0 or np.isfinite(row["paper_bat"]) or np.isfinite(
                         row["ls_bat"])
                 rows.append(row)

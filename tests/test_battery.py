@@ -1,6 +1,6 @@
 """The battery model's optimal charging stops (energy="battery"), against brute force."""
 
-from functools import lru_cache
+from functools import cache
 from itertools import permutations
 
 import numpy as np
@@ -48,7 +48,7 @@ def brute_cost(inst, points, order):
     opts = [leg_options(points[a], points[b], nodes, U)
             for a, b in zip(order[:-1], order[1:], strict=True)]
 
-    @lru_cache(maxsize=None)
+    @cache
     def rest(t, e):
         if t == len(opts):
             return 0.0
