@@ -102,6 +102,8 @@ def one(n, bpct, cpct, seed, frv: bool, station_at_s: bool = False):
         row[f"{name}_bat"] = cost
         row[f"{name}_t_dp"] = t_dp
         if np.isfinite(cost):
+            # a feasible order proves a plan exists: min_budget must agree
+            assert not row["B*_battery"] > 1 + 1e-9, (n, bpct, cpct, seed)
             res, t_full = timed(route_battery, inst, pts, order)
             row[f"{name}_t_full"] = t_full
             assert tp.simulate(_plan(inst, cov, order, res), "battery").feasible
