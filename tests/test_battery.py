@@ -162,9 +162,8 @@ def test_every_battery_plan_passes_the_simulator(case, seed):
 
 
 def _with_route(plan, route):
-    import dataclasses
 
-    return dataclasses.replace(plan, route=route, length=route.length)
+    return plan.with_state(route=route, length=route.length)
 
 
 def test_depot_charging_route_recharges_at_s():

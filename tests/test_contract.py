@@ -253,7 +253,10 @@ def _module_graph():
 def test_import_graph_runs_one_way():
     graph = _module_graph()
     for mod, deps in graph.items():
-        if mod.startswith("tourplan"):
+        parts = mod.split(".")
+        # the core and the stages never import formulations (the front ends above both may)
+        if mod.startswith("tourplan") and (len(parts) < 2 or parts[1] in CORE | STAGES
+                                           | {"plan", "pipeline", "io"}):
             assert not any(d.startswith("formulations") for d in deps), (mod, deps)
         parts = mod.split(".")
         if len(parts) == 2 and parts[1] in CORE:

@@ -109,8 +109,9 @@ def test_no_stations_and_short_legs_need_no_charging():
 
 
 def test_unknown_energy_method():
-    with pytest.raises(ValueError, match="unknown energy method 'x'; valid: leg, leg-astar"):
+    with pytest.raises(ValueError, match="unknown energy method 'x'; valid: .*battery.*leg") as e:
         tp.plan(tp.Instance.paper(n=10), energy="x")
+    assert all(name in str(e.value) for name in tp.ENERGY_METHODS.names())
 
 
 @pytest.mark.parametrize("method", ["leg", "leg-astar"])

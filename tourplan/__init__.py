@@ -9,6 +9,7 @@ True
 
 from .cover import COVER_METHODS, cover
 from .energy import ENERGY_METHODS
+from .energy.budget import MinBudgetUnproven, diagnose, min_budget
 from .errors import FormatError, InfeasibleError, MethodError, NoSolutionError, TourplanError
 from .instance import Instance
 from .io import load, save
@@ -60,6 +61,9 @@ __all__ = [
     "NoSolutionError",
     "State",
     "relocate",
+    "min_budget",
+    "diagnose",
+    "MinBudgetUnproven",
     "RELOCATE_METHODS",
     "STAGES",
     "PIPELINE",

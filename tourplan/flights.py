@@ -55,6 +55,18 @@ class Flight:
         """Indices of the service locations visited on this flight."""
         return self.waypoints.indices[self.waypoints.mask(Kind.SERVICE)]
 
+    def __repr__(self) -> str:
+        return (f"Flight(waypoints {self.start}-{self.stop}, {self.from_kind.value} -> "
+                f"{self.to_kind.value}, {len(self.services)} services, length "
+                f"{self.length:.6g}, charge left {self.charge_left:.6g})")
+
+    def to_dict(self) -> dict:
+        """JSON form (the waypoints are the route's ``start..stop``)."""
+        return {"start": self.start, "stop": self.stop, "length": self.length,
+                "energy": self.energy, "charge_left": self.charge_left,
+                "from": self.from_kind.value, "to": self.to_kind.value,
+                "services": self.services.tolist()}
+
 
 def split_flights(inst, route: Route) -> list[Flight]:
     """Split ``route`` at its charging stops.

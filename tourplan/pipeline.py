@@ -133,9 +133,26 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
         raise ValueError(f"stage {name!r} needs {', '.join(missing)} from an earlier stage")
     result, new = stage.apply(inst, state, method, options)
     if result.status is Status.INFEASIBLE:
+        locations, min_budget, why = [], None, ""
+        model = getattr(result, "model", None)
+        if name == "energy" and model in ("leg", "battery"):
+            # say which locations cannot be served and what budget would do
+            from .energy.budget import MinBudgetUnproven, diagnose
+            from .energy.budget import min_budget as budget_of
+
+            locations = diagnose(inst, state.locations, model)
+            try:
+                min_budget = budget_of(inst, state.locations, model)
+            except MinBudgetUnproven:
+                min_budget = None
+            why = (f"; {len(locations)} location(s) cannot be served on their own"
+                   if locations else "") + (f"; the smallest budget with a plan is "
+                                            f"{min_budget:.6g} (B = {inst.budget:.6g})"
+                                            if min_budget is not None else "")
         raise InfeasibleError(f"{name} method {result.method!r} proved that no solution exists"
                               + (f" (bound {result.bound:.6g})" if result.bound is not None
-                                 else ""), result=result)
+                                 else "") + why,
+                              locations=locations, min_budget=min_budget, result=result)
     if not result.status.has_solution:
         raise NoSolutionError(f"{name} method {result.method!r} ended without a solution "
                               f"(status {result.status.value}); give it more time "
