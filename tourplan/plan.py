@@ -152,7 +152,15 @@ class Plan:
         def line(r):
             return "  ".join(x.ljust(w) for x, w in zip(r, widths, strict=True)).rstrip()
 
-        return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)])
+        flights = self.flights()
+        tail = ""
+        if flights:
+            longest = max(f.length for f in flights)
+            least = min(f.charge_left for f in flights)
+            tail = (f"\n{len(flights)} flight(s) between charges: longest {longest:.4g} "
+                    f"(= {longest / self.instance.budget:.2f} B), least charge on landing "
+                    f"{least:.4g}")
+        return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)]) + tail
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
@@ -168,6 +176,7 @@ class Plan:
             "stages": [{"stage": name, "result": res.to_dict()}
                        for name, res in self.results.items()],
             "runtimes": self.runtimes,
+            "flights": [f.to_dict() for f in self.flights()],
         })
 
     def to_json(self, indent: int | None = 1) -> str:
@@ -191,8 +200,9 @@ class Plan:
         missing = [k for k in ("instance", "state", "stages") if k not in data]
         if missing:
             raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
+        # "flights" is derived from the route (written for readers of the file), not read back
         unknown = sorted(set(data) - {"format", "version", "instance", "state", "stages",
-                                      "runtimes"})
+                                      "runtimes", "flights"})
         if unknown:
             raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
         inst = Instance.from_dict(data["instance"], where=f"{where}: instance")
