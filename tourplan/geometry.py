@@ -17,6 +17,16 @@ rounding of coordinates far from the origin.  Inputs whose coordinates are so
 large relative to ``r`` that the second term would exceed ``1e-6 * r`` are
 rejected (:data:`MAX_SCALE_RATIO`): there, distances of the order of ``r``
 cannot be resolved in double precision.
+
+Range of numbers
+----------------
+Every coordinate must satisfy ``|x| <= MAX_COORD`` (``1e150``), so that a
+squared distance ``dx^2 + dy^2`` can never overflow (``(2e150)^2 * 2 < 1.8e308``);
+lengths (radius, budget) must lie in ``[MIN_LENGTH, MAX_COORD]``
+(``MIN_LENGTH = 1e-150``, so their squares never underflow to 0), and the
+budget must be within ``MAX_LENGTH_RATIO`` (``1e12``) of the radius either
+way: beyond that one of the two is below the rounding of the other.
+:func:`check_time_limit` is the one check of every solver's ``time_limit``.
 """
 
 from __future__ import annotations
@@ -33,11 +43,22 @@ __all__ = [
     "check_scale",
     "distance_matrix",
     "MAX_SCALE_RATIO",
+    "MAX_COORD",
+    "MIN_LENGTH",
+    "MAX_LENGTH_RATIO",
+    "check_length",
+    "check_ratio",
+    "check_time_limit",
+    "MAX_TIME_LIMIT",
 ]
 
 REL_TOL = 1e-9
 EPS = np.finfo(float).eps
 MAX_SCALE_RATIO = 1e-6 / (64 * EPS)  # ~7e7: max |coordinate| / r that is resolved
+MAX_COORD = 1e150  # squared distances of such coordinates stay finite
+MIN_LENGTH = 1e-150  # squared lengths stay > 0
+MAX_LENGTH_RATIO = 1e12  # budget / radius (and radius / budget) that is resolved
+MAX_TIME_LIMIT = 1e9  # seconds (~32 years): larger values are a unit mistake
 
 
 def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
@@ -51,6 +72,9 @@ def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
     """
     try:
         arr = np.array(value, dtype=float, copy=True)
+    except OverflowError:
+        raise ValueError(f"{name} holds a number out of range (coordinates must be at most "
+                         f"{MAX_COORD:g} in absolute value)") from None
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be an array of (x, y) numbers, got {_short(value)}") from exc
     if arr.size == 0:
@@ -66,32 +90,98 @@ def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
             f"{name}[{i}] is not finite: ({arr[i, 0]!r}, {arr[i, 1]!r})"
             + (f" ({int(bad.sum())} such rows)" if bad.sum() > 1 else "")
         )
+    _check_magnitude(arr, name)
     arr.setflags(write=False)
     return arr
+
+
+def _check_magnitude(arr: np.ndarray, name: str) -> None:
+    if arr.size and np.abs(arr).max() > MAX_COORD:
+        flat = np.abs(arr).reshape(len(arr), -1).max(axis=1) if arr.ndim > 1 else np.abs(arr)
+        i = int(np.argmax(flat > MAX_COORD))
+        where = f"{name}[{i}]" if arr.ndim > 1 else name
+        row = arr[i] if arr.ndim > 1 else arr
+        raise ValueError(f"{where} = {tuple(float(v) for v in row)} is out of "
+                         f"range: coordinates must be at most {MAX_COORD:g} in absolute value "
+                         f"(beyond, squared distances overflow)")
 
 
 def as_point(value, name: str) -> np.ndarray:
     """Validate one finite ``(x, y)`` point; return a read-only array of shape (2,)."""
     try:
         arr = np.array(value, dtype=float, copy=True)
+    except OverflowError:
+        raise ValueError(f"{name} holds a number out of range (coordinates must be at most "
+                         f"{MAX_COORD:g} in absolute value)") from None
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be an (x, y) pair of numbers, got {_short(value)}") from exc
     if arr.shape != (2,):
         raise ValueError(f"{name} must be an (x, y) pair, got shape {arr.shape}")
     if not np.isfinite(arr).all():
         raise ValueError(f"{name} is not finite: ({arr[0]!r}, {arr[1]!r})")
+    _check_magnitude(arr, name)
     arr.setflags(write=False)
     return arr
 
 
 def check_positive(value, name: str) -> float:
-    """Return ``value`` as a float, raising ValueError unless it is finite and > 0."""
+    """Return ``value`` as a float, raising ValueError unless it is a finite number > 0.
+
+    Booleans and strings are refused (``float("7")`` and ``float(True)`` would
+    silently accept them); integers too large for a float are out of range.
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{name} must be a number, got {_short(value)}")
     try:
         x = float(value)
+    except OverflowError:
+        raise ValueError(f"{name} is out of range: {str(value)[:40]}...") from None
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be a number, got {_short(value)}") from exc
     if not np.isfinite(x) or x <= 0:
         raise ValueError(f"{name} must be finite and > 0, got {x!r}")
+    return x
+
+
+def check_length(value, name: str) -> float:
+    """A positive length usable in squared distances: finite, in ``[MIN_LENGTH, MAX_COORD]``."""
+    x = check_positive(value, name)
+    if not (MIN_LENGTH <= x <= MAX_COORD):
+        raise ValueError(f"{name} = {x!r} is out of range: lengths must lie in "
+                         f"[{MIN_LENGTH:g}, {MAX_COORD:g}] (their squares must neither "
+                         f"overflow nor underflow)")
+    return x
+
+
+def check_ratio(a: float, b: float, name_a: str, name_b: str) -> None:
+    """Raise ValueError when ``a / b`` or ``b / a`` exceeds :data:`MAX_LENGTH_RATIO`."""
+    ratio = max(a / b, b / a)
+    if not ratio <= MAX_LENGTH_RATIO:
+        raise ValueError(f"{name_a} = {a!r} and {name_b} = {b!r} are {ratio:.3g} x apart, more "
+                         f"than {MAX_LENGTH_RATIO:g}: one is below the rounding of the other; "
+                         f"rescale the instance")
+
+
+def check_time_limit(value, name: str = "time_limit") -> float | None:
+    """The one check of a solver's time limit: None (no limit) or a finite number of seconds > 0.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the value: a boolean, a string, NaN, an infinity,
+        ``<= 0`` or more than :data:`MAX_TIME_LIMIT` seconds.
+    """
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number of seconds or None, got {value!r}")
+    try:
+        x = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name} must be a number of seconds or None, got {_short(value)}") from None
+    if not (np.isfinite(x) and 0 < x <= MAX_TIME_LIMIT):
+        raise ValueError(f"{name} must be finite and > 0 (at most {MAX_TIME_LIMIT:g} s), "
+                         f"got {value!r}")
     return x
 
 

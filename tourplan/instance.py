@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import FormatError
-from .geometry import as_point, as_points, check_positive, check_scale
+from .geometry import (as_point, as_points, check_length, check_positive, check_ratio,
+                       check_scale, coordinate_scale)
 from .serial import FORMAT_VERSION, check_header
 
 __all__ = ["Instance", "INSTANCE_FORMAT"]
@@ -56,7 +57,12 @@ class Instance:
     ------
     ValueError
         Naming the field and the bad value: non-finite coordinates, wrong shapes,
-        ``radius <= 0``, ``budget <= 0``, no POIs.
+        ``radius <= 0``, ``budget <= 0``, no POIs; and numbers out of the range
+        double precision resolves (:mod:`tourplan.geometry`): coordinates above
+        ``1e150`` in absolute value (squared distances would overflow), radius
+        or budget outside ``[1e-150, 1e150]`` or more than ``1e12`` x apart,
+        coordinates more than ``~7e7`` x the radius (distances of the order of
+        ``r`` are lost in their rounding).
 
     Examples
     --------
@@ -78,13 +84,22 @@ class Instance:
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "pois", as_points(self.pois, "Instance.pois", min_rows=1))
-        set_(self, "radius", check_positive(self.radius, "Instance.radius"))
-        set_(self, "budget", check_positive(self.budget, "Instance.budget"))
+        set_(self, "radius", check_length(self.radius, "Instance.radius"))
+        set_(self, "budget", check_length(self.budget, "Instance.budget"))
+        check_ratio(self.budget, self.radius, "Instance.budget", "Instance.radius")
         set_(self, "stations", as_points(self.stations, "Instance.stations"))
         set_(self, "start", as_point(self.start, "Instance.start"))
         if not isinstance(self.name, str):
             raise ValueError(f"Instance.name must be a string, got {self.name!r}")
         check_scale(self.pois, self.radius, "Instance.pois")
+        # stations and s are routed through too: the simulator compares them with the same
+        # tolerance, so they must be resolvable at the scale of the radius as well
+        check_scale(self.stations, self.radius, "Instance.stations")
+        check_scale(self.start, self.radius, "Instance.start")
+        scale = coordinate_scale(self.pois, self.stations, self.start)
+        if scale > 1e12 * self.budget:
+            raise ValueError(f"Instance.budget = {self.budget!r} is below the rounding of "
+                             f"coordinates up to {scale:.3g}; rescale the instance")
         try:
             reserve = float(self.reserve)
         except (TypeError, ValueError):

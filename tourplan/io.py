@@ -30,7 +30,7 @@ from .serial import FORMAT_VERSION, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_to_dict", "instance_from_dict",
-           "read_points_csv", "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
+           "read_points_csv", "read_json", "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
 
 
@@ -70,25 +70,76 @@ def save(obj, path: str | os.PathLike) -> Path:
 
 
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save`: an instance, a plan or a result.
+    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result.
+
+    Every malformed input is a :class:`FormatError` naming the file and, where
+    there is one, the field: text that is not UTF-8, invalid JSON (with line
+    and column), a CSV or other text where JSON is expected, nesting too deep
+    to read, numbers out of range (``1e400``, ``10**400``), numbers written as
+    strings or booleans, unknown formats, versions or fields.
 
     Raises
     ------
     FormatError
-        When the file is not valid JSON (with line and column), lacks a field,
-        or holds an invalid value (naming the field).
+        When the file is not a tourplan JSON file, lacks a field, or holds an
+        invalid value.
     OSError
-        When the file cannot be read.
+        When the file cannot be read (missing, a directory, no permission).
     """
     path = Path(path)
-    text = path.read_text()
+    data = read_json(path)
     try:
-        data = json.loads(text)
+        return from_dict(data, where=str(path))
+    except FormatError:
+        raise
+    except RecursionError:
+        raise FormatError(f"{path}: nested too deeply to be a tourplan file") from None
+    except (TypeError, ValueError, KeyError, IndexError, OverflowError, AttributeError) as exc:
+        # a reader that met a shape it did not expect: still the file's fault, not a crash
+        raise FormatError(f"{path}: malformed {type(exc).__name__}: {exc}") from None
+
+
+MAX_FILE_BYTES = 2 << 30
+"""Files larger than this (2 GiB) are refused before they are read."""
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """The JSON value in ``path``, with every way of not being JSON turned into FormatError."""
+    path = Path(path)
+    size = path.stat().st_size
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a directory, not a file", str(path))
+    if size > MAX_FILE_BYTES:
+        raise FormatError(f"{path}: {size} bytes is too large for a tourplan file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
+                          f"tourplan files are UTF-8 JSON") from None
+    head = text.lstrip()[:1]
+    if head and head not in "{[" and _looks_like_csv(text):
+        raise FormatError(f"{path}: this is a CSV file, not tourplan JSON; build an instance "
+                          f"from it with `tourplan instance {path.name} --radius R --budget B "
+                          f"[--stations STATIONS.csv] --out inst.json`")
+    try:
+        return json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
-        raise FormatError(
-            f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from exc
-    return from_dict(data, where=str(path))
+        raise FormatError(f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: "
+                          f"{exc.msg}") from None
+    except RecursionError:
+        raise FormatError(f"{path}: JSON nested too deeply to be a tourplan file") from None
+    except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
+        raise FormatError(f"{path}: invalid JSON: {exc}") from None
+
+
+def _no_constant(name: str):
+    raise FormatError(f"{name} is not a JSON number (tourplan files hold finite numbers only)")
+
+
+def _looks_like_csv(text: str) -> bool:
+    lines = [ln for ln in text.splitlines()[:5] if ln.strip() and not ln.lstrip().startswith("#")]
+    return bool(lines) and all("," in ln or "\t" in ln or ";" in ln for ln in lines)
 
 
 def from_dict(data: Any, where: str = "data"):
@@ -103,36 +154,52 @@ def from_dict(data: Any, where: str = "data"):
     return reader(data, where=where)
 
 
-def read_points_csv(path: str | os.PathLike) -> np.ndarray:
+def read_points_csv(path: str | os.PathLike, *, what: str = "points",
+                    allow_empty: bool = False) -> np.ndarray:
     """Read ``x, y`` rows from a CSV file (an optional header row is skipped).
+
+    Columns beyond the first two are ignored; ``#`` comment lines and blank
+    lines are skipped.  ``what`` names the rows in messages (``"POIs"``,
+    ``"stations"``); ``allow_empty`` accepts a file without rows (no stations).
 
     Raises
     ------
     FormatError
-        Naming the file and line of the first bad row.
+        Naming the file and line of the first bad row: not UTF-8, JSON given
+        where CSV is expected, too few columns, a cell that is not a number,
+        a number that is not finite.
     """
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a directory, not a file", str(path))
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
+                          f"expected a CSV of x, y rows") from None
+    if text.lstrip()[:1] in ("{", "["):
+        raise FormatError(f"{path}: this is JSON, not a CSV of x, y rows (an instance file? "
+                          f"pass it as the instance, not as {what})")
     rows = []
     header_allowed = True
-    with path.open(newline="") as fh:
-        for lineno, row in enumerate(csv.reader(fh), start=1):
-            cells = [c.strip() for c in row if c.strip() != ""]
-            if not cells or cells[0].startswith("#"):
+    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [c.strip() for c in row if c.strip() != ""]
+        if not cells or cells[0].startswith("#"):
+            continue
+        if len(cells) < 2:
+            raise FormatError(f"{path}:{lineno}: expected two columns x, y, got {row!r:.80}")
+        try:
+            x, y = float(cells[0]), float(cells[1])
+        except ValueError:
+            if header_allowed:
+                header_allowed = False
                 continue
-            if len(cells) < 2:
-                raise FormatError(f"{path}:{lineno}: expected two columns x, y, got {row!r}")
-            try:
-                rows.append((float(cells[0]), float(cells[1])))
-            except ValueError:
-                if header_allowed:
-                    header_allowed = False
-                    continue
-                raise FormatError(f"{path}:{lineno}: not a number in {row!r}") from None
-            header_allowed = False
-    if not rows:
-        raise FormatError(f"{path}: no points found")
-    pts = np.array(rows)
-    if not np.isfinite(pts).all():
-        i = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise FormatError(f"{path}: point {i} is not finite: {tuple(pts[i])}")
-    return pts
+            raise FormatError(f"{path}:{lineno}: not a number in {row!r:.80}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise FormatError(f"{path}:{lineno}: {what} must be finite, got {row!r:.80}")
+        rows.append((x, y))
+        header_allowed = False
+    if not rows and not allow_empty:
+        raise FormatError(f"{path}: no {what} found (expected x, y rows)")
+    return np.array(rows, dtype=float).reshape(-1, 2)
