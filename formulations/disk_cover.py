@@ -409,6 +409,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     """
     from tourplan.cover.candidates import build, csr_rows
     from tourplan.cover.greedy import greedy_cover
+    from tourplan.geometry import check_time_limit
     from tourplan.results import CoverResult, Status
 
     t0 = time.perf_counter()
@@ -416,10 +417,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     if unknown:
         raise TypeError(f"disk_cover.solve got unexpected option(s) {', '.join(sorted(unknown))}")
     pts, r = _validate(points, radius)
-    if time_limit is not None:
-        time_limit = float(time_limit)
-        if not (time_limit >= 0 and np.isfinite(time_limit)):
-            raise ValueError(f"time_limit must be finite and >= 0, got {time_limit!r}")
+    time_limit = check_time_limit(time_limit)
 
     cs = build(pts, r)
     groups = cs.comp_points()

@@ -56,6 +56,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
 
 from tourplan.distances import cycle_from_edges, distances, tour_length
+from tourplan.geometry import check_time_limit
 from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
@@ -442,6 +443,7 @@ def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
     """
     if method not in LOWER_BOUNDS:
         raise ValueError(f"unknown lower-bound method {method!r}; valid: {', '.join(LOWER_BOUNDS)}")
+    time_limit = check_time_limit(time_limit)
     with Stopwatch() as sw:
         value, complete = _lower_bound(X, method, metric, time_limit)
     return BoundResult(value=value, method=method, runtime=sw.elapsed,
@@ -622,9 +624,10 @@ def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed
         if verbose:
             print(f"[tsp.solve {sw.now:7.2f}s] {msg}")
 
+    time_limit = check_time_limit(time_limit)
     with Stopwatch() as sw:
         D = _matrix(X, metric)
-        deadline = None if time_limit is None else time.perf_counter() + float(time_limit)
+        deadline = None if time_limit is None else time.perf_counter() + time_limit
         small = trivial_tour(D)
         if small is not None:
             res = make_result(D, small, "exact", status=Status.OPTIMAL, bound=tour_length(D, small))

@@ -70,6 +70,8 @@ def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
         Naming ``name`` and the offending value: wrong shape, too few rows,
         non-numeric or non-finite entries.
     """
+    _refuse_text(value, name, "an array of (x, y) numbers")
+    _refuse_text(value, name, "an (x, y) pair of numbers")
     try:
         arr = np.array(value, dtype=float, copy=True)
     except OverflowError:
@@ -93,6 +95,17 @@ def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
     _check_magnitude(arr, name)
     arr.setflags(write=False)
     return arr
+
+
+def _refuse_text(value, name: str, what: str) -> None:
+    """Strings and booleans are not coordinates, although ``float()`` would take them."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError, OverflowError):
+        return  # ragged or huge: the float conversion reports it
+    if raw.dtype.kind in "USb" or (raw.dtype.kind == "O" and any(
+            isinstance(v, (str, bytes, bool, np.bool_)) for v in raw.reshape(-1)[:10**6])):
+        raise ValueError(f"{name} must be {what}, got {_short(value)} (text or booleans)")
 
 
 def _check_magnitude(arr: np.ndarray, name: str) -> None:

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .geometry import coordinate_scale, coverage_tolerance
+from .geometry import MAX_COORD, coordinate_scale, coverage_tolerance
 from .route import Kind
 
 __all__ = ["Simulation", "simulate", "MODELS"]
@@ -110,12 +110,21 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     inst = plan.instance
     B = inst.budget
     route = plan.route
+    bad = _numbers(plan)
+    if bad:
+        # NaN compares false with everything, so no later check could be trusted:
+        # report the numbers and nothing else
+        return Simulation(feasible=False, model=model, max_segment=float("nan"),
+                          max_between_charges=float("nan"), deficit=float("nan"),
+                          length=float("nan"), soc=np.full(len(route or ()), np.nan),
+                          problems=tuple(problems + bad))
     if len(route) < 2:
         problems.append(f"the route has {len(route)} waypoint(s); it must leave s and return")
     pts = route.points
     seg = route.segments() if len(route) >= 2 else np.zeros(0)
     length = float(seg.sum())
     problems += _structure(plan, pts, length)
+    problems += _results(plan, length)
 
     # the battery replay (also gives max_between_charges for the leg model's report)
     # s appears only at the two ends of a route, so whether s is also a station
@@ -149,6 +158,110 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     return Simulation(feasible=not problems, model=model, max_segment=max_segment,
                       max_between_charges=worst, deficit=deficit, length=length, soc=soc,
                       problems=tuple(problems))
+
+
+def _numbers(plan) -> list[str]:
+    """Every number the plan holds must be a finite number in the resolved range."""
+    out: list[str] = []
+    route = getattr(plan, "route", None)
+    if route is None or not hasattr(route, "points"):
+        return ["the plan has no route"]
+    arrays = {"route waypoint": route.points,
+              "location": getattr(plan, "locations", None)}
+    for what, arr in arrays.items():
+        if arr is None:
+            out.append(f"the plan has no {what}s")
+            continue
+        arr = np.asarray(arr, dtype=float).reshape(-1, 2)
+        fin = np.isfinite(arr).all(axis=1)
+        if not fin.all():
+            i = int(np.flatnonzero(~fin)[0])
+            out.append(f"{what} {i} has non-finite coordinates {tuple(arr[i].tolist())}")
+        elif len(arr) and np.abs(arr).max() > MAX_COORD:
+            i = int(np.argmax(np.abs(arr).max(axis=1)))
+            out.append(f"{what} {i} has coordinates out of range {tuple(arr[i].tolist())}")
+    length = getattr(plan, "length", None)
+    try:
+        ok = length is not None and not isinstance(length, bool) and np.isfinite(float(length))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        out.append(f"the plan's length {length!r} is not a finite number")
+    for stage, res in (getattr(plan, "results", None) or {}).items():
+        for field in ("cost", "bound"):
+            v = getattr(res, field, None)
+            if v is None:
+                continue
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                fv = float("nan")
+            if isinstance(v, bool) or not np.isfinite(fv):
+                out.append(f"the {stage} stage's {field} {v!r} is not a finite number")
+    return out
+
+
+def _results(plan, length: float) -> list[str]:
+    """The stage results a plan carries must agree with its state and with each other."""
+    out: list[str] = []
+    results = getattr(plan, "results", None) or {}
+    tol = 1e-9 * max(1.0, abs(length))
+    for stage, res in results.items():
+        cost, bound = getattr(res, "cost", None), getattr(res, "bound", None)
+        if cost is not None and cost < 0:
+            out.append(f"the {stage} stage claims a negative cost {cost!r}")
+        if cost is not None and bound is not None and \
+                float(bound) > cost + 1e-9 * max(1.0, abs(cost)):
+            out.append(f"the {stage} stage claims bound {float(bound)!r} above its cost {cost!r}")
+    energy = results.get("energy")
+    if energy is not None:
+        if abs(energy.cost - length) > tol:
+            out.append(f"the energy stage claims length {energy.cost:.9g}, the route is "
+                       f"{length:.9g} long")
+        legs = np.asarray(energy.legs, dtype=float)
+        if len(legs) and (abs(legs.sum() - length) > tol or (legs < 0).any()):
+            out.append(f"the energy stage's legs sum to {legs.sum():.9g}, the route is "
+                       f"{length:.9g} long")
+        er = energy.route
+        if er is not None and (len(er) != len(plan.route)
+                               or not np.array_equal(er.points, plan.route.points)
+                               or not np.array_equal(er.codes, plan.route.codes)
+                               or not np.array_equal(er.indices, plan.route.indices)):
+            out.append("the energy stage's route differs from the plan's route")
+        if energy.order is not None and not _same(energy.order, plan.order):
+            out.append("the energy stage chose another order than the plan's order")
+    cover = results.get("cover")
+    moved = "relocate" in results
+    if cover is not None:
+        centres = np.asarray(cover.centres, dtype=float).reshape(-1, 2)
+        if cover.cost != len(centres):
+            out.append(f"the cover stage claims {cover.cost!r} locations but holds "
+                       f"{len(centres)}")
+        if not moved and not _same(centres, plan.locations):
+            out.append("the cover stage's centres differ from the plan's locations")
+        if not moved and getattr(plan, "assignment", None) is not None and \
+                not _same(cover.assignment, plan.assignment):
+            out.append("the cover stage's assignment differs from the plan's assignment")
+    tour = results.get("tour")
+    if tour is not None and tour.order is not None:
+        order = np.asarray(tour.order)
+        pts = plan.points if hasattr(plan, "points") else None
+        if pts is not None and order.ndim == 1 and len(order) == len(pts) + 1 and \
+                order.min() >= 0 and order.max() < len(pts) and not moved:
+            cost = float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
+            if abs(cost - tour.cost) > 1e-9 * max(1.0, cost):
+                out.append(f"the tour stage claims cost {tour.cost:.9g}, its order is "
+                           f"{cost:.9g} long")
+            if (energy is None or energy.order is None) and not _same(order, plan.order):
+                out.append("the tour stage's order differs from the plan's order")
+        elif not moved:
+            out.append("the tour stage's order is not a closed tour over the plan's points")
+    return out
+
+
+def _same(a, b) -> bool:
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and np.array_equal(a, b)
 
 
 class _Trusted:

@@ -1,0 +1,215 @@
+"""Trust under bad input: mutated plan files, lying stage methods, overflow-range numbers.
+
+The mutation test takes one valid saved plan (the shipped example, with
+station stops) and changes one thing in its JSON: a number to NaN, an
+infinity, a huge or a moved value, a value to another type, a waypoint moved,
+dropped or duplicated, a station dropped, the budget raised.  Every mutant
+must be refused by ``tp.load`` (FormatError) or flagged by ``tp.simulate``
+against the trusted instance, under the plan's own model; nothing else may
+happen (no other exception, no silent pass).  Fields that carry no claim
+about the plan (``runtime``, ``runtimes``, ``method``) and bounds moved
+downwards (a weaker bound is still a bound) are not mutated.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import tourplan as tp
+from tourplan.geometry import check_time_limit
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+SKIP_KEYS = {"runtime", "runtimes", "method", "name"}
+
+
+@pytest.fixture(scope="module")
+def trusted():
+    return tp.load(EXAMPLES / "instance.json")
+
+
+@pytest.fixture(scope="module")
+def plan_dict(trusted):
+    p = tp.plan(trusted, tour="local-search")
+    assert p.n_charges > 0, "the example must route through stations"
+    assert tp.simulate(p, instance=trusted).feasible
+    return json.loads(p.to_json())
+
+
+def _leaves(obj, path=()):
+    """Paths to every scalar leaf of a JSON value (skipping claim-free keys)."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            if k not in SKIP_KEYS:
+                yield from _leaves(v, (*path, k))
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _leaves(v, (*path, i))
+    else:
+        yield path, obj
+
+
+def _set(obj, path, value):
+    for key in path[:-1]:
+        obj = obj[key]
+    obj[path[-1]] = value
+
+
+def _refused_or_flagged(text: str, tmp_path, trusted) -> str:
+    f = tmp_path / "mutant.json"
+    f.write_text(text)
+    try:
+        p = tp.load(f)
+    except tp.FormatError:
+        return "refused"
+    sim = tp.simulate(p, instance=trusted)
+    return "flagged" if not sim.feasible and sim.problems else "PASSED"
+
+
+NUMERIC_BAD = ["nan", "inf", "-inf", "1e400", "10**400", 1e308, -1e308, 1e151]
+TYPE_BAD = ["1.5", True, None, [], {}, [1.0, 2.0]]
+
+
+def _mutate_value(value, how, delta):
+    if isinstance(how, str) and how in RAW:
+        return how  # written raw into the text below
+    if how == "move":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            return 12345.0
+        return value + (delta if isinstance(value, float) else max(1, int(abs(delta))))
+    return how
+
+
+RAW = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity", "1e400": "1e400",
+       "10**400": "1" + "0" * 400}
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_every_mutated_field_is_refused_or_flagged(plan_dict, trusted, tmp_path, data):
+    leaves = list(_leaves(plan_dict))
+    path, value = data.draw(st.sampled_from(leaves), label="field")
+    if path[-1] == "bound":
+        # only a bound above the cost is checkable; lowering a bound keeps it valid
+        how = data.draw(st.sampled_from(["nan", "inf", "1e400", 1e308, "1.5", True, []]))
+    else:
+        how = data.draw(st.sampled_from(NUMERIC_BAD + TYPE_BAD + ["move"]), label="how")
+    delta = data.draw(st.sampled_from([-0.5, 0.25, 1.0, 3.0]), label="delta")
+    mutant = copy.deepcopy(plan_dict)
+    new = _mutate_value(value, how, delta)
+    if new == value and type(new) is type(value):
+        return
+    marker = "__MUTANT__"
+    raw = RAW.get(how) if isinstance(how, str) else None
+    _set(mutant, path, marker if raw else new)
+    text = json.dumps(mutant).replace(f'"{marker}"', raw or "")
+    verdict = _refused_or_flagged(text, tmp_path, trusted)
+    assert verdict != "PASSED", f"mutating {path} ({value!r} -> {how!r}) passed unnoticed"
+
+
+@pytest.mark.parametrize("edit", ["drop_station", "drop_service", "duplicate", "raise_budget",
+                                  "move_waypoint", "swap_two", "shorter_length", "drop_poi",
+                                  "station_to_service", "lower_radius"])
+def test_structural_mutants_are_flagged(plan_dict, trusted, tmp_path, edit):
+    m = copy.deepcopy(plan_dict)
+    route = m["state"]["route"]
+    kinds = [w[0] for w in route]
+    if edit == "drop_station":
+        del route[kinds.index("station")]
+    elif edit == "drop_service":
+        del route[kinds.index("service")]
+    elif edit == "duplicate":
+        route.insert(2, list(route[2]))
+    elif edit == "raise_budget":
+        m["instance"]["budget"] = 1000.0  # makes every route "feasible" in its own eyes
+    elif edit == "move_waypoint":
+        route[3][2] += 0.01
+    elif edit == "swap_two":
+        route[1], route[2] = route[2], route[1]
+    elif edit == "shorter_length":
+        m["state"]["length"] *= 0.5
+    elif edit == "drop_poi":
+        del m["instance"]["pois"][0]
+    elif edit == "station_to_service":
+        route[kinds.index("station")][0] = "service"
+    elif edit == "lower_radius":
+        m["instance"]["radius"] = 0.5
+    assert _refused_or_flagged(json.dumps(m), tmp_path, trusted) != "PASSED"
+
+
+def test_the_trusted_instance_is_what_counts(plan_dict, trusted, tmp_path):
+    m = copy.deepcopy(plan_dict)
+    m["instance"]["budget"] = 1000.0
+    (tmp_path / "p.json").write_text(json.dumps(m))
+    p = tp.load(tmp_path / "p.json")
+    # against its own (edited) instance the plan looks fine: only the trusted one shows it
+    assert tp.simulate(p, "battery").feasible
+    sim = tp.simulate(p, "battery", instance=trusted)
+    assert not sim.feasible and any("budget" in msg for msg in sim.problems)
+
+
+def test_nan_in_memory_is_flagged(plan_dict, trusted):
+    p = tp.Plan.from_dict(plan_dict)
+    pts = np.array(p.route.points)
+    pts[2, 0] = np.nan
+    bad = p.with_state(route=tp.Route(codes=p.route.codes, indices=p.route.indices, points=pts))
+    for model in ("leg", "battery"):
+        sim = tp.simulate(bad, model, instance=trusted)
+        assert not sim.feasible and "non-finite" in " ".join(sim.problems)
+    bad = p.with_state(length=float("nan"))
+    assert not tp.simulate(bad, "leg").feasible
+
+
+# ----------------------------------------------------------------------- overflow range
+BIG = [dict(pois=[[1e200, 0.0]]), dict(pois=[[0.0, -1e155]]), dict(stations=[[1e300, 1e300]]),
+       dict(start=(1e160, 0.0)), dict(radius=1e-200), dict(radius=1e200, budget=1e200),
+       dict(budget=1e20), dict(budget=1e-20), dict(pois=[[1e9, 0.0]]),
+       dict(stations=[[5e8, 0.0]]), dict(pois=[[10**400, 0]]), dict(budget=10**400),
+       dict(radius=True), dict(budget="7"), dict(pois=[["1", "2"]])]
+
+
+@pytest.mark.parametrize("change", BIG, ids=[str(sorted(c))[:40] + str(i) for i, c in enumerate(BIG)])
+def test_overflow_range_instances_are_refused(change):
+    kw = dict(pois=[[0.0, 0.0], [1.0, 1.0]], radius=1.0, budget=5.0, stations=[[2.0, 2.0]])
+    kw.update(change)
+    field = next(iter(change))
+    with pytest.raises(ValueError, match=f"Instance.{field}"):
+        tp.Instance(**kw)
+
+
+@pytest.mark.parametrize("solver", ["cover", "tour", "disk_cover", "tsp"])
+def test_solvers_refuse_overflow_range_points(solver):
+    from formulations import disk_cover, tsp
+
+    pts = np.array([[0.0, 0.0], [1e200, 1.0], [3.0, 1.0]])
+    call = {"cover": lambda: tp.cover(pts, 1.0), "tour": lambda: tp.tour(pts),
+            "disk_cover": lambda: disk_cover.solve(pts, 1.0), "tsp": lambda: tsp.solve(pts)}
+    with pytest.raises(ValueError, match="out of range"):
+        call[solver]()
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -1.0, 0.0, True, "10", 1e10])
+def test_time_limit_is_checked_the_same_everywhere(bad):
+    from formulations import disk_cover, tsp
+
+    pts = np.array([[0.0, 0.0], [1.0, 1.0], [3.0, 1.0], [2.0, 5.0]])
+    with pytest.raises(ValueError, match="time_limit"):
+        check_time_limit(bad)
+    with pytest.raises(ValueError, match="time_limit"):
+        disk_cover.solve(pts, 1.0, time_limit=bad)
+    with pytest.raises(ValueError, match="time_limit"):
+        tsp.solve(pts, time_limit=bad)
+    with pytest.raises(ValueError, match="time_limit"):
+        tsp.lower_bound(pts, time_limit=bad)
+
+
+def test_time_limit_accepts_positive_seconds():
+    assert check_time_limit(None) is None
+    assert check_time_limit(2) == 2.0 and math.isclose(check_time_limit(0.5), 0.5)
