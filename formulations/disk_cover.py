@@ -40,6 +40,7 @@ programs with quadratic objectives", arXiv:2405.12762, 2024.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import TYPE_CHECKING
 
@@ -53,7 +54,8 @@ if TYPE_CHECKING:
     from tourplan.cover.candidates import CandidateSet
     from tourplan.results import BoundResult, CoverResult
 
-__all__ = ["solve", "lower_bound", "ilp", "candidates", "packing", "LOWER_BOUNDS"]
+__all__ = ["solve", "lower_bound", "ilp", "candidates", "packing", "estimate_entries",
+           "LOWER_BOUNDS", "BUILD_RATE", "MAX_ENTRIES"]
 
 LOWER_BOUNDS = ("lp", "packing")
 # Integer objective: a dual bound within this of an integer proves that integer.
@@ -267,8 +269,8 @@ def _worker() -> None:
     os.dup2(2, 1)  # HiGHS's banner and any C-level output go to stderr, not the protocol
 
     for k, indptr, indices, n in job["models"]:
-        left = job["deadline"] - time.time()
-        if left <= 0:
+        left = None if job["deadline"] is None else job["deadline"] - time.time()
+        if left is not None and left <= 0:
             break
 
         def emit(msg, k=k):
@@ -283,18 +285,21 @@ def _worker() -> None:
 _WORKER_CMD = "from formulations.disk_cover import _worker; _worker()"
 # Seconds the worker may outlive the deadline (to report its end) before it is killed.
 _GRACE = 0.05
+# Without a time limit, models with more nonzeros than this run in the worker too, so that
+# Ctrl-C stops them at once (HiGHS in this process would see it only when it returns).
+_INPROCESS_NNZ = 20000
 
 
 def _solve_hard(models, time_limit, threads, on_message) -> None:
     """Solve the listed component models, passing HiGHS's messages to ``on_message(msg)``.
 
-    Without a time limit HiGHS runs in this process.  With one it runs in a
+    Without a time limit small models (:data:`_INPROCESS_NNZ`) run in this process.  With one it runs in a
     child process that is killed at the deadline: HiGHS checks its time limit
     only between steps, and on dense instances one root cut-separation round
     (the mod-k separator) can run for tens of seconds without a check.  The
     improving covers and dual bounds streamed before the kill are kept.
     """
-    if time_limit is None:
+    if time_limit is None and sum(len(mdl[2]) for mdl in models) <= _INPROCESS_NNZ:
         for k, indptr, indices, n in models:
             on_message({"k": k, "done": True, **_run_highs(indptr, indices, n, None, threads)})
         return
@@ -308,7 +313,7 @@ def _solve_hard(models, time_limit, threads, on_message) -> None:
     import threading
     from pathlib import Path
 
-    deadline = time.time() + time_limit
+    deadline = None if time_limit is None else time.time() + time_limit
     env = dict(os.environ)
     root = str(Path(__file__).resolve().parent.parent)
     env["PYTHONPATH"] = os.pathsep.join([root, *filter(None, [env.get("PYTHONPATH")])])
@@ -333,10 +338,14 @@ def _solve_hard(models, time_limit, threads, on_message) -> None:
             except BrokenPipeError:
                 pass  # the worker died early: reported below
             while True:
-                left = deadline + _GRACE - time.time()
+                # without a deadline, wake up twice a second so that Ctrl-C (KeyboardInterrupt)
+                # is seen at once; the finally clause then kills the worker
+                left = 0.5 if deadline is None else deadline + _GRACE - time.time()
                 try:
                     line = lines.get(timeout=max(left, 0.0))
                 except queue.Empty:
+                    if deadline is None:
+                        continue
                     break
                 if line is None:
                     break
@@ -354,7 +363,7 @@ def _solve_hard(models, time_limit, threads, on_message) -> None:
 
 
 def solve(points, radius: float, *, time_limit: float | None = None,
-          threads: int | None = None, **options) -> CoverResult:
+          threads: int | None = None, verbose: bool = False, **options) -> CoverResult:
     """The minimum number of radius-``radius`` disks covering ``points``, proven where possible.
 
     Builds the exact candidate centres and solves the set-cover ILP over them
@@ -384,8 +393,21 @@ def solve(points, radius: float, *, time_limit: float | None = None,
         its limit by tens of seconds on dense instances); starting it costs
         about 0.2 s, taken from the limit, and only when some component needs
         HiGHS.
+        Preprocessing counts: the size of the candidate set is estimated first
+        (:func:`estimate_entries`, a KD-tree count, milliseconds); when
+        building it would take more than half the time left
+        (:data:`BUILD_RATE` seconds per entry, pessimistic) or it exceeds
+        :data:`MAX_ENTRIES` (memory, with or without a time limit), no
+        candidates are built: the result is FastCover++'s cover with the
+        packing bound (when the packing's pairs fit) and status TIME_LIMIT.
+        Documented slack: the call returns within ``time_limit + 0.5 s`` plus
+        the time of one greedy cover per component (measured: ``+0.3 s`` on a
+        dense 3000-point instance).
     threads
         HiGHS threads (None: HiGHS default).
+    verbose
+        Print progress on stderr: candidate counts, components, every
+        improving cover and bound HiGHS reports.
     **options
         ``seed`` is accepted and ignored (the method is deterministic).
 
@@ -419,7 +441,27 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     pts, r = _validate(points, radius)
     time_limit = check_time_limit(time_limit)
 
+    def log(msg: str) -> None:
+        if verbose:
+            print(f"[disk_cover.solve {time.perf_counter() - t0:7.2f}s] {msg}", file=sys.stderr,
+                  flush=True)
+
+    entries = estimate_entries(pts, r)
+    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+    too_big = entries > MAX_ENTRIES
+    too_slow = left is not None and entries * BUILD_RATE > BUILD_SHARE * left
+    log(f"{len(pts)} points, about {entries:.3g} candidate-cover entries to build")
+    if too_big or too_slow:
+        why = (f"about {entries:.3g} candidate-cover entries, more than the memory cap "
+               f"{MAX_ENTRIES:.3g}" if too_big else
+               f"building about {entries:.3g} candidate-cover entries would take about "
+               f"{entries * BUILD_RATE:.3g} s of the {left:.3g} s left")
+        log(f"not building the candidates: {why}; returning a heuristic cover")
+        return _fallback(pts, r, t0, time_limit, log)
+
     cs = build(pts, r)
+    log(f"{len(cs.centres)} candidates ({cs.n_generated} generated), "
+        f"{cs.n_components} components")
     groups = cs.comp_points()
     pack = np.bincount(cs.labels[packing(cs)], minlength=cs.n_components)
     best: list[np.ndarray] = []
@@ -447,11 +489,16 @@ def solve(points, radius: float, *, time_limit: float | None = None,
         b = msg.get("bound")
         if b is not None:
             bounds[k] = max(bounds[k], _ceil(b))
+        if verbose and (sol is not None or b is not None):
+            log(f"component {k}: best {len(best[k])}, bound {bounds[k]}; total "
+                f"{sum(map(len, best))} disks, bound {int(bounds.sum())}")
         if msg.get("optimal") and sol is not None and len(sol) == len(best[k]):
             bounds[k] = len(best[k])
 
     left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
     if models and (left is None or left > 0):
+        log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); greedy "
+            f"{sum(map(len, best))} disks, packing {int(bounds.sum())}")
         _solve_hard(models, left, threads, on_message)
 
     chosen = np.concatenate([cs.comp_cands[k] + b for k, b in enumerate(best)])
@@ -460,6 +507,61 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     status = Status.OPTIMAL if bound == cost else Status.TIME_LIMIT
     return CoverResult(cost=cost, bound=float(bound), status=status, centres=cs.centres[chosen],
                        assignment=cs.assign(chosen), radius=r, method="ilp",
+                       runtime=time.perf_counter() - t0)
+
+
+BUILD_RATE = 3e-6
+"""Seconds per candidate-cover entry when building the candidate set (measured 1.4-2.5e-6 on a
+shared 2-core machine, kept pessimistic)."""
+BUILD_SHARE = 0.5
+"""Share of the time left that building the candidates may take (the rest is for HiGHS)."""
+MAX_ENTRIES = 3e7
+"""Candidate-cover entries above which the candidate set is not built (about 1 GB at peak)."""
+_MAX_PACKING_PAIRS = 2e7
+
+
+def estimate_entries(points: np.ndarray, radius: float) -> float:
+    """About how many (candidate, covered POI) entries the candidate set of ``points`` holds.
+
+    ``n + 2 p2`` candidates (``p2`` pairs within ``2 r``), each covering about
+    as many POIs as a POI has within ``r`` (``1 + 2 p1 / n``): two KD-tree pair
+    counts, which take milliseconds even where building takes minutes.
+    """
+    from scipy.spatial import cKDTree
+
+    n = len(points)
+    tree = cKDTree(points)
+    p2 = (float(tree.count_neighbors(tree, 2.0 * radius)) - n) / 2
+    p1 = (float(tree.count_neighbors(tree, radius)) - n) / 2
+    return (n + 2 * p2) * (1 + 2 * p1 / n)
+
+
+def _fallback(pts, r, t0, time_limit, log) -> CoverResult:
+    """FastCover++'s cover and, when its pairs fit, the packing bound, with status TIME_LIMIT."""
+    from scipy.spatial import cKDTree
+
+    from tourplan.cover import cover
+    from tourplan.cover.candidates import close_pairs, pois_tolerance
+    from tourplan.cover.greedy import greedy_packing
+    from tourplan.results import CoverResult, Status
+
+    res = cover(pts, r, method="fastcover++")
+    bound = None
+    # distinct POIs in order of first appearance, as tourplan.cover.candidates.build keeps them,
+    # so the packing is the one lower_bound(method="packing") finds
+    _, first = np.unique(pts, axis=0, return_index=True)
+    uniq = pts[np.sort(first)]
+    tol = pois_tolerance(uniq, r)
+    tree = cKDTree(uniq)
+    n_pairs = (float(tree.count_neighbors(tree, 2.0 * (r + tol))) - len(uniq)) / 2
+    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+    # the packing is cheap (a pair query and a greedy pass): allowed within the slack too
+    if n_pairs <= _MAX_PACKING_PAIRS and (left is None or n_pairs * 2e-7 < max(0.5 * left, 0.25)):
+        pairs = close_pairs(uniq, 2.0 * (r + tol))
+        bound = float(min(len(greedy_packing(pairs, len(uniq))), res.cost))
+    log(f"fastcover++ {res.cost} disks, packing bound {bound}")
+    return CoverResult(cost=res.cost, bound=bound, status=Status.TIME_LIMIT, centres=res.centres,
+                       assignment=res.assignment, radius=r, method="ilp",
                        runtime=time.perf_counter() - t0)
 
 
@@ -473,7 +575,7 @@ def _validate(points, radius) -> tuple[np.ndarray, float]:
 
 
 def ilp(points: np.ndarray, radius: float, *, time_limit: float | None = None,
-        threads: int | None = None) -> CoverResult:
+        threads: int | None = None, verbose: bool = False) -> CoverResult:
     """The cover method ``"ilp"``: the minimum number of disks, by :func:`solve`.
 
     Registered lazily (entry point ``tourplan.cover``).  Status OPTIMAL with
@@ -483,4 +585,4 @@ def ilp(points: np.ndarray, radius: float, *, time_limit: float | None = None,
     ----------
     D. S. Hochbaum, W. Maass, J. ACM 32(1), 1985 (the candidate centres).
     """
-    return solve(points, radius, time_limit=time_limit, threads=threads)
+    return solve(points, radius, time_limit=time_limit, threads=threads, verbose=verbose)

@@ -213,3 +213,35 @@ def test_time_limit_is_checked_the_same_everywhere(bad):
 def test_time_limit_accepts_positive_seconds():
     assert check_time_limit(None) is None
     assert check_time_limit(2) == 2.0 and math.isclose(check_time_limit(0.5), 0.5)
+
+
+# ----------------------------------------------------------------------- time and memory limits
+def _check_cover(pts, r, res):
+    d = np.hypot(*(pts - res.centres[res.assignment]).T)
+    assert (d <= r * (1 + 1e-9) + 1e-9).all()
+    assert res.bound is None or res.bound <= res.cost
+
+
+def test_dense_candidate_set_is_not_built_past_the_limit():
+    from formulations import disk_cover
+
+    pts = np.random.default_rng(0).uniform(0, 20, (3000, 2))  # ~6e6 entries, ~15 s to build
+    assert disk_cover.estimate_entries(pts, 1.0) * disk_cover.BUILD_RATE > 5.0
+    res = disk_cover.solve(pts, 1.0, time_limit=1.0)
+    assert res.status is tp.Status.TIME_LIMIT and res.bound is not None and res.bound > 0
+    _check_cover(pts, 1.0, res)
+    # not a benchmark: the unlimited call takes > 10 s here, so this only fails when the limit
+    # is ignored (documented slack 0.5 s, generous margin for a loaded machine)
+    assert res.runtime < 1.0 + 4.0
+
+
+def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
+    from formulations import disk_cover
+
+    pts = np.random.default_rng(1).uniform(0, 10, (3000, 2))  # ~9e7 entries: gigabytes
+    assert disk_cover.estimate_entries(pts, 1.0) > disk_cover.MAX_ENTRIES
+    res = disk_cover.solve(pts, 1.0)
+    assert res.status is tp.Status.TIME_LIMIT and res.gap > 0
+    _check_cover(pts, 1.0, res)
+    # the packing's pairs fit in memory: the bound is the packing, as lower_bound finds it
+    assert res.bound == disk_cover.lower_bound(pts, 1.0, method="packing").value
