@@ -243,5 +243,10 @@ def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
     res = disk_cover.solve(pts, 1.0)
     assert res.status is tp.Status.TIME_LIMIT and res.gap > 0
     _check_cover(pts, 1.0, res)
-    # the packing's pairs fit in memory: the bound is the packing, as lower_bound finds it
-    assert res.bound == disk_cover.lower_bound(pts, 1.0, method="packing").value
+    # the packing's pairs fit in memory: the bound is a packing of POIs > 2 r apart
+    from tourplan.cover.candidates import close_pairs, pois_tolerance
+    from tourplan.cover.greedy import greedy_packing
+
+    lim = 2 * (1.0 + pois_tolerance(pts, 1.0))
+    chosen = greedy_packing(close_pairs(pts, lim), len(pts))
+    assert res.bound == len(chosen) >= 1
