@@ -542,8 +542,12 @@ def _fallback(pts, r, t0, time_limit, log) -> CoverResult:
 
     from tourplan.cover import cover
     from tourplan.cover.candidates import close_pairs, pois_tolerance
-    from tourplan.cover.greedy import greedy_packing
     from tourplan.results import CoverResult, Status
+
+    try:
+        from .packing import greedy_packing
+    except ImportError:  # before greedy_packing moved to formulations.packing
+        from tourplan.cover.greedy import greedy_packing
 
     res = cover(pts, r, method="fastcover++")
     bound = None

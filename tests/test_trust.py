@@ -245,7 +245,10 @@ def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
     _check_cover(pts, 1.0, res)
     # the packing's pairs fit in memory: the bound is a packing of POIs > 2 r apart
     from tourplan.cover.candidates import close_pairs, pois_tolerance
-    from tourplan.cover.greedy import greedy_packing
+    try:
+        from formulations.packing import greedy_packing
+    except ImportError:
+        from tourplan.cover.greedy import greedy_packing
 
     lim = 2 * (1.0 + pois_tolerance(pts, 1.0))
     chosen = greedy_packing(close_pairs(pts, lim), len(pts))

@@ -1,31 +1,56 @@
 """The ``tourplan`` command line.
 
-Every command prints a short human summary; ``--out`` writes JSON and
-``--plot`` a PNG.  Errors print one line and exit with status 1 (2 for bad
-arguments), never a traceback.
+Every command prints a short human summary; ``--out`` writes a file that
+``tp.load`` reads back and ``--plot`` a PNG.  Names, files, options and output
+paths are checked before any work.  Exit status (docs/cli.md):
+
+0
+    success (``check``: the plan is feasible in its model)
+1
+    error: a bad file, a bad value, a method that failed; one line on stderr
+2
+    usage: unknown command or option, a missing argument (argparse)
+3
+    infeasible: no plan exists in the energy model (``plan``), or the plan
+    replayed by ``check`` is infeasible or inconsistent
+4
+    no solution within the time limit (``--time-limit`` too short)
+130
+    interrupted (Ctrl-C or SIGTERM), one line on stderr
+
+Errors never print a traceback.  A closed pipe (``tourplan demo | head -1``)
+ends the command quietly with status 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from pathlib import Path
 
 from . import __version__
 from .cover import COVER_METHODS
-from .cover import cover as run_cover
 from .energy import ENERGY_METHODS
-from .errors import TourplanError
+from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
+from .geometry import check_time_limit
 from .instance import Instance
-from .io import load, read_points_csv, save
-from .plan import DEFAULT_ENERGY, PAPER_TOUR, Plan, plan
-from .simulate import simulate
+from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .tour import TOUR_METHODS
 
+EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE, EXIT_NO_SOLUTION = 0, 1, 2, 3, 4
 PAPER_KEYS = {"n": int, "budget": float, "stations": float, "seed": int}
 DEMO_PLOT = "tourplan-demo.png"
+CSV_SUFFIXES = (".csv", ".tsv", ".txt")
+REGISTRIES = {"cover": COVER_METHODS, "tour": TOUR_METHODS, "energy": ENERGY_METHODS}
 
 
+class UsageError(ValueError):
+    """A command line that cannot work (exit 1 with one line, like any bad value)."""
+
+
+# --------------------------------------------------------------------------- parsing helpers
 def parse_paper(spec: str) -> Instance:
     """``"n=200,budget=10,stations=7,seed=0"`` -> ``Instance.paper(...)`` (any subset of keys)."""
     values = {}
@@ -33,30 +58,183 @@ def parse_paper(spec: str) -> Instance:
         key, eq, val = part.partition("=")
         key = key.strip()
         if not eq or key not in PAPER_KEYS:
-            raise ValueError(f"--paper: expected key=value with keys {', '.join(PAPER_KEYS)}, "
+            raise UsageError(f"--paper: expected key=value with keys {', '.join(PAPER_KEYS)}, "
                              f"got {part!r}")
         try:
             values[key] = PAPER_KEYS[key](val)
         except ValueError:
-            raise ValueError(f"--paper: {key} must be {PAPER_KEYS[key].__name__}, "
+            raise UsageError(f"--paper: {key} must be {PAPER_KEYS[key].__name__}, "
                              f"got {val!r}") from None
     return Instance.paper(n=values.get("n", 200), budget_pct=values.get("budget", 10.0),
                           stations_pct=values.get("stations", 7.0), seed=values.get("seed", 0))
 
 
-def read_instance(args) -> Instance:
-    if getattr(args, "paper", None) is not None:
-        if args.file:
-            raise ValueError("give either an instance file or --paper, not both")
-        return parse_paper(args.paper)
-    if not args.file:
-        raise ValueError("give an instance file (JSON) or --paper n=...,budget=...,stations=...")
-    obj = load(args.file)
+def parse_point(text: str) -> tuple[float, float]:
+    """``"x,y"`` -> ``(x, y)``."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return float(parts[0]), float(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected x,y (two numbers), got {text!r}") from None
+
+
+def parse_option(text: str) -> tuple[str, object]:
+    """``key=value`` with the value read as JSON (numbers, true/false, null) or else as text."""
+    key, eq, raw = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not eq or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"expected key=value, got {text!r}")
+    try:
+        value = json.loads(raw)
+    except ValueError:
+        value = raw
+    if isinstance(value, float) and value != value:
+        raise argparse.ArgumentTypeError(f"{key}: NaN is not an option value")
+    return key, value
+
+
+def time_limit_arg(text: str) -> float:
+    try:
+        return check_time_limit(float(text), "--time-limit")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def positive_arg(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return x
+
+
+def is_csv(path) -> bool:
+    return Path(path).suffix.lower() in CSV_SUFFIXES
+
+
+def check_output(path, what: str) -> None:
+    """Refuse, before any work, an output path that cannot be written."""
+    if path is None:
+        return
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{what} {path}: is a directory; give a file name")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{what} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise UsageError(f"{what} {path}: not writable")
+
+
+def check_input(path, what: str) -> None:
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"{what} {path}: no such file")
+    if p.is_dir():
+        raise UsageError(f"{what} {path}: is a directory, not a file")
+
+
+def check_method(stage: str, name: str, options: dict) -> None:
+    """Resolve a method name and check its options (TypeError/ValueError list the valid ones)."""
+    reg = REGISTRIES[stage]
+    key, fn = reg.resolve(name)
+    reg.check_options(key, fn, options)
+
+
+def takes(stage: str, name: str, option: str) -> bool:
+    reg = REGISTRIES[stage]
+    key, fn = reg.resolve(name)
+    accepted = reg.options(fn)
+    return accepted is None or option in accepted
+
+
+# --------------------------------------------------------------------------- reading inputs
+def _not_a_plan(obj, path):
+    from .plan import Plan
+
     if isinstance(obj, Plan):
-        return obj.instance
+        raise UsageError(f"{path} is a saved plan, not an instance: replay it with `tourplan "
+                         f"check {path}`, or write its instance with `tourplan instance {path} "
+                         f"--out inst.json` and plan that")
+    if not isinstance(obj, Instance):
+        raise UsageError(f"{path} holds a {type(obj).__name__}, not an instance")
     return obj
 
 
+def read_instance(args, *, allow_plan: bool = False) -> Instance:
+    """The instance a command works on: a file (JSON, or a POI CSV with --radius/--budget),
+    or --paper; --radius/--budget/--stations/--start override an instance file's values."""
+    from .io import load, read_points_csv
+
+    paper = getattr(args, "paper", None)
+    if paper is not None:
+        if args.file:
+            raise UsageError("give either an instance file or --paper, not both")
+        inst = parse_paper(paper)
+    elif not args.file:
+        raise UsageError("give an instance file (JSON), a POI CSV with --radius and --budget, "
+                         "or --paper n=...,budget=...,stations=...")
+    elif is_csv(args.file):
+        check_input(args.file, "POI file")
+        missing = [f"--{k}" for k in ("radius", "budget") if getattr(args, k, None) is None]
+        if missing:
+            raise UsageError(f"{args.file} is a CSV of POIs: give {' and '.join(missing)} to "
+                             f"make an instance of it")
+        pois = read_points_csv(args.file, what="POIs")
+        stations = (read_points_csv(args.stations, what="stations", allow_empty=True)
+                    if args.stations else None)
+        kw = dict(pois=pois, radius=args.radius, budget=args.budget,
+                  name=args.name if args.name is not None else Path(args.file).stem)
+        if stations is not None:
+            kw["stations"] = stations
+        if args.start is not None:
+            kw["start"] = args.start
+        return _with_extras(Instance(**kw), args)
+    else:
+        check_input(args.file, "instance file")
+        obj = load(args.file)
+        if allow_plan and not isinstance(obj, Instance) and hasattr(obj, "instance"):
+            inst = obj.instance
+        else:
+            inst = _not_a_plan(obj, args.file)
+    changes = {}
+    for key in ("radius", "budget", "start", "name"):
+        if getattr(args, key, None) is not None:
+            changes[key] = getattr(args, key)
+    if getattr(args, "stations", None):
+        check_input(args.stations, "stations file")
+        changes["stations"] = read_points_csv(args.stations, what="stations", allow_empty=True)
+    return _with_extras(inst.replace(**changes) if changes else inst, args)
+
+
+def _with_extras(inst: Instance, args) -> Instance:
+    changes = {}
+    if getattr(args, "reserve", None) is not None:
+        changes["reserve"] = args.reserve
+    if getattr(args, "depot_charges", False):
+        changes["depot_charges"] = True
+    return inst.replace(**changes) if changes else inst
+
+
+def read_plan(path):
+    from .io import load
+    from .plan import Plan
+
+    check_input(path, "plan file")
+    obj = load(path)
+    if isinstance(obj, Instance):
+        raise UsageError(f"{path} is an instance, not a plan: make a plan with `tourplan plan "
+                         f"{path} --out plan.json`")
+    if not isinstance(obj, Plan):
+        raise UsageError(f"{path} holds a {type(obj).__name__}, not a plan")
+    return obj
+
+
+# --------------------------------------------------------------------------- output
 def table(rows, header) -> str:
     rows = [tuple(map(str, r)) for r in rows]
     widths = [max(len(x) for x in col) for col in zip(header, *rows, strict=True)]
@@ -66,82 +244,218 @@ def table(rows, header) -> str:
 
 def describe(inst: Instance) -> str:
     lo, hi = inst.pois.min(axis=0), inst.pois.max(axis=0)
+    extra = (f", reserve {inst.reserve:g}" if inst.reserve else "") + (
+        ", s charges" if inst.depot_charges else "")
     return (f"instance: {inst.name or '(unnamed)'}\n"
             f"  {inst.n} POIs in [{lo[0]:.3g}, {hi[0]:.3g}] x [{lo[1]:.3g}, {hi[1]:.3g}], "
             f"radius r = {inst.radius:g}\n"
             f"  {inst.k} charging stations, budget B = {inst.budget:.4g}, "
-            f"start s = ({inst.start[0]:g}, {inst.start[1]:g})")
+            f"start s = ({inst.start[0]:g}, {inst.start[1]:g}){extra}")
 
 
-def print_plan(p: Plan) -> None:
-    print(p.summary())
-    for model in ("leg", "battery"):
-        sim = simulate(p, model)
-        ratio = sim.max_between_charges / p.instance.budget
+def simulations(p, instance=None) -> dict:
+    from .simulate import simulate
+
+    return {model: simulate(p, model, instance=instance) for model in ("leg", "battery")}
+
+
+def print_simulations(p, sims) -> None:
+    B = p.instance.budget
+    for model, sim in sims.items():
+        if sim.max_between_charges == sim.max_between_charges:  # not NaN
+            ratio = sim.max_between_charges / B
+            detail = (f" (longest segment {sim.max_segment:.3f}, most travelled between charges "
+                      f"{sim.max_between_charges:.2f} = {ratio:.2f} B)")
+        else:
+            detail = ""
         print(f"simulation, {model} model: {'feasible' if sim.feasible else 'INFEASIBLE'}"
-              f" (longest segment {sim.max_segment:.3f}, most travelled between charges "
-              f"{sim.max_between_charges:.2f} = {ratio:.2f} B)")
+              + detail)
 
 
-def write_plot(p: Plan, path) -> None:
+def print_plan(p) -> None:
+    print(p.summary())
+    print_simulations(p, simulations(p))
+
+
+def write(obj, path) -> None:
+    from .io import save
+
+    if path:
+        save(obj, path)
+        print(f"wrote {path}")
+
+
+def write_plot(draw, path) -> None:
+    if not path:
+        return
     from . import plot
 
-    plot.save(plot.plot_plan(p), path)
+    plot.save(draw(plot), path)
     print(f"wrote {path}")
 
 
-def cmd_demo(args) -> None:
+# --------------------------------------------------------------------------- commands
+def common_options(args) -> dict:
+    return {k: v for k, v in (("time_limit", args.time_limit), ("seed", args.seed))
+            if v is not None}
+
+
+def stage_options(args, stage: str, method: str) -> dict:
+    opts = dict(getattr(args, f"{stage}_option", None) or [])
+    if args.verbose and "verbose" not in opts and takes(stage, method, "verbose"):
+        opts["verbose"] = True
+    return opts
+
+
+def cmd_demo(args) -> int:
+    from .plan import plan
+
+    check_output(args.out, "--out")
+    check_output(args.plot or DEMO_PLOT, "--plot")
     inst = Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
     print(describe(inst))
-    p = plan(inst)
+    p = plan(inst, **{k: v for k, v in common_options(args).items()})
     print_plan(p)
-    better = plan(inst, tour="local-search")
+    better = plan(inst, tour="local-search", **common_options(args))
     print(f"with tour=local-search instead: tour {better.tour.cost:.2f} "
           f"({100 * (better.tour.cost / p.tour.cost - 1):+.1f} %), routed "
           f"{better.length:.2f} ({100 * (better.length / p.length - 1):+.1f} %), "
           f"tour stage {better.runtimes['tour']:.3f} s")
-    if args.out:
-        save(p, args.out)
-        print(f"wrote {args.out}")
-    write_plot(p, args.plot or DEMO_PLOT)
+    write(p, args.out)
+    write_plot(lambda plot: plot.plot_plan(p), args.plot or DEMO_PLOT)
+    return EXIT_OK
 
 
-def cmd_cover(args) -> None:
-    path = Path(args.file)
-    if path.suffix.lower() == ".csv":
+def cmd_instance(args) -> int:
+    check_output(args.out, "--out")
+    inst = read_instance(args, allow_plan=True)
+    print(describe(inst))
+    write(inst, args.out)
+    write_plot(lambda plot: plot.plot_instance(inst), args.plot)
+    return EXIT_OK
+
+
+def cmd_cover(args) -> int:
+    from .cover import cover as run_cover
+    from .io import load, read_points_csv
+
+    check_output(args.out, "--out")
+    check_output(args.plot, "--plot")
+    opts = {**common_options(args), **stage_options(args, "cover", args.method)}
+    check_method("cover", args.method, opts)
+    check_input(args.file, "input file")
+    if is_csv(args.file):
         if args.radius is None:
-            raise ValueError("--radius is required for a CSV file of points")
-        pts, radius = read_points_csv(path), args.radius
-        inst = None
+            raise UsageError(f"{args.file} is a CSV of points: give --radius")
+        pts, radius, inst = read_points_csv(args.file), args.radius, None
     else:
-        inst = load(path)
-        inst = inst.instance if isinstance(inst, Plan) else inst
+        inst = _not_a_plan(load(args.file), args.file)
         pts, radius = inst.pois, args.radius if args.radius is not None else inst.radius
-    res = run_cover(pts, radius, method=args.method)
+    res = run_cover(pts, radius, method=args.method, **opts)
     print(f"{len(pts)} points, radius {radius:g}: {res.summary()}")
-    if args.out:
-        save(res, args.out)
-        print(f"wrote {args.out}")
+    write(res, args.out)
     if args.plot:
-        from . import plot
-
         # a CSV has no stations or budget: draw its points as a stationless instance
         shown = inst.replace(radius=radius) if inst is not None else Instance(
-            pois=pts, radius=radius, budget=1.0, start=pts[0], name=path.name)
-        plot.save(plot.plot_instance(shown, res, show_start=inst is not None), args.plot)
-        print(f"wrote {args.plot}")
+            pois=pts, radius=radius, budget=radius, start=pts[0], name=Path(args.file).name)
+        write_plot(lambda plot: plot.plot_instance(shown, res, show_start=inst is not None),
+                   args.plot)
+    return EXIT_OK
 
 
-def cmd_plan(args) -> None:
+def cmd_plan(args) -> int:
+    from .plan import DEFAULT_ENERGY, PAPER_TOUR, plan
+
+    check_output(args.out, "--out")
+    check_output(args.plot, "--plot")
+    cover = args.cover or ("ilp" if args.mode == "exact" else None)
+    tour = args.tour or (None if args.mode == "exact" else PAPER_TOUR)
+    energy = args.energy
+    chosen = {"cover": cover or "fastcover+", "tour": tour or PAPER_TOUR,
+              "energy": energy or DEFAULT_ENERGY}
+    opts = {stage: stage_options(args, stage, name) for stage, name in chosen.items()}
+    for stage, name in chosen.items():
+        if stage == "energy" and energy is None and args.mode == "exact":
+            continue  # the exact energy method is chosen by plan() from --model
+        check_method(stage, name, {**common_options(args), **opts[stage]})
     inst = read_instance(args)
     print(describe(inst))
-    p = plan(inst, cover=args.cover, tour=args.tour, energy=args.energy)
+    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=args.model,
+             cover_options=opts["cover"], tour_options=opts["tour"],
+             energy_options=opts["energy"], **common_options(args))
     print_plan(p)
-    if args.out:
-        save(p, args.out)
-        print(f"wrote {args.out}")
-    if args.plot:
-        write_plot(p, args.plot)
+    write(p, args.out)
+    write_plot(lambda plot: plot.plot_plan(p), args.plot)
+    return EXIT_OK
+
+
+def cmd_check(args) -> int:
+    from .io import load
+
+    p = read_plan(args.plan)
+    trusted = None
+    if args.instance:
+        check_input(args.instance, "instance file")
+        trusted = _not_a_plan(load(args.instance), args.instance)
+    sims = simulations(p, trusted)
+    print(f"plan: {p!r}")
+    if trusted is not None:
+        print(f"checked against the instance in {args.instance}")
+    print_simulations(p, sims)
+    model = args.model or p.energy_model
+    for m, sim in sims.items():
+        for problem in sim.problems:
+            print(f"  {m}: {problem}")
+    ok = sims[model].feasible
+    print(f"verdict: {'feasible' if ok else 'INFEASIBLE'} in the {model} model"
+          + ("" if args.model else " (the plan's own)"))
+    return EXIT_OK if ok else EXIT_INFEASIBLE
+
+
+def cmd_export(args) -> int:
+    from .io import export_route
+
+    check_output(args.out, "--out")
+    p = read_plan(args.plan)
+    fmt = args.format or (Path(args.out).suffix.lstrip(".").lower() if args.out else None)
+    if fmt == "json":
+        fmt = "geojson"
+    if fmt not in ("csv", "geojson"):
+        raise UsageError("give --format csv or --format geojson (or an --out ending in .csv "
+                         "or .geojson)")
+    export_route(p, args.out, fmt)
+    print(f"wrote {args.out}: {len(p.route)} waypoints ({fmt})")
+    return EXIT_OK
+
+
+# --------------------------------------------------------------------------- the parser
+def _solver_args(sp, *stages: str) -> None:
+    sp.add_argument("--time-limit", type=time_limit_arg, metavar="SECONDS",
+                    help="wall-clock seconds per stage for methods that take a limit")
+    sp.add_argument("--seed", type=int, help="seed of the randomised methods")
+    sp.add_argument("--verbose", "-v", action="store_true",
+                    help="show solver progress (exact methods) on stderr")
+    for stage in stages:
+        flag = "--option" if len(stages) == 1 and stage == "cover" else f"--{stage}-option"
+        sp.add_argument(flag, dest=f"{stage}_option", action="append", type=parse_option,
+                        metavar="KEY=VALUE",
+                        help=f"option of the {stage} method (repeatable), e.g. "
+                             + ("kicks=100" if stage == "tour" else "threads=1"))
+
+
+def _instance_args(sp, *, file_help: str) -> None:
+    sp.add_argument("file", nargs="?", help=file_help)
+    sp.add_argument("--paper", metavar="SPEC",
+                    help="the paper's setup instead of a file, "
+                         "e.g. n=200,budget=10,stations=7,seed=0")
+    sp.add_argument("--stations", metavar="CSV", help="CSV of charging stations (x, y rows)")
+    sp.add_argument("--radius", type=positive_arg, help="sensing radius r")
+    sp.add_argument("--budget", type=positive_arg, help="distance B on one charge")
+    sp.add_argument("--start", type=parse_point, metavar="X,Y", help="start s (default 0,0)")
+    sp.add_argument("--name", help="instance name (default the file's)")
+    sp.add_argument("--reserve", type=float, help="fraction of B never used (default 0)")
+    sp.add_argument("--depot-charges", action="store_true",
+                    help="the start s is a charging station too")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -150,7 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Coverage and energy-aware tour planning for a mobile robot.",
         epilog=(f"cover methods: {', '.join(COVER_METHODS.names())}; "
                 f"tour methods: {', '.join(TOUR_METHODS.names())}; "
-                f"energy methods: {', '.join(ENERGY_METHODS.names())}"),
+                f"energy methods: {', '.join(ENERGY_METHODS.names())}.  "
+                f"Exit status: 0 ok, 1 error, 2 usage, 3 infeasible, 4 no solution in the "
+                f"time limit, 130 interrupted."),
     )
     ap.add_argument("--version", action="version", version=f"tourplan {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -158,43 +474,118 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="plan the paper's default instance (n=200, B=10%%, C=7%%)")
     demo.add_argument("--out", help="write the plan as JSON")
     demo.add_argument("--plot", help=f"PNG to write (default {DEMO_PLOT})")
+    _solver_args(demo)
     demo.set_defaults(func=cmd_demo)
+
+    ins = sub.add_parser("instance", help="build an instance from CSV files (or --paper) and "
+                                          "write it as JSON")
+    _instance_args(ins, file_help="CSV of POIs (x, y rows), an instance JSON, or a plan JSON "
+                                  "(its instance)")
+    ins.add_argument("--out", help="write the instance as JSON")
+    ins.add_argument("--plot", help="write a PNG of the instance")
+    ins.set_defaults(func=cmd_instance)
 
     cov = sub.add_parser("cover", help="cover the POIs of an instance file or a CSV of points")
     cov.add_argument("file", help="instance JSON, or CSV of x,y rows (needs --radius)")
-    cov.add_argument("--radius", type=float, help="disk radius (default: the instance's)")
+    cov.add_argument("--radius", type=positive_arg, help="disk radius (default: the instance's)")
     cov.add_argument("--method", default="fastcover+", help="cover method (default fastcover+)")
     cov.add_argument("--out", help="write the cover as JSON")
     cov.add_argument("--plot", help="write a PNG of the points and disks")
+    _solver_args(cov, "cover")
     cov.set_defaults(func=cmd_cover)
 
     pl = sub.add_parser("plan", help="plan a tour: cover, order, route through stations")
-    pl.add_argument("file", nargs="?", help="instance JSON")
-    pl.add_argument("--paper", metavar="SPEC",
-                    help="the paper's setup instead of a file, "
-                         "e.g. n=200,budget=10,stations=7,seed=0")
-    pl.add_argument("--cover", default="fastcover+", help="cover method (default fastcover+)")
-    pl.add_argument("--tour", default=PAPER_TOUR,
-                    help=f"tour method (default {PAPER_TOUR}, the paper's; try local-search)")
-    pl.add_argument("--energy", default=DEFAULT_ENERGY,
-                    help=f"energy method (default {DEFAULT_ENERGY})")
+    _instance_args(pl, file_help="instance JSON, or CSV of POIs (with --radius and --budget)")
+    pl.add_argument("--cover", help="cover method (default fastcover+; ilp with --mode exact)")
+    pl.add_argument("--tour", help="tour method (default christofides, the paper's; try "
+                                   "local-search)")
+    pl.add_argument("--energy", help="energy method (default leg)")
+    pl.add_argument("--mode", choices=("heuristic", "exact"), default="heuristic")
+    pl.add_argument("--model", choices=("leg", "battery"),
+                    help="energy model (of --mode exact, or the energy method's)")
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
+    _solver_args(pl, "cover", "tour", "energy")
     pl.set_defaults(func=cmd_plan)
+
+    ch = sub.add_parser("check", help="replay a saved plan under both energy models")
+    ch.add_argument("plan", help="plan JSON (from tourplan plan --out)")
+    ch.add_argument("--instance", help="instance JSON to check the plan against (trusted)")
+    ch.add_argument("--model", choices=("leg", "battery"),
+                    help="model that decides the exit status (default the plan's own)")
+    ch.set_defaults(func=cmd_check)
+
+    ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")
+    ex.add_argument("plan", help="plan JSON")
+    ex.add_argument("--format", choices=("csv", "geojson"))
+    ex.add_argument("--out", required=True, help="file to write")
+    ex.set_defaults(func=cmd_export)
+
+    try:  # gap and experiment (tourplan.report), where installed
+        from .report.commands import add_commands
+    except ImportError:
+        pass
+    else:
+        add_commands(sub)
     return ap
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+# --------------------------------------------------------------------------- entry point
+def _error_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename:
+        return f"{exc.filename}: {exc.strerror or exc}"
+    if isinstance(exc, MemoryError):
+        return "out of memory (the instance is too large for this method; try a heuristic " \
+               "method or a time limit)"
+    if isinstance(exc, RecursionError):
+        return "input nested too deeply"
+    msg = str(exc) or type(exc).__name__
+    return " ".join(msg.split())  # one line
+
+
+def run(argv=None) -> int:
+    """Parse ``argv`` and run the command in this process; returns the exit status."""
     try:
-        args.func(args)
-    except (TourplanError, ValueError, TypeError, OSError) as exc:
-        msg = str(exc) or type(exc).__name__
-        if isinstance(exc, OSError) and exc.filename:
-            msg = f"{exc.filename}: {exc.strerror}"
-        print(f"tourplan: error: {msg}", file=sys.stderr)
-        return 1
-    return 0
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors (argparse printed them)
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        code = args.func(args)
+        return EXIT_OK if code is None else code
+    except BrokenPipeError:
+        quiet_broken_pipe()
+        return EXIT_OK
+    except KeyboardInterrupt:
+        print(INTERRUPTED_MESSAGE, file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except InfeasibleError as exc:
+        print(f"tourplan: infeasible: {_error_line(exc)}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    except NoSolutionError as exc:
+        print(f"tourplan: no solution: {_error_line(exc)}", file=sys.stderr)
+        return EXIT_NO_SOLUTION
+    except (TourplanError, FormatError, ValueError, TypeError, OSError, MemoryError,
+            RecursionError, OverflowError) as exc:
+        print(f"tourplan: error: {_error_line(exc)}", file=sys.stderr)
+        return EXIT_ERROR
+    except Exception as exc:  # noqa: BLE001 - a bug, but the user gets one line, not a traceback
+        print(f"tourplan: internal error: {type(exc).__name__}: {_error_line(exc)} "
+              f"(please report it)", file=sys.stderr)
+        return EXIT_ERROR
+
+
+def main(argv=None) -> int:
+    """The ``tourplan`` command.  From the real command line (``argv`` None) the command runs
+    under :func:`tourplan.interrupt.supervised`, so Ctrl-C stops any solver at once."""
+    if argv is None:
+        code = supervised(lambda: run(None))
+    else:
+        code = run(argv)
+    try:
+        sys.stdout.flush()
+    except BrokenPipeError:
+        quiet_broken_pipe()
+    return code
 
 
 if __name__ == "__main__":

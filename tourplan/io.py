@@ -26,11 +26,12 @@ from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
-from .serial import FORMAT_VERSION, to_jsonable
+from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_to_dict", "instance_from_dict",
-           "read_points_csv", "read_json", "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
+           "read_points_csv", "read_json", "export_route", "read_route_csv", "route_rows",
+           "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
 
 
@@ -147,10 +148,13 @@ def from_dict(data: Any, where: str = "data"):
     if not isinstance(data, dict):
         raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
     fmt = data.get("format", INSTANCE_FORMAT)
+    if fmt == ROUTE_FORMAT and data.get("type") == "FeatureCollection":
+        check_header(data, ROUTE_FORMAT, where)
+        return _route_from_geojson(data, where)
     reader = FORMATS.get(fmt) if isinstance(fmt, str) else None
     if reader is None:
         raise FormatError(f"{where}: unknown format {fmt!r}; tourplan reads "
-                          f"{', '.join(sorted(FORMATS))}")
+                          f"{', '.join(sorted([*FORMATS, ROUTE_FORMAT]))}")
     return reader(data, where=where)
 
 
@@ -203,3 +207,111 @@ def read_points_csv(path: str | os.PathLike, *, what: str = "points",
     if not rows and not allow_empty:
         raise FormatError(f"{path}: no {what} found (expected x, y rows)")
     return np.array(rows, dtype=float).reshape(-1, 2)
+
+
+# --------------------------------------------------------------------------- route export
+ROUTE_FORMAT = "tourplan.route"
+
+
+def route_rows(plan) -> list[tuple]:
+    """``(seq, kind, index, x, y, travelled, charge)`` per waypoint of ``plan.route``.
+
+    ``travelled`` is the distance from the start; ``charge`` the battery's
+    state of charge on arrival in the battery model (``B`` minus the distance
+    since the last charge; negative where that model fails).
+    """
+    route = plan.route
+    seg = route.segments()
+    B = plan.instance.budget
+    rows, travelled, since = [], 0.0, 0.0
+    for t, w in enumerate(route):
+        if t:
+            travelled += float(seg[t - 1])
+            since += float(seg[t - 1])
+        rows.append((t, w.kind.value, w.index, w.x, w.y, travelled, B - since))
+        if w.kind.value == "station":
+            since = 0.0
+    return rows
+
+
+def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
+    """Write the route's waypoints as CSV (``fmt="csv"``) or GeoJSON (``"geojson"``).
+
+    The CSV has a header ``seq,kind,index,x,y,travelled,charge`` (see
+    :func:`route_rows`) and is read back by :func:`read_route_csv`.  The
+    GeoJSON is a FeatureCollection of one LineString (the whole route) and one
+    Point per waypoint (properties ``seq``, ``kind``, ``index``,
+    ``travelled``, ``charge``); its coordinates are the instance's planar
+    ``x, y``, not longitude and latitude, unless the instance was built in
+    degrees.  :func:`load` reads it back as a :class:`~tourplan.route.Route`.
+    """
+    path = Path(path)
+    rows = route_rows(plan)
+    header = ("seq", "kind", "index", "x", "y", "travelled", "charge")
+    if fmt == "csv":
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for r in rows:
+                w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
+                            f"{r[6]:.9g}"])
+        return path
+    if fmt != "geojson":
+        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
+    feats = [{"type": "Feature", "geometry": {"type": "LineString",
+                                              "coordinates": [[r[3], r[4]] for r in rows]},
+              "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}]
+    for r in rows:
+        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
+                      "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
+                                         travelled=r[5], charge=r[6])})
+    data = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
+            "name": plan.instance.name, "features": feats}
+    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def _route_from_geojson(data, where: str):
+    from .route import Route
+
+    feats = data.get("features")
+    if not isinstance(feats, list):
+        raise FormatError(f"{where}: features must be a list")
+    wps = []
+    for t, f in enumerate(feats):
+        try:
+            props, geom = f["properties"], f["geometry"]
+            if geom["type"] != "Point":
+                continue
+            x, y = geom["coordinates"]
+            kind, index, seq = props["kind"], props["index"], props["seq"]
+        except (KeyError, TypeError, ValueError):
+            raise FormatError(f"{where}: features[{t}] is not a route waypoint") from None
+        if not isinstance(kind, str) or any(isinstance(v, bool) or not isinstance(v, int)
+                                            for v in (index, seq)):
+            raise FormatError(f"{where}: features[{t}]: kind, index and seq have wrong types")
+        wps.append((number(seq, f"{where}: features[{t}].seq"), kind, index,
+                    number(x, f"{where}: features[{t}].x"), number(y, f"{where}: features[{t}].y")))
+    wps.sort()
+    try:
+        return Route.from_waypoints([w[1:] for w in wps])
+    except ValueError as exc:
+        raise FormatError(f"{where}: {exc}") from None
+
+
+def read_route_csv(path: str | os.PathLike):
+    """The :class:`~tourplan.route.Route` in a CSV written by :func:`export_route`."""
+    from .route import Route
+
+    path = Path(path)
+    wps = []
+    with path.open(newline="") as fh:
+        for lineno, row in enumerate(csv.DictReader(fh), start=2):
+            try:
+                wps.append((row["kind"], int(row["index"]), float(row["x"]), float(row["y"])))
+            except (KeyError, TypeError, ValueError):
+                raise FormatError(f"{path}:{lineno}: not a route waypoint row") from None
+    try:
+        return Route.from_waypoints(wps)
+    except ValueError as exc:
+        raise FormatError(f"{path}: {exc}") from None
