@@ -253,3 +253,30 @@ def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
     lim = 2 * (1.0 + pois_tolerance(pts, 1.0))
     chosen = greedy_packing(close_pairs(pts, lim), len(pts))
     assert res.bound == len(chosen) >= 1
+
+
+# ----------------------------------------------------------------------- results that read well
+def test_reprs_are_one_line_without_arrays(trusted):
+    from formulations import disk_cover
+
+    p = tp.plan(trusted, tour="local-search")
+    objs = [p, p.cover, p.tour, p.energy, trusted, tp.simulate(p, "battery"),
+            disk_cover.candidates(trusted.pois, trusted.radius),
+            disk_cover.lower_bound(trusted.pois, trusted.radius)]
+    for obj in objs:
+        text = repr(obj)
+        assert "\n" not in text and "array(" not in text and len(text) < 240, text
+        assert type(obj).__name__ in text
+    assert "INFEASIBLE" in repr(objs[5]) and "problem" in repr(objs[5])
+    assert "candidates" in repr(objs[6]) and "components" in repr(objs[6])
+
+
+def test_plot_is_public_and_labelled(trusted):
+    import sys
+
+    p = tp.plan(trusted)
+    ax = tp.plot.plot_plan(p)
+    assert ax.get_xlabel() and ax.get_ylabel()
+    ax = tp.plot.plot_instance(trusted)
+    assert ax.get_xlabel().startswith("x") and ax.get_ylabel().startswith("y")
+    assert "tourplan.plot" in sys.modules

@@ -61,3 +61,13 @@ __all__ = [
     "STAGES",
     "PIPELINE",
 ]
+
+
+def __getattr__(name):
+    # tp.plot (tourplan.plot: plot_instance, plot_plan, save) is imported on first use, so
+    # that `import tourplan` does not import matplotlib
+    if name == "plot":
+        import importlib
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module 'tourplan' has no attribute {name!r}")

@@ -31,6 +31,8 @@ def _axes(ax, size=(9.5, 7.5)):
 
 
 def _legend(ax):
+    ax.set_xlabel("x (instance units)")
+    ax.set_ylabel("y (instance units)")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
 
 

@@ -72,6 +72,13 @@ class Simulation:
     soc: np.ndarray
     problems: tuple[str, ...] = ()
 
+    def __repr__(self) -> str:
+        # one line: the verdict and the numbers, not the state-of-charge array
+        return (f"Simulation({self.model}, {'feasible' if self.feasible else 'INFEASIBLE'}, "
+                f"length {self.length:.6g}, max segment {self.max_segment:.6g}, max between "
+                f"charges {float(self.max_between_charges):.6g}, deficit {self.deficit:.6g}, "
+                f"{len(self.soc)} waypoints, {len(self.problems)} problem(s))")
+
     def __str__(self) -> str:
         verdict = "feasible" if self.feasible else "INFEASIBLE"
         return (f"{self.model} model: {verdict}; length {self.length:.2f}, longest segment "

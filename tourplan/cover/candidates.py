@@ -254,6 +254,12 @@ class CandidateSet:
     pairs: np.ndarray
     n_generated: int
 
+    def __repr__(self) -> str:
+        # one line: sizes, not arrays
+        return (f"CandidateSet({len(self.inverse)} POIs ({len(self.points)} distinct), radius "
+                f"{self.radius:g}, {len(self.centres)} candidates of {self.n_generated} "
+                f"generated, {len(self.indices)} cover entries, {self.n_components} components)")
+
     @property
     def n_components(self) -> int:
         """Number of connected components."""
