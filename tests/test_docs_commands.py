@@ -1,0 +1,79 @@
+"""Every ``tourplan ...`` line of the ```bash blocks of README.md and docs/*.md runs as written.
+
+Each line runs with bash in one temporary directory holding a copy of
+``examples/`` (so later lines see the files earlier ones wrote), with a
+``tourplan`` on PATH that runs this checkout's code.  Lines ending in
+``# slow`` are skipped; a trailing ``\\`` joins lines.  A line passes when it
+exits 0, or with the status its trailing comment names (``# exit 3``), and
+prints no traceback.
+"""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+
+
+def bash_commands(path: Path) -> list[str]:
+    """The ``tourplan`` command lines of the ```bash blocks of ``path``."""
+    out, block, pending = [], False, ""
+    for line in path.read_text().splitlines():
+        if line.strip().startswith("```"):
+            block = line.strip() == "```bash"
+            pending = ""
+            continue
+        if not block:
+            continue
+        if line.rstrip().endswith("\\"):
+            pending += line.rstrip()[:-1] + " "
+            continue
+        line, pending = pending + line, ""
+        if line.strip().startswith("tourplan ") or line.strip() == "tourplan":
+            out.append(line.strip())
+    return out
+
+
+COMMANDS = [(p.relative_to(ROOT).as_posix(), c) for p in DOCS for c in bash_commands(p)]
+
+
+def test_the_docs_have_commands():
+    files = {f for f, _ in COMMANDS}
+    assert "README.md" in files and "docs/cli.md" in files
+    assert len(COMMANDS) >= 15
+
+
+@pytest.fixture(scope="module")
+def workdir(tmp_path_factory):
+    d = tmp_path_factory.mktemp("docs")
+    for f in (ROOT / "examples").iterdir():
+        shutil.copy(f, d / f.name)
+    bin_ = d / ".bin"
+    bin_.mkdir()
+    shim = bin_ / "tourplan"
+    shim.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m tourplan.cli "$@"\n')
+    shim.chmod(0o755)
+    env = dict(os.environ)
+    env["PATH"] = f"{bin_}{os.pathsep}{env.get('PATH', '')}"
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [env.get("PYTHONPATH")])])
+    env["MPLBACKEND"] = "Agg"
+    return d, env
+
+
+@pytest.mark.parametrize("where, command", COMMANDS, ids=[f"{f}:{c[:60]}" for f, c in COMMANDS])
+def test_command_runs_as_written(workdir, where, command):
+    if re.search(r"#\s*slow\s*$", command):
+        pytest.skip("marked # slow")
+    d, env = workdir
+    want = re.search(r"#\s*exit (\d+)\s*$", command)
+    proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=d, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.returncode == (int(want.group(1)) if want else 0), (
+        f"{where}: `{command}` exited {proc.returncode}\n{proc.stdout[-2000:]}\n{proc.stderr}")
