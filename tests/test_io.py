@@ -198,3 +198,33 @@ def test_save_and_load_every_type(tmp_path):
                                                                         sort_keys=True)
     with pytest.raises(TypeError, match="cannot save"):
         tp.save(object(), tmp_path / "x.json")
+
+
+CSV_CORPUS = {"empty.csv": b"", "header_only.csv": b"x,y\n", "words.csv": b"x,y\n1,2\na,b\n",
+              "one_column.csv": b"1\n2\n", "nan.csv": b"1,nan\n", "huge.csv": b"1,1e400\n",
+              "json.csv": GOOD.encode(), "binary.csv": bytes(range(256)),
+              "latin1.csv": "x,y\n1,2\ncaf\u00e9,3\n".encode("latin-1"),
+              "overflow.csv": b"1,1e200\n", "directory.csv": None}
+
+
+@pytest.mark.parametrize("name", sorted(CSV_CORPUS))
+@pytest.mark.parametrize("command", ["plan", "instance"])
+def test_cli_answers_bad_csv_with_one_line(tmp_path, capsys, name, command):
+    f = tmp_path / name
+    if CSV_CORPUS[name] is None:
+        f.mkdir()
+    else:
+        f.write_bytes(CSV_CORPUS[name])
+    (tmp_path / "st.csv").write_text("x,y\n1,1\n")
+    code = main([command, str(f), "--radius", "1", "--budget", "4", "--stations",
+                 str(tmp_path / "st.csv")])
+    err = capsys.readouterr().err
+    assert code == 1, err
+    assert err.startswith("tourplan: error: ") and err.count("\n") == 1 and name in err, err
+    # and as the stations file (where no rows means no stations, which is valid)
+    if name in ("empty.csv", "header_only.csv"):
+        return
+    code = main([command, str(tmp_path / "st.csv"), "--radius", "1", "--budget", "4",
+                 "--stations", str(f)])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and name in err, err

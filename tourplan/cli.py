@@ -193,7 +193,11 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
             kw["stations"] = stations
         if args.start is not None:
             kw["start"] = args.start
-        return _with_extras(Instance(**kw), args)
+        try:
+            return _with_extras(Instance(**kw), args)
+        except ValueError as exc:  # name the files the values came from
+            files = args.file + (f" and {args.stations}" if args.stations else "")
+            raise UsageError(f"{files}: {exc}") from None
     else:
         check_input(args.file, "instance file")
         obj = load(args.file)
