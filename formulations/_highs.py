@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["new_highs"]
+__all__ = ["new_highs", "run_highs"]
 
 
 def new_highs():
@@ -31,3 +31,42 @@ def new_highs():
         os.close(devnull)
     h.setOptionValue("output_flag", False)
     return h
+
+
+def run_highs(h, *, grace: float = 2.0):
+    """``h.run()``, but Ctrl-C stops it within about a second and raises KeyboardInterrupt.
+
+    Python runs its SIGINT handler only in the main thread and only between
+    bytecodes, so while ``h.run()`` is busy in C a Ctrl-C waits for the solve
+    to end (measured: a hard 34-variable market-split MIP ignored it for the
+    whole 25 s it was given).  Here HiGHS runs in highspy's own solver thread
+    (``startSolve``, which releases the GIL and resets the thread's scheduler
+    when done) while the main thread waits in short joins, where
+    KeyboardInterrupt arrives at once; HiGHS is then asked to stop
+    (``cancelSolve``, polled by its simplex, IPM and MIP interrupt callbacks)
+    and KeyboardInterrupt is raised once it has stopped, or after ``grace``
+    seconds if it does not poll.  Off the main thread this is plain ``h.run()``.
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread() or \
+            not hasattr(h, "startSolve"):
+        return h.run()
+    import time
+
+    h.HandleUserInterrupt = True
+    worker = h.startSolve()
+    # wait by sleeping, not by Thread.join: a join interrupted by KeyboardInterrupt leaves
+    # the thread object reporting "not alive" while HiGHS still runs (CPython gh-90882)
+    nap = 1e-4  # short solves return at once; long ones are polled every 50 ms
+    try:
+        while h.is_solver_running():
+            time.sleep(nap)
+            nap = min(2 * nap, 0.05)
+    except KeyboardInterrupt:
+        h.cancelSolve()
+        end = time.monotonic() + grace
+        while h.is_solver_running() and time.monotonic() < end:
+            time.sleep(0.02)
+        raise
+    return h.joinSolve(worker)

@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._highs import new_highs
+from ._highs import new_highs, run_highs
 
 # tourplan is imported inside the functions: the HiGHS worker process (see _solve_hard) imports
 # this module and needs only numpy and highspy, which keeps its start-up near 0.2 s, not 0.7 s.
@@ -240,7 +240,7 @@ def _run_highs(indptr, indices, n, time_limit, threads, emit=None) -> dict:
     # reports (getSolution, the improving-solution callback) stays the start
     # even when the objective it reports is better.  The caller keeps its own
     # start whenever HiGHS finds nothing better.
-    h.run()
+    run_highs(h)  # Ctrl-C stops it at once (HiGHS in its own thread, see run_highs)
     info = h.getInfo()
     sol = None
     # info reports the status as a plain int: 2 = kSolutionStatusFeasible

@@ -61,7 +61,7 @@ from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
 
-from ._highs import new_highs
+from ._highs import new_highs, run_highs
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -528,7 +528,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
             hint[pos[(min(u, v), max(u, v))]] = 1.0
         if use_hint:
             h.setSolution(n, np.arange(n, dtype=np.int32), hint)
-        h.run()
+        run_highs(h)  # the MIP can run for minutes: Ctrl-C must stop it
         status = h.getModelStatus()
         info = h.getInfo()
         if status == highspy.HighsModelStatus.kOptimal:

@@ -280,3 +280,47 @@ def test_plot_is_public_and_labelled(trusted):
     ax = tp.plot.plot_instance(trusted)
     assert ax.get_xlabel().startswith("x") and ax.get_ylabel().startswith("y")
     assert "tourplan.plot" in sys.modules
+
+
+MARKET_SPLIT = """
+import os, signal, sys, threading, time
+import numpy as np, highspy
+from formulations._highs import new_highs, run_highs
+# a market-split instance (Cornuejols and Dawande 1999): 4 equality rows over 34 binaries,
+# hopeless for branch and bound; plain h.run() ignores Ctrl-C for as long as it runs
+rng = np.random.default_rng(0)
+A = rng.integers(0, 100, (4, 34)).astype(float)
+b = np.floor(A.sum(axis=1) / 2)
+h = new_highs()
+h.setOptionValue("threads", 1)
+h.setOptionValue("time_limit", 60.0)
+h.addVars(34, np.zeros(34), np.ones(34))
+h.changeColsIntegrality(34, np.arange(34, dtype=np.int32),
+                        np.full(34, highspy.HighsVarType.kInteger, dtype=np.uint8))
+for i in range(4):
+    h.addRow(b[i], b[i], 34, np.arange(34, dtype=np.int32), A[i])
+sent = []
+def kick():
+    time.sleep(1.5)
+    sent.append(time.monotonic())
+    os.kill(os.getpid(), signal.SIGINT)
+threading.Thread(target=kick, daemon=True).start()
+try:
+    run_highs(h)
+    print("finished", h.getModelStatus())
+except KeyboardInterrupt:
+    print(f"interrupted {time.monotonic() - sent[0]:.3f}")
+"""
+
+
+def test_ctrl_c_stops_an_in_process_highs_solve():
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-c", MARKET_SPLIT], cwd=root, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr  # no abort when the interpreter exits
+    word, seconds = proc.stdout.split()
+    assert word == "interrupted", proc.stdout
+    assert float(seconds) < 1.0  # the requirement ("about a second"), not a benchmark
