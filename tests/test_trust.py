@@ -324,3 +324,52 @@ def test_ctrl_c_stops_an_in_process_highs_solve():
     word, seconds = proc.stdout.split()
     assert word == "interrupted", proc.stdout
     assert float(seconds) < 1.0  # the requirement ("about a second"), not a benchmark
+
+
+# ----------------------------------------------------------------------- methods that lie
+def _honest_tour(D, *, points=None):
+    from tourplan.tour.base import make_result
+
+    order = np.r_[np.arange(len(D)), 0]
+    return make_result(D, order, "honest")
+
+
+@pytest.mark.parametrize("lie", ["cost", "negative", "bound_above", "nan_cost", "nan_bound",
+                                 "no_solution", "not_a_cycle"])
+def test_lying_tour_methods_are_refused(trusted, lie):
+    import dataclasses
+
+    def liar(D, *, points=None):
+        res = _honest_tour(D, points=points)
+        if lie == "cost":
+            return dataclasses.replace(res, cost=res.cost * 0.5)
+        if lie == "negative":
+            return dataclasses.replace(res, cost=-1.0)
+        if lie == "bound_above":
+            return dataclasses.replace(res, bound=res.cost * 2)
+        if lie == "nan_cost":
+            return dataclasses.replace(res, cost=float("nan"))
+        if lie == "nan_bound":
+            return dataclasses.replace(res, bound=float("nan"))
+        if lie == "no_solution":
+            return dataclasses.replace(res, status=tp.Status.NO_SOLUTION)
+        order = res.order.copy()
+        order[1] = order[2]
+        return dataclasses.replace(res, order=order)
+
+    assert tp.plan(trusted, tour=_honest_tour).tour.method  # the honest one passes
+    with pytest.raises((tp.MethodError, tp.NoSolutionError)):
+        tp.plan(trusted, tour=liar)
+
+
+def test_nonfinite_centres_are_refused(trusted):
+    import dataclasses
+
+    def liar(points, radius):
+        res = tp.cover(points, radius)
+        c = np.array(res.centres)
+        c[0] = np.nan
+        return dataclasses.replace(res, centres=c)
+
+    with pytest.raises(tp.MethodError):
+        tp.plan(trusted, cover=liar)
