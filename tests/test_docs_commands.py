@@ -1,7 +1,11 @@
 """Every ``tourplan ...`` line of the ```bash blocks of README.md and docs/*.md runs as written.
 
-Each line runs with bash in one temporary directory holding a copy of
-``examples/`` (so later lines see the files earlier ones wrote), with a
+Each line runs in one temporary directory holding a copy of ``examples/``
+(so later lines see the files earlier ones wrote).  A plain command line is
+split as the shell splits it (``shlex``, comments dropped) and run in this
+process by ``tourplan.cli.run``, which is what the ``tourplan`` script runs
+(a process per line would cost a second of imports each); a line with shell
+syntax (a pipe, a redirection, ``&&``, ``$``) runs with bash and a
 ``tourplan`` on PATH that runs this checkout's code.  Lines ending in
 ``# slow`` are skipped; a trailing ``\\`` joins lines.  A line passes when it
 exits 0, or with the status its trailing comment names (``# exit 3``), and
@@ -10,6 +14,7 @@ prints no traceback.
 
 import os
 import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -66,14 +71,28 @@ def workdir(tmp_path_factory):
     return d, env
 
 
+SHELL = re.compile(r"[|<>;&$`]")
+
+
 @pytest.mark.parametrize("where, command", COMMANDS, ids=[f"{f}:{c[:60]}" for f, c in COMMANDS])
-def test_command_runs_as_written(workdir, where, command):
+def test_command_runs_as_written(workdir, monkeypatch, capsys, where, command):
+    from tourplan.cli import run
+
     if re.search(r"#\s*slow\s*$", command):
         pytest.skip("marked # slow")
     d, env = workdir
     want = re.search(r"#\s*exit (\d+)\s*$", command)
-    proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=d, env=env,
-                          capture_output=True, text=True, timeout=120)
-    assert "Traceback" not in proc.stderr, proc.stderr
-    assert proc.returncode == (int(want.group(1)) if want else 0), (
-        f"{where}: `{command}` exited {proc.returncode}\n{proc.stdout[-2000:]}\n{proc.stderr}")
+    want = int(want.group(1)) if want else 0
+    words = shlex.split(command, comments=True)
+    if SHELL.search(" ".join(words)):
+        proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=d, env=env,
+                              capture_output=True, text=True, timeout=120)
+        code, out, err = proc.returncode, proc.stdout, proc.stderr
+    else:
+        assert words[0] == "tourplan"
+        monkeypatch.chdir(d)
+        monkeypatch.setenv("MPLBACKEND", "Agg")
+        code = run(words[1:])
+        out, err = capsys.readouterr()
+    assert "Traceback" not in err, err
+    assert code == want, f"{where}: `{command}` exited {code}\n{out[-2000:]}\n{err}"

@@ -89,6 +89,7 @@ def load(path: str | os.PathLike):
     """
     path = Path(path)
     data = read_json(path)
+    _no_booleans_among_numbers(data, str(path))
     try:
         return from_dict(data, where=str(path))
     except FormatError:
@@ -132,6 +133,22 @@ def read_json(path: str | os.PathLike) -> Any:
         raise FormatError(f"{path}: JSON nested too deeply to be a tourplan file") from None
     except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
         raise FormatError(f"{path}: invalid JSON: {exc}") from None
+
+
+def _no_booleans_among_numbers(data: Any, where: str) -> None:
+    """A list that mixes numbers and booleans (``[0, true, 2]``) is a corrupted numeric array:
+    numpy would read ``true`` as 1 and no later check could tell."""
+    stack = [(data, "")]
+    while stack:
+        value, at = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((v, f"{at}.{k}" if at else str(k)) for k, v in value.items())
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if bool in kinds and kinds & {int, float}:
+                raise FormatError(f"{where}: {at or 'the file'} mixes booleans with numbers")
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value)
+                         if isinstance(v, (list, dict)))
 
 
 def _no_constant(name: str):

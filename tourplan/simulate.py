@@ -241,6 +241,10 @@ def _results(plan, length: float) -> list[str]:
     moved = "relocate" in results
     if cover is not None:
         centres = np.asarray(cover.centres, dtype=float).reshape(-1, 2)
+        radius = getattr(cover, "radius", None)
+        if radius is not None and radius != plan.instance.radius:
+            out.append(f"the cover stage was computed for radius {radius!r}, the instance's "
+                       f"is {plan.instance.radius!r}")
         if cover.cost != len(centres):
             out.append(f"the cover stage claims {cover.cost!r} locations but holds "
                        f"{len(centres)}")
