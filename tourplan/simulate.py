@@ -242,7 +242,8 @@ def _results(plan, length: float) -> list[str]:
     if cover is not None:
         centres = np.asarray(cover.centres, dtype=float).reshape(-1, 2)
         radius = getattr(cover, "radius", None)
-        if radius is not None and radius != plan.instance.radius:
+        # NaN is CoverResult's "not given" (a custom method may leave it out)
+        if radius is not None and not np.isnan(radius) and radius != plan.instance.radius:
             out.append(f"the cover stage was computed for radius {radius!r}, the instance's "
                        f"is {plan.instance.radius!r}")
         if cover.cost != len(centres):
