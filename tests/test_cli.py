@@ -199,3 +199,31 @@ def test_ctrl_c_on_a_long_exact_solve_exits_130_at_once(tmp_path):
     assert proc.returncode == 130
     assert err == "tourplan: interrupted\n"
     assert waited < 3.0, f"took {waited:.1f} s to stop"  # the requirement, not a benchmark
+
+
+@pytest.mark.parametrize("how, code, words", [
+    ("no_solution", 4, "tourplan: no solution: "), ("infeasible", 3, "tourplan: infeasible: "),
+    ("crash", 1, "tourplan: internal error: ZeroDivisionError"),
+    ("memory", 1, "tourplan: error: out of memory"), ("lie", 1, "tourplan: error: ")])
+def test_stage_outcomes_map_to_exit_codes(ex, capsys, monkeypatch, how, code, words):
+    import dataclasses
+
+    from tourplan.tour import TOUR_METHODS
+    from tourplan.tour.base import make_result
+
+    def method(D, *, points=None):
+        res = make_result(D, np.r_[np.arange(len(D)), 0], "test")
+        if how == "no_solution":
+            return dataclasses.replace(res, status=tp.Status.NO_SOLUTION)
+        if how == "infeasible":
+            return dataclasses.replace(res, status=tp.Status.INFEASIBLE)
+        if how == "crash":
+            return 1 / 0
+        if how == "memory":
+            raise MemoryError
+        return dataclasses.replace(res, cost=res.cost / 2)
+
+    monkeypatch.setitem(TOUR_METHODS._methods, "test-outcome", method)
+    assert main(["plan", "instance.json", "--tour", "test-outcome"]) == code
+    err = capsys.readouterr().err
+    assert err.startswith(words) and err.count("\n") == 1 and "Traceback" not in err, err
