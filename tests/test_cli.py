@@ -113,6 +113,7 @@ def test_check_and_export(ex, capsys):
     p = tp.load("p.json")
     assert main(["export", "p.json", "--format", "csv", "--out", "route.csv"]) == 0
     assert np.array_equal(read_route_csv("route.csv").points, p.route.points)
+    assert np.array_equal(tp.load("route.csv").indices, p.route.indices)
     assert main(["export", "p.json", "--out", "route.geojson"]) == 0
     back = tp.load("route.geojson")
     assert isinstance(back, tp.Route) and np.array_equal(back.codes, p.route.codes)

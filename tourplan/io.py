@@ -71,7 +71,8 @@ def save(obj, path: str | os.PathLike) -> Path:
 
 
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result.
+    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result;
+    also a route exported by ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
 
     Every malformed input is a :class:`FormatError` naming the file and, where
     there is one, the field: text that is not UTF-8, invalid JSON (with line
@@ -88,6 +89,8 @@ def load(path: str | os.PathLike):
         When the file cannot be read (missing, a directory, no permission).
     """
     path = Path(path)
+    if _is_route_csv(path):
+        return read_route_csv(path)
     data = read_json(path)
     _no_booleans_among_numbers(data, str(path))
     try:
@@ -133,6 +136,19 @@ def read_json(path: str | os.PathLike) -> Any:
         raise FormatError(f"{path}: JSON nested too deeply to be a tourplan file") from None
     except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
         raise FormatError(f"{path}: invalid JSON: {exc}") from None
+
+
+ROUTE_CSV_HEADER = "seq,kind,index,x,y,travelled,charge"
+
+
+def _is_route_csv(path: Path) -> bool:
+    """True for a route CSV written by :func:`export_route` (read back as a Route)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(len(ROUTE_CSV_HEADER) + 3)
+    except OSError:
+        return False  # read_json reports it
+    return head.decode("utf-8", "replace").lstrip("\ufeff").startswith(ROUTE_CSV_HEADER)
 
 
 def _no_booleans_among_numbers(data: Any, where: str) -> None:
@@ -255,7 +271,7 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
     """Write the route's waypoints as CSV (``fmt="csv"``) or GeoJSON (``"geojson"``).
 
     The CSV has a header ``seq,kind,index,x,y,travelled,charge`` (see
-    :func:`route_rows`) and is read back by :func:`read_route_csv`.  The
+    :func:`route_rows`) and is read back by :func:`load` (or :func:`read_route_csv`).  The
     GeoJSON is a FeatureCollection of one LineString (the whole route) and one
     Point per waypoint (properties ``seq``, ``kind``, ``index``,
     ``travelled``, ``charge``); its coordinates are the instance's planar
@@ -264,7 +280,7 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
     """
     path = Path(path)
     rows = route_rows(plan)
-    header = ("seq", "kind", "index", "x", "y", "travelled", "charge")
+    header = tuple(ROUTE_CSV_HEADER.split(","))
     if fmt == "csv":
         with path.open("w", newline="") as fh:
             w = csv.writer(fh)
