@@ -293,8 +293,9 @@ _INPROCESS_NNZ = 20000
 def _solve_hard(models, time_limit, threads, on_message) -> None:
     """Solve the listed component models, passing HiGHS's messages to ``on_message(msg)``.
 
-    Without a time limit small models (:data:`_INPROCESS_NNZ`) run in this process.  With one it runs in a
-    child process that is killed at the deadline: HiGHS checks its time limit
+    Without a time limit small models (:data:`_INPROCESS_NNZ`) run in this process,
+    larger ones in the worker (so that Ctrl-C stops them at once).  With a limit
+    HiGHS runs in a child process that is killed at the deadline: HiGHS checks its time limit
     only between steps, and on dense instances one root cut-separation round
     (the mod-k separator) can run for tens of seconds without a check.  The
     improving covers and dual bounds streamed before the kill are kept.

@@ -91,7 +91,8 @@ RAW = {"nan": "NaN", "inf": "Infinity", "-inf": "-Infinity", "1e400": "1e400",
        "10**400": "1" + "0" * 400}
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_every_mutated_field_is_refused_or_flagged(plan_dict, trusted, tmp_path, data):
     leaves = list(_leaves(plan_dict))
@@ -175,7 +176,8 @@ BIG = [dict(pois=[[1e200, 0.0]]), dict(pois=[[0.0, -1e155]]), dict(stations=[[1e
        dict(radius=True), dict(budget="7"), dict(pois=[["1", "2"]])]
 
 
-@pytest.mark.parametrize("change", BIG, ids=[str(sorted(c))[:40] + str(i) for i, c in enumerate(BIG)])
+@pytest.mark.parametrize("change", BIG,
+                         ids=[f"{next(iter(c))}-{i}" for i, c in enumerate(BIG)])
 def test_overflow_range_instances_are_refused(change):
     kw = dict(pois=[[0.0, 0.0], [1.0, 1.0]], radius=1.0, budget=5.0, stations=[[2.0, 2.0]])
     kw.update(change)

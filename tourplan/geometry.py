@@ -191,7 +191,8 @@ def check_time_limit(value, name: str = "time_limit") -> float | None:
     try:
         x = float(value)
     except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name} must be a number of seconds or None, got {_short(value)}") from None
+        raise ValueError(f"{name} must be a number of seconds or None, "
+                         f"got {_short(value)}") from None
     if not (np.isfinite(x) and 0 < x <= MAX_TIME_LIMIT):
         raise ValueError(f"{name} must be finite and > 0 (at most {MAX_TIME_LIMIT:g} s), "
                          f"got {value!r}")

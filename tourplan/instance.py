@@ -9,8 +9,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import FormatError
-from .geometry import (as_point, as_points, check_length, check_positive, check_ratio,
-                       check_scale, coordinate_scale)
+from .geometry import (
+    as_point,
+    as_points,
+    check_length,
+    check_positive,
+    check_ratio,
+    check_scale,
+    coordinate_scale,
+)
 from .serial import FORMAT_VERSION, check_header
 
 __all__ = ["Instance", "INSTANCE_FORMAT"]

@@ -95,7 +95,8 @@ def supervised(run: Callable[[], int]) -> int:
             except InterruptedError:
                 continue
     except KeyboardInterrupt:
-        for target in (lambda: os.killpg(pid, signal.SIGKILL), lambda: os.kill(pid, signal.SIGKILL)):
+        for target in (lambda: os.killpg(pid, signal.SIGKILL),
+                       lambda: os.kill(pid, signal.SIGKILL)):
             try:
                 target()
                 break
