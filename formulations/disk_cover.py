@@ -173,15 +173,17 @@ def lower_bound(points, radius: float, method: str = "lp") -> BoundResult:
 
     t0 = time.perf_counter()
     pts, r = _validate(points, radius)
-    cs = build(pts, r)
     if method == "packing":
-        value = float(len(packing(cs)))
-    else:
-        groups = cs.comp_points()
-        big = [k for k, g in enumerate(groups) if len(g) > 2]
-        small = len(groups) - len(big)
-        lp = _lp_bounds(cs, big, groups)
-        value = float(small + sum(max(1, _ceil(v)) for v in lp))
+        # the packing needs only the POI pairs, not the candidate set (which on dense
+        # instances takes minutes and gigabytes): the same pairs, the same greedy
+        value = float(len(_packing_of(pts, r)))
+        return BoundResult(value=value, method=method, runtime=time.perf_counter() - t0)
+    cs = build(pts, r)
+    groups = cs.comp_points()
+    big = [k for k, g in enumerate(groups) if len(g) > 2]
+    small = len(groups) - len(big)
+    lp = _lp_bounds(cs, big, groups)
+    value = float(small + sum(max(1, _ceil(v)) for v in lp))
     return BoundResult(value=value, method=method, runtime=time.perf_counter() - t0)
 
 
@@ -542,32 +544,44 @@ def _fallback(pts, r, t0, time_limit, log) -> CoverResult:
     from scipy.spatial import cKDTree
 
     from tourplan.cover import cover
-    from tourplan.cover.candidates import close_pairs, pois_tolerance
     from tourplan.results import CoverResult, Status
+
+    res = cover(pts, r, method="fastcover++")
+    bound = None
+    uniq, tol = _distinct(pts, r)
+    tree = cKDTree(uniq)
+    n_pairs = (float(tree.count_neighbors(tree, 2.0 * (r + tol))) - len(uniq)) / 2
+    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+    # the packing is cheap (a pair query and a greedy pass): allowed within the slack too
+    if n_pairs <= _MAX_PACKING_PAIRS and (left is None or n_pairs * 2e-7 < max(0.5 * left, 0.25)):
+        bound = float(min(len(_packing_of(pts, r)), res.cost))
+    log(f"fastcover++ {res.cost} disks, packing bound {bound}")
+    return CoverResult(cost=res.cost, bound=bound, status=Status.TIME_LIMIT, centres=res.centres,
+                       assignment=res.assignment, radius=r, method="ilp",
+                       runtime=time.perf_counter() - t0)
+
+
+def _distinct(pts: np.ndarray, r: float) -> tuple[np.ndarray, float]:
+    """Distinct POIs in order of first appearance (as :func:`~tourplan.cover.candidates.build`
+    keeps them) and their coverage tolerance."""
+    from tourplan.cover.candidates import pois_tolerance
+
+    _, first = np.unique(pts, axis=0, return_index=True)
+    uniq = pts[np.sort(first)]
+    return uniq, pois_tolerance(uniq, r)
+
+
+def _packing_of(pts: np.ndarray, r: float) -> np.ndarray:
+    """The packing :func:`packing` finds on the candidate set, from the POI pairs alone."""
+    from tourplan.cover.candidates import close_pairs
 
     try:
         from .packing import greedy_packing
     except ImportError:  # before greedy_packing moved to formulations.packing
         from tourplan.cover.greedy import greedy_packing
 
-    res = cover(pts, r, method="fastcover++")
-    bound = None
-    # distinct POIs in order of first appearance, as tourplan.cover.candidates.build keeps them,
-    # so the packing is the one lower_bound(method="packing") finds
-    _, first = np.unique(pts, axis=0, return_index=True)
-    uniq = pts[np.sort(first)]
-    tol = pois_tolerance(uniq, r)
-    tree = cKDTree(uniq)
-    n_pairs = (float(tree.count_neighbors(tree, 2.0 * (r + tol))) - len(uniq)) / 2
-    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
-    # the packing is cheap (a pair query and a greedy pass): allowed within the slack too
-    if n_pairs <= _MAX_PACKING_PAIRS and (left is None or n_pairs * 2e-7 < max(0.5 * left, 0.25)):
-        pairs = close_pairs(uniq, 2.0 * (r + tol))
-        bound = float(min(len(greedy_packing(pairs, len(uniq))), res.cost))
-    log(f"fastcover++ {res.cost} disks, packing bound {bound}")
-    return CoverResult(cost=res.cost, bound=bound, status=Status.TIME_LIMIT, centres=res.centres,
-                       assignment=res.assignment, radius=r, method="ilp",
-                       runtime=time.perf_counter() - t0)
+    uniq, tol = _distinct(pts, r)
+    return greedy_packing(close_pairs(uniq, 2.0 * (r + tol)), len(uniq))
 
 
 def _validate(points, radius) -> tuple[np.ndarray, float]:

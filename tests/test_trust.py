@@ -245,16 +245,21 @@ def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
     res = disk_cover.solve(pts, 1.0)
     assert res.status is tp.Status.TIME_LIMIT and res.gap > 0
     _check_cover(pts, 1.0, res)
-    # the packing's pairs fit in memory: the bound is a packing of POIs > 2 r apart
-    from tourplan.cover.candidates import close_pairs, pois_tolerance
-    try:
-        from formulations.packing import greedy_packing
-    except ImportError:
-        from tourplan.cover.greedy import greedy_packing
+    # the packing's pairs fit in memory: the bound is the packing lower_bound finds (which
+    # no longer builds the candidate set either)
+    assert res.bound == disk_cover.lower_bound(pts, 1.0, method="packing").value >= 1
 
-    lim = 2 * (1.0 + pois_tolerance(pts, 1.0))
-    chosen = greedy_packing(close_pairs(pts, lim), len(pts))
-    assert res.bound == len(chosen) >= 1
+
+@pytest.mark.parametrize("seed", range(6))
+def test_packing_without_candidates_is_the_packing_on_candidates(seed):
+    from formulations import disk_cover
+    from tourplan.cover.candidates import build
+
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, 6 + 2 * seed, (60, 2))
+    pts[::7] = pts[1::7][: len(pts[::7])]  # duplicates, merged by both
+    assert disk_cover.lower_bound(pts, 1.0, method="packing").value == \
+        len(disk_cover.packing(build(pts, 1.0)))
 
 
 # ----------------------------------------------------------------------- results that read well
