@@ -6,10 +6,10 @@ split as the shell splits it (``shlex``, comments dropped) and run in this
 process by ``tourplan.cli.run``, which is what the ``tourplan`` script runs
 (a process per line would cost a second of imports each); a line with shell
 syntax (a pipe, a redirection, ``&&``, ``$``) runs with bash and a
-``tourplan`` on PATH that runs this checkout's code.  Lines ending in
-``# slow`` are skipped; a trailing ``\\`` joins lines.  A line passes when it
-exits 0, or with the status its trailing comment names (``# exit 3``), and
-prints no traceback.
+``tourplan`` on PATH that runs this checkout's code.  Lines whose trailing
+comment says ``slow`` (``# slow``, ``# slow: 66 s``) are skipped; a trailing
+``\\`` joins lines.  A line passes when it exits 0, or with the status its
+trailing comment names (``# exit 3``), and prints no traceback.
 """
 
 import os
@@ -78,7 +78,7 @@ SHELL = re.compile(r"[|<>;&$`]")
 def test_command_runs_as_written(workdir, monkeypatch, capsys, where, command):
     from tourplan.cli import run
 
-    if re.search(r"#\s*slow\s*$", command):
+    if re.search(r"#.*\bslow\b", command):
         pytest.skip("marked # slow")
     d, env = workdir
     want = re.search(r"#\s*exit (\d+)\s*$", command)
