@@ -27,11 +27,12 @@ from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
 from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
-from .serial import FORMAT_VERSION, to_jsonable
+from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_to_dict", "instance_from_dict",
-           "read_points_csv", "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
+           "read_points_csv", "read_json", "export_route", "read_route_csv", "route_rows",
+           "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
 
 
@@ -72,25 +73,109 @@ def save(obj, path: str | os.PathLike) -> Path:
 
 
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save`: an instance, a plan or a result.
+    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result;
+    also a route exported by ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
+
+    Every malformed input is a :class:`FormatError` naming the file and, where
+    there is one, the field: text that is not UTF-8, invalid JSON (with line
+    and column), a CSV or other text where JSON is expected, nesting too deep
+    to read, numbers out of range (``1e400``, ``10**400``), numbers written as
+    strings or booleans, unknown formats, versions or fields.
 
     Raises
     ------
     FormatError
-        When the file is not valid JSON (with line and column), lacks a field,
-        or holds an invalid value (naming the field).
+        When the file is not a tourplan JSON file, lacks a field, or holds an
+        invalid value.
     OSError
-        When the file cannot be read.
+        When the file cannot be read (missing, a directory, no permission).
     """
     path = Path(path)
-    text = path.read_text()
+    if _is_route_csv(path):
+        return read_route_csv(path)
+    data = read_json(path)
+    _no_booleans_among_numbers(data, str(path))
     try:
-        data = json.loads(text)
+        return from_dict(data, where=str(path))
+    except FormatError:
+        raise
+    except RecursionError:
+        raise FormatError(f"{path}: nested too deeply to be a tourplan file") from None
+    except (TypeError, ValueError, KeyError, IndexError, OverflowError, AttributeError) as exc:
+        # a reader that met a shape it did not expect: still the file's fault, not a crash
+        raise FormatError(f"{path}: malformed {type(exc).__name__}: {exc}") from None
+
+
+MAX_FILE_BYTES = 2 << 30
+"""Files larger than this (2 GiB) are refused before they are read."""
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """The JSON value in ``path``, with every way of not being JSON turned into FormatError."""
+    path = Path(path)
+    size = path.stat().st_size
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a directory, not a file", str(path))
+    if size > MAX_FILE_BYTES:
+        raise FormatError(f"{path}: {size} bytes is too large for a tourplan file")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
+                          f"tourplan files are UTF-8 JSON") from None
+    head = text.lstrip()[:1]
+    if head and head not in "{[" and _looks_like_csv(text):
+        raise FormatError(f"{path}: this is a CSV file, not tourplan JSON; build an instance "
+                          f"from it with `tourplan instance {path.name} --radius R --budget B "
+                          f"[--stations STATIONS.csv] --out inst.json`")
+    try:
+        return json.loads(text, parse_constant=_no_constant)
     except json.JSONDecodeError as exc:
-        raise FormatError(
-            f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from exc
-    return from_dict(data, where=str(path))
+        raise FormatError(f"{path}: invalid JSON at line {exc.lineno} column {exc.colno}: "
+                          f"{exc.msg}") from None
+    except RecursionError:
+        raise FormatError(f"{path}: JSON nested too deeply to be a tourplan file") from None
+    except ValueError as exc:  # e.g. an integer literal longer than Python's digit limit
+        raise FormatError(f"{path}: invalid JSON: {exc}") from None
+
+
+ROUTE_CSV_HEADER = "seq,kind,index,x,y,travelled,charge"
+
+
+def _is_route_csv(path: Path) -> bool:
+    """True for a route CSV written by :func:`export_route` (read back as a Route)."""
+    try:
+        with path.open("rb") as fh:
+            head = fh.read(len(ROUTE_CSV_HEADER) + 3)
+    except OSError:
+        return False  # read_json reports it
+    return head.decode("utf-8", "replace").lstrip("\ufeff").startswith(ROUTE_CSV_HEADER)
+
+
+def _no_booleans_among_numbers(data: Any, where: str) -> None:
+    """A list that mixes numbers and booleans (``[0, true, 2]``) is a corrupted numeric array:
+    numpy would read ``true`` as 1 and no later check could tell."""
+    stack = [(data, "")]
+    while stack:
+        value, at = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((v, f"{at}.{k}" if at else str(k)) for k, v in value.items())
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if bool in kinds and kinds & {int, float}:
+                raise FormatError(f"{where}: {at or 'the file'} mixes booleans with numbers")
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value)
+                         if isinstance(v, (list, dict)))
+
+
+def _no_constant(name: str):
+    raise FormatError(f"{name} is not a JSON number (tourplan files hold finite numbers only)")
+
+
+def _looks_like_csv(text: str) -> bool:
+    lines = [ln for ln in text.splitlines()[:5] if ln.strip() and not ln.lstrip().startswith("#")]
+    return bool(lines) and all("," in ln or "\t" in ln or ";" in ln for ln in lines)
 
 
 def from_dict(data: Any, where: str = "data"):
@@ -98,43 +183,170 @@ def from_dict(data: Any, where: str = "data"):
     if not isinstance(data, dict):
         raise FormatError(f"{where}: expected a JSON object, got {type(data).__name__}")
     fmt = data.get("format", INSTANCE_FORMAT)
+    if fmt == ROUTE_FORMAT and data.get("type") == "FeatureCollection":
+        check_header(data, ROUTE_FORMAT, where)
+        return _route_from_geojson(data, where)
     reader = FORMATS.get(fmt) if isinstance(fmt, str) else None
     if reader is None:
         raise FormatError(f"{where}: unknown format {fmt!r}; tourplan reads "
-                          f"{', '.join(sorted(FORMATS))}")
+                          f"{', '.join(sorted([*FORMATS, ROUTE_FORMAT]))}")
     return reader(data, where=where)
 
 
-def read_points_csv(path: str | os.PathLike) -> np.ndarray:
+def read_points_csv(path: str | os.PathLike, *, what: str = "points",
+                    allow_empty: bool = False) -> np.ndarray:
     """Read ``x, y`` rows from a CSV file (an optional header row is skipped).
+
+    Columns beyond the first two are ignored; ``#`` comment lines and blank
+    lines are skipped.  ``what`` names the rows in messages (``"POIs"``,
+    ``"stations"``); ``allow_empty`` accepts a file without rows (no stations).
 
     Raises
     ------
     FormatError
-        Naming the file and line of the first bad row.
+        Naming the file and line of the first bad row: not UTF-8, JSON given
+        where CSV is expected, too few columns, a cell that is not a number,
+        a number that is not finite.
     """
     path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(21, "is a directory, not a file", str(path))
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
+                          f"expected a CSV of x, y rows") from None
+    if text.lstrip()[:1] in ("{", "["):
+        raise FormatError(f"{path}: this is JSON, not a CSV of x, y rows (an instance file? "
+                          f"pass it as the instance, not as {what})")
     rows = []
     header_allowed = True
-    with path.open(newline="") as fh:
-        for lineno, row in enumerate(csv.reader(fh), start=1):
-            cells = [c.strip() for c in row if c.strip() != ""]
-            if not cells or cells[0].startswith("#"):
+    for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
+        cells = [c.strip() for c in row if c.strip() != ""]
+        if not cells or cells[0].startswith("#"):
+            continue
+        if len(cells) < 2:
+            raise FormatError(f"{path}:{lineno}: expected two columns x, y, got {row!r:.80}")
+        try:
+            x, y = float(cells[0]), float(cells[1])
+        except ValueError:
+            if header_allowed:
+                header_allowed = False
                 continue
-            if len(cells) < 2:
-                raise FormatError(f"{path}:{lineno}: expected two columns x, y, got {row!r}")
+            raise FormatError(f"{path}:{lineno}: not a number in {row!r:.80}") from None
+        if not (np.isfinite(x) and np.isfinite(y)):
+            raise FormatError(f"{path}:{lineno}: {what} must be finite, got {row!r:.80}")
+        rows.append((x, y))
+        header_allowed = False
+    if not rows and not allow_empty:
+        raise FormatError(f"{path}: no {what} found (expected x, y rows)")
+    return np.array(rows, dtype=float).reshape(-1, 2)
+
+
+# --------------------------------------------------------------------------- route export
+ROUTE_FORMAT = "tourplan.route"
+
+
+def route_rows(plan) -> list[tuple]:
+    """``(seq, kind, index, x, y, travelled, charge)`` per waypoint of ``plan.route``.
+
+    ``travelled`` is the distance from the start; ``charge`` the battery's
+    state of charge on arrival in the battery model (``B`` minus the distance
+    since the last charge; negative where that model fails).
+    """
+    route = plan.route
+    seg = route.segments()
+    B = plan.instance.budget
+    rows, travelled, since = [], 0.0, 0.0
+    for t, w in enumerate(route):
+        if t:
+            travelled += float(seg[t - 1])
+            since += float(seg[t - 1])
+        rows.append((t, w.kind.value, w.index, w.x, w.y, travelled, B - since))
+        if w.kind.value == "station":
+            since = 0.0
+    return rows
+
+
+def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
+    """Write the route's waypoints as CSV (``fmt="csv"``) or GeoJSON (``"geojson"``).
+
+    The CSV has a header ``seq,kind,index,x,y,travelled,charge`` (see
+    :func:`route_rows`) and is read back by :func:`load` (or :func:`read_route_csv`).  The
+    GeoJSON is a FeatureCollection of one LineString (the whole route) and one
+    Point per waypoint (properties ``seq``, ``kind``, ``index``,
+    ``travelled``, ``charge``); its coordinates are the instance's planar
+    ``x, y``, not longitude and latitude, unless the instance was built in
+    degrees.  :func:`load` reads it back as a :class:`~tourplan.route.Route`.
+    """
+    path = Path(path)
+    rows = route_rows(plan)
+    header = tuple(ROUTE_CSV_HEADER.split(","))
+    if fmt == "csv":
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(header)
+            for r in rows:
+                w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
+                            f"{r[6]:.9g}"])
+        return path
+    if fmt != "geojson":
+        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
+    feats = [{"type": "Feature", "geometry": {"type": "LineString",
+                                              "coordinates": [[r[3], r[4]] for r in rows]},
+              "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}]
+    for r in rows:
+        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
+                      "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
+                                         travelled=r[5], charge=r[6])})
+    data = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
+            "name": plan.instance.name, "features": feats}
+    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
+    return path
+
+
+def _route_from_geojson(data, where: str):
+    from .route import Route
+
+    feats = data.get("features")
+    if not isinstance(feats, list):
+        raise FormatError(f"{where}: features must be a list")
+    wps = []
+    for t, f in enumerate(feats):
+        try:
+            props, geom = f["properties"], f["geometry"]
+            if geom["type"] != "Point":
+                continue
+            x, y = geom["coordinates"]
+            kind, index, seq = props["kind"], props["index"], props["seq"]
+        except (KeyError, TypeError, ValueError):
+            raise FormatError(f"{where}: features[{t}] is not a route waypoint") from None
+        if not isinstance(kind, str) or any(isinstance(v, bool) or not isinstance(v, int)
+                                            for v in (index, seq)):
+            raise FormatError(f"{where}: features[{t}]: kind, index and seq have wrong types")
+        wps.append((number(seq, f"{where}: features[{t}].seq"), kind, index,
+                    number(x, f"{where}: features[{t}].x"), number(y, f"{where}: features[{t}].y")))
+    wps.sort()
+    try:
+        return Route.from_waypoints([w[1:] for w in wps])
+    except ValueError as exc:
+        raise FormatError(f"{where}: {exc}") from None
+
+
+def read_route_csv(path: str | os.PathLike):
+    """The :class:`~tourplan.route.Route` in a CSV written by :func:`export_route`."""
+    from .route import Route
+
+    path = Path(path)
+    wps = []
+    with path.open(newline="") as fh:
+        for lineno, row in enumerate(csv.DictReader(fh), start=2):
             try:
-                rows.append((float(cells[0]), float(cells[1])))
-            except ValueError:
-                if header_allowed:
-                    header_allowed = False
-                    continue
-                raise FormatError(f"{path}:{lineno}: not a number in {row!r}") from None
-            header_allowed = False
-    if not rows:
-        raise FormatError(f"{path}: no points found")
-    pts = np.array(rows)
-    if not np.isfinite(pts).all():
-        i = int(np.flatnonzero(~np.isfinite(pts).all(axis=1))[0])
-        raise FormatError(f"{path}: point {i} is not finite: {tuple(pts[i])}")
-    return pts
+                wps.append((row["kind"], int(row["index"]), float(row["x"]), float(row["y"])))
+            except (KeyError, TypeError, ValueError):
+                raise FormatError(f"{path}:{lineno}: not a route waypoint row") from None
+    try:
+        return Route.from_waypoints(wps)
+    except ValueError as exc:
+        raise FormatError(f"{path}: {exc}") from None
