@@ -31,7 +31,7 @@ def paper_case(n, budget, stations, seed, tour="local-search"):
 
 def relocated_plan(p, res):
     """A Plan with the relocated locations and the leg-model route (what the stage will do)."""
-    results = {**p.results, "energy": res.energy}
+    results = {"cover": p.cover, "tour": p.tour, "relocate": res, "energy": res.energy}
     state = tp.State(locations=res.locations, assignment=res.assignment, order=res.order,
                      route=res.energy.route, length=res.energy.cost)
     return tp.Plan(instance=p.instance, state=state, results=results)

@@ -148,6 +148,8 @@ def test_structural_mutants_are_flagged(plan_dict, trusted, tmp_path, edit):
 def test_the_trusted_instance_is_what_counts(plan_dict, trusted, tmp_path):
     m = copy.deepcopy(plan_dict)
     m["instance"]["budget"] = 1000.0
+    # a careful forger drops the derived flights (their charges would give the edit away)
+    m.pop("flights", None)
     (tmp_path / "p.json").write_text(json.dumps(m))
     p = tp.load(tmp_path / "p.json")
     # against its own (edited) instance the plan looks fine: only the trusted one shows it

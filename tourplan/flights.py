@@ -61,9 +61,9 @@ class Flight:
                 f"{self.length:.6g}, charge left {self.charge_left:.6g})")
 
     def to_dict(self) -> dict:
-        """JSON form (the waypoints are the route's ``start..stop``)."""
+        """JSON form: the route's waypoints ``start..stop``, the length flown (the energy
+        used) and the services; the charge left follows from the instance's budget."""
         return {"start": self.start, "stop": self.stop, "length": self.length,
-                "energy": self.energy, "charge_left": self.charge_left,
                 "from": self.from_kind.value, "to": self.to_kind.value,
                 "services": self.services.tolist()}
 

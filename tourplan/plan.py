@@ -238,7 +238,18 @@ class Plan:
         if not isinstance(runtimes, dict):
             raise FormatError(f"{where}: runtimes must be an object")
         runtimes = {str(k): number(v, f"{where}: runtimes[{k!r}]") for k, v in runtimes.items()}
-        return cls(instance=inst, state=state, results=results, runtimes=runtimes)
+        plan = cls(instance=inst, state=state, results=results, runtimes=runtimes)
+        if "flights" in data:
+            # derived from the route: a file whose flights disagree with its route was edited
+            try:
+                ours = to_jsonable([f.to_dict() for f in plan.flights()])
+            except (TypeError, ValueError, IndexError) as exc:
+                raise FormatError(f"{where}: the route cannot be split into flights: "
+                                  f"{exc}") from None
+            if ours != data["flights"]:
+                raise FormatError(f"{where}: 'flights' does not match the route (the file was "
+                                  f"edited); remove the field to have it recomputed")
+        return plan
 
 
 def _array(value, name: str, kind) -> np.ndarray:
