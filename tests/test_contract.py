@@ -291,3 +291,11 @@ def test_import_graph_runs_one_way():
 def test_exact_methods_are_plugins_listed_without_import():
     assert "ilp" in tp.COVER_METHODS.names() and "exact" in tp.TOUR_METHODS.names()
     assert ENERGY_METHODS.resolve("leg")[0] == "leg"
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), 0, -1, "5", True])
+def test_time_limit_is_checked_for_every_method(inst, bad):
+    with pytest.raises(ValueError, match="time_limit"):
+        tp.plan(inst, tour="local-search", time_limit=bad)
+    with pytest.raises(ValueError, match="time_limit"):
+        tp.tour(np.random.default_rng(0).uniform(size=(8, 2)), "christofides", time_limit=bad)

@@ -7,7 +7,8 @@ Each pipeline stage (cover, tour, relocate, energy) has a :class:`Registry`.
 2. validates the options against the method's signature: an option the
    method does not name is a ``TypeError`` listing the ones it takes, for any
    input size (``seed`` and ``time_limit`` are common options: passed to the
-   methods that name them, dropped for the others);
+   methods that name them, dropped for the others; ``time_limit`` must be
+   None or finite and > 0, :func:`~tourplan.geometry.check_time_limit`);
 3. times the call and stamps the registry name and runtime on the result;
 4. checks the result: its type, that cost and bound are finite numbers with
    ``bound <= cost`` (:data:`BOUND_TOL`), and, when the status says there is
@@ -35,6 +36,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from .errors import MethodError
+from .geometry import check_time_limit
 from .results import Result, Status, Stopwatch
 
 __all__ = ["Registry", "COMMON_OPTIONS", "BOUND_TOL", "check_result_numbers"]
@@ -141,6 +143,8 @@ class Registry:
     def check_options(self, name: str, fn: Callable, options: dict) -> dict:
         """The options to pass to ``fn``: unknown ones raise TypeError listing the valid ones;
         the common options (:data:`COMMON_OPTIONS`) are dropped where ``fn`` has no use for them."""
+        if options.get("time_limit") is not None:
+            options = {**options, "time_limit": check_time_limit(options["time_limit"])}
         accepted = self.options(fn)
         if accepted is None:
             return {k: v for k, v in options.items()
