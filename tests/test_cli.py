@@ -228,3 +228,19 @@ def test_stage_outcomes_map_to_exit_codes(ex, capsys, monkeypatch, how, code, wo
     assert main(["plan", "instance.json", "--tour", "test-outcome"]) == code
     err = capsys.readouterr().err
     assert err.startswith(words) and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def test_diagnose_lists_unservable_locations_and_min_budget(ex, capsys):
+    assert main(["diagnose", "instance.json"]) == 3  # some locations cannot be served
+    out = capsys.readouterr().out
+    assert "battery model:" in out and "smallest budget with a plan B* =" in out
+    b_star = float(out.split("battery model:")[1].split("B* = ")[1].split()[0])
+    inst = tp.load("instance.json")
+    assert b_star == pytest.approx(tp.min_budget(inst, model="battery"))
+
+
+def test_demo_shows_a_battery_feasible_plan(ex, capsys):
+    assert main(["demo", "--plot", "demo.png"]) == 0
+    out = capsys.readouterr().out
+    assert "smallest budget with a plan over these locations is B* =" in out
+    assert "simulation, battery model: feasible" in out

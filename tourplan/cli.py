@@ -41,6 +41,7 @@ from .tour import TOUR_METHODS
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE, EXIT_NO_SOLUTION = 0, 1, 2, 3, 4
 PAPER_KEYS = {"n": int, "budget": float, "stations": float, "seed": int}
+DEMO_BATTERY_PLOT = "tourplan-demo-battery.png"
 DEMO_PLOT = "tourplan-demo.png"
 CSV_SUFFIXES = (".csv", ".tsv", ".txt")
 REGISTRIES = {"cover": COVER_METHODS, "tour": TOUR_METHODS, "energy": ENERGY_METHODS}
@@ -325,9 +326,70 @@ def cmd_demo(args) -> int:
           f"({100 * (better.tour.cost / p.tour.cost - 1):+.1f} %), routed "
           f"{better.length:.2f} ({100 * (better.length / p.length - 1):+.1f} %), "
           f"tour stage {better.runtimes['tour']:.3f} s")
+    flyable = battery_demo(inst, common_options(args))
     write(p, args.out)
     write_plot(lambda plot: plot.plot_plan(p), args.plot or DEMO_PLOT)
+    if flyable is not None and args.plot is None:
+        write_plot(lambda plot: plot.plot_plan(flyable), DEMO_BATTERY_PLOT)
     return EXIT_OK
+
+
+def battery_demo(inst, options: dict):
+    """Plan the demo instance in the battery model at a budget where a plan exists, and say so."""
+    from .energy.budget import MinBudgetUnproven, min_budget
+    from .plan import plan
+
+    try:
+        b_star = min_budget(inst, model="battery")
+    except MinBudgetUnproven:
+        return None
+    print(f"battery model: no plan at B = {inst.budget:.4g} flies (the per-leg plans above "
+          f"travel far more than B between charges); the smallest budget with a plan over "
+          f"these locations is B* = {b_star:.4g} = {b_star / inst.budget:.2f} B")
+    energy = "battery-search" if "battery-search" in ENERGY_METHODS else "battery"
+    budget = b_star
+    for _ in range(6):  # B* admits some order; the searched one may need a little more
+        try:
+            p = plan(inst.replace(budget=budget), tour="local-search", energy=energy, **options)
+        except InfeasibleError:
+            budget *= 1.05
+            continue
+        print(f"planned with energy={energy} at B = {budget:.4g} ({budget / b_star:.2f} B*), "
+              f"a budget where one exists:")
+        print_plan(p)
+        return p
+    print(f"no {energy} plan found up to B = {budget:.4g}")
+    return None
+
+
+def cmd_diagnose(args) -> int:
+    """Which locations cannot be served, and the smallest budget per model."""
+    from .cover import cover as run_cover
+    from .energy.budget import MinBudgetUnproven, diagnose, min_budget
+
+    inst = read_instance(args)
+    print(describe(inst))
+    cov = run_cover(inst.pois, inst.radius, method=args.cover)
+    print(f"locations: {cov.summary()}")
+    worst = EXIT_OK
+    for model in (args.model,) if args.model else ("leg", "battery"):
+        bad = diagnose(inst, cov.centres, model)
+        try:
+            b_star = f"{min_budget(inst, cov.centres, model):.6g}"
+        except MinBudgetUnproven as exc:
+            b_star = f"unproven ({exc})"
+        verdict = "every location can be served on its own" if not bad else \
+            f"{len(bad)} location(s) cannot be served"
+        print(f"{model} model: {verdict}; smallest budget with a plan B* = {b_star} "
+              f"(B = {inst.budget:.6g})")
+        for d in bad[:args.show]:
+            print(f"  location {d['index']} ({d['x']:.4g}, {d['y']:.4g}): shortest round trip "
+                  f"{d['round_trip']:.4g}, {d['excess']:.4g} more than the budget")
+        if len(bad) > args.show:
+            print(f"  ... and {len(bad) - args.show} more")
+        if bad:
+            worst = EXIT_INFEASIBLE
+    return worst
 
 
 def cmd_instance(args) -> int:
@@ -518,6 +580,14 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("--model", choices=("leg", "battery"),
                     help="model that decides the exit status (default the plan's own)")
     ch.set_defaults(func=cmd_check)
+
+    dg = sub.add_parser("diagnose", help="which locations cannot be served, and the smallest "
+                                         "budget with a plan, per energy model")
+    _instance_args(dg, file_help="instance JSON, or CSV of POIs (with --radius and --budget)")
+    dg.add_argument("--cover", default="fastcover+", help="cover method giving the locations")
+    dg.add_argument("--model", choices=("leg", "battery"), help="one model (default both)")
+    dg.add_argument("--show", type=int, default=10, help="locations to list per model")
+    dg.set_defaults(func=cmd_diagnose)
 
     ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")
     ex.add_argument("plan", help="plan JSON")

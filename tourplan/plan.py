@@ -157,6 +157,8 @@ class Plan:
         if flights:
             longest = max(f.length for f in flights)
             least = min(f.charge_left for f in flights)
+            if abs(least) <= 1e-9 * self.instance.budget:
+                least = 0.0  # rounding of a flight that uses the whole budget
             tail = (f"\n{len(flights)} flight(s) between charges: longest {longest:.4g} "
                     f"(= {longest / self.instance.budget:.2f} B), least charge on landing "
                     f"{least:.4g}")
