@@ -7,6 +7,7 @@ the two energy models.
 from __future__ import annotations
 
 from . import battery, leg  # noqa: F401  (registers battery, leg, leg-astar)
+from . import battery_search  # noqa: F401  (registers battery-search)
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph"]
