@@ -15,7 +15,9 @@ random instances whose points are the locations), one row per method:
   the same model and time from its own first solution (parallel cheapest
   insertion, the strategy that found one most often in a trial);
 - ``exact``: ``formulations.energy_tsp.solve(..., model="battery")`` when that
-  module is importable (small instances only), else skipped with a message.
+  module is importable (small instances only), else skipped with a message;
+  ``--exact-tree DIR`` runs it in a subprocess on another code tree instead.
+  The gap line is ``(bsearch(ls) - exact) / exact`` over the proven optima.
 
 The OR-Tools peer: nodes are the start, the locations and ``--copies``
 copies of every station (optional nodes, a disjunction each with penalty 0);
@@ -192,6 +194,51 @@ def small_instances(seeds, m=15, ks=(5, 10), charges=3.0):
             yield f"small m={m} k={k}", inst, pts
 
 
+# --- the exact optimum -------------------------------------------------------------------
+
+_EXACT_CHILD = """
+import json, sys, time
+import numpy as np
+import tourplan as tp
+from formulations import energy_tsp
+d = json.load(sys.stdin)
+inst = tp.Instance(pois=d["pts"][1:], radius=1e-3, budget=d["budget"], stations=d["st"],
+                   start=d["pts"][0])
+t = time.perf_counter()
+r = energy_tsp.solve(inst, np.array(d["pts"][1:]), model="battery", time_limit=d["tl"])
+print(json.dumps({"cost": r.cost, "status": r.status.name, "t": time.perf_counter() - t}))
+"""
+
+
+class _Exact:
+    def __init__(self, cost, status):
+        self.cost, self.status = cost, status
+
+
+def exact(inst, pts, args):
+    """``energy_tsp.solve`` here, or in a subprocess on the code tree ``--exact-tree``."""
+    if args.exact_tree is None:
+        from formulations import energy_tsp
+
+        t = time.perf_counter()
+        r = energy_tsp.solve(inst, pts[1:], model="battery", time_limit=args.exact_time)
+        return (r if r.status.has_solution else None), time.perf_counter() - t
+    import json
+    import os
+    import subprocess
+    import sys
+
+    data = json.dumps({"pts": pts.tolist(), "st": inst.stations.tolist(),
+                       "budget": inst.budget, "tl": args.exact_time})
+    env = dict(os.environ, PYTHONPATH=args.exact_tree)
+    out = subprocess.run([sys.executable, "-c", _EXACT_CHILD], input=data, text=True,
+                         capture_output=True, env=env, cwd=args.exact_tree, check=True)
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    if r["cost"] is None:
+        return None, r["t"]
+    return _Exact(r["cost"], tp.Status[r["status"]]), r["t"]
+
+
 # --- one instance -----------------------------------------------------------------------
 
 def run(label, inst, pts, args, stats):
@@ -244,13 +291,7 @@ def run(label, inst, pts, args, stats):
     row["ortools"] = (_R(olen) if oroute is not None else None, to)
     row["ortools-cold"] = (_R(clen) if croute is not None else None, tc)
     if args.exact and label.startswith("small"):
-        try:
-            from formulations import energy_tsp
-        except ImportError:
-            energy_tsp = None
-        if energy_tsp is not None:
-            row["exact"] = timed(lambda: energy_tsp.solve(inst, pts[1:], model="battery",
-                                                          time_limit=args.exact_time))
+        row["exact"] = exact(inst, pts, args)
     if ref is None:
         return
     lens = {k: (r.cost if r is not None else np.inf) for k, (r, _) in row.items()}
@@ -283,6 +324,9 @@ def main():
     ap.add_argument("--tsp-time", type=float, default=20.0, help="exact TSP time limit")
     ap.add_argument("--no-exact", dest="exact", action="store_false")
     ap.add_argument("--exact-time", type=float, default=60.0)
+    ap.add_argument("--exact-tree", default=None,
+                    help="run energy_tsp in a subprocess on this code tree (e.g. an export "
+                         "of a branch where it exists)")
     ap.add_argument("--part", choices=["paper", "small", "all"], default="all")
     args = ap.parse_args()
     if args.quick:
@@ -295,7 +339,7 @@ def main():
     except tp.InfeasibleError:
         pass
     stats: dict = {}
-    if args.exact:
+    if args.exact and args.exact_tree is None:
         try:
             from formulations import energy_tsp  # noqa: F401
         except ImportError:

@@ -241,3 +241,13 @@ def test_rejects_bad_options():
         battery_search(inst, pts, order, max_rounds=-1)
     with pytest.raises(TypeError):
         tp.plan(inst, energy="battery-search", energy_options=dict(rounds=3))
+
+
+def test_time_limit_returns_a_plan_no_worse_than_battery():
+    inst = tp.Instance.paper(80, 20, 7, 4)
+    pts = np.vstack([inst.start, tp.cover(inst.pois, inst.radius).centres])
+    start = tp.tour(pts, method="local-search").order
+    ref = route_battery(inst, pts, start)
+    res = battery_search(inst, pts, start, time_limit=0.01, max_rounds=1000)
+    check_plan(inst, pts, res)
+    assert res.cost <= ref.cost * (1 + 1e-12)

@@ -73,7 +73,7 @@ __all__ = ["battery_search", "BatterySearch"]
 DEFAULT_NEIGHBOURS = 10
 STATION_NEIGHBOURS = 3   # locations per charge node added to a location's candidates
 MAX_SEGMENT = 3          # Or-opt moves segments of 1..3 locations
-EVAL_BATCH = 20000       # checks + DP steps per compiled call between time checks
+EVAL_BATCH = 5000        # checks + DP steps per compiled call between time checks
 
 # return codes of _descend
 _DONE, _BUDGET, _GROW = 0, 1, 2
@@ -734,7 +734,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     if search.cost < best:
         best_order, best = search.tour.copy(), search.cost
     for _ in range(max_rounds):
-        if not running:
+        if not running or (deadline is not None and time.perf_counter() > deadline):
             break
         for _try in range(20):  # a kick may leave no charging plan; draw another
             kicked, touched = _double_bridge(best_order, rng, segment)
