@@ -74,7 +74,7 @@ def tiny_instance(rng, m, k, budget, reserve=0.0, depot=False):
 
 # --- the incremental evaluation is the DP on the moved order ----------------------------
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10**6), m=st.integers(3, 14), k=st.integers(1, 6),
        budget=st.floats(5.0, 16.0), reserve=st.sampled_from([0.0, 0.2]),
        depot=st.booleans(), relaxed=st.booleans())
@@ -95,18 +95,21 @@ def test_window_evaluation_equals_full_dp(seed, m, k, budget, reserve, depot, re
             lo, hi = sorted(rng.choice(np.arange(1, L), 2, replace=False))
             ns = _reverse_seq(search.tour, lo, hi, seq)
             a, b = lo - 1, hi + 1
+            run = (0, 0, 0)
         else:
             s = int(rng.integers(1, min(3, m - 1) + 1))
             p = int(rng.integers(1, L - s + 1))
             qs = [q for q in range(0, L) if not (p - 1 <= q <= p + s - 1)]
             q = int(rng.choice(qs))
             a, b, ns = _oropt_seq(search.tour, p, s, q, bool(rng.integers(2)), seq)
+            # the shifted run of the current order, where the evaluation may jump
+            run = (0, q - p - s + 1, p + s) if q >= p + s else (s, s + p - 1 - q, q + 1)
         new = np.r_[search.tour[:a + 1], seq[:ns], search.tour[b:]]
         assert sorted(new[1:-1]) == list(range(1, m + 1))
         win = float(np.hypot(*np.diff(pts[new[a:a + ns + 2]], axis=0).T).sum())
         got = _evaluate(search.tour, a, seq, ns, b, search.P, *search.args, W, search.FC,
                         search.FE, search.FN, search.GT, search.GV, search.GN, search.E, win,
-                        np.inf)
+                        np.inf, *run)
         want = (ctx.cost(new) if not relaxed else BatterySearch(ctx).load(new, W))
         assert got == pytest.approx(want, rel=1e-9) or (got == want == np.inf)
 

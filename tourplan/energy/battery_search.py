@@ -309,12 +309,32 @@ def _prefix(tour, P, E):
 
 
 @numba.njit(cache=True)
+def _shifted(pc, pe, FC, FE, FN, t):
+    """The shift delta when the labels (pc, pe) are F_t with every cost + delta, else nan."""
+    n = len(pc)
+    if n != FN[t] or n == 0:
+        return np.nan
+    delta = pc[0] - FC[t, 0]
+    lim = 1e-12 * (abs(pc[n - 1]) + 1.0)
+    for q in range(n):
+        if pe[q] != FE[t, q] or abs(pc[q] - FC[t, q] - delta) > lim:
+            return np.nan
+    return delta
+
+
+@numba.njit(cache=True)
 def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, FN,
-              GT, GV, GN, E, win, best):
+              GT, GV, GN, E, win, best, i0=0, i1=0, o0=0):
     """Exact cost of the order that replaces positions a+1..b-1 by seq[:ns] (inf when
     it cannot beat ``best``).  ``win`` is the Euclidean length of the new window
     tour[a] -> seq -> tour[b].  With W < inf (relaxed phase) there is no G: the pass
-    runs to the end of the tour."""
+    runs to the end of the tour.
+
+    ``seq[i0:i1]`` may be a run of the current order, ``tour[o0:o0 + i1 - i0]``
+    (the part an Or-opt move only shifts).  Once the labels on it equal the current
+    fronts plus a constant, the rest of the run is the current fronts plus that
+    constant (the DP from equal labels over equal legs is equal), so the pass jumps
+    to its end."""
     L = len(tour) - 1
     relaxed = W < np.inf
     if relaxed:
@@ -327,7 +347,8 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
     pe = FE[a, :FN[a]].copy()
     u = tour[a]
     rest = win
-    for t in range(ns + 1):
+    t = 0
+    while t <= ns:
         v = seq[t] if t < ns else tour[b]
         d = _dist(P, u, v)
         pc, pe = _fstep(pc, pe, len(pc), d, nidx[u], ndist[u], ncnt[u], nidx[v], ndist[v],
@@ -335,9 +356,19 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
         if len(pc) == 0:
             return np.inf
         rest -= d
+        if i0 <= t < i1 - 1:
+            delta = _shifted(pc, pe, FC, FE, FN, o0 + t - i0)
+            if delta == delta:  # not nan
+                o1 = o0 + i1 - 1 - i0
+                pc = FC[o1, :FN[o1]] + delta
+                pe = FE[o1, :FN[o1]].copy()
+                rest -= E[o1] - E[o0 + t - i0]
+                t = i1 - 1
+                v = seq[t]
         if pc[0] + max(rest, 0.0) + tail >= best:
             return np.inf
         u = v
+        t += 1
     if not relaxed:
         return _combine(pc, pe, len(pc), GT[b], GV[b], GN[b], tol)
     for t in range(b, L):
@@ -486,8 +517,13 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                                 continue
                             a, b, ns = _oropt_seq(tour, p, s, q, rev == 1, seq)
                             checks += ns
+                            if q >= p + s:
+                                i0, i1, o0 = 0, q - p - s + 1, p + s
+                            else:
+                                i0, i1, o0 = s, s + p - 1 - q, q + 1
                             val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U,
-                                            tol, W, FC, FE, FN, GT, GV, GN, E, win, best)
+                                            tol, W, FC, FE, FN, GT, GV, GN, E, win, best,
+                                            i0, i1, o0)
                             if val < best:
                                 best = val
                                 found = True
