@@ -8,7 +8,7 @@ random instances whose points are the locations), one row per method:
 - ``battery(tsp)``: optimal stops on the best Euclidean order
   (``formulations.tsp.solve``, proven optimal unless its time limit stops it);
 - ``bsearch(ls)``, ``bsearch(tsp)``: ``energy="battery-search"`` started from
-  those orders;
+  those orders (``--rounds`` kicks); ``bsearch(ls,0)`` the descent alone (no kicks);
 - ``ortools``: an OR-Tools routing model with a fuel dimension (below), warm
   started from the ``battery(ls)`` route and given ``--ortools-factor`` times
   the time battery-search used on that instance (at least 1 s); ``ortools-cold``
@@ -262,6 +262,8 @@ def run(label, inst, pts, args, stats):
     bs, tbs = timed(lambda: battery_search(inst, pts, ls_order, seed=0,
                                            max_rounds=args.rounds))
     row["bsearch(ls)"] = (bs, tbs)
+    row["bsearch(ls,0)"] = timed(lambda: battery_search(inst, pts, ls_order, seed=0,
+                                                        max_rounds=0))
     row["bsearch(tsp)"] = timed(lambda: battery_search(inst, pts, tsp_order, seed=0,
                                                        max_rounds=args.rounds))
     for name, (res, _) in row.items():
@@ -292,11 +294,16 @@ def run(label, inst, pts, args, stats):
     row["ortools-cold"] = (_R(clen) if croute is not None else None, tc)
     if args.exact and label.startswith("small"):
         row["exact"] = exact(inst, pts, args)
+    st = stats.setdefault(label, {})
+    if "exact" in row and row["exact"][0] is not None and bs is not None:
+        ex = row["exact"][0]
+        if ex.status is tp.Status.OPTIMAL:
+            st.setdefault("_gap", []).append((bs.cost - ex.cost) / ex.cost)
     if ref is None:
+        st.setdefault("_noref", []).append(bs is not None)
         return
     lens = {k: (r.cost if r is not None else np.inf) for k, (r, _) in row.items()}
     best = min(lens.values())
-    st = stats.setdefault(label, {})
     for k, (r, tm) in row.items():
         s = st.setdefault(k, {"ratio": [], "best": 0, "t": [], "tr": [], "ok": 0, "n": 0})
         s["n"] += 1
@@ -306,10 +313,6 @@ def run(label, inst, pts, args, stats):
             s["ok"] += 1
             s["ratio"].append(r.cost / ref.cost)
             s["best"] += int(r.cost <= best * (1 + 1e-9))
-    if "exact" in row and row["exact"][0] is not None:
-        ex = row["exact"][0]
-        if ex.status is tp.Status.OPTIMAL:
-            st.setdefault("_gap", []).append((bs.cost - ex.cost) / ex.cost)
 
 
 def main():
@@ -364,10 +367,14 @@ def main():
             r = f"{np.mean(s['ratio']):.4f}" if s["ratio"] else "-"
             print(f"{label:26s} {k:13s} {s['ok']:>3d}/{s['n']:<2d} {r:>8s} {s['best']:>5d} "
                   f"{np.mean(s['t']):8.3f} {np.mean(s['tr']):9.1f}")
+        if "_noref" in st:
+            nr = st["_noref"]
+            print(f"{label:26s} + {len(nr)} instance(s) where the ls order has no charging plan"
+                  f" (not in the rows above): bsearch(ls) found a plan on {sum(nr)}")
         if "_gap" in st:
             g = np.array(st["_gap"])
-            print(f"{label:26s} bsearch(ls) gap to exact optimum: mean {100 * g.mean():.2f} %, "
-                  f"max {100 * g.max():.2f} % over {len(g)} proven optima")
+            print(f"{label:26s} bsearch(ls) gap to exact optimum: mean {100 * abs(g.mean()):.2f} %, "
+                  f"max {100 * g.max():.2f} % over {len(g)} proven optima (all instances with one)")
 
 
 if __name__ == "__main__":
