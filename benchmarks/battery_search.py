@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import math
 import time
 
@@ -174,24 +175,24 @@ def paper_instances(seeds, rows):
             yield f"paper n={n} B={b}% C={c}%", inst, pts
 
 
-def small_instances(seeds, m=15, ks=(5, 10), charges=3.0):
+def small_instances(seeds, m=15, ks=(5, 10), charges=(3.0, 5.0)):
     """m random locations in a 10 x 10 square, s at its centre, k stations; the budget is
-    the optimal Euclidean tour over ``charges`` (so several charges are needed), raised
-    to 1.05 x the minimum budget (``tp.min_budget``) when that is larger."""
+    the optimal Euclidean tour ``L*`` over each of ``charges`` (so several charges are
+    needed), raised to 1.05 x the minimum budget (``tp.min_budget``) when that is larger."""
     from formulations import tsp
 
-    for k in ks:
+    for k, ch in itertools.product(ks, charges):
         for seed in seeds:
             rng = np.random.default_rng(seed)
             pts = np.vstack([[5.0, 5.0], rng.uniform(0, 10, size=(m, 2))])
             st = rng.uniform(0, 10, size=(k, 2))
             L = tsp.solve(pts, time_limit=10).cost
-            inst = tp.Instance(pois=pts[1:], radius=1e-3, budget=L / charges, stations=st,
+            inst = tp.Instance(pois=pts[1:], radius=1e-3, budget=L / ch, stations=st,
                                start=pts[0])
             need = min_budget(inst, pts[1:], "battery")
             if need > inst.budget / 1.05:
                 inst = dataclasses.replace(inst, budget=1.05 * need)
-            yield f"small m={m} k={k}", inst, pts
+            yield f"small m={m} k={k} L*/B={ch:g}", inst, pts
 
 
 # --- the exact optimum -------------------------------------------------------------------
@@ -358,23 +359,24 @@ def main():
     for g in gen:
         for label, inst, pts in g:
             run(label, inst, pts, args, stats)
-    print(f"\n{'instances':26s} {'method':13s} {'ok':>6s} {'len/ref':>8s} {'best':>5s} "
+    print(f"\n{'instances':30s} {'method':13s} {'ok':>6s} {'len/ref':>8s} {'best':>5s} "
           f"{'t (s)':>8s} {'t/ref':>9s}")
     for label, st in stats.items():
         for k, s in st.items():
             if k.startswith("_"):
                 continue
             r = f"{np.mean(s['ratio']):.4f}" if s["ratio"] else "-"
-            print(f"{label:26s} {k:13s} {s['ok']:>3d}/{s['n']:<2d} {r:>8s} {s['best']:>5d} "
+            print(f"{label:30s} {k:13s} {s['ok']:>3d}/{s['n']:<2d} {r:>8s} {s['best']:>5d} "
                   f"{np.mean(s['t']):8.3f} {np.mean(s['tr']):9.1f}")
         if "_noref" in st:
             nr = st["_noref"]
-            print(f"{label:26s} + {len(nr)} instance(s) where the ls order has no charging plan"
+            print(f"{label:30s} + {len(nr)} instance(s) where the ls order has no charging plan"
                   f" (not in the rows above): bsearch(ls) found a plan on {sum(nr)}")
         if "_gap" in st:
             g = np.array(st["_gap"])
-            print(f"{label:26s} bsearch(ls) gap to exact optimum: mean {100 * abs(g.mean()):.2f} %, "
-                  f"max {100 * g.max():.2f} % over {len(g)} proven optima (all instances with one)")
+            print(f"{label:30s} bsearch(ls) gap to exact optimum: mean "
+                  f"{100 * abs(g.mean()):.2f} %, max {100 * g.max():.2f} % over {len(g)} "
+                  f"proven optima (all instances with one)")
 
 
 if __name__ == "__main__":

@@ -763,7 +763,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
                                                                          deadline):
             route_battery(inst, points, start)  # raises its InfeasibleError
             raise AssertionError("the battery DP found no plan, its method did")  # pragma: no cover
-        search.load(search.tour)
+        search.load(search.tour.copy())
     active = rng.permutation(np.arange(1, L))
     best_order, best = search.tour.copy(), search.cost
     running = search.descend(active, deadline)
@@ -788,21 +788,15 @@ def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
     """Relaxed phase: descend on length + W * energy bought, W tenfold per stall, until
     the exact DP finds a plan for the current order.  True when it does."""
     L = len(start) - 1
-    scale = max(float(search.E[-1]), 1.0) if hasattr(search, "E") else 1.0
     tour = start
-    W = 1.0
-    for _ in range(12):
+    for W in 10.0 ** np.arange(10):  # beyond 1e9 per unit the length no longer matters
         search.load(tour, W)
         search.descend(rng.permutation(np.arange(1, L)), deadline)
         tour = search.tour.copy()
         if np.isfinite(search.ctx.cost(tour)):
-            search.tour = tour
             return True
         if deadline is not None and time.perf_counter() > deadline:
             return False
-        W *= 10.0
-        if W > 1e8 * scale:
-            break
     return False
 
 
