@@ -762,7 +762,8 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         if diagnose(inst, ctx.points[1:], "battery") or not _feasibility(search, start, rng,
                                                                          deadline):
             route_battery(inst, points, start)  # raises its InfeasibleError
-            raise AssertionError("the battery DP found no plan, its method did")  # pragma: no cover
+            raise AssertionError(  # pragma: no cover
+                "the search found no charging plan for the start order, energy='battery' did")
         search.load(search.tour.copy())
     active = rng.permutation(np.arange(1, L))
     best_order, best = search.tour.copy(), search.cost
@@ -802,14 +803,22 @@ def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
 
 def _result(inst, points, start, order, t0) -> EnergyResult:
     """The battery plan of ``order``, or of ``start`` when that is no longer."""
-    res = route_battery(inst, points, order)
+    try:
+        ref = route_battery(inst, points, start)
+    except InfeasibleError:
+        ref = None  # the start order has no plan: any order found is better
+    res = ref
     if not np.array_equal(order, start):
         try:
-            ref = route_battery(inst, points, start)
-        except InfeasibleError:  # the start order has no plan: any found order is better
-            ref = None
+            res = route_battery(inst, points, order)
+        except InfeasibleError:
+            # only when the search and the battery DP disagree on a tolerance edge
+            if ref is None:
+                raise
         if ref is not None and ref.cost <= res.cost:
             res, order = ref, start
+    if res is None:
+        route_battery(inst, points, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
                         model="battery", order=np.asarray(order, dtype=np.intp),
                         status=Status.FEASIBLE, runtime=time.perf_counter() - t0)
