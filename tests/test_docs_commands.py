@@ -1,7 +1,8 @@
 """Every ``tourplan ...`` line of the ```bash blocks of README.md and docs/*.md runs as written.
 
-Each line runs in one temporary directory holding a copy of ``examples/``
-(so later lines see the files earlier ones wrote).  A plain command line is
+The lines of one document run in order, in one temporary directory holding a
+copy of ``examples/`` (so later lines see the files earlier ones wrote); each
+document is one test, so that parallel test workers never split a document.  A plain command line is
 split as the shell splits it (``shlex``, comments dropped) and run in this
 process by ``tourplan.cli.run``, which is what the ``tourplan`` script runs
 (a process per line would cost a second of imports each); a line with shell
@@ -54,7 +55,6 @@ def test_the_docs_have_commands():
     assert len(COMMANDS) >= 15
 
 
-@pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
     d = tmp_path_factory.mktemp("docs")
     for f in (ROOT / "examples").iterdir():
@@ -74,25 +74,32 @@ def workdir(tmp_path_factory):
 SHELL = re.compile(r"[|<>;&$`]")
 
 
-@pytest.mark.parametrize("where, command", COMMANDS, ids=[f"{f}:{c[:60]}" for f, c in COMMANDS])
-def test_command_runs_as_written(workdir, monkeypatch, capsys, where, command):
+FILES = sorted({f for f, _ in COMMANDS})
+
+
+@pytest.mark.parametrize("where", FILES)
+def test_commands_run_as_written(tmp_path_factory, monkeypatch, capsys, where):
     from tourplan.cli import run
 
-    if re.search(r"#.*\bslow\b", command):
-        pytest.skip("marked # slow")
-    d, env = workdir
-    want = re.search(r"#\s*exit (\d+)\s*$", command)
-    want = int(want.group(1)) if want else 0
-    words = shlex.split(command, comments=True)
-    if SHELL.search(" ".join(words)):
-        proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=d, env=env,
-                              capture_output=True, text=True, timeout=120)
-        code, out, err = proc.returncode, proc.stdout, proc.stderr
-    else:
-        assert words[0] == "tourplan"
-        monkeypatch.chdir(d)
-        monkeypatch.setenv("MPLBACKEND", "Agg")
-        code = run(words[1:])
-        out, err = capsys.readouterr()
-    assert "Traceback" not in err, err
-    assert code == want, f"{where}: `{command}` exited {code}\n{out[-2000:]}\n{err}"
+    d, env = workdir(tmp_path_factory)
+    ran = 0
+    for _, command in (c for c in COMMANDS if c[0] == where):
+        if re.search(r"#.*\bslow\b", command):
+            continue
+        want = re.search(r"#\s*exit (\d+)\s*$", command)
+        want = int(want.group(1)) if want else 0
+        words = shlex.split(command, comments=True)
+        if SHELL.search(" ".join(words)):
+            proc = subprocess.run(["bash", "-o", "pipefail", "-c", command], cwd=d, env=env,
+                                  capture_output=True, text=True, timeout=120)
+            code, out, err = proc.returncode, proc.stdout, proc.stderr
+        else:
+            assert words[0] == "tourplan"
+            monkeypatch.chdir(d)
+            monkeypatch.setenv("MPLBACKEND", "Agg")
+            code = run(words[1:])
+            out, err = capsys.readouterr()
+        assert "Traceback" not in err, f"{where}: `{command}`\n{err}"
+        assert code == want, f"{where}: `{command}` exited {code}\n{out[-2000:]}\n{err}"
+        ran += 1
+    assert ran or all(re.search(r"#.*\bslow\b", c) for f, c in COMMANDS if f == where)
