@@ -6,8 +6,8 @@ the two energy models.
 
 from __future__ import annotations
 
-from . import battery, leg  # noqa: F401  (registers battery, leg, leg-astar)
-from . import battery_search  # noqa: F401  (registers battery-search)
+# importing the modules registers battery, battery-search, leg and leg-astar
+from . import battery, battery_search, leg  # noqa: F401
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph"]
