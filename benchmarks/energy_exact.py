@@ -6,7 +6,7 @@ the side), so that a tour needs several charges.  Locations are drawn
 uniformly among the points within ``0.45 B`` of a station or the start, so
 that each can be served on its own in the battery model (uniform locations
 make most instances trivially infeasible there).  Per model it reports the
-share proven (optimal or infeasible), the mean and worst time, and the gap
+share proven (optimal or infeasible), the mean and worst time, and how far
 of heuristics to the optimum:
 
 - ``paper``: the paper's pipeline, Christofides order + per-leg routing
@@ -19,7 +19,7 @@ Times are also given as a ratio to the exact Euclidean TSP
 (``formulations.tsp.solve``) on the same points, run in the same process.
 
 Part 2: the leg model on the paper's n = 200 instances (FastCover+ cover,
-about 180 locations), and the paper pipeline's gap to it.
+about 180 locations), and how far above it the paper pipeline is (cost / optimum - 1; "gap" is kept for |cost - bound| / |cost|).
 
 Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]``
 """
@@ -71,7 +71,7 @@ def replay(inst, locs, route, length, model):
 def small(sizes, seeds, time_limit):
     print(f"## Small instances: 10 x 10 square, B = {BUDGET:g}, time limit {time_limit:g} s\n")
     print("| model | m | k | proven | optimal | infeasible | mean s | worst s | "
-          "x TSP time | charges | paper gap | paper battery-ok | chr+dp gap |")
+          "x TSP time | charges | paper above opt | paper battery-ok | chr+dp above opt |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m in sizes:
         k = 5 if m == 10 else 10
@@ -99,13 +99,13 @@ def small(sizes, seeds, time_limit):
                 if res.status is tp.Status.OPTIMAL:
                     row["charges"] = int(res.route.mask(tp.route.Kind.STATION).sum())
                     if model == "leg" and paper is not None:
-                        row["paper_gap"] = paper.cost / res.cost - 1
+                        row["paper_excess"] = paper.cost / res.cost - 1
                     if model == "battery":
                         if paper is not None:
                             ok = replay(inst, locs, paper.route, paper.cost, "battery").feasible
                             row["paper_ok"] = ok
                         if dp is not None:
-                            row["dp_gap"] = dp[0] / res.cost - 1
+                            row["dp_excess"] = dp[0] / res.cost - 1
                 rows[model].append(row)
                 print(f"  {inst.name} {model}: {res.summary()}", file=sys.stderr, flush=True)
         for model, rs in rows.items():
@@ -128,9 +128,9 @@ def small(sizes, seeds, time_limit):
             print(f"| {model} | {m} | {k} | {proven}/{len(rs)}{note} | {opt} | {inf} | "
                   f"{times.mean():.2f} | {times.max():.2f} | {np.median(ratio):.1f} | "
                   f"{np.mean(charges) if charges else float('nan'):.1f} | "
-                  f"{mean('paper_gap') if model == 'leg' else '-'} | "
+                  f"{mean('paper_excess') if model == 'leg' else '-'} | "
                   f"{f'{sum(ok)}/{len(ok)}' if model == 'battery' and ok else '-'} | "
-                  f"{mean('dp_gap') if model == 'battery' else '-'} |", flush=True)
+                  f"{mean('dp_excess') if model == 'battery' else '-'} |", flush=True)
     print()
 
 
@@ -138,7 +138,7 @@ def paper_scale(seeds, time_limit):
     print(f"## Leg model on the paper's instances (n = 200, B = 10 %, C = 7 %), "
           f"time limit {time_limit:g} s\n")
     print("| seed | locations | status | time s | optimum | bound | paper (Christofides + legs) | "
-          "paper gap | exact Euclidean TSP s |")
+          "paper above opt | exact Euclidean TSP s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for seed in range(seeds):
         inst = tp.Instance.paper(200, 10, 7, seed)
@@ -160,12 +160,12 @@ def paper_scale(seeds, time_limit):
         opt = f"{res.cost:.2f}" if res.cost is not None else "-"
         bound = f"{res.bound:.2f}" if res.bound is not None else "-"
         if paper is None:
-            paper_len, gap = "no route", "-"
+            paper_len, excess = "no route", "-"
         else:
             paper_len = f"{paper.cost:.2f}"
-            gap = f"{100 * (paper.cost / res.cost - 1):.2f} %" if res.cost else "-"
+            excess = f"{100 * (paper.cost / res.cost - 1):.2f} %" if res.cost else "-"
         print(f"| {seed} | {len(locs)} | {res.status.value} | {res.runtime:.2f} | {opt} | "
-              f"{bound} | {paper_len} | {gap} | {t_tsp:.2f} |", flush=True)
+              f"{bound} | {paper_len} | {excess} | {t_tsp:.2f} |", flush=True)
     print()
 
 
