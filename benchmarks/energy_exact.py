@@ -19,7 +19,8 @@ Times are also given as a ratio to the exact Euclidean TSP
 (``formulations.tsp.solve``) on the same points, run in the same process.
 
 Part 2: the leg model on the paper's n = 200 instances (FastCover+ cover,
-about 180 locations), and how far above it the paper pipeline is (cost / optimum - 1; "gap" is kept for |cost - bound| / |cost|).
+about 180 locations), and how far above it the paper pipeline is
+(``cost / optimum - 1``; "gap" is kept for ``|cost - bound| / |cost|``).
 
 Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]``
 """
