@@ -7,7 +7,7 @@ uniformly among the points within ``0.45 B`` of a station or the start, so
 that each can be served on its own in the battery model (uniform locations
 make most instances trivially infeasible there).  Per model it reports the
 share proven (optimal or infeasible), the mean and worst time, and how far
-of heuristics to the optimum:
+above the optimum these heuristics are:
 
 - ``paper``: the paper's pipeline, Christofides order + per-leg routing
   (Algorithm 3), measured in the leg model; in the battery model its route
