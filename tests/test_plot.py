@@ -30,3 +30,18 @@ def test_plot_instance_on_given_axes():
     assert plot.plot_instance(inst, tp.cover(inst.pois, inst.radius), ax=ax) is ax
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "POI (40)" in labels and "station (175)" in labels and "start s" in labels
+
+
+def test_battery_and_relocated_plans_plot(tmp_path):
+    from tourplan import plot
+
+    inst = tp.Instance.paper(n=40, budget_pct=25, stations_pct=7, seed=0)
+    p = tp.plan(inst, tour="local-search", energy="battery-search")
+    ax = plot.plot_plan(p)
+    labels = ax.get_legend_handles_labels()[1]
+    assert "flights between charges" in labels and len(labels) == len(set(labels))
+    q = tp.plan(tp.Instance.paper(n=40, seed=1), tour="local-search", relocate=True)
+    ax = plot.plot_plan(q, regions=True)
+    labels = ax.get_legend_handles_labels()[1]
+    assert "coverage region" in labels and len(labels) == len(set(labels))
+    assert plot.save(ax, tmp_path / "r.png").stat().st_size > 10_000

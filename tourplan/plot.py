@@ -33,7 +33,12 @@ def _axes(ax, size=(9.5, 7.5)):
 def _legend(ax):
     ax.set_xlabel("x (instance units)")
     ax.set_ylabel("y (instance units)")
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False)
+    handles, labels = ax.get_legend_handles_labels()
+    first = {}
+    for h, lab in zip(handles, labels, strict=True):
+        first.setdefault(lab, h)  # layers drawn twice (a relocation overlay) appear once
+    ax.legend(list(first.values()), list(first), loc="upper left", bbox_to_anchor=(1.01, 1.0),
+              fontsize=8, frameon=False)
 
 
 def _disks(ax, centres, radius, **kw):
@@ -74,15 +79,24 @@ def plot_instance(inst, cover=None, ax=None, *, title: str | None = None,
     return ax
 
 
-def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None):
+def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
+              regions: bool = False, flights: bool | None = None):
     """Draw a plan's route over its instance.
 
     Legs that go straight from one tour location to the next are solid blue;
     legs routed through charging stations are dashed orange, and the stations
-    they use are ringed.
+    they use are ringed.  With ``flights`` (default: for battery-model plans)
+    the route is coloured by flight instead (one colour per stretch between
+    two charges, see :meth:`Plan.flights`).  For a relocated plan the cover's
+    original centres are drawn hollow, joined to where they moved, and with
+    ``regions`` each location's coverage region is shaded.
     """
     ax = _axes(ax)
     inst = plan.instance
+    if plan.relocate is not None and plan.cover is not None:
+        draw_relocation(ax, inst, plan.cover.centres, plan.locations, plan.assignment,
+                        regions=regions)
+        disks = False
     if disks:
         _disks(ax, plan.locations, inst.radius)
     ax.scatter(*inst.pois.T, **{**POI_STYLE, "s": 5})
@@ -97,14 +111,32 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None):
     for a, b in zip(stops[:-1], stops[1:], strict=True):
         segs = [(pts[t], pts[t + 1]) for t in range(a, b)]
         (charged if b - a > 1 else direct).extend(segs)
-    ax.add_collection(LineCollection(direct, colors="#2471a3", linewidths=1.1, zorder=4,
-                                     label="direct leg"))
+    if flights is None:
+        flights = plan.energy_model == "battery"
+    if flights:
+        import matplotlib as mpl
+
+        cmap = mpl.colormaps["tab10"]
+        for t, f in enumerate(plan.flights()):
+            fp = f.waypoints.points
+            ax.add_collection(LineCollection(list(zip(fp[:-1], fp[1:], strict=True)),
+                                             colors=[cmap(t % 10)], linewidths=1.3, zorder=4,
+                                             label="flights between charges" if t == 0
+                                             else None))
+        direct, charged = [], []
+    else:
+        ax.add_collection(LineCollection(direct, colors="#2471a3", linewidths=1.1, zorder=4,
+                                         label="direct leg"))
     if charged:
         ax.add_collection(LineCollection(charged, colors="#e67e22", linewidths=1.4,
                                          linestyles="--", zorder=5, label="leg via stations"))
         used = pts[route.mask(Kind.STATION)]
         ax.scatter(*used.T, s=50, facecolors="none", edgecolors="#e67e22", linewidths=1.2,
                    zorder=5, label=f"station stop ({len(used)})")
+    if flights:
+        used = pts[route.mask(Kind.STATION)]
+        ax.scatter(*used.T, s=50, facecolors="none", edgecolors="#e67e22", linewidths=1.2,
+                   zorder=5, label=f"charging stop ({len(used)})")
     ax.scatter(*plan.locations.T, s=8, color="#1b2631", zorder=5, label="service location")
     ax.scatter(*inst.start, **START_STYLE)
     ax.set_aspect("equal")
