@@ -38,10 +38,10 @@ def test_battery_and_relocated_plans_plot(tmp_path):
     inst = tp.Instance.paper(n=40, budget_pct=25, stations_pct=7, seed=0)
     p = tp.plan(inst, tour="local-search", energy="battery-search")
     ax = plot.plot_plan(p)
-    labels = ax.get_legend_handles_labels()[1]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "flights between charges" in labels and len(labels) == len(set(labels))
     q = tp.plan(tp.Instance.paper(n=40, seed=1), tour="local-search", relocate=True)
     ax = plot.plot_plan(q, regions=True)
-    labels = ax.get_legend_handles_labels()[1]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "coverage region" in labels and len(labels) == len(set(labels))
     assert plot.save(ax, tmp_path / "r.png").stat().st_size > 10_000
