@@ -273,3 +273,18 @@ def test_draw_relocation_regions_contain_the_pois_distance(tmp_path):
         np.testing.assert_allclose(d.max(axis=0), inst.radius, rtol=1e-9)
     out = plot.save(ax, tmp_path / "relocation.png")
     assert out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_relocation_stage_in_the_battery_model_makes_plans_flyable():
+    # at B = 20 % this instance has a location no station reaches; relocation pulls it in
+    inst = tp.Instance.paper(n=100, budget_pct=20, stations_pct=7, seed=2)
+    with pytest.raises(tp.InfeasibleError):
+        tp.plan(inst, tour="local-search", energy="battery-search")
+    p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
+    assert p.relocate is not None and tp.simulate(p, "battery").feasible
+    assert tp.simulate(p, "battery", instance=inst).feasible
+    # and where a plan exists without relocation, the relocated one is shorter here
+    inst = tp.Instance.paper(n=100, budget_pct=20, stations_pct=7, seed=0)
+    plain = tp.plan(inst, tour="local-search", energy="battery-search")
+    moved = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
+    assert tp.simulate(moved, "battery").feasible and moved.length < plain.length
