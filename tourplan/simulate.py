@@ -57,8 +57,9 @@ class Simulation:
         ``start`` waypoint when ``depot_charges``).
     deficit
         How far the route falls short under ``model``: ``max_segment - B``
-        (leg) or ``max_between_charges - usable_budget`` (battery) when
-        positive, else 0.
+        (leg) or ``max_between_charges - usable_budget`` (battery) when it
+        exceeds the slack ``1e-9 B``, else 0 (so ``feasible == (deficit == 0)``
+        for a structurally valid route).
     length
         Total distance travelled.
     soc
@@ -157,14 +158,15 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     max_segment = float(seg.max()) if len(seg) else 0.0
     slack = REL_SLACK * B
     if model == "leg":
-        deficit = max(0.0, max_segment - B)
+        # within the slack a segment counts as <= B, so its deficit is 0 too
+        deficit = max_segment - B if max_segment > B + slack else 0.0
         if max_segment > B + slack:
             t = int(np.argmax(seg))
             problems.append(f"segment {t} ({_wp(route, t)} -> {_wp(route, t + 1)}) is "
                             f"{max_segment:.6g} long, more than B = {B:.6g}")
     else:
         usable = inst.usable_budget
-        deficit = max(0.0, worst - usable)
+        deficit = worst - usable if worst > usable + slack else 0.0
         if worst > usable + slack:
             t = int(np.argmin(soc))
             held = f", usable {usable:.6g} (reserve {inst.reserve:g})" if inst.reserve else ""

@@ -37,6 +37,17 @@ from .base import ENERGY_METHODS, station_graph
 __all__ = ["route_legs", "route_legs_astar"]
 
 
+LEG_TOL = 1e-11
+"""Relative slack on ``segment <= B``: on the paper's grid a leg of five cell diagonals is
+exactly ``B = 10 %`` of the diagonal, and rounding must not decide it (the simulator allows
+``1e-9 B``; the battery DP uses the same ``1e-11``)."""
+
+
+def hop_limit(inst) -> float:
+    """The longest straight segment the leg model allows: ``B (1 + LEG_TOL)``."""
+    return inst.budget * (1.0 + LEG_TOL)
+
+
 @numba.njit(cache=True)
 def _reach(dTC, SP, budget):
     """Best distance from each tour point to each station, and the first station used."""
@@ -126,7 +137,7 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
         When a leg cannot be routed with segments ``<= B``; names the leg.
     """
     order = np.asarray(order, dtype=np.intp)
-    B = inst.budget
+    B = hop_limit(inst)
     U, V = order[:-1], order[1:]
     direct = np.hypot(*(points[U] - points[V]).T)
     long_legs = np.flatnonzero(direct > B)
@@ -179,7 +190,7 @@ def route_legs_astar(inst, points: np.ndarray, order: np.ndarray) -> EnergyResul
     :func:`route_legs`, much slower; kept as the reference.
     """
     order = np.asarray(order, dtype=np.intp)
-    B = inst.budget
+    B = hop_limit(inst)
     stations_of, legs_len = [], []
     for u, v in zip(order[:-1], order[1:], strict=True):
         xy = np.vstack([points[u], points[v], inst.stations])
@@ -273,7 +284,7 @@ def leg_matrix(inst, points: np.ndarray) -> LegMatrix:
     LegMatrix
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
-    B = inst.budget
+    B = hop_limit(inst)
     direct = distance_matrix(points)
     graph = station_graph(inst.stations, B)
     if inst.k == 0:
