@@ -164,13 +164,16 @@ class Registry:
         rest are the method's options.
         """
         name, fn = self.resolve(method)
-        stage_kw = dict(zip(self.stage_args[self.positional:], args[self.positional:],
-                            strict=False))
-        pos = args[:self.positional]
+        pos, stage_kw = self._split(args)
         opts = self.check_options(name, fn, options)
         with Stopwatch() as sw:
             result = fn(*pos, **stage_kw, **opts)
         return self.accept(name, result, sw.elapsed, *args)
+
+    def _split(self, args: tuple) -> tuple[tuple, dict]:
+        """The stage arguments as ``(positional, keyword)`` for the method call."""
+        return args[:self.positional], dict(zip(self.stage_args[self.positional:],
+                                                args[self.positional:], strict=False))
 
     def accept(self, name: str, result, runtime: float, *args) -> Result:
         """Check a result returned by method ``name`` and stamp its name and runtime."""
@@ -179,9 +182,8 @@ class Registry:
                               f"not {self.result_type.__name__}")
         check_result_numbers(result, f"{self.kind} {name!r}")
         if result.status.has_solution and self.check is not None:
-            stage_kw = dict(zip(self.stage_args[self.positional:], args[self.positional:],
-                                strict=False))
-            self.check(result, *args[:self.positional], name=name, **stage_kw)
+            pos, stage_kw = self._split(args)
+            self.check(result, *pos, name=name, **stage_kw)
         return dataclasses.replace(result, runtime=runtime, method=name)
 
 
