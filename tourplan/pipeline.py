@@ -26,6 +26,7 @@ import numpy as np
 
 from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
+from .energy.budget import explain
 from .errors import InfeasibleError, NoSolutionError
 from .registry import Registry
 from .relocation import RELOCATE_METHODS
@@ -92,12 +93,17 @@ class Stage:
         method through ``registry`` (the stage contract) and updates the state.
     needs
         State fields that must be set before the stage can run.
+    explain
+        ``explain(inst, state, result) -> (locations, min_budget, why)``: what an
+        :class:`InfeasibleError` for a result with ``Status.INFEASIBLE`` carries
+        (``why`` is appended to its message); None for nothing more.
     """
 
     name: str
     registry: Registry
     apply: Callable
     needs: tuple[str, ...] = ()
+    explain: Callable | None = None
 
 
 STAGES: dict[str, Stage] = {}
@@ -133,22 +139,8 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
         raise ValueError(f"stage {name!r} needs {', '.join(missing)} from an earlier stage")
     result, new = stage.apply(inst, state, method, options)
     if result.status is Status.INFEASIBLE:
-        locations, min_budget, why = [], None, ""
-        model = getattr(result, "model", None)
-        if name == "energy" and model in ("leg", "battery"):
-            # say which locations cannot be served and what budget would do
-            from .energy.budget import MinBudgetUnproven, diagnose
-            from .energy.budget import min_budget as budget_of
-
-            locations = diagnose(inst, state.locations, model)
-            try:
-                min_budget = budget_of(inst, state.locations, model)
-            except MinBudgetUnproven:
-                min_budget = None
-            why = (f"; {len(locations)} location(s) cannot be served on their own"
-                   if locations else "") + (f"; the smallest budget with a plan is "
-                                            f"{min_budget:.6g} (B = {inst.budget:.6g})"
-                                            if min_budget is not None else "")
+        locations, min_budget, why = stage.explain(inst, state, result) if stage.explain else \
+            ([], None, "")
         raise InfeasibleError(f"{name} method {result.method!r} proved that no solution exists"
                               + (f" (bound {result.bound:.6g})" if result.bound is not None
                                  else "") + why,
@@ -188,4 +180,16 @@ register_stage(Stage("cover", COVER_METHODS, _cover))
 register_stage(Stage("tour", TOUR_METHODS, _tour, needs=("locations",)))
 register_stage(Stage("relocate", RELOCATE_METHODS, _relocate,
                      needs=("locations", "assignment", "order")))
-register_stage(Stage("energy", ENERGY_METHODS, _energy, needs=("locations", "order")))
+def _explain_energy(inst, state, result):
+    """Which locations cannot be served and what budget would do, in the result's model."""
+    if result.model not in ("leg", "battery"):
+        return [], None, ""
+    locations, need = explain(inst, state.locations, result.model)
+    why = (f"; {len(locations)} location(s) cannot be served on their own" if locations else "")
+    if need is not None:
+        why += f"; the smallest budget with a plan is {need:.6g} (B = {inst.budget:.6g})"
+    return locations, need, why
+
+
+register_stage(Stage("energy", ENERGY_METHODS, _energy, needs=("locations", "order"),
+                     explain=_explain_energy))

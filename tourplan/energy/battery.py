@@ -386,14 +386,10 @@ def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
 
 
 def _infeasible(inst, points, order, failed: int) -> InfeasibleError:
-    from .budget import MinBudgetUnproven, diagnose, min_budget
+    from .budget import explain
 
     locs = points[1:]
-    bad = diagnose(inst, locs, "battery")
-    try:
-        need = min_budget(inst, locs, "battery")
-    except MinBudgetUnproven:
-        need = None
+    bad, need = explain(inst, locs, "battery")
     u, v = int(order[failed]), int(order[failed + 1])
     U = inst.usable_budget
     what = (f"{len(bad)} of {len(locs)} location(s) cannot be served at all "

@@ -23,7 +23,7 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
 
-__all__ = ["min_budget", "diagnose", "MinBudgetUnproven", "EXACT_LIMIT"]
+__all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
@@ -134,6 +134,17 @@ def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
 
 
 # ---------------------------------------------------------------- min_budget
+def explain(inst, locations, model: str = "battery") -> tuple[list[dict], float | None]:
+    """Why no plan exists: :func:`diagnose`'s unservable locations and :func:`min_budget`
+    (None where it cannot be proven), as an :class:`InfeasibleError` carries them."""
+    bad = diagnose(inst, locations, model)
+    try:
+        need = min_budget(inst, locations, model)
+    except MinBudgetUnproven:
+        need = None
+    return bad, need
+
+
 def min_budget(inst, locations=None, model: str = "battery") -> float:
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
