@@ -97,7 +97,6 @@ from __future__ import annotations
 import inspect
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 
 from ..energy.leg import leg_matrix, route_legs
@@ -221,6 +220,8 @@ def _segments(inst, order, energy):
 
 def _socp(inst, X, assign, rhs, segs, cap, anchors):
     """Solve the placement SOCP; return the new positions or None if the solver failed."""
+    import cvxpy as cp  # here, not at module level: cvxpy takes ~0.6 s to import
+
     m = len(X)
     va, vb, pa, pb = segs
     Y = cp.Variable((m, 2))
@@ -356,6 +357,8 @@ def serviceability(inst, locations) -> tuple[np.ndarray, np.ndarray]:
 
 def _pull(inst, X, assign):
     """Move unservable locations within reach of an anchor; report those that cannot be."""
+    import cvxpy as cp
+
     half = inst.usable_budget / 2
     half_c = half * (1 - _CAP_SHRINK)
     A = _anchors(inst)
