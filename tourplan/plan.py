@@ -14,7 +14,7 @@ from .instance import Instance
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
-from .serial import FORMAT_VERSION, check_header, number, to_jsonable
+from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
 
 __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 
@@ -214,10 +214,10 @@ class Plan:
             raise FormatError(f"{where}: state must hold locations, assignment, order, route "
                               f"and length")
         try:
-            state = State(locations=_array(st["locations"], "locations", float).reshape(-1, 2),
-                          assignment=_array(st["assignment"], "assignment", int),
-                          order=_array(st["order"], "order", int),
-                          route=_route(st["route"]),
+            state = State(locations=_field(st, "locations").reshape(-1, 2),
+                          assignment=_field(st, "assignment", integer=True),
+                          order=_field(st, "order", integer=True),
+                          route=Route.from_json(st["route"]),
                           length=number(st["length"], "state: length"))
         except (TypeError, ValueError) as exc:
             if isinstance(exc, FormatError):
@@ -254,28 +254,11 @@ class Plan:
         return plan
 
 
-def _array(value, name: str, kind) -> np.ndarray:
-    if not isinstance(value, list):
-        raise FormatError(f"state: {name} must be an array, got {type(value).__name__}")
-    arr = np.array(value)
-    if arr.size and (arr.dtype.kind not in ("iu" if kind is int else "iuf")):
-        raise FormatError(f"state: {name} must hold {'integers' if kind is int else 'numbers'}")
-    if arr.size and arr.dtype.kind == "f" and not np.isfinite(arr).all():
-        raise FormatError(f"state: {name} must hold finite numbers")
-    return arr
-
-
-def _route(value) -> Route:
-    if not isinstance(value, list):
-        raise FormatError("state: route must be a list of [kind, index, x, y]")
-    for t, w in enumerate(value):
-        if (not isinstance(w, list) or len(w) != 4 or not isinstance(w[0], str)
-                or isinstance(w[1], bool) or not isinstance(w[1], int)
-                or any(isinstance(c, bool) or not isinstance(c, (int, float)) for c in w[2:])):
-            raise FormatError(f"state: route[{t}] must be [kind, index, x, y]")
-        if not all(np.isfinite(w[2:])):
-            raise FormatError(f"state: route[{t}] has non-finite coordinates")
-    return Route.from_waypoints(value)
+def _field(state: dict, name: str, integer: bool = False) -> np.ndarray:
+    try:
+        return decode_array(state[name], integer=integer)
+    except ValueError as exc:
+        raise ValueError(f"{name} {exc}") from None
 
 
 def plan(

@@ -147,7 +147,7 @@ def _is_number(x) -> bool:
 
 def _decode(cls, name: str, value):
     """One field of a result's JSON form, checked for its type."""
-    from .serial import number
+    from .serial import decode_array, number
 
     if name == "status":
         return Status(value)
@@ -174,19 +174,10 @@ def _decode(cls, name: str, value):
 
         if not isinstance(value, dict) or set(value) != {"waypoints"}:
             raise ValueError("must be an object {'waypoints': [[kind, index, x, y], ...]}")
-        return Route.from_waypoints(value["waypoints"])
+        return Route.from_json(value["waypoints"])
     if value is None:
         return None
-    if isinstance(value, (str, bool, dict)) or not isinstance(value, list):
-        raise ValueError(f"must be an array, got {type(value).__name__}")
-    arr = np.array(value)
-    if arr.dtype.kind not in "iuf" and arr.size:
-        raise ValueError(f"must hold numbers only, got {arr.dtype}")
-    if name in ("assignment", "order") and arr.size and arr.dtype.kind == "f":
-        raise ValueError("must hold integers")
-    if arr.dtype.kind == "f" and not np.isfinite(arr).all():
-        raise ValueError("must hold finite numbers")
-    return arr
+    return decode_array(value, integer=name in ("assignment", "order"))
 
 
 def _fmt(x: float | None) -> str:

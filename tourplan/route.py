@@ -77,6 +77,22 @@ class Route:
             points=[(w.x, w.y) for w in wps],
         )
 
+    @classmethod
+    def from_json(cls, value) -> Route:
+        """From the JSON list ``[[kind, index, x, y], ...]``, checking every entry's types
+        (no booleans or strings for numbers, finite coordinates); ValueError says which."""
+        if not isinstance(value, list):
+            raise ValueError("route must be a list of [kind, index, x, y]")
+        for t, w in enumerate(value):
+            if (not isinstance(w, list) or len(w) != 4 or not isinstance(w[0], str)
+                    or isinstance(w[1], bool) or not isinstance(w[1], int)
+                    or any(isinstance(c, bool) or not isinstance(c, (int, float))
+                           for c in w[2:])):
+                raise ValueError(f"route[{t}] must be [kind, index, x, y]")
+            if not all(np.isfinite(w[2:])):
+                raise ValueError(f"route[{t}] has non-finite coordinates")
+        return cls.from_waypoints(value)
+
     def __len__(self) -> int:
         return len(self.codes)
 

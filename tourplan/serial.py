@@ -16,7 +16,7 @@ import numpy as np
 
 from .errors import FormatError
 
-__all__ = ["to_jsonable", "check_header", "number", "FORMAT_VERSION"]
+__all__ = ["to_jsonable", "check_header", "number", "decode_array", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 
@@ -69,3 +69,19 @@ def number(value: Any, where: str, *, allow_none: bool = False) -> float | None:
     if not math.isfinite(x):
         raise FormatError(f"{where} must be finite, got {value!r}")
     return value if isinstance(value, int) else x
+
+
+def decode_array(value: Any, *, integer: bool = False) -> np.ndarray:
+    """A JSON array of finite numbers (integers only with ``integer``) as a numpy array.
+
+    Raises ValueError saying what is wrong (the caller names the field and the file).
+    """
+    if isinstance(value, (str, bool, dict)) or not isinstance(value, list):
+        raise ValueError(f"must be an array, got {type(value).__name__}")
+    arr = np.array(value)
+    if arr.size and arr.dtype.kind not in ("iu" if integer else "iuf"):
+        raise ValueError("must hold integers" if integer and arr.dtype.kind == "f"
+                         else f"must hold numbers only, got {arr.dtype}")
+    if arr.size and arr.dtype.kind == "f" and not np.isfinite(arr).all():
+        raise ValueError("must hold finite numbers")
+    return arr
