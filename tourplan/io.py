@@ -110,20 +110,26 @@ MAX_FILE_BYTES = 2 << 30
 """Files larger than this (2 GiB) are refused before they are read."""
 
 
-def read_json(path: str | os.PathLike) -> Any:
-    """The JSON value in ``path``, with every way of not being JSON turned into FormatError."""
-    path = Path(path)
-    size = path.stat().st_size
+def _read_text(path: Path, expected: str) -> str:
+    """The UTF-8 text of a file (a BOM dropped); FormatError for a file too large or not UTF-8,
+    ``expected`` saying what it should have been."""
     if path.is_dir():
         raise IsADirectoryError(21, "is a directory, not a file", str(path))
+    size = path.stat().st_size
     if size > MAX_FILE_BYTES:
         raise FormatError(f"{path}: {size} bytes is too large for a tourplan file")
     raw = path.read_bytes()
     try:
-        text = raw.decode("utf-8-sig")
+        return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
-                          f"tourplan files are UTF-8 JSON") from None
+                          f"{expected}") from None
+
+
+def read_json(path: str | os.PathLike) -> Any:
+    """The JSON value in ``path``, with every way of not being JSON turned into FormatError."""
+    path = Path(path)
+    text = _read_text(path, "tourplan files are UTF-8 JSON")
     head = text.lstrip()[:1]
     if head and head not in "{[" and _looks_like_csv(text):
         raise FormatError(f"{path}: this is a CSV file, not tourplan JSON; build an instance "
@@ -209,14 +215,7 @@ def read_points_csv(path: str | os.PathLike, *, what: str = "points",
         a number that is not finite.
     """
     path = Path(path)
-    if path.is_dir():
-        raise IsADirectoryError(21, "is a directory, not a file", str(path))
-    raw = path.read_bytes()
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise FormatError(f"{path}: not UTF-8 text (byte {exc.start} is {raw[exc.start]:#04x}); "
-                          f"expected a CSV of x, y rows") from None
+    text = _read_text(path, "expected a CSV of x, y rows")
     if text.lstrip()[:1] in ("{", "["):
         raise FormatError(f"{path}: this is JSON, not a CSV of x, y rows (an instance file? "
                           f"pass it as the instance, not as {what})")
