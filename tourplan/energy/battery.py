@@ -50,7 +50,7 @@ from ..results import EnergyResult, Status
 from ..route import Kind, Route
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
-__all__ = ["BatteryContext", "battery_cost", "route_battery", "TOL"]
+__all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
 
 TOL = 1e-11
 """Relative tolerance (of ``U``) on every energy comparison; far inside the
@@ -375,11 +375,16 @@ def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     O(sum over legs of (labels x near stations)) after the all-pairs shortest
     paths of the charge-node graph (scipy, O(K^2 log K)).
     """
+    return battery_plan(BatteryContext(inst, points), order)
+
+
+def battery_plan(ctx: BatteryContext, order) -> EnergyResult:
+    """:func:`route_battery` on a context already built (a search pricing many orders
+    builds it once); raises the same :class:`InfeasibleError`."""
     order = np.asarray(order, dtype=np.intp)
-    ctx = BatteryContext(inst, points)
     total, stops, leglen, failed = ctx.solve(order)
     if failed >= 0:
-        raise _infeasible(inst, ctx.points, order, failed)
+        raise _infeasible(ctx.inst, ctx.points, order, failed)
     route = _route(ctx, order, stops)
     return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model="battery",
                         status=Status.OPTIMAL)

@@ -66,7 +66,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
-from .battery import BatteryContext, route_battery
+from .battery import BatteryContext, battery_plan
 
 __all__ = ["battery_search", "BatterySearch"]
 
@@ -753,7 +753,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     rng = np.random.default_rng(seed)
     L = len(start) - 1
     if L <= 2:  # at most one location: a single order
-        return _result(inst, points, start, start, t0)
+        return _result(ctx, start, start, t0)
     search = BatterySearch(ctx, neighbours)
     start_cost = search.load(start)
     if not np.isfinite(start_cost):
@@ -761,7 +761,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
 
         if diagnose(inst, ctx.points[1:], "battery") or not _feasibility(search, start, rng,
                                                                          deadline):
-            route_battery(inst, points, start)  # raises its InfeasibleError
+            battery_plan(ctx, start)  # raises its InfeasibleError
             raise AssertionError(  # pragma: no cover
                 "the search found no charging plan for the start order, energy='battery' did")
         search.load(search.tour.copy())
@@ -782,7 +782,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         running = search.descend(touched, deadline)
         if search.cost < best:
             best_order, best = search.tour.copy(), search.cost
-    return _result(inst, points, start, best_order, t0)
+    return _result(ctx, start, best_order, t0)
 
 
 def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
@@ -801,16 +801,16 @@ def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
     return False
 
 
-def _result(inst, points, start, order, t0) -> EnergyResult:
+def _result(ctx: BatteryContext, start, order, t0) -> EnergyResult:
     """The battery plan of ``order``, or of ``start`` when that is no longer."""
     try:
-        ref = route_battery(inst, points, start)
+        ref = battery_plan(ctx, start)
     except InfeasibleError:
         ref = None  # the start order has no plan: any order found is better
     res = ref
     if not np.array_equal(order, start):
         try:
-            res = route_battery(inst, points, order)
+            res = battery_plan(ctx, order)
         except InfeasibleError:
             # only when the search and the battery DP disagree on a tolerance edge
             if ref is None:
@@ -818,7 +818,7 @@ def _result(inst, points, start, order, t0) -> EnergyResult:
         if ref is not None and ref.cost <= res.cost:
             res, order = ref, start
     if res is None:
-        route_battery(inst, points, start)  # raises its InfeasibleError
+        battery_plan(ctx, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
                         model="battery", order=np.asarray(order, dtype=np.intp),
                         status=Status.FEASIBLE, runtime=time.perf_counter() - t0)
