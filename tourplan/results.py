@@ -15,7 +15,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from .errors import FormatError
-from .serial import FORMAT_VERSION, check_header, to_jsonable
+from .route import Route
+from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
 
 __all__ = ["Status", "Result", "CoverResult", "TourResult", "EnergyResult", "RelocateResult",
            "BoundResult", "Stopwatch"]
@@ -147,8 +148,6 @@ def _is_number(x) -> bool:
 
 def _decode(cls, name: str, value):
     """One field of a result's JSON form, checked for its type."""
-    from .serial import decode_array, number
-
     if name == "status":
         return Status(value)
     if name in ("cost", "bound", "runtime", "radius", "input_cost"):
@@ -170,8 +169,6 @@ def _decode(cls, name: str, value):
     if name == "route":
         if value is None:
             return None
-        from .route import Route
-
         if not isinstance(value, dict) or set(value) != {"waypoints"}:
             raise ValueError("must be an object {'waypoints': [[kind, index, x, y], ...]}")
         return Route.from_json(value["waypoints"])
@@ -380,8 +377,6 @@ class BoundResult:
     @classmethod
     def from_dict(cls, data, where: str | None = None) -> BoundResult:
         """Inverse of :meth:`to_dict`."""
-        from .serial import number
-
         where = where or cls.FORMAT
         check_header(data, cls.FORMAT, where)
         unknown = sorted(set(data) - {"format", "version", "value", "method", "runtime",

@@ -14,6 +14,7 @@ from ..geometry import distance_matrix
 from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
+from ..simulate import simulate
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy", "MODELS"]
 
@@ -29,8 +30,6 @@ def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarr
     it), stop only at real stations, be ``cost`` long (legs summing to it), and
     satisfy the result's energy model; otherwise MethodError lists what is wrong.
     """
-    from ..simulate import simulate  # simulate is core; imported here to keep base light
-
     who = f"energy method {name!r}"
     if result.model not in MODELS:
         raise MethodError(f"{who} returned model {result.model!r}; valid: {', '.join(MODELS)}")
