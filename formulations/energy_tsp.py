@@ -117,6 +117,7 @@ from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
+from tourplan.simulate import MODELS
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of
@@ -124,7 +125,6 @@ from ._energy_battery import BatteryMILP
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
-MODELS = ("leg", "battery")
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only

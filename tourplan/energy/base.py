@@ -14,11 +14,10 @@ from ..geometry import distance_matrix
 from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
-from ..simulate import simulate
+from ..simulate import MODELS, simulate
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy", "MODELS"]
 
-MODELS = ("leg", "battery")
 
 
 def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarray, *,

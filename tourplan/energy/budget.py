@@ -22,13 +22,13 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
+from ..simulate import MODELS
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
 
-MODELS = ("battery", "leg")
 
 
 class MinBudgetUnproven(TourplanError):

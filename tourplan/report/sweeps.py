@@ -53,6 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InfeasibleError, TourplanError
+from ..simulate import MODELS
 from .families import InstanceSpec, instances
 
 __all__ = ["Row", "sweep", "read_rows", "write_rows", "FIELDS", "STAGES", "COVER_HEURISTICS",
@@ -63,7 +64,6 @@ COVER_HEURISTICS = ("fastcover+", "fastcover", "fastcover++", "greedy", "liu-lu"
 TOUR_HEURISTICS = ("christofides", "local-search", "greedy", "nearest-neighbour")
 ENERGY_ORDERS = ("christofides", "local-search")
 ENERGY_HEURISTICS = ("leg", "battery")
-ENERGY_MODELS = ("leg", "battery")
 EXACT_METHODS = {"cover": "ilp", "tour": "exact", "energy": "exact"}
 PAPER_COVER = "fastcover+"
 ENERGY_EXACT_MISSING = ("energy stage: formulations.energy_tsp is not available, so the energy "
@@ -452,7 +452,7 @@ def _config(stages, time_limit, methods) -> dict:
         "tour_methods": list(methods.get("tour", TOUR_HEURISTICS)),
         "tour_bounds": list(methods.get("tour_bounds", ("held-karp",))),
         "energy_methods": list(methods.get("energy", (*ENERGY_HEURISTICS, "battery-search"))),
-        "energy_models": list(methods.get("energy_models", ENERGY_MODELS)),
+        "energy_models": list(methods.get("energy_models", MODELS)),
     }
     from ..cover import COVER_METHODS
     from ..tour import TOUR_METHODS
