@@ -434,7 +434,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     """
     from tourplan.cover.candidates import build, csr_rows
     from tourplan.cover.greedy import greedy_cover
-    from tourplan.geometry import check_time_limit
+    from tourplan.checks import check_time_limit
     from tourplan.results import CoverResult, Status
 
     t0 = time.perf_counter()

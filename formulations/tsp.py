@@ -56,7 +56,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
 
 from tourplan.distances import cycle_from_edges, distances, tour_length
-from tourplan.geometry import check_time_limit
+from tourplan.checks import check_time_limit
 from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists

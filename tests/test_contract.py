@@ -205,7 +205,8 @@ def test_every_result_and_the_plan_round_trip(tmp_path, inst, good):
 # ----------------------------------------------------------------- imports
 
 CORE = {"errors", "geometry", "serial", "results", "registry", "instance", "route",
-        "distances", "unionfind", "tsplib", "simulate", "flights"}
+        "distances", "unionfind", "tsplib", "simulate", "flights", "checks", "deadline",
+        "models"}
 STAGES = {"cover", "tour", "energy", "relocation"}
 
 

@@ -256,7 +256,7 @@ def compiled():
 def test_time_limit_returns_valid_cover_and_bound(compiled):
     rng = np.random.default_rng(0)
     pts = rng.uniform(-12, 12, (1300, 2))  # dense: not provable in a fraction of a second
-    for limit in (0.01, 0.5):  # time_limit must be > 0 (geometry.check_time_limit)
+    for limit in (0.01, 0.5):  # time_limit must be > 0 (checks.check_time_limit)
         res = tp.cover(pts, 1.0, method="ilp", time_limit=limit)  # checks coverage too
         assert res.status is tp.Status.TIME_LIMIT
         assert res.runtime <= limit + 3.0  # generous slack for a loaded machine

@@ -24,7 +24,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tourplan as tp
-from tourplan.geometry import check_time_limit
+from tourplan.checks import check_time_limit
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 SKIP_KEYS = {"runtime", "runtimes", "method", "name"}

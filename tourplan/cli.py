@@ -34,7 +34,7 @@ from . import __version__
 from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
-from .geometry import check_time_limit
+from .checks import check_time_limit
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .tour import TOUR_METHODS

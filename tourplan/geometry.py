@@ -34,6 +34,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.distance import cdist
 
+from .checks import _short
+
 __all__ = [
     "as_points",
     "as_point",
@@ -48,8 +50,6 @@ __all__ = [
     "MAX_LENGTH_RATIO",
     "check_length",
     "check_ratio",
-    "check_time_limit",
-    "MAX_TIME_LIMIT",
 ]
 
 REL_TOL = 1e-9
@@ -58,7 +58,6 @@ MAX_SCALE_RATIO = 1e-6 / (64 * EPS)  # ~7e7: max |coordinate| / r that is resolv
 MAX_COORD = 1e150  # squared distances of such coordinates stay finite
 MIN_LENGTH = 1e-150  # squared lengths stay > 0
 MAX_LENGTH_RATIO = 1e12  # budget / radius (and radius / budget) that is resolved
-MAX_TIME_LIMIT = 1e9  # seconds (~32 years): larger values are a unit mistake
 
 
 def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
@@ -175,30 +174,6 @@ def check_ratio(a: float, b: float, name_a: str, name_b: str) -> None:
                          f"rescale the instance")
 
 
-def check_time_limit(value, name: str = "time_limit") -> float | None:
-    """The one check of a solver's time limit: None (no limit) or a finite number of seconds > 0.
-
-    Raises
-    ------
-    ValueError
-        Naming ``name`` and the value: a boolean, a string, NaN, an infinity,
-        ``<= 0`` or more than :data:`MAX_TIME_LIMIT` seconds.
-    """
-    if value is None:
-        return None
-    if isinstance(value, (bool, np.bool_)) or isinstance(value, (str, bytes)):
-        raise ValueError(f"{name} must be a number of seconds or None, got {value!r}")
-    try:
-        x = float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"{name} must be a number of seconds or None, "
-                         f"got {_short(value)}") from None
-    if not (np.isfinite(x) and 0 < x <= MAX_TIME_LIMIT):
-        raise ValueError(f"{name} must be finite and > 0 (at most {MAX_TIME_LIMIT:g} s), "
-                         f"got {value!r}")
-    return x
-
-
 def check_scale(points: np.ndarray, radius: float, name: str = "points") -> float:
     """Return the coordinate scale of ``points``; reject scales that ``radius`` cannot resolve."""
     scale = coordinate_scale(points)
@@ -225,8 +200,3 @@ def coverage_tolerance(radius: float, scale: float = 0.0) -> float:
 def distance_matrix(a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
     """Euclidean distances between the rows of ``a`` and of ``b`` (default ``a``)."""
     return cdist(a, a if b is None else b)
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."

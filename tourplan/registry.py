@@ -8,7 +8,7 @@ Each pipeline stage (cover, tour, relocate, energy) has a :class:`Registry`.
    method does not name is a ``TypeError`` listing the ones it takes, for any
    input size (``seed`` and ``time_limit`` are common options: passed to the
    methods that name them, dropped for the others; ``time_limit`` must be
-   None or finite and > 0, :func:`~tourplan.geometry.check_time_limit`);
+   None or finite and > 0, :func:`~tourplan.checks.check_time_limit`);
 3. times the call and stamps the registry name and runtime on the result;
 4. checks the result: its type, that cost and bound are finite numbers with
    ``bound <= cost`` (:data:`BOUND_TOL`), and, when the status says there is
@@ -36,7 +36,7 @@ from importlib.metadata import entry_points
 from typing import Any
 
 from .errors import MethodError
-from .geometry import check_time_limit
+from .checks import check_time_limit
 from .results import Result, Status, Stopwatch
 
 __all__ = ["Registry", "COMMON_OPTIONS", "BOUND_TOL", "check_result_numbers"]
