@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import importlib
 import re
 import shutil
 import subprocess
-import types
 import warnings
 from pathlib import Path
 
@@ -26,7 +26,10 @@ from tourplan.report.rendering import PLOTS
 # the module of sweep(), whose internals some tests drive directly
 sweep_mod = importlib.import_module("tourplan.report.sweeps")
 
-TINY = dict(n=[12], seeds=2, stages=("cover", "tour", "energy"), time_limit=2.0, progress=False)
+# one time limit per task, far above what these tiny tasks take even on a loaded machine, so
+# that no number depends on the clock
+TL = 60.0
+TINY = dict(n=[12], seeds=2, stages=("cover", "tour", "energy"), time_limit=TL, progress=False)
 CHROMIUM = shutil.which("chromium") or ("/usr/bin/chromium"
                                         if Path("/usr/bin/chromium").exists() else None)
 
@@ -42,7 +45,7 @@ def small_report(tmp_path_factory):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         rows = report.sweep(["paper", "clustered"], out=out, **TINY)
-    missing = sweep_mod.energy_exact_module() is None
+    missing = sweep_mod.exact_energy_method("leg") is None
     assert any("energy_tsp" in str(w.message) for w in caught) == missing
     files = report.render(rows, out, {"family": "paper clustered", "budget": 10})
     return out, rows, files
@@ -103,14 +106,16 @@ def test_ratios_against_proven_optima_and_bounds(small_report):
 def test_energy_rows_pass_the_simulator(small_report):
     _, rows, _ = small_report
     energy = [r for r in rows if r.stage == "energy"]
-    assert energy and all(r.model in ("leg", "battery") for r in energy)
-    assert all(not r.note.startswith("simulate") for r in energy)
+    # a method that raised has no result to say its model, unless it declares one
+    assert energy and all(r.model in ("leg", "battery") for r in energy if r.cost is not None)
+    assert all(r.model in ("leg", "battery", "") for r in energy)
+    assert all(r.status != "error" for r in energy)  # the contract (simulator) accepted all
     assert {r.status for r in energy} <= {"feasible", "infeasible", "optimal", "time_limit",
                                          "no_solution"}
 
 
 def test_resume_adds_no_duplicate_rows(tmp_path):
-    kw = dict(stages=("cover", "tour"), time_limit=2.0, progress=False)
+    kw = dict(stages=("cover", "tour"), time_limit=TL, progress=False)
     first = report.sweep("paper", n=[10], seeds=1, out=tmp_path, **kw)
     # interrupt the next sweep by hand: a finished task, and one cut off mid-line
     grown = report.sweep("paper", n=[10], seeds=2, out=tmp_path, **kw)
@@ -126,11 +131,11 @@ def test_resume_adds_no_duplicate_rows(tmp_path):
     assert numbers(again[: len(first)]) == numbers(first)
     # a resume with other settings is refused rather than mixed in
     with pytest.raises(tp.TourplanError, match="time_limit"):
-        report.sweep("paper", n=[10], seeds=2, out=tmp_path, **{**kw, "time_limit": 3.0})
+        report.sweep("paper", n=[10], seeds=2, out=tmp_path, **{**kw, "time_limit": TL + 1})
 
 
 def test_same_arguments_same_numbers_and_jobs():
-    kw = dict(n=[10, 14], seeds=2, stages=("cover", "tour"), time_limit=2.0, progress=False)
+    kw = dict(n=[10, 14], seeds=2, stages=("cover", "tour"), time_limit=TL, progress=False)
     one = report.sweep("clustered", **kw)
     two = report.sweep("clustered", jobs=2, **kw)
     assert numbers(one) == numbers(two)
@@ -157,17 +162,17 @@ def test_ratio_property_cover_and_tour(pts, seed):
 
 
 def test_energy_exact_reference_when_available(monkeypatch):
-    """With an exact energy module the energy rows get ratios; here a stand-in whose bound is
-    the Held-Karp bound of the straight-line tour (a valid bound in both models)."""
+    """With an exact energy method the energy rows get ratios; here a stand-in, called through
+    the energy registry like the real ones, whose bound is the Held-Karp bound of the
+    straight-line tour (a valid bound in both models)."""
 
-    def solve(inst, locations, *, model, time_limit=None):
-        X = np.vstack([inst.start, locations])
-        return tp.EnergyResult(cost=None, bound=float(tsp.lower_bound(X)), model=model,
+    def stand_in(inst, points, order, *, time_limit=None, seed=0, model="leg"):
+        return tp.EnergyResult(cost=None, bound=float(tsp.lower_bound(points)), model=model,
                                status=tp.Status.NO_SOLUTION, method="exact")
 
-    monkeypatch.setattr(sweep_mod, "energy_exact_module",
-                        lambda: types.SimpleNamespace(solve=solve))
-    rows = report.sweep("paper", n=[25], seeds=[0, 1], stages=("energy",), time_limit=2.0,
+    monkeypatch.setattr(sweep_mod, "exact_energy_method",
+                        lambda model: functools.partial(stand_in, model=model))
+    rows = report.sweep("paper", n=[25], seeds=[0, 1], stages=("energy",), time_limit=TL,
                         progress=False)
     exact = [r for r in rows if r.kind == "exact"]
     assert {r.model for r in exact} == {"leg", "battery"}
@@ -209,7 +214,7 @@ def test_families_are_seeded_and_in_the_square():
 
 
 def test_tsplib_family_sweep():
-    rows = report.sweep("tsplib", n=[15], seeds=1, stages=("cover",), time_limit=2.0,
+    rows = report.sweep("tsplib", n=[15], seeds=1, stages=("cover",), time_limit=TL,
                         progress=False, methods={"cover": ["fastcover+"]})
     assert {r.family for r in rows} == {"tsplib"}
     assert all(r.ratio >= 1 - 1e-9 for r in rows if r.cost is not None)
@@ -217,7 +222,7 @@ def test_tsplib_family_sweep():
 
 def test_dask_backend_on_a_local_cluster():
     distributed = pytest.importorskip("distributed", reason="dask[distributed] not installed")
-    kw = dict(n=[10], seeds=2, stages=("cover", "tour"), time_limit=2.0, progress=False)
+    kw = dict(n=[10], seeds=2, stages=("cover", "tour"), time_limit=TL, progress=False)
     local = report.sweep("paper", **kw)
     cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
                                        dashboard_address=None)
@@ -231,7 +236,7 @@ def test_dask_backend_on_a_local_cluster():
 
 def test_experiment_paper_small(tmp_path):
     files = report.paper_experiment(tmp_path, ns=[40], runs=1, max_seeds=3, progress=False,
-                                    ilp_time_limit=2.0)
+                                    ilp_time_limit=TL)
     for name in ("fig4_cover.png", "fig5_runtime.png", "fig6_length.png"):
         assert files[name].read_bytes()[:4] == b"\x89PNG"
     md = files["experiment.md"].read_text()
@@ -283,7 +288,7 @@ def test_a_failing_method_becomes_an_error_row(monkeypatch):
         raise RuntimeError("solver crashed\nsecond line")
 
     monkeypatch.setattr(tsp, "lower_bound", broken)
-    rows = report.sweep("paper", n=[10], seeds=1, stages=("tour",), time_limit=2.0,
+    rows = report.sweep("paper", n=[10], seeds=1, stages=("tour",), time_limit=TL,
                         progress=False)
     bad = [r for r in rows if r.method == "held-karp"]
     assert len(bad) == 1 and bad[0].status == "error"

@@ -13,6 +13,7 @@ import base64
 import html
 import io
 import math
+import os
 from collections import Counter, defaultdict
 from pathlib import Path
 
@@ -248,7 +249,9 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     rows = list(rows)
     written = {}
-    write_rows(rows, out / "runs.csv")
+    tmp = out / "runs.csv.tmp"
+    write_rows(rows, tmp)
+    os.replace(tmp, out / "runs.csv")  # never a half-written runs.csv for a sweep to resume
     written["runs.csv"] = out / "runs.csv"
     figs = _figures(rows)
     pngs = {}

@@ -12,20 +12,36 @@ The stages, all on the paper's pipeline:
 
 ``cover``
     POIs -> disk centres.  Heuristics :data:`COVER_HEURISTICS`; exact
-    ``formulations.disk_cover.solve`` (``ilp``); bounds ``disk_cover.lower_bound``
-    with ``"lp"`` and ``"packing"``.
+    ``ilp`` (``formulations.disk_cover``, a registered cover method); bounds
+    ``disk_cover.lower_bound`` with ``"lp"`` and ``"packing"``.
 ``tour``
     The start and the FastCover+ centres (the paper's cover) -> closed tour.
-    Heuristics :data:`TOUR_HEURISTICS`; exact ``formulations.tsp.solve``
-    (``exact``); bound ``tsp.lower_bound(X, "held-karp")``.
+    Heuristics :data:`TOUR_HEURISTICS`; exact ``exact`` (``formulations.tsp``,
+    a registered tour method); bound ``tsp.lower_bound(X, "held-karp")``.
 ``energy``
     The same locations -> routed tour.  Heuristics: each energy method of
-    :data:`ENERGY_HEURISTICS` that is registered, on the Christofides (the
-    paper's) and local-search orders (method ``"christofides+leg"``, ...), and
-    the order-choosing ``battery-search`` when registered; exact
-    ``formulations.energy_tsp.solve(inst, locations, model=...)`` for both
-    models when that module exists (otherwise the energy rows carry no
+    ``ENERGY_HEURISTICS`` and ``battery-search`` that is registered, on the
+    Christofides (the paper's) and local-search orders (method
+    ``"christofides+leg"``, ...); exact: the registered energy method
+    ``exact-<model>`` (``formulations.energy_tsp``) for each model, warm-started
+    from the local-search order (without it the energy rows carry no
     reference and the sweep says so once).
+
+**Every number is checked.**  Each heuristic and exact call goes through its
+stage's contract (:func:`tourplan.cover`, :func:`tourplan.tour`,
+``ENERGY_METHODS.call``: finite numbers, bound <= cost, every POI covered,
+one Hamiltonian cycle of the claimed length, a route the simulator accepts
+in its model); each lower bound through :func:`check_bound`; and each
+task's rows through :func:`~tourplan.report.rows.row_problems` and
+:func:`~tourplan.report.rows.bound_problems` (no bound above a checked cost
+of the same instance, stage and model).  A result that fails becomes an
+``error`` row without numbers.  Rows read back by a resumed sweep pass the
+same row checks, or their task is run again (:mod:`tourplan.report.folder`).
+
+**One time limit per task.**  ``time_limit`` is the time of one task (one
+instance and stage): the task makes one :class:`~tourplan.deadline.Deadline`
+and hands it to every call, heuristics, exact model and bounds alike, so a
+task ends near its limit whatever it runs.
 
 Runs are independent: ``jobs > 1`` runs them with joblib, ``backend="dask"``
 on a dask distributed cluster.  Rows are appended to ``runs.csv`` as tasks
@@ -33,194 +49,122 @@ finish (with a line per finished task in ``runs.done``), so an interrupted
 sweep resumes where it stopped; at the end ``runs.csv`` is rewritten in the
 sweep's fixed order, so the same arguments give the same file, times aside
 (exact models that hit their time limit may prove different bounds from one
-run to the next: that is in the numbers' nature, not the report's).
+run to the next: that is in the numbers' nature, not the report's).  A sweep
+holds its folder's lock (``sweep.lock``) while it runs; a second sweep into
+the same folder is refused.
 """
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import inspect
 import json
-import math
 import os
 import sys
 import time
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import InfeasibleError, TourplanError
+from ..deadline import Deadline, time_limit_of
+from ..errors import InfeasibleError, MethodError, TourplanError
+from ..registry import check_result_numbers
+from ..results import BoundResult, Result, Status
 from ..simulate import MODELS
 from .families import InstanceSpec, instances
+from .folder import SweepLock, load_done
+from .rows import (
+    FIELDS,
+    STAGES,
+    Row,
+    bound_problems,
+    read_rows,
+    row_problems,
+    with_ratios,
+    write_rows,
+)
 
 __all__ = ["Row", "sweep", "read_rows", "write_rows", "FIELDS", "STAGES", "COVER_HEURISTICS",
-           "TOUR_HEURISTICS", "ENERGY_HEURISTICS", "EXACT_METHODS", "ENERGY_EXACT_MISSING"]
+           "TOUR_HEURISTICS", "ENERGY_HEURISTICS", "EXACT_METHODS", "ENERGY_EXACT_MISSING",
+           "run_task", "check_bound", "exact_energy_method", "expected_methods"]
 
-STAGES = ("cover", "tour", "energy")
 COVER_HEURISTICS = ("fastcover+", "fastcover", "fastcover++", "greedy", "liu-lu")
 TOUR_HEURISTICS = ("christofides", "local-search", "greedy", "nearest-neighbour")
 ENERGY_ORDERS = ("christofides", "local-search")
 ENERGY_HEURISTICS = ("leg", "battery")
 EXACT_METHODS = {"cover": "ilp", "tour": "exact", "energy": "exact"}
 PAPER_COVER = "fastcover+"
-ENERGY_EXACT_MISSING = ("energy stage: formulations.energy_tsp is not available, so the energy "
-                        "rows have no exact reference (ratio empty); the heuristics still run")
-_RATIO_TOL = 1e-9
+ENERGY_EXACT_MISSING = ("energy stage: no exact energy method (exact-leg, exact-battery from "
+                        "formulations.energy_tsp) is registered, so the energy rows have no exact "
+                        "reference (ratio empty); the heuristics still run")
 
 
-@dataclass
-class Row:
-    """One run: a method of one stage on one instance.
+# ---------------------------------------------------------------- the stage contract
+def _call(stage: str, method, *args, **options):
+    """Run one method of ``stage`` through that stage's contract.
 
-    Attributes
-    ----------
-    family, instance, n, seed
-        Which instance (``instance`` is its generator label or file path).
-    stage
-        ``"cover"``, ``"tour"`` or ``"energy"``.
-    model
-        The energy model (``"leg"``, ``"battery"``) on the energy stage, else ``""``.
-    method
-        The method's name; energy heuristics are ``"<tour method>+<energy method>"``.
-    kind
-        ``"heuristic"``, ``"exact"`` or ``"bound"`` (a lower bound alone, no cost).
-    cost, bound
-        The result's cost and proven bound (None where there is none).
-    status
-        The :class:`~tourplan.results.Status` value, or ``"error"``.
-    runtime
-        Wall-clock seconds of the call.
-    ratio
-        ``cost`` over the best proven reference of its (instance, stage, model);
-        None where there is no cost or no reference.
-    locations
-        Number of service locations the stage worked on (cover: the cost).
-    note
-        Why a run has no result, or what the simulator found wrong.
+    Returns ``(result, None, 0)``, or ``(None, exception, seconds until it was raised)``;
+    a result carries its ``runtime``, the method's time as the contract measured it.
+
+    Every exact and heuristic number of a row comes from here: the cover and
+    tour calls go through :func:`tourplan.cover` / :func:`tourplan.tour`
+    (:data:`~tourplan.cover.COVER_METHODS` / :data:`~tourplan.tour.TOUR_METHODS`), the
+    energy calls through :data:`~tourplan.energy.ENERGY_METHODS`, so each
+    result passed :func:`~tourplan.registry.check_result_numbers` and its
+    stage's own check (every POI covered; one Hamiltonian cycle of the claimed
+    length; a route the simulator accepts in the result's model) before it
+    becomes a row.  A failing method, or a result that fails its checks,
+    becomes a row with status ``error`` (``infeasible`` for an
+    :class:`InfeasibleError`), not a dead sweep.
     """
+    from ..cover import cover
+    from ..energy import ENERGY_METHODS
+    from ..tour import tour
 
-    family: str
-    instance: str
-    n: int
-    seed: int
-    stage: str
-    model: str
-    method: str
-    kind: str
-    cost: float | None
-    bound: float | None
-    status: str
-    runtime: float
-    ratio: float | None = None
-    locations: int | None = None
-    note: str = ""
-
-    @property
-    def key(self) -> tuple:
-        """The task this row belongs to: (family, instance, stage)."""
-        return (self.family, self.instance, self.stage)
-
-
-FIELDS = tuple(f.name for f in dataclasses.fields(Row))
-_INT_FIELDS = {"n", "seed", "locations"}
-_FLOAT_FIELDS = {"cost", "bound", "runtime", "ratio"}
-
-
-# ------------------------------------------------------------------------- CSV
-def _cell(value) -> str:
-    if value is None:
-        return ""
-    if isinstance(value, float):
-        return repr(value)
-    return str(value)
-
-
-def write_rows(rows, path, *, mode: str = "w") -> None:
-    """Write rows to a CSV with a header (``mode="a"`` appends, header only if new)."""
-    path = Path(path)
-    new = mode == "w" or not path.exists() or path.stat().st_size == 0
-    with path.open(mode, newline="") as fh:
-        w = csv.writer(fh)
-        if new:
-            w.writerow(FIELDS)
-        lines = [[_cell(getattr(r, f)) for f in FIELDS] for r in rows]
-        w.writerows(lines)
-        fh.flush()
-
-
-def _parse(rec: dict) -> Row:
-    vals = {}
-    for f in FIELDS:
-        s = rec[f]
-        if f in _INT_FIELDS:
-            vals[f] = int(s) if s != "" else None
-        elif f in _FLOAT_FIELDS:
-            vals[f] = float(s) if s != "" else None
-        else:
-            vals[f] = s
-    if vals["runtime"] is None:
-        raise ValueError("runtime is empty")
-    return Row(**vals)
-
-
-def read_rows(path, *, strict: bool = True) -> list[Row]:
-    """Read a ``runs.csv``.
-
-    With ``strict=False`` rows that do not parse (a line cut short by an
-    interrupted sweep) are skipped instead of raising.
-
-    Raises
-    ------
-    FormatError
-        (strict) naming the file and line of the first bad row or a wrong header.
-    """
-    from ..errors import FormatError
-
-    path = Path(path)
-    rows = []
-    with path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None:
-            return rows
-        if tuple(header) != FIELDS:
-            raise FormatError(f"{path}: not a runs.csv of tourplan.report (header {header!r})")
-        for lineno, cells in enumerate(reader, start=2):
-            try:
-                if len(cells) != len(FIELDS):
-                    raise ValueError(f"{len(cells)} fields, expected {len(FIELDS)}")
-                rows.append(_parse(dict(zip(FIELDS, cells, strict=True))))
-            except ValueError as exc:
-                if strict:
-                    raise FormatError(f"{path}:{lineno}: bad row ({exc})") from None
-    return rows
-
-
-# ---------------------------------------------------------------- stage runners
-def _kwargs(fn, **wanted) -> dict:
-    """The options among ``wanted`` that ``fn`` declares (the stage contract
-    validates options against the signature, so pass only those it names)."""
-    try:
-        params = inspect.signature(fn).parameters
-    except (TypeError, ValueError):
-        return {}
-    return {k: v for k, v in wanted.items() if k in params}
-
-
-def _timed(fn, *args, **kwargs):
-    """``(result, exception, seconds)``: a failing method becomes a row, not a dead sweep."""
     t0 = time.perf_counter()
     try:
-        return fn(*args, **kwargs), None, time.perf_counter() - t0
+        if stage == "energy":
+            return ENERGY_METHODS.call(method, *args, **options), None, 0.0
+        return {"cover": cover, "tour": tour}[stage](*args, method=method, **options), None, 0.0
     except Exception as exc:  # noqa: BLE001  (recorded in the row's status and note)
         return None, exc, time.perf_counter() - t0
 
 
-def _status(res) -> str:
-    return res.status.value
+def check_bound(res, who: str) -> BoundResult:
+    """The check of a lower bound, as the stage contract checks a result's bound.
+
+    A :class:`~tourplan.results.BoundResult` with a :class:`~tourplan.results.Status`
+    (OPTIMAL, or TIME_LIMIT when a limit stopped the bounding) and a finite
+    value; whether it is at most every checked cost of its task is checked
+    with the task's rows (:func:`~tourplan.report.rows.bound_problems`).
+
+    Raises
+    ------
+    MethodError
+        Naming ``who`` and what is wrong.
+    """
+    if not isinstance(res, BoundResult):
+        raise MethodError(f"{who} returned {type(res).__name__}, not BoundResult")
+    if res.status not in (Status.OPTIMAL, Status.TIME_LIMIT):
+        raise MethodError(f"{who} returned status {res.status!r}; a bound is optimal or "
+                          f"time_limit")
+    check_result_numbers(Result(cost=None, bound=res.value, status=Status.NO_SOLUTION), who)
+    return res
+
+
+def _bound(fn, *args, who: str, deadline: Deadline, **options):
+    """Run a lower bound and check it: ``(BoundResult or None, exception, seconds)``.
+
+    A bound that takes no time limit is not started once the task's deadline
+    has passed (None, None): the row says so."""
+    if "time_limit" not in options and deadline.expired():
+        return None, None, 0.0
+    t0 = time.perf_counter()
+    try:
+        res = check_bound(fn(*args, **options), who)
+    except Exception as exc:  # noqa: BLE001  (recorded in the row's status and note)
+        return None, exc, time.perf_counter() - t0
+    return res, None, res.runtime
 
 
 def _f(x) -> float | None:
@@ -231,7 +175,12 @@ def _base(spec: InstanceSpec, stage: str) -> dict:
     return dict(family=spec.family, instance=spec.label, n=spec.n, seed=spec.seed, stage=stage)
 
 
-def _failed_row(base, model, method, kind, exc, runtime, m) -> Row:
+def _model_name(model) -> str:
+    """A model's name: energy models are becoming objects with a ``name``; today strings."""
+    return "" if model is None else getattr(model, "name", model)
+
+
+def _failed_row(base, model, method, kind, exc, dt, m) -> Row:
     """The row of a call that raised: ``infeasible`` for InfeasibleError, else ``error``."""
     text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     if isinstance(exc, InfeasibleError):
@@ -239,176 +188,159 @@ def _failed_row(base, model, method, kind, exc, runtime, m) -> Row:
     else:
         status, text = "error", f"{type(exc).__name__}: {text}"
     return Row(**base, model=model, method=method, kind=kind, cost=None, bound=None,
-               status=status, runtime=runtime, locations=m, note=text[:200])
+               status=status, runtime=dt, locations=m, note=text[:200])
 
 
 def _result_row(base, model, method, kind, res, exc, dt, m) -> Row:
     if res is None:
         return _failed_row(base, model, method, kind, exc, dt, m)
-    return Row(**base, model=model, method=method, kind=kind, cost=_f(res.cost),
-               bound=_f(res.bound), status=_status(res), runtime=dt, locations=m)
+    return Row(**base, model=model, method=method, kind=kind,
+               cost=_f(res.cost) if res.status.has_solution else None, bound=_f(res.bound),
+               status=res.status.value, runtime=res.runtime, locations=m)
 
 
-def _bound_row(base, method, value, exc, dt, m) -> Row:
+def _bound_row(base, method, res, exc, dt, m) -> Row:
     if exc is not None:
         return _failed_row(base, "", method, "bound", exc, dt, m)
-    return Row(**base, model="", method=method, kind="bound", cost=None, bound=float(value),
-               status="optimal", runtime=dt, locations=m)
+    if res is None:
+        return Row(**base, model="", method=method, kind="bound", cost=None, bound=None,
+                   status="no_solution", runtime=0.0, locations=m,
+                   note="not run: the task's time limit had passed")
+    return Row(**base, model="", method=method, kind="bound", cost=None, bound=float(res),
+               status=res.status.value, runtime=dt, locations=m)
 
 
-def _run_cover(spec: InstanceSpec, cfg: dict) -> list[Row]:
+def _run_cover(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
     from formulations import disk_cover
-
-    from ..cover import COVER_METHODS, cover
 
     inst = spec.instance
     base = _base(spec, "cover")
     rows = []
+
+    def size(res):
+        return None if res is None else int(res.cost)
+
     for m in cfg["cover_methods"]:
-        _, fn = COVER_METHODS.resolve(m)
-        res, exc, dt = _timed(cover, inst.pois, inst.radius, method=m,
-                              **_kwargs(fn, seed=spec.seed))
-        rows.append(_result_row(base, "", m, "heuristic", res, exc, dt,
-                                None if res is None else int(res.cost)))
+        res, exc, dt = _call("cover", m, inst.pois, inst.radius, seed=spec.seed,
+                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+        rows.append(_result_row(base, "", m, "heuristic", res, exc, dt, size(res)))
     if cfg["exact"]:
-        res, exc, dt = _timed(disk_cover.solve, inst.pois, inst.radius,
-                              time_limit=cfg["time_limit"], threads=1)
-        rows.append(_result_row(base, "", "ilp", "exact", res, exc, dt,
-                                None if res is None else int(res.cost)))
+        ilp = EXACT_METHODS["cover"]
+        res, exc, dt = _call("cover", ilp, inst.pois, inst.radius, threads=1,
+                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+        rows.append(_result_row(base, "", ilp, "exact", res, exc, dt, size(res)))
     for b in cfg["cover_bounds"]:
-        value, exc, dt = _timed(disk_cover.lower_bound, inst.pois, inst.radius, method=b)
-        rows.append(_bound_row(base, b, value, exc, dt, None))
+        res, exc, dt = _bound(disk_cover.lower_bound, inst.pois, inst.radius, method=b,
+                              who=f"cover bound {b!r}", deadline=deadline)
+        rows.append(_bound_row(base, b, res, exc, dt, None))
     return rows
 
 
-def _tour_points(inst) -> np.ndarray:
-    from ..cover import cover
+def _tour_points(inst, deadline: Deadline) -> np.ndarray:
+    res, exc, _ = _call("cover", PAPER_COVER, inst.pois, inst.radius,
+                        time_limit=deadline.limit())  # deadline: time_limit=deadline
+    if exc is not None:
+        raise exc
+    return np.vstack([inst.start, res.centres])
 
-    centres = cover(inst.pois, inst.radius, method=PAPER_COVER).centres
-    return np.vstack([inst.start, centres])
 
-
-def _run_tour(spec: InstanceSpec, cfg: dict) -> list[Row]:
+def _run_tour(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
     from formulations import tsp
 
-    from ..tour import TOUR_METHODS, tour
-
-    X = _tour_points(spec.instance)
+    X = _tour_points(spec.instance, deadline)
     m = len(X) - 1
     base = _base(spec, "tour")
     rows = []
     for name in cfg["tour_methods"]:
-        _, fn = TOUR_METHODS.resolve(name)
-        res, exc, dt = _timed(tour, X, method=name, **_kwargs(fn, seed=spec.seed))
+        res, exc, dt = _call("tour", name, X, seed=spec.seed,
+                             time_limit=deadline.limit())  # deadline: time_limit=deadline
         rows.append(_result_row(base, "", name, "heuristic", res, exc, dt, m))
     if cfg["exact"]:
-        res, exc, dt = _timed(tsp.solve, X, time_limit=cfg["time_limit"], seed=spec.seed)
-        rows.append(_result_row(base, "", "exact", "exact", res, exc, dt, m))
+        exact = EXACT_METHODS["tour"]
+        res, exc, dt = _call("tour", exact, X, seed=spec.seed,
+                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+        rows.append(_result_row(base, "", exact, "exact", res, exc, dt, m))
     for b in cfg["tour_bounds"]:
-        value, exc, dt = _timed(tsp.lower_bound, X, method=b, time_limit=cfg["time_limit"])
-        rows.append(_bound_row(base, b, value, exc, dt, m))
+        res, exc, dt = _bound(tsp.lower_bound, X, method=b, who=f"tour bound {b!r}",
+                              deadline=deadline,
+                              time_limit=deadline.limit())  # deadline: time_limit=deadline
+        rows.append(_bound_row(base, b, res, exc, dt, m))
     return rows
 
 
-def energy_exact_module():
-    """``formulations.energy_tsp`` when it exists, else None."""
-    try:
-        from formulations import energy_tsp
-    except ImportError:
-        return None
-    return energy_tsp
-
-
-def _simulate_note(inst, X, res) -> str:
-    """Replay an energy result in its model; '' when the simulator accepts it."""
-    from types import SimpleNamespace
-
-    from ..simulate import simulate
-
-    probe = SimpleNamespace(instance=inst, locations=X[1:], route=res.route,
-                            length=float(res.cost), energy_model=res.model)
-    try:
-        sim = simulate(probe, res.model)
-    except Exception as exc:  # the simulator is the judge: report, never hide
-        return f"simulate failed: {exc}"
-    return "" if sim.feasible else f"simulate: infeasible in the {res.model} model"
-
-
-def _run_energy(spec: InstanceSpec, cfg: dict) -> list[Row]:
+def exact_energy_method(model: str) -> str | None:
+    """The registered exact energy method of ``model`` (``"exact-<model>"``), or None."""
     from ..energy import ENERGY_METHODS
-    from ..tour import TOUR_METHODS, tour
+
+    name = f"exact-{model}"
+    return name if name in ENERGY_METHODS else None
+
+
+def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
+    from ..energy import ENERGY_METHODS
 
     inst = spec.instance
-    X = _tour_points(inst)
+    X = _tour_points(inst, deadline)
     m = len(X) - 1
     base = _base(spec, "energy")
     rows = []
     orders = {}
     for name in ENERGY_ORDERS:
-        _, fn = TOUR_METHODS.resolve(name)
-        orders[name] = tour(X, method=name, **_kwargs(fn, seed=spec.seed)).order
+        res, exc, _ = _call("tour", name, X, seed=spec.seed,
+                            time_limit=deadline.limit())  # deadline: time_limit=deadline
+        if exc is not None:
+            raise exc
+        orders[name] = res.order
     for en in cfg["energy_methods"]:
         if en not in ENERGY_METHODS:
             continue
         _, fn = ENERGY_METHODS.resolve(en)
-        model = "battery" if en.startswith("battery") else "leg"
+        declared = _model_name(getattr(fn, "model", None))
         for tname, order in orders.items():
-            method = f"{tname}+{en}"
-            res, exc, dt = _timed(fn, inst, X, order, **_kwargs(fn, seed=spec.seed))
-            if res is None:
-                rows.append(_failed_row(base, model, method, "heuristic", exc, dt, m))
-                continue
-            model = res.model
-            note = _simulate_note(inst, X, res) if res.status.has_solution else ""
-            rows.append(Row(**base, model=model, method=method, kind="heuristic",
-                            cost=_f(res.cost), bound=_f(res.bound), status=_status(res),
-                            runtime=dt, locations=m, note=note))
-    if "battery-search" in ENERGY_METHODS and "battery-search" in cfg["energy_methods"]:
-        _, fn = ENERGY_METHODS.resolve("battery-search")
-        res, exc, dt = _timed(fn, inst, X, orders["local-search"],
-                              **_kwargs(fn, seed=spec.seed, time_limit=cfg["time_limit"]))
-        if res is None:
-            rows.append(_failed_row(base, "battery", "battery-search", "heuristic", exc, dt,
-                                        m))
-        else:
-            rows.append(Row(**base, model=res.model, method="battery-search", kind="heuristic",
-                            cost=_f(res.cost), bound=_f(res.bound), status=_status(res),
-                            runtime=dt, locations=m, note=_simulate_note(inst, X, res)))
-    mod = energy_exact_module() if cfg["exact"] else None
-    if mod is not None:
+            res, exc, dt = _call("energy", en, inst, X, order, seed=spec.seed,
+                                 time_limit=deadline.limit())  # deadline: time_limit=deadline
+            model = declared or (_model_name(res.model) if res is not None else "")
+            rows.append(_result_row(base, model, f"{tname}+{en}", "heuristic", res, exc, dt, m))
+    if cfg["exact"]:
         for model in cfg["energy_models"]:
-            res, exc, dt = _timed(mod.solve, inst, X[1:], model=model,
-                                  time_limit=cfg["time_limit"])
-            if res is None:
-                rows.append(_failed_row(base, model, "exact", "exact", exc, dt, m))
+            exact = exact_energy_method(model)
+            if exact is None:
                 continue
-            note = (_simulate_note(inst, X, res)
-                    if res.status.has_solution and res.route is not None else "")
-            rows.append(Row(**base, model=model, method="exact", kind="exact",
-                            cost=_f(res.cost) if res.status.has_solution else None,
-                            bound=_f(res.bound), status=_status(res), runtime=dt,
-                            locations=m, note=note))
+            # the local-search order is the exact model's warm start
+            res, exc, dt = _call("energy", exact, inst, X, orders["local-search"], seed=spec.seed,
+                                 time_limit=deadline.limit())  # deadline: time_limit=deadline
+            model = _model_name(res.model) if res is not None else model
+            rows.append(_result_row(base, model, "exact", "exact", res, exc, dt, m))
     return rows
 
 
 _RUNNERS = {"cover": _run_cover, "tour": _run_tour, "energy": _run_energy}
 
 
-def _with_ratios(rows: list[Row]) -> list[Row]:
-    """Fill ``ratio`` from the best proven lower bound of each (stage, model) group."""
-    ref: dict[tuple, float] = {}
-    for r in rows:
-        if r.kind in ("exact", "bound") and r.bound is not None and math.isfinite(r.bound):
-            k = (r.stage, r.model)
-            ref[k] = max(ref.get(k, -math.inf), r.bound)
-    for r in rows:
-        b = ref.get((r.stage, r.model))
-        if r.cost is not None and b is not None and b > 0:
-            r.ratio = r.cost / b
-            if r.ratio < 1 - _RATIO_TOL:
-                # a cost below a proven bound means a solver is wrong: say so in the row
-                r.note = (r.note + "; " if r.note else "") + f"cost below proven bound {b!r}"
-    return rows
+def expected_methods(cfg: dict) -> set[tuple[str, str, str]]:
+    """The ``(stage, kind, method)`` of every row the settings ``cfg`` can give."""
+    out = {("cover", "heuristic", m) for m in cfg["cover_methods"]}
+    out |= {("tour", "heuristic", m) for m in cfg["tour_methods"]}
+    out |= {("cover", "bound", b) for b in cfg["cover_bounds"]}
+    out |= {("tour", "bound", b) for b in cfg["tour_bounds"]}
+    out |= {("energy", "heuristic", f"{t}+{en}") for t in ENERGY_ORDERS
+            for en in cfg["energy_methods"]}
+    if cfg["exact"]:
+        out |= {(stage, "exact", name) for stage, name in EXACT_METHODS.items()}
+    return out
+
+
+def _checked(rows: list[Row], methods: set) -> list[Row]:
+    """The task's rows after the row checks (:mod:`.rows`): a row that fails them, or a bound
+    above a checked cost of the task, becomes an ``error`` row without numbers; then ratios."""
+    bad = bound_problems(rows)
+    for i, r in enumerate(rows):
+        why = row_problems(r, methods)
+        if i in bad or why:
+            rows[i] = dataclasses.replace(
+                r, cost=None, bound=None, status="error",
+                note=f"MethodError: {(why or [bad.get(i)])[0]}"[:200])
+    return with_ratios(rows)
 
 
 _WARM: set[str] = set()
@@ -423,16 +355,23 @@ def _warm(stage: str, cfg: dict) -> None:
     from ..instance import Instance
 
     tiny = Instance.paper(12, 10, 7, 0)
-    warm_cfg = dict(cfg, time_limit=1.0)
-    _RUNNERS[stage](InstanceSpec("warm-up", tiny.name, tiny.n, 0, tiny), warm_cfg)
+    _RUNNERS[stage](InstanceSpec("warm-up", tiny.name, tiny.n, 0, tiny), cfg, Deadline.of(1.0))
 
 
-def run_task(spec: InstanceSpec, stage: str, cfg: dict) -> tuple[tuple, list[Row]]:
+def run_task(spec: InstanceSpec, stage: str, cfg: dict, deadline: Deadline | None = None
+             ) -> tuple[tuple, list[Row]]:
     """All runs of one stage on one instance, with their ratios (the unit of parallel work).
+
+    The task has one time limit, ``cfg["time_limit"]``: one :class:`Deadline`
+    is made for it (or ``deadline`` is used) and handed to every call it makes
+    (heuristics, exact model, bounds), so the whole task ends near it.
 
     Returns the task's key ``(family, instance, stage)`` and its rows."""
     _warm(stage, cfg)
-    return (spec.family, spec.label, stage), _with_ratios(_RUNNERS[stage](spec, cfg))
+    if deadline is None:
+        deadline = Deadline.of(cfg["time_limit"])
+    rows = _RUNNERS[stage](spec, cfg, deadline)
+    return (spec.family, spec.label, stage), _checked(rows, expected_methods(cfg))
 
 
 # --------------------------------------------------------------------- the sweep
@@ -445,7 +384,7 @@ def _config(stages, time_limit, methods) -> dict:
                          f"tour, energy, cover_bounds, tour_bounds, energy_models")
     cfg = {
         "stages": list(stages),
-        "time_limit": None if time_limit is None else float(time_limit),
+        "time_limit": time_limit_of(time_limit),
         "exact": True,
         "cover_methods": list(methods.get("cover", COVER_HEURISTICS)),
         "cover_bounds": list(methods.get("cover_bounds", ("lp", "packing"))),
@@ -464,37 +403,10 @@ def _config(stages, time_limit, methods) -> dict:
     bad = [s for s in cfg["stages"] if s not in STAGES]
     if bad or not cfg["stages"]:
         raise ValueError(f"stages: unknown stage(s) {bad!r}; valid: {', '.join(STAGES)}")
-    if cfg["time_limit"] is not None and not (cfg["time_limit"] > 0):
-        raise ValueError(f"time_limit must be > 0, got {time_limit!r}")
+    bad = [m for m in cfg["energy_models"] if m not in MODELS]
+    if bad:
+        raise ValueError(f"energy_models: unknown model(s) {bad!r}; valid: {', '.join(MODELS)}")
     return cfg
-
-
-def _load_done(out: Path, cfg: dict) -> dict[tuple, list[Row]]:
-    """Completed tasks of an earlier run in ``out`` (key -> rows)."""
-    csv_path, done_path, cfg_path = out / "runs.csv", out / "runs.done", out / "sweep.json"
-    if cfg_path.exists():
-        old = json.loads(cfg_path.read_text())
-        same = {k: cfg[k] for k in cfg if k != "stages"}
-        prev = {k: old.get(k) for k in same}
-        if prev != same:
-            diff = [k for k in same if prev[k] != same[k]]
-            raise TourplanError(f"{out}: holds a sweep with other settings ({', '.join(diff)}); "
-                                f"use a new --out directory")
-    if not csv_path.exists():
-        return {}
-    counts = {}
-    if done_path.exists():
-        for line in done_path.read_text().splitlines():
-            try:
-                rec = json.loads(line)
-                counts[tuple(rec["key"])] = int(rec["rows"])
-            except (ValueError, KeyError, TypeError):
-                continue  # a line cut short by the interruption
-    by_key: dict[tuple, list[Row]] = {}
-    for r in read_rows(csv_path, strict=False):
-        by_key.setdefault(r.key, []).append(r)
-    # a task counts as done only when all of its rows made it to disk
-    return {k: v for k, v in by_key.items() if counts.get(k) == len(v)}
 
 
 def _map(todo, cfg, jobs, backend, scheduler):
@@ -559,7 +471,8 @@ def sweep(family="paper", n=(30,), seeds=1, budget: float = 10.0, stations: floa
     stages
         Any of ``"cover"``, ``"tour"``, ``"energy"``.
     time_limit
-        Seconds per exact model or bound call (None: none).
+        Seconds per task, one instance and stage (None: none): the task's
+        heuristics, exact model and bounds share one deadline.
     jobs
         Parallel workers (joblib processes, or the local dask cluster's workers).
     out
@@ -587,36 +500,59 @@ def sweep(family="paper", n=(30,), seeds=1, budget: float = 10.0, stations: floa
     ------
     FormatError
         For a family that is neither a known name nor a readable instance file.
+        Also for a corrupt ``out/sweep.json`` or ``out/runs.csv`` (naming the file).
     TourplanError
-        When ``out`` holds a sweep with other time limit or methods.
-    """
-    from tqdm.auto import tqdm
+        When ``out`` holds a sweep with other time limit or methods, or another
+        sweep is running there (its lock, ``out/sweep.lock``, names it).
 
+    Warns
+    -----
+    UserWarning
+        When rows of ``out/runs.csv`` fail their checks (their tasks run again),
+        when a stale lock is taken over, when no exact energy method is registered.
+    """
     cfg = _config(stages, time_limit, methods)
     if isinstance(jobs, bool) or not isinstance(jobs, (int, np.integer)) or jobs < 1:
         raise ValueError(f"jobs must be an integer >= 1, got {jobs!r}")
     specs = instances(family, n, seeds, budget, stations)
     tasks = [(spec, stage) for spec in specs for stage in STAGES if stage in cfg["stages"]]
-    if "energy" in cfg["stages"] and energy_exact_module() is None:
+    if "energy" in cfg["stages"] and any(exact_energy_method(m) is None
+                                         for m in cfg["energy_models"]):
         warnings.warn(ENERGY_EXACT_MISSING, stacklevel=2)
-    done: dict[tuple, list[Row]] = {}
-    out_dir = None
-    if out is not None:
-        out_dir = Path(out)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        done = _load_done(out_dir, cfg)
+    if out is None:
+        return _run(tasks, cfg, {}, None, int(jobs), backend, scheduler, progress)
+    out_dir = Path(out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with SweepLock(out_dir):
+        by_key = {(s.family, s.label, st): s for s, st in tasks}
+        done, rejected = load_done(out_dir, cfg, by_key, expected_methods(cfg))
+        for line in rejected[:5]:
+            warnings.warn(f"{out_dir / 'runs.csv'}: run again, a row fails its checks: {line}",
+                          stacklevel=2)
+        if len(rejected) > 5:
+            warnings.warn(f"{out_dir / 'runs.csv'}: {len(rejected) - 5} more task(s) run again "
+                          f"for rows that fail their checks", stacklevel=2)
+        for rows in done.values():
+            with_ratios(rows)  # derived numbers are recomputed, never read back
         # start the files again from the complete tasks only, so a cut-off line never stays
         write_rows([r for rows in done.values() for r in rows], out_dir / "runs.csv")
         (out_dir / "runs.done").write_text("".join(
             json.dumps({"key": list(k), "rows": len(v)}) + "\n" for k, v in done.items()))
         (out_dir / "sweep.json").write_text(json.dumps(cfg, indent=1) + "\n")
+        return _run(tasks, cfg, done, out_dir, int(jobs), backend, scheduler, progress)
+
+
+def _run(tasks, cfg, done, out_dir, jobs, backend, scheduler, progress) -> list[Row]:
+    """Run the tasks not in ``done``, appending to ``out_dir`` as they finish; every row."""
+    from tqdm.auto import tqdm
+
     keys = {(s.family, s.label, st) for s, st in tasks}
     todo = [(s, st) for s, st in tasks if (s.family, s.label, st) not in done]
     results = dict(done)
     bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="gap sweep", unit="task",
                file=sys.stderr, disable=not progress, dynamic_ncols=True)
     try:
-        for key, rows in _map(todo, cfg, int(jobs), backend, scheduler):
+        for key, rows in _map(todo, cfg, jobs, backend, scheduler):
             results[key] = rows
             if out_dir is not None:
                 write_rows(rows, out_dir / "runs.csv", mode="a")
