@@ -10,6 +10,7 @@ import argparse
 import sys
 import warnings
 
+from ..cli import positive_arg, time_limit_arg
 from ..errors import TourplanError
 
 __all__ = ["add_commands", "main", "cmd_gap", "cmd_experiment_paper"]
@@ -30,17 +31,47 @@ def _names(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
+def _percent(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0 <= x < float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return x
+
+
+class _Renamed(argparse.Action):
+    """An option of ``tourplan plan`` that means something else here: refused, naming the
+    option to use (``tourplan plan --budget`` is a distance, ``--stations`` a CSV file; the
+    gap families take percentages, ``--budget-pct`` and ``--stations-pct``)."""
+
+    RENAMED = {"--budget": ("--budget-pct", "B in % of the diagonal",
+                            "`tourplan plan --budget` is a distance"),
+               "--stations": ("--stations-pct", "stations in % of the area",
+                              "`tourplan plan --stations` is a CSV file")}
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest=argparse.SUPPRESS, nargs="?",
+                         help=argparse.SUPPRESS)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        new, what, plan = self.RENAMED[option_string]
+        parser.error(f"{option_string} is {new} in `tourplan gap` ({what}; {plan})")
+
+
 def cmd_gap(args) -> None:
     from . import render, sweep
 
     settings = {"family": " ".join(args.family), "n": args.n, "seeds": args.seeds,
-                "budget % of diagonal": args.budget, "stations % of area": args.stations,
-                "stages": args.stages, "time limit per exact run (s)": args.time_limit,
+                "budget % of diagonal": args.budget_pct,
+                "stations % of area": args.stations_pct,
+                "stages": args.stages, "time limit per task (s)": args.time_limit,
                 "side, radius, start": "50 x 50 square centred at (0, 0), r = 1, s = (0, 0)"}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        rows = sweep(args.family, n=args.n, seeds=args.seeds, budget=args.budget,
-                     stations=args.stations, stages=args.stages, time_limit=args.time_limit,
+        rows = sweep(args.family, n=args.n, seeds=args.seeds, budget=args.budget_pct,
+                     stations=args.stations_pct, stages=args.stages, time_limit=args.time_limit,
                      jobs=args.jobs, out=args.out, backend=args.backend,
                      scheduler=args.scheduler, progress=not args.no_progress)
     for w in caught:
@@ -72,12 +103,18 @@ def add_commands(subparsers) -> None:
                      help="paper, clustered, tsplib, or instance files (JSON or .tsp)")
     gap.add_argument("--n", type=_ints, default=[30, 60], help="POI counts, e.g. 30,60,120")
     gap.add_argument("--seeds", type=int, default=3, help="seeds 0..SEEDS-1 (default 3)")
-    gap.add_argument("--budget", type=float, default=10.0, help="B in %% of the diagonal")
-    gap.add_argument("--stations", type=float, default=7.0, help="stations in %% of the area")
+    gap.add_argument("--budget-pct", type=positive_arg, default=10.0, metavar="PCT",
+                     help="B in %% of the diagonal of the generated instances (default 10; "
+                          "--paper's budget=)")
+    gap.add_argument("--stations-pct", type=_percent, default=7.0, metavar="PCT",
+                     help="stations in %% of the area of the generated instances (default 7; "
+                          "--paper's stations=)")
+    gap.add_argument("--budget", "--stations", action=_Renamed)
     gap.add_argument("--stages", type=_names, default=["cover", "tour", "energy"],
                      help="comma-separated: cover,tour,energy")
-    gap.add_argument("--time-limit", type=float, default=20.0,
-                     help="seconds per exact model or bound (default 20)")
+    gap.add_argument("--time-limit", type=time_limit_arg, default=20.0, metavar="SECONDS",
+                     help="seconds per task, one instance and stage: its heuristics, exact "
+                          "model and bounds share them (default 20)")
     gap.add_argument("--jobs", type=int, default=1, help="parallel workers")
     gap.add_argument("--backend", choices=("joblib", "dask"), default="joblib")
     gap.add_argument("--scheduler", help="dask scheduler address (with --backend dask)")

@@ -68,12 +68,20 @@ SETTINGS = [(8, 5), (8, 7), (10, 5), (10, 7)]
 
 
 def _cover(pois, method, time_limit):
+    """A cover through the cover stage's contract, and the method's runtime (``time_limit``
+    goes to the methods that take one; the contract drops it for the others)."""
     from ..cover import cover
 
-    opts = {"time_limit": time_limit} if method == "ilp" else {}
-    t0 = time.perf_counter()
-    res = cover(pois, 1.0, method=method, **opts)
-    return res, time.perf_counter() - t0
+    res = cover(pois, 1.0, method=method, time_limit=time_limit)
+    return res, res.runtime
+
+
+def _route(inst, X, order):
+    """The paper's per-leg routing (energy method ``leg``) through the energy stage's contract
+    (the simulator replays the route); raises InfeasibleError when a leg cannot be routed."""
+    from ..energy import ENERGY_METHODS
+
+    return ENERGY_METHODS.call("leg", inst, X, order)
 
 
 def _mean_sd(vals) -> tuple[float, float]:
@@ -125,7 +133,6 @@ def paper_experiment(out_dir, *, quick: bool = False, progress: bool = True, ns=
     """
     from tqdm.auto import tqdm
 
-    from ..energy import ENERGY_METHODS
     from ..instance import Instance
     from ..tour import tour
 
@@ -135,7 +142,6 @@ def paper_experiment(out_dir, *, quick: bool = False, progress: bool = True, ns=
     ilp_tl = ilp_time_limit if ilp_time_limit is not None else (2.0 if quick else 10.0)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    _, route = ENERGY_METHODS.resolve("leg")
     records = []  # dicts written to experiment.csv
 
     covers = {}  # (n, seed, method) -> (CoverResult, runtime)
@@ -153,10 +159,8 @@ def paper_experiment(out_dir, *, quick: bool = False, progress: bool = True, ns=
         if key not in tours:
             cres, _ = get_cover(n, seed, cmethod)
             X = np.vstack([np.zeros(2), cres.centres])
-            opts = {"seed": seed} if tmethod == "local-search" else {}
-            t0 = time.perf_counter()
-            tr = tour(X, method=tmethod, **opts)
-            tours[key] = (X, tr.order, time.perf_counter() - t0)
+            tr = tour(X, method=tmethod, seed=seed)  # seed: for the methods that take one
+            tours[key] = (X, tr.order, tr.runtime)
         return tours[key]
 
     # warm the compiled kernels so the first timed run does not pay for them
@@ -166,7 +170,7 @@ def paper_experiment(out_dir, *, quick: bool = False, progress: bool = True, ns=
     for t in ("christofides", "local-search"):
         Xw = np.vstack([warm.start, _cover(warm.pois, "fastcover+", None)[0].centres])
         try:
-            route(warm, Xw, tour(Xw, method=t).order)
+            _route(warm, Xw, tour(Xw, method=t).order)
         except InfeasibleError:
             pass
 
@@ -194,11 +198,10 @@ def paper_experiment(out_dir, *, quick: bool = False, progress: bool = True, ns=
                     X, order, t_tour = get_tour(n, seed, cm, tm)
                     t0 = time.perf_counter()
                     try:
-                        en = route(inst, X, order)
-                        ok = True
+                        en = _route(inst, X, order)
+                        ok, t_energy = True, en.runtime
                     except InfeasibleError:
-                        ok = False
-                    t_energy = time.perf_counter() - t0
+                        ok, t_energy = False, time.perf_counter() - t0
                     records.append({"figure": "5-6", "n": n, "budget": b, "stations": c,
                                     "seed": seed, "method": label, "valid": int(ok),
                                     "locations": cres.cost, "runtime": t_tour + t_energy,

@@ -187,7 +187,14 @@ def _from_file(path: Path, budget_pct: float, stations_pct: float) -> Instance:
         raise
     except (ValueError, UnicodeDecodeError) as exc:
         raise FormatError(f"{path}: not a tourplan instance file ({exc})") from None
-    return obj.instance if isinstance(obj, Plan) else obj
+    # refused as `tourplan plan` refuses them: a sweep plans an instance afresh
+    if isinstance(obj, Plan):
+        raise FormatError(f"--family {path} is a saved plan, not an instance: write its "
+                          f"instance with `tourplan instance {path} --out inst.json` and give "
+                          f"that")
+    if not isinstance(obj, Instance):
+        raise FormatError(f"--family {path} holds a {type(obj).__name__}, not an instance")
+    return obj
 
 
 def instances(families, n=(30,), seeds=1, budget: float = 10.0, stations: float = 7.0,

@@ -10,8 +10,8 @@ holds ``sweep.lock`` while it runs:
   error naming the folder and the owner.  A lock whose pid no longer runs
   on this host (the sweep was killed) is taken over with a warning; a lock
   of another host cannot be checked and is refused: delete the file once
-  that sweep is known to have stopped.  Within one process the lock is
-  re-entrant (``tourplan gap`` holds it over the sweep and the report).
+  that sweep is known to have stopped.  :func:`~tourplan.report.render`
+  takes the lock too while it rewrites ``runs.csv``.
 - **sweep.json** must be a JSON object with every setting of the sweep, of
   the right types; anything else is a :class:`~tourplan.errors.FormatError`
   naming the file.  Other settings than the new sweep's are refused.
@@ -40,8 +40,6 @@ from .rows import Row, bound_problems, read_rows, row_problems
 __all__ = ["SweepLock", "LOCK_NAME", "read_config", "load_done"]
 
 LOCK_NAME = "sweep.lock"
-
-_HELD: dict[str, list] = {}  # resolved folder -> [token, depth] of the locks this process holds
 
 
 # --------------------------------------------------------------------------- lock
@@ -99,13 +97,9 @@ class SweepLock:
     def __init__(self, folder):
         self.folder = Path(folder)
         self.path = self.folder / LOCK_NAME
-        self._key = str(self.folder.resolve())
+        self._token = None
 
     def __enter__(self) -> SweepLock:
-        held = _HELD.get(self._key)
-        if held is not None:
-            held[1] += 1
-            return self
         token = uuid.uuid4().hex
         owner = {"pid": os.getpid(), "host": socket.gethostname(),
                  "started": datetime.datetime.now(datetime.UTC).isoformat(
@@ -117,18 +111,13 @@ class SweepLock:
             tmp = self.path.with_name(f"{LOCK_NAME}.{token}.tmp")
             tmp.write_text(json.dumps(owner) + "\n")
             os.replace(tmp, self.path)
-        _HELD[self._key] = [token, 1]
+        self._token = token
         return self
 
     def __exit__(self, *exc) -> None:
-        held = _HELD[self._key]
-        held[1] -= 1
-        if held[1]:
-            return
-        del _HELD[self._key]
         with _guard(self.folder):
             now = self._read()
-            if isinstance(now, dict) and now.get("token") == held[0]:
+            if isinstance(now, dict) and now.get("token") == self._token:
                 self.path.unlink(missing_ok=True)
 
     def _read(self):

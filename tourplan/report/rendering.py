@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .folder import SweepLock
 from .sweeps import Row, write_rows
 
 __all__ = ["render", "ratio_table", "status_table", "PLOTS"]
@@ -249,9 +250,10 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     rows = list(rows)
     written = {}
-    tmp = out / "runs.csv.tmp"
-    write_rows(rows, tmp)
-    os.replace(tmp, out / "runs.csv")  # never a half-written runs.csv for a sweep to resume
+    with SweepLock(out):  # a sweep running in ``out`` is never written under
+        tmp = out / "runs.csv.tmp"
+        write_rows(rows, tmp)
+        os.replace(tmp, out / "runs.csv")  # never a half-written runs.csv for a sweep to resume
     written["runs.csv"] = out / "runs.csv"
     figs = _figures(rows)
     pngs = {}

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import numbers
 import os
 import sys
 import time
@@ -148,6 +149,8 @@ def check_bound(res, who: str) -> BoundResult:
     if res.status not in (Status.OPTIMAL, Status.TIME_LIMIT):
         raise MethodError(f"{who} returned status {res.status!r}; a bound is optimal or "
                           f"time_limit")
+    if not isinstance(res.value, numbers.Real) or isinstance(res.value, bool):
+        raise MethodError(f"{who} returned bound {res.value!r}; a bound must be a finite number")
     check_result_numbers(Result(cost=None, bound=res.value, status=Status.NO_SOLUTION), who)
     return res
 
