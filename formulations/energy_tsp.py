@@ -117,7 +117,7 @@ from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
-from tourplan.simulate import MODELS
+from tourplan.models import MODELS
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of

@@ -31,10 +31,10 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .checks import check_time_limit
 from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
-from .checks import check_time_limit
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .tour import TOUR_METHODS

@@ -1,10 +1,11 @@
 """A route split at its charging stops: the flights a robot makes on one charge each.
 
 A *flight* runs from a charge (leaving ``s`` full, or a charging stop) to the
-next charging stop or the final arrival at ``s``.  Charging stops are the
-station waypoints, and mid-route ``start`` waypoints when
-``inst.depot_charges``, the same rule as :func:`tourplan.simulate`'s battery
-replay, so the energies of the flights are what the simulator checks.
+next charging stop or the final arrival at ``s``.  Where the robot recharges
+is the energy model's rule (:meth:`tourplan.models.EnergyModel.recharges`, the
+same the simulator replays): in the battery model the station waypoints, and
+mid-route ``start`` waypoints when ``inst.depot_charges``; in the paper's leg
+model every waypoint, so each flight is one straight segment.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .models import MODELS, EnergyModel
 from .route import Kind, Route
 
 __all__ = ["Flight", "split_flights"]
@@ -32,10 +34,10 @@ class Flight:
     length
         Distance flown.
     energy
-        Energy used: the distance flown (the battery model drains by distance).
+        Energy used under the model (both built-in models: the distance flown).
     charge_left
         Charge on landing, ``B - energy`` (the reserve ``reserve * B`` is part
-        of it; it is ``>= reserve * B`` on a feasible route).
+        of it; it is ``>= reserve * B`` on a feasible battery-model route).
     from_kind, to_kind
         Kind of the first and last waypoint (``START`` or ``STATION``, and
         ``SERVICE`` only for a route that does not end at ``s``).
@@ -68,16 +70,19 @@ class Flight:
                 "services": self.services.tolist()}
 
 
-def split_flights(inst, route: Route) -> list[Flight]:
-    """Split ``route`` at its charging stops.
+def split_flights(inst, route: Route, model: str | EnergyModel = "battery") -> list[Flight]:
+    """Split ``route`` at the waypoints where ``model`` recharges.
 
     Parameters
     ----------
     inst
-        The instance (``budget``, and ``depot_charges``: whether a mid-route
-        pass through ``s`` recharges).
+        The instance (``budget``, and what the model's recharge rule reads,
+        e.g. ``depot_charges``).
     route
         The route, e.g. ``plan.route``.
+    model
+        The energy model (an object of :data:`~tourplan.models.MODELS` or its
+        name); default the battery model.
 
     Returns
     -------
@@ -85,23 +90,23 @@ def split_flights(inst, route: Route) -> list[Flight]:
         In travel order; their lengths add up to the route's length.  Empty
         for a route of fewer than two waypoints.
     """
+    model = MODELS.get(model)
     w = len(route)
     if w < 2:
         return []
-    charge = route.mask(Kind.STATION).copy()
-    if inst.depot_charges:
-        charge |= route.mask(Kind.START)
-    cuts = np.flatnonzero(charge[1:-1]) + 1
+    cuts = np.flatnonzero(model.recharges(inst, route)[1:-1]) + 1
     bounds = np.r_[0, cuts, w - 1]
     seg = route.segments()
     csum = np.r_[0.0, np.cumsum(seg)]
+    esum = np.r_[0.0, np.cumsum(model.energy(inst, seg))]
     kinds = route.kinds()
     out = []
     for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
         # several charging stops in a row make zero-waypoint flights of a hop each
         length = float(csum[b] - csum[a])
+        energy = float(esum[b] - esum[a])
         part = Route(route.codes[a:b + 1], route.indices[a:b + 1], route.points[a:b + 1])
-        out.append(Flight(start=a, stop=b, waypoints=part, length=length, energy=length,
-                          charge_left=float(inst.budget - length), from_kind=kinds[a],
+        out.append(Flight(start=a, stop=b, waypoints=part, length=length, energy=energy,
+                          charge_left=float(inst.budget - energy), from_kind=kinds[a],
                           to_kind=kinds[b]))
     return out

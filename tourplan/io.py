@@ -250,22 +250,18 @@ ROUTE_FORMAT = "tourplan.route"
 def route_rows(plan) -> list[tuple]:
     """``(seq, kind, index, x, y, travelled, charge)`` per waypoint of ``plan.route``.
 
-    ``travelled`` is the distance from the start; ``charge`` the battery's
-    state of charge on arrival in the battery model (``B`` minus the distance
-    since the last charge; negative where that model fails).
+    ``travelled`` is the distance from the start; ``charge`` the state of
+    charge on arrival under the plan's energy model (its replay,
+    :meth:`tourplan.models.EnergyModel.replay`, the one the simulator checks:
+    in the battery model ``B`` minus the energy spent since the last charge,
+    negative where that model fails).
     """
     route = plan.route
     seg = route.segments()
-    B = plan.instance.budget
-    rows, travelled, since = [], 0.0, 0.0
-    for t, w in enumerate(route):
-        if t:
-            travelled += float(seg[t - 1])
-            since += float(seg[t - 1])
-        rows.append((t, w.kind.value, w.index, w.x, w.y, travelled, B - since))
-        if w.kind.value == "station":
-            since = 0.0
-    return rows
+    soc = plan.model.replay(plan.instance, route, seg).soc
+    travelled = np.r_[0.0, np.cumsum(seg)]
+    return [(t, w.kind.value, w.index, w.x, w.y, float(travelled[t]), float(soc[t]))
+            for t, w in enumerate(route)]
 
 
 def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:

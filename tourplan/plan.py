@@ -10,7 +10,9 @@ import numpy as np
 
 from .cover import DEFAULT_COVER
 from .errors import FormatError
+from .flights import split_flights
 from .instance import Instance
+from .models import MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
@@ -94,8 +96,13 @@ class Plan:
 
     @property
     def energy_model(self) -> str:
-        """The model the route was planned for (``"leg"`` or ``"battery"``)."""
+        """Name of the model the route was planned for (``"leg"`` or ``"battery"``)."""
         return self.energy.model
+
+    @property
+    def model(self) -> EnergyModel:
+        """The energy model the route was planned for (:data:`tourplan.models.MODELS`)."""
+        return MODELS.get(self.energy.model)
 
     @property
     def points(self) -> np.ndarray:
@@ -113,10 +120,8 @@ class Plan:
                     results=dict(self.results), runtimes=dict(self.runtimes))
 
     def flights(self) -> list:
-        """The route split at charging stops (see :func:`tourplan.flights.split_flights`)."""
-        from .flights import split_flights
-
-        return split_flights(self.instance, self.route)
+        """The route split where its model recharges (:func:`tourplan.flights.split_flights`)."""
+        return split_flights(self.instance, self.route, self.model)
 
     # ------------------------------------------------------------ reading
     def __repr__(self) -> str:
@@ -178,7 +183,9 @@ class Plan:
             "stages": [{"stage": name, "result": res.to_dict()}
                        for name, res in self.results.items()],
             "runtimes": self.runtimes,
-            "flights": [f.to_dict() for f in self.flights()],
+            # derived, for readers of the file; a per-segment model's flights are its segments
+            **({} if self.model.per_segment else
+               {"flights": [f.to_dict() for f in self.flights()]}),
         })
 
     def to_json(self, indent: int | None = 1) -> str:

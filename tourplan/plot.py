@@ -85,8 +85,9 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
 
     Legs that go straight from one tour location to the next are solid blue;
     legs routed through charging stations are dashed orange, and the stations
-    they use are ringed.  With ``flights`` (default: for battery-model plans)
-    the route is coloured by flight instead (one colour per stretch between
+    they use are ringed.  With ``flights`` (default: unless the plan's model
+    limits each straight segment, whose flights are its segments) the route is coloured by
+    flight instead (one colour per stretch between
     two charges, see :meth:`Plan.flights`).  For a relocated plan the cover's
     original centres are drawn hollow, joined to where they moved, and with
     ``regions`` each location's coverage region is shaded.
@@ -112,7 +113,7 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
         segs = [(pts[t], pts[t + 1]) for t in range(a, b)]
         (charged if b - a > 1 else direct).extend(segs)
     if flights is None:
-        flights = plan.energy_model == "battery"
+        flights = not plan.model.per_segment  # flights of a per-segment model are its segments
     if flights:
         import matplotlib as mpl
 

@@ -35,8 +35,8 @@ from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
 
-from .errors import MethodError
 from .checks import check_time_limit
+from .errors import MethodError
 from .results import Result, Status, Stopwatch
 
 __all__ = ["Registry", "COMMON_OPTIONS", "BOUND_TOL", "check_result_numbers"]
@@ -82,8 +82,12 @@ class Registry:
         self._lazy: dict[str, Any] | None = None
 
     # ------------------------------------------------------------- names
-    def register(self, name: str) -> Callable[[Callable], Callable]:
-        """Decorator registering a function under ``name`` (case-insensitive)."""
+    def register(self, name: str, **declared) -> Callable[[Callable], Callable]:
+        """Decorator registering a function under ``name`` (case-insensitive).
+
+        ``declared`` are attributes set on the function that the stage reads,
+        e.g. ``model="battery"``: the energy model an energy method plans for.
+        """
 
         def deco(fn: Callable) -> Callable:
             key = name.lower()
@@ -91,6 +95,8 @@ class Registry:
                 raise ValueError(f"{self.kind} {name!r} is already registered")
             self._methods[key] = fn
             fn.method_name = key
+            for attr, value in declared.items():
+                setattr(fn, attr, value)
             return fn
 
         return deco
@@ -168,6 +174,10 @@ class Registry:
         opts = self.check_options(name, fn, options)
         with Stopwatch() as sw:
             result = fn(*pos, **stage_kw, **opts)
+        declared = getattr(fn, "model", None)
+        if declared is not None and getattr(result, "model", declared) != declared:
+            raise MethodError(f"{self.kind} {name!r} declares model {declared!r} but returned "
+                              f"a result of model {result.model!r}")
         return self.accept(name, result, sw.elapsed, *args)
 
     def _split(self, args: tuple) -> tuple[tuple, dict]:

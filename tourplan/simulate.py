@@ -6,21 +6,10 @@ the route's coordinates and the instance, and checks the route's structure
 ``r`` of a visited location, station waypoints at real stations) before it
 replays the energy.
 
-Energy models
--------------
-``"leg"`` (the paper's)
-    Feasible when every straight segment is ``<= B``.
-``"battery"`` (state of charge)
-    The battery leaves ``s`` full (``B``), drains by the distance travelled, is
-    refilled to ``B`` at a station waypoint, and must never go below
-    ``inst.reserve * B`` (so at most ``inst.usable_budget`` is flown between
-    two charges).  When ``inst.depot_charges`` a ``start`` waypoint in the
-    middle of the route is a recharge at ``s`` too; otherwise passing ``s``
-    recharges nothing (a stop at a station placed at ``s`` is a station
-    waypoint).
-
-Distances are compared with a relative slack of ``1e-9`` (``B (1 + 1e-9)``),
-since the planner and this replay may round the same distance differently.
+The energy replay is the model's own (:meth:`tourplan.models.EnergyModel.replay`,
+one implementation for every model of :data:`tourplan.models.MODELS`): the leg
+model checks every straight segment against ``B``, the battery model the
+distance flown between two charges against the usable budget.
 """
 
 from __future__ import annotations
@@ -31,12 +20,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .geometry import MAX_COORD, coordinate_scale, coverage_tolerance
+from .models import MODELS, EnergyModel
 from .route import Kind
 
-__all__ = ["Simulation", "simulate", "MODELS"]
-
-MODELS = ("leg", "battery")
-REL_SLACK = 1e-9
+__all__ = ["Simulation", "simulate"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,19 +39,20 @@ class Simulation:
     max_segment
         Longest straight segment between consecutive waypoints.
     max_between_charges
-        Largest distance travelled between two charges (leaving ``s`` full
-        counts as a charge; so does every station waypoint, and a mid-route
-        ``start`` waypoint when ``depot_charges``).
+        Most energy spent between two charges, where the model recharges
+        (:meth:`~tourplan.models.EnergyModel.recharges`: every waypoint in the
+        leg model, so this is ``max_segment``; stations, and a mid-route
+        ``start`` waypoint when ``depot_charges``, in the battery model).
     deficit
-        How far the route falls short under ``model``: ``max_segment - B``
-        (leg) or ``max_between_charges - usable_budget`` (battery) when it
+        ``max_between_charges`` minus what one charge may spend under ``model``
+        (``B`` in the leg model, ``usable_budget`` in the battery model) when it
         exceeds the slack ``1e-9 B``, else 0 (so ``feasible == (deficit == 0)``
         for a structurally valid route).
     length
         Total distance travelled.
     soc
-        State of charge on arrival at each waypoint, before any recharge (battery model
-        view; it may go negative on infeasible routes).
+        State of charge on arrival at each waypoint under ``model``, before any recharge
+        (it may go negative on infeasible routes).
     problems
         Human-readable reasons for infeasibility (empty when feasible).
     """
@@ -93,7 +81,7 @@ class Simulation:
                 + "".join(f"\n  - {p}" for p in self.problems))
 
 
-def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
+def simulate(plan, model: str | EnergyModel | None = None, *, instance=None) -> Simulation:
     """Replay ``plan.route`` and check it under an energy model.
 
     Parameters
@@ -103,7 +91,8 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
         ``route`` and ``length``; ``order`` and ``assignment`` are checked too
         where present).
     model
-        ``"leg"`` or ``"battery"``; default the plan's own ``energy_model``.
+        A model of :data:`tourplan.models.MODELS` or its name (``"leg"``,
+        ``"battery"``); default the plan's own ``energy_model``.
     instance
         An instance the caller trusts.  The plan is then checked against it, not
         against the plan's own copy, and every difference between the two is
@@ -113,15 +102,13 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     -------
     Simulation
     """
-    model = plan.energy_model if model is None else model
-    if model not in MODELS:
-        raise ValueError(f"unknown energy model {model!r}; valid: {', '.join(MODELS)}")
+    energy_model = MODELS.get(plan.energy_model if model is None else model)
+    model = energy_model.name
     problems: list[str] = []
     if instance is not None:
         problems += _differences(plan.instance, instance)
         plan = _Trusted(plan, instance)
     inst = plan.instance
-    B = inst.budget
     route = plan.route
     bad = _numbers(plan)
     if bad:
@@ -139,39 +126,11 @@ def simulate(plan, model: str | None = None, *, instance=None) -> Simulation:
     problems += _structure(plan, pts, length)
     problems += _results(plan, length)
 
-    # the battery replay (also gives max_between_charges for the leg model's report);
-    # a mid-route pass through s recharges only when s is a charging station
-    charges = route.mask(Kind.STATION)
-    if inst.depot_charges:
-        charges = charges | route.mask(Kind.START)
-    since = 0.0
-    worst = 0.0
-    soc = np.empty(len(route))
-    if len(route):
-        soc[0] = B
-    for t in range(1, len(route)):
-        since += seg[t - 1]
-        soc[t] = B - since
-        worst = max(worst, since)
-        if charges[t]:
-            since = 0.0
+    rep = energy_model.replay(inst, route, seg)
     max_segment = float(seg.max()) if len(seg) else 0.0
-    slack = REL_SLACK * B
-    if model == "leg":
-        # within the slack a segment counts as <= B, so its deficit is 0 too
-        deficit = max_segment - B if max_segment > B + slack else 0.0
-        if max_segment > B + slack:
-            t = int(np.argmax(seg))
-            problems.append(f"segment {t} ({_wp(route, t)} -> {_wp(route, t + 1)}) is "
-                            f"{max_segment:.6g} long, more than B = {B:.6g}")
-    else:
-        usable = inst.usable_budget
-        deficit = worst - usable if worst > usable + slack else 0.0
-        if worst > usable + slack:
-            t = int(np.argmin(soc))
-            held = f", usable {usable:.6g} (reserve {inst.reserve:g})" if inst.reserve else ""
-            problems.append(f"the battery runs out before {_wp(route, t)}: {worst:.6g} "
-                            f"travelled since the last charge, B = {B:.6g}{held}")
+    if rep.deficit > 0:
+        problems.append(energy_model.problem(inst, route, rep))
+    deficit, worst, soc = rep.deficit, rep.worst, rep.soc
     return Simulation(feasible=not problems, model=model, max_segment=max_segment,
                       max_between_charges=worst, deficit=deficit, length=length, soc=soc,
                       problems=tuple(problems))

@@ -14,9 +14,10 @@ from ..geometry import distance_matrix
 from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
-from ..simulate import MODELS, simulate
+from ..models import MODELS
+from ..simulate import simulate
 
-__all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy", "MODELS"]
+__all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy"]
 
 
 
@@ -31,7 +32,8 @@ def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarr
     """
     who = f"energy method {name!r}"
     if result.model not in MODELS:
-        raise MethodError(f"{who} returned model {result.model!r}; valid: {', '.join(MODELS)}")
+        raise MethodError(f"{who} returned model {result.model!r}; valid: "
+                          f"{', '.join(MODELS.names())}")
     if not isinstance(result.route, Route):
         raise MethodError(f"{who} claims a solution ({result.status.value}) but returned no route")
     flown = order if result.order is None else result.order
@@ -52,7 +54,9 @@ def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarr
 ENERGY_METHODS = Registry("energy method", stage_args=("inst", "points", "order"),
                           result_type=EnergyResult, check=check_energy, group="tourplan.energy")
 """Energy methods by name.  Each is ``fn(instance, points, order, *, option=...) ->
-EnergyResult``: ``points`` is ``(m + 1, 2)``, the start followed by the service
+EnergyResult`` and declares the model it plans for (``register(name, model=...)``, a
+name of :data:`tourplan.models.MODELS`; the contract refuses a result of another
+model).  ``points`` is ``(m + 1, 2)``, the start followed by the service
 locations, and ``order`` a closed tour over its indices starting at 0.  The
 method routes every leg and returns the full route (and ``order`` when it chose
 its own), a result with status INFEASIBLE, or raises

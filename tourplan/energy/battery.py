@@ -46,6 +46,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..geometry import distance_matrix
+from ..models import BATTERY
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
 from .base import ENERGY_METHODS, StationGraph, station_graph
@@ -337,7 +338,7 @@ def _route(ctx: BatteryContext, order, stops) -> Route:
     return Route.from_waypoints(wps)
 
 
-@ENERGY_METHODS.register("battery")
+@ENERGY_METHODS.register("battery", model=BATTERY.name)
 def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     """Optimal charging stops for the given order in the battery model (exact DP).
 
@@ -386,7 +387,7 @@ def battery_plan(ctx: BatteryContext, order) -> EnergyResult:
     if failed >= 0:
         raise _infeasible(ctx.inst, ctx.points, order, failed)
     route = _route(ctx, order, stops)
-    return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model="battery",
+    return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model=BATTERY.name,
                         status=Status.OPTIMAL)
 
 

@@ -64,6 +64,7 @@ import numba
 import numpy as np
 
 from ..errors import InfeasibleError
+from ..models import BATTERY
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
 from .battery import BatteryContext, battery_plan
@@ -682,7 +683,7 @@ def _double_bridge(tour, rng, segment: int):
     return np.r_[0, new, 0].astype(np.int64), sorted(touched)
 
 
-@ENERGY_METHODS.register("battery-search")
+@ENERGY_METHODS.register("battery-search", model=BATTERY.name)
 def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | None = 0,
                    time_limit: float | None = None, max_rounds: int = 30,
                    neighbours: int = DEFAULT_NEIGHBOURS, segment: int = 8) -> EnergyResult:
@@ -820,5 +821,5 @@ def _result(ctx: BatteryContext, start, order, t0) -> EnergyResult:
     if res is None:
         battery_plan(ctx, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
-                        model="battery", order=np.asarray(order, dtype=np.intp),
+                        model=BATTERY.name, order=np.asarray(order, dtype=np.intp),
                         status=Status.FEASIBLE, runtime=time.perf_counter() - t0)

@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
-from ..simulate import MODELS
+from ..models import MODELS
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
 

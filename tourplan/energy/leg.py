@@ -30,6 +30,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..geometry import distance_matrix
+from ..models import LEG
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
 from .base import ENERGY_METHODS, station_graph
@@ -76,7 +77,7 @@ def _build(inst, points, order, legs_stations, legs_len) -> EnergyResult:
             waypoints.append((Kind.STATION, c, *inst.stations[c]))
         waypoints.append(_tour_waypoint(points, b))
     route = Route.from_waypoints(waypoints)
-    return EnergyResult(cost=float(np.sum(legs_len)), route=route, legs=legs_len, model="leg",
+    return EnergyResult(cost=float(np.sum(legs_len)), route=route, legs=legs_len, model=LEG.name,
                         status=Status.FEASIBLE)
 
 
@@ -113,7 +114,7 @@ def _infeasible_leg(inst, points, u, v, dTC, reach_u) -> InfeasibleError:
                            nearest_station=near, budget=B)
 
 
-@ENERGY_METHODS.register("leg")
+@ENERGY_METHODS.register("leg", model=LEG.name)
 def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     """Route every leg along a shortest path of ``G_e`` (Algorithm 3), vectorised.
 
@@ -181,7 +182,7 @@ def _astar(xy: np.ndarray, budget: float) -> tuple[float, list[int]] | None:
     return float(sum(D[a, b] for a, b in zip(path[:-1], path[1:], strict=True))), path
 
 
-@ENERGY_METHODS.register("leg-astar")
+@ENERGY_METHODS.register("leg-astar", model=LEG.name)
 def route_legs_astar(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     """The paper's Algorithm 3 as written: A* with the Euclidean heuristic per leg.
 

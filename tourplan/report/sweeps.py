@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InfeasibleError, TourplanError
-from ..simulate import MODELS
+from ..models import MODELS
 from .families import InstanceSpec, instances
 
 __all__ = ["Row", "sweep", "read_rows", "write_rows", "FIELDS", "STAGES", "COVER_HEURISTICS",
