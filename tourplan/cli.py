@@ -37,6 +37,7 @@ from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
+from .models import MODELS
 from .tour import TOUR_METHODS
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE, EXIT_NO_SOLUTION = 0, 1, 2, 3, 4
@@ -261,7 +262,7 @@ def describe(inst: Instance) -> str:
 def simulations(p, instance=None) -> dict:
     from .simulate import simulate
 
-    return {model: simulate(p, model, instance=instance) for model in ("leg", "battery")}
+    return {model: simulate(p, model, instance=instance) for model in MODELS}
 
 
 def print_simulations(p, sims) -> None:
@@ -346,7 +347,7 @@ def battery_demo(inst, options: dict):
     print(f"battery model: no plan at B = {inst.budget:.4g} flies (the per-leg plans above "
           f"travel far more than B between charges); the smallest budget with a plan over "
           f"these locations is B* = {b_star:.4g} = {b_star / inst.budget:.2f} B")
-    energy = "battery-search" if "battery-search" in ENERGY_METHODS else "battery"
+    energy = "battery-search"  # chooses the order for the battery model
     budget = b_star
     for _ in range(6):  # B* admits some order; the searched one may need a little more
         try:
@@ -372,7 +373,7 @@ def cmd_diagnose(args) -> int:
     cov = run_cover(inst.pois, inst.radius, method=args.cover)
     print(f"locations: {cov.summary()}")
     worst = EXIT_OK
-    for model in (args.model,) if args.model else ("leg", "battery"):
+    for model in (args.model,) if args.model else MODELS:
         bad = diagnose(inst, cov.centres, model)
         try:
             b_star = f"{min_budget(inst, cov.centres, model):.6g}"
@@ -567,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "local-search)")
     pl.add_argument("--energy", help="energy method (default leg)")
     pl.add_argument("--mode", choices=("heuristic", "exact"), default="heuristic")
-    pl.add_argument("--model", choices=("leg", "battery"),
+    pl.add_argument("--model", choices=MODELS.names(),
                     help="energy model (of --mode exact, or the energy method's)")
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
@@ -577,7 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
     ch = sub.add_parser("check", help="replay a saved plan under both energy models")
     ch.add_argument("plan", help="plan JSON (from tourplan plan --out)")
     ch.add_argument("--instance", help="instance JSON to check the plan against (trusted)")
-    ch.add_argument("--model", choices=("leg", "battery"),
+    ch.add_argument("--model", choices=MODELS.names(),
                     help="model that decides the exit status (default the plan's own)")
     ch.set_defaults(func=cmd_check)
 
@@ -585,7 +586,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "budget with a plan, per energy model")
     _instance_args(dg, file_help="instance JSON, or CSV of POIs (with --radius and --budget)")
     dg.add_argument("--cover", default="fastcover+", help="cover method giving the locations")
-    dg.add_argument("--model", choices=("leg", "battery"), help="one model (default both)")
+    dg.add_argument("--model", choices=MODELS.names(), help="one model (default both)")
     dg.add_argument("--show", type=int, default=10, help="locations to list per model")
     dg.set_defaults(func=cmd_diagnose)
 

@@ -28,6 +28,7 @@ from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .energy.budget import explain
 from .errors import InfeasibleError, NoSolutionError
+from .models import MODELS
 from .registry import Registry
 from .relocation import RELOCATE_METHODS
 from .results import Result, Status, _readonly
@@ -182,7 +183,7 @@ register_stage(Stage("relocate", RELOCATE_METHODS, _relocate,
                      needs=("locations", "assignment", "order")))
 def _explain_energy(inst, state, result):
     """Which locations cannot be served and what budget would do, in the result's model."""
-    if result.model not in ("leg", "battery"):
+    if result.model not in MODELS:
         return [], None, ""
     locations, need = explain(inst, state.locations, result.model)
     why = (f"; {len(locations)} location(s) cannot be served on their own" if locations else "")

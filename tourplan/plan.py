@@ -12,7 +12,7 @@ from .cover import DEFAULT_COVER
 from .errors import FormatError
 from .flights import split_flights
 from .instance import Instance
-from .models import MODELS, EnergyModel
+from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
@@ -21,7 +21,8 @@ from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsona
 __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 
 PLAN_FORMAT = "tourplan.plan"
-DEFAULT_ENERGY = "leg"
+DEFAULT_ENERGY = LEG.heuristic
+DEFAULT_RELOCATE = "socp"
 PAPER_TOUR = "christofides"  # tp.plan's default is the paper's pipeline, to reproduce it
 MODES = ("heuristic", "exact")
 _RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
@@ -308,14 +309,16 @@ def plan(
     mode
         ``"heuristic"`` (default): the methods above.  ``"exact"``: the ILP
         cover (``"ilp"``), a local-search order as the warm start, then the
-        exact energy TSP of ``model`` (``"exact-battery"`` or ``"exact-leg"``),
+        exact energy TSP of ``model`` (its ``exact`` method, ``"exact-battery"`` or
+        ``"exact-leg"``),
         which chooses the order itself; each stage with its own
         proven bound and status; methods given explicitly still win.
         Stage-wise exactness is not joint optimality: the fewest locations do
         not always give the shortest tour.
     model
-        ``"leg"`` or ``"battery"``, the energy model of ``mode="exact"`` (default
-        ``"battery"``).
+        An energy model of :data:`tourplan.models.MODELS` or its name (``"leg"``,
+        ``"battery"``): with ``mode="exact"`` its exact method (default the
+        battery model's), otherwise its heuristic method, unless ``energy`` is given.
     time_limit, seed
         Common options given to every stage whose method takes them (an
         explicit entry in a stage's options wins).
@@ -351,26 +354,29 @@ def plan(
         raise TypeError(f"plan() needs a tourplan.Instance, got {type(inst).__name__}")
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
-    if model is not None and model not in ("leg", "battery"):
-        raise ValueError(f"unknown energy model {model!r}; valid: leg, battery")
+    energy_model = None if model is None else MODELS.get(model)
     if mode == "exact":
         cover = "ilp" if cover is None else cover
         tour = "local-search" if tour is None else tour  # the exact stage's warm start
-        energy = f"exact-{model or 'battery'}" if energy is None else energy
-    elif model is not None and energy is None:
-        energy = model
+        energy = (energy_model or BATTERY).exact if energy is None else energy
+    elif energy_model is not None and energy is None:
+        energy = energy_model.heuristic
     chosen = {
         "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
         "tour": (PAPER_TOUR if tour is None else tour, tour_options),
         "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
     }
     if relocate not in (None, False):
+        method = DEFAULT_RELOCATE if relocate is True else relocate
         options = dict(relocate_options or {})
-        energy_name = chosen["energy"][0]
-        if isinstance(energy_name, str) and (relocate is True or relocate == "socp"):
-            # relocate for the energy model the route will be planned in
-            options.setdefault("model", "battery" if "battery" in energy_name else "leg")
-        chosen["relocate"] = ("socp" if relocate is True else relocate, options)
+        # relocate for the model the energy method declares it plans for
+        declared = getattr(STAGES["energy"].registry.resolve(chosen["energy"][0])[1], "model",
+                           None)
+        reloc = STAGES["relocate"].registry
+        takes = reloc.options(reloc.resolve(method)[1])
+        if declared is not None and (takes is None or "model" in takes):
+            options.setdefault("model", declared)
+        chosen["relocate"] = (method, options)
     for name, spec in (stages or {}).items():
         chosen[name] = spec if isinstance(spec, tuple) else (spec, None)
     unknown = sorted(set(chosen) - set(STAGES))
