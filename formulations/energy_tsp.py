@@ -115,9 +115,9 @@ from scipy.sparse.csgraph import connected_components
 
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
+from tourplan.models import BATTERY, LEG, MODELS
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
-from tourplan.models import MODELS
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of
@@ -555,3 +555,8 @@ def exact_battery(inst, points, order, *, time_limit: float = 60.0, seed=0) -> E
     points = np.asarray(points, dtype=float)
     return solve(inst, points[1:], "battery", time_limit, warm_start=order, seed=seed)
 
+
+
+# the model each energy method plans for (read by the stage contract and by tp.plan)
+exact_leg.model = LEG.name
+exact_battery.model = BATTERY.name
