@@ -229,7 +229,7 @@ class BatteryModel(EnergyModel):
         held = (f", usable {replay.usable:.6g} (reserve {inst.reserve:g})" if inst.reserve
                 else "")
         return (f"the battery runs out before {_wp(route, replay.at)}: {replay.worst:.6g} "
-                f"travelled since the last charge, B = {inst.budget:.6g}{held}")
+                f"used since the last charge, B = {inst.budget:.6g}{held}")
 
 
 class ModelRegistry:
