@@ -84,7 +84,7 @@ def one(n, bpct, cpct, seed, frv: bool, station_at_s: bool = False):
     cov = tp.cover(inst.pois, inst.radius, method="fastcover+")
     pts = np.vstack([inst.start, cov.centres])
     row = {"m": len(cov.centres)}
-    for model in ("leg", "battery"):
+    for model in tp.MODELS:
         try:
             row[f"B*_{model}"] = min_budget(inst, cov.centres, model) / inst.budget
         except MinBudgetUnproven as err:

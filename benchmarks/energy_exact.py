@@ -41,6 +41,7 @@ import tourplan as tp  # noqa: E402
 from formulations import energy_tsp, tsp  # noqa: E402
 from formulations._energy_arcs import build_arcs, charge_order  # noqa: E402
 from tourplan.energy.leg import route_legs  # noqa: E402
+from tourplan.models import BATTERY, LEG  # noqa: E402
 
 SIDE = 10.0
 BUDGET = 0.5 * SIDE
@@ -76,7 +77,7 @@ def small(sizes, seeds, time_limit):
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m in sizes:
         k = 5 if m == 10 else 10
-        rows = {model: [] for model in ("leg", "battery")}
+        rows = {model: [] for model in (LEG, BATTERY)}
         for seed in range(seeds):
             inst, locs = instance(m, k, seed)
             points = np.vstack([inst.start, locs])
@@ -90,7 +91,7 @@ def small(sizes, seeds, time_limit):
                 paper = None
             arcs = build_arcs(inst, points)
             dp = charge_order(arcs, chris)
-            for model in ("leg", "battery"):
+            for model in (LEG, BATTERY):
                 res = energy_tsp.solve(inst, locs, model, time_limit, seed=seed)
                 if res.route is not None:
                     sim = replay(inst, locs, res.route, res.cost, model)
@@ -99,16 +100,16 @@ def small(sizes, seeds, time_limit):
                            cost=res.cost, gap=res.gap)
                 if res.status is tp.Status.OPTIMAL:
                     row["charges"] = int(res.route.mask(tp.route.Kind.STATION).sum())
-                    if model == "leg" and paper is not None:
+                    if model is LEG and paper is not None:
                         row["paper_excess"] = paper.cost / res.cost - 1
-                    if model == "battery":
+                    if model is BATTERY:
                         if paper is not None:
                             ok = replay(inst, locs, paper.route, paper.cost, "battery").feasible
                             row["paper_ok"] = ok
                         if dp is not None:
                             row["dp_excess"] = dp[0] / res.cost - 1
                 rows[model].append(row)
-                print(f"  {inst.name} {model}: {res.summary()}", file=sys.stderr, flush=True)
+                print(f"  {inst.name} {model.name}: {res.summary()}", file=sys.stderr, flush=True)
         for model, rs in rows.items():
             st = [r["status"] for r in rs]
             proven = sum(s in (tp.Status.OPTIMAL, tp.Status.INFEASIBLE) for s in st)
@@ -126,12 +127,12 @@ def small(sizes, seeds, time_limit):
             unproven = [r["gap"] for r in rs if r["status"] is tp.Status.TIME_LIMIT]
             note = f" (open gaps {', '.join(f'{100 * g:.2f} %' for g in unproven)})" \
                 if unproven else ""
-            print(f"| {model} | {m} | {k} | {proven}/{len(rs)}{note} | {opt} | {inf} | "
+            print(f"| {model.name} | {m} | {k} | {proven}/{len(rs)}{note} | {opt} | {inf} | "
                   f"{times.mean():.2f} | {times.max():.2f} | {np.median(ratio):.1f} | "
                   f"{np.mean(charges) if charges else float('nan'):.1f} | "
-                  f"{mean('paper_excess') if model == 'leg' else '-'} | "
-                  f"{f'{sum(ok)}/{len(ok)}' if model == 'battery' and ok else '-'} | "
-                  f"{mean('dp_excess') if model == 'battery' else '-'} |", flush=True)
+                  f"{mean('paper_excess') if model is LEG else '-'} | "
+                  f"{f'{sum(ok)}/{len(ok)}' if model is BATTERY and ok else '-'} | "
+                  f"{mean('dp_excess') if model is BATTERY else '-'} |", flush=True)
     print()
 
 

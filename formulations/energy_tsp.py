@@ -115,7 +115,7 @@ from scipy.sparse.csgraph import connected_components
 
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
-from tourplan.models import BATTERY, LEG, MODELS
+from tourplan.models import BATTERY, LEG, MODELS, EnergyModel
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
 
@@ -178,7 +178,7 @@ def _hamiltonian_impossible(finite: np.ndarray) -> bool:
 def _empty(model: str, runtime: float = 0.0) -> EnergyResult:
     return EnergyResult(cost=None, bound=None, status=Status.INFEASIBLE, route=None,
                         legs=np.empty(0), model=model, order=None, runtime=runtime,
-                        method=f"exact-{model}")
+                        method=MODELS[model].exact)
 
 
 # ---------------------------------------------------------------------------
@@ -453,7 +453,7 @@ def _order_of(arcs, chosen) -> np.ndarray:
 # public API
 
 
-def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
+def solve(inst, locations, model: str | EnergyModel = "battery", time_limit: float = 60, *,
           warm_start=None, seed=0, verbose: bool = False) -> EnergyResult:
     """Shortest energy-feasible route through ``locations``, proven optimal or infeasible.
 
@@ -465,7 +465,10 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
     locations
         ``(m, 2)`` service locations (the POIs are not looked at).
     model
-        ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
+        An energy model of :data:`tourplan.models.MODELS` or its name:
+        ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg
+        model).  A model whose limit applies per segment is solved as the leg
+        model, any other as the battery model (both with distance as energy).
     time_limit
         Seconds (finite, > 0).  When hit, the best route and bound found are
         returned (status TIME_LIMIT, or NO_SOLUTION with ``route=None``).
@@ -489,8 +492,7 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
     ValueError
         For an unknown ``model``, a bad ``time_limit`` or ``warm_start``, bad locations.
     """
-    if model not in MODELS:
-        raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
+    model = MODELS.get(model)
     time_limit = _check_time_limit(time_limit)
     locations = as_points(locations, "locations")
     points = np.vstack([inst.start[None, :], locations])
@@ -505,18 +507,20 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
         if p == 1:
             route = Route.from_waypoints([(Kind.START, 0, *points[0]), (Kind.START, 0, *points[0])])
             res = EnergyResult(cost=0.0, bound=0.0, status=Status.OPTIMAL, route=route,
-                               legs=np.zeros(1), model=model, order=np.zeros(2, np.intp))
-        elif model == "leg":
+                               legs=np.zeros(1), model=model.name, order=np.zeros(2, np.intp))
+        elif model.per_segment:
+            # per-segment limit: an exact TSP on the per-leg shortest-path matrix
             L, order, cost, bound, status = _solve_leg(inst, points, time_limit, warm, seed,
                                                        verbose)
-            res = _result(model, order, bound, status,
+            res = _result(model.name, order, bound, status,
                           None if order is None else _leg_route(inst, points, L, order))
         else:
+            # per-flight limit: the MILP on the charge-node multigraph
             arcs, order, chosen, bound, status = _solve_battery(inst, points, time_limit, warm,
                                                                 seed, verbose, log)
-            res = _result(model, order, bound, status,
+            res = _result(model.name, order, bound, status,
                           None if order is None else route_of(arcs, order, chosen))
-    return dataclasses.replace(res, runtime=sw.elapsed, method=f"exact-{model}")
+    return dataclasses.replace(res, runtime=sw.elapsed, method=model.exact)
 
 
 def _result(model, order, bound, status, built) -> EnergyResult:

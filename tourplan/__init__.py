@@ -13,6 +13,7 @@ from .energy.budget import MinBudgetUnproven, diagnose, min_budget
 from .errors import FormatError, InfeasibleError, MethodError, NoSolutionError, TourplanError
 from .instance import Instance
 from .io import load, save
+from .models import MODELS, EnergyModel, register_model
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
 from .relocation import RELOCATE_METHODS, relocate
@@ -67,6 +68,9 @@ __all__ = [
     "RELOCATE_METHODS",
     "STAGES",
     "PIPELINE",
+    "MODELS",
+    "EnergyModel",
+    "register_model",
 ]
 
 

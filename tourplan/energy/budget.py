@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
-from ..models import MODELS
+from ..models import MODELS, EnergyModel
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
 
@@ -57,13 +57,19 @@ def _locations(inst, locations):
     return as_points(locations, "locations")
 
 
-def _check_model(model):
-    if model not in MODELS:
-        raise ValueError(f"unknown energy model {model!r}; valid: {', '.join(MODELS)}")
+def _check_model(model) -> EnergyModel:
+    """The model object for ``model`` (a name or a model of :data:`MODELS`).
+
+    The arguments below read the model's properties, not its name: a model whose
+    limit applies per straight segment (:attr:`EnergyModel.per_segment`, the leg
+    model) is decided segment by segment; any other model flight by flight
+    between charge nodes, with distance as energy (both built-in models).
+    """
+    return MODELS.get(model)
 
 
 # ------------------------------------------------------------------ diagnose
-def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
+def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list[dict]:
     """The service locations that no plan can serve, whatever the order.
 
     Battery model: location ``v`` can only be served in a flight that starts
@@ -98,7 +104,7 @@ def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
         minus ``U`` or ``2 B``), ``nearest_station`` (distance, ``inf``
         without stations).
     """
-    _check_model(model)
+    model = _check_model(model)
     L = _locations(inst, locations)
     m = len(L)
     if m == 0:
@@ -106,13 +112,13 @@ def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
     s = inst.start
     dS = np.hypot(*(L - s).T)
     dC = distance_matrix(L, inst.stations).min(axis=1) if inst.k else np.full(m, np.inf)
-    if model == "battery":
+    if not model.per_segment:
         # nearest charge point on each side; s both ways only when allowed
         both_s = inst.depot_charges or m == 1
         trip = np.minimum(2 * dC, dS + dC)
         if both_s:
             trip = np.minimum(trip, 2 * dS)
-        limit = inst.usable_budget
+        limit = model.usable(inst)
         bad = trip > limit * (1 + 1e-11)
     else:
         B = inst.budget
@@ -134,7 +140,8 @@ def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
 
 
 # ---------------------------------------------------------------- min_budget
-def explain(inst, locations, model: str = "battery") -> tuple[list[dict], float | None]:
+def explain(inst, locations, model: str | EnergyModel = "battery"
+            ) -> tuple[list[dict], float | None]:
     """Why no plan exists: :func:`diagnose`'s unservable locations and :func:`min_budget`
     (None where it cannot be proven), as an :class:`InfeasibleError` carries them."""
     bad = diagnose(inst, locations, model)
@@ -145,7 +152,7 @@ def explain(inst, locations, model: str = "battery") -> tuple[list[dict], float 
     return bad, need
 
 
-def min_budget(inst, locations=None, model: str = "battery") -> float:
+def min_budget(inst, locations=None, model: str | EnergyModel = "battery") -> float:
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
     The visiting order is free; the stations, ``s``, ``reserve`` and
@@ -236,11 +243,11 @@ def min_budget(inst, locations=None, model: str = "battery") -> float:
     ``EXACT_LIMIT`` locations.  On the paper's setup none of these occurs
     in ``benchmarks/battery.py``.
     """
-    _check_model(model)
+    model = _check_model(model)
     L = _locations(inst, locations)
     if len(L) == 0:
         return 0.0
-    if model == "leg":
+    if model.per_segment:
         return _leg_min_budget(inst, L)
     keep = 1.0 - inst.reserve
     if inst.depot_charges:

@@ -71,6 +71,7 @@ def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-
             f"within half the usable budget {inst.usable_budget:.6g}",
             locations=res.unservable, result=res)
     points = np.vstack([inst.start, res.locations])
-    cost = res.cost if model == "leg" else tour_length(distance_matrix(points), res.order)
+    # the routed length where the model routes legs (res.energy), else the tour's length
+    cost = res.cost if res.energy is not None else tour_length(distance_matrix(points), res.order)
     return RelocateResult(locations=res.locations, assignment=res.assignment, order=res.order,
                           cost=float(cost), status=res.status, method="socp")

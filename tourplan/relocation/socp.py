@@ -102,14 +102,17 @@ import numpy as np
 from ..energy.leg import leg_matrix, route_legs
 from ..errors import InfeasibleError
 from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
+from ..models import MODELS as ENERGY_MODELS
+from ..models import EnergyModel
 from ..results import EnergyResult, RelocateResult, Status, Stopwatch
 from ..tour import TOUR_METHODS
 from ..tour import tour as run_tour
 from ..tour.base import tour_length
 
-__all__ = ["relocate", "place", "Relocation", "MODELS", "RADIUS_SHRINK", "serviceability"]
+__all__ = ["relocate", "place", "Relocation", "EUCLIDEAN", "RADIUS_SHRINK", "serviceability"]
 
-MODELS = ("leg", "battery", "euclidean")
+EUCLIDEAN = "euclidean"
+"""The ``model`` that relocates for the Euclidean tour length alone (no energy model)."""
 RADIUS_SHRINK = 1e-7
 """Relative amount by which the radius is shrunk in the SOCP constraints."""
 _CAP_SHRINK = 1e-6  # same for the budget caps: a segment of B + 1e-8 would be re-routed
@@ -164,8 +167,9 @@ def _validate(inst, locations, assignment, order, model, max_iter, tol):
         assignment = plan.cover.assignment if assignment is None else assignment
         order = plan.order if order is None else order
         locations = plan.locations
-    if model not in MODELS:
-        raise ValueError(f"unknown relocation model {model!r}; valid: {', '.join(MODELS)}")
+    if not (model is None or model == EUCLIDEAN or model in ENERGY_MODELS):
+        raise ValueError(f"unknown relocation model {model!r}; valid: "
+                         f"{', '.join([*ENERGY_MODELS.names(), EUCLIDEAN])}")
     if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
         raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
     if not (np.isfinite(tol) and tol >= 0):
@@ -421,7 +425,13 @@ class _Problem:
     """The fixed data of one relocation: instance, model, tolerances, tour method."""
 
     def __init__(self, inst, model, tour, seed):
-        self.inst, self.model, self.seed = inst, model, seed
+        self.inst, self.seed = inst, seed
+        # no energy model (euclidean), or one whose limit is per segment (routed legs,
+        # segment caps) or per flight (locations kept within reach of a charge)
+        self.model = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
+        self.name = EUCLIDEAN if self.model is None else self.model.name
+        self.routed = self.model is not None and self.model.per_segment
+        self.reach = self.model is not None and not self.model.per_segment
         self.tour_name, fn = TOUR_METHODS.resolve(tour)
         self.tour_method = tour
         try:
@@ -433,8 +443,8 @@ class _Problem:
         return np.vstack([self.inst.start, X])
 
     def evaluate(self, X, order):
-        """(cost, energy result or None); cost inf when the leg model cannot route it."""
-        if self.model == "leg":
+        """(cost, energy result or None); cost inf when a per-segment model cannot route it."""
+        if self.routed:
             try:
                 en = route_legs(self.inst, self.points(X), order)
             except InfeasibleError:
@@ -445,7 +455,7 @@ class _Problem:
 
     def metric(self, X):
         pts = self.points(X)
-        if self.model == "leg":
+        if self.routed:
             D = leg_matrix(self.inst, pts).dist
         else:
             D = distance_matrix(pts)
@@ -467,7 +477,7 @@ class _Problem:
         return new if tour_length(D, new) < tour_length(D, order) else order
 
 
-def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg",
+def relocate(inst, locations, assignment=None, order=None, *, model: str | EnergyModel = "leg",
              tour="local-search", max_iter: int = 10, tol: float = 1e-4, drop: bool = True,
              seed=0) -> Relocation:
     """Move service locations inside their coverage regions to shorten the route.
@@ -535,7 +545,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         lim = inst.radius + coverage_tolerance(inst.radius, scale)
         _check_cover(inst, X, assign, lim)
         pb = _Problem(inst, model, tour, seed)
-        if model == "leg":
+        if pb.routed:
             input_cost, energy = pb.evaluate(X, order)
             if not np.isfinite(input_cost):
                 route_legs(inst, pb.points(X), order)  # raises the InfeasibleError that says why
@@ -543,7 +553,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
             input_cost, energy = pb.evaluate(X, order)
         X0, assign0, order0, energy0 = X, assign, order, energy
         pulled, unservable = 0, []
-        if model == "battery":
+        if pb.reach:
             X, pulled, unservable = _pull(inst, X, assign)
         moved_to_serve = not np.array_equal(X, X0)
         cost, energy = pb.evaluate(X, order)
@@ -562,7 +572,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         if not moved_to_serve and not cost < input_cost:
             # nothing gained (the shrunk radius can cost a hair): the input is returned as is
             X, assign, order, energy, cost, dropped = X0, assign0, order0, energy0, input_cost, 0
-        if model == "battery":
+        if pb.reach:
             dist, _ = serviceability(inst, X)
             half = inst.usable_budget / 2
             unservable = [{"index": int(i), "x": float(X[i, 0]), "y": float(X[i, 1]),
@@ -571,7 +581,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
                           for i in np.flatnonzero(dist > half)]
     status = Status.INFEASIBLE if unservable else Status.FEASIBLE
     return Relocation(locations=X, assignment=assign, order=order, cost=float(cost),
-                      status=status, runtime=sw.elapsed, method="socp", model=model,
+                      status=status, runtime=sw.elapsed, method="socp", model=pb.name,
                       input_cost=float(input_cost), energy=energy, unservable=tuple(unservable),
                       pulled=pulled, dropped=dropped, iterations=iterations)
 
@@ -588,12 +598,12 @@ def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
     for _ in range(max_iter):
         segs = _segments(inst, order, energy)
         cap = None
-        if pb.model == "leg":
+        if pb.routed:
             # the route's points are the current positions: they stay feasible
             cur = np.hypot(*(segs[2] - segs[3]).T)
             cap = np.maximum(inst.budget * (1 - _CAP_SHRINK), cur)
         anchors = None
-        if pb.model == "battery":
+        if pb.reach:
             dist, a = serviceability(inst, X)
             half_c = inst.usable_budget / 2 * (1 - _CAP_SHRINK)
             anchors = (_anchors(inst)[a], np.maximum(half_c, dist))
@@ -630,7 +640,7 @@ def _drop(pb, X, assign, order):
     pred = np.empty(m + 1, dtype=np.intp)
     succ[order[:-1]] = order[1:]
     pred[order[1:]] = order[:-1]
-    Dleg = pb.metric(X) if pb.model == "leg" else None
+    Dleg = pb.metric(X) if pb.routed else None
     gone = 0
     for i in np.lexsort((np.arange(m), counts)):
         mine = np.flatnonzero(assign == i)
