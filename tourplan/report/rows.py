@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import FormatError
+from ..models import MODELS
 from ..registry import BOUND_TOL
 from ..results import Status
-from ..simulate import MODELS
 
 __all__ = ["Row", "FIELDS", "STAGES", "KINDS", "STATUSES", "write_rows", "read_rows",
            "row_problems", "bound_problems", "with_ratios"]

@@ -69,9 +69,9 @@ import numpy as np
 
 from ..deadline import Deadline, time_limit_of
 from ..errors import InfeasibleError, MethodError, TourplanError
+from ..models import MODELS
 from ..registry import check_result_numbers
 from ..results import BoundResult, Result, Status
-from ..simulate import MODELS
 from .families import InstanceSpec, instances
 from .folder import SweepLock, load_done
 from .rows import (
@@ -272,11 +272,12 @@ def _run_tour(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
 
 
 def exact_energy_method(model: str) -> str | None:
-    """The registered exact energy method of ``model`` (``"exact-<model>"``), or None."""
+    """The exact energy method ``model`` names (:attr:`~tourplan.models.EnergyModel.exact`)
+    when it is registered, else None."""
     from ..energy import ENERGY_METHODS
 
-    name = f"exact-{model}"
-    return name if name in ENERGY_METHODS else None
+    name = MODELS[model].exact
+    return name if name and name in ENERGY_METHODS else None
 
 
 def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
@@ -394,7 +395,7 @@ def _config(stages, time_limit, methods) -> dict:
         "tour_methods": list(methods.get("tour", TOUR_HEURISTICS)),
         "tour_bounds": list(methods.get("tour_bounds", ("held-karp",))),
         "energy_methods": list(methods.get("energy", (*ENERGY_HEURISTICS, "battery-search"))),
-        "energy_models": list(methods.get("energy_models", MODELS)),
+        "energy_models": list(methods.get("energy_models", MODELS.names())),
     }
     from ..cover import COVER_METHODS
     from ..tour import TOUR_METHODS
