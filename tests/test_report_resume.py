@@ -145,7 +145,8 @@ def test_one_deadline_for_the_whole_task(monkeypatch):
     cfg = sweep_mod._config(("cover",), TL, {"cover": ["recording"] * 3})
     deadline = Deadline(10.0, clock=lambda: now[0])
     rows = sweep_mod.run_task(spec(), "cover", cfg, deadline=deadline)[1]
-    assert seen == [10.0, 6.0, 2.0]
+    # (a float turned into a Deadline by the contract reads the real clock: hence approx)
+    assert seen == pytest.approx([10.0, 6.0, 2.0], abs=0.5)
     bounds = [r for r in rows if r.kind == "bound"]
     assert bounds and all(r.status == "no_solution" and r.bound is None and "time limit" in r.note
                           for r in bounds)
@@ -413,3 +414,12 @@ def test_gap_budget_and_stations_options_do_not_mean_what_plan_means(old, new, c
     args = cli.build_parser().parse_args(["gap", "--budget-pct", "8", "--stations-pct", "5",
                                           "--out", "x"])
     assert (args.budget_pct, args.stations_pct) == (8.0, 5.0)
+
+
+@pytest.mark.parametrize("argv", [["--time-limit", "nan"], ["--time-limit", "0"],
+                                  ["--budget-pct", "0"], ["--stations-pct", "-1"],
+                                  ["--budget-pct", "inf"]])
+def test_gap_option_values_are_checked_before_any_work(argv, tmp_path, capsys):
+    assert cli.run(["gap", *argv, "--out", str(tmp_path / "o")]) == 2
+    assert argv[0] in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

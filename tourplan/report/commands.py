@@ -10,7 +10,7 @@ import argparse
 import sys
 import warnings
 
-from ..cli import positive_arg, time_limit_arg
+from ..checks import check_time_limit
 from ..errors import TourplanError
 
 __all__ = ["add_commands", "main", "cmd_gap", "cmd_experiment_paper"]
@@ -31,14 +31,26 @@ def _names(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
-def _percent(text: str) -> float:
+def _time_limit(text: str) -> float:
+    try:
+        return check_time_limit(float(text), "--time-limit")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _percent(text: str, *, zero: bool = True) -> float:
     try:
         x = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not 0 <= x < float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    if not ((0 <= x if zero else 0 < x) and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a finite number {'>=' if zero else '>'} 0, "
+                                         f"got {text!r}")
     return x
+
+
+def _positive_percent(text: str) -> float:
+    return _percent(text, zero=False)
 
 
 class _Renamed(argparse.Action):
@@ -103,7 +115,7 @@ def add_commands(subparsers) -> None:
                      help="paper, clustered, tsplib, or instance files (JSON or .tsp)")
     gap.add_argument("--n", type=_ints, default=[30, 60], help="POI counts, e.g. 30,60,120")
     gap.add_argument("--seeds", type=int, default=3, help="seeds 0..SEEDS-1 (default 3)")
-    gap.add_argument("--budget-pct", type=positive_arg, default=10.0, metavar="PCT",
+    gap.add_argument("--budget-pct", type=_positive_percent, default=10.0, metavar="PCT",
                      help="B in %% of the diagonal of the generated instances (default 10; "
                           "--paper's budget=)")
     gap.add_argument("--stations-pct", type=_percent, default=7.0, metavar="PCT",
@@ -112,7 +124,7 @@ def add_commands(subparsers) -> None:
     gap.add_argument("--budget", "--stations", action=_Renamed)
     gap.add_argument("--stages", type=_names, default=["cover", "tour", "energy"],
                      help="comma-separated: cover,tour,energy")
-    gap.add_argument("--time-limit", type=time_limit_arg, default=20.0, metavar="SECONDS",
+    gap.add_argument("--time-limit", type=_time_limit, default=20.0, metavar="SECONDS",
                      help="seconds per task, one instance and stage: its heuristics, exact "
                           "model and bounds share them (default 20)")
     gap.add_argument("--jobs", type=int, default=1, help="parallel workers")
