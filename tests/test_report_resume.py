@@ -229,6 +229,17 @@ def test_resume_checks_each_rule(tmp_path, monkeypatch, method, change, why):
         (r.method, r.cost, r.bound) for r in first]
 
 
+def test_bad_rows_of_an_earlier_sweeps_instance_are_dropped_not_kept(tmp_path, monkeypatch):
+    kw = {**KW, "stages": ("tour",)}
+    report.sweep("paper", n=[10], seeds=2, out=tmp_path, **kw)
+    edit_csv(tmp_path / "runs.csv", {("tour", 1, "greedy"): {"cost": "-inf"}})
+    ran = counting_tasks(monkeypatch)
+    with pytest.warns(UserWarning, match="dropped.*-inf"):
+        rows = report.sweep("paper", n=[10], seeds=1, out=tmp_path, **kw)
+    assert ran == [] and {r.seed for r in rows} == {0}
+    assert {r.seed for r in report.read_rows(tmp_path / "runs.csv")} == {0}
+
+
 def test_resume_recomputes_ratios_instead_of_reading_them(tmp_path, monkeypatch):
     kw = {**KW, "stages": ("tour",)}
     first = report.sweep("paper", n=[10], seeds=1, out=tmp_path, **kw)

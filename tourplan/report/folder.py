@@ -236,7 +236,7 @@ def load_done(out: Path, cfg: dict, specs: dict, methods: set
     done, rejected
         Task key -> its rows, for every task all of whose rows made it to disk
         and pass the row checks; and one line per task that did not pass
-        (its rows are dropped, so the task runs again).
+        (its rows are dropped, so a task of the new sweep runs again).
 
     Raises
     ------
@@ -263,10 +263,13 @@ def load_done(out: Path, cfg: dict, specs: dict, methods: set
         if counts.get(key) != len(rows):
             continue  # not all of its rows made it to disk: it runs again anyway
         why = _task_problems(rows, specs.get(key), methods)
-        if why:
-            rejected.append(f"{' / '.join(map(str, key))}: {why}")
-        else:
+        if not why:
             done[key] = rows
+        elif key in specs:
+            rejected.append(f"run again, a row fails its checks: {' / '.join(key)}: {why}")
+        else:
+            rejected.append(f"dropped (a task of an earlier sweep, not of this one), a row fails "
+                            f"its checks: {' / '.join(key)}: {why}")
     return done, rejected
 
 

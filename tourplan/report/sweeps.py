@@ -531,11 +531,10 @@ def sweep(family="paper", n=(30,), seeds=1, budget: float = 10.0, stations: floa
         by_key = {(s.family, s.label, st): s for s, st in tasks}
         done, rejected = load_done(out_dir, cfg, by_key, expected_methods(cfg))
         for line in rejected[:5]:
-            warnings.warn(f"{out_dir / 'runs.csv'}: run again, a row fails its checks: {line}",
-                          stacklevel=2)
+            warnings.warn(f"{out_dir / 'runs.csv'}: {line}", stacklevel=2)
         if len(rejected) > 5:
-            warnings.warn(f"{out_dir / 'runs.csv'}: {len(rejected) - 5} more task(s) run again "
-                          f"for rows that fail their checks", stacklevel=2)
+            warnings.warn(f"{out_dir / 'runs.csv'}: {len(rejected) - 5} more task(s) with rows "
+                          f"that fail their checks", stacklevel=2)
         for rows in done.values():
             with_ratios(rows)  # derived numbers are recomputed, never read back
         # start the files again from the complete tasks only, so a cut-off line never stays
