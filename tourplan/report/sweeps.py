@@ -179,7 +179,8 @@ def _base(spec: InstanceSpec, stage: str) -> dict:
 
 
 def _model_name(model) -> str:
-    """A model's name: energy models are becoming objects with a ``name``; today strings."""
+    """The name of an energy model given as a :class:`~tourplan.models.EnergyModel` or a name
+    (a method declares one, a result carries one); ``""`` for None."""
     return "" if model is None else getattr(model, "name", model)
 
 
