@@ -138,3 +138,64 @@ def test_relocation_follows_the_declared_model_of_the_energy_method():
     inst = tp.Instance.paper(n=60, budget_pct=30, stations_pct=7, seed=2)
     p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
     assert p.model is BATTERY and tp.simulate(p).feasible
+
+
+def _names() -> set[str]:
+    # energy models and energy methods (other registries hold words such as "exact" and
+    # "2-opt" that also name modes and moves)
+    return set(MODELS.names()) | set(tp.ENERGY_METHODS.names())
+
+
+def _name_tests(path, names: set[str]) -> list[str]:
+    """Comparisons with a model's or method's name (``== "leg"``, ``in ("leg", ...)``),
+    substring tests (``"battery" in name``) and ``startswith``/``endswith`` calls on a
+    prefix of one, in one source file."""
+    import ast
+
+    def const(node) -> str | None:
+        ok = isinstance(node, ast.Constant) and isinstance(node.value, str)
+        return node.value if ok else None
+
+    def prefix(node) -> bool:
+        s = const(node)
+        return s is not None and len(s) > 2 and any(n.startswith(s) for n in names)
+
+    def named(node) -> bool:
+        if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+            return any(named(e) for e in node.elts)
+        return const(node) in names
+
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Compare):
+            operands = (node.left, *node.comparators)
+            for op, a, b in zip(node.ops, operands[:-1], operands[1:], strict=True):
+                if isinstance(op, (ast.Eq, ast.NotEq)) and (named(a) or named(b)) or \
+                        isinstance(op, (ast.In, ast.NotIn)) and (named(b) or named(a)):
+                    out.append(f"{path}:{node.lineno}")
+                    break
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr in ("startswith", "endswith") and node.args
+              and prefix(node.args[0])):
+            out.append(f"{path}:{node.lineno}")
+    return out
+
+
+def test_no_code_tests_a_model_or_method_name():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    names = _names()
+    files = [p for d in ("tourplan", "formulations", "benchmarks") for p in (root / d).rglob("*.py")
+             if p.name != "models.py"]
+    assert len(files) > 40
+    found = [hit for p in files for hit in _name_tests(p, names)]
+    assert not found, "string tests of a model's or method's name:\n" + "\n".join(found)
+
+
+def test_the_name_test_finder_finds_name_tests(tmp_path):
+    src = tmp_path / "x.py"
+    src.write_text('a = m == "leg"\nb = "battery" in name\nc = en.startswith("battery")\n'
+                   'd = method != "battery-search"\ne = x == "other"\nf = m in ("leg", "x")\n'
+                   'g = mode == "exact"\nh = "exact" in row\n')
+    assert [h.rsplit(":", 1)[1] for h in _name_tests(src, _names())] == ["1", "2", "3", "4", "6"]
