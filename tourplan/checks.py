@@ -1,17 +1,38 @@
 """The one place for each check that several modules need.
 
-Each rule is written once here and imported where it is used: the time limit
-of a call (:func:`check_time_limit`), and (see below) closed orders, coverage
-and numbers.
+Each rule is written once here and imported where it is used:
+
+- the time limit of a call (:func:`check_time_limit`);
+- closed orders (:func:`is_closed_order`): a tour over ``0..n-1`` that starts
+  and ends at 0 and visits every other index once;
+- coverage (:func:`uncovered`): which points are farther than ``r`` (plus
+  :func:`~tourplan.geometry.coverage_tolerance` at a *trusted* scale) from the
+  centre serving them;
+- numbers (:func:`is_number`, :func:`is_finite_number`, :func:`non_number`,
+  :func:`booleans_among_numbers`): a boolean is never a number, although Python
+  and numpy read ``True`` as 1;
+- lengths compared with a slack relative to the instance (:func:`length_tolerance`).
+
+This module imports nothing of tourplan but :mod:`tourplan.geometry` (core: any
+module may use it).
 """
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-__all__ = ["check_time_limit", "MAX_TIME_LIMIT"]
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .geometry import _short, coverage_tolerance
+
+__all__ = ["check_time_limit", "MAX_TIME_LIMIT", "is_closed_order", "uncovered", "is_number",
+           "is_finite_number", "non_number", "booleans_among_numbers", "length_tolerance",
+           "REL_TOL"]
 
 MAX_TIME_LIMIT = 1e9  # seconds (~32 years): larger values are a unit mistake
+REL_TOL = 1e-9
+"""Relative slack between a length claimed and the length recomputed (see :func:`length_tolerance`)."""
 
 
 def check_time_limit(value, name: str = "time_limit") -> float | None:
@@ -38,6 +59,121 @@ def check_time_limit(value, name: str = "time_limit") -> float | None:
     return x
 
 
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 80 else text[:77] + "..."
+# --------------------------------------------------------------------------- closed orders
+def is_closed_order(order, n: int, *, integer: bool = False) -> bool:
+    """True when ``order`` is a closed tour over ``0..n-1`` from 0: 1-D, ``n + 1`` entries,
+    first and last 0, and ``order[:-1]`` a permutation of ``0..n-1``.
+
+    With ``integer``, the entries must also be of an integer dtype (a float order such as
+    ``[0., 1.5, 0.]`` is refused instead of being truncated).
+
+    >>> is_closed_order([0, 2, 1, 0], 3), is_closed_order([0, 1, 1, 0], 3)
+    (True, False)
+    """
+    o = np.asarray(order)
+    if integer and o.size and not np.issubdtype(o.dtype, np.integer):
+        return False
+    return bool(o.ndim == 1 and len(o) == n + 1 and o[0] == 0 and o[-1] == 0
+                and np.array_equal(np.sort(o[:-1]), np.arange(n)))
+
+
+# --------------------------------------------------------------------------- coverage
+def uncovered(points, centres, radius: float, *, scale: float,
+              assignment=None) -> tuple[np.ndarray, np.ndarray]:
+    """The points not within ``radius`` of the centre serving them.
+
+    A point ``p`` is covered by a centre ``c`` when ``|p - c| <= radius +
+    coverage_tolerance(radius, scale)``.  ``scale`` must come from *trusted*
+    coordinates (the instance's POIs, stations and start), never from the
+    centres being checked: a tolerance that grows with the checked coordinates
+    lets a far-away point widen it (a waypoint at ``9e11`` adds ``0.013`` to it).
+
+    Parameters
+    ----------
+    points
+        ``(n, 2)`` points to cover.
+    centres
+        ``(m, 2)`` centres.
+    radius
+        The coverage radius.
+    scale
+        Largest absolute trusted coordinate (see :func:`~tourplan.geometry.coordinate_scale`).
+    assignment
+        ``(n,)`` index of the centre serving each point; None: the nearest centre.
+
+    Returns
+    -------
+    bad, dist
+        Indices of the uncovered points (ascending) and the distance of every
+        point to its centre (``inf`` for all when there is no centre).
+    """
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    if assignment is None:
+        if len(c) == 0:
+            dist = np.full(len(pts), np.inf)
+        else:
+            dist, _ = cKDTree(c).query(pts)
+    else:
+        dist = np.hypot(*(pts - c[np.asarray(assignment)]).T)
+    lim = radius + coverage_tolerance(radius, scale)
+    return np.flatnonzero(~(dist <= lim)), dist
+
+
+# --------------------------------------------------------------------------- numbers
+def is_number(x) -> bool:
+    """True for an int or a float (Python's or numpy's), never for a boolean or a string."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(
+        x, (bool, np.bool_))
+
+
+def is_finite_number(x) -> bool:
+    """True for a finite number (anything ``float()`` takes but a boolean or text)."""
+    if isinstance(x, (bool, np.bool_, str, bytes)) or x is None:
+        return False
+    try:
+        return math.isfinite(float(x))
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
+def non_number(value) -> str | None:
+    """Where a nested list holds something that is not a number (a boolean, a string, None,
+    an object): ``"[3][1] = True"``, or None when every leaf is a number.
+
+    >>> non_number([[0.0, 1], [2, True]]), non_number([[0.0, 1]])
+    ('[1][1] = True', None)
+    """
+    stack = [(value, "")]
+    while stack:
+        v, at = stack.pop()
+        if isinstance(v, list):
+            stack.extend((x, f"{at}[{i}]") for i, x in reversed(list(enumerate(v))))
+        elif not is_number(v):
+            return f"{at} = {_short(v)}" if at else _short(v)
+    return None
+
+
+def booleans_among_numbers(data) -> str | None:
+    """The path of the first list in a JSON value that mixes booleans with numbers
+    (``[0, true, 2]``: a corrupted numeric array, since numpy would read ``true`` as 1),
+    or None.  Lone booleans (``"depot_charges": true``) are fine."""
+    stack = [(data, "")]
+    while stack:
+        value, at = stack.pop()
+        if isinstance(value, dict):
+            stack.extend((v, f"{at}.{k}" if at else str(k)) for k, v in value.items())
+        elif isinstance(value, list):
+            kinds = {type(v) for v in value}
+            if bool in kinds and kinds & {int, float}:
+                return at or "the file"
+            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value)
+                         if isinstance(v, (list, dict)))
+    return None
+
+
+def length_tolerance(budget: float, value: float) -> float:
+    """Slack between a claimed length and the recomputed one: :data:`REL_TOL` times the larger
+    of the instance's budget and the length (relative to the instance, not to the plan's
+    own coordinates; a planner and a replay may sum the same segments in another order)."""
+    return REL_TOL * max(float(budget), abs(float(value)))

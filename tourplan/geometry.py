@@ -34,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from .checks import _short
 
 __all__ = [
     "as_points",
@@ -42,6 +41,8 @@ __all__ = [
     "check_positive",
     "coverage_tolerance",
     "coordinate_scale",
+    "instance_scale",
+    "position_tolerance",
     "check_scale",
     "distance_matrix",
     "MAX_SCALE_RATIO",
@@ -192,6 +193,20 @@ def coordinate_scale(*arrays: np.ndarray) -> float:
     return max((float(np.abs(a).max()) for a in arrays if np.size(a)), default=0.0)
 
 
+def instance_scale(inst) -> float:
+    """The coordinate scale of an instance: its POIs, stations and start (never a plan's own
+    waypoints or locations, which a forged plan could place far away to widen every
+    tolerance)."""
+    return coordinate_scale(inst.pois, inst.stations, inst.start)
+
+
+def position_tolerance(inst) -> float:
+    """Slack allowed between a waypoint and the point it claims to be (``s``, a station, a
+    service location): ``64 eps`` times the larger of the instance's scale and radius
+    (legitimate waypoints are exact copies of those points)."""
+    return 64 * EPS * max(instance_scale(inst), float(inst.radius))
+
+
 def coverage_tolerance(radius: float, scale: float = 0.0) -> float:
     """Slack allowed when testing ``|p - c| <= radius`` (see the module docstring)."""
     return REL_TOL * radius + 64 * EPS * scale
@@ -200,3 +215,9 @@ def coverage_tolerance(radius: float, scale: float = 0.0) -> float:
 def distance_matrix(a: np.ndarray, b: np.ndarray | None = None) -> np.ndarray:
     """Euclidean distances between the rows of ``a`` and of ``b`` (default ``a``)."""
     return cdist(a, a if b is None else b)
+
+
+def _short(value) -> str:
+    """``repr(value)``, cut to 80 characters (for error messages)."""
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."

@@ -14,16 +14,28 @@ distance flown between two charges against the usable budget.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from .geometry import MAX_COORD, coordinate_scale, coverage_tolerance
+from .checks import is_closed_order, is_finite_number, length_tolerance, uncovered
+from .geometry import MAX_COORD, instance_scale, position_tolerance
 from .models import MODELS, EnergyModel
-from .route import Kind
+from .route import Kind, Route
 
-__all__ = ["Simulation", "simulate"]
+__all__ = ["Simulation", "simulate", "simulate_route", "flown_legs", "CLAIMS"]
+
+CLAIMS = {
+    "numbers": "every number finite and in range",
+    "instance": "the plan's instance is the trusted one",
+    "route": "closed at s, every location visited once in the plan's order, real stations",
+    "coverage": "every POI within r of a visited location (and of its assigned one)",
+    "length": "the claimed lengths are the route's",
+    "legs": "each leg's claimed length is the distance flown between its two visits",
+    "stages": "the stage results agree with the plan (centres, orders, costs, bound <= cost)",
+    "energy": "the route satisfies the energy model",
+}
+"""What :func:`simulate` verifies, by the key of :attr:`Simulation.verified`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -55,6 +67,13 @@ class Simulation:
         (it may go negative on infeasible routes).
     problems
         Human-readable reasons for infeasibility (empty when feasible).
+    verified
+        For each claim of :data:`CLAIMS` the replay checked, True when it holds and
+        False when it does not (a claim it could not check is absent: ``"instance"``
+        without a trusted instance, ``"legs"`` without claimed legs, ``"stages"``
+        without stage results, and everything after ``"numbers"`` when a number
+        is not finite).  Statuses, bounds and optimality claims are never
+        verified here (see :func:`tourplan.bounds.check_bounds`).
     """
 
     feasible: bool
@@ -65,6 +84,7 @@ class Simulation:
     length: float
     soc: np.ndarray
     problems: tuple[str, ...] = ()
+    verified: dict = field(default_factory=dict)
 
     def __repr__(self) -> str:
         # one line: the verdict and the numbers, not the state-of-charge array
@@ -81,6 +101,7 @@ class Simulation:
                 + "".join(f"\n  - {p}" for p in self.problems))
 
 
+
 def simulate(plan, model: str | EnergyModel | None = None, *, instance=None) -> Simulation:
     """Replay ``plan.route`` and check it under an energy model.
 
@@ -88,8 +109,8 @@ def simulate(plan, model: str | EnergyModel | None = None, *, instance=None) -> 
     ----------
     plan
         A :class:`~tourplan.plan.Plan` (anything with ``instance``, ``locations``,
-        ``route`` and ``length``; ``order`` and ``assignment`` are checked too
-        where present).
+        ``route`` and ``length``; ``order``, ``assignment`` and the stage
+        ``results`` are checked too where present).
     model
         A model of :data:`tourplan.models.MODELS` or its name (``"leg"``,
         ``"battery"``); default the plan's own ``energy_model``.
@@ -101,50 +122,129 @@ def simulate(plan, model: str | EnergyModel | None = None, *, instance=None) -> 
     Returns
     -------
     Simulation
+        Its :attr:`~Simulation.verified` says which claims were checked.
+
+    Notes
+    -----
+    Every tolerance comes from the instance (trusted when ``instance`` is
+    given): its coordinate scale, radius and budget, never the plan's own
+    coordinates (:func:`~tourplan.geometry.instance_scale`).
     """
     energy_model = MODELS.get(plan.energy_model if model is None else model)
-    model = energy_model.name
-    problems: list[str] = []
-    if instance is not None:
-        problems += _differences(plan.instance, instance)
-        plan = _Trusted(plan, instance)
+    checks: dict[str, list[str]] = {}
     inst = plan.instance
-    route = plan.route
-    bad = _numbers(plan)
+    if instance is not None:
+        checks["instance"] = _differences(plan.instance, instance)
+        inst = instance
+    results = getattr(plan, "results", None) or {}
+    energy = results.get("energy")
+    legs = None if energy is None else getattr(energy, "legs", None)
+    return _replay(inst, getattr(plan, "locations", None), getattr(plan, "order", None),
+                   getattr(plan, "route", None), getattr(plan, "length", None), energy_model,
+                   getattr(plan, "assignment", None), legs, results, checks, claimed=True)
+
+
+def simulate_route(inst, locations, order, route: Route, length: float | None = None,
+                   model: str | EnergyModel = "leg", assignment=None, *,
+                   legs=None) -> Simulation:
+    """Replay a route through ``locations`` under ``model``: the simulator without a plan.
+
+    The same checks as :func:`simulate` (which calls it), for callers that hold a
+    route but no :class:`~tourplan.plan.Plan` (an energy method's result, a
+    report's exact route): structure, coverage of ``inst.pois``, the claimed
+    ``length`` and ``legs``, and the energy model.
+
+    Parameters
+    ----------
+    inst
+        The (trusted) instance.
+    locations
+        ``(m, 2)`` service locations (the route's service indices point here).
+    order
+        The closed order flown over ``0..m`` (0 the start), or None to skip the
+        order check.
+    route
+        The route to replay.
+    length
+        The claimed total length (None: not checked).
+    model
+        A model of :data:`tourplan.models.MODELS` or its name.
+    assignment
+        ``(n,)`` location of each POI, checked when given.
+    legs
+        Claimed length of each leg between consecutive visits of ``order``
+        (``m + 1`` legs), each checked against the distance flown when given.
+
+    Returns
+    -------
+    Simulation
+    """
+    return _replay(inst, locations, order, route, length, MODELS.get(model), assignment, legs,
+                   {}, {}, claimed=length is not None)
+
+
+def flown_legs(route: Route) -> np.ndarray:
+    """Distance flown between consecutive tour visits of ``route``: from ``s`` to the first
+    service waypoint, between consecutive service waypoints, and from the last one back
+    to the end (station stops and mid-route passes through ``s`` inside a leg count in it)."""
+    if len(route) < 2:
+        return np.zeros(0)
+    cum = np.concatenate([[0.0], np.cumsum(route.segments())])
+    ends = np.concatenate([[0], np.flatnonzero(route.mask(Kind.SERVICE)), [len(route) - 1]])
+    return np.diff(cum[ends])
+
+
+def _replay(inst, locations, order, route, length, energy_model: EnergyModel, assignment, legs,
+            results: dict, checks: dict, *, claimed: bool) -> Simulation:
+    """The replay behind :func:`simulate` and :func:`simulate_route`; ``checks`` holds the
+    problems found so far by claim (``"instance"``)."""
+    model = energy_model.name
+    bad = _numbers(route, locations, length if claimed else 0.0, legs, results)
+    checks["numbers"] = bad
     if bad:
         # NaN compares false with everything, so no later check could be trusted:
         # report the numbers and nothing else
+        problems = [p for msgs in checks.values() for p in msgs]
+        w = len(route) if hasattr(route, "__len__") else 0
         return Simulation(feasible=False, model=model, max_segment=float("nan"),
                           max_between_charges=float("nan"), deficit=float("nan"),
-                          length=float("nan"), soc=np.full(len(route or ()), np.nan),
-                          problems=tuple(problems + bad))
-    if len(route) < 2:
-        problems.append(f"the route has {len(route)} waypoint(s); it must leave s and return")
-    pts = route.points
+                          length=float("nan"), soc=np.full(w, np.nan),
+                          problems=tuple(problems),
+                          verified={k: not v for k, v in checks.items()})
+    locs = np.asarray(locations, dtype=float).reshape(-1, 2)
     seg = route.segments() if len(route) >= 2 else np.zeros(0)
-    length = float(seg.sum())
-    problems += _structure(plan, pts, length)
-    problems += _results(plan, length)
-
+    flown = float(seg.sum())
+    checks["route"] = _structure(inst, route, locs, order)
+    checks["coverage"] = _coverage(inst, route, locs, assignment)
+    lengths = []
+    if claimed and abs(flown - length) > length_tolerance(inst.budget, flown):
+        lengths.append(f"the plan claims length {length:.9g} but its route is {flown:.9g} long")
+    energy = results.get("energy")
+    if energy is not None and abs(energy.cost - flown) > length_tolerance(inst.budget, flown):
+        lengths.append(f"the energy stage claims length {energy.cost:.9g}, the route is "
+                       f"{flown:.9g} long")
+    if claimed or energy is not None:
+        checks["length"] = lengths
+    if legs is not None:
+        checks["legs"] = _legs(inst, route, legs)
+    if results:
+        checks["stages"] = _results(inst, results, route, locs, order, assignment)
     rep = energy_model.replay(inst, route, seg)
-    max_segment = float(seg.max()) if len(seg) else 0.0
-    if rep.deficit > 0:
-        problems.append(energy_model.problem(inst, route, rep))
-    deficit, worst, soc = rep.deficit, rep.worst, rep.soc
-    return Simulation(feasible=not problems, model=model, max_segment=max_segment,
-                      max_between_charges=worst, deficit=deficit, length=length, soc=soc,
-                      problems=tuple(problems))
+    checks["energy"] = [energy_model.problem(inst, route, rep)] if rep.deficit > 0 else []
+    problems = [p for msgs in checks.values() for p in msgs]
+    return Simulation(feasible=not problems, model=model,
+                      max_segment=float(seg.max()) if len(seg) else 0.0,
+                      max_between_charges=rep.worst, deficit=rep.deficit, length=flown,
+                      soc=rep.soc, problems=tuple(problems),
+                      verified={k: not v for k, v in checks.items()})
 
 
-def _numbers(plan) -> list[str]:
+def _numbers(route, locations, length, legs, results) -> list[str]:
     """Every number the plan holds must be a finite number in the resolved range."""
-    out: list[str] = []
-    route = getattr(plan, "route", None)
     if route is None or not hasattr(route, "points"):
         return ["the plan has no route"]
-    arrays = {"route waypoint": route.points,
-              "location": getattr(plan, "locations", None)}
-    for what, arr in arrays.items():
+    out: list[str] = []
+    for what, arr in (("route waypoint", route.points), ("location", locations)):
         if arr is None:
             out.append(f"the plan has no {what}s")
             continue
@@ -156,32 +256,42 @@ def _numbers(plan) -> list[str]:
         elif len(arr) and np.abs(arr).max() > MAX_COORD:
             i = int(np.argmax(np.abs(arr).max(axis=1)))
             out.append(f"{what} {i} has coordinates out of range {tuple(arr[i].tolist())}")
-    length = getattr(plan, "length", None)
-    try:
-        ok = length is not None and not isinstance(length, bool) and np.isfinite(float(length))
-    except (TypeError, ValueError):
-        ok = False
-    if not ok:
+    if not is_finite_number(length):
         out.append(f"the plan's length {length!r} is not a finite number")
-    for stage, res in (getattr(plan, "results", None) or {}).items():
-        for field in ("cost", "bound"):
-            v = getattr(res, field, None)
-            if v is None:
-                continue
-            try:
-                fv = float(v)
-            except (TypeError, ValueError):
-                fv = float("nan")
-            if isinstance(v, bool) or not np.isfinite(fv):
-                out.append(f"the {stage} stage's {field} {v!r} is not a finite number")
+    if legs is not None:
+        arr = np.asarray(legs, dtype=float)
+        if arr.ndim != 1 or not np.isfinite(arr).all():
+            out.append("the energy stage's legs are not a list of finite numbers")
+    for stage, res in results.items():
+        for name in ("cost", "bound"):
+            v = getattr(res, name, None)
+            # a stage of a plan has a solution, so its cost is required; a bound is optional
+            if (v is not None or name == "cost") and not is_finite_number(v):
+                out.append(f"the {stage} stage's {name} {v!r} is not a finite number")
     return out
 
 
-def _results(plan, length: float) -> list[str]:
+def _legs(inst, route: Route, legs) -> list[str]:
+    """Each claimed leg must be the distance the route flies between its two visits."""
+    claimed = np.asarray(legs, dtype=float).reshape(-1)
+    flown = flown_legs(route)
+    if len(claimed) != len(flown):
+        return [f"the energy stage claims {len(claimed)} leg(s), the route flies {len(flown)} "
+                f"between its {len(flown) - 1 if len(flown) else 0} service visits and s"]
+    tol = np.array([length_tolerance(inst.budget, x) for x in flown])
+    off = np.abs(claimed - flown)
+    wrong = np.flatnonzero(~(off <= tol))
+    if not len(wrong):
+        return []
+    j = int(wrong[np.argmax(off[wrong])])
+    return [f"{len(wrong)} leg length(s) differ from the distance flown, worst: leg {j} is "
+            f"claimed {claimed[j]:.9g} long, the route flies {flown[j]:.9g}"]
+
+
+def _results(inst, results: dict, route: Route, locs: np.ndarray, order,
+             assignment) -> list[str]:
     """The stage results a plan carries must agree with its state and with each other."""
     out: list[str] = []
-    results = getattr(plan, "results", None) or {}
-    tol = 1e-9 * max(1.0, abs(length))
     for stage, res in results.items():
         cost, bound = getattr(res, "cost", None), getattr(res, "bound", None)
         if cost is not None and cost < 0:
@@ -191,20 +301,13 @@ def _results(plan, length: float) -> list[str]:
             out.append(f"the {stage} stage claims bound {float(bound)!r} above its cost {cost!r}")
     energy = results.get("energy")
     if energy is not None:
-        if abs(energy.cost - length) > tol:
-            out.append(f"the energy stage claims length {energy.cost:.9g}, the route is "
-                       f"{length:.9g} long")
-        legs = np.asarray(energy.legs, dtype=float)
-        if len(legs) and (abs(legs.sum() - length) > tol or (legs < 0).any()):
-            out.append(f"the energy stage's legs sum to {legs.sum():.9g}, the route is "
-                       f"{length:.9g} long")
         er = energy.route
-        if er is not None and (len(er) != len(plan.route)
-                               or not np.array_equal(er.points, plan.route.points)
-                               or not np.array_equal(er.codes, plan.route.codes)
-                               or not np.array_equal(er.indices, plan.route.indices)):
+        if er is not None and (len(er) != len(route)
+                               or not np.array_equal(er.points, route.points)
+                               or not np.array_equal(er.codes, route.codes)
+                               or not np.array_equal(er.indices, route.indices)):
             out.append("the energy stage's route differs from the plan's route")
-        if energy.order is not None and not _same(energy.order, plan.order):
+        if energy.order is not None and not _same(energy.order, order):
             out.append("the energy stage chose another order than the plan's order")
     cover = results.get("cover")
     moved = "relocate" in results
@@ -212,30 +315,28 @@ def _results(plan, length: float) -> list[str]:
         centres = np.asarray(cover.centres, dtype=float).reshape(-1, 2)
         radius = getattr(cover, "radius", None)
         # NaN is CoverResult's "not given" (a custom method may leave it out)
-        if radius is not None and not np.isnan(radius) and radius != plan.instance.radius:
+        if radius is not None and not np.isnan(radius) and radius != inst.radius:
             out.append(f"the cover stage was computed for radius {radius!r}, the instance's "
-                       f"is {plan.instance.radius!r}")
+                       f"is {inst.radius!r}")
         if cover.cost != len(centres):
             out.append(f"the cover stage claims {cover.cost!r} locations but holds "
                        f"{len(centres)}")
-        if not moved and not _same(centres, plan.locations):
+        if not moved and not _same(centres, locs):
             out.append("the cover stage's centres differ from the plan's locations")
-        if not moved and getattr(plan, "assignment", None) is not None and \
-                not _same(cover.assignment, plan.assignment):
+        if not moved and assignment is not None and not _same(cover.assignment, assignment):
             out.append("the cover stage's assignment differs from the plan's assignment")
     tour = results.get("tour")
-    if tour is not None and tour.order is not None:
-        order = np.asarray(tour.order)
-        pts = plan.points if hasattr(plan, "points") else None
-        if pts is not None and order.ndim == 1 and len(order) == len(pts) + 1 and \
-                order.min() >= 0 and order.max() < len(pts) and not moved:
-            cost = float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
-            if abs(cost - tour.cost) > 1e-9 * max(1.0, cost):
+    if tour is not None and tour.order is not None and not moved:
+        pts = np.vstack([np.asarray(inst.start, dtype=float).reshape(1, 2), locs])
+        if is_closed_order(tour.order, len(pts)):
+            o = np.asarray(tour.order)
+            cost = float(np.hypot(*np.diff(pts[o], axis=0).T).sum())
+            if abs(cost - tour.cost) > length_tolerance(inst.budget, cost):
                 out.append(f"the tour stage claims cost {tour.cost:.9g}, its order is "
                            f"{cost:.9g} long")
-            if (energy is None or energy.order is None) and not _same(order, plan.order):
+            if (energy is None or energy.order is None) and not _same(o, order):
                 out.append("the tour stage's order differs from the plan's order")
-        elif not moved:
+        else:
             out.append("the tour stage's order is not a closed tour over the plan's points")
     return out
 
@@ -245,36 +346,24 @@ def _same(a, b) -> bool:
     return a.shape == b.shape and np.array_equal(a, b)
 
 
-class _Trusted:
-    """A view of ``plan`` with its instance replaced by a trusted one."""
-
-    def __init__(self, plan, instance):
-        self._plan = plan
-        self.instance = instance
-
-    def __getattr__(self, name):
-        return getattr(self._plan, name)
-
-
 def _differences(claimed, trusted) -> list[str]:
     """The fields in which a plan's instance differs from the trusted one."""
     out = []
-    for field in ("radius", "budget", "reserve", "depot_charges"):
-        a, b = getattr(claimed, field, None), getattr(trusted, field, None)
+    for name in ("radius", "budget", "reserve", "depot_charges"):
+        a, b = getattr(claimed, name, None), getattr(trusted, name, None)
         if a != b:
-            out.append(f"the plan's instance has {field} = {a!r}, the trusted instance {b!r}")
-    for field in ("pois", "stations", "start"):
-        a, b = np.asarray(getattr(claimed, field)), np.asarray(getattr(trusted, field))
+            out.append(f"the plan's instance has {name} = {a!r}, the trusted instance {b!r}")
+    for name in ("pois", "stations", "start"):
+        a, b = np.asarray(getattr(claimed, name)), np.asarray(getattr(trusted, name))
         if a.shape != b.shape or not np.array_equal(a, b):
-            out.append(f"the plan's instance has other {field} than the trusted instance")
+            out.append(f"the plan's instance has other {name} than the trusted instance")
     return out
 
 
-def _order_problems(order, route, m: int) -> list[str]:
+def _order_problems(order, route: Route, m: int) -> list[str]:
     """The plan's order must be one closed tour over 0..m and the order the route serves."""
     order = np.asarray(order)
-    if not (order.ndim == 1 and len(order) == m + 2 and order[0] == 0 and order[-1] == 0
-            and np.array_equal(np.sort(order[:-1]), np.arange(m + 1))):
+    if not is_closed_order(order, m + 1):
         return [f"the plan's order is not a closed tour over the start and its {m} locations"]
     served = route.indices[route.mask(Kind.SERVICE)]
     if not np.array_equal(served, order[1:-1] - 1):
@@ -284,23 +373,25 @@ def _order_problems(order, route, m: int) -> list[str]:
     return []
 
 
-def _wp(route, t: int) -> str:
+def _wp(route: Route, t: int) -> str:
     w = route[t]
     return f"{w.kind.value} {w.index} ({w.x:.6g}, {w.y:.6g})"
 
 
-def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
-    """Structural checks that do not depend on the energy model."""
-    inst = plan.instance
-    route = plan.route
+def _structure(inst, route: Route, locs: np.ndarray, order) -> list[str]:
+    """Structural checks that depend on neither the energy model nor the POIs."""
     out: list[str] = []
+    if len(route) < 2:
+        out.append(f"the route has {len(route)} waypoint(s); it must leave s and return")
     if not len(route):
         return out
-    scale = coordinate_scale(pts, inst.pois)
-    close = 64 * np.finfo(float).eps * max(scale, 1.0)
+    pts = route.points
+    # from the instance, never from the route: a waypoint far away must not widen it
+    close = position_tolerance(inst)
     for t in (0, len(route) - 1):
         w = route[t]
-        if w.kind is not Kind.START or np.hypot(w.x - inst.start[0], w.y - inst.start[1]) > close:
+        if w.kind is not Kind.START or not (
+                np.hypot(w.x - inst.start[0], w.y - inst.start[1]) <= close):
             out.append(f"the route must {'start' if t == 0 else 'end'} at s, "
                        f"but waypoint {t} is {_wp(route, t)}")
     mid = np.flatnonzero(route.mask(Kind.START))
@@ -309,7 +400,6 @@ def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
         if (off > close).any():
             t = int(mid[np.argmax(off)])
             out.append(f"waypoint {t} claims to be the start but is {off.max():.3g} away from s")
-    locs = np.asarray(plan.locations).reshape(-1, 2)
     svc = np.flatnonzero(route.mask(Kind.SERVICE))
     idx = route.indices[svc]
     bad = (idx < 0) | (idx >= len(locs))
@@ -321,7 +411,7 @@ def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
     if (counts == 0).any():
         missing = np.flatnonzero(counts == 0)
         out.append(f"{len(missing)} service location(s) never visited, first: location "
-                   f"{int(missing[0])} {tuple(np.round(locs[missing[0]], 6))}")
+                   f"{int(missing[0])} {tuple(np.round(locs[missing[0]], 6).tolist())}")
     if (counts > 1).any():
         out.append(f"service location {int(np.flatnonzero(counts > 1)[0])} visited "
                    f"{int(counts.max())} times")
@@ -343,34 +433,36 @@ def _structure(plan, pts: np.ndarray, length: float) -> list[str]:
                 t = int(sta[np.argmax(off)])
                 out.append(f"waypoint {t} claims to be station {int(route.indices[t])} but is "
                            f"{off.max():.3g} away from it")
-    visited = pts[svc] if len(svc) else np.empty((0, 2))
+    if order is not None:
+        out += _order_problems(order, route, len(locs))
+    return out
+
+
+def _coverage(inst, route: Route, locs: np.ndarray, assignment) -> list[str]:
+    """Every POI within ``r`` of a visited service waypoint (and of its assigned location),
+    with the instance's tolerance."""
+    out: list[str] = []
+    scale = instance_scale(inst)
+    svc = route.mask(Kind.SERVICE) if len(route) else np.zeros(0, dtype=bool)
+    visited = route.points[svc]
     if len(visited) == 0:
         out.append(f"no service location is visited, so none of the {inst.n} POIs is served")
     else:
-        dist, _ = cKDTree(visited).query(inst.pois)
-        lim = inst.radius + coverage_tolerance(inst.radius, scale)
-        unserved = np.flatnonzero(dist > lim)
+        unserved, dist = uncovered(inst.pois, visited, inst.radius, scale=scale)
         if len(unserved):
             i = int(unserved[0])
             out.append(f"{len(unserved)} POI(s) not within r = {inst.radius:g} of a visited "
-                       f"location, first: POI {i} {tuple(np.round(inst.pois[i], 6))} at "
+                       f"location, first: POI {i} {tuple(np.round(inst.pois[i], 6).tolist())} at "
                        f"{dist[i]:.6g}")
-    order = getattr(plan, "order", None)
-    if order is not None:
-        out += _order_problems(order, route, len(locs))
-    assignment = getattr(plan, "assignment", None)
     if assignment is not None and len(locs):
         a = np.asarray(assignment)
         if a.shape != (inst.n,) or a.min() < 0 or a.max() >= len(locs):
             out.append(f"the plan's assignment does not map the {inst.n} POIs to its "
                        f"{len(locs)} locations")
         else:
-            off = np.hypot(*(inst.pois - locs[a]).T)
-            lim = inst.radius + coverage_tolerance(inst.radius, scale)
-            if (off > lim).any():
-                i = int(np.argmax(off))
+            far, off = uncovered(inst.pois, locs, inst.radius, scale=scale, assignment=a)
+            if len(far):
+                i = int(far[np.argmax(off[far])])
                 out.append(f"POI {i} is assigned to location {int(a[i])}, {off[i]:.6g} away, "
                            f"more than r = {inst.radius:g}")
-    if not np.isfinite(plan.length) or abs(length - plan.length) > 1e-9 * max(1.0, length):
-        out.append(f"the plan claims length {plan.length:.9g} but its route is {length:.9g} long")
     return out

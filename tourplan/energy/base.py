@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -15,7 +14,7 @@ from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
 from ..models import MODELS
-from ..simulate import simulate
+from ..simulate import simulate_route
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy"]
 
@@ -23,12 +22,13 @@ __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy"]
 
 def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarray, *,
                  name: str = "") -> None:
-    """The energy stage's check, by the independent simulator.
+    """The energy stage's check, by the independent simulator (:func:`simulate_route`).
 
     The route must start and end at ``s``, visit every location of ``points``
     once in the order flown (``result.order``, or ``order`` when the method kept
-    it), stop only at real stations, be ``cost`` long (legs summing to it), and
-    satisfy the result's energy model; otherwise MethodError lists what is wrong.
+    it), stop only at real stations, be ``cost`` long, each of its ``legs`` the
+    distance flown between the two visits it joins, and satisfy the result's
+    energy model; otherwise MethodError lists what is wrong.
     """
     who = f"energy method {name!r}"
     if result.model not in MODELS:
@@ -38,14 +38,11 @@ def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarr
         raise MethodError(f"{who} claims a solution ({result.status.value}) but returned no route")
     flown = order if result.order is None else result.order
     legs = np.asarray(result.legs, dtype=float)
-    if len(legs) != len(flown) - 1 or not np.isfinite(legs).all() or abs(
-            legs.sum() - result.cost) > 1e-9 * max(1.0, abs(result.cost)):
-        raise MethodError(f"{who}: its {len(legs)} leg lengths do not sum to its cost "
-                          f"{result.cost!r} over {len(flown) - 1} legs")
-    view = SimpleNamespace(instance=inst, locations=np.asarray(points)[1:], order=flown,
-                           route=result.route, length=result.cost, energy_model=result.model,
-                           assignment=None)
-    sim = simulate(view, result.model)
+    if len(legs) != len(flown) - 1:
+        raise MethodError(f"{who}: it returned {len(legs)} leg lengths for the "
+                          f"{len(flown) - 1} legs of its order")
+    sim = simulate_route(inst, np.asarray(points)[1:], flown, result.route, length=result.cost,
+                         model=result.model, legs=legs)
     if not sim.feasible:
         raise MethodError(f"{who} returned a route the {result.model} model rejects: "
                           + "; ".join(sim.problems))
