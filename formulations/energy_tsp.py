@@ -113,11 +113,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from tourplan.checks import is_closed_order
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
+from tourplan.models import MODELS
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
-from tourplan.models import MODELS
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of
@@ -146,8 +147,7 @@ def _check_order(order, p: int, name: str = "warm_start") -> np.ndarray | None:
     if order is None:
         return None
     o = np.asarray(order, dtype=np.intp).ravel()
-    if (len(o) != p + 1 or o[0] != 0 or o[-1] != 0
-            or not np.array_equal(np.sort(o[:-1]), np.arange(p))):
+    if not is_closed_order(o, p):
         raise ValueError(f"{name} must be a closed order over 0..{p - 1} starting and ending "
                          f"at 0, got {np.asarray(order).tolist()!r}")
     return o

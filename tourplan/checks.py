@@ -32,7 +32,7 @@ __all__ = ["check_time_limit", "MAX_TIME_LIMIT", "is_closed_order", "uncovered",
 
 MAX_TIME_LIMIT = 1e9  # seconds (~32 years): larger values are a unit mistake
 REL_TOL = 1e-9
-"""Relative slack between a length claimed and the length recomputed (see :func:`length_tolerance`)."""
+"""Relative slack between a claimed and a recomputed length (see :func:`length_tolerance`)."""
 
 
 def check_time_limit(value, name: str = "time_limit") -> float | None:

@@ -34,7 +34,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.distance import cdist
 
-
 __all__ = [
     "as_points",
     "as_point",

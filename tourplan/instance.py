@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import non_number
 from .errors import FormatError
 from .geometry import (
     as_point,
@@ -205,8 +206,9 @@ class Instance:
             if key in kwargs and not isinstance(kwargs[key], list):
                 raise FormatError(f"{where}: {key} must be an array, got "
                                   f"{type(kwargs[key]).__name__}")
-            if key in kwargs and _has_non_numbers(kwargs[key]):
-                raise FormatError(f"{where}: {key} must hold numbers only")
+            if key in kwargs and non_number(kwargs[key]) is not None:
+                raise FormatError(f"{where}: {key} must hold numbers only, got "
+                                  f"{key}{non_number(kwargs[key])}")
         for key in ("pois", "stations"):
             if key in kwargs and kwargs[key] == []:
                 kwargs[key] = np.empty((0, 2))
@@ -265,15 +267,3 @@ class Instance:
         budget = budget_pct / 100 * side * math.sqrt(2)
         name = f"paper n={n} B={budget_pct:g}% C={stations_pct:g}% seed={seed}"
         return cls(pois=pois, radius=radius, budget=budget, stations=stations, name=name)
-
-
-def _has_non_numbers(value) -> bool:
-    """True when a nested list holds anything but numbers (strings, booleans, None...)."""
-    stack = [value]
-    while stack:
-        v = stack.pop()
-        if isinstance(v, list):
-            stack.extend(v)
-        elif isinstance(v, bool) or not isinstance(v, (int, float)):
-            return True
-    return False

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import booleans_among_numbers
 from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
@@ -161,18 +162,11 @@ def _is_route_csv(path: Path) -> bool:
 
 def _no_booleans_among_numbers(data: Any, where: str) -> None:
     """A list that mixes numbers and booleans (``[0, true, 2]``) is a corrupted numeric array:
-    numpy would read ``true`` as 1 and no later check could tell."""
-    stack = [(data, "")]
-    while stack:
-        value, at = stack.pop()
-        if isinstance(value, dict):
-            stack.extend((v, f"{at}.{k}" if at else str(k)) for k, v in value.items())
-        elif isinstance(value, list):
-            kinds = {type(v) for v in value}
-            if bool in kinds and kinds & {int, float}:
-                raise FormatError(f"{where}: {at or 'the file'} mixes booleans with numbers")
-            stack.extend((v, f"{at}[{i}]") for i, v in enumerate(value)
-                         if isinstance(v, (list, dict)))
+    numpy would read ``true`` as 1 and no later check could tell
+    (:func:`tourplan.checks.booleans_among_numbers`)."""
+    at = booleans_among_numbers(data)
+    if at is not None:
+        raise FormatError(f"{where}: {at} mixes booleans with numbers")
 
 
 def _no_constant(name: str):

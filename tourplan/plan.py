@@ -234,15 +234,34 @@ class Plan:
         if not isinstance(stages, list):
             raise FormatError(f"{where}: stages must be a list")
         results: dict[str, Result] = {}
+        first: dict[str, int] = {}
         for t, entry in enumerate(stages):
+            at = f"{where}: stages[{t}]"
             if not isinstance(entry, dict) or entry.get("stage") not in _RESULT_TYPES:
-                raise FormatError(f"{where}: stages[{t}] must name a stage among "
-                                  f"{', '.join(_RESULT_TYPES)}")
+                got = entry.get("stage") if isinstance(entry, dict) else entry
+                raise FormatError(f"{at} must name a stage among {', '.join(_RESULT_TYPES)}, "
+                                  f"got {got!r:.60}")
             name = entry["stage"]
-            results[name] = _RESULT_TYPES[name].from_dict(entry.get("result"),
-                                                          where=f"{where}: stages[{t}]")
+            if name in first:
+                # a second entry would silently replace the first: which one was checked?
+                raise FormatError(f"{at}: a second {name!r} stage (the first is "
+                                  f"stages[{first[name]}]); a plan holds one result per stage")
+            first[name] = t
+            extra = sorted(set(entry) - {"stage", "result"})
+            if extra or "result" not in entry:
+                raise FormatError(f"{at} must hold 'stage' and 'result' only"
+                                  + (f", got {', '.join(map(repr, extra))}" if extra else
+                                     ", 'result' is missing"))
+            res = _RESULT_TYPES[name].from_dict(entry["result"], where=at)
+            if not res.status.has_solution:
+                raise FormatError(f"{at}: the {name} stage's status is {res.status.value!r}; "
+                                  f"every stage of a plan has a solution")
+            results[name] = res
         if "energy" not in results:
             raise FormatError(f"{where}: no energy stage result")
+        if results["energy"].model not in MODELS:
+            raise FormatError(f"{where}: stages[{first['energy']}]: unknown energy model "
+                              f"{results['energy'].model!r}; valid: {', '.join(MODELS.names())}")
         runtimes = data.get("runtimes", {})
         if not isinstance(runtimes, dict):
             raise FormatError(f"{where}: runtimes must be an object")

@@ -30,12 +30,11 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import math
 from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
 
-from .checks import check_time_limit
+from .checks import check_time_limit, is_finite_number
 from .errors import MethodError
 from .results import Result, Status, Stopwatch
 
@@ -203,20 +202,13 @@ def check_result_numbers(result: Result, who: str) -> None:
         raise MethodError(f"{who} returned status {result.status!r}, not a tourplan.Status")
     cost, bound = result.cost, result.bound
     if result.status.has_solution:
-        if not _finite_number(cost):
+        if not is_finite_number(cost):
             raise MethodError(f"{who} claims a solution ({result.status.value}) but its cost "
                               f"is {cost!r}")
         if cost < 0:
             raise MethodError(f"{who} returned a negative cost {cost!r}")
     if bound is not None:
-        if not _finite_number(bound):
+        if not is_finite_number(bound):
             raise MethodError(f"{who} returned bound {bound!r}; a bound must be a finite number")
         if result.status.has_solution and bound > cost + BOUND_TOL * max(1.0, abs(cost)):
             raise MethodError(f"{who} returned bound {bound!r} above its cost {cost!r}")
-
-
-def _finite_number(x) -> bool:
-    try:
-        return not isinstance(x, bool) and math.isfinite(float(x))
-    except (TypeError, ValueError):
-        return False

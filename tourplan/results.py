@@ -82,6 +82,7 @@ class Result:
     method: str = ""
 
     FORMAT = "tourplan.result"
+    _WITH_SOLUTION = ("cost",)  # fields a result with a solution must give (not null)
 
     @property
     def gap(self) -> float | None:
@@ -114,17 +115,30 @@ class Result:
         unknown = sorted(set(data) - names - {"format", "version"})
         if unknown:
             raise FormatError(f"{where}: unknown field(s) {', '.join(map(repr, unknown))}")
+        missing = sorted(f.name for f in fields(cls) if f.name not in data and _required(f))
+        if missing:
+            raise FormatError(f"{where}: missing field(s) {', '.join(map(repr, missing))}")
         kw = {}
-        for name in names & set(data):
-            value = data[name]
+        for f in fields(cls):
+            if f.name not in data:
+                continue
+            value = data[f.name]
+            if value is None and not _nullable(f):
+                raise FormatError(f"{where}: field {f.name!r} is null; it must be "
+                                  f"{_WHAT.get(f.name, 'an array')}")
             try:
-                kw[name] = _decode(cls, name, value)
+                kw[f.name] = _decode(cls, f.name, value)
             except (TypeError, ValueError, OverflowError) as exc:
                 if isinstance(exc, FormatError):
                     raise
-                raise FormatError(f"{where}: field {name!r}: {exc}") from None
-        if "cost" not in kw:
-            raise FormatError(f"{where}: missing field 'cost'")
+                raise FormatError(f"{where}: field {f.name!r}: {exc}") from None
+        status = kw.get("status", Status.FEASIBLE)
+        if status.has_solution:
+            # the solution's own fields may be null only in a result without a solution
+            for name in cls._WITH_SOLUTION:
+                if kw.get(name) is None:
+                    raise FormatError(f"{where}: field {name!r} is null, but status "
+                                      f"{status.value!r} claims a solution")
         try:
             return cls(**kw)
         except (TypeError, ValueError) as exc:
@@ -144,6 +158,25 @@ class Result:
 def _is_number(x) -> bool:
     return isinstance(x, (int, float, np.integer, np.floating, BoundResult)) and not isinstance(
         x, bool)
+
+
+_METADATA = ("runtime", "method", "status", "radius")
+"""Fields a result file may leave out (defaults: 0 s, no name, feasible, radius not given);
+every other field that cannot be None must be present."""
+
+_WHAT = {"status": "one of " + ", ".join(s.value for s in Status), "method": "a string",
+         "model": "a string", "runtime": "a number", "radius": "a number",
+         "pulled": "an integer", "dropped": "an integer", "iterations": "an integer",
+         "unservable": "a list of objects"}
+
+
+def _nullable(f) -> bool:
+    """A field whose type admits None (``float | None``; ``route``, None without a solution)."""
+    return "None" in str(f.type) or f.default is None
+
+
+def _required(f) -> bool:
+    return f.name not in _METADATA and not _nullable(f) or f.name == "cost"
 
 
 def _decode(cls, name: str, value):
@@ -286,6 +319,7 @@ class EnergyResult(Result):
     order: np.ndarray | None = None
 
     FORMAT = "tourplan.energy"
+    _WITH_SOLUTION = ("cost", "route")
 
     def __post_init__(self):
         object.__setattr__(self, "legs", _readonly(self.legs, float))

@@ -1,4 +1,5 @@
-"""JSON encoding shared by every type that saves itself (core: imports nothing of tourplan).
+"""JSON encoding shared by every type that saves itself (core: imports only the errors and
+:mod:`tourplan.checks`).
 
 Every saved object is a JSON object with a ``"format"`` (``"tourplan.instance"``,
 ``"tourplan.plan"``, ``"tourplan.cover"``...) and a ``"version"``; floats are
@@ -14,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from .checks import is_number, non_number
 from .errors import FormatError
 
 __all__ = ["to_jsonable", "check_header", "number", "decode_array", "FORMAT_VERSION"]
@@ -60,7 +62,7 @@ def number(value: Any, where: str, *, allow_none: bool = False) -> float | None:
     """A finite JSON number (not a boolean or a string), else FormatError naming ``where``."""
     if value is None and allow_none:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if not is_number(value):
         raise FormatError(f"{where} must be a number, got {value!r:.60}")
     try:
         x = float(value)
@@ -84,4 +86,8 @@ def decode_array(value: Any, *, integer: bool = False) -> np.ndarray:
                          else f"must hold numbers only, got {arr.dtype}")
     if arr.size and arr.dtype.kind == "f" and not np.isfinite(arr).all():
         raise ValueError("must hold finite numbers")
+    bad = non_number(value) if arr.size else None
+    if bad is not None:
+        # numpy reads [0, true, 2] as [0, 1, 2]: a boolean among numbers is a corruption
+        raise ValueError(f"must hold numbers only, got {bad}")
     return arr

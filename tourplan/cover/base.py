@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checks import uncovered
 from ..errors import MethodError
-from ..geometry import coordinate_scale, coverage_tolerance
+from ..geometry import coordinate_scale
 from ..registry import Registry
 from ..results import CoverResult
 
@@ -24,15 +25,13 @@ def check_cover(result: CoverResult, points: np.ndarray, radius: float, *, name:
         raise MethodError(f"{who} returned an invalid assignment")
     if result.cost != len(c):
         raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
-    diff = points - c[a]
-    d2 = np.einsum("ij,ij->i", diff, diff)
-    lim = radius + coverage_tolerance(radius, coordinate_scale(points, c))
-    bad = np.flatnonzero(d2 > lim * lim)
+    # the tolerance at the points' scale (trusted), not at the centres' (the method's output)
+    bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a)
     if len(bad):
         i = int(bad[0])
         raise MethodError(
             f"{who} left point {i} {tuple(points[i])} uncovered: "
-            f"{float(np.hypot(*diff[i])):.12g} from its centre, radius {radius!r}"
+            f"{float(dist[i]):.12g} from its centre, radius {radius!r}"
         )
 
 

@@ -10,10 +10,10 @@ from scipy.sparse.csgraph import shortest_path
 
 from ..errors import MethodError
 from ..geometry import distance_matrix
+from ..models import MODELS
 from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
-from ..models import MODELS
 from ..simulate import simulate_route
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy"]

@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checks import is_closed_order, uncovered
 from ..distances import tour_length
 from ..errors import InfeasibleError, MethodError
-from ..geometry import coordinate_scale, coverage_tolerance, distance_matrix
+from ..geometry import distance_matrix, instance_scale
 from ..registry import Registry
 from ..results import RelocateResult
 from .socp import Relocation, place, relocate, serviceability
@@ -33,14 +34,13 @@ def check_relocate(result: RelocateResult, inst, locations, assignment, order, *
         raise MethodError(f"{who} returned an assignment that does not map the {inst.n} POIs "
                           f"to its {len(X)} locations")
     m = len(X)
-    if not (len(o) == m + 2 and o[0] == 0 and o[-1] == 0
-            and np.array_equal(np.sort(o[:-1]), np.arange(m + 1))):
+    if not is_closed_order(o, m + 1):
         raise MethodError(f"{who} returned an order that is not a closed tour over its "
                           f"{m} locations")
-    lim = inst.radius + coverage_tolerance(inst.radius, coordinate_scale(inst.pois, X))
-    off = np.hypot(*(inst.pois - X[a]).T)
-    if (off > lim).any():
-        i = int(np.argmax(off))
+    # the tolerance at the instance's scale, not at the moved locations' (the method's output)
+    far, off = uncovered(inst.pois, X, inst.radius, scale=instance_scale(inst), assignment=a)
+    if len(far):
+        i = int(far[np.argmax(off[far])])
         raise MethodError(f"{who} moved location {int(a[i])} {off[i]:.6g} away from POI {i}, "
                           f"more than r = {inst.radius:g}")
 

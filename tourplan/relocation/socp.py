@@ -99,6 +99,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import is_closed_order
 from ..energy.leg import leg_matrix, route_legs
 from ..errors import InfeasibleError
 from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
@@ -182,9 +183,7 @@ def _validate(inst, locations, assignment, order, model, max_iter, tol):
         j = int(np.flatnonzero((a < 0) | (a >= m))[0])
         raise ValueError(f"assignment[{j}] = {int(a[j])} is not a location index in 0..{m - 1}")
     o = np.asarray(order)
-    ok = (o.ndim == 1 and len(o) == m + 2 and np.issubdtype(o.dtype, np.integer)
-          and o[0] == 0 and o[-1] == 0 and np.array_equal(np.sort(o[:-1]), np.arange(m + 1)))
-    if not ok:
+    if not is_closed_order(o, m + 1, integer=True):
         raise ValueError(f"order must be a closed tour over 0..{m} starting and ending at 0 "
                          f"({m + 2} entries), got {o.tolist()[:20]}")
     return X, a.astype(np.intp), o.astype(np.intp)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checks import is_closed_order
 from ..distances import rotate_to_zero, tour_length
 from ..errors import MethodError
 from ..registry import Registry
@@ -19,14 +20,7 @@ COST_RTOL = 1e-9
 def check_tour(order: np.ndarray, m: int, name: str = "") -> None:
     """Raise MethodError unless ``order`` is a closed Hamiltonian cycle on ``0..m-1`` from 0."""
     order = np.asarray(order)
-    ok = (
-        order.ndim == 1
-        and len(order) == m + 1
-        and order[0] == 0
-        and order[-1] == 0
-        and np.array_equal(np.sort(order[:-1]), np.arange(m))
-    )
-    if not ok:
+    if not is_closed_order(order, m):
         raise MethodError(
             f"tour method {name!r} returned an invalid tour {order.tolist()[:20]}..."
         )
