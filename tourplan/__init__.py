@@ -77,4 +77,9 @@ def __getattr__(name):
         import importlib
 
         return importlib.import_module(".plot", __name__)
+    if name == "check_bounds":
+        # a front end (it imports formulations): loaded on first use, like tp.plot
+        from .bounds import check_bounds
+
+        return check_bounds
     raise AttributeError(f"module 'tourplan' has no attribute {name!r}")

@@ -472,10 +472,74 @@ def cmd_check(args) -> int:
     for m, sim in sims.items():
         for problem in sim.problems:
             print(f"  {m}: {problem}")
+    bounds = None
+    if args.bounds:
+        from .bounds import check_bounds
+
+        bounds = check_bounds(p)
+    print()
+    print(claims_table(p, sims, model, bounds, args.instance))
     ok = sims[model].feasible
+    refuted = [b for b in bounds or () if b.verdict == "REFUTED"]
     print(f"verdict: {'feasible' if ok else 'INFEASIBLE'} in the {model} model"
-          + ("" if args.model else " (the plan's own)"))
-    return EXIT_OK if ok else EXIT_INFEASIBLE
+          + ("" if args.model else " (the plan's own)")
+          + (f"; {len(refuted)} bound or optimality claim(s) REFUTED" if refuted else ""))
+    return EXIT_OK if ok and not refuted else EXIT_INFEASIBLE
+
+
+CLAIM_LABELS = {"numbers": "numbers finite", "instance": "instance", "route": "route structure",
+                "coverage": "coverage (POIs within r)", "length": "length", "legs": "legs (each)",
+                "stages": "stage results agree"}
+
+
+def claims_table(p, sims, model: str, bounds, instance_path) -> str:
+    """What ``check`` verified and what it only read, one row per claim."""
+    from .simulate import CLAIMS
+
+    sim = sims[model]
+    rows = []
+    for key in CLAIMS:
+        if key == "energy":
+            for m, s in sims.items():
+                own = " (the plan's)" if m == p.energy_model else ""
+                held = s.verified.get("energy")
+                if held is None:
+                    verdict = "not checked (a number is not finite)"
+                elif m == p.energy_model:
+                    verdict = "verified" if held else "FAILED"
+                else:
+                    verdict = f"replayed: {'feasible' if held else 'infeasible'} (not claimed)"
+                rows.append((f"energy, {m} model{own}", verdict))
+            continue
+        held = sim.verified.get(key)
+        if held is None:
+            verdict = {"instance": "read, not verified (give --instance)",
+                       "legs": "not claimed", "stages": "no stage results"}.get(
+                key, "not checked (a number is not finite)")
+        else:
+            verdict = "verified" if held else "FAILED"
+            if key == "instance":
+                verdict += f" against {instance_path}"
+        rows.append((CLAIM_LABELS.get(key, key), verdict))
+    checked = {}
+    for b in bounds or ():
+        checked.setdefault(b.stage, []).append(b)
+    for stage, res in p.results.items():
+        claim = f"{stage}: status {res.status.value}" + (
+            "" if res.bound is None else f", bound {res.bound:.6g}")
+        if stage in checked:
+            for b in checked[stage]:
+                rows.append((f"{stage}: {b.claim}", f"{b.verdict}: {b.reason}"))
+        elif bounds is not None:
+            rows.append((claim, "nothing to re-derive (no bound, not claimed optimal)"))
+        else:
+            rows.append((claim, "read, not verified (--bounds re-derives what it can)"))
+    header = ("claim", "check")
+    widths = [max(len(r[0]) for r in [header, *rows])]
+    lines = [f"{header[0].ljust(widths[0])}  {header[1]}",
+             f"{'-' * widths[0]}  {'-' * 5}"]
+    lines += [f"{c.ljust(widths[0])}  {v}" for c, v in rows]
+    return "\n".join(lines)
 
 
 def cmd_export(args) -> int:
@@ -579,6 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("--instance", help="instance JSON to check the plan against (trusted)")
     ch.add_argument("--model", choices=("leg", "battery"),
                     help="model that decides the exit status (default the plan's own)")
+    ch.add_argument("--bounds", action="store_true",
+                    help="re-derive cheap bounds (packing, 1-tree) and a heuristic solution to "
+                         "verify or refute the stages' bounds and optimality claims")
     ch.set_defaults(func=cmd_check)
 
     dg = sub.add_parser("diagnose", help="which locations cannot be served, and the smallest "

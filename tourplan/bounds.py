@@ -1,0 +1,188 @@
+"""Re-derive what a plan's bounds and optimality claims can be checked against, cheaply.
+
+:func:`tourplan.simulate` verifies everything a plan claims about its route
+(coverage, structure, lengths, legs, energy) but only *reads* the stages'
+statuses and bounds: a heuristic result relabelled ``optimal`` with
+``bound = cost`` looks like any proven one.  :func:`check_bounds` re-derives,
+for each stage, a proven lower bound ``LB`` and (where a cheap heuristic
+gives one) a feasible solution of cost ``UB``, and says what they prove:
+
+- a claimed bound ``b`` (``b <= OPT``) is **verified** when ``b <= LB`` (then
+  ``b <= LB <= OPT``) and **refuted** when ``b > UB`` (a solution of cost
+  ``UB < b`` exists, so ``OPT <= UB < b``);
+- a claimed ``optimal`` status with cost ``c`` (``c = OPT``; ``c`` itself is a
+  verified feasible cost) is **verified** when ``c <= LB`` (then
+  ``OPT <= c <= LB <= OPT``) and **refuted** when ``UB < c``;
+- anything else is **not verified**: ``LB < b <= UB`` neither proves nor
+  refutes a bound, and a claimed optimum between ``LB`` and ``UB`` may or may
+  not be one.  A weak re-derived bound is no evidence against a claim.
+
+The re-derivations (each a few seconds at most, bounded by ``time_limit``):
+
+cover
+    ``LB``: the packing bound (POIs pairwise more than ``2 r`` apart,
+    ``formulations.disk_cover.lower_bound(method="packing")``);
+    ``UB``: FastCover++'s cover of the POIs.
+tour
+    Over the start and the locations the tour stage ordered (the cover's
+    centres when a relocation moved them afterwards): ``LB`` Held and Karp's
+    1-tree bound (``formulations.tsp.lower_bound(method="one-tree")``), ``UB``
+    a local-search tour.
+energy
+    ``LB``: the same 1-tree bound over the start and the plan's locations
+    (every route that starts at ``s``, visits every location and returns is
+    at least as long as the shortest tour through them, in every energy
+    model); no ``UB`` (a cheaper energy-feasible route is not cheap to find),
+    so an energy claim can be verified but not refuted here.
+
+This module is a front end (it imports :mod:`formulations`); the core never
+imports it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .checks import check_time_limit
+from .results import Status
+
+__all__ = ["BoundCheck", "check_bounds", "VERIFIED", "REFUTED", "NOT_VERIFIED"]
+
+VERIFIED, REFUTED, NOT_VERIFIED = "verified", "REFUTED", "not verified"
+_REL = 1e-9  # rounding slack of a re-derived bound / cost against a claimed one
+
+
+@dataclass(frozen=True)
+class BoundCheck:
+    """One claim of a stage, what was re-derived for it and the verdict.
+
+    Attributes
+    ----------
+    stage
+        The stage (``"cover"``, ``"tour"``, ``"energy"``).
+    claim
+        What the stage claims: ``"bound 12"`` or ``"optimal, cost 23"``.
+    verdict
+        :data:`VERIFIED`, :data:`REFUTED` or :data:`NOT_VERIFIED`.
+    reason
+        What the re-derived numbers prove (one line).
+    lower, upper
+        The re-derived lower bound and feasible cost (None where none).
+    """
+
+    stage: str
+    claim: str
+    verdict: str
+    reason: str
+    lower: float | None = None
+    upper: float | None = None
+
+    def __str__(self) -> str:
+        return f"{self.stage}: {self.claim}: {self.verdict} ({self.reason})"
+
+
+def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
+    """Check each stage's claimed bound and optimality against cheaply re-derived ones.
+
+    Parameters
+    ----------
+    plan
+        A :class:`~tourplan.plan.Plan` (check its route first with
+        :func:`tourplan.simulate`: the costs are taken as the plan's verified
+        ones).
+    time_limit
+        Seconds for each 1-tree bound (its value is valid when cut short).
+
+    Returns
+    -------
+    list of BoundCheck
+        One per claimed bound and per claimed ``optimal`` status (a stage that
+        claims neither has no entry).  See the module docstring for what each
+        verdict proves.
+    """
+    time_limit = check_time_limit(time_limit)
+    inst = plan.instance
+    out: list[BoundCheck] = []
+    start = np.asarray(inst.start, dtype=float).reshape(1, 2)
+    for stage, res in plan.results.items():
+        claims = _claims(res)
+        if not claims:
+            continue
+        if stage == "cover":
+            lower, lname, upper, uname = _cover(inst)
+        elif stage in ("tour", "energy"):
+            locs = plan.cover.centres if stage == "tour" and "relocate" in plan.results \
+                and plan.cover is not None else plan.locations
+            pts = np.vstack([start, np.asarray(locs, dtype=float).reshape(-1, 2)])
+            if stage == "tour" and len(res.order) != len(pts) + 1:
+                out += [BoundCheck(stage, c, NOT_VERIFIED, "the points it ordered are not in "
+                                   "the plan") for c, _ in claims]
+                continue
+            lower, lname = _one_tree(pts, time_limit)
+            upper, uname = _tour(pts) if stage == "tour" else (None, "")
+        else:
+            out += [BoundCheck(stage, c, NOT_VERIFIED, "no re-derivation for this stage")
+                    for c, _ in claims]
+            continue
+        for claim, value in claims:
+            out.append(_verdict(stage, claim, value, lower, lname, upper, uname,
+                                optimal=claim.startswith("optimal")))
+    return out
+
+
+def _claims(res) -> list[tuple[str, float]]:
+    claims = []
+    if res.bound is not None:
+        claims.append((f"bound {_num(res.bound)}", float(res.bound)))
+    if res.status is Status.OPTIMAL and res.cost is not None:
+        claims.append((f"optimal, cost {_num(res.cost)}", float(res.cost)))
+    return claims
+
+
+def _verdict(stage, claim, value, lower, lname, upper, uname, *, optimal) -> BoundCheck:
+    tol = _REL * max(1.0, abs(value))
+    what = "cost" if optimal else "bound"
+    if value <= lower + tol:
+        reason = (f"the {lname} {_num(lower)} >= the {what}"
+                  + (", so the cost is optimal" if optimal else ", so the bound holds"))
+        return BoundCheck(stage, claim, VERIFIED, reason, lower, upper)
+    if upper is not None and upper < value - tol:
+        reason = (f"{uname} found a solution of cost {_num(upper)} < the {what}, so "
+                  + ("the cost is not optimal" if optimal else "no lower bound above it holds"))
+        return BoundCheck(stage, claim, REFUTED, reason, lower, upper)
+    between = f"{lname} {_num(lower)}" + (f", {uname} {_num(upper)}" if upper is not None
+                                           else "")
+    return BoundCheck(stage, claim, NOT_VERIFIED,
+                      f"{between}: neither proves nor refutes it", lower, upper)
+
+
+def _cover(inst):
+    from formulations import disk_cover
+
+    from .cover import cover
+
+    lb = disk_cover.lower_bound(inst.pois, inst.radius, method="packing")
+    ub = cover(inst.pois, inst.radius, "fastcover++")
+    return float(lb.value), "packing bound", float(ub.cost), "fastcover++"
+
+
+def _one_tree(pts, time_limit):
+    from formulations import tsp
+
+    if len(pts) < 3:  # one location: the tour is there and back, exactly
+        return float(2 * np.hypot(*(pts[-1] - pts[0]))), "tour length"
+    lb = tsp.lower_bound(pts, method="one-tree", time_limit=time_limit)
+    return float(lb.value), "1-tree bound"
+
+
+def _tour(pts):
+    from .tour import tour
+
+    return float(tour(pts).cost), "local search"
+
+
+def _num(x) -> str:
+    x = float(x)
+    return f"{int(x)}" if x.is_integer() else f"{x:.6g}"
