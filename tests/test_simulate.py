@@ -114,3 +114,119 @@ def test_battery_counts_from_the_last_station():
 def test_unknown_model(paper_plan):
     with pytest.raises(ValueError, match="unknown energy model 'x'; valid: leg, battery"):
         tp.simulate(paper_plan, "x")
+
+
+# ----------------------------------------------------------------------- claims that cannot fool it
+def small_plan():
+    # s = (0, 0), two POIs, a custom cover at the POIs: a feasible leg-model plan
+    inst = tp.Instance(pois=[[3.0, 0.0], [0.0, 3.0]], radius=1.0, budget=20.0,
+                       stations=[[1.0, 1.0]])
+    cover = lambda pts, r: tp.CoverResult(cost=len(pts), centres=pts,  # noqa: E731
+                                          assignment=np.arange(len(pts)), radius=r)
+    return inst, tp.plan(inst, cover=cover)
+
+
+def moved(plan, dx, far=None):
+    """The plan with location 0 (and its waypoint) moved by ``dx``, optionally with an extra
+    ``start`` waypoint at ``far`` after s (the attack: a far coordinate widens a tolerance
+    that scales with the plan's own coordinates)."""
+    locs = np.array(plan.locations)
+    locs[0, 0] += dx
+    wps = [(w.kind, w.index, w.x + (dx if (w.kind is Kind.SERVICE and w.index == 0) else 0.0),
+            w.y) for w in plan.route]
+    if far is not None:
+        wps.insert(1, (Kind.START, 0, far, 0.0))
+    route = Route.from_waypoints(wps)
+    return plan.with_state(locations=locs, route=route, length=route.length)
+
+
+def test_a_far_waypoint_does_not_widen_the_coverage_tolerance():
+    inst, p = small_plan()
+    assert tp.simulate(p, instance=inst).feasible  # the same plan without the attack passes
+    for far in (9e11, None):
+        sim = tp.simulate(moved(p, 1.01, far), instance=inst)
+        # old code: with the 9e11 waypoint the tolerance was 64 eps 9e11 = 0.013 r, and the
+        # POI 1.01 r from its location was not reported
+        assert any("not within r" in msg for msg in sim.problems), (far, sim.problems)
+        assert any("assigned to location 0" in msg for msg in sim.problems), far
+        assert sim.verified["coverage"] is False
+    # a move inside the tolerance of the instance is no problem
+    assert tp.simulate(moved(p, 1e-12), instance=inst).verified["coverage"]
+
+
+def test_a_far_waypoint_does_not_widen_the_waypoint_tolerance():
+    inst, p = small_plan()
+    wps = [tuple(w) for w in p.route]
+    kind, idx, x, y = wps[1]
+    # the service waypoint 0.005 away from its location, and a far waypoint elsewhere
+    wps[1] = (kind, idx, x + 0.005, y)
+    wps.insert(2, (Kind.START, 0, 9e11, 0.0))
+    route = Route.from_waypoints(wps)
+    sim = tp.simulate(p.with_state(route=route, length=route.length), instance=inst)
+    assert any("claims to be service location" in msg for msg in sim.problems)
+
+
+def test_each_leg_is_checked(paper_plan):
+    legs = np.array(paper_plan.energy.legs)
+    assert len(legs) >= 3
+    # another split of the same sum: the total (and the length) still agree
+    legs[0] += 0.25
+    legs[1] -= 0.25
+    energy = dataclasses.replace(paper_plan.energy, legs=legs)
+    forged = dataclasses.replace(paper_plan, results={**paper_plan.results, "energy": energy})
+    sim = tp.simulate(forged)
+    assert not sim.feasible and sim.verified["legs"] is False
+    assert any("leg 0 is claimed" in msg or "leg 1 is claimed" in msg for msg in sim.problems)
+    assert tp.simulate(paper_plan).verified["legs"]
+
+
+def test_the_energy_stage_checks_each_leg():
+    from tourplan.energy.leg import route_legs
+
+    def reshuffled(inst, points, order):
+        res = route_legs(inst, points, order)
+        legs = np.array(res.legs)
+        legs[0], legs[-1] = legs[0] + 0.5, legs[-1] - 0.5
+        return dataclasses.replace(res, legs=legs)
+
+    reshuffled.model = "leg"
+    inst = tp.Instance.paper(n=40, budget_pct=10, stations_pct=7, seed=1)
+    with pytest.raises(tp.MethodError, match="leg length"):
+        tp.plan(inst, energy=reshuffled)
+
+
+def test_flown_legs_follow_the_service_visits():
+    from tourplan.simulate import flown_legs
+
+    p = line_plan(budget=6.0)  # s -> c -> v -> c -> s: two legs of 10
+    np.testing.assert_allclose(flown_legs(p.route), [10.0, 10.0])
+    np.testing.assert_allclose(flown_legs(p.route).sum(), p.length)
+
+
+def test_simulate_route_is_simulate_without_a_plan(paper_plan):
+    from tourplan.simulate import simulate_route
+
+    p = paper_plan
+    for model in ("leg", "battery"):
+        a = tp.simulate(p, model)
+        b = simulate_route(p.instance, p.locations, p.order, p.route, p.length, model=model,
+                           assignment=p.assignment, legs=p.energy.legs)
+        assert (a.feasible, a.length, a.deficit, a.problems) == \
+            (b.feasible, b.length, b.deficit, b.problems)
+        np.testing.assert_array_equal(a.soc, b.soc)
+    # the claims it was not given are not checked
+    bare = simulate_route(p.instance, p.locations, None, p.route)
+    assert bare.feasible and "legs" not in bare.verified and "length" not in bare.verified
+    wrong = np.array(p.locations)
+    wrong[0] += 5.0
+    assert not simulate_route(p.instance, wrong, p.order, p.route).feasible
+
+
+def test_verified_names_every_claim_checked(paper_plan):
+    from tourplan.simulate import CLAIMS
+
+    sim = tp.simulate(paper_plan, instance=paper_plan.instance)
+    assert set(sim.verified) == set(CLAIMS) and all(sim.verified.values())
+    assert "instance" not in tp.simulate(paper_plan).verified
+    nan = tp.simulate(paper_plan.with_state(length=float("nan")))
+    assert nan.verified == {"numbers": False}
