@@ -230,3 +230,50 @@ def test_verified_names_every_claim_checked(paper_plan):
     assert "instance" not in tp.simulate(paper_plan).verified
     nan = tp.simulate(paper_plan.with_state(length=float("nan")))
     assert nan.verified == {"numbers": False}
+
+
+def test_the_far_waypoint_attack_end_to_end(tmp_path, capsys):
+    """The attack of issue 16: a consistent plan file with an extra location at 9e11 (the
+    budget is large enough to fly there) hides a POI 1.01 r from its location; the old
+    ``tourplan check plan.json --instance inst.json`` exited 0."""
+    from tourplan.cli import main
+    from tourplan.energy.leg import route_legs
+    from tourplan.pipeline import State
+
+    inst = tp.Instance(pois=[[3.0, 0.0], [0.0, 3.0]], radius=1.0, budget=1e12)
+
+    def forged(x):
+        locs = np.array([[3.0 + x, 0.0], [0.0, 3.0], [9e11, 0.0]])
+        pts = np.vstack([inst.start, locs])
+        order = np.array([0, 3, 1, 2, 0])
+        energy = route_legs(inst, pts, order)
+        cover = tp.CoverResult(cost=3, centres=locs, assignment=np.array([0, 1]), radius=1.0,
+                               method="forged")
+        tour = tp.TourResult(cost=float(np.hypot(*np.diff(pts[order], axis=0).T).sum()),
+                             order=order, method="forged")
+        state = State(locations=locs, assignment=np.array([0, 1]), order=order,
+                      route=energy.route, length=energy.cost)
+        return tp.Plan(instance=inst, state=state,
+                       results={"cover": cover, "tour": tour, "energy": energy})
+
+    tp.save(inst, tmp_path / "inst.json")
+    for x, code in ((0.0, 0), (1.01, 3)):
+        tp.save(forged(x), tmp_path / "plan.json")
+        assert main(["check", str(tmp_path / "plan.json"), "--instance",
+                     str(tmp_path / "inst.json"), "--model", "leg"]) == code, x
+        out = capsys.readouterr().out
+        assert ("not within r" in out) == (code == 3)
+
+
+@given(st.data())
+def test_any_other_split_of_the_legs_is_flagged(paper_plan, data):
+    legs = np.array(paper_plan.energy.legs)
+    i, j = data.draw(st.lists(st.integers(0, len(legs) - 1), min_size=2, max_size=2,
+                              unique=True))
+    delta = data.draw(st.floats(1e-6, 1.0)) * min(legs[j], 1.0)
+    legs[i] += delta
+    legs[j] -= delta  # the same sum, to rounding
+    energy = dataclasses.replace(paper_plan.energy, legs=legs)
+    sim = tp.simulate(dataclasses.replace(paper_plan,
+                                          results={**paper_plan.results, "energy": energy}))
+    assert sim.verified["legs"] is False and not sim.feasible
