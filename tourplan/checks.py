@@ -144,14 +144,23 @@ def non_number(value) -> str | None:
     >>> non_number([[0.0, 1], [2, True]]), non_number([[0.0, 1]])
     ('[1][1] = True', None)
     """
-    stack = [(value, "")]
-    while stack:
-        v, at = stack.pop()
+    stack = [value]
+    while stack:  # fast pass (no paths): a plan file holds tens of thousands of numbers
+        v = stack.pop()
+        if type(v) is list:
+            stack.extend(v)
+        elif type(v) not in (int, float) and not is_number(v):
+            break
+    else:
+        return None
+    located = [(value, "")]
+    while located:
+        v, at = located.pop()
         if isinstance(v, list):
-            stack.extend((x, f"{at}[{i}]") for i, x in reversed(list(enumerate(v))))
+            located.extend((x, f"{at}[{i}]") for i, x in reversed(list(enumerate(v))))
         elif not is_number(v):
             return f"{at} = {_short(v)}" if at else _short(v)
-    return None
+    return None  # pragma: no cover (the fast pass found one)
 
 
 def booleans_among_numbers(data) -> str | None:
@@ -172,8 +181,10 @@ def booleans_among_numbers(data) -> str | None:
     return None
 
 
-def length_tolerance(budget: float, value: float) -> float:
+def length_tolerance(budget: float, value):
     """Slack between a claimed length and the recomputed one: :data:`REL_TOL` times the larger
     of the instance's budget and the length (relative to the instance, not to the plan's
-    own coordinates; a planner and a replay may sum the same segments in another order)."""
-    return REL_TOL * max(float(budget), abs(float(value)))
+    own coordinates; a planner and a replay may sum the same segments in another order).
+    ``value`` may be an array (one slack per length)."""
+    tol = REL_TOL * np.maximum(float(budget), np.abs(value))
+    return float(tol) if np.ndim(tol) == 0 else tol

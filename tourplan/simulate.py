@@ -278,7 +278,7 @@ def _legs(inst, route: Route, legs) -> list[str]:
     if len(claimed) != len(flown):
         return [f"the energy stage claims {len(claimed)} leg(s), the route flies {len(flown)} "
                 f"between its {len(flown) - 1 if len(flown) else 0} service visits and s"]
-    tol = np.array([length_tolerance(inst.budget, x) for x in flown])
+    tol = length_tolerance(inst.budget, flown)
     off = np.abs(claimed - flown)
     wrong = np.flatnonzero(~(off <= tol))
     if not len(wrong):
