@@ -26,7 +26,7 @@ from .results import (
     TourResult,
 )
 from .route import Kind, Route, Waypoint
-from .simulate import Simulation, simulate
+from .simulate import Simulation, simulate, simulate_route
 from .tour import TOUR_METHODS, tour
 
 __version__ = "0.1.0"
@@ -37,6 +37,7 @@ __all__ = [
     "tour",
     "plan",
     "simulate",
+    "simulate_route",
     "save",
     "load",
     "Plan",

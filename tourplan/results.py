@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .checks import is_number
 from .errors import FormatError
 from .route import Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
@@ -156,8 +157,7 @@ class Result:
 
 
 def _is_number(x) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating, BoundResult)) and not isinstance(
-        x, bool)
+    return is_number(x) or isinstance(x, BoundResult)
 
 
 _METADATA = ("runtime", "method", "status", "radius")
