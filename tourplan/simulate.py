@@ -6,6 +6,13 @@ the route's coordinates and the instance, and checks the route's structure
 ``r`` of a visited location, station waypoints at real stations) before it
 replays the energy.
 
+Every tolerance comes from the (trusted) instance: its coordinate scale
+(:func:`~tourplan.geometry.instance_scale`), radius and budget, never from the
+plan's own waypoints, so a far-away waypoint is just a long segment.  Each
+claim it checks is named in :data:`CLAIMS` and reported in
+:attr:`Simulation.verified`; :func:`simulate_route` is the same replay for a
+route without a plan (the energy stage's check uses it).
+
 The energy replay is the model's own (:meth:`tourplan.models.EnergyModel.replay`,
 one implementation for every model of :data:`tourplan.models.MODELS`): the leg
 model checks every straight segment against ``B``, the battery model the
@@ -99,7 +106,6 @@ class Simulation:
                 f"{self.max_segment:.3f}, most between charges {self.max_between_charges:.3f}, "
                 f"deficit {self.deficit:.3f}"
                 + "".join(f"\n  - {p}" for p in self.problems))
-
 
 
 def simulate(plan, model: str | EnergyModel | None = None, *, instance=None) -> Simulation:
