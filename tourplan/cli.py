@@ -12,7 +12,8 @@ paths are checked before any work.  Exit status (docs/cli.md):
     usage: unknown command or option, a missing argument (argparse)
 3
     infeasible: no plan exists in the energy model (``plan``), or the plan
-    replayed by ``check`` is infeasible or inconsistent
+    replayed by ``check`` is infeasible or inconsistent (``--bounds``: a
+    claimed bound or optimum refuted)
 4
     no solution within the time limit (``--time-limit`` too short)
 130
