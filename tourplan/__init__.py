@@ -27,7 +27,7 @@ from .results import (
     TourResult,
 )
 from .route import Kind, Route, Waypoint
-from .simulate import Simulation, simulate
+from .simulate import Simulation, simulate, simulate_route
 from .tour import TOUR_METHODS, tour
 
 __version__ = "0.1.0"
@@ -38,6 +38,7 @@ __all__ = [
     "tour",
     "plan",
     "simulate",
+    "simulate_route",
     "save",
     "load",
     "Plan",
@@ -81,4 +82,9 @@ def __getattr__(name):
         import importlib
 
         return importlib.import_module(".plot", __name__)
+    if name == "check_bounds":
+        # a front end (it imports formulations): loaded on first use, like tp.plot
+        from .bounds import check_bounds
+
+        return check_bounds
     raise AttributeError(f"module 'tourplan' has no attribute {name!r}")
