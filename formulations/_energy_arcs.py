@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tourplan.deadline import Deadline
 from tourplan.energy.base import station_graph
 from tourplan.geometry import distance_matrix
 from tourplan.route import Kind, Route
@@ -107,8 +108,15 @@ def _pareto(dep, length, arr):
     return keep
 
 
-def build_arcs(inst, points: np.ndarray) -> Arcs:
-    """The multigraph of the battery model over ``points`` (row 0 the start ``s``)."""
+def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Arcs:
+    """The multigraph of the battery model over ``points`` (row 0 the start ``s``).
+
+    ``deadline`` (a :class:`~tourplan.deadline.Deadline`) is checked once per
+    charging point while counting stops and once per tour point while
+    building the arcs; past it :class:`~tourplan.deadline.DeadlineExpired` is
+    raised (a partial multigraph would lose routes).
+    """
+    check = (lambda: None) if deadline is None else deadline.check
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     p = len(points)
     Q = inst.usable_budget
@@ -143,10 +151,12 @@ def build_arcs(inst, points: np.ndarray) -> Arcs:
         # number of stops on each shortest path between charging points
         hops = np.full((kc, kc), -1, np.int64)
         for a in range(kc):
+            check()
             for b in range(kc):
                 if np.isfinite(SP[a, b]):
                     hops[a, b] = len(graph.path(a, b))
     for u in range(p):
+        check()
         for v in range(p):
             if u == v:
                 continue

@@ -11,12 +11,12 @@ maximum flow, then on the integer solutions by their cycles.
 
 from __future__ import annotations
 
-import time
-
 import highspy
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_flow
+
+from tourplan.deadline import Deadline
 
 from ._energy_arcs import Arcs
 from ._highs import new_highs
@@ -31,7 +31,10 @@ _INF = highspy.kHighsInf
 class BatteryMILP:
     """The MILP over an arc set; ``run`` returns the best arcs found and the bound."""
 
-    def __init__(self, arcs: Arcs, p: int, log=None, symmetry: bool = True):
+    def __init__(self, arcs: Arcs, p: int, log=None, symmetry: bool = True,
+                 deadline: Deadline | None = None):
+        check = (lambda: None) if deadline is None else deadline.check
+        check()  # building the rows of a large multigraph takes a while: check between groups
         self.arcs, self.p = arcs, p
         self.log = log or (lambda msg: None)
         n = len(arcs)
@@ -57,12 +60,14 @@ class BatteryMILP:
         # g_a >= reach(u) x_a: the robot reached u from a charge at least that far away
         for a in np.flatnonzero((tail != 0) & (reach_tail > 0)).tolist():
             rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -reach_tail[a]])))
+        check()
         # g_a <= cap_a x_a: enough charge left for the arc's first stretch (and, for a
         # direct arc, for the way from its head to the nearest charge)
         cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
         cap = np.maximum(cap, 0.0)
         for a in np.flatnonzero(tail != 0).tolist():
             rows.append((-_INF, 0.0, np.array([n + a, a]), np.array([1.0, -cap[a]])))
+        check()
         # conservation at every location: leave with what was spent on arrival
         for v in range(1, p):
             out = np.flatnonzero(tail == v)
@@ -72,6 +77,7 @@ class BatteryMILP:
             val = np.concatenate([np.ones(len(out)), -np.ones(len(ind)), -arcs.length[ind],
                                   -arcs.arr[ins]])
             rows.append((0.0, 0.0, idx, val))
+        check()
         # every stretch between charges is <= Q: length <= Q (1 + number of stops)
         rows.append((-_INF, Q, xs, arcs.length - Q * arcs.stops))
         if p >= 3:
@@ -86,6 +92,7 @@ class BatteryMILP:
             out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
             rows.append((-_INF, -1.0, np.concatenate([out0, in0]),
                          np.concatenate([head[out0], -tail[in0]]).astype(float)))
+        check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
 
@@ -143,7 +150,7 @@ class BatteryMILP:
             sides.append(side)
         return sides
 
-    def lp_rounds(self, deadline: float, max_rounds: int = 200) -> float:
+    def lp_rounds(self, deadline: Deadline, max_rounds: int = 200) -> float:
         """Cut the LP relaxation until no connectivity cut is violated; its bound."""
         h = self.h
         n = self.n
@@ -152,10 +159,11 @@ class BatteryMILP:
         bound = -np.inf
         try:
             for rnd in range(max_rounds):
-                left = deadline - time.perf_counter()
-                if left <= 0:
+                if deadline.expired():
                     break
-                h.setOptionValue("time_limit", float(left))
+                left = deadline.limit()
+                if left is not None:
+                    h.setOptionValue("time_limit", float(left))
                 h.run()
                 if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
                     if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
@@ -199,7 +207,7 @@ class BatteryMILP:
         col[self.n + np.asarray(chosen, dtype=np.intp)] = energy
         self.h.setSolution(2 * self.n, np.arange(2 * self.n, dtype=np.int32), col)
 
-    def mip(self, deadline: float, interrupt: bool = False):
+    def mip(self, deadline: Deadline, interrupt: bool = False):
         """One MIP solve: ``(status, chosen arcs or None, dual bound, subtour sides seen)``.
 
         Every improving solution HiGHS finds is checked for subtours; their
@@ -207,10 +215,10 @@ class BatteryMILP:
         solve stops at the first improving solution that is not one cycle.
         """
         h = self.h
-        left = deadline - time.perf_counter()
-        if left <= 0:
+        if deadline.expired():
             return "time", None, -np.inf, []
-        h.setOptionValue("time_limit", float(left))
+        left = deadline.limit()
+        h.setOptionValue("time_limit", float("inf") if left is None else float(left))
         seen: list[np.ndarray] = []
         state = {"stop": False}
 

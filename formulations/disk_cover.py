@@ -52,6 +52,7 @@ from ._highs import new_highs, run_highs
 # this module and needs only numpy and highspy, which keeps its start-up near 0.2 s, not 0.7 s.
 if TYPE_CHECKING:
     from tourplan.cover.candidates import CandidateSet
+    from tourplan.deadline import Deadline
     from tourplan.results import BoundResult, CoverResult
 
 __all__ = ["solve", "lower_bound", "ilp", "candidates", "packing", "estimate_entries",
@@ -365,7 +366,7 @@ def _solve_hard(models, time_limit, threads, on_message) -> None:
             raise RuntimeError(f"HiGHS worker failed (exit {proc.returncode}):\n{tail}")
 
 
-def solve(points, radius: float, *, time_limit: float | None = None,
+def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
           threads: int | None = None, verbose: bool = False, **options) -> CoverResult:
     """The minimum number of radius-``radius`` disks covering ``points``, proven where possible.
 
@@ -388,7 +389,10 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     radius
         Disk radius ``r > 0``.
     time_limit
-        Wall-clock seconds for the whole call (None: no limit).  When it runs
+        Wall-clock seconds for the whole call (None: no limit), or a
+        :class:`~tourplan.deadline.Deadline` shared with the caller (checked
+        between the phases of the candidate build and before HiGHS; a string, NaN or ``<= 0`` is a
+        ValueError).  When it runs
         out, every component not yet proven keeps its best cover (at worst the
         greedy one) and its best bound (at worst the packing), and the result
         has status TIME_LIMIT; it never raises.  Under a time limit HiGHS runs
@@ -434,7 +438,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     """
     from tourplan.cover.candidates import build, csr_rows
     from tourplan.cover.greedy import greedy_cover
-    from tourplan.checks import check_time_limit
+    from tourplan.deadline import Deadline, DeadlineExpired
     from tourplan.results import CoverResult, Status
 
     t0 = time.perf_counter()
@@ -442,7 +446,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
     if unknown:
         raise TypeError(f"disk_cover.solve got unexpected option(s) {', '.join(sorted(unknown))}")
     pts, r = _validate(points, radius)
-    time_limit = check_time_limit(time_limit)
+    deadline = Deadline.of(time_limit)
 
     def log(msg: str) -> None:
         if verbose:
@@ -450,7 +454,7 @@ def solve(points, radius: float, *, time_limit: float | None = None,
                   flush=True)
 
     entries = estimate_entries(pts, r)
-    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+    left = deadline.limit()
     too_big = entries > MAX_ENTRIES
     too_slow = left is not None and entries * BUILD_RATE > BUILD_SHARE * left
     log(f"{len(pts)} points, about {entries:.3g} candidate-cover entries to build")
@@ -460,9 +464,13 @@ def solve(points, radius: float, *, time_limit: float | None = None,
                f"building about {entries:.3g} candidate-cover entries would take about "
                f"{entries * BUILD_RATE:.3g} s of the {left:.3g} s left")
         log(f"not building the candidates: {why}; returning a heuristic cover")
-        return _fallback(pts, r, t0, time_limit, log)
+        return _fallback(pts, r, t0, deadline, log)
 
-    cs = build(pts, r)
+    try:
+        cs = build(pts, r, deadline=deadline)
+    except DeadlineExpired:
+        log("the time limit passed while building the candidates; returning a heuristic cover")
+        return _fallback(pts, r, t0, deadline, log)
     log(f"{len(cs.centres)} candidates ({cs.n_generated} generated), "
         f"{cs.n_components} components")
     groups = cs.comp_points()
@@ -498,8 +506,8 @@ def solve(points, radius: float, *, time_limit: float | None = None,
         if msg.get("optimal") and sol is not None and len(sol) == len(best[k]):
             bounds[k] = len(best[k])
 
-    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
-    if models and (left is None or left > 0):
+    if models and not deadline.expired():
+        left = deadline.limit()
         log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); greedy "
             f"{sum(map(len, best))} disks, packing {int(bounds.sum())}")
         _solve_hard(models, left, threads, on_message)
@@ -539,7 +547,7 @@ def estimate_entries(points: np.ndarray, radius: float) -> float:
     return (n + 2 * p2) * (1 + 2 * p1 / n)
 
 
-def _fallback(pts, r, t0, time_limit, log) -> CoverResult:
+def _fallback(pts, r, t0, deadline, log) -> CoverResult:
     """FastCover++'s cover and, when its pairs fit, the packing bound, with status TIME_LIMIT."""
     from scipy.spatial import cKDTree
 
@@ -551,7 +559,7 @@ def _fallback(pts, r, t0, time_limit, log) -> CoverResult:
     uniq, tol = _distinct(pts, r)
     tree = cKDTree(uniq)
     n_pairs = (float(tree.count_neighbors(tree, 2.0 * (r + tol))) - len(uniq)) / 2
-    left = None if time_limit is None else time_limit - (time.perf_counter() - t0)
+    left = deadline.limit()
     # the packing is cheap (a pair query and a greedy pass): allowed within the slack too
     if n_pairs <= _MAX_PACKING_PAIRS and (left is None or n_pairs * 2e-7 < max(0.5 * left, 0.25)):
         bound = float(min(len(_packing_of(pts, r)), res.cost))
@@ -593,7 +601,7 @@ def _validate(points, radius) -> tuple[np.ndarray, float]:
     return pts, r
 
 
-def ilp(points: np.ndarray, radius: float, *, time_limit: float | None = None,
+def ilp(points: np.ndarray, radius: float, *, time_limit: float | Deadline | None = None,
         threads: int | None = None, verbose: bool = False) -> CoverResult:
     """The cover method ``"ilp"``: the minimum number of disks, by :func:`solve`.
 

@@ -89,7 +89,13 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
 
 Time limits return the best route and bound found (TIME_LIMIT, or
 NO_SOLUTION with ``route=None``); proven infeasibility is ``Status.INFEASIBLE``
-with ``route=None``.  Neither raises.
+with ``route=None``.  Neither raises.  One :class:`~tourplan.deadline.Deadline`
+covers the whole call: building the multigraph checks it once per tour point,
+the MILP's construction, every LP and MIP round and every move of the warm
+start's search check it too.  When it passes before the multigraph is complete
+the route is the fixed-order charging DP of :mod:`tourplan.energy.battery`
+over the candidate orders (cheap, milliseconds), with status TIME_LIMIT, or
+NO_SOLUTION when none of them can be charged.
 
 References
 ----------
@@ -106,13 +112,13 @@ problems", MIT Working Paper OR-078-78, 1978 (arc-based flow variables).
 from __future__ import annotations
 
 import dataclasses
-import math
-import time
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from tourplan.deadline import Deadline, DeadlineExpired
+from tourplan.energy.battery import BatteryContext, battery_plan
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
 from tourplan.results import EnergyResult, Status, Stopwatch
@@ -130,16 +136,6 @@ _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
-
-
-def _check_time_limit(time_limit) -> float:
-    try:
-        t = float(time_limit)
-    except (TypeError, ValueError):
-        raise ValueError(f"time_limit must be a finite number > 0, got {time_limit!r}") from None
-    if isinstance(time_limit, bool) or not math.isfinite(t) or t <= 0:
-        raise ValueError(f"time_limit must be a finite number > 0, got {time_limit!r}")
-    return t
 
 
 def _check_order(order, p: int, name: str = "warm_start") -> np.ndarray | None:
@@ -196,7 +192,7 @@ def _leg_route(inst, points, L, order) -> tuple[Route, np.ndarray]:
     return Route.from_waypoints(wps), np.array(legs, dtype=float)
 
 
-def _solve_leg(inst, points, time_limit, warm, seed, verbose, L=None):
+def _solve_leg(inst, points, deadline, warm, seed, verbose, L=None):
     """``(L, order, cost, bound, status)``: the exact TSP on the leg matrix ``L``."""
     p = len(points)
     if L is None:
@@ -221,7 +217,7 @@ def _solve_leg(inst, points, time_limit, warm, seed, verbose, L=None):
         warm = None
     D = np.where(finite, L.dist, M)
     np.fill_diagonal(D, 0.0)
-    res = tsp.solve(D, metric="precomputed", time_limit=time_limit, seed=seed,
+    res = tsp.solve(D, metric="precomputed", time_limit=deadline, seed=seed,
                     initial=None if warm is None else warm, verbose=verbose)
     order = np.asarray(res.order, dtype=np.intp)
     bound = None if res.bound is None else float(res.bound)
@@ -265,10 +261,10 @@ def _neighbours(order: np.ndarray):
 def _local_search(arcs, order, cost, chosen, deadline):
     """First-improvement descent with the fixed-order DP as the evaluator."""
     improved = True
-    while improved and time.perf_counter() < deadline:
+    while improved and not deadline.expired():
         improved = False
         for cand in _neighbours(np.asarray(order)):
-            if time.perf_counter() >= deadline:
+            if deadline.expired():
                 break
             got = charge_order(arcs, cand)
             if got is not None and got[0] < cost - 1e-9 * max(1.0, cost):
@@ -291,7 +287,7 @@ def _nearest_neighbour(D: np.ndarray) -> np.ndarray:
     return np.array([*order, 0], dtype=np.intp)
 
 
-def _cheapest_insertion(arcs, p: int, D: np.ndarray, deadline: float):
+def _cheapest_insertion(arcs, p: int, D: np.ndarray, deadline: Deadline):
     """Insert the locations one by one where the fixed-order DP grows the route least.
 
     Dropping a location from a battery-feasible route keeps it feasible (the
@@ -304,7 +300,7 @@ def _cheapest_insertion(arcs, p: int, D: np.ndarray, deadline: float):
         v += 1
         best = None
         for pos in range(1, len(order)):
-            if time.perf_counter() >= deadline:
+            if deadline.expired():
                 return None
             cand = order[:pos] + [v] + order[pos:]
             got = charge_order(arcs, cand)
@@ -335,7 +331,7 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
     best = _local_search(arcs, order, cost, chosen, deadline)
     cur = best
     for _ in range(kicks if len(order) > 3 else 0):
-        if time.perf_counter() >= deadline:
+        if deadline.expired():
             break
         cand = _perturb(cur[0], rng)
         got = charge_order(arcs, cand)
@@ -349,10 +345,35 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
     return best
 
 
-def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
-    """``(arcs, order, arcs chosen, bound, status)``: leg bound, warm start, then the MILP."""
-    t0 = time.perf_counter()
-    deadline = t0 + time_limit
+def _part(deadline: Deadline, share: float, cap: float | None = None) -> Deadline:
+    """A child of ``deadline`` with ``share`` of its limit (at most ``cap`` seconds)."""
+    if not deadline.limited:
+        return deadline if cap is None else deadline.child(cap)
+    seconds = share * deadline.time_limit if cap is None else min(share * deadline.time_limit,
+                                                                   cap)
+    return deadline.child(max(seconds, 1e-3))
+
+
+def _fixed_order_fallback(inst, points, candidates):
+    """The shortest fixed-order charging plan (:mod:`tourplan.energy.battery`'s DP) over the
+    candidate orders: ``(order, (route, legs))`` or None when none can be charged."""
+    ctx = BatteryContext(inst, points)
+    best = None
+    for cand in candidates:
+        if cand is None:
+            continue
+        cand = np.asarray(cand, dtype=np.intp)
+        total, _, _, failed = ctx.solve(cand)
+        if failed < 0 and (best is None or total < best[0]):
+            best = (total, cand)
+    if best is None:
+        return None
+    plan = battery_plan(ctx, best[1])
+    return best[1], (plan.route, np.asarray(plan.legs, dtype=float))
+
+
+def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
+    """``(order, (route, legs) or None, bound, status)``: leg bound, warm start, then the MILP."""
     p = len(points)
     Q = inst.usable_budget
     # the leg model with hops <= Q over the same charging points relaxes the battery model
@@ -360,18 +381,34 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     relaxed = inst.replace(budget=Q, reserve=0.0, stations=cxy)
     Lq = leg_matrix(relaxed, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
-        return None, None, None, None, Status.INFEASIBLE
-    arcs = build_arcs(inst, points)
-    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations), "
-        f"{time.perf_counter() - t0:.2f} s")
+        return None, None, None, Status.INFEASIBLE
+    try:
+        arcs = build_arcs(inst, points, deadline=deadline)
+    except DeadlineExpired:
+        # no multigraph in time: the fixed-order DP of the candidate orders, no bound
+        log("the time limit passed while building the arcs; fixed-order charging instead")
+        got = _fixed_order_fallback(inst, points, (warm, _nearest_neighbour(Lq.dist)))
+        if got is None:
+            return None, None, None, Status.NO_SOLUTION
+        return got[0], got[1], None, Status.TIME_LIMIT
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
     # every point needs an arc in and out
     if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
             np.bincount(arcs.head, minlength=p) == 0).any():
-        return None, None, None, None, Status.INFEASIBLE
-    _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, 0.2 * time_limit, warm, seed,
-                                               False, L=Lq)
+        return None, None, None, Status.INFEASIBLE
+    lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
+    if not deadline.expired():
+        _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
+                                                   seed, False, L=Lq)
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
+
+    def done(best, bound, status=None):
+        if best is None:
+            return None, None, (bound if np.isfinite(bound) else None), Status.NO_SOLUTION
+        bound = float(bound) if np.isfinite(bound) else None
+        return (best[1], route_of(arcs, best[1], best[2]), bound,
+                status or _status(best[0], bound))
 
     best = None  # (cost, order, chosen)
     for cand in (lorder, warm, _nearest_neighbour(Lq.dist)):
@@ -381,20 +418,24 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
         if got is not None and (best is None or got[0] < best[0]):
             best = (got[0], np.asarray(cand, dtype=np.intp), got[1])
     if best is None:
-        ins = _cheapest_insertion(arcs, p, Lq.dist, t0 + 0.1 * time_limit)
+        ins = _cheapest_insertion(arcs, p, Lq.dist, _part(deadline, 0.1))
         if ins is not None:
             best = (ins[1], ins[0], ins[2])
     if best is not None:
-        ls_deadline = min(deadline, time.perf_counter()
-                          + min(0.1 * time_limit, _SEARCH_SECONDS_PER_POINT2 * p * p))
-        order, cost, chosen = _iterated_search(arcs, best[1], best[0], best[2], ls_deadline,
-                                               kicks=_KICKS_PER_POINT * p, seed=seed)
+        order, cost, chosen = _iterated_search(
+            arcs, best[1], best[0], best[2],
+            _part(deadline, 0.1, _SEARCH_SECONDS_PER_POINT2 * p * p),
+            kicks=_KICKS_PER_POINT * p, seed=seed)
         best = (cost, order, chosen)
         log(f"heuristic {cost:.6g}")
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
-        return arcs, best[1], best[2], leg_bound, Status.OPTIMAL
-
-    milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY)
+        return done(best, leg_bound, Status.OPTIMAL)
+    if deadline.expired():
+        return done(best, leg_bound)
+    try:
+        milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY, deadline=deadline)
+    except DeadlineExpired:
+        return done(best, leg_bound)
     if _SYMMETRY and best is not None and best[1][1] > best[1][-2]:
         back = best[1][::-1].copy()
         got = charge_order(arcs, back)
@@ -403,7 +444,7 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
     bound = leg_bound
     lp = milp.lp_rounds(deadline)
     if lp == np.inf:
-        return arcs, None, None, None, Status.INFEASIBLE
+        return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
     while True:
         if best is not None:
@@ -411,7 +452,7 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
         kind, chosen, mbound, seen = milp.mip(deadline, interrupt=_INTERRUPT)
         if kind == "infeasible":
             if best is None:
-                return arcs, None, None, None, Status.INFEASIBLE
+                return None, None, None, Status.INFEASIBLE
             # the incumbent satisfies every row, so this is solver trouble: stop honestly
             break
         bound = max(bound, mbound)
@@ -430,14 +471,10 @@ def _solve_battery(inst, points, time_limit, warm, seed, verbose, log):
         log(f"MIP {kind}: bound {mbound:.6g}, {added} cut(s)")
         if kind == "optimal" and one_cycle:
             break
-        if kind in ("optimal", "interrupted") and added and time.perf_counter() < deadline:
+        if kind in ("optimal", "interrupted") and added and not deadline.expired():
             continue
         break
-    if best is None:
-        return arcs, None, None, (bound if np.isfinite(bound) else None), Status.NO_SOLUTION
-    cost = best[0]
-    bound = float(bound) if np.isfinite(bound) else None
-    return arcs, best[1], best[2], bound, _status(cost, bound)
+    return done(best, bound)
 
 
 def _order_of(arcs, chosen) -> np.ndarray:
@@ -453,7 +490,7 @@ def _order_of(arcs, chosen) -> np.ndarray:
 # public API
 
 
-def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
+def solve(inst, locations, model: str = "battery", time_limit: float | Deadline | None = 60, *,
           warm_start=None, seed=0, verbose: bool = False) -> EnergyResult:
     """Shortest energy-feasible route through ``locations``, proven optimal or infeasible.
 
@@ -467,8 +504,10 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
     model
         ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
     time_limit
-        Seconds (finite, > 0).  When hit, the best route and bound found are
-        returned (status TIME_LIMIT, or NO_SOLUTION with ``route=None``).
+        Seconds (finite, > 0) for the whole call, a
+        :class:`~tourplan.deadline.Deadline` shared with the caller.  When hit, the best route and bound found are returned (status
+        TIME_LIMIT, or NO_SOLUTION with ``route=None``).  A string, NaN or a
+        value ``<= 0`` is a ValueError (:func:`tourplan.checks.check_time_limit`).
     warm_start
         Optional closed order over ``0..m`` (0 the start, ``i`` the location
         ``i - 1``) to start from.
@@ -491,7 +530,10 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
     """
     if model not in MODELS:
         raise ValueError(f"unknown model {model!r}; valid: {', '.join(MODELS)}")
-    time_limit = _check_time_limit(time_limit)
+    if time_limit is None:
+        raise ValueError("time_limit must be a finite number of seconds > 0 or a Deadline, "
+                         "got None (the exact solve always has a limit)")
+    deadline = Deadline.of(time_limit)
     locations = as_points(locations, "locations")
     points = np.vstack([inst.start[None, :], locations])
     p = len(points)
@@ -507,15 +549,14 @@ def solve(inst, locations, model: str = "battery", time_limit: float = 60, *,
             res = EnergyResult(cost=0.0, bound=0.0, status=Status.OPTIMAL, route=route,
                                legs=np.zeros(1), model=model, order=np.zeros(2, np.intp))
         elif model == "leg":
-            L, order, cost, bound, status = _solve_leg(inst, points, time_limit, warm, seed,
+            L, order, cost, bound, status = _solve_leg(inst, points, deadline, warm, seed,
                                                        verbose)
             res = _result(model, order, bound, status,
                           None if order is None else _leg_route(inst, points, L, order))
         else:
-            arcs, order, chosen, bound, status = _solve_battery(inst, points, time_limit, warm,
-                                                                seed, verbose, log)
-            res = _result(model, order, bound, status,
-                          None if order is None else route_of(arcs, order, chosen))
+            order, built, bound, status = _solve_battery(inst, points, deadline, warm, seed,
+                                                         verbose, log)
+            res = _result(model, order, bound, status, built)
     return dataclasses.replace(res, runtime=sw.elapsed, method=f"exact-{model}")
 
 
@@ -536,7 +577,8 @@ def _result(model, order, bound, status, built) -> EnergyResult:
                         model=model, order=order)
 
 
-def exact_leg(inst, points, order, *, time_limit: float = 60.0, seed=0) -> EnergyResult:
+def exact_leg(inst, points, order, *, time_limit: float | Deadline = 60.0,
+              seed=0) -> EnergyResult:
     """Energy method ``"exact-leg"``: the leg model's optimum, ``order`` as the warm start.
 
     ``points`` is ``(m + 1, 2)`` (row 0 the start), ``order`` a closed order
@@ -546,7 +588,8 @@ def exact_leg(inst, points, order, *, time_limit: float = 60.0, seed=0) -> Energ
     return solve(inst, points[1:], "leg", time_limit, warm_start=order, seed=seed)
 
 
-def exact_battery(inst, points, order, *, time_limit: float = 60.0, seed=0) -> EnergyResult:
+def exact_battery(inst, points, order, *, time_limit: float | Deadline = 60.0,
+                  seed=0) -> EnergyResult:
     """Energy method ``"exact-battery"``: the battery model's optimum, ``order`` as the warm start.
 
     ``points`` is ``(m + 1, 2)`` (row 0 the start), ``order`` a closed order

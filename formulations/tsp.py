@@ -47,7 +47,6 @@ Problem: A Computational Study, Princeton University Press, 2006.
 from __future__ import annotations
 
 import math
-import time
 
 import highspy
 import numba
@@ -55,8 +54,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
 
+from tourplan.deadline import Deadline
 from tourplan.distances import cycle_from_edges, distances, tour_length
-from tourplan.checks import check_time_limit
 from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
@@ -99,8 +98,11 @@ def _round_bound(bound: float, integral: bool, scale: float) -> float:
     return float(math.ceil(bound - 1e-6 * max(1.0, scale)))
 
 
-def _remaining(deadline: float | None) -> float | None:
-    return None if deadline is None else deadline - time.perf_counter()
+def _share(deadline: Deadline, fraction: float) -> Deadline:
+    """A child deadline with ``fraction`` of what is left (the deadline itself when unlimited)."""
+    if not deadline.limited:
+        return deadline
+    return deadline.child(max(fraction * deadline.remaining(), 1e-3))
 
 
 # ---------------------------------------------------------------------------
@@ -113,7 +115,7 @@ def _components(m: int, ei, ej, x) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
-def _min_cuts(m: int, ei, ej, x, deadline: float | None = None) -> list[np.ndarray]:
+def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None) -> list[np.ndarray]:
     """Source sides of the m - 1 minimum cuts of Gusfield's flow-equivalent tree.
 
     Capacities are ``x`` scaled to integers (scipy's max-flow needs them); the
@@ -130,7 +132,7 @@ def _min_cuts(m: int, ei, ej, x, deadline: float | None = None) -> list[np.ndarr
     parent = np.zeros(m, dtype=np.intp)
     sides = []
     for s in range(1, m):
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline is not None and deadline.expired():
             break
         t = int(parent[s])
         res = maximum_flow(g, s, t, method="dinic")
@@ -225,11 +227,12 @@ class _SubtourLP:
 
     # -- solving
 
-    def solve_lp(self, time_limit: float | None) -> bool:
-        if time_limit is not None:
-            if time_limit <= 0:
-                return False
-            self.h.setOptionValue("time_limit", float(time_limit))
+    def solve_lp(self, deadline: Deadline) -> bool:
+        if deadline.expired():
+            return False
+        left = deadline.limit()
+        if left is not None:
+            self.h.setOptionValue("time_limit", float(left))
         self.h.run()
         if self.h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return False
@@ -261,7 +264,7 @@ class _SubtourLP:
         bound = 2.0 * u.sum() + cut_term + float(neg)
         return R, bound
 
-    def separate(self, deadline: float | None = None) -> int:
+    def separate(self, deadline: Deadline | None = None) -> int:
         """Add violated subtour cuts for the current LP solution; return how many."""
         m, x = self.m, self.x
         ncomp, labels = _components(m, self.ei, self.ej, x)
@@ -276,7 +279,7 @@ class _SubtourLP:
                 added += self.add_cut(side)
         return added
 
-    def run(self, deadline: float | None = None, max_price: int | None = None) -> bool:
+    def run(self, deadline: Deadline | None = None, max_price: int | None = None) -> bool:
         """Cut and price until the LP over all edges satisfies every subtour constraint.
 
         Returns True when converged (``self.bound`` is then the Held-Karp bound),
@@ -285,15 +288,16 @@ class _SubtourLP:
         m = self.m
         max_price = max_price or 5 * m
         iu = np.triu_indices(m, 1)
+        deadline = Deadline.of(deadline)
         while True:
-            if not self.solve_lp(_remaining(deadline)):
+            if not self.solve_lp(deadline):
                 if self.x is not None:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
             if self.separate(deadline):
                 continue
-            if deadline is not None and time.perf_counter() > deadline:
+            if deadline.expired():
                 self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
             R, bound = self.reduced_costs()
@@ -366,7 +370,7 @@ def _one_tree(D, pi):
 
 
 def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = None,
-                    patience: int = 30, deadline: float | None = None) -> float:
+                    patience: int = 30, deadline: Deadline | None = None) -> float:
     """Held-Karp's Lagrangian bound ``max_pi L(pi)`` by subgradient steps.
 
     Polyak steps ``t = lam (U - L) / |d|^2`` towards the upper bound ``U``
@@ -398,7 +402,7 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
                 pi = best_pi
                 g_prev = np.zeros(m)
                 continue
-        if lam < 1e-5 or (deadline is not None and time.perf_counter() > deadline):
+        if lam < 1e-5 or (deadline is not None and deadline.expired()):
             break
         direction = 0.7 * g + 0.3 * g_prev
         g_prev = g
@@ -411,14 +415,14 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
 # public API
 
 
-def _heuristic(D: np.ndarray, seed, initial, time_limit: float | None) -> np.ndarray:
+def _heuristic(D: np.ndarray, seed, initial, time_limit: Deadline | None) -> np.ndarray:
     start = "greedy" if initial is None else initial
     m = len(D)
     return improve(D, start, kicks=min(20 * m, 50000), seed=seed, time_limit=time_limit)
 
 
 def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
-                time_limit: float | None = None, seed=0) -> BoundResult:
+                time_limit: float | Deadline | None = None, seed=0) -> BoundResult:
     """A proven lower bound on the shortest tour through ``X``.
 
     Parameters
@@ -434,7 +438,8 @@ def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
         ``"precomputed"``; None reads a square input with more than two columns as a
         matrix, anything else as points.
     time_limit
-        Seconds; when hit, the best bound proven so far is returned (still valid).
+        Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller;
+        when hit, the best bound proven so far is returned (still valid).
     seed
         Accepted for a signature like :func:`solve`'s; unused, since the
         heuristic tour that provides the initial LP columns / the subgradient
@@ -449,20 +454,19 @@ def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
     """
     if method not in LOWER_BOUNDS:
         raise ValueError(f"unknown lower-bound method {method!r}; valid: {', '.join(LOWER_BOUNDS)}")
-    time_limit = check_time_limit(time_limit)
+    deadline = Deadline.of(time_limit)
     with Stopwatch() as sw:
-        value, complete = _lower_bound(X, method, metric, time_limit)
+        value, complete = _lower_bound(X, method, metric, deadline)
     return BoundResult(value=value, method=method, runtime=sw.elapsed,
                        status=Status.OPTIMAL if complete else Status.TIME_LIMIT)
 
 
-def _lower_bound(X, method, metric, time_limit) -> tuple[float, bool]:
+def _lower_bound(X, method, metric, deadline: Deadline) -> tuple[float, bool]:
     D = _matrix(X, metric)
     m = len(D)
     small = trivial_tour(D)
     if small is not None:
         return tour_length(D, small), True
-    deadline = None if time_limit is None else time.perf_counter() + float(time_limit)
     integral = _is_integral(D)
     order = improve(D, "greedy", kicks=0)
     if method == "one-tree":
@@ -473,7 +477,7 @@ def _lower_bound(X, method, metric, time_limit) -> tuple[float, bool]:
         value = lp.bound
         if not np.isfinite(value):
             value = 0.0
-    complete = deadline is None or time.perf_counter() < deadline
+    complete = not deadline.expired()
     return _round_bound(value, integral, float(D.max()) if m else 1.0), complete
 
 
@@ -524,10 +528,10 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     seen_cuts: set[bytes] = {np.packbits(s).tobytes() for s in lp.cuts}
     use_hint = True
     while True:
-        left = _remaining(deadline)
+        if deadline.expired():
+            return best_order, best, bound, False
+        left = deadline.limit()
         if left is not None:
-            if left <= 0:
-                return best_order, best, bound, False
             h.setOptionValue("time_limit", float(left))
         hint = np.zeros(n)
         for u, v in zip(best_order[:-1].tolist(), best_order[1:].tolist(), strict=True):
@@ -587,7 +591,7 @@ def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return cycle_from_edges(m, a, b)
 
 
-def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed=0,
+def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None = None, seed=0,
           initial=None, verbose: bool = False, **options) -> TourResult:
     """Shortest tour through ``X``, proven optimal unless the time limit stops it.
 
@@ -597,8 +601,10 @@ def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed
         ``(m, 2)`` points (index 0 is the start) or an ``(m, m)`` symmetric
         distance matrix.
     time_limit
-        Seconds.  When hit, the best tour and the best bound proven so far are
-        returned with status TIME_LIMIT (never an exception).
+        Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller
+        (checked in every cut round and MIP round).  When hit, the best tour and
+        the best bound proven so far are returned with status TIME_LIMIT (never
+        an exception).  A string, NaN or a value ``<= 0`` is a ValueError.
     metric
         ``"euclidean"``, ``"tsplib"`` (nint of Euclidean) or ``"precomputed"``;
         None reads a square input with more than two columns as a matrix,
@@ -630,10 +636,9 @@ def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed
         if verbose:
             print(f"[tsp.solve {sw.now:7.2f}s] {msg}")
 
-    time_limit = check_time_limit(time_limit)
+    deadline = Deadline.of(time_limit)
     with Stopwatch() as sw:
         D = _matrix(X, metric)
-        deadline = None if time_limit is None else time.perf_counter() + time_limit
         small = trivial_tour(D)
         if small is not None:
             res = make_result(D, small, "exact", status=Status.OPTIMAL, bound=tour_length(D, small))
@@ -646,9 +651,8 @@ def solve(X, *, time_limit: float | None = None, metric: str | None = None, seed
 def _solve(D, deadline, seed, initial, log) -> TourResult:
     integral = _is_integral(D)
     scale = float(D.max())
-    left = _remaining(deadline)
-    # the heuristic gets at most a quarter of the time limit (its descent always finishes)
-    order = _heuristic(D, seed, initial, None if left is None else 0.25 * left)
+    # the heuristic gets at most a quarter of the time left (its descent always finishes)
+    order = _heuristic(D, seed, initial, _share(deadline, 0.25))
     upper = tour_length(D, order)
     log(f"upper bound {upper:.6g} from local search")
 
@@ -677,7 +681,7 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
     return result(best_order, best, max(bound, lp.bound), proven)
 
 
-def exact(D: np.ndarray, *, points=None, seed=0, time_limit: float | None = None,
+def exact(D: np.ndarray, *, points=None, seed=0, time_limit: float | Deadline | None = None,
           verbose: bool = False) -> TourResult:
     """The tour method ``"exact"``: :func:`solve` on the stage's distance matrix.
 

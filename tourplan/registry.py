@@ -35,8 +35,8 @@ from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
 
-from .errors import MethodError
 from .checks import check_time_limit
+from .errors import MethodError
 from .results import Result, Status, Stopwatch
 
 __all__ = ["Registry", "COMMON_OPTIONS", "BOUND_TOL", "check_result_numbers"]

@@ -46,6 +46,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..deadline import Deadline
 from ..geometry import coordinate_scale, coverage_tolerance
 
 __all__ = ["CandidateSet", "build", "pair_centres", "close_pairs", "cover_lists",
@@ -302,7 +303,8 @@ class CandidateSet:
         return best[self.inverse]
 
 
-def build(points: np.ndarray, radius: float, *, reduce: bool = True) -> CandidateSet:
+def build(points: np.ndarray, radius: float, *, reduce: bool = True,
+          deadline: Deadline | None = None) -> CandidateSet:
     """Candidate centres of ``points`` for radius ``radius``, deduplicated and reduced.
 
     Parameters
@@ -315,11 +317,21 @@ def build(points: np.ndarray, radius: float, *, reduce: bool = True) -> Candidat
         Drop dominated candidates (default).  Without it every deduplicated
         candidate covering at least one POI is kept (for tests and the LP over
         the unreduced set).
+    deadline
+        Optional :class:`~tourplan.deadline.Deadline`, checked between the
+        phases (pairs, centres, cover lists, dominance, components).
 
     Returns
     -------
     CandidateSet
+
+    Raises
+    ------
+    DeadlineExpired
+        When ``deadline`` has passed at one of its checks (the caller falls back
+        to a heuristic cover).
     """
+    check = (lambda: None) if deadline is None else deadline.check
     pts_all = np.ascontiguousarray(points, dtype=np.float64)
     uniq, first, inverse = np.unique(pts_all, axis=0, return_index=True, return_inverse=True)
     # keep the distinct POIs in order of first appearance: deterministic and input-ordered
@@ -331,17 +343,22 @@ def build(points: np.ndarray, radius: float, *, reduce: bool = True) -> Candidat
     u = len(pts)
     tol = pois_tolerance(pts, radius)
 
+    check()
     pairs = close_pairs(pts, 2.0 * (radius + tol))
+    check()
     centres = np.concatenate([pts, pair_centres(pts, pairs, radius)]) if len(pairs) else pts.copy()
     n_generated = len(centres)
     keep = _dedup_centres(centres, tol / 4.0)
     centres = centres[keep]
 
+    check()
     indptr, indices = cover_lists(pts, centres, radius, tol)
+    check()
     if reduce:
         alive = ~dominated(indptr, indices, u)
     else:
         alive = np.diff(indptr) > 0
+    check()
 
     if len(pairs):
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(u, u))

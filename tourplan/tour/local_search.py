@@ -35,11 +35,10 @@ local optimization", in Local Search in Combinatorial Optimization, 1997.
 
 from __future__ import annotations
 
-import time
-
 import numba
 import numpy as np
 
+from ..deadline import Deadline
 from .base import TOUR_METHODS, check_tour, make_result, rotate_to_zero, tour_length
 
 __all__ = [
@@ -434,8 +433,8 @@ def _eps(D: np.ndarray) -> float:
 
 def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
-            segment: int = DEFAULT_SEGMENT, seed=None, time_limit: float | None = None,
-            ) -> np.ndarray:
+            segment: int = DEFAULT_SEGMENT, seed=None,
+            time_limit: float | Deadline | None = None) -> np.ndarray:
     """Improve a start tour by local search; return the closed order from 0.
 
     Parameters
@@ -456,14 +455,16 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
         Seed of the kicks' ``numpy.random.default_rng`` (None is read as 0, so
         results are reproducible by default).
     time_limit
-        Seconds after which the remaining kicks are skipped (the descent always finishes).
+        Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller,
+        after which the remaining kicks are skipped (checked before each batch of
+        :data:`KICK_BATCH` kicks; the descent always finishes).
 
     Returns
     -------
     ndarray
         Closed order (``m + 1`` entries from 0), never longer than the start.
     """
-    t0 = time.perf_counter()
+    deadline = Deadline.of(time_limit)
     D = np.ascontiguousarray(D, dtype=float)
     m = len(D)
     cycle = start_tour(D, start, points)
@@ -484,7 +485,7 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
         seg = int(max(1, min(segment, (m - 2) // 2)))
         rand = rng.integers(0, 2**62, size=(int(kicks), 3), dtype=np.int64)
         for lo in range(0, len(rand), KICK_BATCH):
-            if time_limit is not None and time.perf_counter() - t0 >= time_limit:
+            if deadline.expired():
                 break
             _kicks(D, neigh, tour, rand[lo:lo + KICK_BATCH], seg, use_two, use_or, eps)
         _improve(D, neigh, tour, use_two, use_or, eps)

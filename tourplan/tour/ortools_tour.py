@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..deadline import Deadline
 from ..results import Status, TourResult
 from .base import TOUR_METHODS, make_result
 
@@ -62,7 +63,8 @@ def ortools_tour(D: np.ndarray, *, points=None, seed=None, time_limit=None,
     Parameters
     ----------
     time_limit
-        Seconds for the metaheuristic.  None: no metaheuristic, the search stops
+        Seconds for the metaheuristic, or a :class:`~tourplan.deadline.Deadline`
+        (OR-Tools gets the time left).  None: no metaheuristic, the search stops
         at the first local optimum (OR-Tools' ``GREEDY_DESCENT``).
     first_solution
         ``"christofides"`` (default), ``"path-cheapest-arc"``, ``"savings"`` or
@@ -83,6 +85,7 @@ def ortools_tour(D: np.ndarray, *, points=None, seed=None, time_limit=None,
         raise ValueError(f"unknown first_solution {first_solution!r}; valid: {', '.join(_FIRST)}")
     if metaheuristic not in _META:
         raise ValueError(f"unknown metaheuristic {metaheuristic!r}; valid: {', '.join(_META)}")
+    deadline = Deadline.of(time_limit)
     m = len(D)
     C, _ = integer_matrix(np.asarray(D, dtype=float))
     manager = pywrapcp.RoutingIndexManager(m, 1, 0)
@@ -92,10 +95,10 @@ def ortools_tour(D: np.ndarray, *, points=None, seed=None, time_limit=None,
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy,
                                              _FIRST[first_solution])
-    if time_limit is not None:
+    if deadline.limited:
         params.local_search_metaheuristic = getattr(
             routing_enums_pb2.LocalSearchMetaheuristic, _META[metaheuristic])
-        secs = max(float(time_limit), 1e-3)
+        secs = deadline.limit()
         params.time_limit.seconds = int(secs)
         params.time_limit.nanos = int(round((secs - int(secs)) * 1e9))
     else:
