@@ -504,10 +504,11 @@ def solve(inst, locations, model: str = "battery", time_limit: float | Deadline 
     model
         ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
     time_limit
-        Seconds (finite, > 0) for the whole call, a
-        :class:`~tourplan.deadline.Deadline` shared with the caller.  When hit, the best route and bound found are returned (status
-        TIME_LIMIT, or NO_SOLUTION with ``route=None``).  A string, NaN or a
-        value ``<= 0`` is a ValueError (:func:`tourplan.checks.check_time_limit`).
+        Seconds (finite, > 0) for the whole call, or a
+        :class:`~tourplan.deadline.Deadline` shared with the caller.  When hit,
+        the best route and bound found are returned (status TIME_LIMIT, or
+        NO_SOLUTION with ``route=None``).  None, a string, NaN or a value
+        ``<= 0`` is a ValueError (:func:`tourplan.checks.check_time_limit`).
     warm_start
         Optional closed order over ``0..m`` (0 the start, ``i`` the location
         ``i - 1``) to start from.

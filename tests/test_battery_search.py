@@ -42,10 +42,10 @@ def flown_order(route):
     return np.r_[0, svc, 0]
 
 
-def check_plan(inst, pts, res):
+def check_plan(inst, pts, res, status=tp.Status.FEASIBLE):
     sim = tp.simulate(fake_plan(inst, pts, res), "battery")
     assert sim.feasible, sim.problems
-    assert res.model == "battery" and res.status is tp.Status.FEASIBLE
+    assert res.model == "battery" and res.status is status
     order = np.asarray(res.order)
     m = len(pts) - 1
     assert order[0] == 0 and order[-1] == 0 and sorted(order[1:-1]) == list(range(1, m + 1))
@@ -252,5 +252,6 @@ def test_time_limit_returns_a_plan_no_worse_than_battery():
     start = tp.tour(pts, method="local-search").order
     ref = route_battery(inst, pts, start)
     res = battery_search(inst, pts, start, time_limit=0.01, max_rounds=1000)
-    check_plan(inst, pts, res)
+    # stopped by its deadline (1000 kicks take far longer than 10 ms): TIME_LIMIT
+    check_plan(inst, pts, res, tp.Status.TIME_LIMIT)
     assert res.cost <= ref.cost * (1 + 1e-12)

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .cover import DEFAULT_COVER
+from .deadline import Deadline
 from .errors import FormatError
 from .instance import Instance
 from .pipeline import PIPELINE, STAGES, State, run_stage
@@ -270,7 +271,7 @@ def plan(
     relocate: bool | str | Callable | None = None,
     mode: str = "heuristic",
     model: str | None = None,
-    time_limit: float | None = None,
+    time_limit: float | Deadline | None = None,
     seed: int | None = None,
     cover_options: dict | None = None,
     tour_options: dict | None = None,
@@ -309,9 +310,23 @@ def plan(
     model
         ``"leg"`` or ``"battery"``, the energy model of ``mode="exact"`` (default
         ``"battery"``).
-    time_limit, seed
-        Common options given to every stage whose method takes them (an
-        explicit entry in a stage's options wins).
+    time_limit
+        Seconds for the *whole* call (or a :class:`~tourplan.deadline.Deadline`):
+        one deadline is created when the call starts and handed to every stage
+        whose method takes ``time_limit``, so the stages share the limit
+        instead of each getting all of it.  A stage's own ``time_limit``
+        option (in its ``*_options``) gives it at most that many seconds from
+        when it starts, and never past the call's deadline.  When the deadline
+        has passed before a later stage, that stage still runs and returns what
+        it can produce cheaply (a heuristic cover, a descent without kicks,
+        the relocation's input placement, the fixed-order charging DP of the
+        exact energy methods), with status TIME_LIMIT; a stage left with no
+        solution raises NoSolutionError (the status rules of
+        :func:`~tourplan.pipeline.run_stage`).  Stages whose methods take no
+        ``time_limit`` (the heuristics) always run to the end.
+    seed
+        Common option given to every stage whose method takes it (an explicit
+        entry in a stage's options wins).
     cover_options, tour_options, relocate_options, energy_options
         Keyword options for each stage's method; an option the method does not
         take is a TypeError listing the valid ones.
@@ -370,7 +385,9 @@ def plan(
     if unknown:
         raise ValueError(f"unknown stage(s) {', '.join(unknown)}; registered: "
                          f"{', '.join(PIPELINE)}")
-    common = {k: v for k, v in (("time_limit", time_limit), ("seed", seed)) if v is not None}
+    # one deadline for the whole call, created once and shared by every stage
+    deadline = None if time_limit is None else Deadline.of(time_limit)
+    common = {k: v for k, v in (("time_limit", deadline), ("seed", seed)) if v is not None}
     # resolve every name and check every option first, so a typo fails before any work
     calls = []
     for name in PIPELINE:
@@ -387,6 +404,10 @@ def plan(
     runtimes: dict[str, float] = {}
     with Stopwatch() as total:
         for name, method, options in calls:
+            own = options.get("time_limit")
+            if deadline is not None and own is not None and not isinstance(own, Deadline):
+                # a stage's own limit starts now and never runs past the call's deadline
+                options = {**options, "time_limit": deadline.child(own)}
             res, state = run_stage(name, inst, state, method, options)
             results[name] = res
             runtimes[name] = res.runtime

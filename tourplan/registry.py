@@ -8,7 +8,8 @@ Each pipeline stage (cover, tour, relocate, energy) has a :class:`Registry`.
    method does not name is a ``TypeError`` listing the ones it takes, for any
    input size (``seed`` and ``time_limit`` are common options: passed to the
    methods that name them, dropped for the others; ``time_limit`` must be
-   None or finite and > 0, :func:`~tourplan.checks.check_time_limit`);
+   None, a :class:`~tourplan.deadline.Deadline` or a number of seconds,
+   finite and > 0, :func:`~tourplan.checks.check_time_limit`);
 3. times the call and stamps the registry name and runtime on the result;
 4. checks the result: its type, that cost and bound are finite numbers with
    ``bound <= cost`` (:data:`BOUND_TOL`), and, when the status says there is
@@ -24,6 +25,19 @@ methods lazily through the entry-point groups ``tourplan.cover``,
 (``pyproject.toml``): the name is listed at once, the module is imported only
 when the method is first used, so ``import tourplan`` never imports a solver
 it does not need, and ``tourplan`` never imports ``formulations``.
+
+Time limits
+-----------
+A method that names ``time_limit`` always receives a
+:class:`~tourplan.deadline.Deadline` (or None when no limit was given): the
+contract turns a number into ``Deadline.of(x)`` when the method is called, and
+passes a Deadline on unchanged, so the stages of one :func:`tourplan.plan`
+call share one deadline.  A method starts with ``deadline =
+Deadline.of(time_limit)`` (which also accepts a number, for direct calls),
+asks ``deadline.expired()`` in every loop that can run long and gives
+``deadline.limit()`` to a solver with a limit of its own (HiGHS, OR-Tools).
+On expiry it returns its best solution and bound with ``Status.TIME_LIMIT``
+(``Status.NO_SOLUTION`` when it has none).
 """
 
 from __future__ import annotations
@@ -35,7 +49,7 @@ from collections.abc import Callable
 from importlib.metadata import entry_points
 from typing import Any
 
-from .checks import check_time_limit
+from .deadline import Deadline
 from .errors import MethodError
 from .results import Result, Status, Stopwatch
 
@@ -142,9 +156,11 @@ class Registry:
 
     def check_options(self, name: str, fn: Callable, options: dict) -> dict:
         """The options to pass to ``fn``: unknown ones raise TypeError listing the valid ones;
-        the common options (:data:`COMMON_OPTIONS`) are dropped where ``fn`` has no use for them."""
+        the common options (:data:`COMMON_OPTIONS`) are dropped where ``fn`` has no use for them.
+        A ``time_limit`` number becomes a :class:`~tourplan.deadline.Deadline` starting now
+        (a string, NaN or a value ``<= 0`` is a ValueError); a Deadline passes unchanged."""
         if options.get("time_limit") is not None:
-            options = {**options, "time_limit": check_time_limit(options["time_limit"])}
+            options = {**options, "time_limit": Deadline.of(options["time_limit"])}
         accepted = self.options(fn)
         if accepted is None:
             return {k: v for k, v in options.items()

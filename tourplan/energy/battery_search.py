@@ -63,6 +63,7 @@ import time
 import numba
 import numpy as np
 
+from ..deadline import Deadline
 from ..errors import InfeasibleError
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
@@ -640,7 +641,7 @@ class BatterySearch:
     def cost(self) -> float:
         return float(self.cur[0])
 
-    def descend(self, active, deadline: float | None) -> bool:
+    def descend(self, active, deadline: Deadline | None) -> bool:
         """Descent from the ``active`` locations; False when the deadline stopped it."""
         L = len(self.tour) - 1
         queue = np.zeros(max(L, 1), np.int64)
@@ -657,7 +658,7 @@ class BatterySearch:
             if code == _GROW:
                 self.S *= 2
                 self._fronts()
-            if deadline is not None and time.perf_counter() > deadline:
+            if deadline is not None and deadline.expired():
                 return False
 
 
@@ -684,7 +685,7 @@ def _double_bridge(tour, rng, segment: int):
 
 @ENERGY_METHODS.register("battery-search")
 def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | None = 0,
-                   time_limit: float | None = None, max_rounds: int = 30,
+                   time_limit: float | Deadline | None = None, max_rounds: int = 30,
                    neighbours: int = DEFAULT_NEIGHBOURS, segment: int = 8) -> EnergyResult:
     """Visiting order and charging stops together: a battery-cost local search.
 
@@ -706,9 +707,10 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     seed
         Seed of ``numpy.random.default_rng`` for the queue order and the kicks.
     time_limit
-        Seconds for the whole search (checked between batches of moves); the
-        best plan found by then is returned.  Without it the result is
-        deterministic for a given seed.
+        Seconds for the whole search, or a :class:`~tourplan.deadline.Deadline`
+        shared with the caller (checked between batches of moves and before
+        each kick); the best plan found by then is returned, with status
+        TIME_LIMIT.  Without it the result is deterministic for a given seed.
     max_rounds
         Number of kicks after the first descent (0: descent only).
     neighbours
@@ -723,7 +725,8 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         ``model="battery"``, ``order`` the closed order flown, ``route`` with
         its optimal charging stops (built by ``energy="battery"`` on that
         order), ``legs`` the routed leg lengths, ``cost`` their sum,
-        ``status=Status.FEASIBLE``, ``bound=None`` (no optimality over orders
+        ``status=Status.FEASIBLE`` (TIME_LIMIT when the deadline stopped the
+        search), ``bound=None`` (no optimality over orders
         is claimed).
 
     Raises
@@ -741,7 +744,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     after the window start and the cost-to-go before its end.
     """
     t0 = time.perf_counter()
-    deadline = None if time_limit is None else t0 + float(time_limit)
+    deadline = Deadline.of(time_limit)
     if max_rounds < 0:
         raise ValueError(f"max_rounds must be >= 0, got {max_rounds!r}")
     if neighbours < 1:
@@ -759,8 +762,13 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     if not np.isfinite(start_cost):
         from .budget import diagnose
 
-        if diagnose(inst, ctx.points[1:], "battery") or not _feasibility(search, start, rng,
-                                                                         deadline):
+        unservable = diagnose(inst, ctx.points[1:], "battery")
+        if unservable or not _feasibility(search, start, rng, deadline):
+            if not unservable and deadline.limited and deadline.remaining() <= 0:
+                # stopped before any order could be charged: no proof that none can be
+                return EnergyResult(cost=None, bound=None, route=None, legs=np.empty(0),
+                                    model="battery", order=None, status=Status.NO_SOLUTION,
+                                    runtime=time.perf_counter() - t0)
             battery_plan(ctx, start)  # raises its InfeasibleError
             raise AssertionError(  # pragma: no cover
                 "the search found no charging plan for the start order, energy='battery' did")
@@ -771,7 +779,8 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     if search.cost < best:
         best_order, best = search.tour.copy(), search.cost
     for _ in range(max_rounds):
-        if not running or (deadline is not None and time.perf_counter() > deadline):
+        if not running or deadline.expired():
+            running = False
             break
         for _try in range(20):  # a kick may leave no charging plan; draw another
             kicked, touched = _double_bridge(best_order, rng, segment)
@@ -782,7 +791,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         running = search.descend(touched, deadline)
         if search.cost < best:
             best_order, best = search.tour.copy(), search.cost
-    return _result(ctx, start, best_order, t0)
+    return _result(ctx, start, best_order, t0, stopped=not running)
 
 
 def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
@@ -796,12 +805,12 @@ def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
         tour = search.tour.copy()
         if np.isfinite(search.ctx.cost(tour)):
             return True
-        if deadline is not None and time.perf_counter() > deadline:
+        if deadline.expired():
             return False
     return False
 
 
-def _result(ctx: BatteryContext, start, order, t0) -> EnergyResult:
+def _result(ctx: BatteryContext, start, order, t0, stopped: bool = False) -> EnergyResult:
     """The battery plan of ``order``, or of ``start`` when that is no longer."""
     try:
         ref = battery_plan(ctx, start)
@@ -821,4 +830,5 @@ def _result(ctx: BatteryContext, start, order, t0) -> EnergyResult:
         battery_plan(ctx, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
                         model="battery", order=np.asarray(order, dtype=np.intp),
-                        status=Status.FEASIBLE, runtime=time.perf_counter() - t0)
+                        status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
+                        runtime=time.perf_counter() - t0)

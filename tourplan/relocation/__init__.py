@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..deadline import Deadline
 from ..distances import tour_length
 from ..errors import InfeasibleError, MethodError
 from ..geometry import coordinate_scale, coverage_tolerance, distance_matrix
@@ -55,15 +56,18 @@ RelocateResult`` (moved locations, their assignment and an order through them)."
 
 @RELOCATE_METHODS.register("socp")
 def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-search",
-         max_iter: int = 10, tol: float = 1e-4, drop: bool = True, seed=0) -> RelocateResult:
+         max_iter: int = 10, tol: float = 1e-4, drop: bool = True, seed=0,
+         time_limit: float | Deadline | None = None) -> RelocateResult:
     """The relocation stage's default: :func:`relocate` (exact SOCP placements alternated
     with a tour heuristic, then dropping redundant locations).
 
     In the ``"battery"`` model, locations that no move inside their region brings
     within reach of a station or the start raise :class:`InfeasibleError` listing them.
+    ``time_limit`` (a Deadline from the contract, or seconds) stops the SOCP rounds and
+    alternations: the best placement so far comes back with status TIME_LIMIT.
     """
     res = relocate(inst, locations, assignment, order, model=model, tour=tour,
-                   max_iter=max_iter, tol=tol, drop=drop, seed=seed)
+                   max_iter=max_iter, tol=tol, drop=drop, seed=seed, time_limit=time_limit)
     if res.unservable:
         raise InfeasibleError(
             f"{len(res.unservable)} location(s) cannot be served in the battery model even "

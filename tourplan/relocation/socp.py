@@ -99,6 +99,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..deadline import Deadline
 from ..energy.leg import leg_matrix, route_legs
 from ..errors import InfeasibleError
 from ..geometry import as_points, coordinate_scale, coverage_tolerance, distance_matrix
@@ -355,9 +356,16 @@ def serviceability(inst, locations) -> tuple[np.ndarray, np.ndarray]:
     return D[np.arange(len(X)), a], a
 
 
-def _pull(inst, X, assign):
-    """Move unservable locations within reach of an anchor; report those that cannot be."""
+def _pull(inst, X, assign, deadline: Deadline | None = None):
+    """Move unservable locations within reach of an anchor; report those that cannot be.
+
+    ``(X, pulled, unservable, stopped)``: when ``deadline`` passes (checked before
+    each location's SOCPs) the pulling stops, ``stopped`` is True and
+    ``unservable`` is empty (nothing is proven about the locations not tried).
+    """
     import cvxpy as cp
+
+    deadline = Deadline.of(deadline)
 
     half = inst.usable_budget / 2
     half_c = half * (1 - _CAP_SHRINK)
@@ -367,6 +375,8 @@ def _pull(inst, X, assign):
     X = X.copy()
     pulled, unservable = 0, []
     for i in np.flatnonzero(dist > half):
+        if deadline.expired():
+            return X, pulled, [], True
         mask = assign == i
         P, ri, lim = inst.pois[mask], inst.radius * (1 - RADIUS_SHRINK), limits[i]
         # a lower bound on the distance from an anchor to the region, to prune anchors
@@ -410,7 +420,7 @@ def _pull(inst, X, assign):
         unservable.append({"index": int(i), "x": float(X[i, 0]), "y": float(X[i, 1]),
                            "round_trip": float(2 * dist[i]),
                            "excess": float(2 * dist[i] - inst.usable_budget)})
-    return X, pulled, unservable
+    return X, pulled, unservable, False
 
 
 # ---------------------------------------------------------------------------
@@ -420,8 +430,8 @@ def _pull(inst, X, assign):
 class _Problem:
     """The fixed data of one relocation: instance, model, tolerances, tour method."""
 
-    def __init__(self, inst, model, tour, seed):
-        self.inst, self.model, self.seed = inst, model, seed
+    def __init__(self, inst, model, tour, seed, deadline):
+        self.inst, self.model, self.seed, self.deadline = inst, model, seed, deadline
         self.tour_name, fn = TOUR_METHODS.resolve(tour)
         self.tour_method = tour
         try:
@@ -461,6 +471,8 @@ class _Problem:
         if len(D) <= 3:
             return order
         opts = {"seed": self.seed}
+        if self.deadline.limited:
+            opts["time_limit"] = self.deadline  # dropped by the contract if the method has none
         if self.takes_start:
             opts["start"] = order
         new = run_tour(D, method=self.tour_method, metric="precomputed", **opts).order
@@ -469,7 +481,7 @@ class _Problem:
 
 def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg",
              tour="local-search", max_iter: int = 10, tol: float = 1e-4, drop: bool = True,
-             seed=0) -> Relocation:
+             seed=0, time_limit: float | Deadline | None = None) -> Relocation:
     """Move service locations inside their coverage regions to shorten the route.
 
     Alternates an exact placement (an SOCP for the fixed order and charging
@@ -509,6 +521,13 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         Remove redundant locations after relocating (default True).
     seed
         Seed of the tour method.
+    time_limit
+        Seconds for the whole relocation, or a :class:`~tourplan.deadline.Deadline`
+        shared with the caller (None: no limit).  It is checked before every
+        SOCP (placements and, in the battery model, each location pulled) and
+        every drop round, and given to the tour method; once it has passed the
+        best placement so far is returned (the input when no placement was
+        better) with status TIME_LIMIT.  A string, NaN or ``<= 0`` is a ValueError.
 
     Returns
     -------
@@ -517,8 +536,9 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         (indices compacted when some were dropped), ``assignment``, ``order``,
         ``cost`` (routed length in the leg model, Euclidean tour length
         otherwise) and, in the leg model, the route in ``energy``.  Status
-        FEASIBLE, or INFEASIBLE in the battery model when some locations stay
-        unservable (listed in ``unservable``).
+        FEASIBLE, TIME_LIMIT when the deadline stopped it, or INFEASIBLE in the
+        battery model when some locations stay unservable (listed in
+        ``unservable``; never claimed once the deadline stopped the pulling).
 
     Raises
     ------
@@ -529,12 +549,13 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         In the leg model when the input tour cannot be routed (from
         :func:`~tourplan.energy.leg.route_legs`).
     """
+    deadline = Deadline.of(time_limit)
     with Stopwatch() as sw:
         X, assign, order = _validate(inst, locations, assignment, order, model, max_iter, tol)
         scale = coordinate_scale(inst.pois, X, inst.stations, inst.start[None, :])
         lim = inst.radius + coverage_tolerance(inst.radius, scale)
         _check_cover(inst, X, assign, lim)
-        pb = _Problem(inst, model, tour, seed)
+        pb = _Problem(inst, model, tour, seed, deadline)
         if model == "leg":
             input_cost, energy = pb.evaluate(X, order)
             if not np.isfinite(input_cost):
@@ -542,16 +563,22 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         else:
             input_cost, energy = pb.evaluate(X, order)
         X0, assign0, order0, energy0 = X, assign, order, energy
-        pulled, unservable = 0, []
+        pulled, unservable, stopped = 0, [], False
         if model == "battery":
-            X, pulled, unservable = _pull(inst, X, assign)
+            X, pulled, unservable, stopped = _pull(inst, X, assign, deadline)
         moved_to_serve = not np.array_equal(X, X0)
         cost, energy = pb.evaluate(X, order)
         iterations = dropped = 0
         for _ in range(max_iter):
-            X, order, cost, energy, its = _alternate(pb, X, assign, order, cost, energy,
-                                                     max_iter, tol)
+            if stopped or deadline.expired():
+                stopped = True
+                break
+            X, order, cost, energy, its, cut = _alternate(pb, X, assign, order, cost, energy,
+                                                          max_iter, tol)
             iterations += its
+            if cut:
+                stopped = True
+                break
             if not drop:
                 break
             X, assign, order, gone = _drop(pb, X, assign, order)
@@ -562,14 +589,15 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str = "leg"
         if not moved_to_serve and not cost < input_cost:
             # nothing gained (the shrunk radius can cost a hair): the input is returned as is
             X, assign, order, energy, cost, dropped = X0, assign0, order0, energy0, input_cost, 0
-        if model == "battery":
+        if model == "battery" and not stopped:
             dist, _ = serviceability(inst, X)
             half = inst.usable_budget / 2
             unservable = [{"index": int(i), "x": float(X[i, 0]), "y": float(X[i, 1]),
                            "round_trip": float(2 * dist[i]),
                            "excess": float(2 * dist[i] - inst.usable_budget)}
                           for i in np.flatnonzero(dist > half)]
-    status = Status.INFEASIBLE if unservable else Status.FEASIBLE
+    status = (Status.INFEASIBLE if unservable else
+              Status.TIME_LIMIT if stopped else Status.FEASIBLE)
     return Relocation(locations=X, assignment=assign, order=order, cost=float(cost),
                       status=status, runtime=sw.elapsed, method="socp", model=model,
                       input_cost=float(input_cost), energy=energy, unservable=tuple(unservable),
@@ -583,9 +611,13 @@ def _rhs(inst, X, assign):
 
 
 def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
+    """Placements and reorders while they gain; the last item is True when the deadline
+    stopped them (the state returned is the best so far)."""
     inst = pb.inst
     its = 0
     for _ in range(max_iter):
+        if pb.deadline.expired():
+            return X, order, cost, energy, its, True
         segs = _segments(inst, order, energy)
         cap = None
         if pb.model == "leg":
@@ -613,7 +645,7 @@ def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
         X, order, cost, energy = X_new, new_order, c_new, e_new
         if gain <= tol:
             break
-    return X, order, cost, energy, its
+    return X, order, cost, energy, its, False
 
 
 def _drop(pb, X, assign, order):

@@ -39,6 +39,7 @@ import numba
 import numpy as np
 
 from ..deadline import Deadline
+from ..results import Status
 from .base import TOUR_METHODS, check_tour, make_result, rotate_to_zero, tour_length
 
 __all__ = [
@@ -498,9 +499,12 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
 
 
 def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit):
+    deadline = Deadline.of(time_limit)
     order = improve(D, start, points=points, moves=moves, neighbours=neighbours, kicks=kicks,
-                    segment=segment, seed=seed, time_limit=time_limit)
-    return make_result(D, order, name)
+                    segment=segment, seed=seed, time_limit=deadline)
+    # TIME_LIMIT when the deadline cut the kicks short (asking does not count as a check)
+    stopped = kicks > 0 and deadline.limited and deadline.remaining() <= 0
+    return make_result(D, order, name, status=Status.TIME_LIMIT if stopped else Status.FEASIBLE)
 
 
 @TOUR_METHODS.register("2-opt")
