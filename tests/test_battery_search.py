@@ -10,6 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import tourplan as tp
+from tourplan.deadline import Deadline
 from tourplan.energy.battery import BatteryContext, route_battery
 from tourplan.energy.battery_search import (
     BatterySearch,
@@ -251,7 +252,7 @@ def test_time_limit_returns_a_plan_no_worse_than_battery():
     pts = np.vstack([inst.start, tp.cover(inst.pois, inst.radius).centres])
     start = tp.tour(pts, method="local-search").order
     ref = route_battery(inst, pts, start)
-    res = battery_search(inst, pts, start, time_limit=0.01, max_rounds=1000)
-    # stopped by its deadline (1000 kicks take far longer than 10 ms): TIME_LIMIT
+    # a deadline that expires at its third check stops the search (no timing involved)
+    res = battery_search(inst, pts, start, time_limit=Deadline.after_checks(2), max_rounds=1000)
     check_plan(inst, pts, res, tp.Status.TIME_LIMIT)
     assert res.cost <= ref.cost * (1 + 1e-12)

@@ -35,6 +35,7 @@ from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
 from .checks import check_time_limit
+from .deadline import Deadline
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .tour import TOUR_METHODS
@@ -96,9 +97,12 @@ def parse_option(text: str) -> tuple[str, object]:
     return key, value
 
 
-def time_limit_arg(text: str) -> float:
+def time_limit_arg(text: str) -> Deadline:
+    """``--time-limit SECONDS``: one :class:`~tourplan.deadline.Deadline` for the whole
+    command, started when the command line is parsed (every stage and solver of the
+    command shares it)."""
     try:
-        return check_time_limit(float(text), "--time-limit")
+        return Deadline(check_time_limit(float(text), "--time-limit"))
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
@@ -368,20 +372,21 @@ def cmd_diagnose(args) -> int:
     from .energy.budget import MinBudgetUnproven, diagnose, min_budget
 
     inst = read_instance(args)
-    print(describe(inst))
-    cov = run_cover(inst.pois, inst.radius, method=args.cover)
-    print(f"locations: {cov.summary()}")
+    print(describe(inst), flush=True)
+    limit = {} if args.time_limit is None else {"time_limit": args.time_limit}
+    cov = run_cover(inst.pois, inst.radius, method=args.cover, **limit)
+    print(f"locations: {cov.summary()}", flush=True)
     worst = EXIT_OK
     for model in (args.model,) if args.model else ("leg", "battery"):
         bad = diagnose(inst, cov.centres, model)
         try:
-            b_star = f"{min_budget(inst, cov.centres, model):.6g}"
+            b_star = f"{min_budget(inst, cov.centres, model, **limit):.6g}"
         except MinBudgetUnproven as exc:
             b_star = f"unproven ({exc})"
         verdict = "every location can be served on its own" if not bad else \
             f"{len(bad)} location(s) cannot be served"
         print(f"{model} model: {verdict}; smallest budget with a plan B* = {b_star} "
-              f"(B = {inst.budget:.6g})")
+              f"(B = {inst.budget:.6g})", flush=True)
         for d in bad[:args.show]:
             print(f"  location {d['index']} ({d['x']:.4g}, {d['y']:.4g}): shortest round trip "
                   f"{d['round_trip']:.4g}, {d['excess']:.4g} more than the budget")
@@ -497,7 +502,8 @@ def cmd_export(args) -> int:
 # --------------------------------------------------------------------------- the parser
 def _solver_args(sp, *stages: str) -> None:
     sp.add_argument("--time-limit", type=time_limit_arg, metavar="SECONDS",
-                    help="wall-clock seconds per stage for methods that take a limit")
+                    help="wall-clock seconds for the whole command (one deadline shared "
+                         "by every stage and solver)")
     sp.add_argument("--seed", type=int, help="seed of the randomised methods")
     sp.add_argument("--verbose", "-v", action="store_true",
                     help="show solver progress (exact methods) on stderr")
@@ -587,6 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--cover", default="fastcover+", help="cover method giving the locations")
     dg.add_argument("--model", choices=("leg", "battery"), help="one model (default both)")
     dg.add_argument("--show", type=int, default=10, help="locations to list per model")
+    dg.add_argument("--time-limit", type=time_limit_arg, metavar="SECONDS",
+                    help="wall-clock seconds for the whole command: the cover and B* stop at "
+                         "it (B* is then reported unproven with its bounds)")
     dg.set_defaults(func=cmd_diagnose)
 
     ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
+from ..deadline import Deadline
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
 from ..simulate import MODELS
@@ -39,7 +40,8 @@ class MinBudgetUnproven(TourplanError):
     lower, upper
         ``lower <= B* <= upper`` (``upper`` may be ``inf``).
     reason
-        Which sub-problem was too large to solve exactly.
+        Which sub-problem was too large to solve exactly, or ``"time limit"``
+        when the deadline of the call passed first.
     """
 
     def __init__(self, message: str, *, lower: float, upper: float, reason: str):
@@ -134,18 +136,21 @@ def diagnose(inst, locations=None, model: str = "battery") -> list[dict]:
 
 
 # ---------------------------------------------------------------- min_budget
-def explain(inst, locations, model: str = "battery") -> tuple[list[dict], float | None]:
+def explain(inst, locations, model: str = "battery", *,
+            time_limit: float | Deadline | None = None) -> tuple[list[dict], float | None]:
     """Why no plan exists: :func:`diagnose`'s unservable locations and :func:`min_budget`
-    (None where it cannot be proven), as an :class:`InfeasibleError` carries them."""
+    (None where it cannot be proven, or not within ``time_limit``), as an
+    :class:`InfeasibleError` carries them."""
     bad = diagnose(inst, locations, model)
     try:
-        need = min_budget(inst, locations, model)
+        need = min_budget(inst, locations, model, time_limit=time_limit)
     except MinBudgetUnproven:
         need = None
     return bad, need
 
 
-def min_budget(inst, locations=None, model: str = "battery") -> float:
+def min_budget(inst, locations=None, model: str = "battery", *,
+               time_limit: float | Deadline | None = None) -> float:
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
     The visiting order is free; the stations, ``s``, ``reserve`` and
@@ -161,6 +166,14 @@ def min_budget(inst, locations=None, model: str = "battery") -> float:
         ``(m, 2)`` service locations; default the ``fastcover+`` cover's centres.
     model
         ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
+    time_limit
+        Seconds for the whole call, or a :class:`~tourplan.deadline.Deadline`
+        shared with the caller (None: no limit).  It is checked at every step
+        of the binary searches over thresholds and before every exact
+        sub-problem (each component's first/last-flight DP, each Hamiltonian
+        test); when it has passed, :class:`MinBudgetUnproven` is raised with
+        ``reason="time limit"`` and the bounds known by then (``lower`` 0 and
+        ``upper`` ``inf`` at worst).  A string, NaN or ``<= 0`` is a ValueError.
 
     Returns
     -------
@@ -172,7 +185,8 @@ def min_budget(inst, locations=None, model: str = "battery") -> float:
     Raises
     ------
     MinBudgetUnproven
-        Only in the cases listed under Notes, with ``lower`` and ``upper``.
+        In the cases listed under Notes, and when ``time_limit`` passes, with
+        ``lower`` and ``upper``.
 
     Notes
     -----
@@ -237,15 +251,32 @@ def min_budget(inst, locations=None, model: str = "battery") -> float:
     in ``benchmarks/battery.py``.
     """
     _check_model(model)
+    deadline = Deadline.of(time_limit)
     L = _locations(inst, locations)
     if len(L) == 0:
         return 0.0
     if model == "leg":
-        return _leg_min_budget(inst, L)
+        return _leg_min_budget(inst, L, deadline)
     keep = 1.0 - inst.reserve
     if inst.depot_charges:
-        return _depot_charging(inst, L) / keep
-    return _battery_no_depot(inst, L) / keep
+        return _depot_charging(inst, L) / keep  # closed form: no loop to stop
+    return _battery_no_depot(inst, L, deadline) / keep
+
+
+class _Bounds:
+    """What a search knows so far about ``B*`` (in its own units), for a timely stop."""
+
+    def __init__(self, deadline: Deadline, scale: float = 1.0):
+        self.deadline, self.scale = deadline, scale
+        self.lower, self.upper = 0.0, np.inf
+
+    def check(self) -> None:
+        """Raise :class:`MinBudgetUnproven` (reason "time limit") once the deadline passed."""
+        if self.deadline.expired():
+            lo, hi = self.lower / self.scale, self.upper / self.scale
+            raise MinBudgetUnproven(
+                f"min_budget: the time limit passed before B* was proven "
+                f"({lo:.6g} <= B* <= {hi:.6g})", lower=lo, upper=hi, reason="time limit")
 
 
 def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
@@ -332,10 +363,19 @@ def _one_flight_lower(s, L) -> float:
     return max(2 * float(np.hypot(*(L - s).T).max()), mst)
 
 
-def _battery_no_depot(inst, L) -> float:
+def _battery_no_depot(inst, L, deadline: Deadline) -> float:
     s = inst.start
     m = len(L)
-    U_st = _charging_case(inst, L) if inst.k else np.inf
+    keep = 1.0 - inst.reserve
+    try:
+        U_st = _charging_case(inst, L, _Bounds(deadline, keep)) if inst.k else np.inf
+    except MinBudgetUnproven as exc:
+        if exc.reason != "time limit":
+            raise
+        # B* = min(charging case, one flight): the one-flight bound may lower the lower bound
+        lower = min(exc.lower, _one_flight_lower(s, L) / keep)
+        raise MinBudgetUnproven(str(exc).replace(f"{exc.lower:.6g} <=", f"{lower:.6g} <="),
+                                lower=lower, upper=exc.upper, reason=exc.reason) from None
     lo1 = _one_flight_lower(s, L)
     if lo1 >= U_st:
         return U_st
@@ -362,8 +402,10 @@ def _level(DS, dLS, dsS, t):
     return dK, dsK
 
 
-def _charging_case(inst, L) -> float:
-    """``U*`` over the plans that charge at least once (s not a station)."""
+def _charging_case(inst, L, bounds: _Bounds | None = None) -> float:
+    """``U*`` over the plans that charge at least once (s not a station); ``bounds`` is
+    checked (and kept up to date) at every step, to stop at its deadline."""
+    bounds = bounds or _Bounds(Deadline.of(None))
     S = inst.stations
     s = inst.start
     dLS = distance_matrix(L, S)
@@ -392,6 +434,7 @@ def _charging_case(inst, L) -> float:
             if len(R) > EXACT_LIMIT:
                 hard.append(float(lower[c]))
                 continue
+            bounds.check()
             best = min(best, _need(dsL[R], DL[np.ix_(R, R)], dK[R, c], dsK[c]))
             if not solve_all and best < nxt:
                 break
@@ -409,14 +452,21 @@ def _charging_case(inst, L) -> float:
         return False
 
     lo, hi = 0, len(T) - 1
+    bounds.check()
     if not feasible_below_next(hi):
         return np.inf
     while lo < hi:
+        # no plan below T[lo]; a plan below T[hi + 1] (below inf for the last threshold)
+        bounds.lower = float(T[lo])
+        bounds.upper = float(T[hi + 1]) if hi + 1 < len(T) else np.inf
+        bounds.check()
         mid = (lo + hi) // 2
         if feasible_below_next(mid):
             hi = mid
         else:
             lo = mid + 1
+    bounds.lower = float(T[lo])
+    bounds.upper = float(T[lo + 1]) if lo + 1 < len(T) else np.inf
     best, hard, t, nxt = need_at(lo, True)
     value = max(float(t), best)
     if hard and min(hard) < value:
@@ -510,31 +560,42 @@ def _hamiltonian(A):
     return False
 
 
-def _leg_min_budget(inst, L) -> float:
+def _leg_min_budget(inst, L, deadline: Deadline | None = None) -> float:
     X = np.vstack([inst.start[None, :], L])
     parts = [distance_matrix(X)[np.triu_indices(len(X), 1)]]
     if inst.k:
         parts += [distance_matrix(X, inst.stations).ravel(),
                   distance_matrix(inst.stations)[np.triu_indices(inst.k, 1)]]
     T = np.unique(np.concatenate(parts))
+    bounds = _Bounds(Deadline.of(deadline))
 
-    def first(pred, lo, hi):
+    def first(pred, lo, hi, exact_false=False, exact_true=False):
+        # the predicates are monotone; a false of an exact one proves no plan below T[lo],
+        # a true of an exact one (a plan found) proves a plan at T[hi]
         while lo < hi:
+            bounds.check()
             mid = (lo + hi) // 2
             if pred(T[mid]):
                 hi = mid
+                if exact_true:
+                    bounds.upper = min(bounds.upper, float(T[hi]))
             else:
                 lo = mid + 1
+                if exact_false:
+                    bounds.lower = max(bounds.lower, float(T[lo]))
         return lo
 
     adj = lambda t: _leg_adjacency(inst, X, t)  # noqa: E731
-    j = first(lambda t: _necessary(adj(t)), 0, len(T) - 1)
+    bounds.upper = float(T[-1])  # every segment fits: one plan flies the points in any order
+    j = first(lambda t: _necessary(adj(t)), 0, len(T) - 1, exact_false=True)
+    bounds.lower = float(T[j])
+    bounds.check()
     # on 2 or 3 points the necessary test (adjacent; a triangle) is sufficient
     if len(X) <= 3 or _found_cycle(adj(T[j])):
         return float(T[j])
     if len(L) <= EXACT_LIMIT:
-        return float(T[first(lambda t: _hamiltonian(adj(t)), j, len(T) - 1)])
-    hi = first(lambda t: _found_cycle(adj(t)), j, len(T) - 1)
+        return float(T[first(lambda t: _hamiltonian(adj(t)), j, len(T) - 1, True, True)])
+    hi = first(lambda t: _found_cycle(adj(t)), j, len(T) - 1, exact_true=True)
     raise MinBudgetUnproven(
         f"min_budget (leg): {len(L)} locations; a plan exists at B = {T[hi]:.6g}, the "
         f"necessary test fails below {T[j]:.6g}, and no Hamiltonian cycle was found in between",

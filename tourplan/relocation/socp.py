@@ -219,9 +219,15 @@ def _segments(inst, order, energy):
     return var[:-1], var[1:], pts[:-1], pts[1:]
 
 
-def _socp(inst, X, assign, rhs, segs, cap, anchors):
-    """Solve the placement SOCP; return the new positions or None if the solver failed."""
+def _socp(inst, X, assign, rhs, segs, cap, anchors, deadline=None):
+    """Solve the placement SOCP; return the new positions or None if the solver failed
+    (or ``deadline`` passed: it is checked once cvxpy is imported, and Clarabel gets the
+    time left as its own limit)."""
     import cvxpy as cp  # here, not at module level: cvxpy takes ~0.6 s to import
+
+    deadline = Deadline.of(deadline)
+    if deadline.expired():
+        return None
 
     m = len(X)
     va, vb, pa, pb = segs
@@ -248,8 +254,9 @@ def _socp(inst, X, assign, rhs, segs, cap, anchors):
     if not terms:
         return X.copy()
     prob = cp.Problem(cp.Minimize(cp.sum(cp.hstack(terms))), cons)
+    left = deadline.limit()
     try:
-        prob.solve(solver=cp.CLARABEL)
+        prob.solve(solver=cp.CLARABEL, **({} if left is None else {"time_limit": left}))
     except cp.error.SolverError:
         return None
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or Y.value is None:
@@ -269,13 +276,13 @@ def _limits(inst, X, assign) -> np.ndarray:
     return np.maximum(inst.radius, _worst(inst, X, assign))
 
 
-def _place(inst, X, assign, segs, cap, anchors):
+def _place(inst, X, assign, segs, cap, anchors, deadline=None):
     """The placement SOCP with the shrunk radius (the current distances where that fails),
-    checked and stepped back; None when Clarabel solves neither."""
+    checked and stepped back; None when Clarabel solves neither (or ``deadline`` passed)."""
     shrunk = np.full(inst.n, inst.radius * (1 - RADIUS_SHRINK))
-    X_new = _socp(inst, X, assign, shrunk, segs, cap, anchors)
+    X_new = _socp(inst, X, assign, shrunk, segs, cap, anchors, deadline)
     if X_new is None:
-        X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors)
+        X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors, deadline)
     if X_new is None:
         return None
     return _step_back(inst, X, X_new, assign, _limits(inst, X, assign))
@@ -629,9 +636,11 @@ def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
             dist, a = serviceability(inst, X)
             half_c = inst.usable_budget / 2 * (1 - _CAP_SHRINK)
             anchors = (_anchors(inst)[a], np.maximum(half_c, dist))
-        X_new = _place(inst, X, assign, segs, cap, anchors)
+        X_new = _place(inst, X, assign, segs, cap, anchors, pb.deadline)
         its += 1
         if X_new is None:
+            if pb.deadline.limited and pb.deadline.remaining() <= 0:
+                return X, order, cost, energy, its, True
             break
         new_order = pb.reorder(X_new, order)
         c_new, e_new = pb.evaluate(X_new, new_order)
