@@ -374,7 +374,10 @@ def cmd_diagnose(args) -> int:
     inst = read_instance(args)
     print(describe(inst), flush=True)
     limit = {} if args.time_limit is None else {"time_limit": args.time_limit}
-    cov = run_cover(inst.pois, inst.radius, method=args.cover, **limit)
+    # the cover gets at most half of the time left, so that B* has the rest
+    cover_limit = {} if args.time_limit is None else {
+        "time_limit": args.time_limit.child(max(args.time_limit.remaining() / 2, 1e-3))}
+    cov = run_cover(inst.pois, inst.radius, method=args.cover, **cover_limit)
     print(f"locations: {cov.summary()}", flush=True)
     worst = EXIT_OK
     for model in (args.model,) if args.model else ("leg", "battery"):
@@ -594,8 +597,8 @@ def build_parser() -> argparse.ArgumentParser:
     dg.add_argument("--model", choices=("leg", "battery"), help="one model (default both)")
     dg.add_argument("--show", type=int, default=10, help="locations to list per model")
     dg.add_argument("--time-limit", type=time_limit_arg, metavar="SECONDS",
-                    help="wall-clock seconds for the whole command: the cover and B* stop at "
-                         "it (B* is then reported unproven with its bounds)")
+                    help="wall-clock seconds for the whole command: the cover gets at most "
+                         "half, B* the rest (then reported unproven with its bounds)")
     dg.set_defaults(func=cmd_diagnose)
 
     ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")
