@@ -11,7 +11,9 @@ import numpy as np
 from .cover import DEFAULT_COVER
 from .deadline import Deadline
 from .errors import FormatError
+from .flights import split_flights
 from .instance import Instance
+from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
@@ -20,7 +22,8 @@ from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsona
 __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 
 PLAN_FORMAT = "tourplan.plan"
-DEFAULT_ENERGY = "leg"
+DEFAULT_ENERGY = LEG.heuristic
+DEFAULT_RELOCATE = "socp"
 PAPER_TOUR = "christofides"  # tp.plan's default is the paper's pipeline, to reproduce it
 MODES = ("heuristic", "exact")
 _RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
@@ -95,8 +98,13 @@ class Plan:
 
     @property
     def energy_model(self) -> str:
-        """The model the route was planned for (``"leg"`` or ``"battery"``)."""
+        """Name of the model the route was planned for (``"leg"`` or ``"battery"``)."""
         return self.energy.model
+
+    @property
+    def model(self) -> EnergyModel:
+        """The energy model the route was planned for (:data:`tourplan.models.MODELS`)."""
+        return MODELS.get(self.energy.model)
 
     @property
     def points(self) -> np.ndarray:
@@ -114,10 +122,8 @@ class Plan:
                     results=dict(self.results), runtimes=dict(self.runtimes))
 
     def flights(self) -> list:
-        """The route split at charging stops (see :func:`tourplan.flights.split_flights`)."""
-        from .flights import split_flights
-
-        return split_flights(self.instance, self.route)
+        """The route split where its model recharges (:func:`tourplan.flights.split_flights`)."""
+        return split_flights(self.instance, self.route, self.model)
 
     # ------------------------------------------------------------ reading
     def __repr__(self) -> str:
@@ -179,7 +185,9 @@ class Plan:
             "stages": [{"stage": name, "result": res.to_dict()}
                        for name, res in self.results.items()],
             "runtimes": self.runtimes,
-            "flights": [f.to_dict() for f in self.flights()],
+            # derived, for readers of the file; a per-segment model's flights are its segments
+            **({} if self.model.per_segment else
+               {"flights": [f.to_dict() for f in self.flights()]}),
         })
 
     def to_json(self, indent: int | None = 1) -> str:
@@ -302,14 +310,16 @@ def plan(
     mode
         ``"heuristic"`` (default): the methods above.  ``"exact"``: the ILP
         cover (``"ilp"``), a local-search order as the warm start, then the
-        exact energy TSP of ``model`` (``"exact-battery"`` or ``"exact-leg"``),
+        exact energy TSP of ``model`` (its ``exact`` method, ``"exact-battery"`` or
+        ``"exact-leg"``),
         which chooses the order itself; each stage with its own
         proven bound and status; methods given explicitly still win.
         Stage-wise exactness is not joint optimality: the fewest locations do
         not always give the shortest tour.
     model
-        ``"leg"`` or ``"battery"``, the energy model of ``mode="exact"`` (default
-        ``"battery"``).
+        An energy model of :data:`tourplan.models.MODELS` or its name (``"leg"``,
+        ``"battery"``): with ``mode="exact"`` its exact method (default the
+        battery model's), otherwise its heuristic method, unless ``energy`` is given.
     time_limit
         Seconds for the *whole* call (or a :class:`~tourplan.deadline.Deadline`):
         one deadline is created when the call starts and handed to every stage
@@ -359,26 +369,29 @@ def plan(
         raise TypeError(f"plan() needs a tourplan.Instance, got {type(inst).__name__}")
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
-    if model is not None and model not in ("leg", "battery"):
-        raise ValueError(f"unknown energy model {model!r}; valid: leg, battery")
+    energy_model = None if model is None else MODELS.get(model)
     if mode == "exact":
         cover = "ilp" if cover is None else cover
         tour = "local-search" if tour is None else tour  # the exact stage's warm start
-        energy = f"exact-{model or 'battery'}" if energy is None else energy
-    elif model is not None and energy is None:
-        energy = model
+        energy = (energy_model or BATTERY).exact if energy is None else energy
+    elif energy_model is not None and energy is None:
+        energy = energy_model.heuristic
     chosen = {
         "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
         "tour": (PAPER_TOUR if tour is None else tour, tour_options),
         "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
     }
     if relocate not in (None, False):
+        method = DEFAULT_RELOCATE if relocate is True else relocate
         options = dict(relocate_options or {})
-        energy_name = chosen["energy"][0]
-        if isinstance(energy_name, str) and (relocate is True or relocate == "socp"):
-            # relocate for the energy model the route will be planned in
-            options.setdefault("model", "battery" if "battery" in energy_name else "leg")
-        chosen["relocate"] = ("socp" if relocate is True else relocate, options)
+        # relocate for the model the energy method declares it plans for
+        declared = getattr(STAGES["energy"].registry.resolve(chosen["energy"][0])[1], "model",
+                           None)
+        reloc = STAGES["relocate"].registry
+        takes = reloc.options(reloc.resolve(method)[1])
+        if declared is not None and (takes is None or "model" in takes):
+            options.setdefault("model", declared)
+        chosen["relocate"] = (method, options)
     for name, spec in (stages or {}).items():
         chosen[name] = spec if isinstance(spec, tuple) else (spec, None)
     unknown = sorted(set(chosen) - set(STAGES))

@@ -65,6 +65,7 @@ import numpy as np
 
 from ..deadline import Deadline
 from ..errors import InfeasibleError
+from ..models import BATTERY
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
 from .battery import BatteryContext, battery_plan
@@ -683,7 +684,7 @@ def _double_bridge(tour, rng, segment: int):
     return np.r_[0, new, 0].astype(np.int64), sorted(touched)
 
 
-@ENERGY_METHODS.register("battery-search")
+@ENERGY_METHODS.register("battery-search", model=BATTERY.name)
 def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | None = 0,
                    time_limit: float | Deadline | None = None, max_rounds: int = 30,
                    neighbours: int = DEFAULT_NEIGHBOURS, segment: int = 8) -> EnergyResult:
@@ -829,6 +830,6 @@ def _result(ctx: BatteryContext, start, order, t0, stopped: bool = False) -> Ene
     if res is None:
         battery_plan(ctx, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
-                        model="battery", order=np.asarray(order, dtype=np.intp),
+                        model=BATTERY.name, order=np.asarray(order, dtype=np.intp),
                         status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
                         runtime=time.perf_counter() - t0)
