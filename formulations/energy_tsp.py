@@ -119,6 +119,7 @@ from scipy.sparse.csgraph import connected_components
 
 from tourplan.deadline import Deadline, DeadlineExpired
 from tourplan.energy.battery import BatteryContext, battery_plan
+from tourplan.energy.budget import diagnose
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
 from tourplan.models import BATTERY, LEG, MODELS, EnergyModel
@@ -389,7 +390,9 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         log("the time limit passed while building the arcs; fixed-order charging instead")
         got = _fixed_order_fallback(inst, points, (warm, _nearest_neighbour(Lq.dist)))
         if got is None:
-            return None, None, None, Status.NO_SOLUTION
+            # locations no flight can serve (a closed-form test) still prove infeasibility
+            unservable = diagnose(inst, points[1:], BATTERY)
+            return None, None, None, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
         return got[0], got[1], None, Status.TIME_LIMIT
     log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
     # every point needs an arc in and out

@@ -355,3 +355,16 @@ def test_energy_tsp_refuses_a_string_limit_it_used_to_accept(battery):
     with pytest.raises(ValueError, match="time_limit"):
         energy_tsp.solve(inst, pts[1:], "battery", time_limit="2")
     assert not hasattr(energy_tsp, "_check_time_limit")  # one check, in tourplan.checks
+
+
+def test_plan_explains_infeasibility_within_its_deadline():
+    inst = tp.Instance.paper(n=200, seed=1)  # 9 locations out of reach in the battery model
+    with pytest.raises(tp.InfeasibleError) as full:
+        tp.plan(inst, mode="exact", model="battery", time_limit=60)
+    assert full.value.min_budget is not None and full.value.locations
+    d = Deadline.after_checks(0)
+    with pytest.raises(tp.InfeasibleError) as late:
+        tp.plan(inst, mode="exact", model="battery", time_limit=d)
+    # the proof stands; B* was not proven in time (min_budget stopped at the same deadline)
+    assert late.value.min_budget is None and late.value.locations
+    stopped(d, 0)

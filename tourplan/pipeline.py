@@ -95,7 +95,7 @@ class Stage:
     needs
         State fields that must be set before the stage can run.
     explain
-        ``explain(inst, state, result) -> (locations, min_budget, why)``: what an
+        ``explain(inst, state, result, deadline) -> (locations, min_budget, why)``: what an
         :class:`InfeasibleError` for a result with ``Status.INFEASIBLE`` carries
         (``why`` is appended to its message); None for nothing more.
     """
@@ -140,7 +140,10 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
         raise ValueError(f"stage {name!r} needs {', '.join(missing)} from an earlier stage")
     result, new = stage.apply(inst, state, method, options)
     if result.status is Status.INFEASIBLE:
-        locations, min_budget, why = stage.explain(inst, state, result) if stage.explain else \
+        # the explanation runs on the stage's deadline too (min_budget stops at it)
+        locations, min_budget, why = stage.explain(inst, state, result,
+                                                   options.get("time_limit")) \
+            if stage.explain else \
             ([], None, "")
         raise InfeasibleError(f"{name} method {result.method!r} proved that no solution exists"
                               + (f" (bound {result.bound:.6g})" if result.bound is not None
@@ -181,11 +184,11 @@ register_stage(Stage("cover", COVER_METHODS, _cover))
 register_stage(Stage("tour", TOUR_METHODS, _tour, needs=("locations",)))
 register_stage(Stage("relocate", RELOCATE_METHODS, _relocate,
                      needs=("locations", "assignment", "order")))
-def _explain_energy(inst, state, result):
+def _explain_energy(inst, state, result, deadline=None):
     """Which locations cannot be served and what budget would do, in the result's model."""
     if result.model not in MODELS:
         return [], None, ""
-    locations, need = explain(inst, state.locations, result.model)
+    locations, need = explain(inst, state.locations, result.model, time_limit=deadline)
     why = (f"; {len(locations)} location(s) cannot be served on their own" if locations else "")
     if need is not None:
         why += f"; the smallest budget with a plan is {need:.6g} (B = {inst.budget:.6g})"
