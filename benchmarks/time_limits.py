@@ -8,7 +8,7 @@ Cases (fresh seeds every run, printed):
 - ``relocate``: ``tp.plan(tp.Instance.paper(n=3000), relocate=True, time_limit=1)``;
 - ``plan exact``: ``tp.plan(tp.Instance.paper(n=200), mode="exact", time_limit=20)``,
   at the paper's budget (B = 10 %: the battery model is infeasible there, proven
-  at once) and at B = 20 % (feasible: the exact energy stage runs to the limit);
+  at once) and at B = 25 % (mostly feasible: the exact energy stage runs to the limit);
 - ``diagnose``: ``tourplan diagnose --paper n=4000,seed=S --cover ilp --model battery
   --time-limit 10`` as a subprocess (elapsed includes the interpreter's start and
   the imports, about 1-3 s on a loaded 2-core machine).
@@ -81,7 +81,10 @@ def plan_case(case, inst, limit, **kw):
         p = tp.plan(inst, time_limit=limit, **kw)
     except tp.InfeasibleError as exc:
         elapsed = time.perf_counter() - t
-        return row(case, limit, elapsed, "infeasible (raised)", None, exc.min_budget)
+        ok = row(case, limit, elapsed, "infeasible (raised)", None, None)
+        need = "unproven" if exc.min_budget is None else f"{exc.min_budget:.6g}"
+        print(f"|   B* = {need} (B = {inst.budget:.6g}) | | | | | | |")
+        return ok
     except tp.NoSolutionError as exc:
         elapsed = time.perf_counter() - t
         return row(case, limit, elapsed, exc.result.status.value, None, exc.result.bound)
@@ -145,8 +148,8 @@ def main() -> int:
     exact_limit = 5.0 if args.quick else 20.0
     oks.append(plan_case(f"plan n=200 exact B=10%, seed {seed}",
                          tp.Instance.paper(n=200, seed=seed), exact_limit, mode="exact"))
-    oks.append(plan_case(f"plan n=200 exact B=20%, seed {seed}",
-                         tp.Instance.paper(n=200, budget_pct=20, seed=seed), exact_limit,
+    oks.append(plan_case(f"plan n=200 exact B=25%, seed {seed}",
+                         tp.Instance.paper(n=200, budget_pct=25, seed=seed), exact_limit,
                          mode="exact"))
     oks.append(diagnose_case(5.0 if args.quick else 10.0, seed))
     print(f"\n{sum(oks)} of {len(oks)} within limit * 1.1 + 1 s with a valid result")
