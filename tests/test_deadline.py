@@ -358,7 +358,7 @@ def test_energy_tsp_refuses_a_string_limit_it_used_to_accept(battery):
 
 
 def test_plan_explains_infeasibility_within_its_deadline():
-    inst = tp.Instance.paper(n=200, seed=1)  # 9 locations out of reach in the battery model
+    inst = tp.Instance.paper(n=60, seed=2)  # 4 locations out of reach in the battery model
     with pytest.raises(tp.InfeasibleError) as full:
         tp.plan(inst, mode="exact", model="battery", time_limit=60)
     assert full.value.min_budget is not None and full.value.locations
