@@ -341,6 +341,8 @@ def test_bad_time_limits_are_refused_by_every_entry_point(battery, paper, bad):
         lambda: relocate(paper, tp.cover(paper.pois, paper.radius), time_limit=bad),
         lambda: min_budget(inst, locs, "battery", time_limit=bad),
         lambda: min_budget(inst, locs, "leg", time_limit=bad),
+        lambda: tp.cover(locs, 0.5, method="ilp", time_limit=bad),
+        lambda: tp.tour(pts, method="exact", time_limit=bad),
         lambda: tp.plan(paper, time_limit=bad),
         lambda: tp.plan(paper, mode="exact", time_limit=bad),
     ]
@@ -368,3 +370,20 @@ def test_plan_explains_infeasibility_within_its_deadline():
     # the proof stands; B* was not proven in time (min_budget stopped at the same deadline)
     assert late.value.min_budget is None and late.value.locations
     stopped(d, 0)
+
+
+def test_cli_time_limit_is_one_deadline_for_the_whole_command(monkeypatch, capsys):
+    from tourplan import cli
+
+    made = []
+
+    def one(text):
+        made.append(Deadline.after_checks(0))
+        return made[-1]
+
+    monkeypatch.setattr(cli, "time_limit_arg", one)
+    code = cli.main(["plan", "--paper", "n=30,budget=40,seed=1", "--mode", "exact",
+                     "--model", "leg", "--tour", "exact", "--time-limit", "5"])
+    out = capsys.readouterr().out
+    assert len(made) == 1 and made[0].checks >= 2  # the stages all asked the same deadline
+    assert code == cli.EXIT_OK and "time_limit" in out
