@@ -92,10 +92,13 @@ NO_SOLUTION with ``route=None``); proven infeasibility is ``Status.INFEASIBLE``
 with ``route=None``.  Neither raises.  One :class:`~tourplan.deadline.Deadline`
 covers the whole call: building the multigraph checks it once per tour point,
 the MILP's construction, every LP and MIP round and every move of the warm
-start's search check it too.  When it passes before the multigraph is complete
-the route is the fixed-order charging DP of :mod:`tourplan.energy.battery`
-over the candidate orders (cheap, milliseconds), with status TIME_LIMIT, or
-NO_SOLUTION when none of them can be charged.
+start's search check it too.  The leg bound is computed before the
+multigraph (with a fifth of the limit), so that it holds whatever comes next.
+When the deadline passes before the multigraph is complete the route is the
+fixed-order charging DP of :mod:`tourplan.energy.battery` over the candidate
+orders (cheap, milliseconds) with the leg bound, status TIME_LIMIT;
+NO_SOLUTION when none of them can be charged (INFEASIBLE when
+:func:`tourplan.energy.budget.diagnose` finds a location no flight can serve).
 
 References
 ----------
@@ -383,28 +386,30 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     Lq = leg_matrix(relaxed, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
         return None, None, None, Status.INFEASIBLE
-    try:
-        arcs = build_arcs(inst, points, deadline=deadline)
-    except DeadlineExpired:
-        # no multigraph in time: the fixed-order DP of the candidate orders, no bound
-        log("the time limit passed while building the arcs; fixed-order charging instead")
-        got = _fixed_order_fallback(inst, points, (warm, _nearest_neighbour(Lq.dist)))
-        if got is None:
-            # locations no flight can serve (a closed-form test) still prove infeasibility
-            unservable = diagnose(inst, points[1:], BATTERY)
-            return None, None, None, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
-        return got[0], got[1], None, Status.TIME_LIMIT
-    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
-    # every point needs an arc in and out
-    if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
-            np.bincount(arcs.head, minlength=p) == 0).any():
-        return None, None, None, Status.INFEASIBLE
+    # the leg bound first (its share of the limit): it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
     if not deadline.expired():
         _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
+    try:
+        arcs = build_arcs(inst, points, deadline=deadline)
+    except DeadlineExpired:
+        # no multigraph in time: the fixed-order DP of the candidate orders, the leg bound
+        log("the time limit passed while building the arcs; fixed-order charging instead")
+        got = _fixed_order_fallback(inst, points,
+                                    (lorder, warm, _nearest_neighbour(Lq.dist)))
+        if got is None:
+            # locations no flight can serve (a closed-form test) still prove infeasibility
+            unservable = diagnose(inst, points[1:], BATTERY)
+            return None, None, lbound, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
+        return got[0], got[1], lbound, Status.TIME_LIMIT
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
+    # every point needs an arc in and out
+    if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
+            np.bincount(arcs.head, minlength=p) == 0).any():
+        return None, None, None, Status.INFEASIBLE
 
     def done(best, bound, status=None):
         if best is None:
