@@ -33,9 +33,9 @@ from pathlib import Path
 from . import __version__
 from .checks import check_time_limit
 from .cover import COVER_METHODS
+from .deadline import Deadline
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
-from .deadline import Deadline
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .models import MODELS
