@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import tourplan as tp
 from formulations import disk_cover, energy_tsp, tsp
@@ -389,3 +391,18 @@ def test_cli_time_limit_is_one_deadline_for_the_whole_command(monkeypatch, capsy
     out = capsys.readouterr().out
     assert len(made) == 1 and made[0].checks >= 2  # the stages all asked the same deadline
     assert code == cli.EXIT_OK and "time_limit" in out
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 10**6), m=st.integers(2, 9), k=st.integers(0, 30),
+       model=st.sampled_from(["leg", "battery"]), depot=st.booleans())
+def test_min_budget_bounds_hold_wherever_the_deadline_stops_it(seed, m, k, model, depot):
+    rng = np.random.default_rng(seed)
+    inst = tp.Instance(pois=rng.uniform(0, 10, (m, 2)), radius=0.1, budget=3.0,
+                       stations=rng.uniform(0, 10, (int(rng.integers(1, 6)), 2)),
+                       start=np.array([5.0, 5.0]), depot_charges=depot,
+                       reserve=float(rng.choice([0.0, 0.2])))
+    try:
+        _b_star_within(inst, inst.pois, model, k)
+    except MinBudgetUnproven as exc:  # unproven without a deadline too: nothing to compare
+        assert exc.reason != "time limit"
