@@ -95,6 +95,7 @@ optimization", JMLR 17(83), 2016.
 from __future__ import annotations
 
 import inspect
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -260,11 +261,16 @@ def _socp(inst, X, assign, rhs, segs, cap, anchors, deadline=None):
     prob = cp.Problem(cp.Minimize(cp.sum(cp.hstack(terms))), cons)
     left = deadline.limit()
     try:
-        prob.solve(solver=cp.CLARABEL, **({} if left is None else {"time_limit": left}))
+        with warnings.catch_warnings():
+            if left is not None:  # an iterate cut short by the time limit is dropped below
+                warnings.filterwarnings("ignore", "Solution may be inaccurate")
+            prob.solve(solver=cp.CLARABEL, **({} if left is None else {"time_limit": left}))
     except cp.error.SolverError:
         return None
     if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or Y.value is None:
         return None
+    if prob.status == cp.OPTIMAL_INACCURATE and left is not None and deadline.remaining() <= 0:
+        return None  # stopped by the deadline, not converged: no placement from it
     return np.asarray(Y.value, dtype=float)
 
 
