@@ -226,12 +226,12 @@ def _run_cover(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
 
     for m in cfg["cover_methods"]:
         res, exc, dt = _call("cover", m, inst.pois, inst.radius, seed=spec.seed,
-                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+                             time_limit=deadline)
         rows.append(_result_row(base, "", m, "heuristic", res, exc, dt, size(res)))
     if cfg["exact"]:
         ilp = EXACT_METHODS["cover"]
         res, exc, dt = _call("cover", ilp, inst.pois, inst.radius, threads=1,
-                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+                             time_limit=deadline)
         rows.append(_result_row(base, "", ilp, "exact", res, exc, dt, size(res)))
     for b in cfg["cover_bounds"]:
         res, exc, dt = _bound(disk_cover.lower_bound, inst.pois, inst.radius, method=b,
@@ -242,7 +242,7 @@ def _run_cover(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
 
 def _tour_points(inst, deadline: Deadline) -> np.ndarray:
     res, exc, _ = _call("cover", PAPER_COVER, inst.pois, inst.radius,
-                        time_limit=deadline.limit())  # deadline: time_limit=deadline
+                        time_limit=deadline)
     if exc is not None:
         raise exc
     return np.vstack([inst.start, res.centres])
@@ -257,17 +257,17 @@ def _run_tour(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
     rows = []
     for name in cfg["tour_methods"]:
         res, exc, dt = _call("tour", name, X, seed=spec.seed,
-                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+                             time_limit=deadline)
         rows.append(_result_row(base, "", name, "heuristic", res, exc, dt, m))
     if cfg["exact"]:
         exact = EXACT_METHODS["tour"]
         res, exc, dt = _call("tour", exact, X, seed=spec.seed,
-                             time_limit=deadline.limit())  # deadline: time_limit=deadline
+                             time_limit=deadline)
         rows.append(_result_row(base, "", exact, "exact", res, exc, dt, m))
     for b in cfg["tour_bounds"]:
         res, exc, dt = _bound(tsp.lower_bound, X, method=b, who=f"tour bound {b!r}",
                               deadline=deadline,
-                              time_limit=deadline.limit())  # deadline: time_limit=deadline
+                              time_limit=deadline)
         rows.append(_bound_row(base, b, res, exc, dt, m))
     return rows
 
@@ -292,7 +292,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
     orders = {}
     for name in ENERGY_ORDERS:
         res, exc, _ = _call("tour", name, X, seed=spec.seed,
-                            time_limit=deadline.limit())  # deadline: time_limit=deadline
+                            time_limit=deadline)
         if exc is not None:
             raise exc
         orders[name] = res.order
@@ -303,7 +303,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
         declared = _model_name(getattr(fn, "model", None))
         for tname, order in orders.items():
             res, exc, dt = _call("energy", en, inst, X, order, seed=spec.seed,
-                                 time_limit=deadline.limit())  # deadline: time_limit=deadline
+                                 time_limit=deadline)
             model = declared or (_model_name(res.model) if res is not None else "")
             rows.append(_result_row(base, model, f"{tname}+{en}", "heuristic", res, exc, dt, m))
     if cfg["exact"]:
@@ -313,7 +313,7 @@ def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
                 continue
             # the local-search order is the exact model's warm start
             res, exc, dt = _call("energy", exact, inst, X, orders["local-search"], seed=spec.seed,
-                                 time_limit=deadline.limit())  # deadline: time_limit=deadline
+                                 time_limit=deadline)
             model = _model_name(res.model) if res is not None else model
             rows.append(_result_row(base, model, "exact", "exact", res, exc, dt, m))
     return rows
