@@ -240,13 +240,6 @@ def read_plan(path):
 
 
 # --------------------------------------------------------------------------- output
-def table(rows, header) -> str:
-    rows = [tuple(map(str, r)) for r in rows]
-    widths = [max(len(x) for x in col) for col in zip(header, *rows, strict=True)]
-    line = lambda r: "  ".join(x.ljust(w) for x, w in zip(r, widths, strict=True))  # noqa: E731
-    return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)])
-
-
 def describe(inst: Instance) -> str:
     lo, hi = inst.pois.min(axis=0), inst.pois.max(axis=0)
     extra = (f", reserve {inst.reserve:g}" if inst.reserve else "") + (

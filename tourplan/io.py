@@ -30,15 +30,10 @@ from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, Tou
 from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
-__all__ = ["save", "load", "from_dict", "instance_to_dict", "instance_from_dict",
+__all__ = ["save", "load", "from_dict", "instance_from_dict",
            "read_points_csv", "read_json", "export_route", "read_route_csv", "route_rows",
            "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
-
-
-def instance_to_dict(inst: Instance) -> dict:
-    """The JSON form of an instance (:meth:`Instance.to_dict`)."""
-    return inst.to_dict()
 
 
 def instance_from_dict(data: Any, where: str = "instance") -> Instance:

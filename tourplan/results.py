@@ -326,7 +326,8 @@ class RelocateResult(Result):
 class BoundResult:
     """A lower bound on an optimum: its value, how it was found, and whether it is complete.
 
-    ``float(bound)`` is its value, so a BoundResult compares like a number.
+    ``float(bound)`` is its value, so a BoundResult compares and formats like a
+    number (``f"{bound:.2f}"``).
 
     Attributes
     ----------
@@ -350,6 +351,10 @@ class BoundResult:
 
     def __float__(self) -> float:
         return float(self.value)
+
+    def __format__(self, spec: str) -> str:
+        """Format like its value: ``f"{bound:.2f}"``; an empty spec gives ``str(bound)``."""
+        return format(float(self), spec) if spec else str(self)
 
     # a bound compares like its value, so ``bound <= cost`` reads as it should
     def __eq__(self, other):
