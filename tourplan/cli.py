@@ -25,16 +25,18 @@ ends the command quietly with status 0.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
+import math
 import os
 import sys
 from pathlib import Path
 
 from . import __version__
+from .checks import check_time_limit
 from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
-from .checks import check_time_limit
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .tour import TOUR_METHODS
@@ -49,6 +51,19 @@ REGISTRIES = {"cover": COVER_METHODS, "tour": TOUR_METHODS, "energy": ENERGY_MET
 
 class UsageError(ValueError):
     """A command line that cannot work (exit 1 with one line, like any bad value)."""
+
+
+class OptionValueError(UsageError):
+    """An option value of the wrong type or range, e.g. ``--tour-option kicks=-5``: a usage
+    error (exit 2, one line naming the option and the value, like argparse's own)."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (``tourplan plan: error: ...``), exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {' '.join(message.split())} "
+                              f"(see {self.prog} --help)\n")
 
 
 # --------------------------------------------------------------------------- parsing helpers
@@ -113,6 +128,82 @@ def positive_arg(text: str) -> float:
     return x
 
 
+def count_arg(text: str) -> int:
+    """An integer >= 0 (``--show``, ``--seed``)."""
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return x
+
+
+_TYPE_NAMES = {"int": int, "float": float, "bool": bool, "str": str, "None": type(None)}
+
+
+def _option_types(param: inspect.Parameter) -> set[type] | None:
+    """The types a keyword option takes, from its annotation (else its default's type);
+    None where neither tells."""
+    ann = param.annotation
+    if isinstance(ann, str):
+        names = [t.strip() for t in ann.split("|")]
+        if all(t in _TYPE_NAMES for t in names):
+            return {_TYPE_NAMES[t] for t in names}
+        return None
+    if ann is not inspect.Parameter.empty:
+        import typing
+
+        args = typing.get_args(ann) or (ann,)
+        types = {type(None) if a is None else a for a in args}
+        return types if types <= set(_TYPE_NAMES.values()) else None
+    default = param.default
+    if default is inspect.Parameter.empty or default is None:
+        return None
+    return {type(default)} if type(default) in _TYPE_NAMES.values() else None
+
+
+def check_option_value(flag: str, key: str, value, types: set[type] | None) -> None:
+    """Refuse (OptionValueError, exit 2) a ``KEY=VALUE`` whose value is not of the option's
+    type; integer options are counts (or seeds): a negative one is refused."""
+    where = f"{flag} {key}={value if isinstance(value, str) else json.dumps(value)}"
+    if key == "time_limit":
+        try:
+            check_time_limit(value, f"{flag} time_limit")
+        except (TypeError, ValueError) as exc:
+            raise OptionValueError(str(exc)) from None
+        return
+    if types is None or (value is None and type(None) in types):
+        return
+    if isinstance(value, bool):
+        ok = bool in types
+    elif isinstance(value, int):
+        ok = bool(types & {int, float})
+        if ok and int in types and value < 0:
+            raise OptionValueError(f"{where}: expected an integer >= 0")
+    elif isinstance(value, float):
+        ok = float in types and math.isfinite(value)
+    else:
+        ok = type(value) in types
+    if not ok:
+        wanted = " or ".join(
+            {int: "an integer >= 0", float: "a number", bool: "true or false", str: "text",
+             type(None): "null"}[t] for t in (int, float, bool, str, type(None)) if t in types)
+        raise OptionValueError(f"{where}: expected {wanted}")
+
+
+def check_option_values(stage: str, name: str, options: dict, flag: str) -> None:
+    """Check each option's value against the method's signature (see check_option_value)."""
+    key, fn = REGISTRIES[stage].resolve(name)
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return
+    for opt, value in options.items():
+        if opt in params or opt == "time_limit":  # (the registry names unknown options)
+            check_option_value(flag, opt, value, _option_types(params[opt]))
+
+
 def is_csv(path) -> bool:
     return Path(path).suffix.lower() in CSV_SUFFIXES
 
@@ -126,9 +217,55 @@ def check_output(path, what: str) -> None:
         raise UsageError(f"{what} {path}: is a directory; give a file name")
     parent = p.parent if str(p.parent) else Path(".")
     if not parent.is_dir():
-        raise UsageError(f"{what} {path}: directory {parent} does not exist")
+        raise UsageError(f"{what} {path}: directory {parent} "
+                         + ("is not a directory" if parent.exists() else "does not exist"))
     if not os.access(parent, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
         raise UsageError(f"{what} {path}: not writable")
+    if p.exists() and not p.is_file():
+        raise UsageError(f"{what} {path}: exists and is not a regular file")
+
+
+def check_plot_path(path, what: str) -> None:
+    """Refuse a plot name whose suffix matplotlib cannot write (before any work)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    kinds = FigureCanvasBase.get_supported_filetypes()
+    suffix = Path(path).suffix.lstrip(".").lower()
+    if suffix not in kinds:
+        raise UsageError(f"{what} {path}: give a file name ending in .png, .pdf or .svg "
+                         f"(or another suffix matplotlib writes: {', '.join(sorted(kinds))})")
+
+
+def same_file(a, b) -> bool:
+    """Whether paths ``a`` and ``b`` name one file (resolved, or the same inode)."""
+    pa, pb = Path(a), Path(b)
+    try:
+        if pa.resolve() == pb.resolve():
+            return True
+        return pa.exists() and pb.exists() and os.path.samefile(pa, pb)
+    except OSError:
+        return False
+
+
+def check_outputs(outputs: dict, inputs=(), plots=()) -> None:
+    """Check every output path before any work (:func:`check_output`, and
+    :func:`check_plot_path` for the flags in ``plots``): none may be an input of the
+    command, nor the path of another output.  ``outputs`` maps a flag to its path (or None)."""
+    seen: dict[str, str] = {}
+    for flag, path in outputs.items():
+        if path is None:
+            continue
+        check_output(path, flag)
+        for given in filter(None, inputs):
+            if same_file(path, given):
+                raise UsageError(f"{flag} {path}: is an input of this command; writing it would "
+                                 f"overwrite it, give another file name")
+        for other, other_path in seen.items():
+            if same_file(path, other_path):
+                raise UsageError(f"{flag} {path}: is also the file of {other}; give two names")
+        if flag in plots:
+            check_plot_path(path, flag)
+        seen[flag] = path
 
 
 def check_input(path, what: str) -> None:
@@ -139,10 +276,14 @@ def check_input(path, what: str) -> None:
         raise UsageError(f"{what} {path}: is a directory, not a file")
 
 
-def check_method(stage: str, name: str, options: dict) -> None:
-    """Resolve a method name and check its options (TypeError/ValueError list the valid ones)."""
+def check_method(stage: str, name: str, options: dict, flag: str | None = None,
+                 given: dict | None = None) -> None:
+    """Resolve a method name and check its options (TypeError/ValueError list the valid ones);
+    the values of ``given`` (the ones from ``flag`` KEY=VALUE) are checked by type too."""
     reg = REGISTRIES[stage]
     key, fn = reg.resolve(name)
+    if flag is not None and given:
+        check_option_values(stage, name, given, flag)
     reg.check_options(key, fn, options)
 
 
@@ -308,8 +449,9 @@ def stage_options(args, stage: str, method: str) -> dict:
 def cmd_demo(args) -> int:
     from .plan import plan
 
-    check_output(args.out, "--out")
-    check_output(args.plot or DEMO_PLOT, "--plot")
+    check_outputs({"--out": args.out, "--plot": args.plot or DEMO_PLOT,
+                   "the battery plot": None if args.plot else DEMO_BATTERY_PLOT},
+                  plots=("--plot", "the battery plot"))
     inst = Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
     print(describe(inst))
     p = plan(inst, **{k: v for k, v in common_options(args).items()})
@@ -386,7 +528,8 @@ def cmd_diagnose(args) -> int:
 
 
 def cmd_instance(args) -> int:
-    check_output(args.out, "--out")
+    check_outputs({"--out": args.out, "--plot": args.plot}, (args.file, args.stations),
+                  plots=("--plot",))
     inst = read_instance(args, allow_plan=True)
     print(describe(inst))
     write(inst, args.out)
@@ -398,10 +541,9 @@ def cmd_cover(args) -> int:
     from .cover import cover as run_cover
     from .io import load, read_points_csv
 
-    check_output(args.out, "--out")
-    check_output(args.plot, "--plot")
+    check_outputs({"--out": args.out, "--plot": args.plot}, (args.file,), plots=("--plot",))
     opts = {**common_options(args), **stage_options(args, "cover", args.method)}
-    check_method("cover", args.method, opts)
+    check_method("cover", args.method, opts, "--option", dict(args.cover_option or []))
     check_input(args.file, "input file")
     if is_csv(args.file):
         if args.radius is None:
@@ -425,8 +567,8 @@ def cmd_cover(args) -> int:
 def cmd_plan(args) -> int:
     from .plan import DEFAULT_ENERGY, PAPER_TOUR, plan
 
-    check_output(args.out, "--out")
-    check_output(args.plot, "--plot")
+    check_outputs({"--out": args.out, "--plot": args.plot}, (args.file, args.stations),
+                  plots=("--plot",))
     cover = args.cover or ("ilp" if args.mode == "exact" else None)
     tour = args.tour or (None if args.mode == "exact" else PAPER_TOUR)
     energy = args.energy
@@ -436,7 +578,8 @@ def cmd_plan(args) -> int:
     for stage, name in chosen.items():
         if stage == "energy" and energy is None and args.mode == "exact":
             continue  # the exact energy method is chosen by plan() from --model
-        check_method(stage, name, {**common_options(args), **opts[stage]})
+        check_method(stage, name, {**common_options(args), **opts[stage]}, f"--{stage}-option",
+                     dict(getattr(args, f"{stage}_option", None) or []))
     inst = read_instance(args)
     print(describe(inst))
     p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=args.model,
@@ -474,7 +617,7 @@ def cmd_check(args) -> int:
 def cmd_export(args) -> int:
     from .io import export_route
 
-    check_output(args.out, "--out")
+    check_outputs({"--out": args.out}, (args.plan,))
     p = read_plan(args.plan)
     fmt = args.format or (Path(args.out).suffix.lstrip(".").lower() if args.out else None)
     if fmt == "json":
@@ -491,7 +634,7 @@ def cmd_export(args) -> int:
 def _solver_args(sp, *stages: str) -> None:
     sp.add_argument("--time-limit", type=time_limit_arg, metavar="SECONDS",
                     help="wall-clock seconds per stage for methods that take a limit")
-    sp.add_argument("--seed", type=int, help="seed of the randomised methods")
+    sp.add_argument("--seed", type=count_arg, help="seed of the randomised methods (>= 0)")
     sp.add_argument("--verbose", "-v", action="store_true",
                     help="show solver progress (exact methods) on stderr")
     for stage in stages:
@@ -518,7 +661,7 @@ def _instance_args(sp, *, file_help: str) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = Parser(
         prog="tourplan",
         description="Coverage and energy-aware tour planning for a mobile robot.",
         epilog=(f"cover methods: {', '.join(COVER_METHODS.names())}; "
@@ -579,7 +722,7 @@ def build_parser() -> argparse.ArgumentParser:
     _instance_args(dg, file_help="instance JSON, or CSV of POIs (with --radius and --budget)")
     dg.add_argument("--cover", default="fastcover+", help="cover method giving the locations")
     dg.add_argument("--model", choices=("leg", "battery"), help="one model (default both)")
-    dg.add_argument("--show", type=int, default=10, help="locations to list per model")
+    dg.add_argument("--show", type=count_arg, default=10, help="locations to list per model")
     dg.set_defaults(func=cmd_diagnose)
 
     ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")
@@ -613,6 +756,14 @@ def _error_line(exc: BaseException) -> str:
 def run(argv=None) -> int:
     """Parse ``argv`` and run the command in this process; returns the exit status."""
     try:
+        return _run(argv)
+    except KeyboardInterrupt:  # at any moment: while parsing, running or reporting
+        print(INTERRUPTED_MESSAGE, file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _run(argv) -> int:
+    try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors (argparse printed them)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
@@ -622,15 +773,16 @@ def run(argv=None) -> int:
     except BrokenPipeError:
         quiet_broken_pipe()
         return EXIT_OK
-    except KeyboardInterrupt:
-        print(INTERRUPTED_MESSAGE, file=sys.stderr)
-        return EXIT_INTERRUPTED
     except InfeasibleError as exc:
         print(f"tourplan: infeasible: {_error_line(exc)}", file=sys.stderr)
         return EXIT_INFEASIBLE
     except NoSolutionError as exc:
         print(f"tourplan: no solution: {_error_line(exc)}", file=sys.stderr)
         return EXIT_NO_SOLUTION
+    except OptionValueError as exc:  # a usage error, as argparse words its own
+        print(f"tourplan {args.command}: error: {_error_line(exc)} "
+              f"(see tourplan {args.command} --help)", file=sys.stderr)
+        return EXIT_USAGE
     except (TourplanError, FormatError, ValueError, TypeError, OSError, MemoryError,
             RecursionError, OverflowError) as exc:
         print(f"tourplan: error: {_error_line(exc)}", file=sys.stderr)

@@ -1,0 +1,7 @@
+"""``python -m tourplan_launcher ...``: the ``tourplan`` command."""
+
+import sys
+
+from tourplan_launcher import main
+
+sys.exit(main())
