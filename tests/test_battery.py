@@ -1,5 +1,6 @@
 """The battery model's optimal charging stops (energy="battery"), against brute force."""
 
+from collections import Counter
 from functools import cache
 from itertools import permutations
 
@@ -62,38 +63,76 @@ def brute_cost(inst, points, order):
     return rest(0, U)
 
 
+def order_budget(inst, pts, order, steps: int = 20) -> float:
+    """The smallest budget (to about 1e-6 of the tour) at which ``order`` has a battery
+    plan, by bisection: feasibility only grows with the budget, and one flight through
+    everything (the closed tour, plus the reserve) always fits."""
+    tour = float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
+    lo, hi = 0.0, max(tour, 1e-6) / (1 - inst.reserve) * (1 + 1e-9)
+    for _ in range(steps):
+        mid = (lo + hi) / 2
+        if np.isfinite(battery_cost(BatteryContext(inst.replace(budget=mid), pts), order)):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def budget_scale(rng) -> float:
+    """A budget as a multiple of the order's smallest one: at least 1 (a plan exists) but in
+    one case in ten (the absolute budgets drawn before gave 72 % without a plan).  Drawn
+    from the case's own generator: hypothesis would favour the boundary values."""
+    return rng.uniform(0.5, 0.99) if rng.random() < 0.1 else rng.uniform(1.0, 2.5)
+
+
 @st.composite
-def tiny(draw, max_locs=5, max_stations=4):
+def tiny(draw, max_locs=5, max_stations=4, depot=None):
     seed = draw(st.integers(0, 10**6))
     rng = np.random.default_rng(seed)
     m = draw(st.integers(1, max_locs))
     k = draw(st.integers(0, max_stations))
     pts = rng.uniform(0, 10, size=(m + 1, 2))
-    inst = tp.Instance(pois=pts[1:], radius=0.5, budget=draw(st.floats(3.0, 14.0)),
+    inst = tp.Instance(pois=pts[1:], radius=0.5, budget=1.0,
                        stations=rng.uniform(0, 10, size=(k, 2)), start=pts[0],
                        reserve=draw(st.sampled_from([0.0, 0.0, 0.1, 0.3])),
-                       depot_charges=draw(st.booleans()))
+                       depot_charges=draw(st.booleans()) if depot is None else depot)
     order = np.r_[0, rng.permutation(np.arange(1, m + 1)), 0]
+    inst = inst.replace(budget=budget_scale(rng) * order_budget(inst, pts, order))
     return inst, pts, order
 
 
-@settings(max_examples=150)
-@given(tiny(max_locs=4, max_stations=3))
-def test_battery_equals_brute_force(case):
-    inst, pts, order = case
-    ref = brute_cost(inst, pts, order)
-    got = battery_cost(BatteryContext(inst, pts), order)
-    if np.isinf(ref):
-        assert np.isinf(got)
-        with pytest.raises(tp.InfeasibleError):
-            route_battery(inst, pts, order)
-        return
-    assert got == pytest.approx(ref, rel=1e-9)
-    res = route_battery(inst, pts, order)
-    assert res.cost == pytest.approx(ref, rel=1e-9)
-    assert res.route.length == pytest.approx(res.cost, rel=1e-9)
-    assert res.legs.sum() == pytest.approx(res.cost, rel=1e-9)
-    assert res.model == "battery" and res.status is tp.Status.OPTIMAL and res.gap == 0
+def check_counts(seen: Counter, least: float = 0.6) -> None:
+    """A property test that branches must have checked its main claim (a plan exists) on
+    ``least`` of its examples, else it passed by asserting little (about 85 % expected)."""
+    total = seen["feasible"] + seen["infeasible"]
+    assert total and seen["feasible"] >= least * total, seen
+
+
+def test_battery_equals_brute_force():
+    seen = Counter()
+
+    @settings(max_examples=150)
+    @given(tiny(max_locs=4, max_stations=3))
+    def check(case):
+        inst, pts, order = case
+        ref = brute_cost(inst, pts, order)
+        got = battery_cost(BatteryContext(inst, pts), order)
+        if np.isinf(ref):
+            assert np.isinf(got)
+            with pytest.raises(tp.InfeasibleError):
+                route_battery(inst, pts, order)
+            seen["infeasible"] += 1
+            return
+        assert got == pytest.approx(ref, rel=1e-9)
+        res = route_battery(inst, pts, order)
+        assert res.cost == pytest.approx(ref, rel=1e-9)
+        assert res.route.length == pytest.approx(res.cost, rel=1e-9)
+        assert res.legs.sum() == pytest.approx(res.cost, rel=1e-9)
+        assert res.model == "battery" and res.status is tp.Status.OPTIMAL and res.gap == 0
+        seen["feasible"] += 1
+
+    check()
+    check_counts(seen)
 
 
 @settings(max_examples=25)
@@ -127,38 +166,52 @@ def instance_from(inst, seed):
                         budget=1.5 * inst.budget)
 
 
-@settings(max_examples=40)
-@given(tiny(max_locs=2, max_stations=4), st.integers(0, 1000))
-def test_every_battery_plan_passes_the_simulator(case, seed):
-    inst = instance_from(case[0], seed)
-    try:
-        plan = tp.plan(inst, tour="local-search", energy="battery")
-    except tp.InfeasibleError:
-        # the DP is exact, so the brute force must agree that the order is infeasible
+def test_every_battery_plan_passes_the_simulator():
+    seen = Counter()
+
+    @settings(max_examples=40)
+    @given(tiny(max_locs=2, max_stations=4), st.integers(0, 1000))
+    def check(case, seed):
+        inst = instance_from(case[0], seed)
+        scale = budget_scale(np.random.default_rng(seed + 1))
+        # the plan's own locations and order (budget-free), and a budget relative to them
         pts = np.vstack([inst.start, tp.cover(inst.pois, inst.radius).centres])
         order = tp.tour(pts, method="local-search").order
-        assert brute_cost(inst, pts, order) == np.inf
-        return
-    sim = tp.simulate(plan, "battery")
-    assert sim.feasible, sim.problems
-    assert sim.length == pytest.approx(plan.length, rel=1e-9)
-    assert sim.max_between_charges <= inst.usable_budget * (1 + 1e-9)
-    flights = split_flights(inst, plan.route)
-    assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)
-    assert min(f.charge_left for f in flights) >= inst.reserve * inst.budget - 1e-9
-    assert max(f.energy for f in flights) == pytest.approx(sim.max_between_charges, rel=1e-12)
-    assert flights[0].start == 0 and flights[-1].stop == len(plan.route) - 1
-    assert all(a.stop == b.start for a, b in zip(flights[:-1], flights[1:], strict=True))
-    # and a tampered plan is rejected: drop its charging stops
-    stations = plan.route.mask(tp.Kind.STATION)
-    if inst.depot_charges:
-        stations[1:-1] |= plan.route.mask(tp.Kind.START)[1:-1]
-    if stations.any():
-        keep = ~stations
-        stripped = tp.Route(plan.route.codes[keep], plan.route.indices[keep],
-                            plan.route.points[keep])
-        fake = _with_route(plan, stripped)
-        assert not tp.simulate(fake, "battery").feasible
+        inst = inst.replace(budget=scale * order_budget(inst, pts, order))
+        try:
+            plan = tp.plan(inst, tour="local-search", energy="battery")
+        except tp.InfeasibleError:
+            # the DP is exact, so the brute force must agree that the order is infeasible
+            assert brute_cost(inst, pts, order) == np.inf
+            seen["infeasible"] += 1
+            return
+        sim = tp.simulate(plan, "battery")
+        assert sim.feasible, sim.problems
+        assert sim.length == pytest.approx(plan.length, rel=1e-9)
+        assert sim.max_between_charges <= inst.usable_budget * (1 + 1e-9)
+        flights = split_flights(inst, plan.route)
+        assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)
+        assert min(f.charge_left for f in flights) >= inst.reserve * inst.budget - 1e-9
+        assert max(f.energy for f in flights) == pytest.approx(sim.max_between_charges,
+                                                               rel=1e-12)
+        assert flights[0].start == 0 and flights[-1].stop == len(plan.route) - 1
+        assert all(a.stop == b.start for a, b in zip(flights[:-1], flights[1:], strict=True))
+        # and a tampered plan is rejected: drop its charging stops
+        stations = plan.route.mask(tp.Kind.STATION)
+        if inst.depot_charges:
+            stations[1:-1] |= plan.route.mask(tp.Kind.START)[1:-1]
+        if stations.any():
+            keep = ~stations
+            stripped = tp.Route(plan.route.codes[keep], plan.route.indices[keep],
+                                plan.route.points[keep])
+            fake = _with_route(plan, stripped)
+            assert not tp.simulate(fake, "battery").feasible
+            seen["tampered"] += 1
+        seen["feasible"] += 1
+
+    check()
+    check_counts(seen)
+    assert seen["tampered"] >= 1, seen
 
 
 def _with_route(plan, route):
@@ -206,19 +259,26 @@ def test_reserve_is_honoured():
     assert not tp.simulate(_replan(plan, inst.replace(reserve=0.05)), "battery").feasible
 
 
-@settings(max_examples=40)
-@given(tiny(max_locs=6, max_stations=4))
-def test_battery_route_never_shorter_than_leg_route(case):
-    inst, pts, order = case
+def test_battery_route_never_shorter_than_leg_route():
+    seen = Counter()
+
     # the leg model may not pass through s, so compare without depot charging
-    inst = inst.replace(depot_charges=False)
-    try:
-        bat = route_battery(inst, pts, order)
-    except tp.InfeasibleError:
-        return
-    leg = route_legs(inst, pts, order)  # every battery leg is a leg-model path: never raises
-    assert bat.cost >= leg.cost * (1 - 1e-12)
-    assert np.all(bat.legs >= leg.legs * (1 - 1e-12))
+    @settings(max_examples=40)
+    @given(tiny(max_locs=6, max_stations=4, depot=False))
+    def check(case):
+        inst, pts, order = case
+        try:
+            bat = route_battery(inst, pts, order)
+        except tp.InfeasibleError:
+            seen["infeasible"] += 1
+            return
+        leg = route_legs(inst, pts, order)  # every battery leg is a leg-model path
+        assert bat.cost >= leg.cost * (1 - 1e-12)
+        assert np.all(bat.legs >= leg.legs * (1 - 1e-12))
+        seen["feasible"] += 1
+
+    check()
+    check_counts(seen)
 
 
 def test_infeasible_error_names_the_unservable_locations():

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import tourplan as tp
@@ -105,8 +105,7 @@ def test_every_mutated_field_is_refused_or_flagged(plan_dict, trusted, tmp_path,
     delta = data.draw(st.sampled_from([-0.5, 0.25, 1.0, 3.0]), label="delta")
     mutant = copy.deepcopy(plan_dict)
     new = _mutate_value(value, how, delta)
-    if new == value and type(new) is type(value):
-        return
+    assume(not (new == value and type(new) is type(value)))  # not a mutation: draw another
     marker = "__MUTANT__"
     raw = RAW.get(how) if isinstance(how, str) else None
     _set(mutant, path, marker if raw else new)
