@@ -340,6 +340,12 @@ class BoundResult:
     status
         OPTIMAL when the bounding problem was solved to completion, TIME_LIMIT
         when a time limit stopped it (``value`` is still a valid bound).
+
+    Examples
+    --------
+    >>> b = BoundResult(value=12.3456, method="lp")
+    >>> f"{b:.2f}", b <= 12.5, float(b)
+    ('12.35', True, 12.3456)
     """
 
     value: float

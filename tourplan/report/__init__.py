@@ -5,6 +5,8 @@
 ...                     progress=False)                                    # doctest: +SKIP
 >>> report.render(rows, "gap-report", settings={"family": "paper"})        # doctest: +SKIP
 
+(The doctests skip these two: they solve exact models, about 5 s, and write ``gap-report/``.)
+
 :func:`sweep` runs every heuristic of each stage beside the stage's exact
 model and lower bounds and returns one :class:`Row` per run;
 :func:`render` writes ``runs.csv``, ``report.md`` and a self-contained
