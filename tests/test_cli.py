@@ -3,7 +3,6 @@ Ctrl-C and closed pipes (the last two through a real subprocess)."""
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -18,7 +17,6 @@ from tourplan.cli import main
 from tourplan.io import read_route_csv
 
 ROOT = Path(__file__).resolve().parent.parent
-EXAMPLES = ROOT / "examples"
 
 
 def _env():
@@ -33,11 +31,8 @@ def _cli(*args, cwd, **kw):
 
 
 @pytest.fixture
-def ex(tmp_path, monkeypatch):
-    for f in EXAMPLES.iterdir():
-        shutil.copy(f, tmp_path / f.name)
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
+def ex(examples):  # a copy of examples/, the working directory (conftest.py)
+    return examples
 
 
 def test_help_lists_commands(capsys):
@@ -395,8 +390,7 @@ def test_diagnose_lists_unservable_locations_and_min_budget(ex, capsys):
     out = capsys.readouterr().out
     assert "battery model:" in out and "smallest budget with a plan B* =" in out
     b_star = float(out.split("battery model:")[1].split("B* = ")[1].split()[0])
-    inst = tp.load("instance.json")
-    assert b_star == pytest.approx(tp.min_budget(inst, model="battery"))
+    assert b_star == pytest.approx(tp.min_budget(tp.load("instance.json"), model="battery"))
 
 
 def test_demo_shows_a_battery_feasible_plan(ex, capsys):

@@ -123,8 +123,8 @@ def test_default_locations_are_the_cover():
     assert min_budget(inst, model="leg") == min_budget(inst, cov.centres, "leg")
 
 
-def test_paper_instance_min_budget_makes_a_plan():
-    inst = tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
+def test_paper_instance_min_budget_makes_a_plan(paper_instance, paper_plan):
+    inst = paper_instance
     cov = tp.cover(inst.pois, inst.radius)
     b = min_budget(inst, cov.centres, "battery")
     # at B the instance is infeasible, so the error carries the same figure
@@ -132,7 +132,7 @@ def test_paper_instance_min_budget_makes_a_plan():
     assert bad and b > inst.budget
     assert b >= max(d["round_trip"] for d in bad) / (1 - inst.reserve) - 1e-9
     # the paper's pipeline finds a leg plan at B, so the leg model's B* is at most B
-    assert tp.simulate(tp.plan(inst), "leg").feasible
+    assert tp.simulate(paper_plan, "leg").feasible
     assert 0 < min_budget(inst, cov.centres, "leg") <= inst.budget
 
 

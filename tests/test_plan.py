@@ -6,8 +6,8 @@ from tourplan.route import Kind
 
 
 @pytest.fixture(scope="module")
-def plan():
-    return tp.plan(tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0))
+def plan(paper_plan):
+    return paper_plan
 
 
 def test_plan_is_the_paper_pipeline(plan):

@@ -6,8 +6,8 @@ import tourplan as tp
 from tourplan import plot
 
 
-def test_plot_plan_draws_legs_through_stations_differently(tmp_path):
-    p = tp.plan(tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0))
+def test_plot_plan_draws_legs_through_stations_differently(tmp_path, paper_plan):
+    p = paper_plan
     assert p.n_charges > 0
     ax = plot.plot_plan(p)
     lines = [c for c in ax.collections if isinstance(c, LineCollection)]

@@ -26,13 +26,12 @@ from hypothesis import strategies as st
 import tourplan as tp
 from tourplan.checks import check_time_limit
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 SKIP_KEYS = {"runtime", "runtimes", "method", "name"}
 
 
 @pytest.fixture(scope="module")
-def trusted():
-    return tp.load(EXAMPLES / "instance.json")
+def trusted(example_instance):
+    return example_instance
 
 
 @pytest.fixture(scope="module")
