@@ -179,6 +179,8 @@ def test_usage_errors_exit_2(capsys):
      "--tour-option first_solution=5: expected text"),
     (["plan", "instance.json", "--tour", "local-search", "--tour-option", "time_limit=-1"],
      "--tour-option time_limit must be finite and > 0"),
+    (["plan", "instance.json", "--tour", "christofides", "--tour-option", "time_limit=0"],
+     "--tour-option time_limit must be finite and > 0"),  # a method that takes no limit
     (["plan", "instance.json", "--energy", "battery-search", "--energy-option",
       "max_rounds=-1"], "--energy-option max_rounds=-1: expected an integer >= 0"),
     (["cover", "instance.json", "--method", "ilp", "--option", "threads=-3"],

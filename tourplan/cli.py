@@ -9,7 +9,8 @@ paths are checked before any work.  Exit status (docs/cli.md):
 1
     error: a bad file, a bad value, a method that failed; one line on stderr
 2
-    usage: unknown command or option, a missing argument (argparse)
+    usage: unknown command or option, a missing argument (argparse), a value of the
+    wrong type or range (``--show -1``, ``--tour-option kicks=-5``); one line
 3
     infeasible: no plan exists in the energy model (``plan``), or the plan
     replayed by ``check`` is infeasible or inconsistent
@@ -201,7 +202,8 @@ def check_option_values(stage: str, name: str, options: dict, flag: str) -> None
         return
     for opt, value in options.items():
         if opt in params or opt == "time_limit":  # (the registry names unknown options)
-            check_option_value(flag, opt, value, _option_types(params[opt]))
+            types = _option_types(params[opt]) if opt in params else None
+            check_option_value(flag, opt, value, types)
 
 
 def is_csv(path) -> bool:
