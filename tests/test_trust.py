@@ -224,17 +224,20 @@ def _check_cover(pts, r, res):
     assert res.bound is None or res.bound <= res.cost
 
 
-def test_dense_candidate_set_is_not_built_past_the_limit():
+def test_dense_candidate_set_is_not_built_past_the_limit(monkeypatch):
     from formulations import disk_cover
+    from tourplan.cover import candidates
 
     pts = np.random.default_rng(0).uniform(0, 20, (3000, 2))  # ~6e6 entries, ~15 s to build
     assert disk_cover.estimate_entries(pts, 1.0) * disk_cover.BUILD_RATE > 5.0
+
+    def build(*args, **kw):  # what the code did, not how long it took: it never builds
+        raise AssertionError("built the candidate set past the time limit")
+
+    monkeypatch.setattr(candidates, "build", build)
     res = disk_cover.solve(pts, 1.0, time_limit=1.0)
     assert res.status is tp.Status.TIME_LIMIT and res.bound is not None and res.bound > 0
     _check_cover(pts, 1.0, res)
-    # not a benchmark: the unlimited call takes > 10 s here, so this only fails when the limit
-    # is ignored (documented slack 0.5 s, generous margin for a loaded machine)
-    assert res.runtime < 1.0 + 4.0
 
 
 def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
