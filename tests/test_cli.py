@@ -345,18 +345,31 @@ def test_console_script_is_the_launcher():
 def test_a_signal_while_forking_waits_for_the_child_pid(monkeypatch):
     """supervised() installs its handler before fork; a signal that arrives before the pid
     is known is deferred (acted on at once after), never lost and never a traceback."""
+    import types
+
     from tourplan import interrupt
 
-    exits = []
-    monkeypatch.setattr(interrupt.os, "_exit", lambda code: exits.append(code))
-    monkeypatch.setattr(interrupt.os, "write", lambda fd, data: len(data))
+    exits, lines = [], []
+    fake_os = types.SimpleNamespace(getpid=os.getpid, _exit=exits.append,
+                                    write=lambda fd, data: lines.append(data))
+    monkeypatch.setattr(interrupt, "os", fake_os)  # this module's os only
     sup = interrupt._Supervisor()
     sup.phase = "forking"
     sup.on_signal(signal.SIGINT, None)
     assert sup.pending and exits == []
     sup.phase = "before"
     sup.on_signal(signal.SIGINT, None)
-    assert exits == [130]
+    assert exits == [130] and lines == [b"tourplan: interrupted\n"]
+
+    # once the pid is known, the same signal kills the child's group and reaps it
+    child = subprocess.Popen(["sleep", "600"], start_new_session=True)
+    reaped = []
+    fake_os.killpg, fake_os.kill = os.killpg, os.kill
+    fake_os.waitpid = lambda pid, options: reaped.append(os.waitpid(pid, options))
+    sup.child, sup.phase = child.pid, "running"
+    sup.on_signal(signal.SIGINT, None)
+    assert exits == [130, 130]
+    assert [os.waitstatus_to_exitcode(st) for _, st in reaped] == [-signal.SIGKILL]
 
 
 @pytest.mark.parametrize("how, code, words", [
