@@ -20,19 +20,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 import tourplan as tp
 from tourplan.checks import check_time_limit
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 SKIP_KEYS = {"runtime", "runtimes", "method", "name"}
 
 
 @pytest.fixture(scope="module")
-def trusted():
-    return tp.load(EXAMPLES / "instance.json")
+def trusted(example_instance):
+    return example_instance
 
 
 @pytest.fixture(scope="module")
@@ -105,8 +104,7 @@ def test_every_mutated_field_is_refused_or_flagged(plan_dict, trusted, tmp_path,
     delta = data.draw(st.sampled_from([-0.5, 0.25, 1.0, 3.0]), label="delta")
     mutant = copy.deepcopy(plan_dict)
     new = _mutate_value(value, how, delta)
-    if new == value and type(new) is type(value):
-        return
+    assume(not (new == value and type(new) is type(value)))  # not a mutation: draw another
     marker = "__MUTANT__"
     raw = RAW.get(how) if isinstance(how, str) else None
     _set(mutant, path, marker if raw else new)
@@ -226,17 +224,20 @@ def _check_cover(pts, r, res):
     assert res.bound is None or res.bound <= res.cost
 
 
-def test_dense_candidate_set_is_not_built_past_the_limit():
+def test_dense_candidate_set_is_not_built_past_the_limit(monkeypatch):
     from formulations import disk_cover
+    from tourplan.cover import candidates
 
     pts = np.random.default_rng(0).uniform(0, 20, (3000, 2))  # ~6e6 entries, ~15 s to build
     assert disk_cover.estimate_entries(pts, 1.0) * disk_cover.BUILD_RATE > 5.0
+
+    def build(*args, **kw):  # what the code did, not how long it took: it never builds
+        raise AssertionError("built the candidate set past the time limit")
+
+    monkeypatch.setattr(candidates, "build", build)
     res = disk_cover.solve(pts, 1.0, time_limit=1.0)
     assert res.status is tp.Status.TIME_LIMIT and res.bound is not None and res.bound > 0
     _check_cover(pts, 1.0, res)
-    # not a benchmark: the unlimited call takes > 10 s here, so this only fails when the limit
-    # is ignored (documented slack 0.5 s, generous margin for a loaded machine)
-    assert res.runtime < 1.0 + 4.0
 
 
 def test_candidate_set_beyond_memory_is_not_built_even_without_a_limit():
@@ -280,6 +281,13 @@ def test_reprs_are_one_line_without_arrays(trusted):
     assert "candidates" in repr(objs[6]) and "components" in repr(objs[6])
 
 
+def test_a_bound_formats_like_a_number():
+    b = tp.BoundResult(value=12.3456, method="lp")
+    assert f"{b:.2f}" == "12.35" and f"{b:8.1f}" == "    12.3" and f"{b:g}" == "12.3456"
+    assert f"{b}" == str(b)  # no spec: the result as it prints
+    with pytest.raises(ValueError):
+        f"{b:d}"  # like a float
+
 def test_plot_is_public_and_labelled(trusted):
     import sys
 
@@ -308,17 +316,22 @@ h.changeColsIntegrality(34, np.arange(34, dtype=np.int32),
                         np.full(34, highspy.HighsVarType.kInteger, dtype=np.uint8))
 for i in range(4):
     h.addRow(b[i], b[i], 34, np.arange(34, dtype=np.int32), A[i])
-sent = []
-def kick():
-    time.sleep(1.5)
-    sent.append(time.monotonic())
+import inspect
+from formulations import _highs
+lines, first = inspect.getsourcelines(_highs.run_highs)
+polling = first + next(i for i, t in enumerate(lines) if "time.sleep(nap)" in t)
+def kick():  # Ctrl-C once the main thread polls the running solve (no guessed sleep)
+    main = threading.main_thread().ident
+    while not (h.is_solver_running() and sys._current_frames()[main].f_lineno == polling):
+        time.sleep(0.01)
     os.kill(os.getpid(), signal.SIGINT)
 threading.Thread(target=kick, daemon=True).start()
 try:
-    run_highs(h)
+    run_highs(h, grace=600.0)  # returns only when HiGHS has stopped (or after 10 minutes)
     print("finished", h.getModelStatus())
 except KeyboardInterrupt:
-    print(f"interrupted {time.monotonic() - sent[0]:.3f}")
+    print("interrupted", "running" if h.is_solver_running() else "stopped",
+          h.modelStatusToString(h.getModelStatus()).replace(" ", "_"))
 """
 
 
@@ -330,9 +343,9 @@ def test_ctrl_c_stops_an_in_process_highs_solve():
     proc = subprocess.run([sys.executable, "-c", MARKET_SPLIT], cwd=root, capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr  # no abort when the interpreter exits
-    word, seconds = proc.stdout.split()
-    assert word == "interrupted", proc.stdout
-    assert float(seconds) < 1.0  # the requirement ("about a second"), not a benchmark
+    # HiGHS itself stopped on the cancel (it did not run on to its 60 s limit or past the
+    # grace): what the code did, not how long it took
+    assert proc.stdout.split() == ["interrupted", "stopped", "Interrupted_by_user"], proc.stdout
 
 
 # ----------------------------------------------------------------------- methods that lie

@@ -360,7 +360,8 @@ class RelocateResult(Result):
 class BoundResult:
     """A lower bound on an optimum: its value, how it was found, and whether it is complete.
 
-    ``float(bound)`` is its value, so a BoundResult compares like a number.
+    ``float(bound)`` is its value, so a BoundResult compares and formats like a
+    number (``f"{bound:.2f}"``).
 
     Attributes
     ----------
@@ -373,6 +374,12 @@ class BoundResult:
     status
         OPTIMAL when the bounding problem was solved to completion, TIME_LIMIT
         when a time limit stopped it (``value`` is still a valid bound).
+
+    Examples
+    --------
+    >>> b = BoundResult(value=12.3456, method="lp")
+    >>> f"{b:.2f}", b <= 12.5, float(b)
+    ('12.35', True, 12.3456)
     """
 
     value: float
@@ -384,6 +391,10 @@ class BoundResult:
 
     def __float__(self) -> float:
         return float(self.value)
+
+    def __format__(self, spec: str) -> str:
+        """Format like its value: ``f"{bound:.2f}"``; an empty spec gives ``str(bound)``."""
+        return format(float(self), spec) if spec else str(self)
 
     # a bound compares like its value, so ``bound <= cost`` reads as it should
     def __eq__(self, other):
