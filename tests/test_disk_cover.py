@@ -16,6 +16,7 @@ import tourplan as tp
 from formulations import disk_cover
 from tourplan.cover import candidates as cand
 from tourplan.cover import check_cover
+from tourplan.deadline import Deadline
 from tourplan.geometry import coverage_tolerance
 
 DATA = Path(__file__).parent / "data" / "known_cover.json"
@@ -256,21 +257,39 @@ def compiled():
 def test_time_limit_returns_valid_cover_and_bound(compiled):
     rng = np.random.default_rng(0)
     pts = rng.uniform(-12, 12, (1300, 2))  # dense: not provable in a fraction of a second
-    for limit in (0.01, 0.5):  # time_limit must be > 0 (checks.check_time_limit)
+    # a deadline that expires at its first, second or fourth check, and a short real one
+    for limit in (Deadline.after_checks(0), Deadline.after_checks(1), Deadline.after_checks(3),
+                  0.5):
         res = tp.cover(pts, 1.0, method="ilp", time_limit=limit)  # checks coverage too
         assert res.status is tp.Status.TIME_LIMIT
-        assert res.runtime <= limit + 3.0  # generous slack for a loaded machine
         assert 1 <= res.bound < res.cost
         assert res.gap > 0
         _covers(pts, 1.0, res)
     assert res.bound >= disk_cover.lower_bound(pts, 1.0, method="packing")
 
 
-def test_time_limit_is_kept_even_where_highs_overruns(compiled):
-    # dense: HiGHS's root cut separation alone can outlast a short limit; the worker is killed
+def test_time_limit_is_kept_even_where_highs_overruns(compiled, monkeypatch):
+    # dense: HiGHS's root cut separation alone can outlast a short limit, so the worker is
+    # killed at the deadline; here a worker that never answers stands in for it (no timing:
+    # the worker must end by the kill, and the solve must still return a cover and a bound)
+    import signal
+    import subprocess
+
+    made = []
+
+    class Spy(subprocess.Popen):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            made.append(self)
+
+    monkeypatch.setattr(subprocess, "Popen", Spy)
+    monkeypatch.setattr(disk_cover, "_WORKER_CMD",
+                        "import sys, time; sys.stdin.buffer.read(); time.sleep(600)")
     pts = tp.Instance.paper(n=2000, seed=1, side=30.0).pois
-    res = disk_cover.solve(pts, 1.0, time_limit=4.0)
-    assert res.runtime <= 4.0 + 3.0  # generous slack for a loaded machine
+    # a clock that stands still until the worker starts: the candidate build, however slow
+    # on a loaded machine, leaves the worker its 4 s (which the worker spends asleep)
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(4.0, clock=lambda: 0.0))
+    assert len(made) == 1 and made[0].returncode == -signal.SIGKILL
     assert res.status is tp.Status.TIME_LIMIT and res.bound < res.cost
     _covers(pts, 1.0, res)
 

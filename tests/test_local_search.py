@@ -10,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tourplan.deadline import Deadline
 from tourplan.results import Status
 from tourplan.tour import TOUR_METHODS, distances, tour, tour_length
 from tourplan.tour.base import check_tour
@@ -179,7 +180,9 @@ def test_neighbour_lists():
 def test_time_limit_cuts_kicks_only():
     pts = random_points(300, 4)
     tour(pts[:20], "local-search", kicks=10)  # compile first: a cold numba cache takes seconds
-    res = tour(pts, "local-search", kicks=10**6, time_limit=0.2)
+    deadline = Deadline.after_checks(5)  # expires at its sixth check: no clock involved
+    res = tour(pts, "local-search", kicks=10**6, time_limit=deadline)
     check_tour(res.order, 300)
-    assert res.runtime < 5
+    assert res.status is Status.TIME_LIMIT
+    assert deadline.checks <= 5 + 2  # it stopped at the expiry (kicks, not the descent)
     assert res.cost <= tour(pts, "local-search", kicks=0).cost + 1e-9

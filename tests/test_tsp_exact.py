@@ -70,7 +70,6 @@ def test_exact_proves_tsplib_optimum(instance):
     assert res.bound == OPTIMA[name]
     assert res.gap == 0
     assert res.method == "exact"
-    assert res.runtime <= 60
     check_tour(res.order, len(points))
     D, _ = distances(points, "tsplib")
     assert tour_length(D, res.order) == OPTIMA[name]
