@@ -3,7 +3,8 @@
 Run:  python benchmarks/paper_scale.py [--quick] [--seeds 10]
 
 Part 1 (speed).  For n = 100, 200, ..., 1000 POIs and (B, C) in {8, 10} % x
-{5, 7} %, the first valid seed (one whose tour the per-leg model can route) is
+{5, 7} %, the first valid seed from ``--first-seed`` (fresh by default, printed; one
+whose tour the per-leg model can route) is
 planned twice in the same process:
 
 - ours: ``tp.plan(inst)`` (FastCover+, Christofides, per-leg routing on the
@@ -96,12 +97,12 @@ def valid_seeds(n: int, budget: int, stations: int, want: int, start: int = 0,
             return out
 
 
-def speed(ns, repeats: int) -> None:
+def speed(ns, repeats: int, first_seed: int = 0) -> None:
     tp.plan(tp.Instance.paper(n=50, seed=0))  # load the compiled kernels
     rows = []
     for n in tqdm(ns, desc="speed: n"):
         for budget, stations in CONFIGS:
-            ref, start = None, 0
+            ref, start = None, first_seed
             while ref is None:  # the first seed both pipelines can route (their tours differ)
                 seed, _ = valid_seeds(n, budget, stations, 1, start=start)[0]
                 inst = tp.Instance.paper(n=n, budget_pct=budget, stations_pct=stations, seed=seed)
@@ -150,10 +151,17 @@ def main(argv=None) -> None:
     ap.add_argument("--seeds", type=int, default=10, help="valid runs for the n = 200 table")
     ap.add_argument("--repeats", type=int, default=3, help="runs of ours (best time kept)")
     ap.add_argument("--part", choices=("all", "speed", "quality"), default="all")
+    ap.add_argument("--first-seed", type=int, default=None,
+                    help="speed: the first seed tried (default a fresh one, printed; 0 gives "
+                         "the instances of earlier runs)")
     args = ap.parse_args(argv)
     ns = [100, 1000] if args.quick else list(range(100, 1001, 100))
     if args.part in ("all", "speed"):
-        speed(ns, args.repeats)
+        first = args.first_seed
+        if first is None:
+            first = int(np.random.SeedSequence().entropy % 100_000)
+        print(f"speed: seeds from {first} (rerun with --first-seed {first})", flush=True)
+        speed(ns, args.repeats, first)
     if args.part in ("all", "quality"):
         quality(200, 3 if args.quick else args.seeds)
 
