@@ -31,7 +31,6 @@ import argparse
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -65,9 +64,8 @@ def instance(m: int, k: int, seed: int):
 
 
 def replay(inst, locs, route, length, model):
-    plan = SimpleNamespace(instance=inst, locations=locs, route=route, length=length,
-                           energy_model=model)
-    return tp.simulate(plan, model)
+    """The independent simulator on a route (its order is read off the route)."""
+    return tp.simulate_route(inst, locs, None, route, length, model)
 
 
 def small(sizes, seeds, time_limit):
