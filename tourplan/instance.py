@@ -267,3 +267,18 @@ class Instance:
         budget = budget_pct / 100 * side * math.sqrt(2)
         name = f"paper n={n} B={budget_pct:g}% C={stations_pct:g}% seed={seed}"
         return cls(pois=pois, radius=radius, budget=budget, stations=stations, name=name)
+
+    @classmethod
+    def from_cetsp(cls, path, radius_factor: float = 1.0, budget: float | None = None, *,
+                   name: str | None = None) -> Instance:
+        """An instance from a close-enough TSP benchmark file (:mod:`tourplan.cetsp`).
+
+        The targets are the POIs, the depot is the start, no stations; the radius
+        is the file's radius x ``radius_factor`` (0.1, 0.5, 1.5: overlap ratios
+        0.02, 0.1, 0.3); the budget by default one no plan reaches
+        (:func:`tourplan.cetsp.unbinding_budget`).  FormatError names the file
+        and line of malformed input.
+        """
+        from .cetsp import cetsp_instance
+
+        return cetsp_instance(path, radius_factor, budget, name=name)

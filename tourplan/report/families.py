@@ -23,6 +23,15 @@ in where the POIs are:
     Their known optimal tours do not apply: the tour stage runs over
     cover centres, not the TSPLIB nodes.
 
+``cetsp`` / ``cetsp:DIR``
+    The close-enough TSP benchmark (:mod:`tourplan.cetsp`): every entry of
+    ``DIR/BEST_KNOWN.json`` whose file is in ``DIR`` (plain ``cetsp``: the
+    files shipped in ``tests/data/cetsp``), with its radius factor, the
+    depot as the start, no stations and a budget that never binds; ``n``,
+    seeds, budget and stations do not apply.  The label carries the
+    published best tour and proven optimum (:func:`cetsp_reference`), and
+    the report shows the energy stage's leg-model lengths over them.
+
 Any other family name is read as an instance file (``tp.load`` JSON, or a
 TSPLIB ``.tsp`` file made into an instance as for ``tsplib``).
 
@@ -37,6 +46,7 @@ G. Reinelt, "TSPLIB - a traveling salesman problem library", ORSA J. Comput.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,11 +56,13 @@ from ..errors import FormatError, TourplanError
 from ..instance import PAPER_SIDE, Instance
 
 __all__ = ["FAMILIES", "InstanceSpec", "clustered", "tsplib", "tsplib_files", "instances",
-           "TSPLIB_DIR"]
+           "TSPLIB_DIR", "CETSP_DIR", "cetsp", "cetsp_reference"]
 
-FAMILIES = ("paper", "clustered", "tsplib")
+FAMILIES = ("paper", "clustered", "tsplib", "cetsp")
 TSPLIB_DIR = Path(__file__).resolve().parents[2] / "tests" / "data" / "tsplib"
 """Where the ``tsplib`` family reads its files (the repository's test data)."""
+CETSP_DIR = Path(__file__).resolve().parents[2] / "tests" / "data" / "cetsp"
+"""Where the ``cetsp`` family reads its files when no directory is given (``cetsp:DIR``)."""
 
 
 @dataclass(frozen=True)
@@ -172,6 +184,61 @@ def tsplib(path: str | Path, n: int | None = None, budget_pct: float = 10.0,
                     name=label)
 
 
+def _cetsp_label(key: str, file: str, factor: float, best: float, proven) -> str:
+    opt = "none" if proven is None else repr(proven)
+    return f"cetsp {key} ({file} x{factor:g}; best known {best!r}, proven {opt})"
+
+
+_CETSP_LABEL = re.compile(r"^cetsp .*; best known (\S+), proven (\S+)\)$")
+
+
+def cetsp_reference(label: str) -> tuple[float, float | None] | None:
+    """The published ``(best known, proven optimum or None)`` a ``cetsp`` family label
+    carries; None for any other label.
+
+    The label is what ``runs.csv`` keeps of an instance, so a report rendered from
+    a resumed sweep finds its references there.
+    """
+    m = _CETSP_LABEL.match(label)
+    if m is None:
+        return None
+    try:
+        best = float(m.group(1))
+        proven = None if m.group(2) == "none" else float(m.group(2))
+    except ValueError:
+        return None
+    return best, proven
+
+
+def cetsp(directory: str | Path = CETSP_DIR) -> list[InstanceSpec]:
+    """The ``cetsp`` family: one spec per ``BEST_KNOWN.json`` entry whose file is in ``directory``.
+
+    Raises
+    ------
+    FormatError
+        When ``directory`` has no ``BEST_KNOWN.json`` or none of its files, or
+        a file is malformed (naming the file and line).
+    """
+    from ..cetsp import cetsp_instance, read_best_known
+
+    directory = Path(directory)
+    best_file = directory / "BEST_KNOWN.json"
+    if not best_file.is_file():
+        raise FormatError(f"cetsp family: no BEST_KNOWN.json in {directory}")
+    out = []
+    for bk in read_best_known(best_file):
+        path = directory / bk.file
+        if not path.is_file():
+            continue
+        label = _cetsp_label(bk.key, bk.file, bk.radius_factor, bk.best_known,
+                             bk.proven_optimum)
+        inst = cetsp_instance(path, bk.radius_factor, name=label)
+        out.append(InstanceSpec("cetsp", label, inst.n, 0, inst))
+    if not out:
+        raise FormatError(f"cetsp family: none of the files {best_file} lists is in {directory}")
+    return out
+
+
 def _from_file(path: Path, budget_pct: float, stations_pct: float) -> Instance:
     if not path.is_file():
         raise FormatError(f"--family {path}: neither a family ({', '.join(FAMILIES)}) "
@@ -204,7 +271,8 @@ def instances(families, n=(30,), seeds=1, budget: float = 10.0, stations: float 
     Parameters
     ----------
     families
-        Family names (``paper``, ``clustered``, ``tsplib``) and instance file paths.
+        Family names (``paper``, ``clustered``, ``tsplib``, ``cetsp`` or ``cetsp:DIR``) and
+        instance file paths.
     n
         POI counts (generated families; ``tsplib`` subsamples, files ignore it).
     seeds
@@ -243,6 +311,8 @@ def instances(families, n=(30,), seeds=1, budget: float = 10.0, stations: float 
                     for s in seed_list:
                         inst = tsplib(path, size, budget, stations, s)
                         out.append(InstanceSpec("tsplib", inst.name, inst.n, s, inst))
+        elif fam_s == "cetsp" or fam_s.startswith("cetsp:"):
+            out.extend(cetsp(fam_s.partition(":")[2] or CETSP_DIR))
         else:
             path = Path(fam_s)
             inst = _from_file(path, budget, stations)
