@@ -22,7 +22,7 @@ import numpy as np
 from .folder import SweepLock
 from .sweeps import Row, write_rows
 
-__all__ = ["render", "ratio_table", "status_table", "PLOTS"]
+__all__ = ["render", "ratio_table", "status_table", "best_known_table", "PLOTS"]
 
 PLOTS = ("ratio_distribution.png", "ratio_vs_n.png", "runtime_vs_n.png")
 
@@ -93,6 +93,31 @@ def status_table(rows) -> list[dict]:
                 c = Counter(r.status for r in rs)
                 out.append({"stage": stage, "model": model, "method": m, "runs": len(rs),
                             **{k: c[k] for k in sorted(c)}})
+    return out
+
+
+def best_known_table(rows) -> list[dict]:
+    """Ours / published for the ``cetsp`` family: one entry per energy-stage leg-model row.
+
+    ``ours`` is the row's checked length (a whole plan: every POI within the
+    radius of a stop, no energy limit binding), ``best_known`` and
+    ``proven_optimum`` the published values its instance label carries
+    (:func:`~tourplan.report.families.cetsp_reference`); empty for other families.
+    """
+    from .families import cetsp_reference
+
+    out = []
+    for r in rows:
+        if r.family != "cetsp" or r.stage != "energy" or r.model != "leg" or r.cost is None:
+            continue
+        ref = cetsp_reference(r.instance)
+        if ref is None:
+            continue
+        best, proven = ref
+        out.append({"instance": r.instance, "n": r.n, "method": r.method, "ours": r.cost,
+                    "best_known": best, "ratio_best": r.cost / best,
+                    "proven_optimum": proven,
+                    "ratio_proven": None if proven is None else r.cost / proven})
     return out
 
 
@@ -219,6 +244,18 @@ def _sections(rows, settings):
         (("setting", "value"), sett_rows), notes
 
 
+_BEST_HDR = ("instance", "n", "method", "ours", "best known", "ours / best known",
+             "proven optimum", "ours / optimum")
+_BEST_INTRO = ("Close-enough TSP instances (cetsp family): the energy stage's leg-model length "
+               "(the FastCover+ stops routed, no energy limit binding: a whole plan) over the "
+               "shortest published tour and the proven optimum where one was published.")
+
+
+def _best_known_rows(rows) -> list[tuple]:
+    return [(d["instance"], d["n"], d["method"], d["ours"], d["best_known"], d["ratio_best"],
+             d["proven_optimum"], d["ratio_proven"]) for d in best_known_table(rows)]
+
+
 _INTRO = ("Ratio = cost / the best proven lower bound of the same instance, stage and energy "
           "model (the optimum where the exact model proved one), so every ratio is >= 1; "
           "empty where no bound was proven. Tour and energy stages run on the paper's "
@@ -279,6 +316,10 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
           _md_table(s_hdr, s_rows), ""]
     for name in PLOTS:
         md += [f"![{captions[name]}]({name})", "", f"*{captions[name]}*", ""]
+    best_rows = _best_known_rows(rows)
+    if best_rows:  # only with cetsp rows: the other families' reports are unchanged
+        md += ["## Ours / best known (close-enough TSP)", "", _BEST_INTRO, "",
+               _md_table(_BEST_HDR, best_rows), ""]
     md += ["## Settings", "", _md_table(g_hdr, g_rows), ""]
     if note_lines:
         md += ["## Notes", "", *note_lines, ""]
@@ -302,6 +343,9 @@ def render(rows, out_dir, settings=None) -> dict[str, Path]:
         parts.append(f'<figure><img alt="{html.escape(captions[name])}" '
                      f'src="data:image/png;base64,{pngs[name]}">'
                      f"<figcaption>{html.escape(captions[name])}</figcaption></figure>")
+    if best_rows:
+        parts += ["<h2>Ours / best known (close-enough TSP)</h2>",
+                  f"<p>{html.escape(_BEST_INTRO)}</p>", _html_table(_BEST_HDR, best_rows)]
     parts += ["<h2>Settings</h2>", _html_table(g_hdr, g_rows)]
     if note_lines:
         parts.append("<h2>Notes</h2><ul>" + "".join(
