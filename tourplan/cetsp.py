@@ -14,7 +14,7 @@ published (:func:`read_best_known`).
 
 Without an energy limit the CETSP optimum is the optimum of tourplan's whole
 problem (free service locations): a service location can be placed wherever
-the tour meets a POI's disk at no extra length.  :func:`cetsp_instance`
+the tour meets a POI's disk at no extra length.  :func:`cetsp_fields`
 therefore sets a budget no plan can exceed (:func:`unbinding_budget`).
 
 References
@@ -40,7 +40,7 @@ import numpy as np
 
 from .errors import FormatError
 
-__all__ = ["read_cetsp", "CetspFile", "cetsp_instance", "unbinding_budget",
+__all__ = ["read_cetsp", "CetspFile", "cetsp_fields", "unbinding_budget",
            "read_best_known", "BestKnown", "OVERLAP_RATIOS"]
 
 OVERLAP_RATIOS = {0.02: 0.1, 0.1: 0.5, 0.3: 1.5}
@@ -171,9 +171,12 @@ def unbinding_budget(points: np.ndarray, start: np.ndarray, radius: float) -> fl
     return 2.0 * (len(points) + 1) * diag
 
 
-def cetsp_instance(path: str | os.PathLike, radius_factor: float = 1.0,
-                   budget: float | None = None, *, name: str | None = None):
-    """A :class:`~tourplan.instance.Instance` from a CETSP file.
+def cetsp_fields(path: str | os.PathLike, radius_factor: float = 1.0,
+                 budget: float | None = None, *, name: str | None = None) -> dict:
+    """The fields of a :class:`~tourplan.instance.Instance` from a CETSP file.
+
+    :meth:`Instance.from_cetsp <tourplan.instance.Instance.from_cetsp>` builds the
+    instance from them (this module does not import :mod:`tourplan.instance`).
 
     Parameters
     ----------
@@ -191,11 +194,17 @@ def cetsp_instance(path: str | os.PathLike, radius_factor: float = 1.0,
 
     Returns
     -------
-    Instance
-        The targets as POIs, the depot as the start, no stations.
-    """
-    from .instance import Instance
+    dict
+        ``pois`` (the targets), ``radius``, ``budget``, ``start`` (the depot),
+        ``name``; no stations.
 
+    Raises
+    ------
+    ValueError
+        For a ``radius_factor`` that is not a finite number > 0.
+    FormatError
+        For a malformed file (:func:`read_cetsp`).
+    """
     if isinstance(radius_factor, bool) or not isinstance(radius_factor, (int, float)) \
             or not (math.isfinite(radius_factor) and radius_factor > 0):
         raise ValueError(f"radius_factor must be a finite number > 0, got {radius_factor!r}")
@@ -204,7 +213,8 @@ def cetsp_instance(path: str | os.PathLike, radius_factor: float = 1.0,
     if budget is None:
         budget = unbinding_budget(f.targets, f.depot, radius)
     label = f"cetsp {f.name} rf={radius_factor:g}" if name is None else name
-    return Instance(pois=f.targets, radius=radius, budget=budget, start=f.depot, name=label)
+    return {"pois": f.targets, "radius": radius, "budget": budget, "start": f.depot,
+            "name": label}
 
 
 @dataclass(frozen=True)

@@ -279,6 +279,6 @@ class Instance:
         (:func:`tourplan.cetsp.unbinding_budget`).  FormatError names the file
         and line of malformed input.
         """
-        from .cetsp import cetsp_instance
+        from .cetsp import cetsp_fields
 
-        return cetsp_instance(path, radius_factor, budget, name=name)
+        return cls(**cetsp_fields(path, radius_factor, budget, name=name))

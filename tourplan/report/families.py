@@ -219,7 +219,7 @@ def cetsp(directory: str | Path = CETSP_DIR) -> list[InstanceSpec]:
         When ``directory`` has no ``BEST_KNOWN.json`` or none of its files, or
         a file is malformed (naming the file and line).
     """
-    from ..cetsp import cetsp_instance, read_best_known
+    from ..cetsp import read_best_known
 
     directory = Path(directory)
     best_file = directory / "BEST_KNOWN.json"
@@ -232,7 +232,7 @@ def cetsp(directory: str | Path = CETSP_DIR) -> list[InstanceSpec]:
             continue
         label = _cetsp_label(bk.key, bk.file, bk.radius_factor, bk.best_known,
                              bk.proven_optimum)
-        inst = cetsp_instance(path, bk.radius_factor, name=label)
+        inst = Instance.from_cetsp(path, bk.radius_factor, name=label)
         out.append(InstanceSpec("cetsp", label, inst.n, 0, inst))
     if not out:
         raise FormatError(f"cetsp family: none of the files {best_file} lists is in {directory}")

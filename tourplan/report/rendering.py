@@ -104,11 +104,12 @@ def best_known_table(rows) -> list[dict]:
     ``proven_optimum`` the published values its instance label carries
     (:func:`~tourplan.report.families.cetsp_reference`); empty for other families.
     """
+    from ..models import LEG
     from .families import cetsp_reference
 
     out = []
     for r in rows:
-        if r.family != "cetsp" or r.stage != "energy" or r.model != "leg" or r.cost is None:
+        if r.family != "cetsp" or r.stage != "energy" or r.model != LEG.name or r.cost is None:
             continue
         ref = cetsp_reference(r.instance)
         if ref is None:
