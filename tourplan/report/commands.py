@@ -112,7 +112,8 @@ def add_commands(subparsers) -> None:
         description="Run every heuristic of each stage beside that stage's exact model and "
                     "lower bounds, and write runs.csv, report.md and report.html to --out.")
     gap.add_argument("--family", nargs="+", default=["paper"], metavar="FAMILY",
-                     help="paper, clustered, tsplib, or instance files (JSON or .tsp)")
+                     help="paper, clustered, tsplib, cetsp (or cetsp:DIR), or instance files "
+                          "(JSON or .tsp)")
     gap.add_argument("--n", type=_ints, default=[30, 60], help="POI counts, e.g. 30,60,120")
     gap.add_argument("--seeds", type=int, default=3, help="seeds 0..SEEDS-1 (default 3)")
     gap.add_argument("--budget-pct", type=_positive_percent, default=10.0, metavar="PCT",
