@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import geo
 from .checks import non_number
 from .errors import FormatError
 from .geometry import (
@@ -23,8 +24,19 @@ from .serial import FORMAT_VERSION, check_header
 
 __all__ = ["Instance", "INSTANCE_FORMAT"]
 
+
+def _points(value, where: str) -> np.ndarray:
+    try:
+        pts = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be (lon, lat) numbers, got {value!r:.60}") from None
+    if pts.ndim not in (1, 2) or pts.shape[-1] != 2:
+        raise ValueError(f"{where} must be (lon, lat) pairs, got shape {pts.shape}")
+    return pts.reshape(-1, 2)
+
 INSTANCE_FORMAT = "tourplan.instance"
-_FIELDS = ("pois", "radius", "budget", "stations", "start", "name", "reserve", "depot_charges")
+_FIELDS = ("pois", "radius", "budget", "stations", "start", "name", "reserve", "depot_charges",
+           "poi_ids", "crs")
 
 PAPER_SIDE = 50.0
 
@@ -60,6 +72,16 @@ class Instance:
         When True the start ``s`` is a charging station too (as a drone's base
         usually is): a route may return to ``s`` mid-tour to recharge.
         Default False, the paper's setting.
+    poi_ids
+        Optional labels of the POIs (a tuple of ``n`` strings, e.g. a CSV's ``id``
+        column), carried through save and load; None (default) when unnamed.
+    crs
+        The projected (metric) coordinate reference system the coordinates are in
+        (``"EPSG:32633"`` or WKT; :mod:`tourplan.geo`), set by :meth:`from_lonlat`;
+        :meth:`to_lonlat` maps points back to longitude/latitude.  None (default):
+        plain planar coordinates, and numbers that look like degrees (all within
+        ``[-180, 180] x [-90, 90]``, spread smaller than the radius and the budget:
+        :func:`tourplan.geo.degree_like`) are refused.
 
     Raises
     ------
@@ -88,6 +110,8 @@ class Instance:
     name: str = ""
     reserve: float = 0.0
     depot_charges: bool = False
+    poi_ids: tuple[str, ...] | None = None
+    crs: str | None = None
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -119,6 +143,25 @@ class Instance:
             raise ValueError(f"Instance.depot_charges must be True or False, "
                              f"got {self.depot_charges!r}")
         set_(self, "depot_charges", bool(self.depot_charges))
+        if self.poi_ids is not None:
+            ids = self.poi_ids
+            if isinstance(ids, (str, bytes)) or not hasattr(ids, "__len__"):
+                raise ValueError(f"Instance.poi_ids must be a sequence of strings, "
+                                 f"got {ids!r:.60}")
+            if len(ids) != len(self.pois):
+                raise ValueError(f"Instance.poi_ids has {len(ids)} ids for {len(self.pois)} "
+                                 f"POIs")
+            bad = next((v for v in ids if not isinstance(v, str)), None)
+            if bad is not None:
+                raise ValueError(f"Instance.poi_ids must hold strings, got {bad!r:.60}")
+            set_(self, "poi_ids", tuple(ids))
+        if self.crs is not None:
+            set_(self, "crs", geo.check_crs(self.crs, "Instance.crs"))
+        else:
+            why = geo.degree_like(self.pois, self.stations, self.start, self.radius,
+                                  self.budget)
+            if why is not None:
+                raise ValueError(f"Instance.pois: {why}")
 
     @property
     def usable_budget(self) -> float:
@@ -153,6 +196,8 @@ class Instance:
             and np.array_equal(self.pois, other.pois)
             and np.array_equal(self.stations, other.stations)
             and np.array_equal(self.start, other.start)
+            and self.poi_ids == other.poi_ids
+            and self.crs == other.crs
         )
 
     __hash__ = None  # arrays are not hashable; instances compare by value
@@ -160,7 +205,8 @@ class Instance:
     def __repr__(self) -> str:
         label = f"{self.name!r}, " if self.name else ""
         extra = (f", reserve={self.reserve:g}" if self.reserve else "") + (
-            ", depot_charges=True" if self.depot_charges else "")
+            ", depot_charges=True" if self.depot_charges else "") + (
+            f", crs={self.crs!r:.40}" if self.crs else "")
         return (
             f"Instance({label}n={self.n}, radius={self.radius:g}, k={self.k}, "
             f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}){extra})"
@@ -180,6 +226,9 @@ class Instance:
             "stations": self.stations.tolist(),
             "reserve": self.reserve,
             "depot_charges": self.depot_charges,
+            # only when set: files of planar, unnamed instances stay as they were
+            **({"poi_ids": list(self.poi_ids)} if self.poi_ids is not None else {}),
+            **({"crs": self.crs} if self.crs is not None else {}),
         }
 
     @classmethod
@@ -209,6 +258,12 @@ class Instance:
             if key in kwargs and non_number(kwargs[key]) is not None:
                 raise FormatError(f"{where}: {key} must hold numbers only, got "
                                   f"{key}{non_number(kwargs[key])}")
+        if "crs" in kwargs and not (kwargs["crs"] is None or isinstance(kwargs["crs"], str)):
+            raise FormatError(f"{where}: crs must be a string, got {kwargs['crs']!r:.60}")
+        if "poi_ids" in kwargs and kwargs["poi_ids"] is not None:
+            ids = kwargs["poi_ids"]
+            if not isinstance(ids, list) or not all(isinstance(v, str) for v in ids):
+                raise FormatError(f"{where}: poi_ids must be an array of strings")
         for key in ("pois", "stations"):
             if key in kwargs and kwargs[key] == []:
                 kwargs[key] = np.empty((0, 2))
@@ -216,6 +271,88 @@ class Instance:
             return cls(**kwargs)
         except (ValueError, OverflowError) as exc:
             raise FormatError(f"{where}: {exc}") from None
+
+    # ------------------------------------------------------------ geography
+    @classmethod
+    def from_lonlat(
+        cls,
+        pois,
+        stations=None,
+        start=None,
+        radius: float | None = None,
+        budget: float | None = None,
+        crs=None,
+        **options,
+    ) -> Instance:
+        """An instance from longitude/latitude (WGS84) points, projected to metres.
+
+        Parameters
+        ----------
+        pois, stations, start
+            ``(n, 2)``, ``(k, 2)`` and ``(2,)`` arrays of ``(lon, lat)`` in degrees;
+            no stations by default; the start defaults to the first POI.
+        radius, budget
+            In metres.
+        crs
+            The projected (metric) CRS to project into (``"EPSG:32633"``, WKT, ...);
+            default the WGS84 UTM zone of the POIs' centroid (:func:`tourplan.geo.utm_crs`).
+        **options
+            Further :class:`Instance` fields (``name``, ``reserve``, ``depot_charges``,
+            ``poi_ids``).
+
+        Raises
+        ------
+        ValueError
+            A latitude beyond +-90 (saying when longitude and latitude look
+            swapped), a longitude beyond +-180, a CRS that is unknown or not
+            projected, and every :class:`Instance` check.
+
+        Examples
+        --------
+        >>> import tourplan as tp
+        >>> inst = tp.Instance.from_lonlat([[13.40, 52.52], [13.41, 52.52]], radius=30,
+        ...                                budget=5000)
+        >>> inst.crs
+        'EPSG:32633'
+        >>> [round(v, 6) for v in inst.to_lonlat(inst.pois[1])]
+        [13.41, 52.52]
+        """
+        if radius is None or budget is None:
+            raise ValueError("Instance.from_lonlat needs radius and budget (in metres)")
+        lonlat = geo.check_lonlat(_points(pois, "Instance.from_lonlat pois"),
+                                  "Instance.from_lonlat pois")
+        if len(lonlat) == 0:
+            raise ValueError("Instance.from_lonlat pois: no POIs")
+        st = (np.empty((0, 2)) if stations is None
+              else geo.check_lonlat(_points(stations, "Instance.from_lonlat stations"),
+                                    "Instance.from_lonlat stations"))
+        s = (lonlat[0] if start is None
+             else geo.check_lonlat(_points(start, "Instance.from_lonlat start"),
+                                   "Instance.from_lonlat start")[0])
+        if crs is None:
+            centre = lonlat.mean(axis=0)
+            crs = geo.utm_crs(centre[0], centre[1])
+        crs = geo.check_crs(crs, "Instance.from_lonlat crs")
+        return cls(pois=geo.project(lonlat, crs), stations=geo.project(st, crs),
+                   start=geo.project(s, crs), radius=radius, budget=budget, crs=crs, **options)
+
+    def to_lonlat(self, xy) -> np.ndarray:
+        """Planar points of this instance (``(2,)`` or ``(m, 2)``, metres in :attr:`crs`)
+        as longitude/latitude (WGS84 degrees), same shape.
+
+        Raises
+        ------
+        ValueError
+            When the instance has no CRS (plain planar coordinates).
+        """
+        if self.crs is None:
+            raise ValueError("Instance.to_lonlat: this instance has no crs (plain planar "
+                             "coordinates); build it with Instance.from_lonlat or crs=...")
+        pts = np.asarray(xy, dtype=float)
+        if pts.shape[-1:] != (2,):
+            raise ValueError(f"Instance.to_lonlat: expected points of shape (2,) or (m, 2), "
+                             f"got shape {pts.shape}")
+        return geo.unproject(pts, self.crs)
 
     # --------------------------------------------------------------- builders
     @classmethod

@@ -1,0 +1,154 @@
+"""Geographic coordinates: longitude/latitude checks, UTM zones, projections (pyproj).
+
+Instances are planar: their coordinates are metres in a projected (metric) CRS.
+:meth:`tourplan.Instance.from_lonlat` projects longitude/latitude points with
+:func:`project` to the UTM zone of their centroid (:func:`utm_crs`) or to a CRS
+the caller names, and keeps that CRS on the instance (``Instance.crs``);
+:func:`unproject` (``Instance.to_lonlat``) maps planar points back.
+
+:func:`degree_like` is the one rule that refuses numbers that look like degrees
+given without a CRS (all within ``[-180, 180] x [-90, 90]`` and spread over less
+than the radius or the budget).  pyproj is imported on first use.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+__all__ = ["LONLAT_CRS", "utm_crs", "check_crs", "project", "unproject", "check_lonlat",
+           "degree_like", "spread"]
+
+LONLAT_CRS = "EPSG:4326"
+"""WGS84 longitude/latitude: the CRS of ``lon,lat`` columns and of :func:`unproject`'s output."""
+
+
+def utm_crs(lon: float, lat: float) -> str:
+    """``"EPSG:326zz"`` (north) or ``"EPSG:327zz"`` (south): the WGS84 UTM zone holding
+    ``(lon, lat)`` (standard 6-degree zones; longitude 180 is zone 60)."""
+    lon, lat = float(lon), float(lat)
+    zone = min(int((lon + 180.0) // 6.0) + 1, 60)
+    return f"EPSG:{(32600 if lat >= 0 else 32700) + zone}"
+
+
+@lru_cache(maxsize=64)
+def _crs(spec: str):
+    from pyproj import CRS
+    from pyproj.exceptions import CRSError
+
+    try:
+        return CRS.from_user_input(spec)
+    except CRSError as exc:
+        raise ValueError(f"crs {spec!r} is not a coordinate reference system pyproj knows: "
+                         f"{exc}") from None
+
+
+def check_crs(crs, where: str = "crs", *, projected: bool = True) -> str:
+    """The canonical string of a CRS (``"EPSG:xxxx"`` where it has an EPSG code, else WKT).
+
+    ``crs`` is anything :meth:`pyproj.crs.CRS.from_user_input` reads (``"EPSG:32633"``,
+    an integer EPSG code, WKT, a ``pyproj.CRS``).  With ``projected`` a geographic CRS
+    (degrees) is refused: instance coordinates are metres.
+    """
+    if isinstance(crs, bool) or crs is None:
+        raise ValueError(f"{where} must name a coordinate reference system, got {crs!r}")
+    spec = crs if isinstance(crs, str) else (f"EPSG:{crs}" if isinstance(crs, int) else None)
+    if spec is None:
+        try:
+            spec = crs.to_wkt()
+        except AttributeError:
+            raise ValueError(f"{where} must be a CRS string (e.g. 'EPSG:32633'), got "
+                             f"{crs!r:.60}") from None
+    obj = _crs(spec)
+    if projected and not obj.is_projected:
+        raise ValueError(f"{where} = {spec!r:.60} is not a projected (metric) CRS; instance "
+                         f"coordinates are metres: build the instance with "
+                         f"Instance.from_lonlat(...) to project longitude/latitude")
+    auth = obj.to_authority()
+    return f"{auth[0]}:{auth[1]}" if auth else obj.to_wkt()
+
+
+@lru_cache(maxsize=64)
+def _transformer(source: str, target: str):
+    from pyproj import Transformer
+
+    return Transformer.from_crs(_crs(source), _crs(target), always_xy=True)
+
+
+def _apply(points, source: str, target: str) -> np.ndarray:
+    pts = np.asarray(points, dtype=float)
+    flat = pts.reshape(-1, 2)
+    x, y = _transformer(source, target).transform(flat[:, 0], flat[:, 1])
+    out = np.column_stack([np.asarray(x, dtype=float), np.asarray(y, dtype=float)])
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"projecting from {source} to {target:.60} gave non-finite "
+                         f"coordinates (points outside the CRS's area?)")
+    return out.reshape(pts.shape)
+
+
+def project(lonlat, crs: str) -> np.ndarray:
+    """``(..., 2)`` longitude/latitude (WGS84) -> ``x, y`` metres in ``crs``."""
+    return _apply(lonlat, LONLAT_CRS, crs)
+
+
+def unproject(xy, crs: str) -> np.ndarray:
+    """``(..., 2)`` ``x, y`` in ``crs`` -> longitude/latitude (WGS84)."""
+    return _apply(xy, crs, LONLAT_CRS)
+
+
+def check_lonlat(lonlat, where: str = "points", names: tuple[str, str] = ("lon", "lat")
+                 ) -> np.ndarray:
+    """``lonlat`` as an ``(n, 2)`` float array of longitude, latitude; ValueError naming
+    the column (``names``) for a latitude beyond +-90 (saying when longitude and
+    latitude look swapped) or a longitude beyond +-180."""
+    pts = np.asarray(lonlat, dtype=float).reshape(-1, 2)
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"{where}: longitude/latitude must be finite")
+    if len(pts) == 0:
+        return pts
+    lon, lat = np.abs(pts[:, 0]), np.abs(pts[:, 1])
+    if lat.max() > 90.0:
+        i = int(np.argmax(lat))
+        hint = (f"; column {names[0]!r} is within 90: are longitude and latitude swapped?"
+                if lon.max() <= 90.0 else "")
+        raise ValueError(f"{where}: column {names[1]!r} (latitude) holds {pts[i, 1]!r} (row "
+                         f"{i + 1}), beyond +-90{hint}")
+    if lon.max() > 180.0:
+        i = int(np.argmax(lon))
+        raise ValueError(f"{where}: column {names[0]!r} (longitude) holds {pts[i, 0]!r} (row "
+                         f"{i + 1}), beyond +-180")
+    return pts
+
+
+def spread(*point_sets) -> float:
+    """The larger side of the bounding box of all the points (0 for fewer than two)."""
+    pts = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in point_sets])
+    if len(pts) < 2:
+        return 0.0
+    return float((pts.max(axis=0) - pts.min(axis=0)).max())
+
+
+def degree_like(pois, stations, start, radius: float, budget: float) -> str | None:
+    """Why these numbers look like longitude/latitude degrees, or None.
+
+    They do when every coordinate (POIs, stations, start) is within
+    ``[-180, 180] x [-90, 90]`` and the points' spread (:func:`spread` of the POIs
+    and stations) is positive and smaller than both the radius and the budget: a
+    whole field that fits in one sensing disk is the sign of degrees read as
+    metres.  (Smaller than the budget alone is not enough: small planar fields
+    that fit in one charge are common, and the test suite is full of them; a
+    single point, or coincident ones, has no spread to judge by.)
+    """
+    pts = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2)
+                          for p in (pois, stations, start)])
+    if not (np.all(np.abs(pts[:, 0]) <= 180.0) and np.all(np.abs(pts[:, 1]) <= 90.0)):
+        return None
+    s = spread(pois, stations)
+    if 0.0 < s < min(radius, budget):
+        than = f"the radius {radius:g}" if radius <= budget else f"the budget {budget:g}"
+        return (f"the coordinates look like longitude/latitude degrees (all within "
+                f"[-180, 180] x [-90, 90], spread {s:.3g} smaller than {than}): give "
+                f"them with Instance.from_lonlat(...) (CLI: a lon,lat header or --crs "
+                f"EPSG:4326), or name the projected CRS they are in (crs=..., CLI --crs)")
+    return None
