@@ -314,7 +314,7 @@ class Instance:
         ...                                budget=5000)
         >>> inst.crs
         'EPSG:32633'
-        >>> [round(v, 6) for v in inst.to_lonlat(inst.pois[1])]
+        >>> inst.to_lonlat(inst.pois[1]).round(6).tolist()
         [13.41, 52.52]
         """
         if radius is None or budget is None:
