@@ -18,10 +18,12 @@ import csv
 import json
 import os
 from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from . import geo
 from .checks import booleans_among_numbers
 from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
@@ -32,7 +34,7 @@ from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_from_dict",
-           "read_points_csv", "read_json", "export_route", "read_route_csv", "route_rows",
+           "read_points_csv", "read_points_table", "PointsTable", "read_json", "export_route", "read_route_csv", "route_rows",
            "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
 
@@ -188,48 +190,159 @@ def from_dict(data: Any, where: str = "data"):
     return reader(data, where=where)
 
 
-def read_points_csv(path: str | os.PathLike, *, what: str = "points",
-                    allow_empty: bool = False) -> np.ndarray:
-    """Read ``x, y`` rows from a CSV file (an optional header row is skipped).
+X_Y_NAMES = (("x", "y"), ("lon", "lat"), ("lng", "lat"), ("long", "lat"),
+             ("longitude", "latitude"))
+"""Header column pairs :func:`read_points_table` recognises (case-insensitive, any order);
+every pair but ``x, y`` is longitude/latitude (WGS84)."""
 
-    Columns beyond the first two are ignored; ``#`` comment lines and blank
-    lines are skipped.  ``what`` names the rows in messages (``"POIs"``,
-    ``"stations"``); ``allow_empty`` accepts a file without rows (no stations).
+ID_NAME = "id"
+"""The header column :func:`read_points_table` keeps as the points' ids (unless ``id_col``)."""
+
+
+@dataclass(frozen=True)
+class PointsTable:
+    """What :func:`read_points_table` read: ``points`` ``(m, 2)``; ``ids`` (a tuple of
+    strings when the file has an id column, else None); ``lonlat`` (True when the
+    columns are longitude/latitude); ``columns`` (the two coordinate columns' names,
+    ``("x", "y")`` without a header)."""
+
+    points: np.ndarray
+    ids: tuple[str, ...] | None = None
+    lonlat: bool = False
+    columns: tuple[str, str] = ("x", "y")
+
+
+def _pick_columns(path: Path, lineno: int, header: list[str], x_col: str | None,
+                  y_col: str | None, id_col: str | None) -> tuple[int, int, int | None, bool]:
+    """``(x index, y index, id index or None, lonlat)`` for a header row."""
+    names = [h.strip().lower() for h in header]
+    found = ", ".join(repr(h.strip()) for h in header)
+
+    def index(name: str, option: str) -> int:
+        key = name.strip().lower()
+        if key not in names:
+            raise FormatError(f"{path}:{lineno}: {option} {name!r} is not a column; the "
+                              f"header has {found}")
+        return names.index(key)
+
+    if x_col is not None or y_col is not None:
+        if x_col is None or y_col is None:
+            raise FormatError(f"{path}: give both --x-col and --y-col (x_col and y_col), "
+                              f"got only {'--x-col' if x_col else '--y-col'}")
+        xi, yi = index(x_col, "--x-col"), index(y_col, "--y-col")
+        lonlat = any((names[xi], names[yi]) == pair for pair in X_Y_NAMES[1:])
+    else:
+        pair = next((p for p in X_Y_NAMES if p[0] in names and p[1] in names), None)
+        if pair is None:
+            raise FormatError(f"{path}:{lineno}: the header names no coordinate columns (x, y "
+                              f"or lon, lat / longitude, latitude); the columns found are "
+                              f"{found}; choose them with --x-col and --y-col")
+        xi, yi, lonlat = names.index(pair[0]), names.index(pair[1]), pair != ("x", "y")
+    if id_col is not None:
+        ii = index(id_col, "--id-col")
+    else:
+        ii = names.index(ID_NAME) if ID_NAME in names else None
+    return xi, yi, ii, lonlat
+
+
+def read_points_table(path: str | os.PathLike, *, what: str = "points",
+                      allow_empty: bool = False, x_col: str | None = None,
+                      y_col: str | None = None, id_col: str | None = None) -> PointsTable:
+    """Read points from a CSV file, picking the columns by the header's names.
+
+    A header (a first row whose first two cells are not both numbers) names the columns: ``x, y``,
+    or ``lon, lat`` / ``longitude, latitude`` (:data:`X_Y_NAMES`; case-insensitive,
+    in any order and position); ``x_col`` and ``y_col`` choose others.  An ``id``
+    column (or ``id_col``) is kept as the points' ids; every other column is
+    ignored wherever it stands.  Without a header the first two columns are
+    ``x, y``.  ``#`` comment lines and blank lines are skipped.  ``what`` names the
+    rows in messages (``"POIs"``, ``"stations"``); ``allow_empty`` accepts a file
+    without rows (no stations).  Longitude/latitude columns are checked
+    (:func:`tourplan.geo.check_lonlat`), not projected: the caller projects them
+    (:meth:`tourplan.Instance.from_lonlat`).
 
     Raises
     ------
     FormatError
         Naming the file and line of the first bad row: not UTF-8, JSON given
         where CSV is expected, too few columns, a cell that is not a number,
-        a number that is not finite.
+        a number that is not finite; a header that names no coordinates (listing
+        the columns found); a latitude beyond +-90 or longitude and latitude
+        swapped (naming the column).
     """
     path = Path(path)
     text = _read_text(path, "expected a CSV of x, y rows")
     if text.lstrip()[:1] in ("{", "["):
         raise FormatError(f"{path}: this is JSON, not a CSV of x, y rows (an instance file? "
                           f"pass it as the instance, not as {what})")
-    rows = []
-    header_allowed = True
+    rows, ids = [], []
+    cols: tuple[int, int, int | None, bool] | None = None  # from the header, when there is one
+    names = ("x", "y")
+    first = True
     for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
         cells = [c.strip() for c in row if c.strip() != ""]
         if not cells or cells[0].startswith("#"):
             continue
-        if len(cells) < 2:
-            raise FormatError(f"{path}:{lineno}: expected two columns x, y, got {row!r:.80}")
-        try:
-            x, y = float(cells[0]), float(cells[1])
-        except ValueError:
-            if header_allowed:
-                header_allowed = False
+        if first:
+            first = False
+            # a header, as before: the first two cells are not both numbers (so a headerless
+            # file may still carry text in further columns)
+            if not all(_is_number(c) for c in cells[:2]):
+                cols = _pick_columns(path, lineno, row, x_col, y_col, id_col)
+                names = (row[cols[0]].strip(), row[cols[1]].strip())
                 continue
+            if x_col is not None or y_col is not None or id_col is not None:
+                raise FormatError(f"{path}: --x-col/--y-col/--id-col need a header row; the "
+                                  f"first row {row!r:.80} starts with numbers")
+        if cols is None:
+            if len(cells) < 2:
+                raise FormatError(f"{path}:{lineno}: expected two columns x, y, got "
+                                  f"{row!r:.80}")
+            xs, ys = cells[0], cells[1]
+        else:
+            need = max(i for i in cols[:3] if i is not None)
+            if len(row) <= need or row[cols[0]].strip() == "" or row[cols[1]].strip() == "":
+                raise FormatError(f"{path}:{lineno}: expected the columns {names[0]!r} and "
+                                  f"{names[1]!r}, got {row!r:.80}")
+            xs, ys = row[cols[0]].strip(), row[cols[1]].strip()
+            if cols[2] is not None:
+                ids.append(row[cols[2]].strip())
+        try:
+            x, y = float(xs), float(ys)
+        except ValueError:
             raise FormatError(f"{path}:{lineno}: not a number in {row!r:.80}") from None
         if not (np.isfinite(x) and np.isfinite(y)):
             raise FormatError(f"{path}:{lineno}: {what} must be finite, got {row!r:.80}")
         rows.append((x, y))
-        header_allowed = False
     if not rows and not allow_empty:
         raise FormatError(f"{path}: no {what} found (expected x, y rows)")
-    return np.array(rows, dtype=float).reshape(-1, 2)
+    points = np.array(rows, dtype=float).reshape(-1, 2)
+    lonlat = cols is not None and cols[3]
+    if lonlat:
+        try:
+            geo.check_lonlat(points, str(path), names)
+        except ValueError as exc:
+            raise FormatError(str(exc)) from None
+    return PointsTable(points=points, ids=tuple(ids) if cols and cols[2] is not None else None,
+                       lonlat=bool(lonlat), columns=names)
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def read_points_csv(path: str | os.PathLike, *, what: str = "points",
+                    allow_empty: bool = False, x_col: str | None = None,
+                    y_col: str | None = None) -> np.ndarray:
+    """The ``(m, 2)`` points of a CSV file, columns picked by header
+    (:func:`read_points_table`, which also gives the ids and whether the columns
+    are longitude/latitude)."""
+    return read_points_table(path, what=what, allow_empty=allow_empty, x_col=x_col,
+                             y_col=y_col).points
 
 
 # --------------------------------------------------------------------------- route export
