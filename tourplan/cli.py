@@ -34,7 +34,7 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__
+from . import __version__, geo
 from .checks import check_time_limit
 from .cover import COVER_METHODS
 from .deadline import Deadline
@@ -318,7 +318,7 @@ def _not_a_plan(obj, path):
 def read_instance(args, *, allow_plan: bool = False) -> Instance:
     """The instance a command works on: a file (JSON, or a POI CSV with --radius/--budget),
     or --paper; --radius/--budget/--stations/--start override an instance file's values."""
-    from .io import load, read_points_csv
+    from .io import load, read_points_table
 
     paper = getattr(args, "paper", None)
     if paper is not None:
@@ -334,17 +334,10 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
         if missing:
             raise UsageError(f"{args.file} is a CSV of POIs: give {' and '.join(missing)} to "
                              f"make an instance of it")
-        pois = read_points_csv(args.file, what="POIs")
-        stations = (read_points_csv(args.stations, what="stations", allow_empty=True)
-                    if args.stations else None)
-        kw = dict(pois=pois, radius=args.radius, budget=args.budget,
-                  name=args.name if args.name is not None else Path(args.file).stem)
-        if stations is not None:
-            kw["stations"] = stations
-        if args.start is not None:
-            kw["start"] = args.start
         try:
-            return _with_extras(Instance(**kw), args)
+            return _with_extras(_instance_from_csv(args), args)
+        except (FormatError, UsageError):
+            raise
         except ValueError as exc:  # name the files the values came from
             files = args.file + (f" and {args.stations}" if args.stations else "")
             raise UsageError(f"{files}: {exc}") from None
@@ -361,8 +354,61 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
             changes[key] = getattr(args, key)
     if getattr(args, "stations", None):
         check_input(args.stations, "stations file")
-        changes["stations"] = read_points_csv(args.stations, what="stations", allow_empty=True)
+        table = read_points_table(args.stations, what="stations", allow_empty=True)
+        if table.lonlat and inst.crs is None:
+            raise UsageError(f"{args.stations} holds longitude/latitude but the instance has "
+                             f"no CRS (planar coordinates)")
+        changes["stations"] = (geo.project(table.points, inst.crs) if table.lonlat
+                               else table.points)
+    if getattr(args, "crs", None) is not None:
+        raise UsageError("--crs applies to CSV input; an instance file keeps its own CRS")
     return _with_extras(inst.replace(**changes) if changes else inst, args)
+
+
+def _instance_from_csv(args) -> Instance:
+    """The instance of a POI CSV (and a stations CSV): columns by header name
+    (:func:`tourplan.io.read_points_table`); longitude/latitude columns, or ``--crs``
+    naming a geographic CRS, are projected (:meth:`Instance.from_lonlat`, to ``--crs``
+    when it names a projected CRS, else to the UTM zone of the POIs); x, y columns
+    with ``--crs`` naming a projected CRS are kept in it."""
+    from .io import read_points_table
+
+    pois = read_points_table(args.file, what="POIs", x_col=getattr(args, "x_col", None),
+                             y_col=getattr(args, "y_col", None),
+                             id_col=getattr(args, "id_col", None))
+    stations = (read_points_table(args.stations, what="stations", allow_empty=True)
+                if args.stations else None)
+    crs = getattr(args, "crs", None)
+    crs_geographic = False
+    if crs is not None:
+        crs = geo.check_crs(crs, "--crs", projected=False)
+        crs_geographic = not geo.is_projected(crs)
+        if crs_geographic and crs != geo.LONLAT_CRS:
+            raise UsageError(f"--crs {crs}: the geographic CRS tourplan reads is "
+                             f"{geo.LONLAT_CRS} (WGS84 longitude/latitude)")
+    kw = dict(radius=args.radius, budget=args.budget, poi_ids=pois.ids,
+              name=args.name if args.name is not None else Path(args.file).stem)
+    if pois.lonlat or crs_geographic:
+        if stations is not None and stations.header and not stations.lonlat:
+            raise UsageError(f"{args.stations}: columns {stations.columns} while the POIs are "
+                             f"longitude/latitude; give the stations in lon, lat too")
+        if stations is not None and not stations.lonlat:
+            geo.check_lonlat(stations.points, args.stations)
+        if not pois.lonlat:
+            geo.check_lonlat(pois.points, args.file, pois.columns)
+        return Instance.from_lonlat(pois.points,
+                                    stations.points if stations is not None else None,
+                                    start=args.start, crs=None if crs_geographic else crs,
+                                    **kw)
+    if stations is not None and stations.lonlat:
+        raise UsageError(f"{args.stations} holds longitude/latitude but {args.file} holds "
+                         f"{pois.columns[0]}, {pois.columns[1]}: give both in the same "
+                         f"coordinates")
+    if stations is not None:
+        kw["stations"] = stations.points
+    if args.start is not None:
+        kw["start"] = args.start
+    return Instance(pois=pois.points, crs=crs, **kw)
 
 
 def _with_extras(inst: Instance, args) -> Instance:
@@ -397,7 +443,8 @@ def describe(inst: Instance) -> str:
             f"  {inst.n} POIs in [{lo[0]:.3g}, {hi[0]:.3g}] x [{lo[1]:.3g}, {hi[1]:.3g}], "
             f"radius r = {inst.radius:g}\n"
             f"  {inst.k} charging stations, budget B = {inst.budget:.4g}, "
-            f"start s = ({inst.start[0]:g}, {inst.start[1]:g}){extra}")
+            f"start s = ({inst.start[0]:g}, {inst.start[1]:g}){extra}"
+            + (f"\n  coordinates in metres, CRS {inst.crs:.60}" if inst.crs else ""))
 
 
 def simulations(p, instance=None) -> dict:
@@ -551,7 +598,7 @@ def cmd_instance(args) -> int:
 
 def cmd_cover(args) -> int:
     from .cover import cover as run_cover
-    from .io import load, read_points_csv
+    from .io import load, read_points_table
 
     check_outputs({"--out": args.out, "--plot": args.plot}, (args.file,), plots=("--plot",))
     opts = {**common_options(args), **stage_options(args, "cover", args.method)}
@@ -560,7 +607,12 @@ def cmd_cover(args) -> int:
     if is_csv(args.file):
         if args.radius is None:
             raise UsageError(f"{args.file} is a CSV of points: give --radius")
-        pts, radius, inst = read_points_csv(args.file), args.radius, None
+        table = read_points_table(args.file)
+        if table.lonlat:
+            raise UsageError(f"{args.file} holds longitude/latitude: make an instance of it "
+                             f"(projected to metres) with `tourplan instance {args.file} "
+                             f"--radius R --budget B --out inst.json` and cover that")
+        pts, radius, inst = table.points, args.radius, None
     else:
         inst = _not_a_plan(load(args.file), args.file)
         pts, radius = inst.pois, args.radius if args.radius is not None else inst.radius
@@ -735,6 +787,17 @@ def _instance_args(sp, *, file_help: str) -> None:
     sp.add_argument("--reserve", type=float, help="fraction of B never used (default 0)")
     sp.add_argument("--depot-charges", action="store_true",
                     help="the start s is a charging station too")
+    sp.add_argument("--x-col", metavar="NAME",
+                    help="POI CSV column of x (or longitude); default by header: x,y or "
+                         "lon,lat / longitude,latitude")
+    sp.add_argument("--y-col", metavar="NAME", help="POI CSV column of y (or latitude)")
+    sp.add_argument("--id-col", metavar="NAME",
+                    help="POI CSV column of the POIs' ids (default the column 'id')")
+    sp.add_argument("--crs", metavar="CRS",
+                    help="CRS of the CSV coordinates: a projected one (EPSG:32633) keeps x,y "
+                         "in it; EPSG:4326 (implied by a lon,lat header) projects to the UTM "
+                         "zone of the POIs (or, with a lon,lat header, to this CRS if "
+                         "projected); --start is then lon,lat too")
 
 
 def build_parser() -> argparse.ArgumentParser:

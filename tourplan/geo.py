@@ -17,8 +17,8 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["LONLAT_CRS", "utm_crs", "check_crs", "project", "unproject", "check_lonlat",
-           "degree_like", "spread"]
+__all__ = ["LONLAT_CRS", "utm_crs", "check_crs", "is_projected", "project", "unproject",
+           "check_lonlat", "degree_like", "spread"]
 
 LONLAT_CRS = "EPSG:4326"
 """WGS84 longitude/latitude: the CRS of ``lon,lat`` columns and of :func:`unproject`'s output."""
@@ -67,6 +67,11 @@ def check_crs(crs, where: str = "crs", *, projected: bool = True) -> str:
                          f"Instance.from_lonlat(...) to project longitude/latitude")
     auth = obj.to_authority()
     return f"{auth[0]}:{auth[1]}" if auth else obj.to_wkt()
+
+
+def is_projected(crs: str) -> bool:
+    """Whether ``crs`` (a string pyproj reads) is a projected (metric) CRS."""
+    return bool(_crs(crs).is_projected)
 
 
 @lru_cache(maxsize=64)

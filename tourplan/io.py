@@ -17,8 +17,8 @@ from __future__ import annotations
 import csv
 import json
 import os
-from pathlib import Path
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,7 +34,8 @@ from .serial import FORMAT_VERSION, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_from_dict",
-           "read_points_csv", "read_points_table", "PointsTable", "read_json", "export_route", "read_route_csv", "route_rows",
+           "read_points_csv", "read_points_table", "PointsTable", "read_json", "export_route",
+           "read_route_csv", "route_rows",
            "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
            "FORMAT_VERSION"]
 
@@ -204,12 +205,13 @@ class PointsTable:
     """What :func:`read_points_table` read: ``points`` ``(m, 2)``; ``ids`` (a tuple of
     strings when the file has an id column, else None); ``lonlat`` (True when the
     columns are longitude/latitude); ``columns`` (the two coordinate columns' names,
-    ``("x", "y")`` without a header)."""
+    ``("x", "y")`` without a header); ``header`` (whether the file has one)."""
 
     points: np.ndarray
     ids: tuple[str, ...] | None = None
     lonlat: bool = False
     columns: tuple[str, str] = ("x", "y")
+    header: bool = False
 
 
 def _pick_columns(path: Path, lineno: int, header: list[str], x_col: str | None,
@@ -230,6 +232,9 @@ def _pick_columns(path: Path, lineno: int, header: list[str], x_col: str | None,
             raise FormatError(f"{path}: give both --x-col and --y-col (x_col and y_col), "
                               f"got only {'--x-col' if x_col else '--y-col'}")
         xi, yi = index(x_col, "--x-col"), index(y_col, "--y-col")
+        if any((names[yi], names[xi]) == pair for pair in X_Y_NAMES[1:]):
+            raise FormatError(f"{path}: --x-col {x_col!r} is a latitude and --y-col {y_col!r} "
+                              f"a longitude column: x is the longitude, y the latitude")
         lonlat = any((names[xi], names[yi]) == pair for pair in X_Y_NAMES[1:])
     else:
         pair = next((p for p in X_Y_NAMES if p[0] in names and p[1] in names), None)
@@ -324,7 +329,7 @@ def read_points_table(path: str | os.PathLike, *, what: str = "points",
         except ValueError as exc:
             raise FormatError(str(exc)) from None
     return PointsTable(points=points, ids=tuple(ids) if cols and cols[2] is not None else None,
-                       lonlat=bool(lonlat), columns=names)
+                       lonlat=bool(lonlat), columns=names, header=cols is not None)
 
 
 def _is_number(cell: str) -> bool:
