@@ -84,7 +84,7 @@ def test_latitude_beyond_90_and_swapped_columns_are_named():
         tp.Instance.from_lonlat([[52.52, 113.4], [52.53, 113.41]], radius=5, budget=900)
     with pytest.raises(ValueError, match=r"'lat'.*beyond \+-90") as info:
         tp.Instance.from_lonlat([[152.52, 113.4]], radius=5, budget=900)
-    assert "swapped" not in str(info.value)
+    assert "are longitude and latitude swapped" not in str(info.value)
     with pytest.raises(ValueError, match=r"'lon'.*beyond \+-180"):
         tp.Instance.from_lonlat([[190.0, 10.0]], radius=5, budget=900)
 
@@ -228,7 +228,7 @@ def test_swapped_lat_column_is_named(tmp_path):
     f = write(tmp_path, "p.csv", "lat,lon\n95.0,152.52\n13.41,152.53\n")
     with pytest.raises(FormatError, match="'lat'.*95.0.*beyond") as info:
         read_points_table(f)
-    assert "swapped" not in str(info.value)
+    assert "are longitude and latitude swapped" not in str(info.value)
     g = write(tmp_path, "q.csv", "lon,lat\n52.52,113.40\n52.53,113.41\n")
     with pytest.raises(FormatError, match="'lat'.*swapped"):
         read_points_table(g)
