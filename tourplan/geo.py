@@ -117,12 +117,12 @@ def check_lonlat(lonlat, where: str = "points", names: tuple[str, str] = ("lon",
         i = int(np.argmax(lat))
         hint = (f"; column {names[0]!r} is within 90: are longitude and latitude swapped?"
                 if lon.max() <= 90.0 else "")
-        raise ValueError(f"{where}: column {names[1]!r} (latitude) holds {float(pts[i, 1])!r} (row "
-                         f"{i + 1}), beyond +-90{hint}")
+        raise ValueError(f"{where}: column {names[1]!r} (latitude) holds "
+                         f"{float(pts[i, 1])!r} (row {i + 1}), beyond +-90{hint}")
     if lon.max() > 180.0:
         i = int(np.argmax(lon))
-        raise ValueError(f"{where}: column {names[0]!r} (longitude) holds {float(pts[i, 0])!r} (row "
-                         f"{i + 1}), beyond +-180")
+        raise ValueError(f"{where}: column {names[0]!r} (longitude) holds "
+                         f"{float(pts[i, 0])!r} (row {i + 1}), beyond +-180")
     return pts
 
 
