@@ -111,8 +111,14 @@ def test_small_planar_instances_are_not_degree_like():
     # a single point (no spread to judge by) and coordinates outside the box
     assert tp.Instance(pois=[[1, 2]], radius=5, budget=50).n == 1
     assert tp.Instance(pois=[[500, 2], [500.5, 2]], radius=5, budget=50).n == 2
-    assert geo.degree_like([[0, 0], [0.5, 0]], np.empty((0, 2)), [0, 0], 1.0, 10.0)
-    assert geo.degree_like([[0, 0], [2, 0]], np.empty((0, 2)), [0, 0], 1.0, 10.0) is None
+    # two points within r, or three within r but not within r / 10: planar toy fields
+    assert tp.Instance(pois=[[1, 2], [1.2, 2]], radius=5, budget=50).n == 2
+    assert tp.Instance(pois=[[1, 2], [1.2, 2], [1, 5]], radius=5, budget=50).n == 3
+    none = np.empty((0, 2))
+    assert geo.degree_like([[0, 0], [0.05, 0], [0, 0.05]], none, [0, 0], 1.0, 10.0)
+    assert geo.degree_like([[0, 0], [0.05, 0]], [[0, 0.05]], [9, 9], 1.0, 10.0)
+    assert geo.degree_like([[0, 0], [0.05, 0]], none, [0, 0], 1.0, 10.0) is None
+    assert geo.degree_like([[0, 0], [0.5, 0], [0, 0.5]], none, [0, 0], 1.0, 10.0) is None
 
 
 # --------------------------------------------------------------------------- save / load

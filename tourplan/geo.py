@@ -134,26 +134,43 @@ def spread(*point_sets) -> float:
     return float((pts.max(axis=0) - pts.min(axis=0)).max())
 
 
+DEGREE_MARGIN = 10.0
+"""A field is degree-like when its spread is below ``min(radius, budget) / DEGREE_MARGIN``."""
+
+DEGREE_MIN_POINTS = 3
+"""...and it has at least this many distinct POIs and stations (fewer give no evidence)."""
+
+
 def degree_like(pois, stations, start, radius: float, budget: float) -> str | None:
     """Why these numbers look like longitude/latitude degrees, or None.
 
     They do when every coordinate (POIs, stations, start) is within
-    ``[-180, 180] x [-90, 90]`` and the points' spread (:func:`spread` of the POIs
-    and stations) is positive and smaller than both the radius and the budget: a
-    whole field that fits in one sensing disk is the sign of degrees read as
-    metres.  (Smaller than the budget alone is not enough: small planar fields
-    that fit in one charge are common, and the test suite is full of them; a
-    single point, or coincident ones, has no spread to judge by.)
+    ``[-180, 180] x [-90, 90]`` and the spread (:func:`spread`) of at least
+    :data:`DEGREE_MIN_POINTS` distinct POIs and stations is smaller than the
+    radius and the budget, by the margin :data:`DEGREE_MARGIN`: a whole field
+    that fits well inside one sensing disk is the sign of degrees read as metres
+    (a degree is ~111 km, so a field of degrees with a radius in metres has a
+    spread of about 1e-5 of its width in radii).
+
+    Narrower than the issue's wording (spread smaller than the radius or the
+    budget) on purpose: "smaller than the budget" refuses 65 legitimate tests'
+    toy fields that fit in one charge, and "smaller than the radius" with one or
+    two points or without the margin refuses random tiny planar instances of the
+    property tests now and then (two points within ``r`` of each other).
     """
     pts = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2)
                           for p in (pois, stations, start)])
     if not (np.all(np.abs(pts[:, 0]) <= 180.0) and np.all(np.abs(pts[:, 1]) <= 90.0)):
         return None
-    s = spread(pois, stations)
-    if 0.0 < s < min(radius, budget):
+    field = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in (pois, stations)])
+    if len(np.unique(field, axis=0)) < DEGREE_MIN_POINTS:
+        return None
+    s = spread(field)
+    limit = min(radius, budget) / DEGREE_MARGIN
+    if s < limit:
         than = f"the radius {radius:g}" if radius <= budget else f"the budget {budget:g}"
         return (f"the coordinates look like longitude/latitude degrees (all within "
-                f"[-180, 180] x [-90, 90], spread {s:.3g} smaller than {than}): give "
+                f"[-180, 180] x [-90, 90], spread {s:.3g} far smaller than {than}): give "
                 f"them with Instance.from_lonlat(...) (CLI: a lon,lat header or --crs "
                 f"EPSG:4326), or name the projected CRS they are in (crs=..., CLI --crs)")
     return None

@@ -80,8 +80,8 @@ class Instance:
         (``"EPSG:32633"`` or WKT; :mod:`tourplan.geo`), set by :meth:`from_lonlat`;
         :meth:`to_lonlat` maps points back to longitude/latitude.  None (default):
         plain planar coordinates, and numbers that look like degrees (all within
-        ``[-180, 180] x [-90, 90]``, spread smaller than the radius and the budget:
-        :func:`tourplan.geo.degree_like`) are refused.
+        ``[-180, 180] x [-90, 90]``, spread far smaller than the radius and the
+        budget: :func:`tourplan.geo.degree_like`) are refused.
 
     Raises
     ------
