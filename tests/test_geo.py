@@ -281,3 +281,20 @@ def test_cli_xy_header_in_degrees_is_refused_unless_a_crs_says_so(tmp_path, caps
     assert main(["instance", "pois.csv", "--stations", "st.csv", "--radius", "40",
                  "--budget", "3000", "--crs", "EPSG:4326"]) == 1
     assert "st.csv" in capsys.readouterr().err
+
+
+def test_cli_lonlat_stations_replace_those_of_a_geographic_instance(tmp_path, capsys,
+                                                                    monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    inst = tp.Instance.from_lonlat(field(*PLACES["tromso"], n=6), radius=30, budget=3000)
+    tp.save(inst, tmp_path / "inst.json")
+    write(tmp_path, "pads.csv", "name,lon,lat\npad,18.95,69.65\n")
+    assert main(["instance", "inst.json", "--stations", "pads.csv", "--out", "new.json"]) == 0
+    new = tp.load(tmp_path / "new.json")
+    assert new.crs == inst.crs and np.allclose(new.to_lonlat(new.stations), [[18.95, 69.65]])
+    assert main(["instance", "inst.json", "--crs", "EPSG:25833"]) == 1
+    assert "--crs applies to CSV input" in capsys.readouterr().err
+    planar = tp.Instance(pois=[[0, 0], [100, 0]], radius=1, budget=500)
+    tp.save(planar, tmp_path / "planar.json")
+    assert main(["instance", "planar.json", "--stations", "pads.csv"]) == 1
+    assert "no CRS" in capsys.readouterr().err
