@@ -83,6 +83,8 @@ def _sparse_ids(ij: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
 
 @numba.njit(cache=True)
 def _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2):
+    """The previous kernel, on cell ids precomputed by :func:`_dense_ids` or
+    :func:`_sparse_ids` (kept as the yardstick of :func:`_fastcover_plus_arrays`)."""
     n = points.shape[0]
     disk_of_cell = np.full(ncells, -1, np.int64)
     assignment = np.empty(n, np.int64)
@@ -117,6 +119,245 @@ def _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2):
     return centres[:m].copy(), assignment
 
 
+def _fastcover_plus_arrays(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The previous FastCover+ path (cell ids and ``(n, 4)`` neighbour ids built in numpy,
+    sorting in a sparse box): ``(centres, assignment)``.  Kept for the tests and
+    ``benchmarks/cover_scale.py``, which check that :func:`fastcover_plus` gives the same."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    ij, s, lim2 = _cells(points, radius)
+    own, nbr, ncells = _dense_ids(ij) or _sparse_ids(ij)
+    return _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2)
+
+
+# Placed disks are kept per tile of 4 x 4 cells (16 int32 disk ids: one cache line), so a
+# cell's edge neighbours are mostly in its own tile.  Tiles sit in an array over the padded
+# box when it is small, else in a pool indexed by an open-addressing hash table of tile
+# keys (linear probing, load <= 1/2): memory O(n) whatever the box.
+_MIX_I = np.uint64(0x9E3779B97F4A7C15)
+_MIX_J = np.uint64(0xC2B2AE3D27D4EB4F)
+
+
+@numba.njit(cache=True, inline="always")
+def _slot(ti, tj, mask):
+    h = np.uint64(ti) * _MIX_I ^ np.uint64(tj) * _MIX_J
+    h ^= h >> np.uint64(29)
+    return np.int64(h & np.uint64(mask))
+
+
+@numba.njit(cache=True, inline="always")
+def _tile(table, mask, ti, tj):
+    """Pool index of tile ``(ti, tj)``, or -1 if it holds no disk yet."""
+    k = _slot(ti, tj, mask)
+    while True:
+        e = table[k, 2]
+        if e < 0 or (table[k, 0] == ti and table[k, 1] == tj):
+            return e
+        k = (k + 1) & mask
+
+
+@numba.njit(cache=True, inline="always")
+def _probe(pool, ni, nj, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt):
+    """Disk placed in cell ``(ni, nj)`` (a neighbour of a cell of tile ``tid``) if it covers
+    ``(px, py)``, else -1 (dense mode)."""
+    nti = ni >> 2
+    ntj = nj >> 2
+    ntid = tid if (nti == ti and ntj == tj) else (nti - tlo) * wt + (ntj - tjlo)
+    d = pool[ntid * 16 + (ni & 3) * 4 + (nj & 3)]
+    if d >= 0:
+        dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+        dy = py - (nj + 0.5) * s
+        if dx * dx + dy * dy <= lim2:
+            return d
+    return -1
+
+
+@numba.njit(cache=True)
+def _centres(cells, m, s):
+    centres = np.empty((m, 2), np.float64)
+    for e in range(m):
+        centres[e, 0] = (cells[e, 0] + 0.5) * s
+        centres[e, 1] = (cells[e, 1] + 0.5) * s
+    return centres
+
+
+@numba.njit(cache=True)
+def _fastcover_plus_dense(points, s, lim2, tlo, tjlo, wt, ntiles):
+    """One pass of FastCover+ with the tiles in an array over the padded box."""
+    n = points.shape[0]
+    assignment = np.empty(n, np.int64)
+    cells = np.empty((n, 2), np.int64)
+    pool = np.full(ntiles * 16, -1, np.int32)
+    m = 0
+    for t in range(n):
+        px = points[t, 0]
+        py = points[t, 1]
+        i = np.int64(np.floor(px / s))
+        j = np.int64(np.floor(py / s))
+        ti = i >> 2
+        tj = j >> 2
+        tid = (ti - tlo) * wt + (tj - tjlo)
+        o = tid * 16 + (i & 3) * 4 + (j & 3)
+        d = pool[o]
+        # neighbours in the order left, right, below, above
+        if d < 0:
+            d = _probe(pool, i - 1, j, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
+        if d < 0:
+            d = _probe(pool, i + 1, j, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
+        if d < 0:
+            d = _probe(pool, i, j - 1, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
+        if d < 0:
+            d = _probe(pool, i, j + 1, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
+        if d < 0:
+            d = m
+            pool[o] = m
+            cells[m, 0] = i
+            cells[m, 1] = j
+            m += 1
+        assignment[t] = d
+    return _centres(cells, m, s), assignment
+
+
+@numba.njit(cache=True)
+def _scan(points, s):
+    """Largest absolute coordinate (NaN if any is NaN) and the cell-index bounds."""
+    n = points.shape[0]
+    scale = 0.0
+    ilo = jlo = np.int64(0)
+    ihi = jhi = np.int64(-1)
+    for t in range(n):
+        x = points[t, 0]
+        y = points[t, 1]
+        ax = abs(x)
+        ay = abs(y)
+        if ax != ax or ay != ay:
+            scale = np.nan
+        elif scale == scale:
+            if ax > scale:
+                scale = ax
+            if ay > scale:
+                scale = ay
+        i = np.int64(np.floor(x / s))
+        j = np.int64(np.floor(y / s))
+        if t == 0:
+            ilo = ihi = i
+            jlo = jhi = j
+        else:
+            ilo = min(ilo, i)
+            ihi = max(ihi, i)
+            jlo = min(jlo, j)
+            jhi = max(jhi, j)
+    return scale, ilo, ihi, jlo, jhi
+
+
+@numba.njit(cache=True)
+def _fastcover_plus_hashed(points, s, lim2):
+    """One pass of FastCover+ with the tiles that hold a disk in a hash table."""
+    n = points.shape[0]
+    assignment = np.empty(n, np.int64)
+    cap = 1024
+    cells = np.empty((cap, 2), np.int64)
+    pool = np.full((1024, 16), -1, np.int32)
+    size = 2048
+    mask = size - 1
+    table = np.full((size, 3), -1, np.int64)
+    used = 0  # tiles in the pool
+    m = 0
+    for t in range(n):
+        px = points[t, 0]
+        py = points[t, 1]
+        i = np.int64(np.floor(px / s))
+        j = np.int64(np.floor(py / s))
+        ti = i >> 2
+        tj = j >> 2
+        tid = _tile(table, mask, ti, tj)
+        if tid >= 0:
+            d = pool[tid, (i & 3) * 4 + (j & 3)]
+            if d >= 0:
+                assignment[t] = d
+                continue
+        found = -1
+        for q in range(4):
+            ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+            nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+            nti = ni >> 2
+            ntj = nj >> 2
+            if nti == ti and ntj == tj:
+                ntid = tid
+            else:
+                ntid = _tile(table, mask, nti, ntj)
+            if ntid < 0:
+                continue
+            d = pool[ntid, (ni & 3) * 4 + (nj & 3)]
+            if d >= 0:
+                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (nj + 0.5) * s
+                if dx * dx + dy * dy <= lim2:
+                    found = d
+                    break
+        if found >= 0:
+            assignment[t] = found
+            continue
+        if tid < 0:  # a new tile
+            if used == pool.shape[0]:
+                grown = np.full((2 * used, 16), -1, np.int32)
+                grown[:used] = pool
+                pool = grown
+            if 2 * (used + 1) > size:
+                old = table
+                size *= 2
+                mask = size - 1
+                table = np.full((size, 3), -1, np.int64)
+                for e in range(old.shape[0]):
+                    if old[e, 2] >= 0:
+                        k = _slot(old[e, 0], old[e, 1], mask)
+                        while table[k, 2] >= 0:
+                            k = (k + 1) & mask
+                        table[k, 0] = old[e, 0]
+                        table[k, 1] = old[e, 1]
+                        table[k, 2] = old[e, 2]
+            k = _slot(ti, tj, mask)
+            while table[k, 2] >= 0:
+                k = (k + 1) & mask
+            table[k, 0] = ti
+            table[k, 1] = tj
+            table[k, 2] = used
+            tid = used
+            used += 1
+        if m == cap:
+            cap *= 2
+            grown_cells = np.empty((cap, 2), np.int64)
+            grown_cells[:m] = cells
+            cells = grown_cells
+        pool[tid, (i & 3) * 4 + (j & 3)] = m
+        cells[m, 0] = i
+        cells[m, 1] = j
+        assignment[t] = m
+        m += 1
+    return _centres(cells, m, s), assignment
+
+
+def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres, assignment)`` of FastCover+: one scan for the scale and the cell bounds,
+    then one pass, with the tiles of the padded cell box in an array when the box has at
+    most ``max(8 n, 2^16)`` cells, else in a hash table of the tiles that hold a disk."""
+    n = len(points)
+    if n == 0:
+        return np.empty((0, 2)), np.empty(0, np.int64)
+    if n >= 2**31 - 1:  # disk ids are int32 in the tiles
+        return _fastcover_plus_arrays(points, radius)
+    s = cell_size(radius)
+    scale, ilo, ihi, jlo, jhi = _scan(points, s)
+    lim = radius + coverage_tolerance(radius, float(scale))
+    lim2 = lim * lim
+    tlo, thi = (int(ilo) - 1) >> 2, (int(ihi) + 1) >> 2
+    tjlo, tjhi = (int(jlo) - 1) >> 2, (int(jhi) + 1) >> 2
+    wt = tjhi - tjlo + 1
+    ntiles = (thi - tlo + 1) * wt
+    if 16 * ntiles <= max(8 * n, 1 << 16):
+        return _fastcover_plus_dense(points, s, lim2, tlo, tjlo, wt, ntiles)
+    return _fastcover_plus_hashed(points, s, lim2)
+
+
 @COVER_METHODS.register("fastcover+")
 def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     """The paper's Algorithm 1: grid disks, skipping points a placed neighbour covers.
@@ -129,9 +370,12 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     assigned to its own cell's disk if placed, else to the first covering
     neighbour in the order left, right, below, above.
 
-    Runs in expected O(n) time: one pass over the points in a compiled loop,
-    with cells indexed in a dense array (or, for sparse point sets spread over
-    a large box, over the sorted occupied cells).
+    Runs in expected O(n) time and O(n) memory whatever the bounding box: one
+    compiled scan for the coordinate scale and the cell bounds, then one
+    compiled pass over the points, with the placed disks kept per tile of
+    4 x 4 cells (one cache line), the tiles in an array over the padded cell
+    box when it has at most ``max(8 n, 2^16)`` cells, else in a hash table of
+    the tiles that hold a disk (no sorting, no per-point neighbour arrays).
 
     Parameters
     ----------
@@ -151,10 +395,7 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     Sotolongo, Algorithm 1.
     """
     points = np.ascontiguousarray(points, dtype=np.float64)
-    ij, s, lim2 = _cells(points, radius)
-    ids = _dense_ids(ij) or _sparse_ids(ij)
-    own, nbr, ncells = ids
-    centres, assignment = _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2)
+    centres, assignment = _fastcover_plus_points(points, radius)
     return CoverResult(cost=len(centres), centres=centres, assignment=assignment,
                        radius=radius, method="fastcover+", status=Status.FEASIBLE)
 
