@@ -12,6 +12,7 @@ from tourplan.cover import grid
 from tourplan.cover.grid import (
     _fastcover_plus_arrays,
     _fastcover_plus_hashed,
+    _fastcover_plus_hashed32,
     cell_size,
     fastcover_plus,
     fastcover_plus_reference,
@@ -26,10 +27,10 @@ def assert_same(points, radius, centres, assignment):
     assert centres.dtype == old_c.dtype and assignment.dtype == old_a.dtype
 
 
-def hashed(points, radius):
+def hashed(points, radius, kernel=_fastcover_plus_hashed):
     s = cell_size(radius)
     lim = radius + coverage_tolerance(radius, coordinate_scale(points))
-    return _fastcover_plus_hashed(np.ascontiguousarray(points, float), s, lim * lim)
+    return kernel(np.ascontiguousarray(points, float), s, lim * lim)
 
 
 def boxes(rng, n, radius):
@@ -53,8 +54,9 @@ def test_new_path_equals_previous_path(seed, radius):
     for pts in boxes(rng, 3000, radius).values():
         res = fastcover_plus(pts, radius)
         assert_same(pts, radius, res.centres, res.assignment)
-        # the hash-table kernel too, whatever the box (it serves large boxes only)
+        # the hash-table kernels too, whatever the box (they serve large boxes only)
         assert_same(pts, radius, *hashed(pts, radius))
+        assert_same(pts, radius, *hashed(pts, radius, _fastcover_plus_hashed32))
 
 
 def test_both_kernels_are_used(monkeypatch):
@@ -69,20 +71,25 @@ def test_both_kernels_are_used(monkeypatch):
             return original(*args)
         return spy
 
-    for kernel in ("_fastcover_plus_dense", "_fastcover_plus_hashed"):
+    for kernel in ("_fastcover_plus_dense", "_fastcover_plus_hashed", "_fastcover_plus_hashed32"):
         monkeypatch.setattr(grid, kernel, spying(kernel))
     fastcover_plus(dense, 1.0)
     fastcover_plus(sparse, 1.0)
-    assert calls == ["_fastcover_plus_dense", "_fastcover_plus_hashed"]
+    huge = np.array([[0.0, 0.0], [1e12, -1e12], [3.0, 1.0]])  # tile indices beyond int32
+    fastcover_plus(huge, 1.0)
+    assert_same(huge, 1.0, *grid._fastcover_plus_points(huge, 1.0))
+    assert calls == ["_fastcover_plus_dense", "_fastcover_plus_hashed32",
+                     "_fastcover_plus_hashed", "_fastcover_plus_hashed"]
 
 
 def test_hash_table_grows_past_many_tiles():
     # isolated points: one tile per point, far past the initial table and pool sizes
     rng = np.random.default_rng(2)
     pts = rng.permutation(np.arange(20_000)[:, None] * np.array([[97.0, -13.0]]))
-    centres, assignment = hashed(pts, 1.0)
-    assert len(centres) == len(pts) and np.array_equal(assignment, np.arange(len(pts)))
-    assert_same(pts, 1.0, centres, assignment)
+    for kernel in (_fastcover_plus_hashed, _fastcover_plus_hashed32):
+        centres, assignment = hashed(pts, 1.0, kernel)
+        assert len(centres) == len(pts) and np.array_equal(assignment, np.arange(len(pts)))
+        assert_same(pts, 1.0, centres, assignment)
 
 
 def test_empty_and_single_point():
@@ -106,3 +113,4 @@ def test_matches_reference_on_any_box(raw, radius, spread):
     assert np.array_equal(res.centres, np.array(centres).reshape(-1, 2))
     assert res.assignment.tolist() == assignment
     assert_same(pts, radius, *hashed(pts, radius))
+    assert_same(pts, radius, *hashed(pts, radius, _fastcover_plus_hashed32))

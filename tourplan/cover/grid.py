@@ -139,7 +139,9 @@ _MIX_J = np.uint64(0xC2B2AE3D27D4EB4F)
 
 @numba.njit(cache=True, inline="always")
 def _slot(ti, tj, mask):
-    h = np.uint64(ti) * _MIX_I ^ np.uint64(tj) * _MIX_J
+    h = np.uint64(ti) * _MIX_I + np.uint64(tj)
+    h ^= h >> np.uint64(32)
+    h *= _MIX_J
     h ^= h >> np.uint64(29)
     return np.int64(h & np.uint64(mask))
 
@@ -336,6 +338,91 @@ def _fastcover_plus_hashed(points, s, lim2):
     return _centres(cells, m, s), assignment
 
 
+_EMPTY = np.int32(-(2**31))
+
+
+@numba.njit(cache=True, inline="always")
+def _row(table, mask, ti, tj):
+    """Row of tile ``(ti, tj)`` in the int32 table, or of the empty row where it would go."""
+    k = _slot(ti, tj, mask)
+    while True:
+        if table[k, 0] == _EMPTY or (table[k, 0] == ti and table[k, 1] == tj):
+            return k
+        k = (k + 1) & mask
+
+
+@numba.njit(cache=True)
+def _fastcover_plus_hashed32(points, s, lim2):
+    """:func:`_fastcover_plus_hashed` with each tile's 16 disk ids inside its hash-table row
+    (int32 rows ``[ti, tj, ids...]``: one memory access per tile), for tile indices that
+    fit in int32."""
+    n = points.shape[0]
+    assignment = np.empty(n, np.int64)
+    cap = 1024
+    cells = np.empty((cap, 2), np.int64)
+    size = 2048
+    mask = size - 1
+    table = np.full((size, 18), -1, np.int32)
+    table[:, 0] = _EMPTY
+    used = 0
+    m = 0
+    for t in range(n):
+        px = points[t, 0]
+        py = points[t, 1]
+        i = np.int64(np.floor(px / s))
+        j = np.int64(np.floor(py / s))
+        ti = i >> 2
+        tj = j >> 2
+        k = _row(table, mask, ti, tj)
+        d = table[k, 2 + (i & 3) * 4 + (j & 3)]
+        if d >= 0:
+            assignment[t] = d
+            continue
+        found = -1
+        for q in range(4):
+            ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+            nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+            nti = ni >> 2
+            ntj = nj >> 2
+            nk = k if (nti == ti and ntj == tj) else _row(table, mask, nti, ntj)
+            d = table[nk, 2 + (ni & 3) * 4 + (nj & 3)]
+            if d >= 0:
+                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (nj + 0.5) * s
+                if dx * dx + dy * dy <= lim2:
+                    found = d
+                    break
+        if found >= 0:
+            assignment[t] = found
+            continue
+        if table[k, 0] == _EMPTY:  # a new tile
+            if 2 * (used + 1) > size:
+                old = table
+                size *= 2
+                mask = size - 1
+                table = np.full((size, 18), -1, np.int32)
+                table[:, 0] = _EMPTY
+                for e in range(old.shape[0]):
+                    if old[e, 0] != _EMPTY:
+                        r = _row(table, mask, np.int64(old[e, 0]), np.int64(old[e, 1]))
+                        table[r] = old[e]
+                k = _row(table, mask, ti, tj)
+            table[k, 0] = ti
+            table[k, 1] = tj
+            used += 1
+        if m == cap:
+            cap *= 2
+            grown_cells = np.empty((cap, 2), np.int64)
+            grown_cells[:m] = cells
+            cells = grown_cells
+        table[k, 2 + (i & 3) * 4 + (j & 3)] = m
+        cells[m, 0] = i
+        cells[m, 1] = j
+        assignment[t] = m
+        m += 1
+    return _centres(cells, m, s), assignment
+
+
 def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """``(centres, assignment)`` of FastCover+: one scan for the scale and the cell bounds,
     then one pass, with the tiles of the padded cell box in an array when the box has at
@@ -355,6 +442,8 @@ def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarra
     ntiles = (thi - tlo + 1) * wt
     if 16 * ntiles <= max(8 * n, 1 << 16):
         return _fastcover_plus_dense(points, s, lim2, tlo, tjlo, wt, ntiles)
+    if -(2**31) < min(tlo, tjlo) and max(thi, tjhi) < 2**31 - 1:
+        return _fastcover_plus_hashed32(points, s, lim2)
     return _fastcover_plus_hashed(points, s, lim2)
 
 
