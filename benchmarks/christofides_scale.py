@@ -55,7 +55,9 @@ def main(argv=None) -> None:
     print(f"seed {seed}; EXACT_MATCHING_LIMIT {C.EXACT_MATCHING_LIMIT}, "
           f"MATCHING_BLOCK {C.MATCHING_BLOCK}, k {C.MATCHING_NEIGHBOURS}")
     rng = np.random.default_rng(seed)
-    C.christofides(None, points=rng.uniform(0, 10, (50, 2)))  # compile / warm up
+    warm = rng.uniform(0, 10, (50, 2))
+    C.christofides(None, points=warm)  # load the compiled kernels before timing
+    C.christofides(distance_matrix(warm))
     print("| m | odd | matching | time (s) | traced MiB | peak RSS MiB | length | "
           "dense time (s) | dense traced MiB | time ratio | length ratio | "
           "Delaunay tree (s) | dense Prim (s) | same tree weight |")

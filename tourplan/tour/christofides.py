@@ -130,10 +130,12 @@ def delaunay_spanning_tree(points: np.ndarray, D: np.ndarray | None = None) -> n
     weights = np.concatenate([w, w])[order]
     start = np.searchsorted(np.concatenate([edges[:, 0], edges[:, 1]])[order],
                             np.arange(m + 1))
-    tree = _heap_prim(m, start, heads, weights)
-    return None if tree is None else tree.astype(np.intp)
+    tree, spans = _heap_prim(m, start.astype(np.int64), heads.astype(np.int64),
+                             weights.astype(np.float64))
+    return tree.astype(np.intp) if spans else None
 
 
+@numba.njit(cache=True)
 def _heap_prim(m, start, heads, weights):
     """Prim with a heap on an adjacency list (CSR); None if the graph is disconnected.
 
@@ -142,29 +144,29 @@ def _heap_prim(m, start, heads, weights):
     vertex's parent is the first tree vertex (in order of addition) that
     attains its ``best`` (strict improvement only).
     """
-    in_tree = np.zeros(m, bool)
+    in_tree = np.zeros(m, np.bool_)
     best = np.full(m, np.inf)
     parent = np.full(m, -1, np.int64)
     best[0] = 0.0
-    heap = [(0.0, 0)]
-    edges = []
-    start_l, heads_l, weights_l = start.tolist(), heads.tolist(), weights.tolist()
-    while heap:
+    heap = [(0.0, np.int64(0))]
+    edges = np.empty((max(m - 1, 0), 2), np.int64)
+    ne = 0
+    while len(heap):
         b, u = heapq.heappop(heap)
         if in_tree[u] or b > best[u]:
             continue
         in_tree[u] = True
         if parent[u] >= 0:
-            edges.append((parent[u], u))
-        for e in range(start_l[u], start_l[u + 1]):
-            v = heads_l[e]
-            if not in_tree[v] and weights_l[e] < best[v]:
-                best[v] = weights_l[e]
+            edges[ne, 0] = parent[u]
+            edges[ne, 1] = u
+            ne += 1
+        for e in range(start[u], start[u + 1]):
+            v = heads[e]
+            if not in_tree[v] and weights[e] < best[v]:
+                best[v] = weights[e]
                 parent[v] = u
-                heapq.heappush(heap, (weights_l[e], v))
-    if len(edges) != m - 1:
-        return None
-    return np.array(edges, dtype=np.int64).reshape(-1, 2)
+                heapq.heappush(heap, (weights[e], v))
+    return edges, ne == m - 1
 
 
 def min_weight_perfect_matching(D: np.ndarray, vertices: np.ndarray) -> np.ndarray:
