@@ -13,6 +13,7 @@ from .energy.budget import MinBudgetUnproven, diagnose, min_budget
 from .errors import FormatError, InfeasibleError, MethodError, NoSolutionError, TourplanError
 from .instance import Instance
 from .io import load, save
+from .mission import export
 from .models import MODELS, EnergyModel, register_model
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
@@ -41,6 +42,7 @@ __all__ = [
     "simulate_route",
     "save",
     "load",
+    "export",
     "Plan",
     "Simulation",
     "Route",

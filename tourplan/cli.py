@@ -743,18 +743,25 @@ def claims_table(p, sims, model: str, bounds, instance_path) -> str:
 
 
 def cmd_export(args) -> int:
-    from .io import export_route
+    from .mission import FORMATS, export, format_of
 
-    check_outputs({"--out": args.out}, (args.plan,))
+    if args.out != "-":
+        check_outputs({"--out": args.out}, (args.plan,))
+    try:
+        fmt = format_of(args.out, args.format)
+    except ValueError as exc:
+        raise UsageError(f"{exc}: give --format or an --out ending in "
+                         f"{', '.join(f.suffix for f in FORMATS.values())}") from None
     p = read_plan(args.plan)
-    fmt = args.format or (Path(args.out).suffix.lstrip(".").lower() if args.out else None)
-    if fmt == "json":
-        fmt = "geojson"
-    if fmt not in ("csv", "geojson"):
-        raise UsageError("give --format csv or --format geojson (or an --out ending in .csv "
-                         "or .geojson)")
-    export_route(p, args.out, fmt)
-    print(f"wrote {args.out}: {len(p.route)} waypoints ({fmt})")
+    try:
+        written = export(p, args.out, fmt, per_flight=args.per_flight, altitude=args.altitude,
+                         speed=args.speed)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.out != "-":
+        names = ", ".join(map(str, written)) if len(written) <= 3 else \
+            f"{written[0]} ... {written[-1]}"
+        print(f"wrote {names}: {len(p.route)} waypoints ({fmt})")
     return EXIT_OK
 
 
@@ -871,10 +878,18 @@ def build_parser() -> argparse.ArgumentParser:
                          "half, B* the rest (then reported unproven with its bounds)")
     dg.set_defaults(func=cmd_diagnose)
 
-    ex = sub.add_parser("export", help="write a plan's route waypoints as CSV or GeoJSON")
+    ex = sub.add_parser("export", help="write a plan as a mission file: CSV, GeoJSON, KML, "
+                                       "QGroundControl .plan or QGC WPL 110 waypoints")
     ex.add_argument("plan", help="plan JSON")
-    ex.add_argument("--format", choices=("csv", "geojson"))
-    ex.add_argument("--out", required=True, help="file to write")
+    ex.add_argument("--format", choices=("csv", "geojson", "kml", "qgc", "wpl"),
+                    help="default: from --out's suffix (.csv .geojson .kml .plan .waypoints)")
+    ex.add_argument("--out", required=True, help="file to write; - for standard output")
+    ex.add_argument("--per-flight", action="store_true",
+                    help="qgc, wpl: one file per flight, <stem>_flight<k><suffix>")
+    ex.add_argument("--altitude", type=float, default=30.0,
+                    help="qgc, wpl, kml: flight altitude above home, metres (default 30)")
+    ex.add_argument("--speed", type=float, default=5.0,
+                    help="qgc: cruise and hover speed, m/s (default 5)")
     ex.set_defaults(func=cmd_export)
 
     try:  # gap and experiment (tourplan.report), where installed

@@ -15,6 +15,7 @@ Floats are written with Python's shortest round-trip representation, so
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 from dataclasses import dataclass
@@ -381,18 +382,27 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
     ``travelled``, ``charge``); its coordinates are the instance's planar
     ``x, y``, not longitude and latitude, unless the instance was built in
     degrees.  :func:`load` reads it back as a :class:`~tourplan.route.Route`.
+    For the mission formats (WGS84 GeoJSON, KML, QGroundControl, WPL) see
+    :func:`tourplan.mission.export`.
     """
     path = Path(path)
+    with path.open("w", newline="") as fh:
+        fh.write(route_text(plan, fmt))
+    return path
+
+
+def route_text(plan, fmt: str = "csv") -> str:
+    """The text :func:`export_route` writes (``fmt`` ``"csv"`` or planar ``"geojson"``)."""
     rows = route_rows(plan)
     header = tuple(ROUTE_CSV_HEADER.split(","))
     if fmt == "csv":
-        with path.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(header)
-            for r in rows:
-                w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
-                            f"{r[6]:.9g}"])
-        return path
+        fh = io.StringIO()
+        w = csv.writer(fh)
+        w.writerow(header)
+        for r in rows:
+            w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
+                        f"{r[6]:.9g}"])
+        return fh.getvalue()
     if fmt != "geojson":
         raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
     feats = [{"type": "Feature", "geometry": {"type": "LineString",
@@ -404,8 +414,7 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
                                          travelled=r[5], charge=r[6])})
     data = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
             "name": plan.instance.name, "features": feats}
-    path.write_text(json.dumps(data, indent=1, allow_nan=False) + "\n")
-    return path
+    return json.dumps(data, indent=1, allow_nan=False) + "\n"
 
 
 def _route_from_geojson(data, where: str):
