@@ -176,3 +176,20 @@ def test_cli_refuses_planar_for_qgc(plan_files, capsys):
     assert main(["export", "flat.json", "--format", "qgc", "--out", "x.plan"]) == 1
     err = capsys.readouterr().err
     assert "'qgc'" in err and "no CRS" in err and not Path("x.plan").exists()
+
+
+def test_southern_western_site_and_ids_needing_escapes(tmp_path):
+    # Quito (west, south of the equator): signs and order of lon, lat; ids with XML specials
+    lonlat = np.array([[-78.470, -0.180], [-78.468, -0.182], [-78.472, -0.179]])
+    ids = ["a&b", "<c>", 'd"e']
+    inst = tp.Instance.from_lonlat(lonlat, radius=50, budget=5000, poi_ids=ids)
+    p = tp.plan(inst)
+    d = json.loads(text(p, "qgc", tmp_path))
+    lat, lon = d["mission"]["plannedHomePosition"][:2]
+    assert (lat, lon) == pytest.approx((-0.180, -78.470))
+    gj = json.loads(text(p, "geojson", tmp_path))
+    pois = [f for f in gj["features"] if f["properties"]["what"] == "poi"]
+    assert np.allclose([f["geometry"]["coordinates"] for f in pois], lonlat)
+    root = ET.fromstring(text(p, "kml", tmp_path))
+    names = [e.text for e in root.iter(f"{{{KML_NS}}}name")]
+    assert {f"POI {i}" for i in ids} <= set(names)
