@@ -30,6 +30,7 @@ import numpy as np
 from tourplan.deadline import Deadline
 from tourplan.energy.base import station_graph
 from tourplan.geometry import distance_matrix
+from tourplan.models import BATTERY
 from tourplan.route import Kind, Route
 
 __all__ = ["Arcs", "build_arcs", "charge_order", "route_of", "ENERGY_TOL"]
@@ -119,13 +120,10 @@ def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Ar
     check = (lambda: None) if deadline is None else deadline.check
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     p = len(points)
-    Q = inst.usable_budget
+    Q = BATTERY.usable(inst)
     tol = ENERGY_TOL * Q
-    cxy = inst.stations
-    depot_index = -1
-    if inst.depot_charges:
-        depot_index = len(cxy)
-        cxy = np.vstack([cxy, inst.start[None, :]])
+    cxy = BATTERY.charge_nodes(inst)  # the stations, then s when depot_charges
+    depot_index = inst.k if len(cxy) > inst.k else -1
     kc = len(cxy)
     D = distance_matrix(points)
     reach = np.zeros(p)

@@ -89,12 +89,10 @@ class BatteryContext:
         points = np.asarray(points, dtype=float).reshape(-1, 2)
         self.inst = inst
         self.points = points
-        self.usable = float(inst.usable_budget)
+        self.usable = BATTERY.usable(inst)
         self.tol = TOL * self.usable
-        nodes = inst.stations
-        if inst.depot_charges:
-            nodes = np.vstack([nodes, inst.start[None, :]])
-        self.nodes = np.ascontiguousarray(nodes, dtype=float).reshape(-1, 2)
+        # the model's charge nodes: the stations, then s when depot_charges
+        self.nodes = np.ascontiguousarray(BATTERY.charge_nodes(inst), dtype=float)
         self.k = inst.k
         K = len(self.nodes)
         self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol)
