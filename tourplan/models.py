@@ -55,7 +55,7 @@ import numpy as np
 from .route import Kind, Route
 
 __all__ = ["EnergyModel", "LegModel", "BatteryModel", "Replay", "MODELS", "register_model",
-           "model_of", "REL_SLACK", "LEG", "BATTERY"]
+           "REL_SLACK", "LEG", "BATTERY"]
 
 REL_SLACK = 1e-9
 """Relative slack of every energy comparison (``used <= usable + REL_SLACK * B``)."""
@@ -283,17 +283,6 @@ MODELS = ModelRegistry()
 def register_model(model: EnergyModel) -> EnergyModel:
     """Add an energy model to :data:`MODELS` (its ``name`` must be new)."""
     return MODELS.register(model)
-
-
-def model_of(x, name: str = "model") -> EnergyModel:
-    """The model of ``x``: a model, a model name, or anything with a ``model`` attribute
-    (an energy method declares the model it plans for; an EnergyResult carries it)."""
-    if isinstance(x, (str, EnergyModel)):
-        return MODELS.get(x, name)
-    declared = getattr(x, "model", None)
-    if declared is None:
-        raise ValueError(f"{x!r} declares no energy model")
-    return MODELS.get(declared, name)
 
 
 def _wp(route: Route, t: int) -> str:
