@@ -284,7 +284,7 @@ def test_time_limit_is_kept_even_where_highs_overruns(compiled, monkeypatch):
 
     monkeypatch.setattr(subprocess, "Popen", Spy)
     monkeypatch.setattr(disk_cover, "_WORKER_CMD",
-                        "import sys, time; sys.stdin.buffer.read(); time.sleep(600)")
+                        "import signal, sys; sys.stdin.buffer.read(); signal.pause()")
     pts = tp.Instance.paper(n=2000, seed=1, side=30.0).pois
     # a clock that stands still until the worker starts: the candidate build, however slow
     # on a loaded machine, leaves the worker its 4 s (which the worker spends asleep)

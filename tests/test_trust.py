@@ -316,14 +316,15 @@ h.changeColsIntegrality(34, np.arange(34, dtype=np.int32),
                         np.full(34, highspy.HighsVarType.kInteger, dtype=np.uint8))
 for i in range(4):
     h.addRow(b[i], b[i], 34, np.arange(34, dtype=np.int32), A[i])
-import inspect
-from formulations import _highs
-lines, first = inspect.getsourcelines(_highs.run_highs)
-polling = first + next(i for i, t in enumerate(lines) if "time.sleep(nap)" in t)
+polled = threading.Event()  # the readiness signal: run_highs naps while HiGHS runs
+real_sleep = time.sleep
+def nap(seconds):
+    if h.is_solver_running():
+        polled.set()
+    real_sleep(seconds)
+time.sleep = nap  # run_highs imports time in the call, so it naps through this
 def kick():  # Ctrl-C once the main thread polls the running solve (no guessed sleep)
-    main = threading.main_thread().ident
-    while not (h.is_solver_running() and sys._current_frames()[main].f_lineno == polling):
-        time.sleep(0.01)
+    polled.wait()
     os.kill(os.getpid(), signal.SIGINT)
 threading.Thread(target=kick, daemon=True).start()
 try:
