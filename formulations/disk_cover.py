@@ -542,6 +542,7 @@ def estimate_entries(points: np.ndarray, radius: float) -> float:
 
     n = len(points)
     tree = cKDTree(points)
+    radius = float(np.max(radius))  # per-POI radii: an overestimate from the largest
     p2 = (float(tree.count_neighbors(tree, 2.0 * radius)) - n) / 2
     p1 = (float(tree.count_neighbors(tree, radius)) - n) / 2
     return (n + 2 * p2) * (1 + 2 * p1 / n)
@@ -554,11 +555,12 @@ def _fallback(pts, r, t0, deadline, log) -> CoverResult:
     from tourplan.cover import cover
     from tourplan.results import CoverResult, Status
 
-    res = cover(pts, r, method="fastcover++")
+    # FastCover++ needs one radius; greedy over the candidates takes one per POI
+    res = cover(pts, r, method="fastcover++" if np.ndim(r) == 0 else "greedy")
     bound = None
-    uniq, tol = _distinct(pts, r)
+    uniq, r_u, tol = _distinct(pts, r)
     tree = cKDTree(uniq)
-    n_pairs = (float(tree.count_neighbors(tree, 2.0 * (r + tol))) - len(uniq)) / 2
+    n_pairs = (float(tree.count_neighbors(tree, 2.0 * float(np.max(r_u + tol)))) - len(uniq)) / 2
     left = deadline.limit()
     # the packing is cheap (a pair query and a greedy pass): allowed within the slack too
     if n_pairs <= _MAX_PACKING_PAIRS and (left is None or n_pairs * 2e-7 < max(0.5 * left, 0.25)):
@@ -569,35 +571,34 @@ def _fallback(pts, r, t0, deadline, log) -> CoverResult:
                        runtime=time.perf_counter() - t0)
 
 
-def _distinct(pts: np.ndarray, r: float) -> tuple[np.ndarray, float]:
+def _distinct(pts: np.ndarray, r):
     """Distinct POIs in order of first appearance (as :func:`~tourplan.cover.candidates.build`
-    keeps them) and their coverage tolerance."""
-    from tourplan.cover.candidates import pois_tolerance
+    keeps them), their radii and their coverage tolerance."""
+    from tourplan.cover.candidates import distinct_points, pois_tolerance
 
-    _, first = np.unique(pts, axis=0, return_index=True)
-    uniq = pts[np.sort(first)]
-    return uniq, pois_tolerance(uniq, r)
+    uniq, _, r_u = distinct_points(pts, r)
+    return uniq, r_u, pois_tolerance(uniq, r_u)
 
 
 def _packing_of(pts: np.ndarray, r: float) -> np.ndarray:
     """The packing :func:`packing` finds on the candidate set, from the POI pairs alone."""
-    from tourplan.cover.candidates import close_pairs
+    from tourplan.cover.candidates import disk_pairs
 
     try:
         from .packing import greedy_packing
     except ImportError:  # before greedy_packing moved to formulations.packing
         from tourplan.cover.greedy import greedy_packing
 
-    uniq, tol = _distinct(pts, r)
-    return greedy_packing(close_pairs(uniq, 2.0 * (r + tol)), len(uniq))
+    uniq, r_u, tol = _distinct(pts, r)
+    return greedy_packing(disk_pairs(uniq, r_u, tol), len(uniq))
 
 
 def _validate(points, radius) -> tuple[np.ndarray, float]:
-    from tourplan.geometry import as_points, check_positive, check_scale
+    from tourplan.geometry import as_points, check_radius, check_scale
 
     pts = as_points(points, "points", min_rows=1)
-    r = check_positive(radius, "radius")
-    check_scale(pts, r)
+    r = check_radius(radius, len(pts), "radius")
+    check_scale(pts, float(np.min(r)))
     return pts, r
 
 

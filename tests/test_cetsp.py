@@ -87,7 +87,6 @@ GOOD = "//header\n1 2 0 1.5 3\n\n4 5 0 1.5 3\n//Depot: 0, 0, 0\n"
 @pytest.mark.parametrize("text, line, what", [
     ("1 2 0 1.5\n//Depot: 0, 0, 0\n", 1, "5"),
     ("1 2 0 1.5 3\n4 x 0 1.5 3\n//Depot: 0, 0, 0\n", 2, "y 'x' is not a number"),
-    ("1 2 0 1.5 3\n4 5 0 2.5 3\n//Depot: 0, 0, 0\n", 2, "differs"),
     ("1 2 0 0 3\n//Depot: 0, 0, 0\n", 1, "must be > 0"),
     ("1 2 0 inf 3\n//Depot: 0, 0, 0\n", 1, "not finite"),
     ("1 2 0 1 3\n//Depot: 0, 0, 0\n//Depot: 1, 1, 0\n", 3, "second depot"),
@@ -204,3 +203,13 @@ def test_cetsp_gap_family_reports_ours_over_best_known(tmp_path):
     for r in rows:
         r.family = "file"
     assert "best known" not in report.render(rows, tmp_path / "plain")["report.md"].read_text()
+
+
+def test_per_target_radii_are_read_and_scaled(tmp_path):
+    path = tmp_path / "mixed.txt"
+    path.write_text("1 2 0 1.5 3\n4 5 0 2.5 3\n//Depot: 0, 0, 0\n")
+    f = read_cetsp(path)
+    np.testing.assert_array_equal(f.radius, [1.5, 2.5])
+    inst = tp.Instance.from_cetsp(path, radius_factor=2.0)
+    np.testing.assert_array_equal(inst.radius, [3.0, 5.0])
+    assert not inst.uniform_radius

@@ -164,8 +164,9 @@ def _cover(inst):
     from .cover import cover
 
     lb = disk_cover.lower_bound(inst.pois, inst.radius, method="packing")
-    ub = cover(inst.pois, inst.radius, "fastcover++")
-    return float(lb.value), "packing bound", float(ub.cost), "fastcover++"
+    method = "fastcover++" if inst.uniform_radius else "greedy"  # the grid covers need one r
+    ub = cover(inst.pois, inst.radius, method)
+    return float(lb.value), "packing bound", float(ub.cost), method
 
 
 def _one_tree(pts, time_limit):

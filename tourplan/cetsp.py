@@ -58,7 +58,8 @@ class CetspFile:
     targets
         ``(n, 2)`` read-only target coordinates (x, y) in file order.
     radius
-        The file's radius (one value for every target).
+        The file's radius: one number when every target has the same, else the
+        read-only ``(n,)`` per-target radii (as :class:`~tourplan.instance.Instance` takes).
     depot
         ``(2,)`` read-only depot (x, y): the tour's start and end.
     name
@@ -66,7 +67,7 @@ class CetspFile:
     """
 
     targets: np.ndarray
-    radius: float
+    radius: float | np.ndarray
     depot: np.ndarray
     name: str
 
@@ -107,8 +108,7 @@ def read_cetsp(path: str | os.PathLike) -> CetspFile:
     except UnicodeDecodeError as exc:
         raise FormatError(f"{path}: not a UTF-8 text file ({exc.reason})") from None
     targets: list[tuple[float, float]] = []
-    radius: float | None = None
-    radius_line = 0
+    radii: list[float] = []
     depot: tuple[float, float] | None = None
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
@@ -138,11 +138,7 @@ def read_cetsp(path: str | os.PathLike) -> CetspFile:
         _number(toks[4], path, lineno, "demand")
         if r <= 0:
             raise FormatError(f"{path}:{lineno}: radius {toks[3]!r} must be > 0")
-        if radius is None:
-            radius, radius_line = r, lineno
-        elif r != radius:
-            raise FormatError(f"{path}:{lineno}: radius {toks[3]!r} differs from {radius!r} "
-                              f"on line {radius_line} (per-target radii are not supported)")
+        radii.append(r)
         targets.append((x, y))
     if not targets:
         raise FormatError(f"{path}: no target lines ('x y z radius demand')")
@@ -152,7 +148,13 @@ def read_cetsp(path: str | os.PathLike) -> CetspFile:
     pts.setflags(write=False)
     dep = np.array(depot, dtype=float)
     dep.setflags(write=False)
-    return CetspFile(targets=pts, radius=float(radius), depot=dep, name=path.stem)
+    r_all = np.array(radii, dtype=float)
+    if (r_all == r_all[0]).all():
+        radius: float | np.ndarray = float(r_all[0])
+    else:
+        radius = r_all
+        radius.setflags(write=False)
+    return CetspFile(targets=pts, radius=radius, depot=dep, name=path.stem)
 
 
 def unbinding_budget(points: np.ndarray, start: np.ndarray, radius: float) -> float:
@@ -166,7 +168,8 @@ def unbinding_budget(points: np.ndarray, start: np.ndarray, radius: float) -> fl
     accept any such tour).
     """
     allpts = np.vstack([points, np.reshape(start, (1, 2))])
-    lo, hi = allpts.min(axis=0) - radius, allpts.max(axis=0) + radius
+    grow = float(np.max(radius))  # per-POI radii: the largest
+    lo, hi = allpts.min(axis=0) - grow, allpts.max(axis=0) + grow
     diag = float(np.hypot(*(hi - lo)))
     return 2.0 * (len(points) + 1) * diag
 
@@ -209,7 +212,7 @@ def cetsp_fields(path: str | os.PathLike, radius_factor: float = 1.0,
             or not (math.isfinite(radius_factor) and radius_factor > 0):
         raise ValueError(f"radius_factor must be a finite number > 0, got {radius_factor!r}")
     f = read_cetsp(path)
-    radius = f.radius * float(radius_factor)
+    radius = f.radius * float(radius_factor)  # per-target radii scale alike
     if budget is None:
         budget = unbinding_budget(f.targets, f.depot, radius)
     label = f"cetsp {f.name} rf={radius_factor:g}" if name is None else name

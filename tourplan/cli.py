@@ -40,6 +40,7 @@ from .cover import COVER_METHODS
 from .deadline import Deadline
 from .energy import ENERGY_METHODS
 from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
+from .geometry import radius_text
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .models import MODELS
@@ -330,10 +331,12 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
                          "or --paper n=...,budget=...,stations=...")
     elif is_csv(args.file):
         check_input(args.file, "POI file")
-        missing = [f"--{k}" for k in ("radius", "budget") if getattr(args, k, None) is None]
+        missing = [f"--{k}" for k in ("radius", "budget") if getattr(args, k, None) is None
+                   and not (k == "radius" and _has_radius_column(args))]
         if missing:
             raise UsageError(f"{args.file} is a CSV of POIs: give {' and '.join(missing)} to "
-                             f"make an instance of it")
+                             f"make an instance of it (or, for per-POI radii, a 'radius' "
+                             f"column or --radius-col)")
         try:
             return _with_extras(_instance_from_csv(args), args)
         except (FormatError, UsageError):
@@ -365,6 +368,24 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
     return _with_extras(inst.replace(**changes) if changes else inst, args)
 
 
+def _poi_table(args):
+    """The POI CSV of ``args.file``, its columns chosen by --x-col/--y-col/--id-col/--radius-col
+    or by the header's names."""
+    from .io import read_points_table
+
+    return read_points_table(args.file, what="POIs", x_col=getattr(args, "x_col", None),
+                             y_col=getattr(args, "y_col", None),
+                             id_col=getattr(args, "id_col", None),
+                             radius_col=getattr(args, "radius_col", None))
+
+
+def _has_radius_column(args) -> bool:
+    """Whether the POI CSV gives per-POI radii (a 'radius' column, or --radius-col)."""
+    if getattr(args, "radius_col", None) is not None:
+        return True
+    return _poi_table(args).radii is not None
+
+
 def _instance_from_csv(args) -> Instance:
     """The instance of a POI CSV (and a stations CSV): columns by header name
     (:func:`tourplan.io.read_points_table`); longitude/latitude columns, or ``--crs``
@@ -373,9 +394,7 @@ def _instance_from_csv(args) -> Instance:
     with ``--crs`` naming a projected CRS are kept in it."""
     from .io import read_points_table
 
-    pois = read_points_table(args.file, what="POIs", x_col=getattr(args, "x_col", None),
-                             y_col=getattr(args, "y_col", None),
-                             id_col=getattr(args, "id_col", None))
+    pois = _poi_table(args)
     stations = (read_points_table(args.stations, what="stations", allow_empty=True)
                 if args.stations else None)
     crs = getattr(args, "crs", None)
@@ -386,7 +405,9 @@ def _instance_from_csv(args) -> Instance:
         if crs_geographic and crs != geo.LONLAT_CRS:
             raise UsageError(f"--crs {crs}: the geographic CRS tourplan reads is "
                              f"{geo.LONLAT_CRS} (WGS84 longitude/latitude)")
-    kw = dict(radius=args.radius, budget=args.budget, poi_ids=pois.ids,
+    # --radius, one for every POI, wins over a radius column
+    radius = args.radius if args.radius is not None or pois.radii is None else pois.radii
+    kw = dict(radius=radius, budget=args.budget, poi_ids=pois.ids,
               name=args.name if args.name is not None else Path(args.file).stem)
     if pois.lonlat or crs_geographic:
         if stations is not None and stations.header and not stations.lonlat:
@@ -441,7 +462,7 @@ def describe(inst: Instance) -> str:
         ", s charges" if inst.depot_charges else "")
     return (f"instance: {inst.name or '(unnamed)'}\n"
             f"  {inst.n} POIs in [{lo[0]:.3g}, {hi[0]:.3g}] x [{lo[1]:.3g}, {hi[1]:.3g}], "
-            f"radius r = {inst.radius:g}\n"
+            f"radius r = {radius_text(inst.radius)}\n"
             f"  {inst.k} charging stations, budget B = {inst.budget:.4g}, "
             f"start s = ({inst.start[0]:g}, {inst.start[1]:g}){extra}"
             + (f"\n  coordinates in metres, CRS {inst.crs:.60}" if inst.crs else ""))
@@ -617,7 +638,7 @@ def cmd_cover(args) -> int:
         inst = _not_a_plan(load(args.file), args.file)
         pts, radius = inst.pois, args.radius if args.radius is not None else inst.radius
     res = run_cover(pts, radius, method=args.method, **opts)
-    print(f"{len(pts)} points, radius {radius:g}: {res.summary()}")
+    print(f"{len(pts)} points, radius {radius_text(radius)}: {res.summary()}")
     write(res, args.out)
     if args.plot:
         # a CSV has no stations or budget: draw its points as a stationless instance
@@ -800,6 +821,9 @@ def _instance_args(sp, *, file_help: str) -> None:
     sp.add_argument("--y-col", metavar="NAME", help="POI CSV column of y (or latitude)")
     sp.add_argument("--id-col", metavar="NAME",
                     help="POI CSV column of the POIs' ids (default the column 'id')")
+    sp.add_argument("--radius-col", metavar="NAME",
+                    help="POI CSV column of per-POI sensing radii (default the column "
+                         "'radius'; --radius overrides it with one radius)")
     sp.add_argument("--crs", metavar="CRS",
                     help="CRS of the CSV coordinates: a projected one (EPSG:32633) keeps x,y "
                          "in it; EPSG:4326 (implied by a lon,lat header) projects to the UTM "

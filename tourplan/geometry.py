@@ -38,6 +38,9 @@ __all__ = [
     "as_points",
     "as_point",
     "check_positive",
+    "check_radius",
+    "radii_of",
+    "radius_text",
     "coverage_tolerance",
     "coordinate_scale",
     "instance_scale",
@@ -165,6 +168,44 @@ def check_length(value, name: str) -> float:
     return x
 
 
+def check_radius(value, n: int | None, name: str = "radius") -> float | np.ndarray:
+    """One radius (a float) or one per POI (a read-only ``(n,)`` float array), validated.
+
+    Every radius must pass :func:`check_length`; an array must have ``n``
+    entries (any length when ``n`` is None).  An array whose entries are all
+    equal becomes that one float, so a uniform instance has one form only.
+    """
+    if np.ndim(value) == 0:
+        return check_length(value, name)
+    if isinstance(value, (str, bytes)):
+        raise ValueError(f"{name} must be a number or one number per POI, got {_short(value)}")
+    if np.ndim(value) != 1:
+        raise ValueError(f"{name} must be a number or a 1-D sequence of one radius per POI, "
+                         f"got shape {np.shape(value)}")
+    arr = list(value)
+    if n is not None and len(arr) != n:
+        raise ValueError(f"{name} has {len(arr)} radii for {n} POIs")
+    if len(arr) == 0:
+        raise ValueError(f"{name} is empty")
+    out = np.array([check_length(v, f"{name}[{i}]") for i, v in enumerate(arr)], dtype=float)
+    if (out == out[0]).all():
+        return float(out[0])
+    out.setflags(write=False)
+    return out
+
+
+def radii_of(radius: float | np.ndarray, n: int) -> np.ndarray:
+    """The ``(n,)`` radii of ``radius`` (one number broadcast, or the per-POI array)."""
+    return np.broadcast_to(np.asarray(radius, dtype=float), (n,))
+
+
+def radius_text(radius: float | np.ndarray) -> str:
+    """``radius`` for messages: ``"1.5"``, or ``"0.5-2 (per POI)"`` for per-POI radii."""
+    if np.ndim(radius) == 0:
+        return f"{float(radius):g}"
+    return f"{float(np.min(radius)):g}-{float(np.max(radius)):g} (per POI)"
+
+
 def check_ratio(a: float, b: float, name_a: str, name_b: str) -> None:
     """Raise ValueError when ``a / b`` or ``b / a`` exceeds :data:`MAX_LENGTH_RATIO`."""
     ratio = max(a / b, b / a)
@@ -203,7 +244,7 @@ def position_tolerance(inst) -> float:
     """Slack allowed between a waypoint and the point it claims to be (``s``, a station, a
     service location): ``64 eps`` times the larger of the instance's scale and radius
     (legitimate waypoints are exact copies of those points)."""
-    return 64 * EPS * max(instance_scale(inst), float(inst.radius))
+    return 64 * EPS * max(instance_scale(inst), float(np.max(inst.radius)))
 
 
 def coverage_tolerance(radius: float, scale: float = 0.0) -> float:

@@ -16,9 +16,12 @@ from .geometry import (
     as_points,
     check_length,
     check_positive,
+    check_radius,
     check_ratio,
     check_scale,
     coordinate_scale,
+    radii_of,
+    radius_text,
 )
 from .serial import FORMAT_VERSION, check_header
 
@@ -54,6 +57,9 @@ class Instance:
         ``(n, 2)`` points of interest, ``n >= 1``, finite.
     radius
         Sensing radius ``r > 0``: a POI is served from any point within ``r``.
+        One number, or one per POI (a sequence of ``n`` radii: POI ``i`` is
+        served from within ``radius[i]``); per-POI radii that are all equal
+        become one number.  :attr:`radii` always gives the ``(n,)`` array.
     budget
         Distance ``B > 0`` the robot travels on one full charge.
     stations
@@ -103,7 +109,7 @@ class Instance:
     """
 
     pois: np.ndarray
-    radius: float
+    radius: float | np.ndarray
     budget: float
     stations: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     start: np.ndarray = field(default_factory=lambda: np.zeros(2))
@@ -116,18 +122,22 @@ class Instance:
     def __post_init__(self):
         set_ = object.__setattr__
         set_(self, "pois", as_points(self.pois, "Instance.pois", min_rows=1))
-        set_(self, "radius", check_length(self.radius, "Instance.radius"))
+        set_(self, "radius", check_radius(self.radius, len(self.pois), "Instance.radius"))
         set_(self, "budget", check_length(self.budget, "Instance.budget"))
-        check_ratio(self.budget, self.radius, "Instance.budget", "Instance.radius")
+        r_min = self.min_radius
+        check_ratio(self.budget, r_min, "Instance.budget", "Instance.radius")
+        if r_min != self.max_radius:
+            check_ratio(self.max_radius, r_min, "Instance.radius (largest)",
+                        "Instance.radius (smallest)")
         set_(self, "stations", as_points(self.stations, "Instance.stations"))
         set_(self, "start", as_point(self.start, "Instance.start"))
         if not isinstance(self.name, str):
             raise ValueError(f"Instance.name must be a string, got {self.name!r}")
-        check_scale(self.pois, self.radius, "Instance.pois")
+        check_scale(self.pois, r_min, "Instance.pois")
         # stations and s are routed through too: the simulator compares them with the same
         # tolerance, so they must be resolvable at the scale of the radius as well
-        check_scale(self.stations, self.radius, "Instance.stations")
-        check_scale(self.start, self.radius, "Instance.start")
+        check_scale(self.stations, r_min, "Instance.stations")
+        check_scale(self.start, r_min, "Instance.start")
         scale = coordinate_scale(self.pois, self.stations, self.start)
         if scale > 1e12 * self.budget:
             raise ValueError(f"Instance.budget = {self.budget!r} is below the rounding of "
@@ -158,10 +168,30 @@ class Instance:
         if self.crs is not None:
             set_(self, "crs", geo.check_crs(self.crs, "Instance.crs"))
         else:
-            why = geo.degree_like(self.pois, self.stations, self.start, self.radius,
+            why = geo.degree_like(self.pois, self.stations, self.start, r_min,
                                   self.budget)
             if why is not None:
                 raise ValueError(f"Instance.pois: {why}")
+
+    @property
+    def radii(self) -> np.ndarray:
+        """The ``(n,)`` sensing radius of every POI (one radius broadcast when uniform)."""
+        return radii_of(self.radius, len(self.pois))
+
+    @property
+    def uniform_radius(self) -> bool:
+        """True when every POI has the same radius (``radius`` is then one float)."""
+        return np.ndim(self.radius) == 0
+
+    @property
+    def min_radius(self) -> float:
+        """The smallest sensing radius."""
+        return float(np.min(self.radius))
+
+    @property
+    def max_radius(self) -> float:
+        """The largest sensing radius."""
+        return float(np.max(self.radius))
 
     @property
     def usable_budget(self) -> float:
@@ -188,7 +218,7 @@ class Instance:
         if not isinstance(other, Instance):
             return NotImplemented
         return (
-            self.radius == other.radius
+            np.array_equal(self.radius, other.radius)
             and self.budget == other.budget
             and self.name == other.name
             and self.reserve == other.reserve
@@ -208,7 +238,7 @@ class Instance:
             ", depot_charges=True" if self.depot_charges else "") + (
             f", crs={self.crs!r:.40}" if self.crs else "")
         return (
-            f"Instance({label}n={self.n}, radius={self.radius:g}, k={self.k}, "
+            f"Instance({label}n={self.n}, radius={radius_text(self.radius)}, k={self.k}, "
             f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}){extra})"
         )
 
@@ -219,7 +249,7 @@ class Instance:
             "format": INSTANCE_FORMAT,
             "version": FORMAT_VERSION,
             "name": self.name,
-            "radius": self.radius,
+            "radius": self.radius if self.uniform_radius else self.radius.tolist(),
             "budget": self.budget,
             "start": self.start.tolist(),
             "pois": self.pois.tolist(),
@@ -248,6 +278,9 @@ class Instance:
         for key in ("radius", "budget", "reserve"):
             if key in kwargs and (isinstance(kwargs[key], (bool, str)) or kwargs[key] is None):
                 raise FormatError(f"{where}: {key} must be a number, got {kwargs[key]!r:.60}")
+        if isinstance(kwargs.get("radius"), list) and non_number(kwargs["radius"]) is not None:
+            raise FormatError(f"{where}: radius must be a number or an array of numbers, got "
+                              f"radius{non_number(kwargs['radius'])}")
         if "depot_charges" in kwargs and not isinstance(kwargs["depot_charges"], bool):
             raise FormatError(f"{where}: depot_charges must be true or false, "
                               f"got {kwargs['depot_charges']!r:.60}")

@@ -200,24 +200,31 @@ every pair but ``x, y`` is longitude/latitude (WGS84)."""
 ID_NAME = "id"
 """The header column :func:`read_points_table` keeps as the points' ids (unless ``id_col``)."""
 
+RADIUS_NAME = "radius"
+"""The header column :func:`read_points_table` reads as per-point radii (unless ``radius_col``)."""
+
 
 @dataclass(frozen=True)
 class PointsTable:
     """What :func:`read_points_table` read: ``points`` ``(m, 2)``; ``ids`` (a tuple of
     strings when the file has an id column, else None); ``lonlat`` (True when the
     columns are longitude/latitude); ``columns`` (the two coordinate columns' names,
-    ``("x", "y")`` without a header); ``header`` (whether the file has one)."""
+    ``("x", "y")`` without a header); ``header`` (whether the file has one); ``radii``
+    (an ``(m,)`` array when the file has a radius column, else None)."""
 
     points: np.ndarray
     ids: tuple[str, ...] | None = None
     lonlat: bool = False
     columns: tuple[str, str] = ("x", "y")
     header: bool = False
+    radii: np.ndarray | None = None
 
 
 def _pick_columns(path: Path, lineno: int, header: list[str], x_col: str | None,
-                  y_col: str | None, id_col: str | None) -> tuple[int, int, int | None, bool]:
-    """``(x index, y index, id index or None, lonlat)`` for a header row."""
+                  y_col: str | None, id_col: str | None, radius_col: str | None = None
+                  ) -> tuple[int, int, int | None, bool, int | None]:
+    """``(x index, y index, id index or None, lonlat, radius index or None)`` for a header
+    row."""
     names = [h.strip().lower() for h in header]
     found = ", ".join(repr(h.strip()) for h in header)
 
@@ -248,18 +255,24 @@ def _pick_columns(path: Path, lineno: int, header: list[str], x_col: str | None,
         ii = index(id_col, "--id-col")
     else:
         ii = names.index(ID_NAME) if ID_NAME in names else None
-    return xi, yi, ii, lonlat
+    if radius_col is not None:
+        ri = index(radius_col, "--radius-col")
+    else:
+        ri = names.index(RADIUS_NAME) if RADIUS_NAME in names else None
+    return xi, yi, ii, lonlat, ri
 
 
 def read_points_table(path: str | os.PathLike, *, what: str = "points",
                       allow_empty: bool = False, x_col: str | None = None,
-                      y_col: str | None = None, id_col: str | None = None) -> PointsTable:
+                      y_col: str | None = None, id_col: str | None = None,
+                      radius_col: str | None = None) -> PointsTable:
     """Read points from a CSV file, picking the columns by the header's names.
 
     A header (a first row whose first two cells are not both numbers) names the columns: ``x, y``,
     or ``lon, lat`` / ``longitude, latitude`` (:data:`X_Y_NAMES`; case-insensitive,
     in any order and position); ``x_col`` and ``y_col`` choose others.  An ``id``
-    column (or ``id_col``) is kept as the points' ids; every other column is
+    column (or ``id_col``) is kept as the points' ids, a ``radius`` column (or
+    ``radius_col``) as per-point radii (numbers, checked by the instance); every other column is
     ignored wherever it stands.  Without a header the first two columns are
     ``x, y``.  ``#`` comment lines and blank lines are skipped.  ``what`` names the
     rows in messages (``"POIs"``, ``"stations"``); ``allow_empty`` accepts a file
@@ -281,8 +294,8 @@ def read_points_table(path: str | os.PathLike, *, what: str = "points",
     if text.lstrip()[:1] in ("{", "["):
         raise FormatError(f"{path}: this is JSON, not a CSV of x, y rows (an instance file? "
                           f"pass it as the instance, not as {what})")
-    rows, ids = [], []
-    cols: tuple[int, int, int | None, bool] | None = None  # from the header, when there is one
+    rows, ids, radii = [], [], []
+    cols: tuple | None = None  # from the header, when there is one
     names = ("x", "y")
     first = True
     for lineno, row in enumerate(csv.reader(text.splitlines()), start=1):
@@ -294,25 +307,30 @@ def read_points_table(path: str | os.PathLike, *, what: str = "points",
             # a header, as before: the first two cells are not both numbers (so a headerless
             # file may still carry text in further columns)
             if not all(_is_number(c) for c in cells[:2]):
-                cols = _pick_columns(path, lineno, row, x_col, y_col, id_col)
+                cols = _pick_columns(path, lineno, row, x_col, y_col, id_col, radius_col)
                 names = (row[cols[0]].strip(), row[cols[1]].strip())
                 continue
-            if x_col is not None or y_col is not None or id_col is not None:
-                raise FormatError(f"{path}: --x-col/--y-col/--id-col need a header row; the "
-                                  f"first row {row!r:.80} starts with numbers")
+            if any(c is not None for c in (x_col, y_col, id_col, radius_col)):
+                raise FormatError(f"{path}: --x-col/--y-col/--id-col/--radius-col need a header "
+                                  f"row; the first row {row!r:.80} starts with numbers")
         if cols is None:
             if len(cells) < 2:
                 raise FormatError(f"{path}:{lineno}: expected two columns x, y, got "
                                   f"{row!r:.80}")
             xs, ys = cells[0], cells[1]
         else:
-            need = max(i for i in cols[:3] if i is not None)
+            need = max(i for i in (*cols[:3], cols[4]) if i is not None)
             if len(row) <= need or row[cols[0]].strip() == "" or row[cols[1]].strip() == "":
                 raise FormatError(f"{path}:{lineno}: expected the columns {names[0]!r} and "
                                   f"{names[1]!r}, got {row!r:.80}")
             xs, ys = row[cols[0]].strip(), row[cols[1]].strip()
             if cols[2] is not None:
                 ids.append(row[cols[2]].strip())
+            if cols[4] is not None:
+                cell = row[cols[4]].strip()
+                if not _is_number(cell):
+                    raise FormatError(f"{path}:{lineno}: radius {cell!r:.40} is not a number")
+                radii.append(float(cell))
         try:
             x, y = float(xs), float(ys)
         except ValueError:
@@ -330,7 +348,8 @@ def read_points_table(path: str | os.PathLike, *, what: str = "points",
         except ValueError as exc:
             raise FormatError(str(exc)) from None
     return PointsTable(points=points, ids=tuple(ids) if cols and cols[2] is not None else None,
-                       lonlat=bool(lonlat), columns=names, header=cols is not None)
+                       lonlat=bool(lonlat), columns=names, header=cols is not None,
+                       radii=np.array(radii) if cols and cols[4] is not None else None)
 
 
 def _is_number(cell: str) -> bool:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cover import DEFAULT_COVER
+from .cover import default_cover
 from .deadline import Deadline
 from .errors import FormatError
 from .flights import split_flights
@@ -396,7 +396,7 @@ def plan(
     elif energy_model is not None and energy is None:
         energy = energy_model.heuristic
     chosen = {
-        "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
+        "cover": (default_cover(inst.radius) if cover is None else cover, cover_options),
         "tour": (PAPER_TOUR if tour is None else tour, tour_options),
         "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
     }

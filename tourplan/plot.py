@@ -42,7 +42,8 @@ def _legend(ax):
 
 
 def _disks(ax, centres, radius, **kw):
-    patches = [Circle((x, y), radius) for x, y in np.asarray(centres)]
+    radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(centres),))
+    patches = [Circle((x, y), r) for (x, y), r in zip(np.asarray(centres), radii, strict=True)]
     style = dict(facecolor="#95a5a6", edgecolor="#7f8c8d", alpha=0.25, linewidth=0.5, zorder=1)
     style.update(kw)
     ax.add_collection(PatchCollection(patches, **style))
@@ -65,7 +66,7 @@ def plot_instance(inst, cover=None, ax=None, *, title: str | None = None,
     """
     ax = _axes(ax)
     if cover is not None:
-        _disks(ax, cover.centres, inst.radius)
+        _service_disks(ax, inst, cover.centres)
         ax.scatter(*np.asarray(cover.centres).T, s=6, color="#2c3e50", zorder=4,
                    label=f"service location ({len(cover.centres)})")
     ax.scatter(*inst.pois.T, **{**POI_STYLE, "label": f"POI ({inst.n})"})
@@ -99,7 +100,7 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
                         regions=regions)
         disks = False
     if disks:
-        _disks(ax, plan.locations, inst.radius)
+        _service_disks(ax, inst, plan.locations)
     ax.scatter(*inst.pois.T, **{**POI_STYLE, "s": 5})
     if inst.k:
         ax.scatter(*inst.stations.T, **{**STATION_STYLE, "s": 14})
@@ -155,8 +156,19 @@ def save(ax, path, dpi: int = 130):
     return path
 
 
+def _service_disks(ax, inst, locations) -> None:
+    """The disks of radius ``r`` about the service locations; with per-POI radii, which give
+    a location no one radius, the disk of radius ``r_i`` about each POI (where it is seen
+    from) instead."""
+    if inst.uniform_radius:
+        _disks(ax, locations, inst.radius)
+    else:
+        _disks(ax, inst.pois, inst.radii, alpha=0.12)
+
+
 def _region_polygon(centre, pois, radius, angles=96):
-    """The boundary of the intersection of radius-``radius`` disks around ``pois``.
+    """The boundary of the intersection of radius-``radius`` disks around ``pois``
+    (one radius, or one per POI).
 
     The region is convex and contains ``centre``, so it is star-shaped from it:
     along each direction ``u`` the boundary is at the smallest ``rho`` with
@@ -208,7 +220,7 @@ def draw_relocation(ax, inst, before, after, assignment, *, regions: bool = True
     if regions:
         polys = []
         for i, x in enumerate(after):
-            poly = _region_polygon(x, inst.pois[assignment == i], inst.radius)
+            poly = _region_polygon(x, inst.pois[assignment == i], inst.radii[assignment == i])
             if poly is not None:
                 polys.append(Polygon(poly, closed=True))
         ax.add_collection(PatchCollection(polys, facecolor="#aed6f1", edgecolor="#5dade2",

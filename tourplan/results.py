@@ -16,6 +16,7 @@ import numpy as np
 
 from .checks import is_number
 from .errors import FormatError
+from .geometry import check_radius
 from .route import Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
 
@@ -165,7 +166,8 @@ _METADATA = ("runtime", "method", "status", "radius")
 every other field that cannot be None must be present."""
 
 _WHAT = {"status": "one of " + ", ".join(s.value for s in Status), "method": "a string",
-         "model": "a string", "runtime": "a number", "radius": "a number",
+         "model": "a string", "runtime": "a number",
+         "radius": "a number or an array of numbers",
          "pulled": "an integer", "dropped": "an integer", "iterations": "an integer",
          "unservable": "a list of objects"}
 
@@ -183,6 +185,8 @@ def _decode(cls, name: str, value):
     """One field of a result's JSON form, checked for its type."""
     if name == "status":
         return Status(value)
+    if name == "radius" and isinstance(value, list):  # per-POI radii
+        return check_radius([number(v, f"radius[{i}]") for i, v in enumerate(value)], None)
     if name in ("cost", "bound", "runtime", "radius", "input_cost"):
         return number(value, name, allow_none=name in ("cost", "bound", "input_cost"))
     if name in ("pulled", "dropped", "iterations"):
@@ -235,14 +239,15 @@ class CoverResult(Result):
     assignment
         ``(n,)`` read-only int array: index into ``centres`` of the disk serving each point.
     radius
-        The disk radius the cover was computed for.
+        The disk radius the cover was computed for: one number, or the
+        read-only ``(n,)`` per-POI radii.
     cost
         Number of disks, ``m``.
     """
 
     centres: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     assignment: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=np.intp))
-    radius: float = float("nan")
+    radius: float | np.ndarray = float("nan")
 
     FORMAT = "tourplan.cover"
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .checks import is_closed_order, is_finite_number, length_tolerance, uncovered
-from .geometry import MAX_COORD, instance_scale, position_tolerance
+from .geometry import MAX_COORD, instance_scale, position_tolerance, radius_text
 from .models import MODELS, EnergyModel
 from .route import Kind, Route
 
@@ -321,9 +321,10 @@ def _results(inst, results: dict, route: Route, locs: np.ndarray, order,
         centres = np.asarray(cover.centres, dtype=float).reshape(-1, 2)
         radius = getattr(cover, "radius", None)
         # NaN is CoverResult's "not given" (a custom method may leave it out)
-        if radius is not None and not np.isnan(radius) and radius != inst.radius:
-            out.append(f"the cover stage was computed for radius {radius!r}, the instance's "
-                       f"is {inst.radius!r}")
+        if radius is not None and not (np.ndim(radius) == 0 and np.isnan(radius)) \
+                and not np.array_equal(radius, inst.radius):
+            out.append(f"the cover stage was computed for radius {radius_text(radius)}, the "
+                       f"instance's is {radius_text(inst.radius)}")
         if cover.cost != len(centres):
             out.append(f"the cover stage claims {cover.cost!r} locations but holds "
                        f"{len(centres)}")
@@ -357,7 +358,7 @@ def _differences(claimed, trusted) -> list[str]:
     out = []
     for name in ("radius", "budget", "reserve", "depot_charges"):
         a, b = getattr(claimed, name, None), getattr(trusted, name, None)
-        if a != b:
+        if not np.array_equal(a, b):
             out.append(f"the plan's instance has {name} = {a!r}, the trusted instance {b!r}")
     for name in ("pois", "stations", "start"):
         a, b = np.asarray(getattr(claimed, name)), np.asarray(getattr(trusted, name))
@@ -457,7 +458,7 @@ def _coverage(inst, route: Route, locs: np.ndarray, assignment) -> list[str]:
         unserved, dist = uncovered(inst.pois, visited, inst.radius, scale=scale)
         if len(unserved):
             i = int(unserved[0])
-            out.append(f"{len(unserved)} POI(s) not within r = {inst.radius:g} of a visited "
+            out.append(f"{len(unserved)} POI(s) not within r = {inst.radii[i]:g} of a visited "
                        f"location, first: POI {i} {tuple(np.round(inst.pois[i], 6).tolist())} at "
                        f"{dist[i]:.6g}")
     if assignment is not None and len(locs):
@@ -470,5 +471,5 @@ def _coverage(inst, route: Route, locs: np.ndarray, assignment) -> list[str]:
             if len(far):
                 i = int(far[np.argmax(off[far])])
                 out.append(f"POI {i} is assigned to location {int(a[i])}, {off[i]:.6g} away, "
-                           f"more than r = {inst.radius:g}")
+                           f"more than r = {inst.radii[i]:g}")
     return out

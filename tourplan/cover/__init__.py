@@ -9,14 +9,23 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..geometry import as_points, check_positive, check_scale
+import numpy as np
+
+from ..geometry import as_points, check_radius, check_scale
 from ..results import CoverResult
 from . import greedy, grid, liu_lu, merge  # noqa: F401  (register the methods)
 from .base import COVER_METHODS, check_cover
 
-__all__ = ["cover", "COVER_METHODS", "check_cover"]
+__all__ = ["cover", "COVER_METHODS", "check_cover", "default_cover"]
 
 DEFAULT_COVER = "fastcover+"
+
+
+def default_cover(radius) -> str:
+    """The default cover method for ``radius``: :data:`DEFAULT_COVER` (the paper's FastCover+)
+    for one radius, ``"greedy"`` (over the exact candidates) for per-POI radii, which the
+    grid covers do not take."""
+    return DEFAULT_COVER if np.ndim(radius) == 0 else "greedy"
 
 
 def cover(points, radius: float, method: str | Callable = DEFAULT_COVER, **options) -> CoverResult:
@@ -27,7 +36,9 @@ def cover(points, radius: float, method: str | Callable = DEFAULT_COVER, **optio
     points
         ``(n, 2)`` finite points, ``n >= 1``.
     radius
-        Disk radius ``r > 0``.
+        Disk radius ``r > 0``: one number, or one per point (POI ``i`` served
+        from within ``radius[i]``) for the methods of
+        :data:`~tourplan.cover.base.PER_POI_METHODS`; the others say so.
     method
         A name in :data:`COVER_METHODS` (``"fastcover+"``, ``"fastcover"``, ...)
         or a callable ``fn(points, radius, **options) -> CoverResult``.
@@ -51,6 +62,6 @@ def cover(points, radius: float, method: str | Callable = DEFAULT_COVER, **optio
         When the method's result fails those checks.
     """
     pts = as_points(points, "points", min_rows=1)
-    r = check_positive(radius, "radius")
-    check_scale(pts, r)
+    r = check_radius(radius, len(pts), "radius")
+    check_scale(pts, float(np.min(r)))
     return COVER_METHODS.call(method, pts, r, **options)

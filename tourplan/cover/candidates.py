@@ -12,7 +12,21 @@ single point, be centred on it).  The *candidate centres* are therefore
   ``|p - q| = 2r``),
 
 and the set-cover problem over them has the same optimum as the geometric
-problem.  This module builds them and reduces the set cover:
+problem.
+
+With per-POI radii (POI ``p_i`` served from within ``r_i``) the same holds
+with the intersection points of the circles ``|x - p_i| = r_i`` and
+``|x - p_j| = r_j`` as the pair candidates: the points a disk centre ``c``
+serves, ``S``, are served from anywhere in the convex region
+``R_S = {x : |x - p_i| <= r_i, i in S}``; its boundary is made of arcs of
+those circles, so either it has a vertex, an intersection point of two of
+them, or it is one whole disk ``|x - p_i| <= r_i``, which holds its centre
+``p_i``.  Either way a candidate serves all of ``S``.  A pair whose circles do
+not meet because one disk lies inside the other gives the smaller disk's
+centre instead (already a candidate).  A POI repeated with different radii
+keeps its smallest.
+
+This module builds them and reduces the set cover:
 
 * **duplicates**: repeated POIs are merged before anything else (their pair
   has no circle), and centres closer than a quarter of the coverage
@@ -47,14 +61,17 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..deadline import Deadline
-from ..geometry import coordinate_scale, coverage_tolerance
+from ..geometry import coordinate_scale, coverage_tolerance, radius_text
 
 __all__ = ["CandidateSet", "build", "pair_centres", "close_pairs", "cover_lists",
+           "distinct_points", "disk_pairs",
            "dominated", "pois_tolerance", "csr_rows", "transpose"]
 
 
-def pois_tolerance(points: np.ndarray, radius: float) -> float:
+def pois_tolerance(points: np.ndarray, radius: float | np.ndarray) -> float | np.ndarray:
     """The coverage tolerance used for ``points``: scale = their largest absolute coordinate.
+
+    With per-POI radii (an ``(n,)`` array) it is one tolerance per POI.
 
     :func:`tourplan.cover.check_cover` takes the scale over the points *and* the
     chosen centres, so its tolerance is never smaller than this one: every
@@ -75,7 +92,43 @@ def close_pairs(points: np.ndarray, limit: float) -> np.ndarray:
     return pairs[order]
 
 
-def pair_centres(points: np.ndarray, pairs: np.ndarray, radius: float) -> np.ndarray:
+def distinct_points(points: np.ndarray, radius: float | np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, float | np.ndarray]:
+    """``(pts, inverse, radius)``: the distinct points in order of first appearance, the index
+    into ``pts`` of every input point, and the radius of each distinct point.
+
+    A point repeated with different per-POI radii keeps its smallest: a disk
+    serving it must reach that far only.  One radius stays one number.
+    """
+    pts_all = np.ascontiguousarray(points, dtype=np.float64)
+    uniq, first, inverse = np.unique(pts_all, axis=0, return_index=True, return_inverse=True)
+    # keep the distinct POIs in order of first appearance: deterministic and input-ordered
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    pts = np.ascontiguousarray(uniq[order])
+    inverse = rank[inverse.reshape(-1)]
+    if np.ndim(radius):
+        r_all = np.asarray(radius, dtype=float)
+        radius = np.full(len(pts), np.inf)
+        np.minimum.at(radius, inverse, r_all)
+    return pts, inverse, radius
+
+
+def disk_pairs(points: np.ndarray, radius: float | np.ndarray,
+               tol: float | np.ndarray) -> np.ndarray:
+    """The pairs ``i < j`` (sorted) of distinct points whose disks meet: ``|p_i - p_j| <=
+    r_i + tol_i + r_j + tol_j`` (``2 (r + tol)`` for one radius), as :func:`close_pairs`."""
+    lim = radius + tol
+    pairs = close_pairs(points, 2.0 * float(np.max(lim)))
+    if np.ndim(lim) and len(pairs):
+        gap = np.hypot(*(points[pairs[:, 0]] - points[pairs[:, 1]]).T)
+        pairs = pairs[gap <= lim[pairs[:, 0]] + lim[pairs[:, 1]]]
+    return pairs
+
+
+def pair_centres(points: np.ndarray, pairs: np.ndarray,
+                 radius: float | np.ndarray) -> np.ndarray:
     """Centres of the radius-``radius`` circles through each pair: ``(2 p, 2)``.
 
     Row ``2 k`` and ``2 k + 1`` are the two centres of pair ``k`` (equal when
@@ -84,14 +137,32 @@ def pair_centres(points: np.ndarray, pairs: np.ndarray, radius: float) -> np.nda
     which keeps the distance from the centre to both points within a few
     ulps of ``r`` even when ``h`` itself is ill-conditioned (``d`` close to
     ``2 r``).  Pairs of identical points must not be passed.
+
+    With per-POI radii (``radius[i]`` for point ``i``) they are the two
+    intersection points of the circles of radius ``r_i`` about ``p`` and
+    ``r_j`` about ``q``: at ``a = (d^2 + r_i^2 - r_j^2) / (2 d)`` from ``p``
+    along ``pq`` and ``h = sqrt((r_i - a)(r_i + a))`` off it (``a`` clipped to
+    ``[-r_i, r_i]``, so circles just apart meet at one point).  When one circle
+    lies inside the other they do not meet; both rows are then the centre of
+    the smaller disk, which covers both points, so the set of candidates still
+    holds an optimal cover (see :func:`build`).
     """
     p = points[pairs[:, 0]]
     q = points[pairs[:, 1]]
-    mid = 0.5 * (p + q)
     diff = q - p
     d = np.hypot(diff[:, 0], diff[:, 1])
-    half = 0.5 * d
-    h = np.sqrt(np.maximum((radius - half) * (radius + half), 0.0))
+    if np.ndim(radius) == 0:
+        mid = 0.5 * (p + q)
+        half = 0.5 * d
+        h = np.sqrt(np.maximum((radius - half) * (radius + half), 0.0))
+    else:
+        ri, rj = radius[pairs[:, 0]], radius[pairs[:, 1]]
+        a = np.clip((d * d + (ri - rj) * (ri + rj)) / (2.0 * d), -ri, ri)
+        mid = p + diff * (a / d)[:, None]
+        h = np.sqrt(np.maximum((ri - a) * (ri + a), 0.0))
+        inside = d <= np.abs(ri - rj)
+        mid[inside] = np.where((ri < rj)[inside, None], p[inside], q[inside])
+        h[inside] = 0.0
     # unit normal to pq, scaled by h
     nx = -diff[:, 1] / d * h
     ny = diff[:, 0] / d * h
@@ -110,24 +181,27 @@ def _dedup_centres(centres: np.ndarray, quantum: float) -> np.ndarray:
     return np.sort(first)
 
 
-def cover_lists(points: np.ndarray, centres: np.ndarray, radius: float,
-                tol: float) -> tuple[np.ndarray, np.ndarray]:
+def cover_lists(points: np.ndarray, centres: np.ndarray, radius: float | np.ndarray,
+                tol: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """CSR ``(indptr, indices)`` of the POIs each centre covers (sorted, within ``r + tol``).
 
-    The KD-tree query is a superset; the final test is the exact expression of
+    ``radius`` and ``tol`` are one number or one per point.  The KD-tree query
+    is a superset; the final test is the exact expression of
     :func:`tourplan.cover.check_cover`, so both always agree.
     """
     m = len(centres)
     if m == 0:
         return np.zeros(1, dtype=np.int64), np.empty(0, dtype=np.int64)
     lim = radius + tol
+    reach = float(np.max(lim))
     tc = cKDTree(centres)
     tp_ = cKDTree(points)
-    sdm = tc.sparse_distance_matrix(tp_, lim * (1 + 1e-9) + tol, output_type="ndarray")
+    sdm = tc.sparse_distance_matrix(tp_, reach * (1 + 1e-9) + float(np.max(tol)),
+                                    output_type="ndarray")
     ci = sdm["i"].astype(np.int64)
     pj = sdm["j"].astype(np.int64)
     diff = points[pj] - centres[ci]
-    keep = np.hypot(diff[:, 0], diff[:, 1]) <= lim
+    keep = np.hypot(diff[:, 0], diff[:, 1]) <= (lim if np.ndim(lim) == 0 else lim[pj])
     ci, pj = ci[keep], pj[keep]
     order = np.lexsort((pj, ci))
     ci, pj = ci[order], pj[order]
@@ -222,7 +296,8 @@ class CandidateSet:
     inverse
         ``(n,)`` index into ``points`` of each input POI.
     radius, tol
-        Disk radius and coverage tolerance (:func:`pois_tolerance`).
+        Disk radius and coverage tolerance (:func:`pois_tolerance`): numbers,
+        or one per distinct POI with per-POI radii.
     centres
         ``(m, 2)`` kept candidate centres, grouped by component (ascending), in
         generation order inside a component: POI centres, then pair centres.
@@ -244,8 +319,8 @@ class CandidateSet:
 
     points: np.ndarray
     inverse: np.ndarray
-    radius: float
-    tol: float
+    radius: float | np.ndarray
+    tol: float | np.ndarray
     centres: np.ndarray
     indptr: np.ndarray
     indices: np.ndarray
@@ -257,7 +332,7 @@ class CandidateSet:
     def __repr__(self) -> str:
         # one line: sizes, not arrays
         return (f"CandidateSet({len(self.inverse)} POIs ({len(self.points)} distinct), radius "
-                f"{self.radius:g}, {len(self.centres)} candidates of {self.n_generated} "
+                f"{radius_text(self.radius)}, {len(self.centres)} candidates of {self.n_generated} "
                 f"generated, {len(self.indices)} cover entries, {self.n_components} components)")
 
     @property
@@ -332,23 +407,16 @@ def build(points: np.ndarray, radius: float, *, reduce: bool = True,
         to a heuristic cover).
     """
     check = (lambda: None) if deadline is None else deadline.check
-    pts_all = np.ascontiguousarray(points, dtype=np.float64)
-    uniq, first, inverse = np.unique(pts_all, axis=0, return_index=True, return_inverse=True)
-    # keep the distinct POIs in order of first appearance: deterministic and input-ordered
-    order = np.argsort(first, kind="stable")
-    rank = np.empty(len(order), dtype=np.int64)
-    rank[order] = np.arange(len(order))
-    pts = np.ascontiguousarray(uniq[order])
-    inverse = rank[inverse.reshape(-1)]
+    pts, inverse, radius = distinct_points(points, radius)
     u = len(pts)
     tol = pois_tolerance(pts, radius)
 
     check()
-    pairs = close_pairs(pts, 2.0 * (radius + tol))
+    pairs = disk_pairs(pts, radius, tol)
     check()
     centres = np.concatenate([pts, pair_centres(pts, pairs, radius)]) if len(pairs) else pts.copy()
     n_generated = len(centres)
-    keep = _dedup_centres(centres, tol / 4.0)
+    keep = _dedup_centres(centres, float(np.min(tol)) / 4.0)
     centres = centres[keep]
 
     check()

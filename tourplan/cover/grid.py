@@ -23,7 +23,7 @@ import numpy as np
 
 from ..geometry import coordinate_scale, coverage_tolerance
 from ..results import CoverResult, Status
-from .base import COVER_METHODS
+from .base import COVER_METHODS, one_radius
 
 __all__ = ["fastcover", "fastcover_plus", "fastcover_plus_reference", "cell_size"]
 
@@ -483,6 +483,7 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     A. Ghosh, B. Hicks, R. Shevchenko, SEA 2019 (FastCover+); Ghosh, Dutta,
     Sotolongo, Algorithm 1.
     """
+    radius = one_radius(radius, "fastcover+")
     points = np.ascontiguousarray(points, dtype=np.float64)
     centres, assignment = _fastcover_plus_points(points, radius)
     return CoverResult(cost=len(centres), centres=centres, assignment=assignment,
@@ -500,6 +501,7 @@ def fastcover(points: np.ndarray, radius: float) -> CoverResult:
     ----------
     A. Ghosh, B. Hicks, R. Shevchenko, SEA 2019 (FastCover).
     """
+    radius = one_radius(radius, "fastcover")
     points = np.asarray(points, dtype=np.float64)
     ij, s, _ = _cells(points, radius)
     lo, hi = _bounds(ij)

@@ -28,7 +28,7 @@ import numba
 import numpy as np
 
 from ..results import CoverResult, Status
-from .base import COVER_METHODS
+from .base import COVER_METHODS, one_radius
 
 __all__ = ["liu_lu", "SHIFTS"]
 
@@ -102,6 +102,7 @@ def liu_lu(points: np.ndarray, radius: float) -> CoverResult:
     ----------
     P. Liu, D. Lu, arXiv:1406.3838, 2014.
     """
+    radius = one_radius(radius, "liu-lu")
     points = np.ascontiguousarray(points, dtype=np.float64)
     w = SQRT3 * radius
     xmin = float(points[:, 0].min())

@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 
 from ..results import CoverResult, Status
 from ..unionfind import find
-from .base import COVER_METHODS
+from .base import COVER_METHODS, one_radius
 from .candidates import pois_tolerance
 from .grid import fastcover_plus
 
@@ -171,6 +171,7 @@ def fastcover_plus_plus(points: np.ndarray, radius: float) -> CoverResult:
     the bounding-box test only and with the 8 neighbouring cells); E. Welzl,
     LNCS 555, 1991 (smallest enclosing circle).
     """
+    radius = one_radius(radius, "fastcover++")
     points = np.ascontiguousarray(points, dtype=np.float64)
     base = fastcover_plus(points, radius)
     m = len(base.centres)

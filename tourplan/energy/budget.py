@@ -53,9 +53,9 @@ class MinBudgetUnproven(TourplanError):
 
 def _locations(inst, locations):
     if locations is None:
-        from ..cover import cover
+        from ..cover import cover, default_cover
 
-        return np.asarray(cover(inst.pois, inst.radius, method="fastcover+").centres)
+        return np.asarray(cover(inst.pois, inst.radius, method=default_cover(inst.radius)).centres)
     return as_points(locations, "locations")
 
 

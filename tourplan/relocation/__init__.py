@@ -43,7 +43,7 @@ def check_relocate(result: RelocateResult, inst, locations, assignment, order, *
     if len(far):
         i = int(far[np.argmax(off[far])])
         raise MethodError(f"{who} moved location {int(a[i])} {off[i]:.6g} away from POI {i}, "
-                          f"more than r = {inst.radius:g}")
+                          f"more than r = {inst.radii[i]:g}")
 
 
 RELOCATE_METHODS = Registry("relocate method",

@@ -195,14 +195,16 @@ def _validate(inst, locations, assignment, order, model, max_iter, tol):
     return X, a.astype(np.intp), o.astype(np.intp)
 
 
-def _check_cover(inst, X, assign, lim) -> np.ndarray:
+def _check_cover(inst, X, assign, scale) -> np.ndarray:
+    r = inst.radii
+    lim = r + coverage_tolerance(r, scale)
     d = np.hypot(*(X[assign] - inst.pois).T)
     bad = np.flatnonzero(d > lim)
     if len(bad):
         j = int(bad[np.argmax(d[bad])])
         raise ValueError(f"POI {j} {tuple(np.round(inst.pois[j], 6))} is {d[j]:.9g} from its "
-                         f"location {int(assign[j])}, more than r = {inst.radius:g} "
-                         f"(+ tolerance {lim - inst.radius:.3g}); {len(bad)} such POI(s)")
+                         f"location {int(assign[j])}, more than r = {r[j]:g} "
+                         f"(+ tolerance {lim[j] - r[j]:.3g}); {len(bad)} such POI(s)")
     return d
 
 
@@ -273,22 +275,15 @@ def _socp(inst, X, assign, rhs, segs, cap, anchors, deadline=None):
     return np.asarray(Y.value, dtype=float)
 
 
-def _worst(inst, X, assign) -> np.ndarray:
-    """Largest distance from each location to the POIs it serves (0 for none)."""
-    worst = np.zeros(len(X))
-    np.maximum.at(worst, assign, np.hypot(*(X[assign] - inst.pois).T))
-    return worst
-
-
 def _limits(inst, X, assign) -> np.ndarray:
-    """Per location, the largest POI distance a move may reach: ``max(r, current)``."""
-    return np.maximum(inst.radius, _worst(inst, X, assign))
+    """Per POI, the largest distance to its location a move may reach: ``max(r_i, current)``."""
+    return np.maximum(inst.radii, np.hypot(*(X[assign] - inst.pois).T))
 
 
 def _place(inst, X, assign, segs, cap, anchors, deadline=None):
     """The placement SOCP with the shrunk radius (the current distances where that fails),
     checked and stepped back; None when Clarabel solves neither (or ``deadline`` passed)."""
-    shrunk = np.full(inst.n, inst.radius * (1 - RADIUS_SHRINK))
+    shrunk = inst.radii * (1 - RADIUS_SHRINK)
     X_new = _socp(inst, X, assign, shrunk, segs, cap, anchors, deadline)
     if X_new is None:
         X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors, deadline)
@@ -298,17 +293,17 @@ def _place(inst, X, assign, segs, cap, anchors, deadline=None):
 
 
 def _step_back(inst, X_old, X_new, assign, limits):
-    """Move every location that violates its limit back towards its old (valid) position."""
-    worst = _worst(inst, X_new, assign)
+    """Move every location that violates a POI's limit back towards its old (valid) position."""
+    over = np.hypot(*(X_new[assign] - inst.pois).T) > limits
     X = X_new.copy()
-    for i in np.flatnonzero(worst > limits):
-        lim = limits[i]
-        P = inst.pois[assign == i]
+    for i in np.unique(assign[over]):
+        mask = assign == i
+        P, lim = inst.pois[mask], limits[mask]
         lo, hi = 0.0, 1.0  # fraction of the move kept; 0 is valid
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             x = X_old[i] + mid * (X_new[i] - X_old[i])
-            if np.hypot(*(P - x).T).max() <= lim:
+            if (np.hypot(*(P - x).T) <= lim).all():
                 lo = mid
             else:
                 hi = mid
@@ -337,8 +332,7 @@ def place(inst, locations, assignment, order) -> tuple[np.ndarray, float]:
     """
     X, assign, order = _validate(inst, locations, assignment, order, "euclidean", 1, 0.0)
     scale = coordinate_scale(inst.pois, X, inst.start[None, :])
-    lim = inst.radius + coverage_tolerance(inst.radius, scale)
-    _check_cover(inst, X, assign, lim)
+    _check_cover(inst, X, assign, scale)
     X_new = _place(inst, X, assign, _segments(inst, order, None), None, None)
     if X_new is None:
         raise RuntimeError("Clarabel did not solve the placement SOCP")
@@ -394,9 +388,10 @@ def _pull(inst, X, assign, deadline: Deadline | None = None):
         if deadline.expired():
             return X, pulled, [], True
         mask = assign == i
-        P, ri, lim = inst.pois[mask], inst.radius * (1 - RADIUS_SHRINK), limits[i]
+        P, ri, lim = inst.pois[mask], inst.radii[mask] * (1 - RADIUS_SHRINK), limits[mask]
         # a lower bound on the distance from an anchor to the region, to prune anchors
-        lb = (distance_matrix(A, P) - inst.radius).max(axis=1) if len(P) else np.full(len(A), -1.0)
+        lb = ((distance_matrix(A, P) - inst.radii[mask]).max(axis=1) if len(P)
+              else np.full(len(A), -1.0))
         x = cp.Variable(2)
         a = cp.Parameter(2)
         region = [cp.norm(x - P, 2, axis=1) <= ri] if len(P) else []
@@ -409,7 +404,7 @@ def _pull(inst, X, assign, deadline: Deadline | None = None):
             reach.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
             if reach.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and reach.value < best:
                 cand = np.asarray(x.value, dtype=float)
-                if (np.hypot(*(P - cand).T).max(initial=0.0) <= lim
+                if ((np.hypot(*(P - cand).T) <= lim).all()
                         and np.hypot(*(cand - A[c])) <= half):
                     best, best_x = reach.value, cand
         if best_x is not None:
@@ -428,7 +423,7 @@ def _pull(inst, X, assign, deadline: Deadline | None = None):
             if near.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 cand = np.asarray(x.value, dtype=float)
                 dc = float(np.hypot(*(A - cand).T).min())
-                if np.hypot(*(P - cand).T).max(initial=0.0) <= lim and dc < best:
+                if (np.hypot(*(P - cand).T) <= lim).all() and dc < best:
                     best, best_x = dc, cand
         X[i] = best_x
     dist, _ = serviceability(inst, X)
@@ -575,8 +570,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str | Energ
     with Stopwatch() as sw:
         X, assign, order = _validate(inst, locations, assignment, order, model, max_iter, tol)
         scale = coordinate_scale(inst.pois, X, inst.stations, inst.start[None, :])
-        lim = inst.radius + coverage_tolerance(inst.radius, scale)
-        _check_cover(inst, X, assign, lim)
+        _check_cover(inst, X, assign, scale)
         pb = _Problem(inst, model, tour, seed, deadline)
         if pb.routed:
             input_cost, energy = pb.evaluate(X, order)
@@ -629,7 +623,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str | Energ
 def _rhs(inst, X, assign):
     """Per-POI radius for the SOCP: shrunk, but never below the current distance."""
     d = np.hypot(*(X[assign] - inst.pois).T)
-    return np.maximum(inst.radius * (1 - RADIUS_SHRINK), d)
+    return np.maximum(inst.radii * (1 - RADIUS_SHRINK), d)
 
 
 def _alternate(pb, X, assign, order, cost, energy, max_iter, tol):
@@ -677,7 +671,7 @@ def _drop(pb, X, assign, order):
     inst = pb.inst
     m = len(X)
     D = distance_matrix(inst.pois, X)  # n x m
-    covers = D <= inst.radius  # strictly r: a reassigned POI never needs the tolerance
+    covers = D <= inst.radii[:, None]  # strictly r: a reassigned POI never needs the tolerance
     kept = np.ones(m, dtype=bool)
     assign = assign.copy()
     counts = np.bincount(assign, minlength=m)
