@@ -243,3 +243,14 @@ def test_a_bad_radius_cell_names_file_and_line(tmp_path, capsys):
     assert main(["instance", str(csv), "--budget", "40"]) != 0
     err = capsys.readouterr().err
     assert "pois.csv:3" in err and "radius" in err
+
+
+def test_geojson_export_carries_each_pois_radius(tmp_path):
+    lonlat = [[13.400, 52.520], [13.402, 52.521], [13.405, 52.519]]
+    inst = tp.Instance.from_lonlat(lonlat, radius=[30, 60, 45], budget=5000)
+    plan = tp.plan(inst, cover="greedy", tour="local-search", energy="leg")
+    out = tmp_path / "plan.geojson"
+    tp.export(plan, out, "geojson")
+    pois = [f for f in json.loads(out.read_text())["features"]
+            if f["properties"]["what"] == "poi"]
+    assert [f["properties"]["radius"] for f in pois] == [30, 60, 45]

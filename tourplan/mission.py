@@ -107,7 +107,7 @@ def _geojson(plan, route: Route | None = None, **_) -> str:
         return route_text(plan, "geojson")
     feats = []
     for i, (lon, lat) in enumerate(_lonlat(plan, inst.pois, "geojson").tolist()):
-        props = {"what": "poi", "index": i}
+        props = {"what": "poi", "index": i, "radius": float(inst.radii[i])}
         if inst.poi_ids is not None:
             props["id"] = inst.poi_ids[i]
         feats.append(_point(lon, lat, **props))
