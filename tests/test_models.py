@@ -24,11 +24,11 @@ def depot_plan():
 
 
 def test_registry_lists_models_in_order_and_refuses_unknown_names():
-    assert MODELS.names() == ["leg", "battery"]
+    assert MODELS.names() == ["leg", "battery", "time"]
     assert MODELS["leg"] is LEG and MODELS.get(BATTERY) is BATTERY
-    with pytest.raises(ValueError, match="unknown energy model 'x'; valid: leg, battery"):
+    with pytest.raises(ValueError, match="unknown energy model 'x'; valid: leg, battery, time"):
         MODELS.get("x")
-    with pytest.raises(ValueError, match="valid: leg, battery"):
+    with pytest.raises(ValueError, match="valid: leg, battery, time"):
         tp.plan(tp.Instance(pois=[[1.0, 0.0]], radius=0.5, budget=5.0), model="x")
     with pytest.raises(ValueError, match="already registered"):
         register_model(type("L", (EnergyModel,), {"name": "leg"})())

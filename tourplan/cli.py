@@ -447,10 +447,13 @@ def describe(inst: Instance) -> str:
             + (f"\n  coordinates in metres, CRS {inst.crs:.60}" if inst.crs else ""))
 
 
-def simulations(p, instance=None) -> dict:
+def simulations(p, instance=None, model=None) -> dict:
+    """The plan replayed under every model, by name; under the model of its name, the plan's
+    own (its parameters, a TimeModel's) or ``model`` (given on the command line)."""
     from .simulate import simulate
 
-    return {model: simulate(p, model, instance=instance) for model in MODELS}
+    own = {m.name: m for m in (p.model, model) if m is not None}
+    return {name: simulate(p, own.get(name, name), instance=instance) for name in MODELS}
 
 
 def print_simulations(p, sims) -> None:
@@ -463,12 +466,44 @@ def print_simulations(p, sims) -> None:
         else:
             detail = ""
         print(f"simulation, {model} model: {'feasible' if sim.feasible else 'INFEASIBLE'}"
-              + detail)
+              + detail + ("" if sim.duration is None else f", duration {sim.duration:.1f} s"))
 
 
 def print_plan(p) -> None:
     print(p.summary())
     print_simulations(p, simulations(p))
+
+
+TIME_ARGS = {"speed": "speed", "energy_per_metre": "energy-per-metre",
+             "charge_rate": "charge-rate", "swap_time": "swap-time",
+             "service_time": "service-time"}
+"""The time model's parameters (:class:`~tourplan.models.TimeModel`) and their options."""
+
+
+def model_arg(args):
+    """The energy model of ``--model`` with the time model's parameters given (``--speed``,
+    ...): a model object, its name, or None."""
+    given = {k: getattr(args, k) for k in TIME_ARGS if getattr(args, k, None) is not None}
+    if not given:
+        return args.model
+    try:
+        return MODELS.get(args.model or "time").configure(**given)
+    except ValueError as exc:
+        opts = ", ".join(f"--{TIME_ARGS[k]}" for k in given)
+        raise UsageError(f"{opts}: {exc} (the time model takes them: --model time)") from None
+
+
+def _time_args(sp) -> None:
+    g = sp.add_argument_group("time model (--model time; implied by any of these)")
+    g.add_argument("--speed", type=positive_arg, metavar="M/S", help="flight speed (default 1)")
+    g.add_argument("--energy-per-metre", type=positive_arg, metavar="E",
+                   help="energy a metre takes, in the unit of --budget (default 1)")
+    g.add_argument("--charge-rate", type=positive_arg, metavar="E/S",
+                   help="energy a charge puts back per second (default: charging takes no time)")
+    g.add_argument("--swap-time", type=float, metavar="SECONDS",
+                   help="seconds per charging stop (a battery swap; default 0)")
+    g.add_argument("--service-time", type=float, metavar="SECONDS",
+                   help="seconds at each service location (hover; default 0)")
 
 
 def write(obj, path) -> None:
@@ -646,7 +681,7 @@ def cmd_plan(args) -> int:
                      dict(getattr(args, f"{stage}_option", None) or []))
     inst = read_instance(args)
     print(describe(inst))
-    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=args.model,
+    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=model_arg(args),
              cover_options=opts["cover"], tour_options=opts["tour"],
              energy_options=opts["energy"], **common_options(args))
     print_plan(p)
@@ -663,12 +698,13 @@ def cmd_check(args) -> int:
     if args.instance:
         check_input(args.instance, "instance file")
         trusted = _not_a_plan(load(args.instance), args.instance)
-    sims = simulations(p, trusted)
+    given = model_arg(args)
+    sims = simulations(p, trusted, None if given is None else MODELS.get(given))
     print(f"plan: {p!r}")
     if trusted is not None:
         print(f"checked against the instance in {args.instance}")
     print_simulations(p, sims)
-    model = args.model or p.energy_model
+    model = MODELS.get(given).name if given else p.model.name
     for m, sim in sims.items():
         for problem in sim.problems:
             print(f"  {m}: {problem}")
@@ -682,7 +718,7 @@ def cmd_check(args) -> int:
     ok = sims[model].feasible
     refuted = [b for b in bounds or () if b.verdict == "REFUTED"]
     print(f"verdict: {'feasible' if ok else 'INFEASIBLE'} in the {model} model"
-          + ("" if args.model else " (the plan's own)")
+          + ("" if given else " (the plan's own)")
           + (f"; {len(refuted)} bound or optimality claim(s) REFUTED" if refuted else ""))
     return EXIT_OK if ok and not refuted else EXIT_INFEASIBLE
 
@@ -701,11 +737,11 @@ def claims_table(p, sims, model: str, bounds, instance_path) -> str:
     for key in CLAIMS:
         if key == "energy":
             for m, s in sims.items():
-                own = " (the plan's)" if m == p.energy_model else ""
+                own = " (the plan's)" if m == p.model.name else ""
                 held = s.verified.get("energy")
                 if held is None:
                     verdict = "not checked (a number is not finite)"
-                elif m == p.energy_model:
+                elif m == p.model.name:
                     verdict = "verified" if held else "FAILED"
                 else:
                     verdict = f"replayed: {'feasible' if held else 'infeasible'} (not claimed)"
@@ -852,6 +888,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--mode", choices=("heuristic", "exact"), default="heuristic")
     pl.add_argument("--model", choices=MODELS.names(),
                     help="energy model (of --mode exact, or the energy method's)")
+    _time_args(pl)
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
     _solver_args(pl, "cover", "tour", "energy")
@@ -862,6 +899,7 @@ def build_parser() -> argparse.ArgumentParser:
     ch.add_argument("--instance", help="instance JSON to check the plan against (trusted)")
     ch.add_argument("--model", choices=MODELS.names(),
                     help="model that decides the exit status (default the plan's own)")
+    _time_args(ch)
     ch.add_argument("--bounds", action="store_true",
                     help="re-derive cheap bounds (packing, 1-tree) and a heuristic solution to "
                          "verify or refute the stages' bounds and optimality claims")

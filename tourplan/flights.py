@@ -5,7 +5,10 @@ next charging stop or the final arrival at ``s``.  Where the robot recharges
 is the energy model's rule (:meth:`tourplan.models.EnergyModel.recharges`, the
 same the simulator replays): in the battery model the station waypoints, and
 mid-route ``start`` waypoints when ``inst.depot_charges``; in the paper's leg
-model every waypoint, so each flight is one straight segment.
+model every waypoint, so each flight is one straight segment.  Under a model with
+a clock (the time model) each flight carries its times: take-off and landing
+(seconds since the mission's take-off), flight and service seconds, and the
+charge after landing.
 """
 
 from __future__ import annotations
@@ -41,6 +44,15 @@ class Flight:
     from_kind, to_kind
         Kind of the first and last waypoint (``START`` or ``STATION``, and
         ``SERVICE`` only for a route that does not end at ``s``).
+    start_time, end_time
+        Seconds since the mission's take-off at take-off (after the charge that
+        starts the flight) and on landing; None under a model without time.
+    travel_time, service_time
+        Seconds flying and serving locations on this flight (their sum is
+        ``duration``); None without time.
+    charge_time
+        Seconds charging on landing, before the next flight (0 after the last one);
+        None without time.
     """
 
     start: int
@@ -51,6 +63,16 @@ class Flight:
     charge_left: float
     from_kind: Kind
     to_kind: Kind
+    start_time: float | None = None
+    end_time: float | None = None
+    travel_time: float | None = None
+    service_time: float | None = None
+    charge_time: float | None = None
+
+    @property
+    def duration(self) -> float | None:
+        """Seconds from take-off to landing (None without time)."""
+        return None if self.start_time is None else self.end_time - self.start_time
 
     @property
     def services(self) -> np.ndarray:
@@ -65,9 +87,14 @@ class Flight:
     def to_dict(self) -> dict:
         """JSON form: the route's waypoints ``start..stop``, the length flown (the energy
         used) and the services; the charge left follows from the instance's budget."""
-        return {"start": self.start, "stop": self.stop, "length": self.length,
-                "from": self.from_kind.value, "to": self.to_kind.value,
-                "services": self.services.tolist()}
+        out = {"start": self.start, "stop": self.stop, "length": self.length,
+               "from": self.from_kind.value, "to": self.to_kind.value,
+               "services": self.services.tolist()}
+        if self.start_time is not None:
+            out.update(start_time=self.start_time, end_time=self.end_time,
+                       travel_time=self.travel_time, service_time=self.service_time,
+                       charge_time=self.charge_time)
+        return out
 
 
 def split_flights(inst, route: Route, model: str | EnergyModel = "battery") -> list[Flight]:
@@ -100,13 +127,19 @@ def split_flights(inst, route: Route, model: str | EnergyModel = "battery") -> l
     csum = np.r_[0.0, np.cumsum(seg)]
     esum = np.r_[0.0, np.cumsum(model.energy(inst, seg))]
     kinds = route.kinds()
+    clock = model.timing(inst, route, seg)
     out = []
     for a, b in zip(bounds[:-1].tolist(), bounds[1:].tolist(), strict=True):
         # several charging stops in a row make zero-waypoint flights of a hop each
         length = float(csum[b] - csum[a])
         energy = float(esum[b] - esum[a])
         part = Route(route.codes[a:b + 1], route.indices[a:b + 1], route.points[a:b + 1])
+        times = {} if clock is None else {
+            "start_time": float(clock.depart[a]), "end_time": float(clock.arrive[b]),
+            "travel_time": float(clock.travel[a:b].sum()),
+            "service_time": float(clock.service[a + 1:b].sum()),
+            "charge_time": float(clock.charge[b])}
         out.append(Flight(start=a, stop=b, waypoints=part, length=length, energy=energy,
                           charge_left=float(inst.budget - energy), from_kind=kinds[a],
-                          to_kind=kinds[b]))
+                          to_kind=kinds[b], **times))
     return out

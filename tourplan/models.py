@@ -28,6 +28,14 @@ Models
     refilled to ``B`` at a station waypoint, and must never go below
     ``inst.reserve * B``.  When ``inst.depot_charges`` a ``start`` waypoint
     in the middle of the route is a recharge at ``s`` too.
+``"time"`` (:class:`TimeModel`, time and charging)
+    The battery model's recharge rule with ``B`` an energy, a segment of
+    length ``d`` costing ``energy_per_metre * d``, and a clock: flight at
+    ``speed``, ``service_time`` at each service location, and at each charge
+    ``swap_time + refill / charge_rate`` (charged to full).  Its parameters
+    make a model object (``TimeModel(speed=5, charge_rate=2)``), written in
+    files as its :attr:`~EnergyModel.spec` (``"time(speed=5.0, charge_rate=2.0)"``),
+    which :meth:`ModelRegistry.get` reads back.
 
 Adding a model is one registration (``docs/architecture.md``)::
 
@@ -40,7 +48,7 @@ Energies are compared with a slack of :data:`REL_SLACK` ``* B``, since a
 planner and a replay may round the same distance differently.
 
 >>> MODELS.names()
-['leg', 'battery']
+['leg', 'battery', 'time']
 >>> MODELS["battery"].per_segment, MODELS["leg"].per_segment
 (False, True)
 """
@@ -50,12 +58,21 @@ from __future__ import annotations
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import math
+import re
+
 import numpy as np
 
+from .checks import is_number
 from .route import Kind, Route
 
-__all__ = ["EnergyModel", "LegModel", "BatteryModel", "Replay", "MODELS", "register_model",
-           "REL_SLACK", "LEG", "BATTERY"]
+__all__ = ["EnergyModel", "LegModel", "BatteryModel", "TimeModel", "Timing", "Replay", "MODELS",
+           "register_model", "REL_SLACK", "LEG", "BATTERY", "TIME", "OBJECTIVES",
+           "planned_model"]
+
+OBJECTIVES = ("length", "duration")
+"""What an energy method may minimise: the distance flown, or the mission's duration (a
+model with a clock, :meth:`EnergyModel.timing`)."""
 
 REL_SLACK = 1e-9
 """Relative slack of every energy comparison (``used <= usable + REL_SLACK * B``)."""
@@ -112,6 +129,10 @@ class EnergyModel:
         True when the limit applies to each straight segment (the robot leaves
         every waypoint full); False when it applies to each flight between
         recharges.
+    objective
+        What its energy methods minimise by default (one of :data:`OBJECTIVES`).
+    timed
+        True when the model has a clock (:meth:`timing`), so a plan can minimise duration.
     """
 
     name: str = ""
@@ -119,6 +140,32 @@ class EnergyModel:
     heuristic: str = ""
     exact: str = ""
     per_segment: bool = False
+    objective: str = "length"
+    timed: bool = False
+
+    # ------------------------------------------------------------ parameters
+    @property
+    def spec(self) -> str:
+        """The model as a string that :meth:`ModelRegistry.get` reads back: its name, and
+        its parameters where they differ from the registered model's
+        (``"time(speed=5.0)"``).  What plan and result files store."""
+        return self.name
+
+    def configure(self, **params) -> EnergyModel:
+        """A model of this kind with other parameters; a model without parameters takes none."""
+        if params:
+            raise ValueError(f"energy model {self.name!r} takes no parameters, got "
+                             f"{', '.join(sorted(params))}")
+        return self
+
+    def timing(self, inst, route: Route, segments: np.ndarray | None = None) -> Timing | None:
+        """The route's clock (:class:`Timing`), or None for a model without time."""
+        return None
+
+    def distance_instance(self, inst):
+        """The instance whose ``budget`` is the distance one charge flies (the battery
+        planners work in distance); ``inst`` itself when a segment's energy is its length."""
+        return inst
 
     # ------------------------------------------------------------ the rules
     def recharges(self, inst, route: Route) -> np.ndarray:
@@ -232,6 +279,210 @@ class BatteryModel(EnergyModel):
                 f"used since the last charge, B = {inst.budget:.6g}{held}")
 
 
+@dataclass(frozen=True, eq=False)
+class Timing:
+    """The clock of a route under a model with time (see :meth:`TimeModel.timing`).
+
+    Attributes
+    ----------
+    arrive
+        Seconds since take-off at ``s`` on arrival at each waypoint.
+    depart
+        Seconds on leaving each waypoint (``arrive`` plus its service and charge).
+    travel
+        Seconds of flight of each segment.
+    service
+        Seconds of service (hover) at each waypoint (``service_time`` at a service
+        location, else 0).
+    charge
+        Seconds of charging at each waypoint where the robot recharges (the swap
+        time plus the energy refilled over the charge rate; 0 elsewhere, and at
+        the first and last waypoint: the mission starts full and ends on landing).
+    refill
+        Energy put back at each waypoint.
+    """
+
+    arrive: np.ndarray
+    depart: np.ndarray
+    travel: np.ndarray
+    service: np.ndarray
+    charge: np.ndarray
+    refill: np.ndarray
+
+    @property
+    def duration(self) -> float:
+        """Seconds from take-off at ``s`` to the final landing there."""
+        return float(self.arrive[-1]) if len(self.arrive) else 0.0
+
+    @property
+    def travel_time(self) -> float:
+        return float(self.travel.sum())
+
+    @property
+    def service_time(self) -> float:
+        return float(self.service.sum())
+
+    @property
+    def charge_time(self) -> float:
+        return float(self.charge.sum())
+
+
+class TimeModel(BatteryModel):
+    """Time and charging: the battery model with ``B`` an energy and a clock.
+
+    The robot leaves ``s`` full (charge ``B``, an energy), a segment of length
+    ``d`` takes ``energy_per_metre * d`` and ``d / speed`` seconds, each service
+    location ``service_time`` seconds, and each charge (at a station, or at a
+    mid-route ``s`` when ``inst.depot_charges``) ``swap_time`` seconds plus the
+    energy refilled over ``charge_rate``.  It always refills to ``B`` (full
+    charge, as the battery model), never below the reserve ``inst.reserve * B``.
+
+    Parameters
+    ----------
+    speed
+        Flight speed in metres per second (finite, > 0).
+    energy_per_metre
+        Energy a metre of flight takes, in the unit of ``B`` (finite, > 0).
+    charge_rate
+        Energy per second a charge puts back (> 0; ``inf`` or None: charging takes
+        no time beyond ``swap_time``).
+    swap_time
+        Seconds per charging stop whatever its energy (a battery swap, or the time
+        to land and dock; finite, >= 0).
+    service_time
+        Seconds spent at each service location (hover, photograph; finite, >= 0).
+
+    Examples
+    --------
+    >>> m = TimeModel(speed=5, charge_rate=2, service_time=3)
+    >>> m.spec
+    'time(speed=5.0, charge_rate=2.0, service_time=3.0)'
+    >>> MODELS.get(m.spec).charge_rate
+    2.0
+    """
+
+    name = "time"
+    title = "state of charge in energy units, with flight, service and charging times"
+    exact = ""  # the exact formulations minimise length only
+    objective = "duration"
+    timed = True
+    _DEFAULTS = {"speed": 1.0, "energy_per_metre": 1.0, "charge_rate": None, "swap_time": 0.0,
+                 "service_time": 0.0}
+
+    def __init__(self, speed: float = 1.0, energy_per_metre: float = 1.0,
+                 charge_rate: float | None = None, swap_time: float = 0.0,
+                 service_time: float = 0.0):
+        self.speed = _parameter("speed", speed, positive=True)
+        self.energy_per_metre = _parameter("energy_per_metre", energy_per_metre, positive=True)
+        self.charge_rate = (None if charge_rate is None or charge_rate == math.inf
+                            else _parameter("charge_rate", charge_rate, positive=True))
+        self.swap_time = _parameter("swap_time", swap_time)
+        self.service_time = _parameter("service_time", service_time)
+
+    def params(self) -> dict:
+        """The parameters, by name."""
+        return {k: getattr(self, k) for k in self._DEFAULTS}
+
+    @property
+    def spec(self) -> str:
+        given = [f"{k}={v!r}" for k, v in self.params().items() if v != self._DEFAULTS[k]]
+        return f"{self.name}({', '.join(given)})" if given else self.name
+
+    def configure(self, **params) -> TimeModel:
+        unknown = sorted(set(params) - set(self._DEFAULTS))
+        if unknown:
+            raise ValueError(f"energy model {self.name!r} takes no parameter(s) "
+                             f"{', '.join(unknown)}; valid: {', '.join(self._DEFAULTS)}")
+        return type(self)(**{**self.params(), **params})
+
+    def energy(self, inst, segments: np.ndarray) -> np.ndarray:
+        return self.energy_per_metre * np.asarray(segments, dtype=float)
+
+    def distance_instance(self, inst):
+        e = self.energy_per_metre
+        return inst if e == 1.0 else inst.replace(budget=inst.budget / e)
+
+    def weights(self) -> tuple[float, float]:
+        """``(stop, leftover)``: the battery DP's duration weights, in metres of flight.
+
+        Flying ``d`` metres takes ``d / v`` seconds and refilling it later
+        ``k d / v`` more (``k = v e / charge_rate``); a stop takes ``swap_time``.
+        Over a route the energy refilled is what was flown minus what is left on
+        landing, so ``v * duration / (1 + k)`` is, up to constants, the length plus
+        ``stop`` per charging stop plus ``leftover`` times the usable charge left
+        at the end (metres): ``stop = v swap_time / (1 + k)``, ``leftover = k / (1 + k)``.
+        """
+        k = 0.0 if self.charge_rate is None else (
+            self.speed * self.energy_per_metre / self.charge_rate)
+        return self.speed * self.swap_time / (1.0 + k), k / (1.0 + k)
+
+    def timing(self, inst, route: Route, segments: np.ndarray | None = None) -> Timing:
+        """The clock of ``route``: flight, service and charging seconds at each waypoint.
+
+        A charge refills what was spent since the previous one (to ``B``); the
+        robot takes off full at ``s`` and the mission ends on the final landing,
+        so neither end charges.
+        """
+        w = len(route)
+        seg = route.segments() if segments is None else np.asarray(segments, dtype=float)
+        travel = seg / self.speed if w >= 2 else np.zeros(0)
+        service = np.where(route.mask(Kind.SERVICE), self.service_time, 0.0) if w else \
+            np.zeros(0)
+        full = self.recharges(inst, route).copy() if w else np.zeros(0, dtype=bool)
+        if w:
+            full[0] = full[-1] = False
+        rep = self.replay(inst, route, seg)
+        refill = np.where(full, rep.used, 0.0)
+        rate = math.inf if self.charge_rate is None else self.charge_rate
+        charge = np.where(full, self.swap_time + refill / rate, 0.0)
+        stay = service + charge
+        arrive = np.zeros(w)
+        depart = np.zeros(w)
+        for t in range(w):
+            if t:
+                arrive[t] = depart[t - 1] + travel[t - 1]
+            depart[t] = arrive[t] + stay[t]
+        if w:
+            depart[-1] = arrive[-1]  # the mission ends on landing
+        return Timing(arrive=arrive, depart=depart, travel=travel, service=service,
+                      charge=charge, refill=refill)
+
+    def __repr__(self) -> str:
+        return f"<energy model {self.spec!r}: {self.title}>"
+
+
+def planned_model(model, objective: str | None, method: str) -> tuple[EnergyModel, str]:
+    """The model and objective an energy method of the battery kind plans for: ``model``
+    must be the battery model or a kind of it, ``objective`` one of :data:`OBJECTIVES`
+    (None: the model's own), and ``"duration"`` needs a model with a clock."""
+    got = MODELS.get(model)
+    if not MODELS.derives(got, BATTERY):
+        raise ValueError(f"energy method {method!r} plans for the battery model and its kinds "
+                         f"({', '.join(n for n in MODELS.names() if MODELS.derives(n, BATTERY))})"
+                         f", not model {got.spec!r}")
+    objective = got.objective if objective is None else objective
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {', '.join(OBJECTIVES)}, got {objective!r}")
+    if objective == "duration" and not got.timed:
+        raise ValueError(f"objective 'duration' needs a model with time (such as "
+                         f"TimeModel(speed=...)); model {got.spec!r} has none")
+    return got, objective
+
+
+def _parameter(name: str, value, *, positive: bool = False) -> float:
+    """A TimeModel parameter: a finite number, > 0 (``positive``) or >= 0."""
+    if not is_number(value):
+        raise TypeError(f"TimeModel.{name} must be a number, got {value!r:.60}")
+    v = float(value)
+    if not math.isfinite(v) or (v <= 0 if positive else v < 0):
+        raise ValueError(f"TimeModel.{name} must be finite and {'> 0' if positive else '>= 0'}, "
+                         f"got {v!r}")
+    return v
+
+
+_SPEC = re.compile(r"^\s*([\w-]+)\s*\((.*)\)\s*$", re.S)
+
+
 class ModelRegistry:
     """Energy models by name: ``MODELS["battery"]``, ``MODELS.names()``, ``MODELS.get(x)``."""
 
@@ -252,19 +503,47 @@ class ModelRegistry:
         return list(self._models)
 
     def get(self, model: str | EnergyModel, name: str = "model") -> EnergyModel:
-        """The model object for a name or a model; ValueError listing the valid names."""
+        """The model object for a name, a spec (``"time(speed=5.0)"``, see
+        :attr:`EnergyModel.spec`) or a model; ValueError listing the valid names."""
         if isinstance(model, EnergyModel):
             return model
         if isinstance(model, str) and model.lower() in self._models:
             return self._models[model.lower()]
+        spec = _SPEC.match(model) if isinstance(model, str) else None
+        if spec and spec.group(1).lower() in self._models:
+            base = self._models[spec.group(1).lower()]
+            params = {}
+            for part in filter(None, (p.strip() for p in spec.group(2).split(","))):
+                key, eq, value = part.partition("=")
+                try:
+                    params[key.strip()] = None if value.strip() == "None" else float(value)
+                except ValueError:
+                    eq = ""
+                if not eq:
+                    raise ValueError(f"energy {name} {model!r}: {part!r} is not "
+                                     f"parameter=number") from None
+            return base.configure(**params)
         raise ValueError(f"unknown energy {name} {model!r}; valid: {', '.join(self.names())}")
+
+    def derives(self, model: str | EnergyModel, declared: str | EnergyModel) -> bool:
+        """True when ``model`` is ``declared`` or a kind of it (a subclass keeps its recharge
+        rule, so a method planning for ``declared`` may return it)."""
+        try:
+            got, base = self.get(model), self.get(declared)
+        except (TypeError, ValueError):
+            return False
+        return got is base or isinstance(got, type(base))
 
     def __getitem__(self, name: str) -> EnergyModel:
         return self.get(name)
 
     def __contains__(self, name) -> bool:
-        return isinstance(name, (str, EnergyModel)) and (
-            isinstance(name, EnergyModel) or name.lower() in self._models)
+        if isinstance(name, EnergyModel) or isinstance(name, str) and name.lower() in self._models:
+            return True
+        try:
+            return isinstance(name, str) and self.get(name) is not None
+        except (TypeError, ValueError):
+            return False
 
     def __iter__(self) -> Iterator[str]:
         return iter(self.names())
@@ -277,7 +556,8 @@ class ModelRegistry:
 
 
 MODELS = ModelRegistry()
-"""The energy models by name (:class:`LegModel` ``"leg"``, :class:`BatteryModel` ``"battery"``)."""
+"""The energy models by name (:class:`LegModel` ``"leg"``, :class:`BatteryModel` ``"battery"``,
+:class:`TimeModel` ``"time"``)."""
 
 
 def register_model(model: EnergyModel) -> EnergyModel:
@@ -294,3 +574,6 @@ LEG = register_model(LegModel())
 """The paper's per-leg model."""
 BATTERY = register_model(BatteryModel())
 """The state-of-charge model."""
+TIME = register_model(TimeModel())
+"""Time and charging with the default parameters (1 m/s, 1 energy unit per metre, charging
+takes no time, no service time): ``TIME.configure(speed=...)`` or :class:`TimeModel` for others."""

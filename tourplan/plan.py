@@ -98,7 +98,8 @@ class Plan:
 
     @property
     def energy_model(self) -> str:
-        """Name of the model the route was planned for (``"leg"`` or ``"battery"``)."""
+        """The model the route was planned for, as a name (``"leg"``, ``"battery"``) or, for
+        a model with parameters, its spec (``"time(speed=5.0)"``)."""
         return self.energy.model
 
     @property
@@ -125,6 +126,17 @@ class Plan:
         """The route split where its model recharges (:func:`tourplan.flights.split_flights`)."""
         return split_flights(self.instance, self.route, self.model)
 
+    def timing(self):
+        """The route's clock under its model (:class:`tourplan.models.Timing`), None for a
+        model without time."""
+        return self.model.timing(self.instance, self.route)
+
+    @property
+    def duration(self) -> float | None:
+        """Seconds of the mission (flight, service, charging) under a model with time."""
+        clock = self.timing()
+        return None if clock is None else clock.duration
+
     # ------------------------------------------------------------ reading
     def __repr__(self) -> str:
         name = f"{self.instance.name!r}, " if self.instance.name else ""
@@ -146,7 +158,7 @@ class Plan:
             gap = "-" if res.gap is None else f"{100 * res.gap:.2f}%"
             rows.append((stage, res.method, what, res.status.value, bound, gap,
                          f"{self.runtimes.get(stage, res.runtime):.3f}"))
-        rows.append(("total", "", f"{self.energy_model} model", "", "", "",
+        rows.append(("total", "", f"{self.model.name} model", "", "", "",
                      f"{self.runtimes.get('total', 0):.3f}"))
         return rows
 
@@ -169,6 +181,10 @@ class Plan:
             tail = (f"\n{len(flights)} flight(s) between charges: longest {longest:.4g} "
                     f"(= {longest / self.instance.budget:.2f} B), least charge on landing "
                     f"{least:.4g}")
+        clock = self.timing()
+        if clock is not None:
+            tail += (f"\nmission duration {clock.duration:.1f} s: flight {clock.travel_time:.1f} "
+                     f"s, service {clock.service_time:.1f} s, charging {clock.charge_time:.1f} s")
         return "\n".join([line(header), line(["-" * w for w in widths]), *map(line, rows)]) + tail
 
     # ------------------------------------------------------------------ JSON
@@ -297,7 +313,7 @@ def plan(
     *,
     relocate: bool | str | Callable | None = None,
     mode: str = "heuristic",
-    model: str | None = None,
+    model: str | EnergyModel | None = None,
     time_limit: float | Deadline | None = None,
     seed: int | None = None,
     cover_options: dict | None = None,
@@ -393,8 +409,17 @@ def plan(
         cover = "ilp" if cover is None else cover
         tour = "local-search" if tour is None else tour  # the exact stage's warm start
         energy = (energy_model or BATTERY).exact if energy is None else energy
+        if not energy:
+            raise ValueError(f"energy model {energy_model.spec!r} has no exact energy method "
+                             f"(mode='exact'); give energy=... or use mode='heuristic'")
     elif energy_model is not None and energy is None:
         energy = energy_model.heuristic
+    if energy_model is not None:
+        # the energy method plans for the model's parameters (a TimeModel's) when it takes them
+        _, fn = STAGES["energy"].registry.resolve(DEFAULT_ENERGY if energy is None else energy)
+        takes = STAGES["energy"].registry.options(fn)
+        if takes is not None and "model" in takes:
+            energy_options = {"model": energy_model, **(energy_options or {})}
     chosen = {
         "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
         "tour": (PAPER_TOUR if tour is None else tour, tour_options),

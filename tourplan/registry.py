@@ -191,7 +191,9 @@ class Registry:
         with Stopwatch() as sw:
             result = fn(*pos, **stage_kw, **opts)
         declared = getattr(fn, "model", None)
-        if declared is not None and getattr(result, "model", declared) != declared:
+        got = getattr(result, "model", declared)
+        # a method planning for a model may return a kind of it (the time model of battery)
+        if declared is not None and got != declared and not _derives(got, declared):
             raise MethodError(f"{self.kind} {name!r} declares model {declared!r} but returned "
                               f"a result of model {result.model!r}")
         return self.accept(name, result, sw.elapsed, *args)
@@ -211,6 +213,12 @@ class Registry:
             pos, stage_kw = self._split(args)
             self.check(result, *pos, name=name, **stage_kw)
         return dataclasses.replace(result, runtime=runtime, method=name)
+
+
+def _derives(model, declared) -> bool:
+    from .models import MODELS
+
+    return MODELS.derives(model, declared)
 
 
 def check_result_numbers(result: Result, who: str) -> None:

@@ -74,6 +74,9 @@ class Simulation:
         (it may go negative on infeasible routes).
     problems
         Human-readable reasons for infeasibility (empty when feasible).
+    duration
+        Seconds of the mission under a model with time (flight, service and
+        charging, :meth:`~tourplan.models.TimeModel.timing`), else None.
     verified
         For each claim of :data:`CLAIMS` the replay checked, True when it holds and
         False when it does not (a claim it could not check is absent: ``"instance"``
@@ -92,6 +95,7 @@ class Simulation:
     soc: np.ndarray
     problems: tuple[str, ...] = ()
     verified: dict = field(default_factory=dict)
+    duration: float | None = None
 
     def __repr__(self) -> str:
         # one line: the verdict and the numbers, not the state-of-charge array
@@ -105,6 +109,7 @@ class Simulation:
         return (f"{self.model} model: {verdict}; length {self.length:.2f}, longest segment "
                 f"{self.max_segment:.3f}, most between charges {self.max_between_charges:.3f}, "
                 f"deficit {self.deficit:.3f}"
+                + ("" if self.duration is None else f", duration {self.duration:.1f} s")
                 + "".join(f"\n  - {p}" for p in self.problems))
 
 
@@ -238,11 +243,13 @@ def _replay(inst, locations, order, route, length, energy_model: EnergyModel, as
     rep = energy_model.replay(inst, route, seg)
     checks["energy"] = [energy_model.problem(inst, route, rep)] if rep.deficit > 0 else []
     problems = [p for msgs in checks.values() for p in msgs]
+    clock = energy_model.timing(inst, route, seg)
     return Simulation(feasible=not problems, model=model,
                       max_segment=float(seg.max()) if len(seg) else 0.0,
                       max_between_charges=rep.worst, deficit=rep.deficit, length=flown,
                       soc=rep.soc, problems=tuple(problems),
-                      verified={k: not v for k, v in checks.items()})
+                      verified={k: not v for k, v in checks.items()},
+                      duration=None if clock is None else clock.duration)
 
 
 def _numbers(route, locations, length, legs, results) -> list[str]:

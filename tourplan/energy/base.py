@@ -89,15 +89,16 @@ class StationGraph:
         return out[::-1]
 
 
-def station_graph(stations: np.ndarray, budget: float) -> StationGraph:
-    """The station graph of edges ``<= budget`` and its all-pairs shortest paths (Dijkstra)."""
+def station_graph(stations: np.ndarray, budget: float, penalty: float = 0.0) -> StationGraph:
+    """The station graph of edges ``<= budget`` and its all-pairs shortest paths (Dijkstra);
+    each edge weighs its length plus ``penalty`` (a charging stop's price, 0: lengths)."""
     k = len(stations)
     if k == 0:
         return StationGraph(np.empty((0, 0)), np.empty((0, 0), dtype=np.int32), budget)
     D = distance_matrix(stations)
     rows, cols = np.nonzero((D <= budget) & ~np.eye(k, dtype=bool))
     # csgraph drops explicit zeros: coincident stations get the smallest positive length
-    w = np.maximum(D[rows, cols], np.finfo(float).tiny)
+    w = np.maximum(D[rows, cols] + penalty, np.finfo(float).tiny)
     graph = csr_matrix((w, (rows, cols)), shape=(k, k))
     dist, pred = shortest_path(graph, method="D", directed=False, return_predecessors=True)
     return StationGraph(dist, pred, budget)

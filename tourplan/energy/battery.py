@@ -46,9 +46,10 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..geometry import distance_matrix
-from ..models import BATTERY
+from ..models import BATTERY, planned_model
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
+from ..simulate import flown_legs
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
 __all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
@@ -71,6 +72,12 @@ class BatteryContext:
         The instance: stations, ``budget``, ``reserve``, ``depot_charges``.
     points
         ``(m + 1, 2)``: the start, then the service locations.
+    model
+        The battery model or a kind of it (the time model): its recharge rule, and
+        the distance one charge flies (:meth:`~tourplan.models.EnergyModel.distance_instance`).
+    objective
+        ``"length"`` (default) or ``"duration"`` (a model with time): the DP's cost is
+        then the mission's duration (:meth:`~tourplan.models.TimeModel.weights`).
 
     Attributes
     ----------
@@ -85,18 +92,24 @@ class BatteryContext:
         ``(m + 1, K)`` distance from every point to every charge node.
     """
 
-    def __init__(self, inst, points: np.ndarray):
+    def __init__(self, inst, points: np.ndarray, model=BATTERY, objective: str = "length"):
         points = np.asarray(points, dtype=float).reshape(-1, 2)
+        self.model, self.objective = planned_model(model, objective, "battery")
+        # the duration's price of a charging stop and of charge left at the end (metres)
+        self.stop, self.leftover = (self.model.weights() if self.objective == "duration"
+                                    else (0.0, 0.0))
+        inst = self.model.distance_instance(inst)
         self.inst = inst
         self.points = points
-        self.usable = BATTERY.usable(inst)
+        self.usable = self.model.usable(inst)
         self.tol = TOL * self.usable
         # the model's charge nodes: the stations, then s when depot_charges
-        self.nodes = np.ascontiguousarray(BATTERY.charge_nodes(inst), dtype=float)
+        self.nodes = np.ascontiguousarray(self.model.charge_nodes(inst), dtype=float)
         self.k = inst.k
         K = len(self.nodes)
-        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol)
-        self.sp = np.ascontiguousarray(self.graph.dist if K else np.zeros((0, 0)))
+        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol, self.stop)
+        # a chain a ~> b of j hops makes j + 1 stops: its price holds the first one too
+        self.sp = np.ascontiguousarray(self.graph.dist + self.stop if K else np.zeros((0, 0)))
         self.to_nodes = (distance_matrix(points, self.nodes) if K
                          else np.zeros((len(points), 0)))
         # per point, the charge nodes within U sorted by distance (the only ones a
@@ -120,7 +133,7 @@ class BatteryContext:
         P = self.points[order]
         legs = np.hypot(*np.diff(P, axis=0).T)
         return _dp(legs, self.near_idx[order], self.near_dist[order], self.near_cnt[order],
-                   self.sp, self.usable, self.tol, reconstruct)
+                   self.sp, self.usable, self.tol, reconstruct, self.leftover)
 
     def cost(self, order) -> float:
         """Length of the best charging plan for the closed ``order``, or ``inf``.
@@ -186,8 +199,12 @@ def _prune(cc, ee, pp, aa, bb, n):
 
 
 @numba.njit(cache=True)
-def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
+def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct, lam=0.0):
+    # lam > 0 (duration): a label's cost is the cost so far plus lam times its charge,
+    # so flying straight costs (1 - lam) per metre and a charge's price falls with the
+    # charge it is reached with (see TimeModel.weights)
     L = len(legs)
+    sf = 1.0 - lam
     cap = 64
     lc = np.empty(cap)
     le = np.empty(cap)
@@ -221,7 +238,7 @@ def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
         # straight
         for q in range(s0, s1):
             if d <= le[q] + tol:
-                cc[n] = lc[q] + d
+                cc[n] = lc[q] + sf * d
                 ee[n] = le[q] - d
                 pp[n] = q
                 aa[n] = -1
@@ -249,20 +266,20 @@ def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
                     p += 1
                 if p == 0:
                     continue
-                c = lc[q]
+                c = lc[q] - lam * le[q]
                 for j in range(nv):
                     v = c + M[j]
                     if v < best[j]:
                         best[j] = v
                         bestlab[j] = q
                         besta[j] = Marg[j]
-                if p == nu:
+                if p == nu and lam == 0.0:
                     # every later label is dearer and reaches no more nodes
                     break
             for j in range(nv):
                 if best[j] < np.inf:
                     dv = ndist[i + 1, j]
-                    cc[n] = best[j] + dv
+                    cc[n] = best[j] + sf * dv + lam * U
                     ee[n] = U - dv
                     pp[n] = bestlab[j]
                     aa[n] = besta[j]
@@ -337,7 +354,8 @@ def _route(ctx: BatteryContext, order, stops) -> Route:
 
 
 @ENERGY_METHODS.register("battery", model=BATTERY.name)
-def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
+def route_battery(inst, points: np.ndarray, order: np.ndarray, *, model=BATTERY,
+                  objective: str | None = None) -> EnergyResult:
     """Optimal charging stops for the given order in the battery model (exact DP).
 
     Parameters
@@ -348,11 +366,20 @@ def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
         ``(m + 1, 2)``: the start, then the service locations.
     order
         Closed tour over ``0..m``, starting and ending at 0.
+    model
+        The battery model (default) or a kind of it, as an object or its spec:
+        ``tp.TimeModel(speed=..., charge_rate=...)`` plans in energy units with
+        its clock.
+    objective
+        ``"length"`` or ``"duration"`` (a model with time); default the model's
+        own (:attr:`~tourplan.models.EnergyModel.objective`).  With ``"duration"``
+        the stops are the fastest for the order (status FEASIBLE, no bound: the
+        cost is still the length).
 
     Returns
     -------
     EnergyResult
-        ``model="battery"``, ``legs`` the routed length of each leg (charging
+        ``model="battery"`` (the model's spec), ``legs`` the routed length of each leg (charging
         detours included), ``cost`` their sum.  ``status`` is
         ``Status.OPTIMAL`` with ``bound = cost``: the labels enumerate every
         non-dominated charging plan of this order, so no shorter plan of the
@@ -374,7 +401,8 @@ def route_battery(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     O(sum over legs of (labels x near stations)) after the all-pairs shortest
     paths of the charge-node graph (scipy, O(K^2 log K)).
     """
-    return battery_plan(BatteryContext(inst, points), order)
+    model, objective = planned_model(model, objective, "battery")
+    return battery_plan(BatteryContext(inst, points, model, objective), order)
 
 
 def battery_plan(ctx: BatteryContext, order) -> EnergyResult:
@@ -385,7 +413,12 @@ def battery_plan(ctx: BatteryContext, order) -> EnergyResult:
     if failed >= 0:
         raise _infeasible(ctx.inst, ctx.points, order, failed)
     route = _route(ctx, order, stops)
-    return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model=BATTERY.name,
+    if ctx.objective != "length":
+        # the DP's cost was the duration: the result's cost is the length flown
+        leglen = flown_legs(route)
+        return EnergyResult(cost=float(leglen.sum()), bound=None, route=route, legs=leglen,
+                            model=ctx.model.spec, status=Status.FEASIBLE)
+    return EnergyResult(cost=total, bound=total, route=route, legs=leglen, model=ctx.model.spec,
                         status=Status.OPTIMAL)
 
 

@@ -65,7 +65,7 @@ import numpy as np
 
 from ..deadline import Deadline
 from ..errors import InfeasibleError
-from ..models import BATTERY
+from ..models import BATTERY, planned_model
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
 from .battery import BatteryContext, battery_plan
@@ -687,7 +687,8 @@ def _double_bridge(tour, rng, segment: int):
 @ENERGY_METHODS.register("battery-search", model=BATTERY.name)
 def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | None = 0,
                    time_limit: float | Deadline | None = None, max_rounds: int = 30,
-                   neighbours: int = DEFAULT_NEIGHBOURS, segment: int = 8) -> EnergyResult:
+                   neighbours: int = DEFAULT_NEIGHBOURS, segment: int = 8, model=BATTERY,
+                   objective: str | None = None) -> EnergyResult:
     """Visiting order and charging stops together: a battery-cost local search.
 
     Starts from ``order`` (the tour stage's), descends with 2-opt and Or-opt
@@ -719,11 +720,22 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         nearest to each location's two nearest charge nodes are added).
     segment
         Largest segment length a kick moves.
+    model
+        The battery model (default) or a kind of it, as an object or its spec
+        (``tp.TimeModel(speed=..., charge_rate=...)``).
+    objective
+        ``"length"`` or ``"duration"`` (a model with time); default the model's own
+        (:attr:`~tourplan.models.EnergyModel.objective`: duration for the time
+        model).  ``"duration"`` first runs this search for length, then (when a
+        charging stop has a fixed price, ``swap_time > 0``) the same search with
+        each stop priced, and returns whichever order, with its fastest charging
+        stops (the DP of ``energy="battery"`` for duration), flies the mission in
+        less time: never slower than the plan for length.
 
     Returns
     -------
     EnergyResult
-        ``model="battery"``, ``order`` the closed order flown, ``route`` with
+        ``model="battery"`` (the model's spec), ``order`` the closed order flown, ``route`` with
         its optimal charging stops (built by ``energy="battery"`` on that
         order), ``legs`` the routed leg lengths, ``cost`` their sum,
         ``status=Status.FEASIBLE`` (TIME_LIMIT when the deadline stopped the
@@ -746,6 +758,7 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     """
     t0 = time.perf_counter()
     deadline = Deadline.of(time_limit)
+    model, objective = planned_model(model, objective, "battery-search")
     if max_rounds < 0:
         raise ValueError(f"max_rounds must be >= 0, got {max_rounds!r}")
     if neighbours < 1:
@@ -753,7 +766,10 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     if segment < 1:
         raise ValueError(f"segment must be >= 1, got {segment!r}")
     start = np.asarray(order, dtype=np.int64)
-    ctx = BatteryContext(inst, points)
+    if objective != "length":
+        return _duration_search(inst, points, start, model, t0, deadline, seed=seed,
+                                max_rounds=max_rounds, neighbours=neighbours, segment=segment)
+    ctx = BatteryContext(inst, points, model)
     rng = np.random.default_rng(seed)
     L = len(start) - 1
     if L <= 2:  # at most one location: a single order
@@ -763,17 +779,25 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
     if not np.isfinite(start_cost):
         from .budget import diagnose
 
-        unservable = diagnose(inst, ctx.points[1:], "battery")
+        unservable = diagnose(ctx.inst, ctx.points[1:], "battery")
         if unservable or not _feasibility(search, start, rng, deadline):
             if not unservable and deadline.limited and deadline.remaining() <= 0:
                 # stopped before any order could be charged: no proof that none can be
                 return EnergyResult(cost=None, bound=None, route=None, legs=np.empty(0),
-                                    model="battery", order=None, status=Status.NO_SOLUTION,
+                                    model=model.spec, order=None, status=Status.NO_SOLUTION,
                                     runtime=time.perf_counter() - t0)
             battery_plan(ctx, start)  # raises its InfeasibleError
             raise AssertionError(  # pragma: no cover
                 "the search found no charging plan for the start order, energy='battery' did")
         search.load(search.tour.copy())
+    best_order, running = _improve(search, rng, deadline, max_rounds, segment)
+    return _result(ctx, start, best_order, t0, stopped=not running)
+
+
+def _improve(search: BatterySearch, rng, deadline, max_rounds: int, segment: int):
+    """Descent from the loaded order, then ``max_rounds`` kicks: ``(best order, running)``
+    (running False when the deadline stopped it)."""
+    L = len(search.tour) - 1
     active = rng.permutation(np.arange(1, L))
     best_order, best = search.tour.copy(), search.cost
     running = search.descend(active, deadline)
@@ -792,7 +816,43 @@ def battery_search(inst, points: np.ndarray, order: np.ndarray, *, seed: int | N
         running = search.descend(touched, deadline)
         if search.cost < best:
             best_order, best = search.tour.copy(), search.cost
-    return _result(ctx, start, best_order, t0, stopped=not running)
+    return best_order, running
+
+
+def _duration_search(inst, points, start, model, t0, deadline, *, seed, max_rounds, neighbours,
+                     segment) -> EnergyResult:
+    """``objective="duration"``: the search for length, then (stops with a fixed price) the
+    search with each stop priced; the faster of the orders found, with its fastest stops."""
+    found = battery_search(inst, points, start, seed=seed, time_limit=deadline,
+                           max_rounds=max_rounds, neighbours=neighbours, segment=segment,
+                           model=model, objective="length")
+    stopped = found.status is Status.TIME_LIMIT
+    ctx = BatteryContext(inst, points, model, "duration")
+    orders = [np.asarray(found.order, dtype=np.int64)]
+    stop, _ = ctx.stop, ctx.leftover
+    if stop > 0 and len(start) > 3 and not deadline.expired():
+        # the search's price (length + stop per charging stop) is the duration's but for
+        # the charge left at the end, which the DP of each order found then accounts
+        search = BatterySearch(ctx, neighbours)
+        if np.isfinite(search.load(orders[0])):
+            better, running = _improve(search, np.random.default_rng(seed), deadline,
+                                       max_rounds, segment)
+            stopped = stopped or not running
+            orders.append(better)
+    best = None
+    for o in orders:
+        try:
+            res = battery_plan(ctx, o)
+        except InfeasibleError:
+            continue  # only on a tolerance edge between the search and the DP
+        took = model.timing(inst, res.route).duration
+        if best is None or took < best[0]:
+            best = (took, res, o)
+    _, res, o = best
+    return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
+                        model=model.spec, order=np.asarray(o, dtype=np.intp),
+                        status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
+                        runtime=time.perf_counter() - t0)
 
 
 def _feasibility(search: BatterySearch, start, rng, deadline) -> bool:
@@ -830,6 +890,6 @@ def _result(ctx: BatteryContext, start, order, t0, stopped: bool = False) -> Ene
     if res is None:
         battery_plan(ctx, start)  # raises its InfeasibleError
     return EnergyResult(cost=res.cost, bound=None, route=res.route, legs=res.legs,
-                        model=BATTERY.name, order=np.asarray(order, dtype=np.intp),
+                        model=ctx.model.spec, order=np.asarray(order, dtype=np.intp),
                         status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
                         runtime=time.perf_counter() - t0)
