@@ -926,8 +926,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="qgc, wpl: one file per flight, <stem>_flight<k><suffix>")
     ex.add_argument("--altitude", type=float, default=30.0,
                     help="qgc, wpl, kml: flight altitude above home, metres (default 30)")
-    ex.add_argument("--speed", type=float, default=5.0,
-                    help="qgc: cruise and hover speed, m/s (default 5)")
+    ex.add_argument("--speed", type=float, default=None,
+                    help="qgc: cruise and hover speed, m/s (default the plan's time model's "
+                         "speed, else 5)")
     ex.set_defaults(func=cmd_export)
 
     try:  # gap and experiment (tourplan.report), where installed

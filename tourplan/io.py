@@ -396,12 +396,15 @@ def route_text(plan, fmt: str = "csv") -> str:
     rows = route_rows(plan)
     header = tuple(ROUTE_CSV_HEADER.split(","))
     if fmt == "csv":
+        # under a model with time: seconds on arrival at and on leaving each waypoint
+        clock = plan.model.timing(plan.instance, plan.route)
+        times = [] if clock is None else list(zip(clock.arrive, clock.depart, strict=True))
         fh = io.StringIO()
         w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
+        w.writerow(header + (("arrive", "depart") if times else ()))
+        for t, r in enumerate(rows):
             w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
-                        f"{r[6]:.9g}"])
+                        f"{r[6]:.9g}", *(f"{x:.9g}" for x in (times[t] if times else ()))])
         return fh.getvalue()
     if fmt != "geojson":
         raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")

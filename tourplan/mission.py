@@ -9,7 +9,10 @@
     For an instance with a CRS: RFC 7946 GeoJSON in WGS84 (``[lon, lat]``):
     the POIs (with their ids), the service locations, the stations, the start,
     and one LineString per flight (:meth:`tourplan.plan.Plan.flights`) with its
-    index, length, energy and charge left.  For a planar instance: the route
+    index, length, energy and charge left (and, under the time model, its
+    ``start_time``, ``end_time``, ``duration``, ``travel_time``,
+    ``service_time`` and ``charge_time`` in seconds, and the mission's
+    ``duration``).  For a planar instance: the route
     in planar ``x, y`` as before (read back by :func:`tourplan.load`).
 ``kml``
     OGC KML 2.2: a Document with one LineString Placemark per flight
@@ -53,6 +56,8 @@ MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_QUADROTOR = 2
 KML_NS = "http://www.opengis.net/kml/2.2"
+DEFAULT_SPEED = 5.0
+"""Cruise and hover speed (m/s) of a mission file whose plan has no model speed."""
 
 
 @dataclass(frozen=True)
@@ -76,6 +81,23 @@ def _lonlat(plan, points, fmt: str) -> np.ndarray:
                          f"Instance.from_lonlat or --crs, or use format 'csv' or 'geojson'")
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     return inst.to_lonlat(pts) if len(pts) else pts
+
+
+def _speed(plan, speed: float | None) -> float:
+    """The speed of a mission file: the one given, else the plan's model's (the time model),
+    else 5 m/s."""
+    if speed is not None:
+        return speed
+    return float(getattr(plan.model, "speed", DEFAULT_SPEED))
+
+
+def _times(f) -> dict:
+    """A flight's times for a file (none under a model without time)."""
+    if f.start_time is None:
+        return {}
+    return {"start_time": f.start_time, "end_time": f.end_time, "duration": f.duration,
+            "travel_time": f.travel_time, "service_time": f.service_time,
+            "charge_time": f.charge_time}
 
 
 def _check_options(altitude: float, speed: float) -> None:
@@ -124,15 +146,18 @@ def _geojson(plan, route: Route | None = None, **_) -> str:
                       "properties": {"what": "flight", "flight": k, "length": f.length,
                                      "energy": f.energy, "charge_left": f.charge_left,
                                      "from": f.from_kind.value, "to": f.to_kind.value,
-                                     "services": f.services.tolist()}})
+                                     "services": f.services.tolist(), **_times(f)}})
     data = {"type": "FeatureCollection", "name": inst.name, "source_crs": inst.crs,
             "length": plan.length, "features": feats}
+    if plan.duration is not None:
+        data["duration"] = plan.duration
     return json.dumps(data, indent=1, allow_nan=False) + "\n"
 
 
 # --------------------------------------------------------------------------- kml
-def _kml(plan, route: Route | None = None, *, altitude: float = 30.0, speed: float = 5.0,
-         **_) -> str:
+def _kml(plan, route: Route | None = None, *, altitude: float = 30.0,
+         speed: float | None = None, **_) -> str:
+    speed = _speed(plan, speed)
     _check_options(altitude, speed)
     inst = plan.instance
     ET.register_namespace("", KML_NS)
@@ -160,7 +185,10 @@ def _kml(plan, route: Route | None = None, *, altitude: float = 30.0, speed: flo
     for k, f in enumerate(plan.flights(), start=1):
         placemark(f"flight {k}", _lonlat(plan, f.waypoints.points, "kml").tolist(),
                   float(altitude), line=True,
-                  description=f"length {f.length:.1f} m, charge left {f.charge_left:.1f}")
+                  description=f"length {f.length:.1f} m, charge left {f.charge_left:.1f}"
+                  + ("" if f.start_time is None else
+                     f", {f.start_time:.1f} s to {f.end_time:.1f} s, then charging "
+                     f"{f.charge_time:.1f} s"))
     ids = inst.poi_ids
     for i, p in enumerate(_lonlat(plan, inst.pois, "kml").tolist()):
         placemark(f"POI {ids[i] if ids is not None else i}", [p], 0.0)
@@ -175,9 +203,10 @@ def _kml(plan, route: Route | None = None, *, altitude: float = 30.0, speed: flo
 
 
 # --------------------------------------------------------------------------- qgc / wpl
-def _qgc(plan, route: Route | None = None, *, altitude: float = 30.0, speed: float = 5.0,
-         firmware_type: int = MAV_AUTOPILOT_PX4, vehicle_type: int = MAV_TYPE_QUADROTOR,
-         **_) -> str:
+def _qgc(plan, route: Route | None = None, *, altitude: float = 30.0,
+         speed: float | None = None, firmware_type: int = MAV_AUTOPILOT_PX4,
+         vehicle_type: int = MAV_TYPE_QUADROTOR, **_) -> str:
+    speed = _speed(plan, speed)
     _check_options(altitude, speed)
     route = plan.route if route is None else route
     ll = _lonlat(plan, route.points, "qgc")
@@ -198,8 +227,9 @@ def _qgc(plan, route: Route | None = None, *, altitude: float = 30.0, speed: flo
     return json.dumps(data, indent=1, allow_nan=False) + "\n"
 
 
-def _wpl(plan, route: Route | None = None, *, altitude: float = 30.0, speed: float = 5.0,
-         **_) -> str:
+def _wpl(plan, route: Route | None = None, *, altitude: float = 30.0,
+         speed: float | None = None, **_) -> str:
+    speed = _speed(plan, speed)
     _check_options(altitude, speed)
     route = plan.route if route is None else route
     ll = _lonlat(plan, route.points, "wpl")
@@ -251,7 +281,7 @@ def mission_text(plan, format: str, route: Route | None = None, **options) -> st
 
 
 def export(plan, path: str | os.PathLike, format: str | None = None, *,
-           per_flight: bool = False, altitude: float = 30.0, speed: float = 5.0,
+           per_flight: bool = False, altitude: float = 30.0, speed: float | None = None,
            **options) -> list[Path]:
     """Write ``plan`` as a mission file.
 
@@ -269,7 +299,8 @@ def export(plan, path: str | os.PathLike, format: str | None = None, *,
         ``qgc`` and ``wpl`` only: one file per flight, ``<stem>_flight<k><suffix>``.
     altitude, speed
         Flight altitude above home (metres) and cruise/hover speed (m/s) of the
-        ``qgc``, ``wpl`` and ``kml`` files.
+        ``qgc``, ``wpl`` and ``kml`` files; the speed defaults to the plan's
+        model's (``TimeModel.speed``), else :data:`DEFAULT_SPEED`.
     **options
         Further format options (``qgc``: ``firmware_type``, ``vehicle_type``).
 

@@ -396,7 +396,9 @@ def _config(stages, time_limit, methods) -> dict:
         "tour_methods": list(methods.get("tour", TOUR_HEURISTICS)),
         "tour_bounds": list(methods.get("tour_bounds", ("held-karp",))),
         "energy_methods": list(methods.get("energy", (*ENERGY_HEURISTICS, "battery-search"))),
-        "energy_models": list(methods.get("energy_models", MODELS.names())),
+        # by default the models with an exact method (the time model's have none)
+        "energy_models": list(methods.get("energy_models",
+                                          [m for m in MODELS.names() if MODELS[m].exact])),
     }
     from ..cover import COVER_METHODS
     from ..tour import TOUR_METHODS
