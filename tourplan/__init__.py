@@ -14,7 +14,7 @@ from .errors import FormatError, InfeasibleError, MethodError, NoSolutionError, 
 from .instance import Instance
 from .io import load, save
 from .mission import export
-from .models import MODELS, EnergyModel, register_model
+from .models import MODELS, EnergyModel, TimeModel, register_model
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
 from .relocation import RELOCATE_METHODS, relocate
@@ -72,6 +72,7 @@ __all__ = [
     "STAGES",
     "PIPELINE",
     "MODELS",
+    "TimeModel",
     "EnergyModel",
     "register_model",
 ]

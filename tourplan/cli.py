@@ -490,7 +490,8 @@ def model_arg(args):
         return MODELS.get(args.model or "time").configure(**given)
     except ValueError as exc:
         opts = ", ".join(f"--{TIME_ARGS[k]}" for k in given)
-        raise UsageError(f"{opts}: {exc} (the time model takes them: --model time)") from None
+        raise OptionValueError(f"{opts}: {exc} (the time model takes them: --model time)") \
+            from None
 
 
 def _time_args(sp) -> None:
@@ -668,6 +669,7 @@ def cmd_plan(args) -> int:
 
     check_outputs({"--out": args.out, "--plot": args.plot}, (args.file, args.stations),
                   plots=("--plot",))
+    model = model_arg(args)
     cover = args.cover or ("ilp" if args.mode == "exact" else None)
     tour = args.tour or (None if args.mode == "exact" else PAPER_TOUR)
     energy = args.energy
@@ -681,7 +683,7 @@ def cmd_plan(args) -> int:
                      dict(getattr(args, f"{stage}_option", None) or []))
     inst = read_instance(args)
     print(describe(inst))
-    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=model_arg(args),
+    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=model,
              cover_options=opts["cover"], tour_options=opts["tour"],
              energy_options=opts["energy"], **common_options(args))
     print_plan(p)
