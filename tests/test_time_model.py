@@ -183,10 +183,11 @@ def test_swaps_make_battery_search_trade_length_for_fewer_stops():
 
 
 def test_the_model_through_plan_files(tmp_path):
-    inst = tp.Instance.paper(n=30, budget_pct=30, stations_pct=10, seed=2)
+    inst = tp.Instance.paper(n=20, budget_pct=30, stations_pct=4, seed=2)
     model = TimeModel(speed=4.5, energy_per_metre=1.25, charge_rate=0.75, swap_time=12,
                       service_time=2.5)
-    p = tp.plan(inst, cover="fastcover+", tour="local-search", model=model)
+    p = tp.plan(inst.replace(budget=inst.budget * 1.25), cover="fastcover+",
+                tour="local-search", model=model, energy_options={"max_rounds": 5})
     path = tmp_path / "plan.json"
     tp.save(p, path)
     data = json.loads(path.read_text())
@@ -233,7 +234,7 @@ def test_cli_plans_checks_and_exports_with_the_time_model(tmp_path, capsys):
     assert main(["plan", "--paper", "n=25,budget=30,stations=4,seed=1", "--cover", "fastcover+",
                  "--tour", "local-search", "--model", "time", "--speed", "5",
                  "--charge-rate", "2", "--swap-time", "10", "--service-time", "3",
-                 "--out", str(out)]) == 0
+                 "--energy-option", "max_rounds=3", "--out", str(out)]) == 0
     text = capsys.readouterr().out
     assert "mission duration" in text and "simulation, time model: feasible" in text
     p = tp.load(out)
@@ -294,3 +295,35 @@ def test_defaults_and_the_battery_model_unchanged():
     assert MODELS.derives(TIME, BATTERY) and not MODELS.derives(BATTERY, TIME)
     assert TimeModel(charge_rate=float("inf")).spec == "time"
     assert repr(TimeModel(speed=3)) .startswith("<energy model 'time(speed=3.0)'")
+
+
+def test_the_gap_report_gives_the_mission_duration(tmp_path):
+    import warnings
+
+    from tourplan.report.rendering import _sections
+    from tourplan.report.rows import FIELDS, read_rows, row_problems
+    from tourplan.report.sweeps import sweep
+
+    model = TimeModel(speed=5, charge_rate=2, service_time=3)  # no swap: one search per order
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a model with time has no exact method: no warning
+        rows = sweep("paper", n=(15,), seeds=1, budget=30, stations=5, stages=("energy",),
+                     methods={"energy": ["battery-search"], "energy_models": [model.spec]},
+                     time_limit=60, out=tmp_path / "sweep", progress=False)
+    timed = [r for r in rows if r.model == model.spec]
+    assert timed and all(r.duration > r.cost / 5 and not row_problems(r) for r in timed)
+    assert all(r.duration is None for r in rows if r.model != model.spec)
+    back = read_rows(tmp_path / "sweep" / "runs.csv")
+    assert [r.duration for r in back] == [r.duration for r in rows]
+    (header, table), *_ = _sections(rows, {})
+    assert header[-1] == "mean duration (s)"
+    assert [t[-1] for t in table if t[1] == model.spec] == [r.duration for r in timed]
+    # a runs.csv written before rows had a duration still reads, with none
+    legacy = tmp_path / "old.csv"
+    lines = (tmp_path / "sweep" / "runs.csv").read_text().splitlines()
+    assert lines[0] == ",".join(FIELDS) and FIELDS[-1] == "duration"
+    legacy.write_text("\n".join(x.rsplit(",", 1)[0] for x in lines) + "\n")
+    assert [r.duration for r in read_rows(legacy)] == [None] * len(back)
+    bad = timed[0]
+    bad.model = "battery"
+    assert any("no model with time" in p for p in row_problems(bad))

@@ -674,7 +674,8 @@ def cmd_plan(args) -> int:
     tour = args.tour or (None if args.mode == "exact" else PAPER_TOUR)
     energy = args.energy
     chosen = {"cover": cover or "fastcover+", "tour": tour or PAPER_TOUR,
-              "energy": energy or DEFAULT_ENERGY}
+              # the method plan() runs: the model's heuristic when a model is chosen
+              "energy": energy or (MODELS.get(model).heuristic if model else DEFAULT_ENERGY)}
     opts = {stage: stage_options(args, stage, name) for stage, name in chosen.items()}
     for stage, name in chosen.items():
         if stage == "energy" and energy is None and args.mode == "exact":

@@ -61,6 +61,9 @@ def ratio_table(rows) -> list[dict]:
                 "worst_ratio": float(np.max(ratios)) if ratios else None,
                 "mean_runtime": float(np.mean([r.runtime for r in rs])),
                 "infeasible": sum(r.status == "infeasible" for r in rs),
+                # mission seconds, on the rows of a model with time
+                "mean_duration": (float(np.mean(durations)) if (durations := [
+                    r.duration for r in rs if r.duration is not None]) else None),
             })
     return out
 
@@ -219,6 +222,10 @@ def _sections(rows, settings):
     ratio_rows = [(d["stage"], d["model"], d["method"], d["kind"], d["runs"], d["with_ratio"],
                    d["mean_ratio"], d["worst_ratio"], d["mean_runtime"], d["infeasible"])
                   for d in rt]
+    if any(d["mean_duration"] is not None for d in rt):
+        # a model with time ran: its mission duration beside the ratios
+        ratio_hdr = (*ratio_hdr, "mean duration (s)")
+        ratio_rows = [(*r, d["mean_duration"]) for r, d in zip(ratio_rows, rt, strict=True)]
     st = status_table(rows)
     statuses = sorted({k for d in st for k in d} - {"stage", "model", "method", "runs"})
     status_hdr = ("stage", "model", "method", "runs", *statuses)

@@ -63,6 +63,9 @@ class Row:
         Number of service locations the stage worked on (cover: the cost).
     note
         Why a run has no result, or which check its result failed.
+    duration
+        Mission seconds (flight, service, charging) of an energy row of a model
+        with time (the time model, named by its spec), else None.
     """
 
     family: str
@@ -80,6 +83,7 @@ class Row:
     ratio: float | None = None
     locations: int | None = None
     note: str = ""
+    duration: float | None = None
 
     @property
     def key(self) -> tuple:
@@ -89,7 +93,9 @@ class Row:
 
 FIELDS = tuple(f.name for f in dataclasses.fields(Row))
 _INT_FIELDS = {"n", "seed", "locations"}
-_FLOAT_FIELDS = {"cost", "bound", "runtime", "ratio"}
+_FLOAT_FIELDS = {"cost", "bound", "runtime", "ratio", "duration"}
+_LEGACY_FIELDS = FIELDS[:-1]
+"""The columns of a runs.csv written before rows had a duration (read with none)."""
 
 
 # ------------------------------------------------------------------------- CSV
@@ -164,10 +170,13 @@ def read_rows(path, *, strict: bool = True, interrupted: bool = False) -> list[R
         header = next(reader, None)
         if header is None:
             return rows
-        if tuple(header) != FIELDS:
+        legacy = tuple(header) == _LEGACY_FIELDS
+        if tuple(header) != FIELDS and not legacy:
             raise FormatError(f"{path}: not a runs.csv of tourplan.report (its columns are "
                               f"{', '.join(header)[:200]}; expected {', '.join(FIELDS)})")
         for cells in reader:
+            if legacy and len(cells) == len(_LEGACY_FIELDS):
+                cells = [*cells, ""]
             try:
                 if len(cells) != len(FIELDS):
                     raise ValueError(f"{len(cells)} fields, expected {len(FIELDS)}")
@@ -249,6 +258,13 @@ def row_problems(r: Row, methods: set | None = None) -> list[str]:
         p.append(f"locations {r.locations!r} (>= 0 expected)")
     if r.ratio is not None and not _finite(r.ratio):
         p.append(f"ratio {r.ratio!r}")
+    if r.duration is not None:
+        timed = r.stage == "energy" and r.model in MODELS and MODELS.get(r.model).timed
+        if not timed:
+            p.append(f"duration {r.duration!r} on a row of no model with time")
+        elif not _finite(r.duration) or r.duration < 0 or not solved:
+            p.append(f"duration {r.duration!r} with status {r.status!r} (a finite duration "
+                     f">= 0 of a solution expected)")
     return p
 
 

@@ -195,12 +195,16 @@ def _failed_row(base, model, method, kind, exc, dt, m) -> Row:
                status=status, runtime=dt, locations=m, note=text[:200])
 
 
-def _result_row(base, model, method, kind, res, exc, dt, m) -> Row:
+def _result_row(base, model, method, kind, res, exc, dt, m, inst=None) -> Row:
     if res is None:
         return _failed_row(base, model, method, kind, exc, dt, m)
+    clock = None
+    if inst is not None and res.status.has_solution and model in MODELS:
+        clock = MODELS.get(model).timing(inst, res.route)  # None for a model without time
     return Row(**base, model=model, method=method, kind=kind,
                cost=_f(res.cost) if res.status.has_solution else None, bound=_f(res.bound),
-               status=res.status.value, runtime=res.runtime, locations=m)
+               status=res.status.value, runtime=res.runtime, locations=m,
+               duration=None if clock is None else clock.duration)
 
 
 def _bound_row(base, method, res, exc, dt, m) -> Row:
@@ -306,6 +310,21 @@ def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
                                  time_limit=deadline)
             model = declared or (_model_name(res.model) if res is not None else "")
             rows.append(_result_row(base, model, f"{tname}+{en}", "heuristic", res, exc, dt, m))
+    for model in cfg["energy_models"]:
+        if not MODELS.get(model).timed:
+            continue
+        # a model with time (a TimeModel spec): the energy methods taking it plan for its
+        # duration on each order, and the row carries the mission's duration
+        timed = MODELS.get(model).spec
+        for en in cfg["energy_methods"]:
+            if en not in ENERGY_METHODS or "model" not in (
+                    ENERGY_METHODS.options(ENERGY_METHODS.resolve(en)[1]) or ()):
+                continue
+            for tname, order in orders.items():
+                res, exc, dt = _call("energy", en, inst, X, order, seed=spec.seed,
+                                     time_limit=deadline, model=timed)
+                rows.append(_result_row(base, timed, f"{tname}+{en}", "heuristic", res, exc, dt,
+                                        m, inst))
     if cfg["exact"]:
         for model in cfg["energy_models"]:
             exact = exact_energy_method(model)
@@ -524,7 +543,8 @@ def sweep(family="paper", n=(30,), seeds=1, budget: float = 10.0, stations: floa
     specs = instances(family, n, seeds, budget, stations)
     tasks = [(spec, stage) for spec in specs for stage in STAGES if stage in cfg["stages"]]
     if "energy" in cfg["stages"] and any(exact_energy_method(m) is None
-                                         for m in cfg["energy_models"]):
+                                         for m in cfg["energy_models"]
+                                         if not MODELS.get(m).timed):
         warnings.warn(ENERGY_EXACT_MISSING, stacklevel=2)
     if out is None:
         return _run(tasks, cfg, {}, None, int(jobs), backend, scheduler, progress)
