@@ -453,7 +453,9 @@ def simulations(p, instance=None, model=None) -> dict:
     from .simulate import simulate
 
     own = {m.name: m for m in (p.model, model) if m is not None}
-    return {name: simulate(p, own.get(name, name), instance=instance) for name in MODELS}
+    # a model with time only when the plan's or the one given has it (its defaults say nothing)
+    names = [n for n in MODELS if n in own or not MODELS[n].timed]
+    return {name: simulate(p, own.get(name, name), instance=instance) for name in names}
 
 
 def print_simulations(p, sims) -> None:
@@ -602,7 +604,8 @@ def cmd_diagnose(args) -> int:
     cov = run_cover(inst.pois, inst.radius, method=args.cover, **cover_limit)
     print(f"locations: {cov.summary()}", flush=True)
     worst = EXIT_OK
-    for model in (args.model,) if args.model else MODELS:
+    # a model with time reads B as the battery model does: its line would repeat that one
+    for model in (args.model,) if args.model else [m for m in MODELS if not MODELS[m].timed]:
         bad = diagnose(inst, cov.centres, model)
         try:
             b_star = f"{min_budget(inst, cov.centres, model, **limit):.6g}"

@@ -144,7 +144,7 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
     ax.autoscale_view()
     ax.set_title(title if title is not None else
                  f"{inst.name or 'plan'}\n{len(plan.locations)} locations, length "
-                 f"{plan.length:.1f} ({plan.energy_model} model)", fontsize=10)
+                 f"{plan.length:.1f} ({plan.model.name} model)", fontsize=10)
     _legend(ax)
     return ax
 
