@@ -327,3 +327,12 @@ def test_the_gap_report_gives_the_mission_duration(tmp_path):
     bad = timed[0]
     bad.model = "battery"
     assert any("no model with time" in p for p in row_problems(bad))
+
+
+def test_cli_checks_energy_options_against_the_models_method(capsys):
+    # the options were checked against the default method ('leg') whatever --model chose:
+    # "energy method 'leg' takes no option(s) max_rounds"
+    assert main(["plan", "--paper", "n=12,budget=30,stations=4,seed=1", "--cover", "fastcover+",
+                 "--tour", "local-search", "--model", "battery", "--energy-option",
+                 "max_rounds=2"]) == 0
+    assert "battery-search" in capsys.readouterr().out
