@@ -336,3 +336,17 @@ def test_cli_checks_energy_options_against_the_models_method(capsys):
                  "--tour", "local-search", "--model", "battery", "--energy-option",
                  "max_rounds=2"]) == 0
     assert "battery-search" in capsys.readouterr().out
+
+
+def test_min_budget_and_diagnose_read_the_budget_as_energy():
+    # a metre takes 1.3 energy units: the smallest budget is 1.3 x the battery model's
+    # (it was the battery model's, in metres), and a location is unservable at 1.3 x less
+    inst = tp.Instance.paper(n=30, budget_pct=30, stations_pct=4, seed=1)
+    locs = tp.cover(inst.pois, inst.radius, method="fastcover+").centres
+    heavy = TimeModel(energy_per_metre=1.3)
+    b = tp.min_budget(inst, locs, "battery")
+    assert tp.min_budget(inst, locs, heavy) == pytest.approx(1.3 * b)
+    assert tp.min_budget(inst, locs, TIME) == pytest.approx(b)
+    assert not tp.diagnose(inst.replace(budget=1.3 * b), locs, heavy)
+    assert tp.diagnose(inst.replace(budget=1.2 * b), locs, heavy) == tp.diagnose(
+        inst.replace(budget=1.2 * b / 1.3), locs, "battery")

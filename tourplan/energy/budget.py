@@ -107,6 +107,7 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
         without stations).
     """
     model = _check_model(model)
+    inst = model.distance_instance(inst)  # B in metres of flight (the time model's is energy)
     L = _locations(inst, locations)
     m = len(L)
     if m == 0:
@@ -264,9 +265,11 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     if model.per_segment:
         return _leg_min_budget(inst, L, deadline)
     keep = 1.0 - inst.reserve
+    # found in metres of flight; a model whose metre takes e energy (the time model) needs e x
+    per_metre = float(model.energy(inst, np.ones(1))[0])
     if inst.depot_charges:
-        return _depot_charging(inst, L) / keep  # closed form: no loop to stop
-    return _battery_no_depot(inst, L, deadline) / keep
+        return per_metre * _depot_charging(inst, L) / keep  # closed form: no loop to stop
+    return per_metre * _battery_no_depot(inst, L, deadline) / keep
 
 
 class _Bounds:
