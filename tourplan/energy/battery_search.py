@@ -254,6 +254,17 @@ def _combine(pc, pe, n, gt, gv, ng, tol):
 
 
 @numba.njit(cache=True)
+def _stops(sp, dist, charge, U, tol):
+    """A lower bound on the price of the stops a flight of ``dist`` needs from ``charge``:
+    each stop gives at most ``U`` (``+ tol``) more range, and costs ``sp[0, 0]`` (a chain
+    a ~> a is one stop: 0 when the search prices length, a TimeModel's stop price for
+    duration)."""
+    if sp.shape[0] == 0 or sp[0, 0] == 0.0 or dist <= charge + tol:
+        return 0.0
+    return sp[0, 0] * np.ceil((dist - charge - tol) / (U + tol) - 1e-9)
+
+
+@numba.njit(cache=True)
 def _dist(P, u, v):
     return np.hypot(P[u, 0] - P[v, 0], P[u, 1] - P[v, 1])
 
@@ -345,6 +356,8 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
         tail = GV[b, GN[b] - 1] if GN[b] > 0 else np.inf
     if FN[a] == 0 or FC[a, 0] + win + tail >= best:
         return np.inf
+    if not relaxed and FC[a, 0] + win + _stops(sp, win, FE[a, FN[a] - 1], U, tol) + tail >= best:
+        return np.inf
     pc = FC[a, :FN[a]].copy()
     pe = FE[a, :FN[a]].copy()
     u = tour[a]
@@ -368,6 +381,8 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
                 t = i1 - 1
                 v = seq[t]
         if pc[0] + max(rest, 0.0) + tail >= best:
+            return np.inf
+        if not relaxed and pc[0] + rest + _stops(sp, rest, pe[-1], U, tol) + tail >= best:
             return np.inf
         u = v
         t += 1
@@ -475,6 +490,9 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                 tailb = (E[L] - E[b]) if relaxed else (GV[b, GN[b] - 1] if GN[b] else np.inf)
                 if FN[a] == 0 or FC[a, 0] + win + tailb >= best:
                     continue
+                if not relaxed and FC[a, 0] + win + _stops(sp, win, FE[a, FN[a] - 1], U,
+                                                           tol) + tailb >= best:
+                    continue
                 ns = _reverse_seq(tour, lo, hi, seq)
                 checks += ns
                 val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W,
@@ -516,6 +534,9 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                             tailb = ((E[L] - E[b]) if relaxed
                                      else (GV[b, GN[b] - 1] if GN[b] else np.inf))
                             if FN[a] == 0 or FC[a, 0] + win + tailb >= best:
+                                continue
+                            if not relaxed and FC[a, 0] + win + _stops(
+                                    sp, win, FE[a, FN[a] - 1], U, tol) + tailb >= best:
                                 continue
                             a, b, ns = _oropt_seq(tour, p, s, q, rev == 1, seq)
                             checks += ns
