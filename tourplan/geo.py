@@ -141,6 +141,17 @@ DEGREE_MIN_POINTS = 3
 """...and it has at least this many distinct POIs and stations (fewer give no evidence)."""
 
 
+def _distinct_at_least(points: np.ndarray, k: int) -> bool:
+    """Whether ``points`` holds at least ``k`` distinct rows: O(k n), where ``np.unique``
+    sorts (1.2 s of every load of a 10^6-POI plan)."""
+    rest = points
+    for _ in range(k):
+        if not len(rest):
+            return False
+        rest = rest[np.any(rest != rest[0], axis=1)]
+    return True
+
+
 def degree_like(pois, stations, start, radius: float, budget: float) -> str | None:
     """Why these numbers look like longitude/latitude degrees, or None.
 
@@ -163,7 +174,7 @@ def degree_like(pois, stations, start, radius: float, budget: float) -> str | No
     if not (np.all(np.abs(pts[:, 0]) <= 180.0) and np.all(np.abs(pts[:, 1]) <= 90.0)):
         return None
     field = np.concatenate([np.asarray(p, dtype=float).reshape(-1, 2) for p in (pois, stations)])
-    if len(np.unique(field, axis=0)) < DEGREE_MIN_POINTS:
+    if not _distinct_at_least(field, DEGREE_MIN_POINTS):
         return None
     s = spread(field)
     limit = min(radius, budget) / DEGREE_MARGIN

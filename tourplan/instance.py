@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import geo
-from .checks import non_number
 from .errors import FormatError
 from .geometry import (
     as_point,
@@ -20,7 +19,7 @@ from .geometry import (
     check_scale,
     coordinate_scale,
 )
-from .serial import FORMAT_VERSION, check_header
+from .serial import FORMAT_VERSION, check_header, non_number_in, to_jsonable
 
 __all__ = ["Instance", "INSTANCE_FORMAT"]
 
@@ -221,9 +220,9 @@ class Instance:
             "name": self.name,
             "radius": self.radius,
             "budget": self.budget,
-            "start": self.start.tolist(),
-            "pois": self.pois.tolist(),
-            "stations": self.stations.tolist(),
+            "start": to_jsonable(self.start),
+            "pois": to_jsonable(self.pois),
+            "stations": to_jsonable(self.stations),
             "reserve": self.reserve,
             "depot_charges": self.depot_charges,
             # only when set: files of planar, unnamed instances stay as they were
@@ -252,12 +251,12 @@ class Instance:
             raise FormatError(f"{where}: depot_charges must be true or false, "
                               f"got {kwargs['depot_charges']!r:.60}")
         for key in ("pois", "stations", "start"):
-            if key in kwargs and not isinstance(kwargs[key], list):
+            if key in kwargs and not isinstance(kwargs[key], (list, np.ndarray)):
                 raise FormatError(f"{where}: {key} must be an array, got "
                                   f"{type(kwargs[key]).__name__}")
-            if key in kwargs and non_number(kwargs[key]) is not None:
+            if key in kwargs and non_number_in(kwargs[key]) is not None:
                 raise FormatError(f"{where}: {key} must hold numbers only, got "
-                                  f"{key}{non_number(kwargs[key])}")
+                                  f"{key}{non_number_in(kwargs[key])}")
         if "crs" in kwargs and not (kwargs["crs"] is None or isinstance(kwargs["crs"], str)):
             raise FormatError(f"{where}: crs must be a string, got {kwargs['crs']!r:.60}")
         if "poi_ids" in kwargs and kwargs["poi_ids"] is not None:
@@ -265,7 +264,7 @@ class Instance:
             if not isinstance(ids, list) or not all(isinstance(v, str) for v in ids):
                 raise FormatError(f"{where}: poi_ids must be an array of strings")
         for key in ("pois", "stations"):
-            if key in kwargs and kwargs[key] == []:
+            if key in kwargs and isinstance(kwargs[key], list) and kwargs[key] == []:
                 kwargs[key] = np.empty((0, 2))
         try:
             return cls(**kwargs)

@@ -10,6 +10,20 @@ serialises itself (``to_dict`` / ``from_dict``); this module only dispatches
 on the format, so serialisation flows one way (io -> plan -> results).
 Floats are written with Python's shortest round-trip representation, so
 ``load(save(x))`` is exact.
+
+Large files
+-----------
+An object whose arrays hold :data:`BINARY_THRESHOLD` numbers or more (a site
+of about 100,000 POIs) is saved as a small JSON header beside a binary
+sidecar: ``plan.json`` holds every field but the arrays, each written
+``{"$array": "a3"}``, and a ``"$arrays"`` entry naming ``plan.json.npz``, the
+numpy archive holding them (``numpy.savez``, uncompressed, read with
+``allow_pickle=False``) and a random token both files carry, so a sidecar of
+another save is refused.  A path ending in ``.npz`` is one binary file: the
+same archive with the JSON header as its member ``__header__``.  Smaller
+objects are written as plain JSON, byte for byte as before.  :func:`load`
+reads all three, by the file's content, and checks the arrays as it checks
+JSON lists (dtype integer or float, finite, the shapes each type expects).
 """
 
 from __future__ import annotations
@@ -18,6 +32,8 @@ import csv
 import io
 import json
 import os
+import uuid
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,14 +47,14 @@ from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
 from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
-from .serial import FORMAT_VERSION, check_header, number, to_jsonable
+from .serial import ARRAY_KEY, FORMAT_VERSION, ArraySink, check_header, number, to_jsonable
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_from_dict",
            "read_points_csv", "read_points_table", "PointsTable", "read_json", "export_route",
            "read_route_csv", "route_rows",
            "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
-           "FORMAT_VERSION"]
+           "FORMAT_VERSION", "BINARY_THRESHOLD", "sidecar_path"]
 
 
 def instance_from_dict(data: Any, where: str = "instance") -> Instance:
@@ -59,22 +75,158 @@ FORMATS = {
 """What :func:`load` reads, by the file's ``"format"``: every type :func:`save` writes."""
 
 
-def save(obj, path: str | os.PathLike) -> Path:
-    """Write an :class:`Instance`, a :class:`Plan` or any result to JSON (:func:`load` reads it)."""
+BINARY_THRESHOLD = 200_000
+"""Objects whose arrays hold at least this many numbers (100,000 points) are saved as a JSON
+header and a binary sidecar ``<file>.npz`` (see the module's "Large files"); below it, plain
+JSON.  ``save(..., binary=True/False)`` decides instead."""
+
+ARRAYS_META = "$arrays"
+"""The header entry of a file with a binary part: ``{"file": sidecar name, "token": hex}``."""
+
+HEADER_MEMBER = "__header__"
+TOKEN_MEMBER = "__token__"
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """Where :func:`save` puts the arrays of a large ``path``: ``path`` + ``.npz``."""
+    path = Path(path)
+    return path.with_name(path.name + ".npz")
+
+
+def save(obj, path: str | os.PathLike, *, binary: bool | None = None) -> Path:
+    """Write an :class:`Instance`, a :class:`Plan` or any result (:func:`load` reads it).
+
+    Plain JSON, or for an object whose arrays hold :data:`BINARY_THRESHOLD` numbers or
+    more a JSON header beside the binary sidecar :func:`sidecar_path` (``binary``
+    True or False decides instead); a path ending in ``.npz`` is always one binary
+    file (the header inside).  See the module's "Large files".
+    """
     path = Path(path)
     if not hasattr(obj, "to_dict"):
         raise TypeError(f"cannot save a {type(obj).__name__}; expected an Instance, a Plan or "
                         f"a result")
-    data = obj.to_dict()
-    if not isinstance(data, dict) or data.get("format") not in FORMATS:
-        raise TypeError(f"cannot save a {type(obj).__name__}: not a tourplan type")
+    container = path.suffix.lower() == ".npz"
+    if container and binary is False:
+        raise ValueError(f"binary=False cannot write {path}: a .npz path is a binary file")
+    with ArraySink() as sink:
+        data = obj.to_dict()
+        if not isinstance(data, dict) or data.get("format") not in FORMATS:
+            raise TypeError(f"cannot save a {type(obj).__name__}: not a tourplan type")
+        header = to_jsonable(data)
+    if container:
+        text = json.dumps(header, indent=1, allow_nan=False)
+        _write_npz(path, {HEADER_MEMBER: np.frombuffer(text.encode(), dtype=np.uint8),
+                          **sink.arrays})
+        return path
+    if binary or (binary is None and sink.size >= BINARY_THRESHOLD):
+        side = sidecar_path(path)
+        token = uuid.uuid4().hex
+        _write_npz(side, {TOKEN_MEMBER: np.array(token), **sink.arrays})
+        header = {ARRAYS_META: {"file": side.name, "token": token}, **header}
+        path.write_text(json.dumps(header, indent=1, allow_nan=False) + "\n")
+        return path
+    data = obj.to_dict()  # again without the sink: plain JSON lists
     path.write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n")
     return path
 
 
+def _write_npz(path: Path, arrays: dict) -> None:
+    """``numpy.savez`` to a temporary file renamed over ``path`` (never a half-written one)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _is_zip(path: Path) -> bool:
+    try:
+        with path.open("rb") as fh:
+            return fh.read(4) == _ZIP_MAGIC
+    except OSError:
+        return False  # read_json reports it
+
+
+def _open_npz(path: Path, what: str):
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise FormatError(f"{what}: its arrays are in {path}, which is missing (keep the "
+                          f"two files together)") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise FormatError(f"{what}: {path} is not a tourplan array file: {exc}") from None
+
+
+def _read_container(path: Path) -> Any:
+    """The JSON value of a ``.npz`` file written by :func:`save`, arrays resolved."""
+    npz = _open_npz(path, str(path))
+    with npz:
+        if HEADER_MEMBER not in npz.files:
+            raise FormatError(f"{path}: a zip/npz file without a tourplan header "
+                              f"({HEADER_MEMBER!r}); not written by tourplan")
+        raw = _member(npz, HEADER_MEMBER, path)
+        if raw.dtype != np.uint8 or raw.ndim != 1:
+            raise FormatError(f"{path}: its header is not JSON text")
+        try:
+            data = json.loads(raw.tobytes().decode("utf-8"), parse_constant=_no_constant)
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise FormatError(f"{path}: its header is not JSON: {exc}") from None
+        return _resolve(data, npz, str(path))
+
+
+def _attach_sidecar(data: dict, path: Path) -> Any:
+    """A header read from ``path`` with its ``"$arrays"`` replaced by the sidecar's arrays."""
+    meta = data.pop(ARRAYS_META)
+    if (not isinstance(meta, dict) or set(meta) != {"file", "token"}
+            or not all(isinstance(v, str) for v in meta.values())):
+        raise FormatError(f"{path}: {ARRAYS_META} must be an object of 'file' and 'token'")
+    name = meta["file"]
+    if name in ("", ".", "..") or "/" in name or "\\" in name:
+        raise FormatError(f"{path}: {ARRAYS_META}.file must be a file name beside it, "
+                          f"got {name!r:.60}")
+    side = path.parent / name
+    npz = _open_npz(side, str(path))
+    with npz:
+        token = _member(npz, TOKEN_MEMBER, side) if TOKEN_MEMBER in npz.files else None
+        if token is None or token.shape != () or str(token) != meta["token"]:
+            raise FormatError(f"{path}: {side} holds the arrays of another save (its token "
+                              f"differs); save the object again")
+        return _resolve(data, npz, str(path))
+
+
+def _member(npz, key: str, where) -> np.ndarray:
+    try:
+        return npz[key]
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise FormatError(f"{where}: array {key!r} cannot be read: {exc}") from None
+
+
+def _resolve(data: Any, npz, where: str) -> Any:
+    """``data`` with every ``{"$array": key}`` replaced by that array of ``npz``."""
+    def walk(value, at):
+        if isinstance(value, dict):
+            if ARRAY_KEY in value:
+                key = value[ARRAY_KEY]
+                if len(value) != 1 or not isinstance(key, str) or key not in npz.files \
+                        or key in (HEADER_MEMBER, TOKEN_MEMBER):
+                    raise FormatError(f"{where}: {at or 'the file'} refers to the array "
+                                      f"{key!r:.60}, which is not in its array file")
+                return _member(npz, key, where)
+            return {k: walk(v, f"{at}.{k}" if at else str(k)) for k, v in value.items()}
+        if isinstance(value, list):
+            return [walk(v, f"{at}[{i}]") if isinstance(v, (dict, list)) else v
+                    for i, v in enumerate(value)]
+        return value
+    return walk(data, "")
+
+
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result;
-    also a route exported by ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
+    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result,
+    in JSON, JSON with a binary sidecar, or ``.npz``; also a route exported by
+    ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
 
     Every malformed input is a :class:`FormatError` naming the file and, where
     there is one, the field: text that is not UTF-8, invalid JSON (with line
@@ -93,7 +245,12 @@ def load(path: str | os.PathLike):
     path = Path(path)
     if _is_route_csv(path):
         return read_route_csv(path)
-    data = read_json(path)
+    if _is_zip(path):
+        data = _read_container(path)
+    else:
+        data = read_json(path)
+        if isinstance(data, dict) and ARRAYS_META in data:
+            data = _attach_sidecar(data, path)
     _no_booleans_among_numbers(data, str(path))
     try:
         return from_dict(data, where=str(path))

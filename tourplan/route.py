@@ -81,6 +81,8 @@ class Route:
     def from_json(cls, value) -> Route:
         """From the JSON list ``[[kind, index, x, y], ...]``, checking every entry's types
         (no booleans or strings for numbers, finite coordinates); ValueError says which."""
+        if isinstance(value, dict):
+            return cls._from_arrays(value)
         if not isinstance(value, list):
             raise ValueError("route must be a list of [kind, index, x, y]")
         for t, w in enumerate(value):
@@ -123,8 +125,44 @@ class Route:
         return float(self.segments().sum())
 
     def to_dict(self) -> dict:
-        """JSON form: a list of ``[kind, index, x, y]``."""
+        """JSON form: a list of ``[kind, index, x, y]`` (binary arrays instead while a file
+        with a binary part is written: :func:`tourplan.serial.pack_route`)."""
+        from .serial import pack_route
+
+        packed = pack_route([k.value for k in _KINDS], self.codes, self.indices, self.points)
+        if packed is not None:
+            return {"waypoints": packed}
         return {"waypoints": [[w.kind.value, w.index, w.x, w.y] for w in self]}
+
+    @classmethod
+    def _from_arrays(cls, value: dict) -> Route:
+        """From the binary form :func:`tourplan.serial.pack_route` writes, checked as
+        :meth:`from_json` checks a list: ValueError says what is wrong."""
+        if set(value) != {"kinds", "codes", "indices", "points"}:
+            raise ValueError("route must be a list of [kind, index, x, y] or an object of "
+                             "kinds, codes, indices and points")
+        kinds = value["kinds"]
+        if not isinstance(kinds, list) or not all(isinstance(k, str) for k in kinds):
+            raise ValueError("route kinds must be a list of strings")
+        try:
+            table = np.array([_CODE[Kind(k)] for k in kinds] or [0], dtype=np.int8)
+        except ValueError as exc:
+            raise ValueError(f"route kinds: {exc}") from None
+        codes, indices, points = (value[k] for k in ("codes", "indices", "points"))
+        for name, arr, kinds_ok in (("codes", codes, "iu"), ("indices", indices, "iu"),
+                                    ("points", points, "iuf")):
+            if not isinstance(arr, np.ndarray) or arr.dtype.kind not in kinds_ok:
+                raise ValueError(f"route {name} must be an array of "
+                                 f"{'integers' if kinds_ok == 'iu' else 'numbers'}")
+        if codes.ndim != 1 or indices.shape != codes.shape or points.shape != (len(codes), 2):
+            raise ValueError(f"route codes {codes.shape}, indices {indices.shape} and points "
+                             f"{points.shape} must be (w,), (w,) and (w, 2)")
+        if len(codes) and (codes.min() < 0 or codes.max() >= len(kinds)):
+            raise ValueError(f"route codes must be in 0..{len(kinds) - 1}")
+        if not np.isfinite(points).all():
+            raise ValueError(f"route[{int(np.flatnonzero(~np.isfinite(points).all(1))[0])}] "
+                             f"has non-finite coordinates")
+        return cls(codes=table[codes], indices=indices, points=points)
 
     @classmethod
     def from_dict(cls, data) -> Route:

@@ -9,6 +9,7 @@ save is exact.
 
 from __future__ import annotations
 
+import contextvars
 import enum
 import math
 from typing import Any
@@ -18,15 +19,93 @@ import numpy as np
 from .checks import is_number, non_number
 from .errors import FormatError
 
-__all__ = ["to_jsonable", "check_header", "number", "decode_array", "FORMAT_VERSION"]
+__all__ = ["to_jsonable", "check_header", "number", "decode_array", "FORMAT_VERSION",
+           "ArraySink", "ARRAY_KEY", "SIDECAR_MIN_SIZE", "pack_route", "non_number_in"]
 
 FORMAT_VERSION = 1
+
+ARRAY_KEY = "$array"
+"""In a file with binary arrays, ``{"$array": "a3"}`` stands for the array ``a3`` of its
+``.npz`` (:mod:`tourplan.io` resolves it before ``from_dict`` reads the value)."""
+
+SIDECAR_MIN_SIZE = 64
+"""Arrays of at least this many numbers go to the binary part of a file written with an
+:class:`ArraySink` (smaller ones stay JSON lists in the header)."""
+
+_SINK: contextvars.ContextVar[ArraySink | None] = contextvars.ContextVar("tourplan_array_sink",
+                                                                         default=None)
+
+
+class ArraySink:
+    """While active (``with ArraySink() as sink:``), :func:`to_jsonable` stores every numeric
+    array of at least :data:`SIDECAR_MIN_SIZE` numbers in ``sink.arrays`` and writes
+    ``{"$array": key}`` in its place, so ``to_dict`` builds no Python list of it.
+
+    Attributes
+    ----------
+    arrays
+        ``key -> ndarray``, in the order met.
+    size
+        Numbers stored (the sum of the arrays' sizes).
+    """
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+        self.size = 0
+        self._token: contextvars.Token | None = None
+
+    def add(self, arr: np.ndarray) -> dict:
+        """Store ``arr`` and return the reference that replaces it."""
+        key = f"a{len(self.arrays)}"
+        self.arrays[key] = np.ascontiguousarray(arr)
+        self.size += int(arr.size)
+        return {ARRAY_KEY: key}
+
+    def __enter__(self) -> ArraySink:
+        self._token = _SINK.set(self)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        _SINK.reset(self._token)
+
+
+def _sunk(arr: np.ndarray):
+    """The reference replacing ``arr`` when a sink takes it, else None."""
+    sink = _SINK.get()
+    if sink is None or arr.dtype.kind not in "biuf" or arr.size < SIDECAR_MIN_SIZE:
+        return None
+    return sink.add(arr)
+
+
+def pack_route(kinds: list[str], codes: np.ndarray, indices: np.ndarray,
+               points: np.ndarray) -> dict | None:
+    """A route's waypoints as binary arrays while an :class:`ArraySink` is active
+    (``{"kinds": [...], "codes": ref, "indices": ref, "points": ref}``), else None (the
+    route writes its JSON list); ``kinds`` names the codes."""
+    sink = _SINK.get()
+    if sink is None or len(codes) * 4 < SIDECAR_MIN_SIZE:
+        return None
+    return {"kinds": list(kinds), "codes": sink.add(codes), "indices": sink.add(indices),
+            "points": sink.add(points)}
+
+
+def non_number_in(value: Any) -> str | None:
+    """:func:`tourplan.checks.non_number` for a JSON list or a binary array: where ``value``
+    holds something that is not a number (an array whose dtype is not integer or float,
+    booleans included), or None."""
+    if isinstance(value, np.ndarray):
+        return None if value.dtype.kind in "iuf" else f" (an array of {value.dtype})"
+    return non_number(value)
 
 
 def to_jsonable(obj: Any) -> Any:
     """Convert numpy arrays, scalars, enums, tuples and ``to_dict`` objects into JSON values."""
     if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
+        ref = _sunk(obj)
+        if ref is not None:
+            return ref
+        # a numeric array's tolist() holds Python numbers already: no walk over them
+        return obj.tolist() if obj.dtype.kind in "biuf" else to_jsonable(obj.tolist())
     if isinstance(obj, (np.bool_,)):
         return bool(obj)
     if isinstance(obj, (np.integer,)):
@@ -76,8 +155,19 @@ def number(value: Any, where: str, *, allow_none: bool = False) -> float | None:
 def decode_array(value: Any, *, integer: bool = False) -> np.ndarray:
     """A JSON array of finite numbers (integers only with ``integer``) as a numpy array.
 
+    ``value`` may also be a numpy array (from a file's binary part), checked the same way.
     Raises ValueError saying what is wrong (the caller names the field and the file).
     """
+    if isinstance(value, np.ndarray):
+        kinds = "iu" if integer else "iuf"
+        if value.size and value.dtype.kind not in kinds:
+            raise ValueError("must hold integers" if integer and value.dtype.kind == "f"
+                             else f"must hold numbers only, got {value.dtype}")
+        if value.dtype.kind not in kinds:  # empty of another dtype: as an empty JSON list
+            value = value.astype(float)
+        if value.dtype.kind == "f" and not np.isfinite(value).all():
+            raise ValueError("must hold finite numbers")
+        return value
     if isinstance(value, (str, bool, dict)) or not isinstance(value, list):
         raise ValueError(f"must be an array, got {type(value).__name__}")
     arr = np.array(value)
