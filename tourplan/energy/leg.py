@@ -12,6 +12,12 @@ Two methods compute the same leg lengths:
   through the stations within ``B`` of ``u`` (a compiled min-plus pass), and
   every leg as one vectorised minimum over its last station.  O(k^2 log k +
   m k a) for ``m`` tour points, ``k`` stations, ``a`` stations within ``B``.
+  Beyond :data:`~tourplan.energy.base.DENSE_STATIONS` stations no ``k x k``
+  or ``m x k`` matrix is built: the stations within ``B`` of each leg's ends
+  come from a KD-tree and each leg longer than ``B`` is one A* search on the
+  sparse station graph (:func:`~tourplan.energy.base.sparse_station_graph`),
+  its length summed as the dense path sums it (same lengths, same routes up
+  to ties between equally short paths).
 - ``"leg-astar"``: the paper's method, A* with the Euclidean heuristic on
   ``G_e`` for every leg, by ``networkx.astar_path`` (the reference).
 
@@ -32,8 +38,8 @@ from ..errors import InfeasibleError
 from ..geometry import distance_matrix
 from ..models import LEG
 from ..results import EnergyResult, Status
-from ..route import Kind, Route
-from .base import ENERGY_METHODS, station_graph
+from ..route import Route
+from .base import ENERGY_METHODS, dense_stations, sparse_station_graph, station_graph
 
 __all__ = ["route_legs", "route_legs_astar"]
 
@@ -68,24 +74,26 @@ def _reach(dTC, SP, budget):
 
 
 def _build(inst, points, order, legs_stations, legs_len) -> EnergyResult:
-    """Assemble the route from per-leg station lists."""
-    waypoints = []
-    for t, (a, b) in enumerate(zip(order[:-1], order[1:], strict=True)):
-        if t == 0:
-            waypoints.append(_tour_waypoint(points, a))
-        for c in legs_stations[t]:
-            waypoints.append((Kind.STATION, c, *inst.stations[c]))
-        waypoints.append(_tour_waypoint(points, b))
-    route = Route.from_waypoints(waypoints)
+    """Assemble the route from per-leg station lists (arrays, no per-waypoint objects)."""
+    order = np.asarray(order, dtype=np.intp)
+    n_st = np.fromiter((len(c) for c in legs_stations), np.intp, len(legs_stations))
+    tour_pos = np.arange(len(order)) + np.r_[0, np.cumsum(n_st)]
+    total = len(order) + int(n_st.sum())
+    codes = np.full(total, 2, np.int8)  # stations, but where the tour points go
+    indices = np.empty(total, np.intp)
+    xy = np.empty((total, 2))
+    codes[tour_pos] = np.where(order == 0, 0, 1)
+    indices[tour_pos] = np.maximum(order - 1, 0)
+    xy[tour_pos] = points[order]
+    if n_st.sum():
+        st = np.concatenate([np.asarray(c, np.intp) for c in legs_stations if len(c)])
+        at = np.ones(total, bool)
+        at[tour_pos] = False
+        indices[at] = st
+        xy[at] = inst.stations[st]
+    route = Route(codes=codes, indices=indices, points=xy)
     return EnergyResult(cost=float(np.sum(legs_len)), route=route, legs=legs_len, model=LEG.name,
                         status=Status.FEASIBLE)
-
-
-def _tour_waypoint(points, i):
-    i = int(i)
-    if i == 0:
-        return (Kind.START, 0, *points[0])
-    return (Kind.SERVICE, i - 1, *points[i])
 
 
 def _name(i: int, points) -> str:
@@ -94,7 +102,8 @@ def _name(i: int, points) -> str:
 
 
 def _infeasible_leg(inst, points, u, v, dTC, reach_u) -> InfeasibleError:
-    """An error naming the leg, its coordinates and the nearest stations."""
+    """An error naming the leg, its coordinates and the nearest stations (``dTC`` the
+    point-to-station distances, or a function of a point index giving its nearest)."""
     B = inst.budget
     duv = float(np.hypot(*(points[u] - points[v])))
     parts = [f"cannot route the leg from {_name(u, points)} to {_name(v, points)}: "
@@ -104,7 +113,7 @@ def _infeasible_leg(inst, points, u, v, dTC, reach_u) -> InfeasibleError:
         if inst.k == 0:
             parts.append("and there are no charging stations")
             break
-        d = float(dTC[w].min())
+        d = float(dTC(w) if callable(dTC) else dTC[w].min())
         near[_name(w, points)] = d
         state = "within" if d <= B else "beyond"
         parts.append(f"nearest station to {_name(w, points)} is {d:.6g} away ({state} B)")
@@ -148,6 +157,8 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
         if inst.k == 0:
             t = int(long_legs[0])
             raise _infeasible_leg(inst, points, U[t], V[t], np.empty((len(points), 0)), None)
+        if not dense_stations(inst.k):
+            return _route_sparse(inst, points, order, U, V, long_legs, legs_len, B)
         graph = station_graph(inst.stations, B)
         dTC = distance_matrix(points, inst.stations)
         reach, first = _reach(dTC, graph.dist, B)
@@ -161,6 +172,48 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
                 raise _infeasible_leg(inst, points, u, v, dTC, reach[u])
             stations_of[t] = graph.path(int(first[u, b]), int(b))
             legs_len[t] = length
+    return _build(inst, points, order, stations_of, legs_len)
+
+
+def _route_sparse(inst, points, order, U, V, long_legs, legs_len, B) -> EnergyResult:
+    """:func:`route_legs`'s long legs on the sparse station graph: one A* per leg, from the
+    stations within ``B`` of ``u`` to those within ``B`` of ``v``; each length is then
+    summed as the dense path sums it (``d(u, a) + SP(a, b) + d(b, v)``)."""
+    graph = sparse_station_graph(inst.stations, B)
+    ends = np.unique(np.concatenate([U[long_legs], V[long_legs]]))
+    eptr, eidx, edist = graph.near(points[ends])
+    slot = {int(p): t for t, p in enumerate(ends)}
+    su = np.array([slot[int(u)] for u in U[long_legs]], np.int64)
+    sv = np.array([slot[int(v)] for v in V[long_legs]], np.int64)
+
+    def csr(sel):
+        counts = eptr[sel + 1] - eptr[sel]
+        ptr = np.zeros(len(sel) + 1, np.int64)
+        np.cumsum(counts, out=ptr[1:])
+        take = (np.concatenate([np.arange(eptr[t], eptr[t + 1]) for t in sel])
+                if ptr[-1] else np.empty(0, np.int64))
+        return ptr, eidx[take], edist[take]
+
+    sptr, src, src_g = csr(su)
+    tptr, tgt, tgt_w = csr(sv)
+    from .base import _astar_many
+
+    pptr, lengths, paths = _astar_many(graph.indptr, graph.indices, graph.weights, graph.xy,
+                                       sptr, src, src_g, tptr, tgt, tgt_w,
+                                       np.ascontiguousarray(points[V[long_legs]]))
+    stations_of = [[] for _ in range(len(U))]
+    for q, t in enumerate(long_legs):
+        u, v = int(U[t]), int(V[t])
+        if not np.isfinite(lengths[q]):
+            def nearest(w):
+                return graph.tree.query(points[w])[0]
+            raise _infeasible_leg(inst, points, u, v, nearest, None)
+        path = paths[pptr[q]:pptr[q + 1]].tolist()
+        a, b = path[0], path[-1]
+        da = edist[eptr[su[q]]:eptr[su[q] + 1]][eidx[eptr[su[q]]:eptr[su[q] + 1]] == a][0]
+        db = edist[eptr[sv[q]]:eptr[sv[q] + 1]][eidx[eptr[sv[q]]:eptr[sv[q] + 1]] == b][0]
+        legs_len[t] = (da + graph.path_length(path)) + db
+        stations_of[t] = path
     return _build(inst, points, order, stations_of, legs_len)
 
 
