@@ -177,11 +177,9 @@ class SparseStationGraph:
         if self.k == 0 or len(points) == 0:
             return (np.zeros(len(points) + 1, np.int64), np.empty(0, np.int64),
                     np.empty(0))
-        lists = self.tree.query_ball_point(points, r * (1 + _RADIUS_SLACK))
-        counts = np.fromiter((len(x) for x in lists), np.int64, len(lists))
-        owner = np.repeat(np.arange(len(points)), counts)
-        idx = (np.concatenate([np.asarray(x, np.int64) for x in lists]) if counts.sum()
-               else np.empty(0, np.int64))
+        pairs = cKDTree(points).sparse_distance_matrix(self.tree, r * (1 + _RADIUS_SLACK),
+                                                       output_type="ndarray")
+        owner, idx = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
         dist = euclid(points[owner], self.xy[idx])
         keep = dist <= r
         owner, idx, dist = owner[keep], idx[keep], dist[keep]

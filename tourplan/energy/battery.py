@@ -49,7 +49,8 @@ from ..geometry import distance_matrix
 from ..models import BATTERY
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
-from .base import ENERGY_METHODS, StationGraph, station_graph
+from .base import (ENERGY_METHODS, SparseStationGraph, StationGraph, dense_stations,
+                   sparse_station_graph, station_graph)
 
 __all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
 
@@ -95,32 +96,73 @@ class BatteryContext:
         self.nodes = np.ascontiguousarray(BATTERY.charge_nodes(inst), dtype=float)
         self.k = inst.k
         K = len(self.nodes)
-        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol)
-        self.sp = np.ascontiguousarray(self.graph.dist if K else np.zeros((0, 0)))
-        self.to_nodes = (distance_matrix(points, self.nodes) if K
-                         else np.zeros((len(points), 0)))
-        # per point, the charge nodes within U sorted by distance (the only ones a
-        # straight hop can reach), padded with -1
-        near = np.where(self.to_nodes <= self.usable + self.tol, self.to_nodes, np.inf)
-        srt = np.argsort(near, axis=1, kind="stable")
-        cnt = np.isfinite(near).sum(axis=1)
-        width = max(int(cnt.max()) if len(cnt) else 0, 1)
-        idx = np.full((len(points), width), -1, np.int64)
-        dist = np.full((len(points), width), np.inf)
-        if K:
-            idx[:, :min(width, K)] = srt[:, :width]
-            dist[:, :min(width, K)] = np.take_along_axis(near, srt[:, :width], axis=1)
-        idx[~np.isfinite(dist)] = -1
+        self.dense = dense_stations(K)
+        self._sp = self._to_nodes = None
+        if self.dense:
+            self.graph: StationGraph | SparseStationGraph = station_graph(
+                self.nodes, self.usable + self.tol)
+            self._sp = np.ascontiguousarray(self.graph.dist if K else np.zeros((0, 0)))
+            self._to_nodes = (distance_matrix(points, self.nodes) if K
+                              else np.zeros((len(points), 0)))
+            # per point, the charge nodes within U sorted by distance (the only ones a
+            # straight hop can reach), padded with -1
+            near = np.where(self.to_nodes <= self.usable + self.tol, self.to_nodes, np.inf)
+            srt = np.argsort(near, axis=1, kind="stable")
+            cnt = np.isfinite(near).sum(axis=1)
+            width = max(int(cnt.max()) if len(cnt) else 0, 1)
+            idx = np.full((len(points), width), -1, np.int64)
+            dist = np.full((len(points), width), np.inf)
+            if K:
+                idx[:, :min(width, K)] = srt[:, :width]
+                dist[:, :min(width, K)] = np.take_along_axis(near, srt[:, :width], axis=1)
+            idx[~np.isfinite(dist)] = -1
+        else:
+            # beyond DENSE_STATIONS: a KD-tree gives the near nodes, and each order's chain
+            # lengths are searched on the sparse graph (_chain_blocks), no K x K matrix
+            self.graph = sparse_station_graph(self.nodes, self.usable + self.tol)
+            ptr, nidx, ndist = self.graph.near(points, self.usable + self.tol)
+            cnt = np.diff(ptr)
+            width = max(int(cnt.max()) if len(cnt) else 0, 1)
+            idx = np.full((len(points), width), -1, np.int64)
+            dist = np.full((len(points), width), np.inf)
+            col = np.arange(len(nidx)) - np.repeat(ptr[:-1], cnt)
+            row = np.repeat(np.arange(len(points)), cnt)
+            idx[row, col], dist[row, col] = nidx, ndist
         self.near_idx = np.ascontiguousarray(idx)
         self.near_dist = np.ascontiguousarray(dist)
         self.near_cnt = cnt.astype(np.int64)
+
+    @property
+    def sp(self) -> np.ndarray:
+        """``(K, K)`` shortest chain lengths between the charge nodes (computed on first use
+        beyond :data:`~tourplan.energy.base.DENSE_STATIONS`, for the searches that need all
+        pairs)."""
+        if self._sp is None:
+            self._sp = np.ascontiguousarray(station_graph(self.nodes,
+                                                          self.usable + self.tol).dist)
+        return self._sp
+
+    @property
+    def to_nodes(self) -> np.ndarray:
+        """``(m + 1, K)`` distance from every point to every charge node (on first use
+        beyond :data:`~tourplan.energy.base.DENSE_STATIONS`)."""
+        if self._to_nodes is None:
+            self._to_nodes = distance_matrix(self.points, self.nodes)
+        return self._to_nodes
 
     def _run(self, order, reconstruct: bool):
         order = np.asarray(order, dtype=np.int64)
         P = self.points[order]
         legs = np.hypot(*np.diff(P, axis=0).T)
-        return _dp(legs, self.near_idx[order], self.near_dist[order], self.near_cnt[order],
-                   self.sp, self.usable, self.tol, reconstruct)
+        nidx, ncnt = self.near_idx[order], self.near_cnt[order]
+        if self.dense:
+            sp, boff, tb, blk = (self._sp, np.empty(0, np.int64), np.empty(0, np.int64),
+                                 np.empty(0))
+        else:
+            sp = np.zeros((0, 0))
+            boff, tb, blk = _chain_tables(self.graph, nidx, ncnt)
+        return _dp(legs, nidx, self.near_dist[order], ncnt, sp, self.usable, self.tol,
+                   reconstruct, boff, tb, blk)
 
     def cost(self, order) -> float:
         """Length of the best charging plan for the closed ``order``, or ``inf``.
@@ -156,6 +198,146 @@ def battery_cost(ctx: BatteryContext, order) -> float:
     return ctx.cost(order)
 
 
+def _chain_tables(graph: SparseStationGraph, nidx: np.ndarray, ncnt: np.ndarray):
+    """The chain lengths an order's DP asks for, without a ``K x K`` matrix: for each node
+    ``a`` near some position ``i``, ``SP(a, b)`` to every node ``b`` near position ``i + 1``
+    (one Dijkstra from ``a`` on the sparse graph, stopped once those ``b`` are settled),
+    as a CSR table ``(tptr, tb, td)`` sorted by ``b`` (inf for ``b`` in another component)."""
+    return _settle(graph.indptr, graph.indices, graph.weights, graph.k, nidx, ncnt)
+
+
+@numba.njit(cache=True)
+def _settle(indptr, indices, weights, k, nidx, ncnt):
+    L = len(ncnt) - 1
+    # the positions i < L whose near nodes hold a, per node a (CSR)
+    cnt = np.zeros(k + 1, np.int64)
+    for i in range(L):
+        for p in range(ncnt[i]):
+            cnt[nidx[i, p] + 1] += 1
+    pptr = np.cumsum(cnt)
+    fill = pptr[:-1].copy()
+    pos = np.empty(pptr[-1], np.int64)
+    for i in range(L):
+        for p in range(ncnt[i]):
+            a = nidx[i, p]
+            pos[fill[a]] = i
+            fill[a] += 1
+    tptr = np.zeros(k + 1, np.int64)
+    tb = np.empty(1024, np.int64)
+    td = np.empty(1024)
+    g = np.full(k, np.inf)
+    done = np.zeros(k, np.bool_)
+    want = np.zeros(k, np.bool_)
+    touched = np.empty(k, np.int64)
+    tl = np.empty(k, np.int64)
+    hf = np.empty(len(indices) + 16)
+    hn = np.empty(len(indices) + 16, np.int64)
+    for a in range(k):
+        nb = 0
+        for t in range(pptr[a], pptr[a + 1]):
+            i = pos[t]
+            for j in range(ncnt[i + 1]):
+                b = nidx[i + 1, j]
+                if not want[b]:
+                    want[b] = True
+                    tl[nb] = b
+                    nb += 1
+        need = nb
+        if nb:
+            nt = 1
+            touched[0] = a
+            g[a] = 0.0
+            size = 1
+            hf[0] = 0.0
+            hn[0] = a
+            while size > 0 and need > 0:
+                x = hn[0]
+                size -= 1
+                lf = hf[size]
+                ln = hn[size]
+                q = 0
+                while True:
+                    c = 2 * q + 1
+                    if c >= size:
+                        break
+                    if c + 1 < size and hf[c + 1] < hf[c]:
+                        c += 1
+                    if hf[c] >= lf:
+                        break
+                    hf[q] = hf[c]
+                    hn[q] = hn[c]
+                    q = c
+                if size > 0:
+                    hf[q] = lf
+                    hn[q] = ln
+                if done[x]:
+                    continue
+                done[x] = True
+                if want[x]:
+                    need -= 1
+                gx = g[x]
+                for e in range(indptr[x], indptr[x + 1]):
+                    y = indices[e]
+                    if done[y]:
+                        continue
+                    val = gx + weights[e]
+                    if val < g[y]:
+                        if g[y] == np.inf:
+                            touched[nt] = y
+                            nt += 1
+                        g[y] = val
+                        if size >= len(hf):
+                            hf2 = np.empty(2 * len(hf))
+                            hn2 = np.empty(2 * len(hf), np.int64)
+                            hf2[:size] = hf[:size]
+                            hn2[:size] = hn[:size]
+                            hf = hf2
+                            hn = hn2
+                        q = size
+                        size += 1
+                        while q > 0 and hf[(q - 1) // 2] > val:
+                            hf[q] = hf[(q - 1) // 2]
+                            hn[q] = hn[(q - 1) // 2]
+                            q = (q - 1) // 2
+                        hf[q] = val
+                        hn[q] = y
+            srt = np.sort(tl[:nb])
+            at = tptr[a]
+            if at + nb > len(tb):
+                grow = max(2 * len(tb), at + nb)
+                tb2 = np.empty(grow, np.int64)
+                td2 = np.empty(grow)
+                tb2[:at] = tb[:at]
+                td2[:at] = td[:at]
+                tb = tb2
+                td = td2
+            for t in range(nb):
+                b = srt[t]
+                tb[at + t] = b
+                td[at + t] = g[b] if done[b] else np.inf
+                want[b] = False
+            for t in range(nt):
+                y = touched[t]
+                g[y] = np.inf
+                done[y] = False
+        tptr[a + 1] = tptr[a] + nb
+    return tptr, tb[:tptr[k]].copy(), td[:tptr[k]].copy()
+
+
+@numba.njit(cache=True)
+def _chain(tptr, tb, td, a, b):
+    """``SP(a, b)`` from the table of :func:`_chain_tables` (binary search in ``a``'s row)."""
+    lo = tptr[a]
+    hi = tptr[a + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tb[mid] < b:
+            lo = mid + 1
+        else:
+            hi = mid
+    return td[lo]
+
+
 @numba.njit(cache=True)
 def _prune(cc, ee, pp, aa, bb, n):
     """Pareto front (less cost, more charge) of n candidate labels, by charge ascending."""
@@ -186,7 +368,9 @@ def _prune(cc, ee, pp, aa, bb, n):
 
 
 @numba.njit(cache=True)
-def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
+def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct, tptr, tb, td):
+    # chain lengths from sp[a, b], or (sparse) from the order's table (_chain_tables)
+    sparse = len(tptr) > 0
     L = len(legs)
     cap = 64
     lc = np.empty(cap)
@@ -242,7 +426,10 @@ def _dp(legs, nidx, ndist, ncnt, sp, U, tol, reconstruct):
                     a = nidx[i, p]
                     da = ndist[i, p]
                     for j in range(nv):
-                        val = da + sp[a, nidx[i + 1, j]]
+                        if sparse:
+                            val = da + _chain(tptr, tb, td, a, nidx[i + 1, j])
+                        else:
+                            val = da + sp[a, nidx[i + 1, j]]
                         if val < M[j]:
                             M[j] = val
                             Marg[j] = a
