@@ -652,6 +652,10 @@ def cmd_plan(args) -> int:
     print_plan(p)
     write(p, args.out)
     write_plot(lambda plot: plot.plot_plan(p), args.plot)
+    from .progress import elapsed
+
+    print(f"wall time of the command: {elapsed():.2f} s (reading, planning, checking and "
+          f"writing; the table's total is the planning alone)")
     return EXIT_OK
 
 
@@ -854,6 +858,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="energy model (of --mode exact, or the energy method's)")
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
+    pl.add_argument("--quiet", "-q", action="store_true",
+                    help="no progress lines on stderr (written only when it is a terminal)")
     _solver_args(pl, "cover", "tour", "energy")
     pl.set_defaults(func=cmd_plan)
 
@@ -928,6 +934,10 @@ def _run(argv) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help, --version, usage errors (argparse printed them)
         return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    from . import progress
+
+    # progress lines on stderr when it is a terminal, never with --quiet; the clock starts now
+    progress.configure(enabled=False if getattr(args, "quiet", False) else None)
     try:
         code = args.func(args)
         return EXIT_OK if code is None else code

@@ -45,6 +45,7 @@ from .checks import booleans_among_numbers
 from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
+from .progress import step
 from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
 from .serial import ARRAY_KEY, FORMAT_VERSION, ArraySink, check_header, number, to_jsonable
@@ -102,7 +103,11 @@ def save(obj, path: str | os.PathLike, *, binary: bool | None = None) -> Path:
     True or False decides instead); a path ending in ``.npz`` is always one binary
     file (the header inside).  See the module's "Large files".
     """
-    path = Path(path)
+    with step(f"saving {path}"):
+        return _save(obj, Path(path), binary)
+
+
+def _save(obj, path: Path, binary: bool | None) -> Path:
     if not hasattr(obj, "to_dict"):
         raise TypeError(f"cannot save a {type(obj).__name__}; expected an Instance, a Plan or "
                         f"a result")
@@ -245,6 +250,12 @@ def load(path: str | os.PathLike):
     path = Path(path)
     if _is_route_csv(path):
         return read_route_csv(path)
+    with step(f"loading {path}"):
+        return _load(path)
+
+
+def _load(path: Path):
+    """:func:`load` of a tourplan JSON or npz file."""
     if _is_zip(path):
         data = _read_container(path)
     else:

@@ -15,6 +15,7 @@ from .flights import split_flights
 from .instance import Instance
 from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
+from .progress import step
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
@@ -282,6 +283,14 @@ class Plan:
         return plan
 
 
+def _stage_line(name: str, method, inst: Instance, state: State) -> str:
+    """What a stage's progress line says: ``"tour: local-search on 60842 locations"``."""
+    label = method if isinstance(method, str) else getattr(method, "__name__", "a callable")
+    if state.locations is None:
+        return f"{name}: {label} on {inst.n} POIs"
+    return f"{name}: {label} on {len(state.locations)} locations"
+
+
 def _field(state: dict, name: str, integer: bool = False) -> np.ndarray:
     try:
         return decode_array(state[name], integer=integer)
@@ -440,7 +449,8 @@ def plan(
             if deadline is not None and own is not None and not isinstance(own, Deadline):
                 # a stage's own limit starts now and never runs past the call's deadline
                 options = {**options, "time_limit": deadline.child(own)}
-            res, state = run_stage(name, inst, state, method, options)
+            with step(_stage_line(name, method, inst, state)):
+                res, state = run_stage(name, inst, state, method, options)
             results[name] = res
             runtimes[name] = res.runtime
     runtimes["total"] = total.elapsed

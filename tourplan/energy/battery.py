@@ -49,8 +49,14 @@ from ..geometry import distance_matrix
 from ..models import BATTERY
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
-from .base import (ENERGY_METHODS, SparseStationGraph, StationGraph, dense_stations,
-                   sparse_station_graph, station_graph)
+from .base import (
+    ENERGY_METHODS,
+    SparseStationGraph,
+    StationGraph,
+    dense_stations,
+    sparse_station_graph,
+    station_graph,
+)
 
 __all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
 
