@@ -14,8 +14,8 @@ Floats are written with Python's shortest round-trip representation, so
 Large files
 -----------
 An object whose arrays hold :data:`BINARY_THRESHOLD` numbers or more (a site
-of about 100,000 POIs) is saved as a small JSON header beside a binary
-sidecar: ``plan.json`` holds every field but the arrays, each written
+of about 10,000 POIs: its JSON takes a second to write) is saved as a small
+JSON header beside a binary sidecar: ``plan.json`` holds every field but the arrays, each written
 ``{"$array": "a3"}``, and a ``"$arrays"`` entry naming ``plan.json.npz``, the
 numpy archive holding them (``numpy.savez``, uncompressed, read with
 ``allow_pickle=False``) and a random token both files carry, so a sidecar of
@@ -76,8 +76,8 @@ FORMATS = {
 """What :func:`load` reads, by the file's ``"format"``: every type :func:`save` writes."""
 
 
-BINARY_THRESHOLD = 200_000
-"""Objects whose arrays hold at least this many numbers (100,000 points) are saved as a JSON
+BINARY_THRESHOLD = 50_000
+"""Objects whose arrays hold at least this many numbers (25,000 points) are saved as a JSON
 header and a binary sidecar ``<file>.npz`` (see the module's "Large files"); below it, plain
 JSON.  ``save(..., binary=True/False)`` decides instead."""
 
