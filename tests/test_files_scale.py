@@ -227,3 +227,32 @@ def test_sparse_graph_paths_match_all_pairs(force_sparse):
         else:
             with pytest.raises(ValueError, match="not connected"):
                 sparse.path(a, b)
+
+
+# --------------------------------------------------------------------------- streamed exports
+@settings(max_examples=30, deadline=None)
+@given(st.dictionaries(st.sampled_from(["type", "name", "n"]),
+                       st.one_of(st.integers(), st.text(max_size=5)), max_size=3),
+       st.lists(st.dictionaries(st.text(max_size=3),
+                                st.one_of(st.floats(allow_nan=False, allow_infinity=False),
+                                          st.lists(st.integers(), max_size=3)),
+                                max_size=3), max_size=4))
+def test_json_chunks_write_the_same_text_as_json_dumps(head, items):
+    from tourplan.serial import json_chunks
+
+    text = "".join(json_chunks(head, "features", iter(items)))
+    assert text == json.dumps({**head, "features": items}, indent=1, allow_nan=False) + "\n"
+
+
+def test_route_exports_are_streamed_and_unchanged(small_plan, tmp_path, monkeypatch):
+    monkeypatch.setattr(tio, "CSV_BATCH", 50)
+    rows = tio.route_rows(small_plan)
+    csv_pieces = list(tio.route_chunks(small_plan, "csv"))
+    assert len(csv_pieces) == -(-len(rows) // 50) > 1
+    geo_pieces = list(tio.route_chunks(small_plan, "geojson"))
+    assert len(geo_pieces) == len(rows) + 3  # head, the line, one per waypoint, the tail
+    data = json.loads("".join(geo_pieces))
+    assert len(data["features"]) == len(rows) + 1
+    path = tio.export_route(small_plan, tmp_path / "r.csv")
+    assert path.read_bytes() == "".join(csv_pieces).encode()
+    assert tp.load(path).to_dict() == small_plan.route.to_dict()

@@ -48,7 +48,15 @@ from .plan import PLAN_FORMAT, Plan
 from .progress import step
 from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
-from .serial import ARRAY_KEY, FORMAT_VERSION, ArraySink, check_header, number, to_jsonable
+from .serial import (
+    ARRAY_KEY,
+    FORMAT_VERSION,
+    ArraySink,
+    check_header,
+    json_chunks,
+    number,
+    to_jsonable,
+)
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_from_dict",
@@ -554,35 +562,55 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
     :func:`tourplan.mission.export`.
     """
     path = Path(path)
+    chunks = route_chunks(plan, fmt)  # an unknown fmt fails before the file is opened
     with path.open("w", newline="") as fh:
-        fh.write(route_text(plan, fmt))
+        fh.writelines(chunks)
     return path
 
 
 def route_text(plan, fmt: str = "csv") -> str:
     """The text :func:`export_route` writes (``fmt`` ``"csv"`` or planar ``"geojson"``)."""
+    return "".join(route_chunks(plan, fmt))
+
+
+CSV_BATCH = 10_000
+"""Rows per piece of a streamed CSV."""
+
+
+def route_chunks(plan, fmt: str = "csv"):
+    """:func:`route_text` in pieces (rows in batches of :data:`CSV_BATCH`, GeoJSON feature by
+    feature), for writing a large route without building its whole text."""
+    if fmt not in ("csv", "geojson"):
+        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
     rows = route_rows(plan)
-    header = tuple(ROUTE_CSV_HEADER.split(","))
-    if fmt == "csv":
+    return _csv_chunks(rows) if fmt == "csv" else _geojson_chunks(plan, rows)
+
+
+def _csv_chunks(rows):
+    for at in range(0, max(len(rows), 1), CSV_BATCH):
         fh = io.StringIO()
         w = csv.writer(fh)
-        w.writerow(header)
-        for r in rows:
+        if at == 0:
+            w.writerow(tuple(ROUTE_CSV_HEADER.split(",")))
+        for r in rows[at:at + CSV_BATCH]:
             w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
                         f"{r[6]:.9g}"])
-        return fh.getvalue()
-    if fmt != "geojson":
-        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
-    feats = [{"type": "Feature", "geometry": {"type": "LineString",
-                                              "coordinates": [[r[3], r[4]] for r in rows]},
-              "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}]
-    for r in rows:
-        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
-                      "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
-                                         travelled=r[5], charge=r[6])})
-    data = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
-            "name": plan.instance.name, "features": feats}
-    return json.dumps(data, indent=1, allow_nan=False) + "\n"
+        yield fh.getvalue()
+
+
+def _geojson_chunks(plan, rows):
+    def features():
+        yield {"type": "Feature", "geometry": {"type": "LineString",
+                                               "coordinates": [[r[3], r[4]] for r in rows]},
+               "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}
+        for r in rows:
+            yield {"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
+                   "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
+                                      travelled=r[5], charge=r[6])}
+
+    head = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
+            "name": plan.instance.name}
+    return json_chunks(head, "features", features())
 
 
 def _route_from_geojson(data, where: str):

@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 
 from .route import Route
+from .serial import json_chunks
 
 __all__ = ["FORMATS", "MissionFormat", "export", "mission_text"]
 
@@ -87,10 +88,10 @@ def _check_options(altitude: float, speed: float) -> None:
 
 
 # --------------------------------------------------------------------------- csv
-def _csv(plan, route: Route | None = None, **_) -> str:
-    from .io import route_text
+def _csv(plan, route: Route | None = None, **_):
+    from .io import route_chunks
 
-    return route_text(plan, "csv")
+    return route_chunks(plan, "csv")  # streamed: batches of rows
 
 
 # --------------------------------------------------------------------------- geojson
@@ -99,38 +100,44 @@ def _point(lon, lat, **props) -> dict:
             "properties": props}
 
 
-def _geojson(plan, route: Route | None = None, **_) -> str:
+def _geojson(plan, route: Route | None = None, **_):
     inst = plan.instance
     if inst.crs is None:
-        from .io import route_text
+        from .io import route_chunks
 
-        return route_text(plan, "geojson")
-    feats = []
-    for i, (lon, lat) in enumerate(_lonlat(plan, inst.pois, "geojson").tolist()):
-        props = {"what": "poi", "index": i}
-        if inst.poi_ids is not None:
-            props["id"] = inst.poi_ids[i]
-        feats.append(_point(lon, lat, **props))
-    for j, (lon, lat) in enumerate(_lonlat(plan, plan.locations, "geojson").tolist()):
-        feats.append(_point(lon, lat, what="service", index=j))
-    for k, (lon, lat) in enumerate(_lonlat(plan, inst.stations, "geojson").tolist()):
-        feats.append(_point(lon, lat, what="station", index=k))
-    lon, lat = _lonlat(plan, inst.start, "geojson")[0].tolist()
-    feats.append(_point(lon, lat, what="start", charges=bool(inst.depot_charges)))
-    for k, f in enumerate(plan.flights(), start=1):
-        coords = _lonlat(plan, f.waypoints.points, "geojson").tolist()
-        feats.append({"type": "Feature",
-                      "geometry": {"type": "LineString", "coordinates": coords},
-                      "properties": {"what": "flight", "flight": k, "length": f.length,
-                                     "energy": f.energy, "charge_left": f.charge_left,
-                                     "from": f.from_kind.value, "to": f.to_kind.value,
-                                     "services": f.services.tolist()}})
-    data = {"type": "FeatureCollection", "name": inst.name, "source_crs": inst.crs,
-            "length": plan.length, "features": feats}
-    return json.dumps(data, indent=1, allow_nan=False) + "\n"
+        return route_chunks(plan, "geojson")
+    # every projection now (errors before a byte is written), the features one by one
+    pois = _lonlat(plan, inst.pois, "geojson").tolist()
+    locations = _lonlat(plan, plan.locations, "geojson").tolist()
+    stations = _lonlat(plan, inst.stations, "geojson").tolist()
+    start = _lonlat(plan, inst.start, "geojson")[0].tolist()
+    flights = [(f, _lonlat(plan, f.waypoints.points, "geojson").tolist())
+               for f in plan.flights()]
+
+    def features():
+        for i, (lon, lat) in enumerate(pois):
+            props = {"what": "poi", "index": i}
+            if inst.poi_ids is not None:
+                props["id"] = inst.poi_ids[i]
+            yield _point(lon, lat, **props)
+        for j, (lon, lat) in enumerate(locations):
+            yield _point(lon, lat, what="service", index=j)
+        for k, (lon, lat) in enumerate(stations):
+            yield _point(lon, lat, what="station", index=k)
+        yield _point(*start, what="start", charges=bool(inst.depot_charges))
+        for k, (f, coords) in enumerate(flights, start=1):
+            yield {"type": "Feature",
+                   "geometry": {"type": "LineString", "coordinates": coords},
+                   "properties": {"what": "flight", "flight": k, "length": f.length,
+                                  "energy": f.energy, "charge_left": f.charge_left,
+                                  "from": f.from_kind.value, "to": f.to_kind.value,
+                                  "services": f.services.tolist()}}
+
+    head = {"type": "FeatureCollection", "name": inst.name, "source_crs": inst.crs,
+            "length": plan.length}
+    return json_chunks(head, "features", features())
 
 
-# --------------------------------------------------------------------------- kml
 def _kml(plan, route: Route | None = None, *, altitude: float = 30.0, speed: float = 5.0,
          **_) -> str:
     _check_options(altitude, speed)
@@ -244,6 +251,13 @@ def format_of(path: str | os.PathLike | None, format: str | None = None) -> str:
 
 def mission_text(plan, format: str, route: Route | None = None, **options) -> str:
     """The text of ``plan`` (or of its sub-route ``route``) in ``format``."""
+    chunks = mission_chunks(plan, format, route, **options)
+    return chunks if isinstance(chunks, str) else "".join(chunks)
+
+
+def mission_chunks(plan, format: str, route: Route | None = None, **options):
+    """:func:`mission_text` as a string or an iterator of pieces (CSV and GeoJSON are
+    streamed: rows in batches, features one by one)."""
     fmt = FORMATS[format_of(None, format)]
     if fmt.lonlat:
         _lonlat(plan, np.empty((0, 2)), fmt.name)
@@ -304,13 +318,15 @@ def export(plan, path: str | os.PathLike, format: str | None = None, *,
                 fh.write(mission_text(plan, name, route=f.waypoints, **opts))
             out.append(p)
         return out
-    text = mission_text(plan, name, **opts)
+    chunks = mission_chunks(plan, name, **opts)
+    if isinstance(chunks, str):
+        chunks = [chunks]
     if str(path) == "-":
-        sys.stdout.write(text)
+        sys.stdout.writelines(chunks)
         sys.stdout.flush()
         return []
     p = Path(path)
     with p.open("w", newline="") as fh:
-        fh.write(text)
+        fh.writelines(chunks)
     return [p]
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextvars
 import enum
+import json
 import math
+from collections.abc import Iterable, Iterator
 from typing import Any
 
 import numpy as np
@@ -20,7 +22,8 @@ from .checks import is_number, non_number
 from .errors import FormatError
 
 __all__ = ["to_jsonable", "check_header", "number", "decode_array", "FORMAT_VERSION",
-           "ArraySink", "ARRAY_KEY", "SIDECAR_MIN_SIZE", "pack_route", "non_number_in"]
+           "ArraySink", "ARRAY_KEY", "SIDECAR_MIN_SIZE", "pack_route", "non_number_in",
+           "json_chunks"]
 
 FORMAT_VERSION = 1
 
@@ -181,3 +184,19 @@ def decode_array(value: Any, *, integer: bool = False) -> np.ndarray:
         # numpy reads [0, true, 2] as [0, 1, 2]: a boolean among numbers is a corruption
         raise ValueError(f"must hold numbers only, got {bad}")
     return arr
+
+
+def json_chunks(head: dict, key: str, items: Iterable) -> Iterator[str]:
+    """``json.dumps({**head, key: list(items)}, indent=1, allow_nan=False) + "\\n"`` in
+    pieces, one per item, so a GeoJSON of a million features is written feature by
+    feature (byte for byte the same text; ``key`` comes last, as in the dict)."""
+    if key in head:
+        raise ValueError(f"json_chunks: {key!r} is both in head and the streamed key")
+    text = json.dumps({**head, key: []}, indent=1, allow_nan=False)
+    yield text[:-len("[]\n}")]
+    first = True
+    for item in items:
+        body = json.dumps(item, indent=1, allow_nan=False).replace("\n", "\n  ")
+        yield ("[\n  " if first else ",\n  ") + body
+        first = False
+    yield ("[]" if first else "\n ]") + "\n}\n"
