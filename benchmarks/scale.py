@@ -8,8 +8,10 @@ stations 7 % of the area, ``B = 5 sqrt(2) = 7.07``, ``r = 1``), for each ``n``:
 1. **per stage**, each in its own subprocess (so ``ru_maxrss`` is that stage's
    peak; tracemalloc is too slow at this size): cover (fastcover+), tour
    (local-search), energy (leg), save and load of the plan.  A stage that fails
-   (today the tour stage at 10^5 locations: its dense matrix) is reported with
-   its error and the later stages are skipped;
+   is reported with its error and the later stages are skipped, except the tour
+   (today it fails at 10^5 locations: every tour method starts from a dense
+   matrix, issue 19 item 1): then a stand-in order (boustrophedon strips, printed
+   as such, not a tour method) lets the energy, save and load stages be measured;
 2. **the CLI** as the issue writes it, ``tourplan plan FILE --cover fastcover+
    --tour local-search --energy leg --out plan.json``, the instance file read
    and the plan file written included: wall time and peak memory of the child
@@ -84,6 +86,24 @@ def worker(stage: str, workdir: Path, method: str) -> None:
         else:
             tp.save(res, workdir / f"{stage}.json")
         extra = {"cost": res.cost, "size": len(new.locations)}
+    elif stage == "standin":
+        # a stand-in order (boustrophedon strips of height 3 r), only so that the energy, save
+        # and load stages can be measured while no tour method runs at this size
+        from tourplan.results import TourResult
+
+        with np.load(state_file) as z:
+            st = State(**{k: z[k] for k in z.files})
+        t0 = time.perf_counter()
+        pts = np.vstack([inst.start, st.locations])
+        lo = pts.min(axis=0)
+        strip = np.floor((pts[1:, 1] - lo[1]) / (3 * inst.radius)).astype(np.int64)
+        key = np.where(strip % 2 == 0, pts[1:, 0], -pts[1:, 0])
+        order = np.r_[0, np.lexsort((key, strip)) + 1, 0]
+        cost = float(np.hypot(*np.diff(pts[order], axis=0).T).sum())
+        seconds = time.perf_counter() - t0
+        np.savez(state_file, locations=st.locations, assignment=st.assignment, order=order)
+        tp.save(TourResult(cost=cost, order=order, method="stand-in"), workdir / "tour.json")
+        extra = {"cost": cost, "size": len(st.locations)}
     elif stage == "save":
         plan = tp.load(workdir / "staged.json")
         t0 = time.perf_counter()
@@ -127,7 +147,16 @@ def stages(n: int, seed: int, workdir: Path, methods: dict) -> list[tuple]:
         if r["code"] != 0:
             err = (r["stderr"].strip().splitlines() or ["?"])[-1]
             rows.append((stage, methods.get(stage, ""), None, None, f"FAILED: {err[:90]}"))
-            break
+            if stage != "tour":
+                break
+            # measure the later stages on a stand-in order (not a tour method's)
+            r = run_child([sys.executable, __file__, "--worker", "standin", str(workdir), ""])
+            if r["code"] != 0:
+                break
+            info = json.loads(r["stdout"].strip().splitlines()[-1])
+            rows.append(("tour", "stand-in: strips", info["seconds"], info["rss"],
+                         f"cost {info['cost']:.6g} (NOT a tour method: for the later stages)"))
+            continue
         info = json.loads(r["stdout"].strip().splitlines()[-1])
         what = ", ".join(f"{k} {v:.6g}" if isinstance(v, float) else f"{k} {v}"
                          for k, v in info.items() if k not in ("seconds", "rss"))
