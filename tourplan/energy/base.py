@@ -166,8 +166,9 @@ class SparseStationGraph:
         """Number of stations."""
         return len(self.xy)
 
-    def near(self, points: np.ndarray, radius: float | None = None):
-        """Stations within ``radius`` (default the budget) of each point, nearest first.
+    def near(self, points: np.ndarray, radius: float | None = None, ordered: bool = True):
+        """Stations within ``radius`` (default the budget) of each point, nearest first
+        (ties by index; in no particular order when not ``ordered``).
 
         Returns ``(indptr, idx, dist)``: the stations of point ``i`` are
         ``idx[indptr[i]:indptr[i + 1]]`` at distances ``dist[...]`` (:func:`euclid`).
@@ -183,7 +184,8 @@ class SparseStationGraph:
         dist = euclid(points[owner], self.xy[idx])
         keep = dist <= r
         owner, idx, dist = owner[keep], idx[keep], dist[keep]
-        srt = np.lexsort((idx, dist, owner))  # per point, nearest first (ties by index)
+        srt = (np.lexsort((idx, dist, owner)) if ordered  # nearest first, ties by index
+               else np.argsort(owner, kind="stable"))
         owner, idx, dist = owner[srt], idx[srt], dist[srt]
         indptr = np.zeros(len(points) + 1, np.int64)
         np.cumsum(np.bincount(owner, minlength=len(points)), out=indptr[1:])
@@ -240,7 +242,7 @@ def sparse_station_graph(stations: np.ndarray, budget: float) -> SparseStationGr
     rows = np.concatenate([pairs[:, 0], pairs[:, 1]]).astype(np.int64)
     cols = np.concatenate([pairs[:, 1], pairs[:, 0]]).astype(np.int64)
     ww = np.concatenate([w, w])
-    srt = np.lexsort((cols, rows))
+    srt = np.argsort(rows * max(k, 1) + cols)  # by station, then neighbour (unique keys)
     indptr = np.zeros(k + 1, np.int64)
     np.cumsum(np.bincount(rows, minlength=k), out=indptr[1:])
     return SparseStationGraph(xy, float(budget), tree, indptr, np.ascontiguousarray(cols[srt]),
@@ -256,8 +258,9 @@ overestimate, so every search is exact."""
 def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w, goals):
     """One A* per query ``q``: from the stations ``src[sptr[q]:sptr[q+1]]`` (entered at cost
     ``src_g``) to a target entered from ``tgt[...]`` at cost ``tgt_w``; the heuristic is the
-    distance to ``goals[q]``.  Returns per query its length (inf when unreachable) and the
-    stations of its path (CSR: ``pptr``, ``path``)."""
+    distance to ``goals[q]``.  Returns per query its length (inf when unreachable; summed as
+    scipy's Dijkstra sums it: the entry cost, the hops from the first station, the exit
+    cost) and the stations of its path (CSR: ``pptr``, ``path``)."""
     k = len(xy)
     nq = len(sptr) - 1
     g = np.full(k, np.inf)
@@ -365,7 +368,6 @@ def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w
                         pos = (pos - 1) // 2
                     hf[pos] = f2
                     hn[pos] = y
-        lengths[q] = best
         cnt = 0
         x = best_end
         while x >= 0:
@@ -381,6 +383,19 @@ def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w
             out[at + t] = x
             x = pred[x]
         pptr[q + 1] = at + cnt
+        if best_end >= 0:
+            # the length as the dense path sums it: d(s, a) + (hops summed from a) + d(b, t)
+            a = out[at]
+            da = np.inf
+            for i in range(sptr[q], sptr[q + 1]):
+                if src[i] == a and src_g[i] < da:
+                    da = src_g[i]
+            hops = 0.0
+            for t in range(at, at + cnt - 1):
+                dx = xy[out[t + 1], 0] - xy[out[t], 0]
+                dy = xy[out[t + 1], 1] - xy[out[t], 1]
+                hops += max(np.sqrt(dx * dx + dy * dy), 2.2250738585072014e-308)
+            lengths[q] = (da + hops) + tw[best_end]
         for i in range(nt):
             y = touched[i]
             g[y] = np.inf

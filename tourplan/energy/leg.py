@@ -177,42 +177,37 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
 
 def _route_sparse(inst, points, order, U, V, long_legs, legs_len, B) -> EnergyResult:
     """:func:`route_legs`'s long legs on the sparse station graph: one A* per leg, from the
-    stations within ``B`` of ``u`` to those within ``B`` of ``v``; each length is then
-    summed as the dense path sums it (``d(u, a) + SP(a, b) + d(b, v)``)."""
+    stations within ``B`` of ``u`` to those within ``B`` of ``v``, each length summed as the
+    dense path sums it (``d(u, a) + SP(a, b) + d(b, v)``)."""
+    from .base import _astar_many
+
     graph = sparse_station_graph(inst.stations, B)
-    ends = np.unique(np.concatenate([U[long_legs], V[long_legs]]))
-    eptr, eidx, edist = graph.near(points[ends])
-    slot = {int(p): t for t, p in enumerate(ends)}
-    su = np.array([slot[int(u)] for u in U[long_legs]], np.int64)
-    sv = np.array([slot[int(v)] for v in V[long_legs]], np.int64)
+    ends, slot = np.unique(np.concatenate([U[long_legs], V[long_legs]]), return_inverse=True)
+    eptr, eidx, edist = graph.near(points[ends], ordered=False)
+    su, sv = slot[:len(long_legs)], slot[len(long_legs):]
 
     def csr(sel):
         counts = eptr[sel + 1] - eptr[sel]
         ptr = np.zeros(len(sel) + 1, np.int64)
         np.cumsum(counts, out=ptr[1:])
-        take = (np.concatenate([np.arange(eptr[t], eptr[t + 1]) for t in sel])
-                if ptr[-1] else np.empty(0, np.int64))
+        take = np.repeat(eptr[sel] - ptr[:-1], counts) + np.arange(ptr[-1])
         return ptr, eidx[take], edist[take]
 
     sptr, src, src_g = csr(su)
     tptr, tgt, tgt_w = csr(sv)
-    from .base import _astar_many
-
     pptr, lengths, paths = _astar_many(graph.indptr, graph.indices, graph.weights, graph.xy,
                                        sptr, src, src_g, tptr, tgt, tgt_w,
                                        np.ascontiguousarray(points[V[long_legs]]))
-    stations_of = [[] for _ in range(len(U))]
-    for q, t in enumerate(long_legs):
-        u, v = int(U[t]), int(V[t])
-        if not np.isfinite(lengths[q]):
-            def nearest(w):
-                return graph.tree.query(points[w])[0]
-            raise _infeasible_leg(inst, points, u, v, nearest, None)
-        path = paths[pptr[q]:pptr[q + 1]].tolist()
-        a, b = path[0], path[-1]
-        da = edist[eptr[su[q]]:eptr[su[q] + 1]][eidx[eptr[su[q]]:eptr[su[q] + 1]] == a][0]
-        db = edist[eptr[sv[q]]:eptr[sv[q] + 1]][eidx[eptr[sv[q]]:eptr[sv[q] + 1]] == b][0]
-        legs_len[t] = (da + graph.path_length(path)) + db
+    bad = np.flatnonzero(~np.isfinite(lengths))
+    if len(bad):
+        t = long_legs[bad[0]]
+
+        def nearest(w):
+            return graph.tree.query(points[w])[0]
+        raise _infeasible_leg(inst, points, int(U[t]), int(V[t]), nearest, None)
+    legs_len[long_legs] = lengths
+    stations_of = [()] * len(U)
+    for t, path in zip(long_legs.tolist(), np.split(paths, pptr[1:-1]), strict=True):
         stations_of[t] = path
     return _build(inst, points, order, stations_of, legs_len)
 
