@@ -151,7 +151,7 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     U, V = order[:-1], order[1:]
     direct = np.hypot(*(points[U] - points[V]).T)
     long_legs = np.flatnonzero(direct > B)
-    stations_of = [[] for _ in range(len(U))]
+    stations_of = [()] * len(U)  # replaced per long leg (an empty tuple is shared safely)
     legs_len = direct.copy()
     if len(long_legs):
         if inst.k == 0:
