@@ -187,7 +187,21 @@ def check_radius(value, n: int | None, name: str = "radius") -> float | np.ndarr
         raise ValueError(f"{name} has {len(arr)} radii for {n} POIs")
     if len(arr) == 0:
         raise ValueError(f"{name} is empty")
-    out = np.array([check_length(v, f"{name}[{i}]") for i, v in enumerate(arr)], dtype=float)
+    if isinstance(value, np.ndarray) and value.dtype.kind in "iuf":
+        out = value.astype(float)
+    else:
+        bad = next((i for i, v in enumerate(arr)
+                    if isinstance(v, (bool, np.bool_, str, bytes)) or np.ndim(v) != 0), None)
+        if bad is not None:
+            check_length(arr[bad], f"{name}[{bad}]")  # raises, naming the entry
+        try:
+            out = np.array(arr, dtype=float)
+        except (TypeError, ValueError):
+            out = np.array([check_length(v, f"{name}[{i}]") for i, v in enumerate(arr)])
+    wrong = ~((out >= MIN_LENGTH) & (out <= MAX_COORD))  # NaN, inf, <= 0, out of range
+    if wrong.any():
+        i = int(np.flatnonzero(wrong)[0])
+        check_length(arr[i], f"{name}[{i}]")  # raises, naming the entry
     if (out == out[0]).all():
         return float(out[0])
     out.setflags(write=False)

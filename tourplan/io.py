@@ -10,6 +10,20 @@ serialises itself (``to_dict`` / ``from_dict``); this module only dispatches
 on the format, so serialisation flows one way (io -> plan -> results).
 Floats are written with Python's shortest round-trip representation, so
 ``load(save(x))`` is exact.
+
+Large files
+-----------
+An object whose arrays hold :data:`BINARY_THRESHOLD` numbers or more (a site
+of about 10,000 POIs: its JSON takes a second to write) is saved as a small
+JSON header beside a binary sidecar: ``plan.json`` holds every field but the arrays, each written
+``{"$array": "a3"}``, and a ``"$arrays"`` entry naming ``plan.json.npz``, the
+numpy archive holding them (``numpy.savez``, uncompressed, read with
+``allow_pickle=False``) and a random token both files carry, so a sidecar of
+another save is refused.  A path ending in ``.npz`` is one binary file: the
+same archive with the JSON header as its member ``__header__``.  Smaller
+objects are written as plain JSON, byte for byte as before.  :func:`load`
+reads all three, by the file's content, and checks the arrays as it checks
+JSON lists (dtype integer or float, finite, the shapes each type expects).
 """
 
 from __future__ import annotations
@@ -18,6 +32,8 @@ import csv
 import io
 import json
 import os
+import uuid
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,16 +45,25 @@ from .checks import booleans_among_numbers
 from .errors import FormatError
 from .instance import INSTANCE_FORMAT, Instance
 from .plan import PLAN_FORMAT, Plan
+from .progress import step
 from .relocation import Relocation
 from .results import BoundResult, CoverResult, EnergyResult, RelocateResult, TourResult
-from .serial import FORMAT_VERSION, check_header, number, to_jsonable
+from .serial import (
+    ARRAY_KEY,
+    FORMAT_VERSION,
+    ArraySink,
+    check_header,
+    json_chunks,
+    number,
+    to_jsonable,
+)
 from .tsplib import read_tsplib, read_tsplib_tour
 
 __all__ = ["save", "load", "from_dict", "instance_from_dict",
            "read_points_csv", "read_points_table", "PointsTable", "read_json", "export_route",
            "read_route_csv", "route_rows",
            "read_tsplib", "read_tsplib_tour", "to_jsonable", "FORMATS",
-           "FORMAT_VERSION"]
+           "FORMAT_VERSION", "BINARY_THRESHOLD", "sidecar_path"]
 
 
 def instance_from_dict(data: Any, where: str = "instance") -> Instance:
@@ -59,22 +84,162 @@ FORMATS = {
 """What :func:`load` reads, by the file's ``"format"``: every type :func:`save` writes."""
 
 
-def save(obj, path: str | os.PathLike) -> Path:
-    """Write an :class:`Instance`, a :class:`Plan` or any result to JSON (:func:`load` reads it)."""
+BINARY_THRESHOLD = 50_000
+"""Objects whose arrays hold at least this many numbers (25,000 points) are saved as a JSON
+header and a binary sidecar ``<file>.npz`` (see the module's "Large files"); below it, plain
+JSON.  ``save(..., binary=True/False)`` decides instead."""
+
+ARRAYS_META = "$arrays"
+"""The header entry of a file with a binary part: ``{"file": sidecar name, "token": hex}``."""
+
+HEADER_MEMBER = "__header__"
+TOKEN_MEMBER = "__token__"
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """Where :func:`save` puts the arrays of a large ``path``: ``path`` + ``.npz``."""
     path = Path(path)
+    return path.with_name(path.name + ".npz")
+
+
+def save(obj, path: str | os.PathLike, *, binary: bool | None = None) -> Path:
+    """Write an :class:`Instance`, a :class:`Plan` or any result (:func:`load` reads it).
+
+    Plain JSON, or for an object whose arrays hold :data:`BINARY_THRESHOLD` numbers or
+    more a JSON header beside the binary sidecar :func:`sidecar_path` (``binary``
+    True or False decides instead); a path ending in ``.npz`` is always one binary
+    file (the header inside).  See the module's "Large files".
+    """
+    with step(f"saving {path}"):
+        return _save(obj, Path(path), binary)
+
+
+def _save(obj, path: Path, binary: bool | None) -> Path:
     if not hasattr(obj, "to_dict"):
         raise TypeError(f"cannot save a {type(obj).__name__}; expected an Instance, a Plan or "
                         f"a result")
-    data = obj.to_dict()
-    if not isinstance(data, dict) or data.get("format") not in FORMATS:
-        raise TypeError(f"cannot save a {type(obj).__name__}: not a tourplan type")
+    container = path.suffix.lower() == ".npz"
+    if container and binary is False:
+        raise ValueError(f"binary=False cannot write {path}: a .npz path is a binary file")
+    with ArraySink() as sink:
+        data = obj.to_dict()
+        if not isinstance(data, dict) or data.get("format") not in FORMATS:
+            raise TypeError(f"cannot save a {type(obj).__name__}: not a tourplan type")
+        header = to_jsonable(data)
+    if container:
+        text = json.dumps(header, indent=1, allow_nan=False)
+        _write_npz(path, {HEADER_MEMBER: np.frombuffer(text.encode(), dtype=np.uint8),
+                          **sink.arrays})
+        return path
+    if binary or (binary is None and sink.size >= BINARY_THRESHOLD):
+        side = sidecar_path(path)
+        token = uuid.uuid4().hex
+        _write_npz(side, {TOKEN_MEMBER: np.array(token), **sink.arrays})
+        header = {ARRAYS_META: {"file": side.name, "token": token}, **header}
+        path.write_text(json.dumps(header, indent=1, allow_nan=False) + "\n")
+        return path
+    data = obj.to_dict()  # again without the sink: plain JSON lists
     path.write_text(json.dumps(to_jsonable(data), indent=1, allow_nan=False) + "\n")
     return path
 
 
+def _write_npz(path: Path, arrays: dict) -> None:
+    """``numpy.savez`` to a temporary file renamed over ``path`` (never a half-written one)."""
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with tmp.open("wb") as fh:
+            np.savez(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _is_zip(path: Path) -> bool:
+    try:
+        with path.open("rb") as fh:
+            return fh.read(4) == _ZIP_MAGIC
+    except OSError:
+        return False  # read_json reports it
+
+
+def _open_npz(path: Path, what: str):
+    try:
+        return np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise FormatError(f"{what}: its arrays are in {path}, which is missing (keep the "
+                          f"two files together)") from None
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise FormatError(f"{what}: {path} is not a tourplan array file: {exc}") from None
+
+
+def _read_container(path: Path) -> Any:
+    """The JSON value of a ``.npz`` file written by :func:`save`, arrays resolved."""
+    npz = _open_npz(path, str(path))
+    with npz:
+        if HEADER_MEMBER not in npz.files:
+            raise FormatError(f"{path}: a zip/npz file without a tourplan header "
+                              f"({HEADER_MEMBER!r}); not written by tourplan")
+        raw = _member(npz, HEADER_MEMBER, path)
+        if raw.dtype != np.uint8 or raw.ndim != 1:
+            raise FormatError(f"{path}: its header is not JSON text")
+        try:
+            data = json.loads(raw.tobytes().decode("utf-8"), parse_constant=_no_constant)
+        except (UnicodeDecodeError, ValueError) as exc:
+            raise FormatError(f"{path}: its header is not JSON: {exc}") from None
+        return _resolve(data, npz, str(path))
+
+
+def _attach_sidecar(data: dict, path: Path) -> Any:
+    """A header read from ``path`` with its ``"$arrays"`` replaced by the sidecar's arrays."""
+    meta = data.pop(ARRAYS_META)
+    if (not isinstance(meta, dict) or set(meta) != {"file", "token"}
+            or not all(isinstance(v, str) for v in meta.values())):
+        raise FormatError(f"{path}: {ARRAYS_META} must be an object of 'file' and 'token'")
+    name = meta["file"]
+    if name in ("", ".", "..") or "/" in name or "\\" in name:
+        raise FormatError(f"{path}: {ARRAYS_META}.file must be a file name beside it, "
+                          f"got {name!r:.60}")
+    side = path.parent / name
+    npz = _open_npz(side, str(path))
+    with npz:
+        token = _member(npz, TOKEN_MEMBER, side) if TOKEN_MEMBER in npz.files else None
+        if token is None or token.shape != () or str(token) != meta["token"]:
+            raise FormatError(f"{path}: {side} holds the arrays of another save (its token "
+                              f"differs); save the object again")
+        return _resolve(data, npz, str(path))
+
+
+def _member(npz, key: str, where) -> np.ndarray:
+    try:
+        return npz[key]
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+        raise FormatError(f"{where}: array {key!r} cannot be read: {exc}") from None
+
+
+def _resolve(data: Any, npz, where: str) -> Any:
+    """``data`` with every ``{"$array": key}`` replaced by that array of ``npz``."""
+    def walk(value, at):
+        if isinstance(value, dict):
+            if ARRAY_KEY in value:
+                key = value[ARRAY_KEY]
+                if len(value) != 1 or not isinstance(key, str) or key not in npz.files \
+                        or key in (HEADER_MEMBER, TOKEN_MEMBER):
+                    raise FormatError(f"{where}: {at or 'the file'} refers to the array "
+                                      f"{key!r:.60}, which is not in its array file")
+                return _member(npz, key, where)
+            return {k: walk(v, f"{at}.{k}" if at else str(k)) for k, v in value.items()}
+        if isinstance(value, list):
+            return [walk(v, f"{at}[{i}]") if isinstance(v, (dict, list)) else v
+                    for i, v in enumerate(value)]
+        return value
+    return walk(data, "")
+
+
 def load(path: str | os.PathLike):
-    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result;
-    also a route exported by ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
+    """Read a file written by :func:`save` (or ``--out``): an instance, a plan or a result,
+    in JSON, JSON with a binary sidecar, or ``.npz``; also a route exported by
+    ``tourplan export`` (GeoJSON or CSV) as a :class:`Route`.
 
     Every malformed input is a :class:`FormatError` naming the file and, where
     there is one, the field: text that is not UTF-8, invalid JSON (with line
@@ -93,7 +258,18 @@ def load(path: str | os.PathLike):
     path = Path(path)
     if _is_route_csv(path):
         return read_route_csv(path)
-    data = read_json(path)
+    with step(f"loading {path}"):
+        return _load(path)
+
+
+def _load(path: Path):
+    """:func:`load` of a tourplan JSON or npz file."""
+    if _is_zip(path):
+        data = _read_container(path)
+    else:
+        data = read_json(path)
+        if isinstance(data, dict) and ARRAYS_META in data:
+            data = _attach_sidecar(data, path)
     _no_booleans_among_numbers(data, str(path))
     try:
         return from_dict(data, where=str(path))
@@ -405,38 +581,62 @@ def export_route(plan, path: str | os.PathLike, fmt: str = "csv") -> Path:
     :func:`tourplan.mission.export`.
     """
     path = Path(path)
+    chunks = route_chunks(plan, fmt)  # an unknown fmt fails before the file is opened
     with path.open("w", newline="") as fh:
-        fh.write(route_text(plan, fmt))
+        fh.writelines(chunks)
     return path
 
 
 def route_text(plan, fmt: str = "csv") -> str:
     """The text :func:`export_route` writes (``fmt`` ``"csv"`` or planar ``"geojson"``)."""
+    return "".join(route_chunks(plan, fmt))
+
+
+CSV_BATCH = 10_000
+"""Rows per piece of a streamed CSV."""
+
+
+def route_chunks(plan, fmt: str = "csv"):
+    """:func:`route_text` in pieces (rows in batches of :data:`CSV_BATCH`, GeoJSON feature by
+    feature), for writing a large route without building its whole text."""
+    if fmt not in ("csv", "geojson"):
+        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
     rows = route_rows(plan)
-    header = tuple(ROUTE_CSV_HEADER.split(","))
     if fmt == "csv":
         # under a model with time: seconds on arrival at and on leaving each waypoint
         clock = plan.model.timing(plan.instance, plan.route)
-        times = [] if clock is None else list(zip(clock.arrive, clock.depart, strict=True))
+        return _csv_chunks(rows, None if clock is None else (clock.arrive, clock.depart))
+    return _geojson_chunks(plan, rows)
+
+
+def _csv_chunks(rows, times=None):
+    header = tuple(ROUTE_CSV_HEADER.split(",")) + (("arrive", "depart") if times else ())
+    for at in range(0, max(len(rows), 1), CSV_BATCH):
         fh = io.StringIO()
         w = csv.writer(fh)
-        w.writerow(header + (("arrive", "depart") if times else ()))
-        for t, r in enumerate(rows):
+        if at == 0:
+            w.writerow(header)
+        for t in range(at, min(at + CSV_BATCH, len(rows))):
+            r = rows[t]
+            clock = (f"{times[0][t]:.9g}", f"{times[1][t]:.9g}") if times else ()
             w.writerow([r[0], r[1], r[2], repr(r[3]), repr(r[4]), f"{r[5]:.9g}",
-                        f"{r[6]:.9g}", *(f"{x:.9g}" for x in (times[t] if times else ()))])
-        return fh.getvalue()
-    if fmt != "geojson":
-        raise ValueError(f"unknown export format {fmt!r}; valid: csv, geojson")
-    feats = [{"type": "Feature", "geometry": {"type": "LineString",
-                                              "coordinates": [[r[3], r[4]] for r in rows]},
-              "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}]
-    for r in rows:
-        feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
-                      "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
-                                         travelled=r[5], charge=r[6])})
-    data = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
-            "name": plan.instance.name, "features": feats}
-    return json.dumps(data, indent=1, allow_nan=False) + "\n"
+                        f"{r[6]:.9g}", *clock])
+        yield fh.getvalue()
+
+
+def _geojson_chunks(plan, rows):
+    def features():
+        yield {"type": "Feature", "geometry": {"type": "LineString",
+                                               "coordinates": [[r[3], r[4]] for r in rows]},
+               "properties": {"what": "route", "length": rows[-1][5] if rows else 0.0}}
+        for r in rows:
+            yield {"type": "Feature", "geometry": {"type": "Point", "coordinates": [r[3], r[4]]},
+                   "properties": dict(zip(("seq", "kind", "index"), r[:3], strict=True),
+                                      travelled=r[5], charge=r[6])}
+
+    head = {"type": "FeatureCollection", "format": ROUTE_FORMAT, "version": FORMAT_VERSION,
+            "name": plan.instance.name}
+    return json_chunks(head, "features", features())
 
 
 def _route_from_geojson(data, where: str):
