@@ -29,9 +29,9 @@ import numpy as np
 
 from tourplan.deadline import Deadline
 from tourplan.energy.base import station_graph
-from tourplan.geometry import distance_matrix
 from tourplan.models import BATTERY
 from tourplan.route import Kind, Route
+from tourplan.zones import travel
 
 __all__ = ["Arcs", "build_arcs", "charge_order", "route_of", "ENERGY_TOL"]
 
@@ -125,15 +125,15 @@ def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Ar
     cxy = BATTERY.charge_nodes(inst)  # the stations, then s when depot_charges
     depot_index = inst.k if len(cxy) > inst.k else -1
     kc = len(cxy)
-    D = distance_matrix(points)
+    D = travel(inst, points)
     reach = np.zeros(p)
     if p > 1:
         near = D[1:, 0].copy()
         if kc:
-            near = np.minimum(near, distance_matrix(points[1:], cxy).min(axis=1))
+            near = np.minimum(near, travel(inst, points[1:], cxy).min(axis=1))
         reach[1:] = near
-    graph = station_graph(cxy, Q)
-    dPC = distance_matrix(points, cxy) if kc else np.empty((p, 0))
+    graph = station_graph(cxy, Q, inst)
+    dPC = travel(inst, points, cxy) if kc else np.empty((p, 0))
     SP = graph.dist
     cols = {k: [] for k in ("tail", "head", "station", "length", "dep", "arr", "stops",
                             "first", "last")}

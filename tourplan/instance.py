@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import geo
+from . import zones as zones_mod
 from .checks import non_number
 from .errors import FormatError
 from .geometry import (
@@ -36,7 +37,7 @@ def _points(value, where: str) -> np.ndarray:
 
 INSTANCE_FORMAT = "tourplan.instance"
 _FIELDS = ("pois", "radius", "budget", "stations", "start", "name", "reserve", "depot_charges",
-           "poi_ids", "crs")
+           "poi_ids", "crs", "zones", "zone_buffer")
 
 PAPER_SIDE = 50.0
 
@@ -82,6 +83,14 @@ class Instance:
         plain planar coordinates, and numbers that look like degrees (all within
         ``[-180, 180] x [-90, 90]``, spread far smaller than the radius and the
         budget: :func:`tourplan.geo.degree_like`) are refused.
+    zones
+        No-fly zones (:class:`tourplan.zones.Zones`, or a list of shapely polygons or
+        coordinate rings, in the instance's coordinates); None (default) for none.
+        Travel is then the shortest path around the zones everywhere
+        (:meth:`travel`), service locations lie outside them, and a route bends
+        around them at ``via`` waypoints.
+    zone_buffer
+        Margin (same unit as the coordinates, ``>= 0``, default 0) every zone is grown by.
 
     Raises
     ------
@@ -92,7 +101,9 @@ class Instance:
         ``1e150`` in absolute value (squared distances would overflow), radius
         or budget outside ``[1e-150, 1e150]`` or more than ``1e12`` x apart,
         coordinates more than ``~7e7`` x the radius (distances of the order of
-        ``r`` are lost in their rounding).
+        ``r`` are lost in their rounding); a zone that is not a valid polygon
+        (naming its index), the start or a station inside a zone, and a POI whose
+        disk lies wholly inside the zones (it cannot be served; naming it).
 
     Examples
     --------
@@ -112,6 +123,8 @@ class Instance:
     depot_charges: bool = False
     poi_ids: tuple[str, ...] | None = None
     crs: str | None = None
+    zones: zones_mod.Zones | None = None
+    zone_buffer: float = 0.0
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -162,6 +175,44 @@ class Instance:
                                   self.budget)
             if why is not None:
                 raise ValueError(f"Instance.pois: {why}")
+        if self.zones is not None or self.zone_buffer != 0.0:
+            self._check_zones()
+
+    def _check_zones(self) -> None:
+        """Build :attr:`zones` and check that the start, the stations and the POIs' disks
+        are outside them."""
+        b = self.zone_buffer
+        if isinstance(b, bool) or not isinstance(b, (int, float, np.integer, np.floating)) \
+                or not (np.isfinite(b) and b >= 0):
+            raise ValueError(f"Instance.zone_buffer must be a finite number >= 0, got {b!r}")
+        object.__setattr__(self, "zone_buffer", float(b))
+        z = zones_mod.as_zones(self.zones, self.zone_buffer, "Instance.zones")
+        object.__setattr__(self, "zones", z)
+        if z is None:
+            return
+        zi = z.zone_of(self.start)
+        if zi is not None:
+            raise ValueError(f"Instance.start ({self.start[0]:.6g}, {self.start[1]:.6g}) is "
+                             f"inside zone {zi}")
+        for c in np.flatnonzero(z.inside(self.stations)):
+            raise ValueError(f"Instance.stations[{c}] ({self.stations[c, 0]:.6g}, "
+                             f"{self.stations[c, 1]:.6g}) is inside zone "
+                             f"{z.zone_of(self.stations[c])}")
+        for i in z.unseen(self.pois, self.radius):
+            label = f" (id {self.poi_ids[i]!r})" if self.poi_ids is not None else ""
+            raise ValueError(f"Instance.pois[{i}]{label} ({self.pois[i, 0]:.6g}, "
+                             f"{self.pois[i, 1]:.6g}) cannot be served: every point within "
+                             f"r = {self.radius:g} of it is inside the zones")
+
+    # ------------------------------------------------------------ travel
+    def travel(self, a, b=None) -> np.ndarray:
+        """Travel distances between the rows of ``a`` and ``b`` (``a`` with itself when
+        None): Euclidean, or around :attr:`zones` (:func:`tourplan.zones.travel`)."""
+        return zones_mod.travel(self, a, b)
+
+    def travel_pairs(self, p, q) -> np.ndarray:
+        """Travel distance from ``p[i]`` to ``q[i]`` (:func:`tourplan.zones.travel_pairs`)."""
+        return zones_mod.travel_pairs(self, p, q)
 
     @property
     def usable_budget(self) -> float:
@@ -198,6 +249,7 @@ class Instance:
             and np.array_equal(self.start, other.start)
             and self.poi_ids == other.poi_ids
             and self.crs == other.crs
+            and self.zones == other.zones
         )
 
     __hash__ = None  # arrays are not hashable; instances compare by value
@@ -206,7 +258,8 @@ class Instance:
         label = f"{self.name!r}, " if self.name else ""
         extra = (f", reserve={self.reserve:g}" if self.reserve else "") + (
             ", depot_charges=True" if self.depot_charges else "") + (
-            f", crs={self.crs!r:.40}" if self.crs else "")
+            f", crs={self.crs!r:.40}" if self.crs else "") + (
+            f", zones={len(self.zones)}" if self.zones is not None else "")
         return (
             f"Instance({label}n={self.n}, radius={self.radius:g}, k={self.k}, "
             f"budget={self.budget:g}, start=({self.start[0]:g}, {self.start[1]:g}){extra})"
@@ -229,6 +282,8 @@ class Instance:
             # only when set: files of planar, unnamed instances stay as they were
             **({"poi_ids": list(self.poi_ids)} if self.poi_ids is not None else {}),
             **({"crs": self.crs} if self.crs is not None else {}),
+            **({"zones": self.zones.to_json(), "zone_buffer": self.zone_buffer}
+               if self.zones is not None else {}),
         }
 
     @classmethod
@@ -264,6 +319,14 @@ class Instance:
             ids = kwargs["poi_ids"]
             if not isinstance(ids, list) or not all(isinstance(v, str) for v in ids):
                 raise FormatError(f"{where}: poi_ids must be an array of strings")
+        if "zones" in kwargs and kwargs["zones"] is not None and (
+                not isinstance(kwargs["zones"], list) or non_number(kwargs["zones"]) is not None):
+            raise FormatError(f"{where}: zones must be an array of polygons (lists of rings "
+                              f"of [x, y] numbers)")
+        if "zone_buffer" in kwargs and (isinstance(kwargs["zone_buffer"], (bool, str))
+                                        or kwargs["zone_buffer"] is None):
+            raise FormatError(f"{where}: zone_buffer must be a number, got "
+                              f"{kwargs['zone_buffer']!r:.60}")
         for key in ("pois", "stations"):
             if key in kwargs and kwargs[key] == []:
                 kwargs[key] = np.empty((0, 2))
@@ -298,7 +361,8 @@ class Instance:
             default the WGS84 UTM zone of the POIs' centroid (:func:`tourplan.geo.utm_crs`).
         **options
             Further :class:`Instance` fields (``name``, ``reserve``, ``depot_charges``,
-            ``poi_ids``).
+            ``poi_ids``, ``zone_buffer`` in metres); ``zones`` are given in lon/lat
+            (polygons or rings) and projected like the points.
 
         Raises
         ------
@@ -333,6 +397,14 @@ class Instance:
             centre = lonlat.mean(axis=0)
             crs = geo.utm_crs(centre[0], centre[1])
         crs = geo.check_crs(crs, "Instance.from_lonlat crs")
+        if options.get("zones") is not None:
+            zones = zones_mod.as_zones(options["zones"], 0.0, "Instance.from_lonlat zones")
+            if zones is not None:
+                geo.check_lonlat(np.vstack([np.asarray(p.exterior.coords)
+                                            for p in zones.polygons]),
+                                 "Instance.from_lonlat zones")
+                zones = zones.map(lambda xy: geo.project(xy, crs))
+            options["zones"] = zones
         return cls(pois=geo.project(lonlat, crs), stations=geo.project(st, crs),
                    start=geo.project(s, crs), radius=radius, budget=budget, crs=crs, **options)
 

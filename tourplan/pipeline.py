@@ -35,6 +35,7 @@ from .results import Result, Status, _readonly
 from .route import Route
 from .tour import TOUR_METHODS
 from .tour import tour as run_tour
+from .zones import admissible_cover
 
 __all__ = ["State", "Stage", "STAGES", "PIPELINE", "register_stage", "run_stage"]
 
@@ -160,11 +161,29 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
 
 def _cover(inst, state, method, options):
     res = COVER_METHODS.call(method, inst.pois, inst.radius, **options)
+    if inst.zones is not None:  # no service location inside a no-fly zone
+        res = admissible(res, inst)
     return res, State(locations=res.centres, assignment=res.assignment)
 
 
+def admissible(res, inst):
+    """A cover result with its centres moved out of ``inst``'s zones
+    (:func:`tourplan.zones.admissible_cover`); more centres than before lose optimality."""
+    centres, assignment = admissible_cover(inst.zones, inst.pois, inst.radius, res.centres,
+                                           res.assignment)
+    if len(centres) == len(res.centres) and np.array_equal(centres, res.centres):
+        return res
+    status = res.status if len(centres) == len(res.centres) else Status.FEASIBLE
+    return dataclasses.replace(res, centres=centres, assignment=assignment,
+                               cost=float(len(centres)), status=status)
+
+
 def _tour(inst, state, method, options):
-    res = run_tour(state.points(inst), method=method, **options)
+    pts = state.points(inst)
+    if inst.zones is not None:  # the tour of travel around the zones
+        res = run_tour(inst.travel(pts), method=method, metric="precomputed", **options)
+    else:
+        res = run_tour(pts, method=method, **options)
     return res, state.replace(order=res.order, route=None, length=None)
 
 

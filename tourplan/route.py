@@ -23,8 +23,12 @@ class Kind(enum.Enum):
     STATION = "station"
     """A charging station; its index points into ``Instance.stations``."""
 
+    VIA = "via"
+    """A bend point of a path around no-fly zones (:mod:`tourplan.zones`): neither a
+    location nor a station, index -1."""
 
-_KINDS = (Kind.START, Kind.SERVICE, Kind.STATION)
+
+_KINDS = (Kind.START, Kind.SERVICE, Kind.STATION, Kind.VIA)
 _CODE = {kind: code for code, kind in enumerate(_KINDS)}
 
 
@@ -44,7 +48,7 @@ class Route:
     Attributes
     ----------
     codes
-        ``(w,)`` int8 kind codes (0 start, 1 service, 2 station).
+        ``(w,)`` int8 kind codes (0 start, 1 service, 2 station, 3 via).
     indices
         ``(w,)`` index of each waypoint among its kind.
     points

@@ -41,6 +41,7 @@ CLAIMS = {
     "legs": "each leg's claimed length is the distance flown between its two visits",
     "stages": "the stage results agree with the plan (centres, orders, costs, bound <= cost)",
     "energy": "the route satisfies the energy model",
+    "zones": "no segment enters a no-fly zone (checked when the instance has zones)",
 }
 """What :func:`simulate` verifies, by the key of :attr:`Simulation.verified`."""
 
@@ -235,6 +236,8 @@ def _replay(inst, locations, order, route, length, energy_model: EnergyModel, as
         checks["legs"] = _legs(inst, route, legs)
     if results:
         checks["stages"] = _results(inst, results, route, locs, order, assignment)
+    if getattr(inst, "zones", None) is not None:
+        checks["zones"] = _zones(inst, route)
     rep = energy_model.replay(inst, route, seg)
     checks["energy"] = [energy_model.problem(inst, route, rep)] if rep.deficit > 0 else []
     problems = [p for msgs in checks.values() for p in msgs]
@@ -336,7 +339,7 @@ def _results(inst, results: dict, route: Route, locs: np.ndarray, order,
         pts = np.vstack([np.asarray(inst.start, dtype=float).reshape(1, 2), locs])
         if is_closed_order(tour.order, len(pts)):
             o = np.asarray(tour.order)
-            cost = float(np.hypot(*np.diff(pts[o], axis=0).T).sum())
+            cost = float(inst.travel_pairs(pts[o[:-1]], pts[o[1:]]).sum())
             if abs(cost - tour.cost) > length_tolerance(inst.budget, cost):
                 out.append(f"the tour stage claims cost {tour.cost:.9g}, its order is "
                            f"{cost:.9g} long")
@@ -345,6 +348,21 @@ def _results(inst, results: dict, route: Route, locs: np.ndarray, order,
         else:
             out.append("the tour stage's order is not a closed tour over the plan's points")
     return out
+
+
+def _zones(inst, route: Route) -> list[str]:
+    """No straight segment of the route may enter the interior of a (buffered) no-fly zone;
+    touching its boundary is allowed (the buffer is the margin)."""
+    if len(route) < 2:
+        return []
+    pts = route.points
+    seg, zone = inst.zones.crossings(pts[:-1], pts[1:])
+    if not len(seg):
+        return []
+    t = int(seg.min())
+    z = int(zone[seg == t].min())
+    return [f"{len(np.unique(seg))} segment(s) enter a no-fly zone, first: segment {t} "
+            f"({_wp(route, t)} -> {_wp(route, t + 1)}) enters zone {z}"]
 
 
 def _same(a, b) -> bool:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,6 +16,7 @@ from ..registry import Registry
 from ..results import EnergyResult
 from ..route import Route
 from ..simulate import simulate_route
+from ..zones import expand_route, travel
 
 __all__ = ["ENERGY_METHODS", "StationGraph", "station_graph", "check_energy"]
 
@@ -48,7 +50,19 @@ def check_energy(result: EnergyResult, inst, points: np.ndarray, order: np.ndarr
                           + "; ".join(sim.problems))
 
 
-ENERGY_METHODS = Registry("energy method", stage_args=("inst", "points", "order"),
+class _EnergyRegistry(Registry):
+    """The energy registry: before the check, a route of an instance with no-fly zones is
+    expanded into the polylines flown (:func:`tourplan.zones.expand_route`), so every
+    method plans hops and the route it returns is flyable as straight segments."""
+
+    def accept(self, name, result, runtime, *args):
+        inst = args[0] if args else None
+        if getattr(inst, "zones", None) is not None and isinstance(result.route, Route):
+            result = dataclasses.replace(result, route=expand_route(inst, result.route))
+        return super().accept(name, result, runtime, *args)
+
+
+ENERGY_METHODS = _EnergyRegistry("energy method", stage_args=("inst", "points", "order"),
                           result_type=EnergyResult, check=check_energy, group="tourplan.energy")
 """Energy methods by name.  Each is ``fn(instance, points, order, *, option=...) ->
 EnergyResult`` and declares the model it plans for (``register(name, model=...)``, a
@@ -89,12 +103,14 @@ class StationGraph:
         return out[::-1]
 
 
-def station_graph(stations: np.ndarray, budget: float) -> StationGraph:
-    """The station graph of edges ``<= budget`` and its all-pairs shortest paths (Dijkstra)."""
+def station_graph(stations: np.ndarray, budget: float, inst=None) -> StationGraph:
+    """The station graph of edges ``<= budget`` and its all-pairs shortest paths (Dijkstra);
+    edges are ``inst``'s travel distances (:meth:`~tourplan.instance.Instance.travel`,
+    around its zones) when given, else straight."""
     k = len(stations)
     if k == 0:
         return StationGraph(np.empty((0, 0)), np.empty((0, 0), dtype=np.int32), budget)
-    D = distance_matrix(stations)
+    D = distance_matrix(stations) if inst is None else travel(inst, stations)
     rows, cols = np.nonzero((D <= budget) & ~np.eye(k, dtype=bool))
     # csgraph drops explicit zeros: coincident stations get the smallest positive length
     w = np.maximum(D[rows, cols], np.finfo(float).tiny)

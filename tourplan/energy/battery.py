@@ -45,10 +45,10 @@ import numba
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..geometry import distance_matrix
 from ..models import BATTERY
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
+from ..zones import travel
 from .base import ENERGY_METHODS, StationGraph, station_graph
 
 __all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
@@ -95,10 +95,13 @@ class BatteryContext:
         self.nodes = np.ascontiguousarray(BATTERY.charge_nodes(inst), dtype=float)
         self.k = inst.k
         K = len(self.nodes)
-        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol)
+        self.graph: StationGraph = station_graph(self.nodes, self.usable + self.tol, inst)
         self.sp = np.ascontiguousarray(self.graph.dist if K else np.zeros((0, 0)))
-        self.to_nodes = (distance_matrix(points, self.nodes) if K
+        self.to_nodes = (travel(inst, points, self.nodes) if K
                          else np.zeros((len(points), 0)))
+        # the travel matrix between the points around no-fly zones (None without zones:
+        # legs are straight and computed from the points)
+        self.travel = None if getattr(inst, "zones", None) is None else travel(inst, points)
         # per point, the charge nodes within U sorted by distance (the only ones a
         # straight hop can reach), padded with -1
         near = np.where(self.to_nodes <= self.usable + self.tol, self.to_nodes, np.inf)
@@ -118,7 +121,8 @@ class BatteryContext:
     def _run(self, order, reconstruct: bool):
         order = np.asarray(order, dtype=np.int64)
         P = self.points[order]
-        legs = np.hypot(*np.diff(P, axis=0).T)
+        legs = (np.hypot(*np.diff(P, axis=0).T) if self.travel is None
+                else self.travel[order[:-1], order[1:]])
         return _dp(legs, self.near_idx[order], self.near_dist[order], self.near_cnt[order],
                    self.sp, self.usable, self.tol, reconstruct)
 

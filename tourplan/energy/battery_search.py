@@ -255,6 +255,10 @@ def _combine(pc, pe, n, gt, gv, ng, tol):
 
 @numba.njit(cache=True)
 def _dist(P, u, v):
+    # P is the (n, 2) points, or around no-fly zones the (n, n + 1) travel matrix padded
+    # with a column (so its shape never reads as points)
+    if P.shape[1] != 2:
+        return P[u, v]
     return np.hypot(P[u, 0] - P[v, 0], P[u, 1] - P[v, 1])
 
 
@@ -570,7 +574,8 @@ def _neighbours(ctx: BatteryContext, k: int) -> np.ndarray:
     nodes (candidates for joining a leg that charges there); padded with -1."""
     P = ctx.points
     n = len(P)
-    D = np.hypot(*(P[:, None, :] - P[None, :, :]).transpose(2, 0, 1))
+    D = (np.hypot(*(P[:, None, :] - P[None, :, :]).transpose(2, 0, 1)) if ctx.travel is None
+         else ctx.travel.copy())
     np.fill_diagonal(D, np.inf)
     kk = min(k, n - 1)
     near = np.argsort(D, axis=1, kind="stable")[:, :kk]
@@ -604,7 +609,8 @@ class BatterySearch:
 
     def __init__(self, ctx: BatteryContext, neighbours: int = DEFAULT_NEIGHBOURS):
         self.ctx = ctx
-        self.P = np.ascontiguousarray(ctx.points)
+        self.P = np.ascontiguousarray(ctx.points if ctx.travel is None else
+                                      np.hstack([ctx.travel, np.zeros((len(ctx.travel), 1))]))
         self.neigh = _neighbours(ctx, neighbours)
         self.args = (ctx.near_idx, ctx.near_dist, ctx.near_cnt, ctx.sp, ctx.usable, ctx.tol)
         self.S = 2 * ctx.near_idx.shape[1] + 8

@@ -33,6 +33,7 @@ from ..geometry import distance_matrix
 from ..models import LEG
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
+from ..zones import travel, travel_pairs
 from .base import ENERGY_METHODS, station_graph
 
 __all__ = ["route_legs", "route_legs_astar"]
@@ -96,7 +97,7 @@ def _name(i: int, points) -> str:
 def _infeasible_leg(inst, points, u, v, dTC, reach_u) -> InfeasibleError:
     """An error naming the leg, its coordinates and the nearest stations."""
     B = inst.budget
-    duv = float(np.hypot(*(points[u] - points[v])))
+    duv = float(travel_pairs(inst, points[u], points[v])[0])
     parts = [f"cannot route the leg from {_name(u, points)} to {_name(v, points)}: "
              f"they are {duv:.6g} apart, more than B = {B:.6g}"]
     near = {}
@@ -140,7 +141,7 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     order = np.asarray(order, dtype=np.intp)
     B = hop_limit(inst)
     U, V = order[:-1], order[1:]
-    direct = np.hypot(*(points[U] - points[V]).T)
+    direct = travel_pairs(inst, points[U], points[V])
     long_legs = np.flatnonzero(direct > B)
     stations_of = [[] for _ in range(len(U))]
     legs_len = direct.copy()
@@ -148,8 +149,8 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
         if inst.k == 0:
             t = int(long_legs[0])
             raise _infeasible_leg(inst, points, U[t], V[t], np.empty((len(points), 0)), None)
-        graph = station_graph(inst.stations, B)
-        dTC = distance_matrix(points, inst.stations)
+        graph = station_graph(inst.stations, B, inst)
+        dTC = travel(inst, points, inst.stations)
         reach, first = _reach(dTC, graph.dist, B)
         lu, lv = U[long_legs], V[long_legs]
         last_hop = np.where(dTC[lv] <= B, dTC[lv], np.inf)
@@ -164,10 +165,11 @@ def route_legs(inst, points: np.ndarray, order: np.ndarray) -> EnergyResult:
     return _build(inst, points, order, stations_of, legs_len)
 
 
-def _astar(xy: np.ndarray, budget: float) -> tuple[float, list[int]] | None:
+def _astar(xy: np.ndarray, budget: float, inst=None) -> tuple[float, list[int]] | None:
     """``networkx.astar_path`` from node 0 to node 1 on the graph of ``xy`` with edges
-    ``<= budget`` and the Euclidean heuristic (the paper's Algorithm 3 as written)."""
-    D = distance_matrix(xy)
+    ``<= budget`` and the Euclidean heuristic (the paper's Algorithm 3 as written); edges
+    are ``inst``'s travel distances when given (the heuristic stays admissible)."""
+    D = distance_matrix(xy) if inst is None else travel(inst, xy)
     rows, cols = np.nonzero(np.triu(D <= budget, 1))
     G = nx.Graph()
     G.add_nodes_from(range(len(xy)))
@@ -195,9 +197,9 @@ def route_legs_astar(inst, points: np.ndarray, order: np.ndarray) -> EnergyResul
     stations_of, legs_len = [], []
     for u, v in zip(order[:-1], order[1:], strict=True):
         xy = np.vstack([points[u], points[v], inst.stations])
-        found = _astar(xy, B)
+        found = _astar(xy, B, inst)
         if found is None:
-            dTC = distance_matrix(points, inst.stations) if inst.k else np.empty((len(points), 0))
+            dTC = travel(inst, points, inst.stations) if inst.k else np.empty((len(points), 0))
             raise _infeasible_leg(inst, points, u, v, dTC, None)
         length, path = found
         stations_of.append([c - 2 for c in path[1:-1]])
@@ -286,13 +288,13 @@ def leg_matrix(inst, points: np.ndarray) -> LegMatrix:
     """
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     B = hop_limit(inst)
-    direct = distance_matrix(points)
-    graph = station_graph(inst.stations, B)
+    direct = travel(inst, points)
+    graph = station_graph(inst.stations, B, inst)
     if inst.k == 0:
         dist = np.where(direct <= B, direct, np.inf)
         neg = np.full(dist.shape, -1, np.int64)
         return LegMatrix(dist, neg, neg.copy(), graph)
-    dTC = distance_matrix(points, inst.stations)
+    dTC = travel(inst, points, inst.stations)
     reach, first = _reach(dTC, graph.dist, B)
     dist, fst, lst = _all_legs(reach, first, dTC, direct, B)
     return LegMatrix(dist, fst, lst, graph)

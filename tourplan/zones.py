@@ -1,0 +1,505 @@
+"""No-fly zones and the obstacle-avoiding travel metric.
+
+A :class:`Zones` holds the polygons a robot may not enter, each grown by a
+``buffer`` (metres, the safety margin), and measures travel as the shortest
+path that avoids them: a straight segment when it enters no zone, else a
+polyline that bends at vertices of the buffered zones (a shortest path among
+polygonal obstacles bends only there).  Touching the boundary of a buffered
+zone is allowed; entering its interior is not.
+
+The work is lazy and vectorised:
+
+- the visibility graph over the vertices of the buffered zones is built on
+  first use (every vertex pair tested at once, by an STRtree query of
+  LineStrings against the zones) and its all-pairs shortest paths computed
+  with :func:`scipy.sparse.csgraph.shortest_path`;
+- for a point, the vertices it sees and its shortest distance to every vertex
+  are computed the first time a method asks for a distance from it, and
+  cached by its coordinates;
+- a distance between two points is the straight one when the segment is free,
+  else ``min_v reach(p)[v] + |v - q|`` over the vertices ``v`` that ``q`` sees.
+
+:func:`travel` and :func:`travel_pairs` are the one travel metric of tourplan
+(an instance without zones gets the Euclidean distance, computed as before);
+:meth:`Zones.expand` turns a route's hops into the polylines flown, with the
+bend points as :attr:`~tourplan.route.Kind.VIA` waypoints.
+
+Examples
+--------
+>>> z = Zones([[(1, -1), (2, -1), (2, 2), (1, 2)]])       # a 1 x 3 box across the way
+>>> round(float(z.pairs([[0, 0]], [[3, 0]])[0]), 6)       # around its two lower corners
+3.828427
+>>> z.path([0, 0], [3, 0]).tolist()
+[[1.0, -1.0], [2.0, -1.0]]
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+import shapely.ops
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import shortest_path
+from shapely.geometry import MultiPolygon, Polygon
+
+from .geometry import distance_matrix
+
+__all__ = ["Zones", "as_zones", "travel", "travel_pairs", "expand_route", "admissible_cover",
+           "MITRE_LIMIT"]
+
+MITRE_LIMIT = 4.0
+"""Mitre limit of the buffer: corners are mitred (a buffered square stays a square), sharper
+ones bevelled at ``MITRE_LIMIT * buffer`` from the corner, so a buffered zone always holds
+the round buffer (every point within ``buffer`` of the zone)."""
+
+_CHUNK = 1 << 21  # entries per block of the min-plus products
+
+
+def _ring(value, where: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where} must be a polygon or a ring of (x, y) points, got "
+                         f"{value!r:.60}") from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{where} must be a ring of (x, y) points, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{where} has non-finite coordinates")
+    return arr
+
+
+def _polygons(value, where: str) -> list[Polygon]:
+    """One zone as shapely polygons: a Polygon, a MultiPolygon (its parts), a ring of
+    ``(x, y)`` points, or a list of rings (the exterior, then holes) as in GeoJSON."""
+    if isinstance(value, MultiPolygon):
+        return [g for g in value.geoms]
+    if isinstance(value, Polygon):
+        return [value]
+    if isinstance(value, shapely.Geometry):
+        raise ValueError(f"{where} must be a polygon, got a {value.geom_type}")
+    try:
+        nested = (len(value) > 0 and len(value[0]) > 0 and hasattr(value[0][0], "__len__"))
+    except TypeError:
+        raise ValueError(f"{where} must be a polygon or a ring of (x, y) points, got "
+                         f"{value!r:.60}") from None
+    if nested:
+        rings = [_ring(r, f"{where} ring {j}") for j, r in enumerate(value)]
+        return [Polygon(rings[0], rings[1:])]
+    return [Polygon(_ring(value, where))]
+
+
+def as_zones(zones, buffer: float = 0.0, where: str = "zones") -> Zones | None:
+    """``zones`` as a :class:`Zones` (None for None or an empty list); a Zones with another
+    buffer is rebuilt with ``buffer``."""
+    if zones is None:
+        return None
+    if isinstance(zones, Zones):
+        return zones if zones.buffer == float(buffer) else Zones(zones.polygons, buffer,
+                                                                  where=where)
+    if isinstance(zones, (Polygon, MultiPolygon)):
+        zones = [zones]
+    if hasattr(zones, "__len__") and len(zones) == 0:
+        return None
+    return Zones(zones, buffer, where=where)
+
+
+class Zones:
+    """No-fly zones with a buffer, and shortest obstacle-avoiding paths around them.
+
+    Parameters
+    ----------
+    zones
+        A sequence of zones, each a shapely Polygon (a MultiPolygon counts as its
+        parts, in order), a ring of ``(x, y)`` points, or a list of rings (the
+        exterior, then holes), in the instance's planar coordinates.
+    buffer
+        Margin ``>= 0`` (same unit as the coordinates) every zone is grown by; the
+        robot may touch the boundary of the buffered zone.
+    where
+        Name used in error messages (``"Instance.zones"``).
+
+    Raises
+    ------
+    ValueError
+        A zone that is not a valid polygon (naming its index and why), an empty
+        one, or a negative or non-finite buffer.
+
+    Attributes
+    ----------
+    polygons
+        The zones as given (tuple of Polygons).
+    buffer
+        The margin.
+    buffered
+        ``(z,)`` array of the buffered polygons (what travel avoids).
+    vertices
+        ``(v, 2)`` vertices of the buffered zones that lie in no zone's interior
+        (the nodes of the visibility graph).
+    """
+
+    def __init__(self, zones, buffer: float = 0.0, *, where: str = "zones"):
+        if isinstance(buffer, bool) or not isinstance(buffer, (int, float, np.floating,
+                                                               np.integer)):
+            raise ValueError(f"{where} buffer must be a number, got {buffer!r:.60}")
+        if not (np.isfinite(buffer) and buffer >= 0):
+            raise ValueError(f"{where} buffer must be finite and >= 0, got {buffer!r}")
+        if isinstance(zones, (Polygon, MultiPolygon)) or not hasattr(zones, "__iter__"):
+            raise ValueError(f"{where} must be a list of polygons, got {zones!r:.60}")
+        polys: list[Polygon] = []
+        for i, z in enumerate(zones):
+            for p in _polygons(z, f"{where}[{i}]"):
+                if not p.is_valid:
+                    raise ValueError(f"{where}[{i}] is not a valid polygon: "
+                                     f"{shapely.is_valid_reason(p)}")
+                if p.is_empty or p.area <= 0:
+                    raise ValueError(f"{where}[{i}] is not a valid polygon: it is empty or "
+                                     f"has no area")
+                polys.append(p)
+        if not polys:
+            raise ValueError(f"{where} holds no polygon")
+        self.polygons: tuple[Polygon, ...] = tuple(polys)
+        self.buffer = float(buffer)
+        arr = np.array(polys, dtype=object)
+        if self.buffer > 0:
+            arr = shapely.buffer(arr, self.buffer, join_style="mitre", mitre_limit=MITRE_LIMIT)
+        self.buffered: np.ndarray = arr
+        shapely.prepare(self.buffered)
+        self.tree = shapely.STRtree(self.buffered)
+        self.union = shapely.union_all(self.buffered)
+        shapely.prepare(self.union)
+        self.vertices = self._nodes()
+        self._graph: tuple[np.ndarray, np.ndarray] | None = None
+        self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+
+    # ------------------------------------------------------------ description
+    def __len__(self) -> int:
+        return len(self.polygons)
+
+    def __repr__(self) -> str:
+        return (f"Zones({len(self)} zone(s), buffer={self.buffer:g}, "
+                f"{len(self.vertices)} graph vertices)")
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, Zones):
+            return NotImplemented
+        return self.buffer == other.buffer and len(self) == len(other) and all(
+            shapely.equals_exact(a, b, 0.0) for a, b in zip(self.polygons, other.polygons,
+                                                            strict=True))
+
+    __hash__ = None
+
+    def to_json(self) -> list:
+        """The zones as GeoJSON-style polygon coordinates (a list of rings each)."""
+        return [[np.asarray(p.exterior.coords).tolist()]
+                + [np.asarray(h.coords).tolist() for h in p.interiors] for p in self.polygons]
+
+    def map(self, fn) -> Zones:
+        """The zones with every coordinate array mapped by ``fn((k, 2)) -> (k, 2)``, same
+        buffer (projecting lon/lat zones to metres)."""
+        return Zones([shapely.transform(p, fn) for p in self.polygons], self.buffer)
+
+    # ------------------------------------------------------------ geometry
+    def _nodes(self) -> np.ndarray:
+        parts = [g for g in getattr(self.union, "geoms", [self.union])
+                 if isinstance(g, Polygon)]
+        rings = [r for p in parts for r in (p.exterior, *p.interiors)]
+        pts = np.vstack([np.asarray(r.coords)[:-1] for r in rings]) if rings else \
+            np.empty((0, 2))
+        pts = np.unique(pts, axis=0)
+        inside = self.inside(pts)
+        return np.ascontiguousarray(pts[~inside])
+
+    def inside(self, points) -> np.ndarray:
+        """Boolean ``(k,)``: the point lies in the interior of a buffered zone."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        if not len(pts):
+            return np.zeros(0, dtype=bool)
+        return shapely.contains_xy(self.union, pts[:, 0], pts[:, 1])
+
+    def unseen(self, points, radius: float) -> np.ndarray:
+        """Indices of the points whose disk of ``radius`` lies wholly inside the zones (no
+        point from which to serve them; the disk is a 64-gon inscribed in it)."""
+        pts = np.asarray(points, dtype=float).reshape(-1, 2)
+        near = np.flatnonzero(shapely.dwithin(self.union, shapely.points(pts), 0.0))
+        if not len(near):
+            return near
+        disks = shapely.buffer(shapely.points(pts[near]), radius, quad_segs=16)
+        return near[shapely.covered_by(disks, self.union)]
+
+    def zone_of(self, point) -> int | None:
+        """Index of the first buffered zone whose interior holds ``point`` (None for none)."""
+        x, y = np.asarray(point, dtype=float).reshape(2)
+        hit = np.flatnonzero(shapely.contains_xy(self.buffered, x, y))
+        return int(hit[0]) if len(hit) else None
+
+    def crossings(self, P, Q) -> tuple[np.ndarray, np.ndarray]:
+        """The (segment, zone) pairs where segment ``P[i] -> Q[i]`` enters the interior of a
+        buffered zone: two index arrays (touching the boundary is not entering)."""
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        Q = np.asarray(Q, dtype=float).reshape(-1, 2)
+        if not len(P):
+            return np.zeros(0, np.intp), np.zeros(0, np.intp)
+        same = (P == Q).all(axis=1)
+        lines = shapely.linestrings(np.stack([P, Q], axis=1))
+        si, zi = self.tree.query(lines, predicate="intersects")
+        keep = ~same[si]
+        si, zi = si[keep], zi[keep]
+        hit = ~shapely.touches(lines[si], self.buffered[zi])
+        si, zi = si[hit], zi[hit]
+        # a zero-length segment enters a zone when its point is inside it
+        for i in np.flatnonzero(same):
+            z = self.zone_of(P[i])
+            if z is not None:
+                si, zi = np.r_[si, i], np.r_[zi, z]
+        return si, zi
+
+    def blocked(self, P, Q) -> np.ndarray:
+        """Boolean ``(k,)``: the straight segment ``P[i] -> Q[i]`` enters a zone."""
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        out = np.zeros(len(P), dtype=bool)
+        out[self.crossings(P, Q)[0]] = True
+        return out
+
+    # ------------------------------------------------------------ the graph
+    def graph(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(dist, pred)``: all-pairs shortest paths of the visibility graph over
+        :attr:`vertices` (built and cached on first call)."""
+        if self._graph is None:
+            V = self.vertices
+            nv = len(V)
+            i, j = np.triu_indices(nv, 1)
+            free = ~self.blocked(V[i], V[j])
+            i, j = i[free], j[free]
+            w = np.maximum(np.hypot(*(V[i] - V[j]).T), np.finfo(float).tiny)
+            g = csr_matrix((w, (i, j)), shape=(nv, nv))
+            dist, pred = shortest_path(g, method="D", directed=False, return_predecessors=True)
+            self._graph = (dist, pred)
+        return self._graph
+
+    def _rows(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per point: distance to each vertex it sees (inf otherwise) and its shortest
+        distance to each vertex around the zones; cached by coordinates."""
+        pts = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+        nv = len(self.vertices)
+        see = np.empty((len(pts), nv))
+        reach = np.empty((len(pts), nv))
+        keys = [p.tobytes() for p in pts]
+        todo = [t for t, k in enumerate(keys) if k not in self._cache]
+        if todo:
+            new = np.unique(pts[todo], axis=0)
+            a = np.repeat(np.arange(len(new)), nv)
+            b = np.tile(np.arange(nv), len(new))
+            d = np.hypot(*(new[a] - self.vertices[b]).T)
+            d[self.blocked(new[a], self.vertices[b])] = np.inf
+            d = d.reshape(len(new), nv)
+            r = _min_plus(d, self.graph()[0]) if nv else d
+            for t in range(len(new)):
+                self._cache[new[t].tobytes()] = (d[t], r[t])
+        for t, k in enumerate(keys):
+            see[t], reach[t] = self._cache[k]
+        return see, reach
+
+    # ------------------------------------------------------------ distances
+    def pairs(self, P, Q) -> np.ndarray:
+        """Shortest obstacle-avoiding distance from ``P[i]`` to ``Q[i]`` (``(k,)``; inf when
+        no path exists)."""
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        Q = np.asarray(Q, dtype=float).reshape(-1, 2)
+        out = np.hypot(*(P - Q).T)
+        bad = np.flatnonzero(self.blocked(P, Q))
+        if len(bad):
+            _, rp = self._rows(P[bad])
+            sq, _ = self._rows(Q[bad])
+            out[bad] = (rp + sq).min(axis=1, initial=np.inf)
+        return out
+
+    def matrix(self, A, B=None) -> np.ndarray:
+        """``(a, b)`` shortest obstacle-avoiding distances between the rows of ``A`` and
+        ``B`` (``B`` None: ``A`` with itself, symmetric with a zero diagonal)."""
+        A = np.asarray(A, dtype=float).reshape(-1, 2)
+        sym = B is None
+        B = A if sym else np.asarray(B, dtype=float).reshape(-1, 2)
+        D = distance_matrix(A, B)
+        if not len(A) or not len(B):
+            return D
+        if sym:
+            i, j = np.triu_indices(len(A), 1)
+        else:
+            i, j = (x.ravel() for x in np.indices((len(A), len(B))))
+        hit = self.blocked(A[i], B[j])
+        i, j = i[hit], j[hit]
+        if len(i):
+            ra = np.unique(i)
+            rb = np.unique(j)
+            _, reach = self._rows(A[ra])
+            see, _ = self._rows(B[rb])
+            # only the blocked pairs: min over the vertices of reach(a) + |v - b|
+            pa = np.searchsorted(ra, i)
+            pb = np.searchsorted(rb, j)
+            vals = np.empty(len(i))
+            step = max(1, _CHUNK // max(1, reach.shape[1]))
+            for s in range(0, len(i), step):
+                sl = slice(s, s + step)
+                vals[s:s + step] = (reach[pa[sl]] + see[pb[sl]]).min(axis=1,
+                                                                      initial=np.inf)
+            D[i, j] = vals
+            if sym:
+                D[j, i] = vals
+        return D
+
+    def path(self, p, q) -> np.ndarray:
+        """The bend points (``(k, 2)``, ``k = 0`` for a free segment) of a shortest path
+        from ``p`` to ``q``.
+
+        Raises
+        ------
+        ValueError
+            When no path joins them (one of them is shut in by zones).
+        """
+        p = np.asarray(p, dtype=float).reshape(1, 2)
+        q = np.asarray(q, dtype=float).reshape(1, 2)
+        if not self.blocked(p, q)[0]:
+            return np.empty((0, 2))
+        see_p, _ = self._rows(p)
+        see_q, reach_q = self._rows(q)
+        dist, pred = self.graph()
+        # the last vertex v before q, then the first vertex u after p
+        tot = (see_p[0][:, None] + dist).min(axis=0) + see_q[0] if len(dist) else see_q[0]
+        v = int(np.argmin(tot))
+        if not np.isfinite(tot[v]):
+            raise ValueError(f"no path around the zones joins ({p[0, 0]:.6g}, {p[0, 1]:.6g}) "
+                             f"and ({q[0, 0]:.6g}, {q[0, 1]:.6g})")
+        u = int(np.argmin(see_p[0] + dist[:, v]))
+        chain = [v]
+        while chain[-1] != u:
+            chain.append(int(pred[u, chain[-1]]))
+        return self.vertices[chain[::-1]].copy()
+
+    def expand(self, route):
+        """``route`` with every hop that enters a zone replaced by its shortest path: the
+        bend points inserted as :attr:`~tourplan.route.Kind.VIA` waypoints (index -1), so
+        the sum of the straight segments is the travel metric.  Free hops are unchanged."""
+        from .route import Kind, Route  # noqa: PLC0415  (route is core, imported lazily)
+
+        if len(route) < 2:
+            return route
+        pts = route.points
+        bad = set(np.flatnonzero(self.blocked(pts[:-1], pts[1:])).tolist())
+        if not bad:
+            return route
+        wps = []
+        for t, w in enumerate(route):
+            wps.append(w)
+            if t in bad:
+                wps += [(Kind.VIA, -1, x, y) for x, y in self.path(pts[t], pts[t + 1])]
+        return Route.from_waypoints(wps)
+
+    # ------------------------------------------------------------ placing points
+    def admissible(self, point, within: list | None = None, radius: float = 0.0):
+        """The nearest point to ``point`` outside every zone (on or beyond its boundary)
+        and within ``radius`` of every point of ``within``; None when there is none.
+
+        The region is the intersection of the disks (polygons inscribed in them) minus
+        the zones grown by a hair (``1e-7 * radius``), so the point returned is strictly
+        outside every zone and strictly inside every disk.
+        """
+        c = np.asarray(point, dtype=float).reshape(2)
+        if within is None or not len(within):
+            region = shapely.box(*(c - 1e9), *(c + 1e9))
+            hair = 1e-9 * max(1.0, float(np.abs(c).max()))
+        else:
+            W = np.asarray(within, dtype=float).reshape(-1, 2)
+            hair = 1e-7 * radius
+            disks = shapely.buffer(shapely.points(W), radius * (1 - 1e-9), quad_segs=32)
+            region = shapely.intersection_all(disks)
+        region = region.difference(self.union.buffer(hair, join_style="mitre"))
+        if region.is_empty:
+            return None
+        near = shapely.ops.nearest_points(region, shapely.Point(c))[0]
+        return np.array([near.x, near.y])
+
+
+def _min_plus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``out[i, j] = min_k a[i, k] + b[k, j]`` in blocks."""
+    out = np.empty((a.shape[0], b.shape[1]))
+    step = max(1, _CHUNK // max(1, b.size))
+    for s in range(0, a.shape[0], step):
+        out[s:s + step] = (a[s:s + step, :, None] + b[None]).min(axis=1)
+    return out
+
+
+def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """A cover with no centre inside a zone: ``(centres, assignment)``.
+
+    Each centre inside a zone moves to the nearest point outside the zones that is
+    still within ``radius`` of every POI assigned to it (:meth:`Zones.admissible`);
+    when there is none, its POIs are split greedily among new centres, each at the
+    admissible point nearest to its first POI.  Centres outside the zones stay
+    exactly where they are, so a cover that honours the zones is returned unchanged.
+
+    Raises
+    ------
+    ValueError
+        When a POI has no admissible point within ``radius`` (the instance's check
+        refuses such POIs first).
+    """
+    pois = np.asarray(pois, dtype=float).reshape(-1, 2)
+    centres = np.array(centres, dtype=float).reshape(-1, 2)
+    assignment = np.array(assignment, dtype=np.intp)
+    bad = np.flatnonzero(zones.inside(centres))
+    extra: list[np.ndarray] = []
+    for j in bad:
+        group = np.flatnonzero(assignment == j)
+        x = zones.admissible(centres[j], pois[group], radius)
+        if x is not None:
+            centres[j] = x
+            continue
+        left = list(group)
+        first = True
+        while left:
+            p = left[0]
+            x = zones.admissible(pois[p], pois[[p]], radius)
+            if x is None:
+                raise ValueError(f"POI {p} ({pois[p, 0]:.6g}, {pois[p, 1]:.6g}) has no point "
+                                 f"within r = {radius:g} outside the zones")
+            close = [q for q in left if np.hypot(*(pois[q] - x)) <= radius * (1 - 1e-9)]
+            close = close or [p]
+            if first:
+                centres[j] = x
+                first = False
+            else:
+                extra.append(x)
+                assignment[close] = len(centres) + len(extra) - 1
+            left = [q for q in left if q not in close]
+    if extra:
+        centres = np.vstack([centres, extra])
+    return centres, assignment
+
+
+# ------------------------------------------------------------------ the travel metric
+
+def travel(inst, A, B=None) -> np.ndarray:
+    """Travel distances between the rows of ``A`` and ``B`` (``A`` with itself when None)
+    for ``inst``: Euclidean (:func:`~tourplan.geometry.distance_matrix`, as without zones)
+    when it has no zones, else around them."""
+    zones = getattr(inst, "zones", None)
+    if zones is None:
+        return distance_matrix(A) if B is None else distance_matrix(A, B)
+    return zones.matrix(A, B)
+
+
+def travel_pairs(inst, P, Q) -> np.ndarray:
+    """Travel distance from ``P[i]`` to ``Q[i]`` for ``inst`` (``(k,)``)."""
+    zones = getattr(inst, "zones", None)
+    P = np.asarray(P, dtype=float)
+    Q = np.asarray(Q, dtype=float)
+    if zones is None:
+        return np.hypot(*(P - Q).reshape(-1, 2).T)
+    return zones.pairs(P, Q)
+
+
+def expand_route(inst, route):
+    """The route flown around ``inst``'s zones (:meth:`Zones.expand`); unchanged without."""
+    zones = getattr(inst, "zones", None)
+    return route if zones is None else zones.expand(route)
