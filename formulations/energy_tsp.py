@@ -129,6 +129,7 @@ from tourplan.geometry import as_points
 from tourplan.models import BATTERY, LEG, MODELS, EnergyModel
 from tourplan.results import EnergyResult, Status, Stopwatch
 from tourplan.route import Kind, Route
+from tourplan.zones import expand_route
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of
@@ -565,22 +566,23 @@ def solve(inst, locations, model: str | EnergyModel = "battery",
             L, order, cost, bound, status = _solve_leg(inst, points, deadline, warm, seed,
                                                        verbose)
             res = _result(model.name, order, bound, status,
-                          None if order is None else _leg_route(inst, points, L, order))
+                          None if order is None else _leg_route(inst, points, L, order), inst)
         else:
             # per-flight limit: the MILP on the charge-node multigraph
             order, built, bound, status = _solve_battery(inst, points, deadline, warm, seed,
                                                          verbose, log)
-            res = _result(model.name, order, bound, status, built)
+            res = _result(model.name, order, bound, status, built, inst)
     return dataclasses.replace(res, runtime=sw.elapsed, method=model.exact)
 
 
-def _result(model, order, bound, status, built) -> EnergyResult:
+def _result(model, order, bound, status, built, inst=None) -> EnergyResult:
     if status is Status.INFEASIBLE:
         return _empty(model)
     if built is None:
         return EnergyResult(cost=None, bound=bound, status=Status.NO_SOLUTION, route=None,
                             legs=np.empty(0), model=model, order=None)
     route, legs = built
+    route = expand_route(inst, route)  # around no-fly zones: the polylines flown
     # the cost is the route's own length, which is what the simulator measures
     cost = route.length
     status = _status(cost, bound)

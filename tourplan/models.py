@@ -189,7 +189,8 @@ class LegModel(EnergyModel):
     per_segment = True
 
     def recharges(self, inst, route: Route) -> np.ndarray:
-        return np.ones(len(route), dtype=bool)
+        # every waypoint but the bend points of a path around no-fly zones (a hop is <= B)
+        return ~route.mask(Kind.VIA)
 
     def usable(self, inst) -> float:
         return float(inst.budget)

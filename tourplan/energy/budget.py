@@ -112,8 +112,8 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
     if m == 0:
         return []
     s = inst.start
-    dS = np.hypot(*(L - s).T)
-    dC = distance_matrix(L, inst.stations).min(axis=1) if inst.k else np.full(m, np.inf)
+    dS = inst.travel_pairs(L, np.broadcast_to(s, L.shape))
+    dC = inst.travel(L, inst.stations).min(axis=1) if inst.k else np.full(m, np.inf)
     if not model.per_segment:
         # nearest charge point on each side; s both ways only when allowed
         both_s = inst.depot_charges or m == 1
@@ -126,7 +126,7 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
         B = inst.budget
         nbr = np.column_stack([dS, dC[:, None].repeat(2, axis=1)])  # a station serves in and out
         if m > 1:
-            DL = distance_matrix(L)
+            DL = inst.travel(L)
             np.fill_diagonal(DL, np.inf)
             nbr = np.column_stack([nbr, DL])
         if m == 1:
@@ -313,8 +313,8 @@ def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
 
 def _depot_charging(inst, L) -> float:
     nodes = np.vstack([inst.stations, inst.start[None, :]])
-    beta = _bottleneck_from(distance_matrix(nodes), len(nodes) - 1)
-    dLN = distance_matrix(L, nodes)
+    beta = _bottleneck_from(inst.travel(nodes), len(nodes) - 1)
+    dLN = inst.travel(L, nodes)
     return float(np.max(np.min(np.maximum(beta[None, :], 2 * dLN), axis=1)))
 
 
@@ -352,21 +352,28 @@ def _paths(ds, D, dend):
     return f
 
 
-def _tsp_length(s, L) -> float:
-    """Exact shortest closed tour through ``s`` and ``L`` (Held-Karp, ``len(L) <= EXACT_LIMIT``)."""
-    ds = np.hypot(*(L - s).T)
-    f = _paths(ds, distance_matrix(L), ds)
+def _tsp_length(s, L, inst=None) -> float:
+    """Exact shortest closed tour through ``s`` and ``L`` (Held-Karp, ``len(L) <= EXACT_LIMIT``),
+    in ``inst``'s travel metric when given."""
+    if inst is None or inst.zones is None:
+        ds, DL = np.hypot(*(L - s).T), distance_matrix(L)
+    else:
+        D = inst.travel(np.vstack([s[None, :], L]))
+        ds, DL = np.ascontiguousarray(D[0, 1:]), np.ascontiguousarray(D[1:, 1:])
+    f = _paths(ds, DL, ds)
     return float(f[-1])
 
 
-def _one_flight_lower(s, L) -> float:
+def _one_flight_lower(s, L, inst=None) -> float:
     """Lower bound on the closed tour through ``s + L``: max of 2 max d(s, v) and the MST."""
     X = np.vstack([s[None, :], L])
-    D = distance_matrix(X)
+    D = distance_matrix(X) if inst is None else inst.travel(X)
     W = np.where(D > 0, D, np.finfo(float).tiny)
     np.fill_diagonal(W, 0)
     mst = float(minimum_spanning_tree(csr_matrix(W)).sum())
-    return max(2 * float(np.hypot(*(L - s).T).max()), mst)
+    far = (np.hypot(*(L - s).T).max() if inst is None or inst.zones is None
+           else D[0, 1:].max())
+    return max(2 * float(far), mst)
 
 
 def _battery_no_depot(inst, L, deadline: Deadline) -> float:
@@ -379,14 +386,14 @@ def _battery_no_depot(inst, L, deadline: Deadline) -> float:
         if exc.reason != "time limit":
             raise
         # B* = min(charging case, one flight): the one-flight bound may lower the lower bound
-        lower = min(exc.lower, _one_flight_lower(s, L) / keep)
+        lower = min(exc.lower, _one_flight_lower(s, L, inst) / keep)
         raise MinBudgetUnproven(str(exc).replace(f"{exc.lower:.6g} <=", f"{lower:.6g} <="),
                                 lower=lower, upper=exc.upper, reason=exc.reason) from None
-    lo1 = _one_flight_lower(s, L)
+    lo1 = _one_flight_lower(s, L, inst)
     if lo1 >= U_st:
         return U_st
     if m <= EXACT_LIMIT:
-        return min(U_st, _tsp_length(s, L))
+        return min(U_st, _tsp_length(s, L, inst))
     raise MinBudgetUnproven(
         f"min_budget: with {m} locations the one-flight tour (no charging) may beat the "
         f"charging plans (usable budget {U_st:.6g}) and is too large to solve exactly "
@@ -414,11 +421,11 @@ def _charging_case(inst, L, bounds: _Bounds | None = None) -> float:
     bounds = bounds or _Bounds(Deadline.of(None))
     S = inst.stations
     s = inst.start
-    dLS = distance_matrix(L, S)
-    dsS = np.hypot(*(S - s).T)
-    dsL = np.hypot(*(L - s).T)
-    DL = distance_matrix(L)
-    DS = distance_matrix(S)
+    dLS = inst.travel(L, S)
+    dsS = inst.travel_pairs(S, np.broadcast_to(s, S.shape))
+    dsL = inst.travel_pairs(L, np.broadcast_to(s, L.shape))
+    DL = inst.travel(L)
+    DS = inst.travel(S)
     iu = np.triu_indices(len(S), 1)
     T = np.unique(np.concatenate([[0.0], DS[iu], 2 * dLS.ravel()]))
 
@@ -499,13 +506,13 @@ def _need(ds, D, dK, dsK) -> float:
 # ------------------------------------------------------------------- leg model
 def _leg_adjacency(inst, X, B) -> np.ndarray:
     """Which points of ``X`` (s first) may be consecutive in a leg-model tour at budget B."""
-    A = distance_matrix(X) <= B
+    A = inst.travel(X) <= B
     if inst.k:
         S = inst.stations
-        i, j = np.nonzero(np.triu(distance_matrix(S) <= B, 1))
+        i, j = np.nonzero(np.triu(inst.travel(S) <= B, 1))
         g = csr_matrix((np.ones(len(i)), (i, j)), shape=(inst.k, inst.k))
         ncomp, lab = connected_components(g, directed=False)
-        near = distance_matrix(X, S) <= B
+        near = inst.travel(X, S) <= B
         att = np.zeros((len(X), ncomp), bool)
         for c in range(ncomp):
             att[:, c] = near[:, lab == c].any(axis=1)
@@ -568,10 +575,10 @@ def _hamiltonian(A):
 
 def _leg_min_budget(inst, L, deadline: Deadline | None = None) -> float:
     X = np.vstack([inst.start[None, :], L])
-    parts = [distance_matrix(X)[np.triu_indices(len(X), 1)]]
+    parts = [inst.travel(X)[np.triu_indices(len(X), 1)]]
     if inst.k:
-        parts += [distance_matrix(X, inst.stations).ravel(),
-                  distance_matrix(inst.stations)[np.triu_indices(inst.k, 1)]]
+        parts += [inst.travel(X, inst.stations).ravel(),
+                  inst.travel(inst.stations)[np.triu_indices(inst.k, 1)]]
     T = np.unique(np.concatenate(parts))
     bounds = _Bounds(Deadline.of(deadline))
 

@@ -14,7 +14,7 @@ from ..checks import is_closed_order, uncovered
 from ..deadline import Deadline
 from ..distances import tour_length
 from ..errors import InfeasibleError, MethodError
-from ..geometry import distance_matrix, instance_scale
+from ..geometry import instance_scale
 from ..registry import Registry
 from ..results import RelocateResult
 from .socp import Relocation, place, relocate, serviceability
@@ -76,6 +76,6 @@ def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-
             locations=res.unservable, result=res)
     points = np.vstack([inst.start, res.locations])
     # the routed length where the model routes legs (res.energy), else the tour's length
-    cost = res.cost if res.energy is not None else tour_length(distance_matrix(points), res.order)
+    cost = res.cost if res.energy is not None else tour_length(inst.travel(points), res.order)
     return RelocateResult(locations=res.locations, assignment=res.assignment, order=res.order,
                           cost=float(cost), status=res.status, method="socp")

@@ -294,7 +294,11 @@ def _place(inst, X, assign, segs, cap, anchors, deadline=None):
         X_new = _socp(inst, X, assign, _rhs(inst, X, assign), segs, cap, anchors, deadline)
     if X_new is None:
         return None
-    return _step_back(inst, X, X_new, assign, _limits(inst, X, assign))
+    X_new = _step_back(inst, X, X_new, assign, _limits(inst, X, assign))
+    if inst.zones is not None:  # a location moved into a no-fly zone keeps its place
+        inside = inst.zones.inside(X_new)
+        X_new[inside] = X[inside]
+    return X_new
 
 
 def _step_back(inst, X_old, X_new, assign, limits):
@@ -367,9 +371,14 @@ def serviceability(inst, locations) -> tuple[np.ndarray, np.ndarray]:
         ``(m,)`` distances and ``(m,)`` anchor indices (``inst.k`` is the start).
     """
     X = as_points(locations, "locations")
-    D = distance_matrix(X, _anchors(inst))
+    D = inst.travel(X, _anchors(inst))
     a = np.argmin(D, axis=1)
     return D[np.arange(len(X)), a], a
+
+
+def _outside(inst, x) -> bool:
+    """True when the point ``x`` lies in no no-fly zone of ``inst``."""
+    return inst.zones is None or not inst.zones.inside(x)[0]
 
 
 def _pull(inst, X, assign, deadline: Deadline | None = None):
@@ -410,7 +419,7 @@ def _pull(inst, X, assign, deadline: Deadline | None = None):
             if reach.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and reach.value < best:
                 cand = np.asarray(x.value, dtype=float)
                 if (np.hypot(*(P - cand).T).max(initial=0.0) <= lim
-                        and np.hypot(*(cand - A[c])) <= half):
+                        and np.hypot(*(cand - A[c])) <= half and _outside(inst, cand)):
                     best, best_x = reach.value, cand
         if best_x is not None:
             X[i] = best_x
@@ -428,7 +437,8 @@ def _pull(inst, X, assign, deadline: Deadline | None = None):
             if near.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
                 cand = np.asarray(x.value, dtype=float)
                 dc = float(np.hypot(*(A - cand).T).min())
-                if np.hypot(*(P - cand).T).max(initial=0.0) <= lim and dc < best:
+                if (np.hypot(*(P - cand).T).max(initial=0.0) <= lim and dc < best
+                        and _outside(inst, cand)):
                     best, best_x = dc, cand
         X[i] = best_x
     dist, _ = serviceability(inst, X)
@@ -473,6 +483,8 @@ class _Problem:
                 return np.inf, None
             return float(en.cost), en
         pts = self.points(X)
+        if self.inst.zones is not None:
+            return float(self.inst.travel_pairs(pts[order[:-1]], pts[order[1:]]).sum()), None
         return float(np.hypot(*np.diff(pts[order], axis=0).T).sum()), None
 
     def metric(self, X):
@@ -480,7 +492,7 @@ class _Problem:
         if self.routed:
             D = leg_matrix(self.inst, pts).dist
         else:
-            D = distance_matrix(pts)
+            D = self.inst.travel(pts)
         return D
 
     def reorder(self, X, order):
