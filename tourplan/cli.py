@@ -413,6 +413,25 @@ def _instance_from_csv(args) -> Instance:
 
 def _with_extras(inst: Instance, args) -> Instance:
     changes = {}
+    if getattr(args, "zones", None):
+        import numpy as np
+
+        from .zones import Zones, read_zones
+
+        check_input(args.zones, "zones file")
+        polys = read_zones(args.zones)
+        try:
+            zones = Zones(polys, where=f"{args.zones}: zones")
+            if inst.crs is not None:  # a geographic instance: the zones are lon/lat
+                geo.check_lonlat(np.vstack([np.asarray(p.exterior.coords) for p in polys]),
+                                 args.zones)
+                zones = zones.map(lambda xy: geo.project(xy, inst.crs))
+        except ValueError as exc:
+            raise UsageError(f"--zones {args.zones}: {exc}") from None
+        changes["zones"] = zones
+        changes["zone_buffer"] = inst.zone_buffer
+    if getattr(args, "zone_buffer", None) is not None:
+        changes["zone_buffer"] = args.zone_buffer
     if getattr(args, "reserve", None) is not None:
         changes["reserve"] = args.reserve
     if getattr(args, "depot_charges", False):
@@ -444,7 +463,9 @@ def describe(inst: Instance) -> str:
             f"radius r = {inst.radius:g}\n"
             f"  {inst.k} charging stations, budget B = {inst.budget:.4g}, "
             f"start s = ({inst.start[0]:g}, {inst.start[1]:g}){extra}"
-            + (f"\n  coordinates in metres, CRS {inst.crs:.60}" if inst.crs else ""))
+            + (f"\n  coordinates in metres, CRS {inst.crs:.60}" if inst.crs else "")
+            + (f"\n  {len(inst.zones)} no-fly zone(s), buffer {inst.zone_buffer:g}"
+               if inst.zones is not None else ""))
 
 
 def simulations(p, instance=None) -> dict:
@@ -805,6 +826,12 @@ def _instance_args(sp, *, file_help: str) -> None:
                          "in it; EPSG:4326 (implied by a lon,lat header) projects to the UTM "
                          "zone of the POIs (or, with a lon,lat header, to this CRS if "
                          "projected); --start is then lon,lat too")
+    sp.add_argument("--zones", metavar="FILE",
+                    help="no-fly zones: GeoJSON Polygon/MultiPolygon features, KML Polygons "
+                         "or WKT (lon/lat for a geographic instance); travel goes around them")
+    sp.add_argument("--zone-buffer", type=float, metavar="M",
+                    help="margin every zone is grown by (instance units, metres for a "
+                         "geographic instance; default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:

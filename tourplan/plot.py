@@ -41,6 +41,29 @@ def _legend(ax):
               fontsize=8, frameon=False)
 
 
+def _zones(ax, inst):
+    """The no-fly zones of ``inst`` (buffered, as travel avoids them), hatched red."""
+    zones = getattr(inst, "zones", None)
+    if zones is None:
+        return
+    from matplotlib.patches import PathPatch
+    from matplotlib.path import Path
+    from shapely.geometry.polygon import orient
+
+    for t, poly in enumerate(zones.buffered):
+        rings = [np.asarray(r.coords) for r in (orient(poly).exterior, *orient(poly).interiors)]
+        verts = np.vstack(rings)
+        codes = np.concatenate([[Path.MOVETO] + [Path.LINETO] * (len(r) - 2) + [Path.CLOSEPOLY]
+                                for r in rings])
+        ax.add_patch(PathPatch(Path(verts, codes), facecolor="#e74c3c", alpha=0.25,
+                               edgecolor="#c0392b", hatch="//", linewidth=0.8, zorder=0,
+                               label=f"no-fly zone ({len(zones)})" if t == 0 else None))
+    if zones.buffer > 0:  # the zones as given, inside their margin
+        for poly in zones.polygons:
+            ax.plot(*np.asarray(poly.exterior.coords).T, color="#922b21", linewidth=0.8,
+                    zorder=0)
+
+
 def _disks(ax, centres, radius, **kw):
     patches = [Circle((x, y), radius) for x, y in np.asarray(centres)]
     style = dict(facecolor="#95a5a6", edgecolor="#7f8c8d", alpha=0.25, linewidth=0.5, zorder=1)
@@ -64,6 +87,7 @@ def plot_instance(inst, cover=None, ax=None, *, title: str | None = None,
         Draw the start ``s`` (off for bare point sets, which have none).
     """
     ax = _axes(ax)
+    _zones(ax, inst)
     if cover is not None:
         _disks(ax, cover.centres, inst.radius)
         ax.scatter(*np.asarray(cover.centres).T, s=6, color="#2c3e50", zorder=4,
@@ -94,6 +118,7 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
     """
     ax = _axes(ax)
     inst = plan.instance
+    _zones(ax, inst)
     if plan.relocate is not None and plan.cover is not None:
         draw_relocation(ax, inst, plan.cover.centres, plan.locations, plan.assignment,
                         regions=regions)
@@ -105,7 +130,7 @@ def plot_plan(plan, ax=None, *, disks: bool = True, title: str | None = None,
         ax.scatter(*inst.stations.T, **{**STATION_STYLE, "s": 14})
     route = plan.route
     pts = route.points
-    is_tour = ~route.mask(Kind.STATION)
+    is_tour = ~(route.mask(Kind.STATION) | route.mask(Kind.VIA))  # bends are inside legs
     # split the route into legs: from one tour waypoint to the next
     stops = np.flatnonzero(is_tour)
     direct, charged = [], []

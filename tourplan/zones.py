@@ -45,7 +45,7 @@ from shapely.geometry import MultiPolygon, Polygon
 from .geometry import distance_matrix
 
 __all__ = ["Zones", "as_zones", "travel", "travel_pairs", "expand_route", "admissible_cover",
-           "MITRE_LIMIT"]
+           "read_zones", "MITRE_LIMIT"]
 
 MITRE_LIMIT = 4.0
 """Mitre limit of the buffer: corners are mitred (a buffered square stays a square), sharper
@@ -82,10 +82,15 @@ def _polygons(value, where: str) -> list[Polygon]:
     except TypeError:
         raise ValueError(f"{where} must be a polygon or a ring of (x, y) points, got "
                          f"{value!r:.60}") from None
-    if nested:
-        rings = [_ring(r, f"{where} ring {j}") for j, r in enumerate(value)]
-        return [Polygon(rings[0], rings[1:])]
-    return [Polygon(_ring(value, where))]
+    try:
+        if nested:
+            rings = [_ring(r, f"{where} ring {j}") for j, r in enumerate(value)]
+            return [Polygon(rings[0], rings[1:])]
+        return [Polygon(_ring(value, where))]
+    except (ValueError, shapely.errors.GEOSException) as exc:
+        if str(exc).startswith(where):
+            raise
+        raise ValueError(f"{where} is not a valid polygon: {exc}") from None
 
 
 def as_zones(zones, buffer: float = 0.0, where: str = "zones") -> Zones | None:
@@ -475,6 +480,113 @@ def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
     if extra:
         centres = np.vstack([centres, extra])
     return centres, assignment
+
+
+# ------------------------------------------------------------------ zone files
+
+def read_zones(path) -> list[Polygon]:
+    """The polygons of a zone file: GeoJSON (a FeatureCollection, Feature or geometry of
+    Polygon / MultiPolygon; ``.geojson``, ``.json``), KML (every ``<Polygon>``, ``.kml``)
+    or WKT (one geometry per line, or a GEOMETRYCOLLECTION / MULTIPOLYGON; any other
+    extension).  Coordinates as written (longitude, latitude for GeoJSON and KML).
+
+    Raises
+    ------
+    tourplan.FormatError
+        Naming the file and what is wrong (no polygon, another geometry, bad syntax).
+    """
+    import json
+    from pathlib import Path
+
+    from .errors import FormatError
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FormatError(f"{path}: cannot read the zones file ({exc})") from None
+    head = text.lstrip()[:1]
+    suffix = path.suffix.lower()
+    try:
+        if suffix in (".geojson", ".json") or head == "{":
+            try:
+                data = json.loads(text)
+            except json.JSONDecodeError as exc:
+                raise FormatError(f"{path}: not valid JSON ({exc})") from None
+            geoms = _geojson_geometries(data, str(path))
+        elif suffix == ".kml" or head == "<":
+            geoms = _kml_polygons(text, str(path))
+        else:
+            geoms = []
+            for line_no, line in enumerate(text.splitlines(), 1):
+                if line.strip() and not line.lstrip().startswith("#"):
+                    try:
+                        geoms.append(shapely.from_wkt(line.strip()))
+                    except shapely.errors.GEOSException as exc:
+                        raise FormatError(f"{path}, line {line_no}: not WKT ({exc})") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        if isinstance(exc, FormatError):
+            raise
+        raise FormatError(f"{path}: malformed zones ({exc})") from None
+    polys: list[Polygon] = []
+    for t, g in enumerate(geoms):
+        parts = getattr(g, "geoms", [g])
+        for p in parts:
+            if not isinstance(p, Polygon):
+                raise FormatError(f"{path}: geometry {t} is a {p.geom_type}, not a Polygon "
+                                  f"or MultiPolygon")
+            polys.append(p)
+    if not polys:
+        raise FormatError(f"{path}: no Polygon in the zones file")
+    return polys
+
+
+def _geojson_geometries(data, where: str) -> list:
+    from .errors import FormatError
+
+    if not isinstance(data, dict):
+        raise FormatError(f"{where}: a GeoJSON object must be a JSON object")
+    kind = data.get("type")
+    if kind == "FeatureCollection":
+        return [g for f in data.get("features", []) for g in _geojson_geometries(f, where)]
+    if kind == "Feature":
+        return [] if data.get("geometry") is None else _geojson_geometries(data["geometry"],
+                                                                           where)
+    if kind == "GeometryCollection":
+        return [g for x in data.get("geometries", []) for g in _geojson_geometries(x, where)]
+    if kind in ("Polygon", "MultiPolygon"):
+        return [shapely.geometry.shape(data)]
+    raise FormatError(f"{where}: GeoJSON {kind!r} is not a Polygon or MultiPolygon")
+
+
+def _kml_polygons(text: str, where: str) -> list[Polygon]:
+    import xml.etree.ElementTree as ET
+
+    from .errors import FormatError
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise FormatError(f"{where}: not valid KML ({exc})") from None
+
+    def local(el) -> str:
+        return el.tag.rsplit("}", 1)[-1]
+
+    def ring(el) -> np.ndarray:
+        coords = next((c for c in el.iter() if local(c) == "coordinates"), None)
+        if coords is None or not (coords.text or "").strip():
+            raise FormatError(f"{where}: a KML ring has no <coordinates>")
+        pts = [tuple(float(v) for v in t.split(",")[:2]) for t in coords.text.split()]
+        return np.array(pts, dtype=float)
+
+    out = []
+    for poly in (e for e in root.iter() if local(e) == "Polygon"):
+        outer = [ring(b) for b in poly if local(b) == "outerBoundaryIs"]
+        inner = [ring(b) for b in poly if local(b) == "innerBoundaryIs"]
+        if not outer:
+            raise FormatError(f"{where}: a KML Polygon has no <outerBoundaryIs>")
+        out.append(Polygon(outer[0], inner))
+    return out
 
 
 # ------------------------------------------------------------------ the travel metric
