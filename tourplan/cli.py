@@ -710,7 +710,7 @@ def cmd_check(args) -> int:
 
 CLAIM_LABELS = {"numbers": "numbers finite", "instance": "instance", "route": "route structure",
                 "coverage": "coverage (POIs within r)", "length": "length", "legs": "legs (each)",
-                "stages": "stage results agree"}
+                "stages": "stage results agree", "zones": "no-fly zones (no segment enters)"}
 
 
 def claims_table(p, sims, model: str, bounds, instance_path) -> str:

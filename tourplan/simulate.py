@@ -41,7 +41,7 @@ CLAIMS = {
     "legs": "each leg's claimed length is the distance flown between its two visits",
     "stages": "the stage results agree with the plan (centres, orders, costs, bound <= cost)",
     "energy": "the route satisfies the energy model",
-    "zones": "no segment enters a no-fly zone (checked when the instance has zones)",
+    "zones": "no straight segment enters a no-fly zone (true at once without zones)",
 }
 """What :func:`simulate` verifies, by the key of :attr:`Simulation.verified`."""
 
@@ -236,8 +236,7 @@ def _replay(inst, locations, order, route, length, energy_model: EnergyModel, as
         checks["legs"] = _legs(inst, route, legs)
     if results:
         checks["stages"] = _results(inst, results, route, locs, order, assignment)
-    if getattr(inst, "zones", None) is not None:
-        checks["zones"] = _zones(inst, route)
+    checks["zones"] = _zones(inst, route)
     rep = energy_model.replay(inst, route, seg)
     checks["energy"] = [energy_model.problem(inst, route, rep)] if rep.deficit > 0 else []
     problems = [p for msgs in checks.values() for p in msgs]
@@ -353,7 +352,7 @@ def _results(inst, results: dict, route: Route, locs: np.ndarray, order,
 def _zones(inst, route: Route) -> list[str]:
     """No straight segment of the route may enter the interior of a (buffered) no-fly zone;
     touching its boundary is allowed (the buffer is the margin)."""
-    if len(route) < 2:
+    if getattr(inst, "zones", None) is None or len(route) < 2:
         return []
     pts = route.points
     seg, zone = inst.zones.crossings(pts[:-1], pts[1:])

@@ -35,6 +35,7 @@ Examples
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import shapely
 import shapely.ops
@@ -169,7 +170,11 @@ class Zones:
             arr = shapely.buffer(arr, self.buffer, join_style="mitre", mitre_limit=MITRE_LIMIT)
         self.buffered: np.ndarray = arr
         shapely.prepare(self.buffered)
-        self.tree = shapely.STRtree(self.buffered)
+        self._edges, self._zptr, self._bbox = _edge_table(self.buffered)
+        lo, hi = self._bbox[:, :2].min(axis=0), self._bbox[:, 2:].max(axis=0)
+        # lengths below this are rounding: a point this close to an edge is on it
+        self._tol = 1e-9 * float(np.hypot(*(hi - lo))) + 64 * np.finfo(float).eps * float(
+            np.abs(self._bbox).max())
         self.union = shapely.union_all(self.buffered)
         shapely.prepare(self.union)
         self.vertices = self._nodes()
@@ -240,23 +245,13 @@ class Zones:
     def crossings(self, P, Q) -> tuple[np.ndarray, np.ndarray]:
         """The (segment, zone) pairs where segment ``P[i] -> Q[i]`` enters the interior of a
         buffered zone: two index arrays (touching the boundary is not entering)."""
-        P = np.asarray(P, dtype=float).reshape(-1, 2)
-        Q = np.asarray(Q, dtype=float).reshape(-1, 2)
+        P = np.ascontiguousarray(np.asarray(P, dtype=float).reshape(-1, 2))
+        Q = np.ascontiguousarray(np.asarray(Q, dtype=float).reshape(-1, 2))
         if not len(P):
             return np.zeros(0, np.intp), np.zeros(0, np.intp)
-        same = (P == Q).all(axis=1)
-        lines = shapely.linestrings(np.stack([P, Q], axis=1))
-        si, zi = self.tree.query(lines, predicate="intersects")
-        keep = ~same[si]
-        si, zi = si[keep], zi[keep]
-        hit = ~shapely.touches(lines[si], self.buffered[zi])
-        si, zi = si[hit], zi[hit]
-        # a zero-length segment enters a zone when its point is inside it
-        for i in np.flatnonzero(same):
-            z = self.zone_of(P[i])
-            if z is not None:
-                si, zi = np.r_[si, i], np.r_[zi, z]
-        return si, zi
+        first = _first_entered(P, Q, self._edges, self._zptr, self._bbox, self._tol)
+        si = np.flatnonzero(first >= 0)
+        return si, first[si].astype(np.intp)
 
     def blocked(self, P, Q) -> np.ndarray:
         """Boolean ``(k,)``: the straight segment ``P[i] -> Q[i]`` enters a zone."""
@@ -422,6 +417,104 @@ class Zones:
             return None
         near = shapely.ops.nearest_points(region, shapely.Point(c))[0]
         return np.array([near.x, near.y])
+
+
+def _edge_table(polys) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every ring edge of the polygons as ``(x1, y1, x2, y2)`` rows, grouped by polygon
+    (``zptr``: polygon ``z`` owns rows ``zptr[z]:zptr[z + 1]``), and their bounding boxes."""
+    rows, zptr, boxes = [], [0], []
+    for p in polys:
+        for ring in (p.exterior, *p.interiors):
+            xy = np.asarray(ring.coords, dtype=float)
+            rows.append(np.hstack([xy[:-1], xy[1:]]))
+        zptr.append(zptr[-1] + sum(len(np.asarray(r.coords)) - 1
+                                   for r in (p.exterior, *p.interiors)))
+        boxes.append(p.bounds)
+    return (np.ascontiguousarray(np.vstack(rows)), np.asarray(zptr, dtype=np.int64),
+            np.asarray(boxes, dtype=float).reshape(-1, 4))
+
+
+@numba.njit(cache=True)
+def _strictly_inside(mx, my, E, lo, hi, tol):
+    """Is ``(mx, my)`` in the polygon of edges ``E[lo:hi]`` and farther than ``tol`` from its
+    boundary?  Crossing number over every ring (holes included)."""
+    inside = False
+    for e in range(lo, hi):
+        ax, ay, bx, by = E[e, 0], E[e, 1], E[e, 2], E[e, 3]
+        ex, ey = bx - ax, by - ay
+        l2 = ex * ex + ey * ey
+        t = 0.0 if l2 == 0 else ((mx - ax) * ex + (my - ay) * ey) / l2
+        t = min(1.0, max(0.0, t))
+        cx, cy = ax + t * ex - mx, ay + t * ey - my
+        if cx * cx + cy * cy <= tol * tol:
+            return False  # on the boundary
+        if (ay > my) != (by > my):
+            xs = ax + (my - ay) * ex / ey
+            if xs > mx:
+                inside = not inside
+    return inside
+
+
+@numba.njit(cache=True)
+def _first_entered(P, Q, E, zptr, bbox, tol):
+    """For each segment ``P[s] -> Q[s]``, the first polygon whose interior it enters (-1 for
+    none).  It enters when it properly crosses an edge (each edge's ends strictly on both
+    sides of the segment and the segment's strictly on both sides of the edge, beyond
+    ``tol``), or when a stretch of it between the polygon's vertices that lie on it has its
+    midpoint strictly inside (a diagonal, a pass through a vertex, a segment wholly
+    inside).  Touching the boundary is not entering."""
+    k = len(P)
+    nz = len(zptr) - 1
+    out = np.full(k, -1, np.int64)
+    most = 0
+    for z in range(nz):
+        most = max(most, zptr[z + 1] - zptr[z])
+    ts = np.empty(most + 2)
+    for s in range(k):
+        px, py, qx, qy = P[s, 0], P[s, 1], Q[s, 0], Q[s, 1]
+        dx, dy = qx - px, qy - py
+        ln = np.sqrt(dx * dx + dy * dy)
+        x0, x1 = min(px, qx) - tol, max(px, qx) + tol
+        y0, y1 = min(py, qy) - tol, max(py, qy) + tol
+        for z in range(nz):
+            if bbox[z, 0] > x1 or bbox[z, 2] < x0 or bbox[z, 1] > y1 or bbox[z, 3] < y0:
+                continue
+            hit = False
+            nt = 0
+            for e in range(zptr[z], zptr[z + 1]):
+                ax, ay, bx, by = E[e, 0], E[e, 1], E[e, 2], E[e, 3]
+                ex, ey = bx - ax, by - ay
+                le = np.sqrt(ex * ex + ey * ey)
+                d1 = ex * (py - ay) - ey * (px - ax)
+                d2 = ex * (qy - ay) - ey * (qx - ax)
+                d3 = dx * (ay - py) - dy * (ax - px)
+                d4 = dx * (by - py) - dy * (bx - px)
+                te, ts_ = tol * le, tol * ln
+                if ((d1 > te and d2 < -te) or (d1 < -te and d2 > te)) and (
+                        (d3 > ts_ and d4 < -ts_) or (d3 < -ts_ and d4 > ts_)):
+                    hit = True
+                    break
+                if ln > 0 and abs(d3) <= ts_:
+                    t = ((ax - px) * dx + (ay - py) * dy) / (ln * ln)
+                    if 0.0 < t < 1.0:
+                        ts[nt] = t
+                        nt += 1
+            if not hit:
+                ts[nt] = 0.0
+                ts[nt + 1] = 1.0
+                piece = np.sort(ts[:nt + 2])
+                for i in range(nt + 1):
+                    if i > 0 and piece[i + 1] - piece[i] <= 0.0:
+                        continue
+                    tm = 0.5 * (piece[i] + piece[i + 1])
+                    if _strictly_inside(px + tm * dx, py + tm * dy, E, zptr[z], zptr[z + 1],
+                                        tol):
+                        hit = True
+                        break
+            if hit:
+                out[s] = z
+                break
+    return out
 
 
 def _min_plus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
