@@ -190,14 +190,16 @@ class Instance:
         object.__setattr__(self, "zones", z)
         if z is None:
             return
-        zi = z.zone_of(self.start)
-        if zi is not None:
+        def where(p) -> str:
+            zi = z.zone_of(p)
+            return "in a pocket the zones enclose" if zi is None else f"inside zone {zi}"
+
+        if z.inside(self.start)[0]:
             raise ValueError(f"Instance.start ({self.start[0]:.6g}, {self.start[1]:.6g}) is "
-                             f"inside zone {zi}")
+                             f"{where(self.start)}")
         for c in np.flatnonzero(z.inside(self.stations)):
             raise ValueError(f"Instance.stations[{c}] ({self.stations[c, 0]:.6g}, "
-                             f"{self.stations[c, 1]:.6g}) is inside zone "
-                             f"{z.zone_of(self.stations[c])}")
+                             f"{self.stations[c, 1]:.6g}) is {where(self.stations[c])}")
         for i in z.unseen(self.pois, self.radius):
             label = f" (id {self.poi_ids[i]!r})" if self.poi_ids is not None else ""
             raise ValueError(f"Instance.pois[{i}]{label} ({self.pois[i, 0]:.6g}, "

@@ -53,7 +53,6 @@ MITRE_LIMIT = 4.0
 ones bevelled at ``MITRE_LIMIT * buffer`` from the corner, so a buffered zone always holds
 the round buffer (every point within ``buffer`` of the zone)."""
 
-_CHUNK = 1 << 21  # entries per block of the min-plus products
 
 
 def _ring(value, where: str) -> np.ndarray:
@@ -141,6 +140,10 @@ class Zones:
     vertices
         ``(v, 2)`` vertices of the buffered zones that lie in no zone's interior
         (the nodes of the visibility graph).
+    union
+        The buffered zones merged, with every pocket they enclose filled (a pocket
+        cannot be reached from outside): no service location, start or station
+        may lie in its interior.
     """
 
     def __init__(self, zones, buffer: float = 0.0, *, where: str = "zones"):
@@ -175,7 +178,10 @@ class Zones:
         # lengths below this are rounding: a point this close to an edge is on it
         self._tol = 1e-9 * float(np.hypot(*(hi - lo))) + 64 * np.finfo(float).eps * float(
             np.abs(self._bbox).max())
-        self.union = shapely.union_all(self.buffered)
+        union = shapely.union_all(self.buffered)
+        # a pocket that zones enclose cannot be reached from outside: it counts as a zone
+        self.union = shapely.union_all([Polygon(g.exterior) for g in getattr(
+            union, "geoms", [union]) if isinstance(g, Polygon)])
         shapely.prepare(self.union)
         self.vertices = self._nodes()
         self._graph: tuple[np.ndarray, np.ndarray] | None = None
@@ -210,17 +216,21 @@ class Zones:
 
     # ------------------------------------------------------------ geometry
     def _nodes(self) -> np.ndarray:
-        parts = [g for g in getattr(self.union, "geoms", [self.union])
-                 if isinstance(g, Polygon)]
-        rings = [r for p in parts for r in (p.exterior, *p.interiors)]
-        pts = np.vstack([np.asarray(r.coords)[:-1] for r in rings]) if rings else \
-            np.empty((0, 2))
-        pts = np.unique(pts, axis=0)
+        # a shortest path bends only at convex corners of the merged zones
+        from shapely.geometry.polygon import orient
+
+        keep = []
+        for g in getattr(self.union, "geoms", [self.union]):
+            xy = np.asarray(orient(g, 1.0).exterior.coords)[:-1]  # counter-clockwise
+            a, b = xy - np.roll(xy, 1, axis=0), np.roll(xy, -1, axis=0) - xy
+            keep.append(xy[a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] > 0])
+        pts = np.unique(np.vstack(keep), axis=0) if keep else np.empty((0, 2))
         inside = self.inside(pts)
         return np.ascontiguousarray(pts[~inside])
 
     def inside(self, points) -> np.ndarray:
-        """Boolean ``(k,)``: the point lies in the interior of a buffered zone."""
+        """Boolean ``(k,)``: the point lies in the interior of a buffered zone or in a pocket
+        the zones enclose (:attr:`union`)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         if not len(pts):
             return np.zeros(0, dtype=bool)
@@ -286,12 +296,11 @@ class Zones:
         keys = [p.tobytes() for p in pts]
         todo = [t for t, k in enumerate(keys) if k not in self._cache]
         if todo:
-            new = np.unique(pts[todo], axis=0)
-            a = np.repeat(np.arange(len(new)), nv)
-            b = np.tile(np.arange(nv), len(new))
-            d = np.hypot(*(new[a] - self.vertices[b]).T)
-            d[self.blocked(new[a], self.vertices[b])] = np.inf
-            d = d.reshape(len(new), nv)
+            new = np.ascontiguousarray(np.unique(pts[todo], axis=0))
+            d = distance_matrix(new, self.vertices) if nv else np.zeros((len(new), 0))
+            if nv:
+                d[_blocked_matrix(new, self.vertices, False, self._edges, self._zptr,
+                                  self._bbox, self._tol)] = np.inf
             r = _min_plus(d, self.graph()[0]) if nv else d
             for t in range(len(new)):
                 self._cache[new[t].tobytes()] = (d[t], r[t])
@@ -322,29 +331,16 @@ class Zones:
         D = distance_matrix(A, B)
         if not len(A) or not len(B):
             return D
-        if sym:
-            i, j = np.triu_indices(len(A), 1)
-        else:
-            i, j = (x.ravel() for x in np.indices((len(A), len(B))))
-        hit = self.blocked(A[i], B[j])
-        i, j = i[hit], j[hit]
-        if len(i):
-            ra = np.unique(i)
-            rb = np.unique(j)
-            _, reach = self._rows(A[ra])
-            see, _ = self._rows(B[rb])
+        A, B = np.ascontiguousarray(A), np.ascontiguousarray(B)
+        hit = _blocked_matrix(A, B, sym, self._edges, self._zptr, self._bbox, self._tol)
+        rows, cols = hit.any(axis=1), hit.any(axis=0)
+        if rows.any():
             # only the blocked pairs: min over the vertices of reach(a) + |v - b|
-            pa = np.searchsorted(ra, i)
-            pb = np.searchsorted(rb, j)
-            vals = np.empty(len(i))
-            step = max(1, _CHUNK // max(1, reach.shape[1]))
-            for s in range(0, len(i), step):
-                sl = slice(s, s + step)
-                vals[s:s + step] = (reach[pa[sl]] + see[pb[sl]]).min(axis=1,
-                                                                      initial=np.inf)
-            D[i, j] = vals
-            if sym:
-                D[j, i] = vals
+            reach = np.zeros((len(A), len(self.vertices)))
+            see = np.zeros((len(B), len(self.vertices)))
+            reach[rows] = self._rows(A[rows])[1]
+            see[cols] = self._rows(B[cols])[0]
+            _via(D, hit, reach, see, sym)
         return D
 
     def path(self, p, q) -> np.ndarray:
@@ -463,67 +459,142 @@ def _first_entered(P, Q, E, zptr, bbox, tol):
     ``tol``), or when a stretch of it between the polygon's vertices that lie on it has its
     midpoint strictly inside (a diagonal, a pass through a vertex, a segment wholly
     inside).  Touching the boundary is not entering."""
-    k = len(P)
-    nz = len(zptr) - 1
-    out = np.full(k, -1, np.int64)
-    most = 0
-    for z in range(nz):
-        most = max(most, zptr[z + 1] - zptr[z])
-    ts = np.empty(most + 2)
-    for s in range(k):
-        px, py, qx, qy = P[s, 0], P[s, 1], Q[s, 0], Q[s, 1]
-        dx, dy = qx - px, qy - py
-        ln = np.sqrt(dx * dx + dy * dy)
-        x0, x1 = min(px, qx) - tol, max(px, qx) + tol
-        y0, y1 = min(py, qy) - tol, max(py, qy) + tol
-        for z in range(nz):
-            if bbox[z, 0] > x1 or bbox[z, 2] < x0 or bbox[z, 1] > y1 or bbox[z, 3] < y0:
-                continue
-            hit = False
-            nt = 0
-            for e in range(zptr[z], zptr[z + 1]):
-                ax, ay, bx, by = E[e, 0], E[e, 1], E[e, 2], E[e, 3]
-                ex, ey = bx - ax, by - ay
-                le = np.sqrt(ex * ex + ey * ey)
-                d1 = ex * (py - ay) - ey * (px - ax)
-                d2 = ex * (qy - ay) - ey * (qx - ax)
-                d3 = dx * (ay - py) - dy * (ax - px)
-                d4 = dx * (by - py) - dy * (bx - px)
-                te, ts_ = tol * le, tol * ln
-                if ((d1 > te and d2 < -te) or (d1 < -te and d2 > te)) and (
-                        (d3 > ts_ and d4 < -ts_) or (d3 < -ts_ and d4 > ts_)):
+    out = np.full(len(P), -1, np.int64)
+    ts = np.empty(_most(zptr) + 2)
+    for s in range(len(P)):
+        out[s] = _enters(P[s, 0], P[s, 1], Q[s, 0], Q[s, 1], E, zptr, bbox, tol, ts)
+    return out
+
+
+@numba.njit(cache=True)
+def _enters(px, py, qx, qy, E, zptr, bbox, tol, ts):
+    """The first zone the segment ``(px, py) -> (qx, qy)`` enters, or -1
+    (:func:`_first_entered`); ``ts`` is scratch space."""
+    dx, dy = qx - px, qy - py
+    ln = np.sqrt(dx * dx + dy * dy)
+    x0, x1 = min(px, qx) - tol, max(px, qx) + tol
+    y0, y1 = min(py, qy) - tol, max(py, qy) + tol
+    for z in range(len(zptr) - 1):
+        if bbox[z, 0] > x1 or bbox[z, 2] < x0 or bbox[z, 1] > y1 or bbox[z, 3] < y0:
+            continue
+        if not _meets_box(px, py, qx, qy, bbox[z, 0] - tol, bbox[z, 1] - tol,
+                          bbox[z, 2] + tol, bbox[z, 3] + tol):
+            continue
+        hit = False
+        nt = 0
+        for e in range(zptr[z], zptr[z + 1]):
+            ax, ay, bx, by = E[e, 0], E[e, 1], E[e, 2], E[e, 3]
+            ex, ey = bx - ax, by - ay
+            le = np.sqrt(ex * ex + ey * ey)
+            d1 = ex * (py - ay) - ey * (px - ax)
+            d2 = ex * (qy - ay) - ey * (qx - ax)
+            d3 = dx * (ay - py) - dy * (ax - px)
+            d4 = dx * (by - py) - dy * (bx - px)
+            te, ts_ = tol * le, tol * ln
+            if ((d1 > te and d2 < -te) or (d1 < -te and d2 > te)) and (
+                    (d3 > ts_ and d4 < -ts_) or (d3 < -ts_ and d4 > ts_)):
+                hit = True
+                break
+            if ln > 0 and abs(d3) <= ts_:
+                t = ((ax - px) * dx + (ay - py) * dy) / (ln * ln)
+                if 0.0 < t < 1.0:
+                    ts[nt] = t
+                    nt += 1
+        if not hit and nt == 0:
+            hit = _strictly_inside(px + 0.5 * dx, py + 0.5 * dy, E, zptr[z], zptr[z + 1], tol)
+        elif not hit:
+            ts[nt] = 0.0
+            ts[nt + 1] = 1.0
+            piece = np.sort(ts[:nt + 2])
+            for i in range(nt + 1):
+                if i > 0 and piece[i + 1] - piece[i] <= 0.0:
+                    continue
+                tm = 0.5 * (piece[i] + piece[i + 1])
+                if _strictly_inside(px + tm * dx, py + tm * dy, E, zptr[z], zptr[z + 1],
+                                    tol):
                     hit = True
                     break
-                if ln > 0 and abs(d3) <= ts_:
-                    t = ((ax - px) * dx + (ay - py) * dy) / (ln * ln)
-                    if 0.0 < t < 1.0:
-                        ts[nt] = t
-                        nt += 1
-            if not hit:
-                ts[nt] = 0.0
-                ts[nt + 1] = 1.0
-                piece = np.sort(ts[:nt + 2])
-                for i in range(nt + 1):
-                    if i > 0 and piece[i + 1] - piece[i] <= 0.0:
-                        continue
-                    tm = 0.5 * (piece[i] + piece[i + 1])
-                    if _strictly_inside(px + tm * dx, py + tm * dy, E, zptr[z], zptr[z + 1],
-                                        tol):
-                        hit = True
-                        break
-            if hit:
-                out[s] = z
-                break
+        if hit:
+            return z
+    return -1
+
+
+@numba.njit(cache=True)
+def _min_plus(a, b):
+    """``out[i, j] = min_k a[i, k] + b[k, j]``, skipping the infinite ``a[i, k]``."""
+    n, m = a.shape[0], b.shape[1]
+    out = np.full((n, m), np.inf)
+    for i in range(n):
+        for k in range(a.shape[1]):
+            x = a[i, k]
+            if x == np.inf:
+                continue
+            for j in range(m):
+                v = x + b[k, j]
+                if v < out[i, j]:
+                    out[i, j] = v
     return out
 
 
-def _min_plus(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``out[i, j] = min_k a[i, k] + b[k, j]`` in blocks."""
-    out = np.empty((a.shape[0], b.shape[1]))
-    step = max(1, _CHUNK // max(1, b.size))
-    for s in range(0, a.shape[0], step):
-        out[s:s + step] = (a[s:s + step, :, None] + b[None]).min(axis=1)
-    return out
+@numba.njit(cache=True)
+def _via(D, hit, reach, see, sym):
+    """``D[i, j] = min_v reach[i, v] + see[j, v]`` where ``hit[i, j]`` (and ``D[j, i]`` too
+    when ``sym``)."""
+    nv = reach.shape[1]
+    for i in range(D.shape[0]):
+        for j in range(D.shape[1]):
+            if hit[i, j]:
+                best = np.inf
+                for v in range(nv):
+                    x = reach[i, v] + see[j, v]
+                    if x < best:
+                        best = x
+                D[i, j] = best
+                if sym:
+                    D[j, i] = best
+
+
+@numba.njit(cache=True)
+def _blocked_matrix(A, B, sym, E, zptr, bbox, tol):
+    """``hit[i, j]``: the segment ``A[i] -> B[j]`` enters a zone (only ``i < j`` when
+    ``sym``, the rest False)."""
+    hit = np.zeros((len(A), len(B)), np.bool_)
+    ts = np.empty(_most(zptr) + 2)
+    for i in range(len(A)):
+        for j in range(i + 1 if sym else 0, len(B)):
+            hit[i, j] = _enters(A[i, 0], A[i, 1], B[j, 0], B[j, 1], E, zptr, bbox, tol,
+                                ts) >= 0
+    return hit
+
+
+@numba.njit(cache=True)
+def _most(zptr):
+    most = 0
+    for z in range(len(zptr) - 1):
+        most = max(most, zptr[z + 1] - zptr[z])
+    return most
+
+
+@numba.njit(cache=True)
+def _meets_box(px, py, qx, qy, x0, y0, x1, y1):
+    """Does the segment meet the box (Liang-Barsky clipping)?"""
+    t0, t1 = 0.0, 1.0
+    dx, dy = qx - px, qy - py
+    for p, q in ((-dx, px - x0), (dx, x1 - px), (-dy, py - y0), (dy, y1 - py)):
+        if p == 0.0:
+            if q < 0.0:
+                return False
+        else:
+            r = q / p
+            if p < 0.0:
+                if r > t1:
+                    return False
+                t0 = max(t0, r)
+            else:
+                if r < t0:
+                    return False
+                t1 = min(t1, r)
+    return True
 
 
 def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
