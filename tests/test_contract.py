@@ -206,7 +206,7 @@ def test_every_result_and_the_plan_round_trip(tmp_path, inst, good):
 
 CORE = {"errors", "geometry", "serial", "results", "registry", "instance", "route",
         "distances", "unionfind", "tsplib", "simulate", "flights", "checks", "deadline",
-        "models", "cetsp", "geo"}
+        "models", "cetsp", "geo", "zones"}
 STAGES = {"cover", "tour", "energy", "relocation"}
 
 

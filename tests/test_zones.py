@@ -290,3 +290,15 @@ def test_cli_zones_errors_name_the_file(tmp_path, monkeypatch, capsys):
         assert code != 0
         err = capsys.readouterr().err
         assert f in err and want in err
+
+
+def test_the_field_docs_show_the_example_zone_file():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "docs" / "field.md").read_text()
+    block = text.split("```json\n", 1)[1].split("```", 1)[0]
+    assert json.loads(block) == json.loads((root / "examples" / "field_zones.geojson")
+                                           .read_text())
+    assert "tourplan export field_zoned_plan.json --out field_zoned.plan" in text
+    assert (root / "docs" / "field_zoned.png").stat().st_size > 10_000

@@ -355,7 +355,7 @@ def _zones(inst, route: Route) -> list[str]:
     if getattr(inst, "zones", None) is None or len(route) < 2:
         return []
     pts = route.points
-    seg, zone = inst.zones.crossings(pts[:-1], pts[1:])
+    seg, zone = inst.zones.entered(pts[:-1], pts[1:])  # shapely, not the planner's test
     if not len(seg):
         return []
     t = int(seg.min())

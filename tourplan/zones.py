@@ -185,6 +185,7 @@ class Zones:
         shapely.prepare(self.union)
         self.vertices = self._nodes()
         self._graph: tuple[np.ndarray, np.ndarray] | None = None
+        self._shrunk = None
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------ description
@@ -262,6 +263,26 @@ class Zones:
         first = _first_entered(P, Q, self._edges, self._zptr, self._bbox, self._tol)
         si = np.flatnonzero(first >= 0)
         return si, first[si].astype(np.intp)
+
+    def entered(self, P, Q) -> tuple[np.ndarray, np.ndarray]:
+        """The (segment, zone) pairs where segment ``P[i] -> Q[i]`` enters a buffered zone,
+        found by shapely (the simulator's check, independent of :meth:`crossings`, which
+        the planner uses): a segment enters when it meets the zone shrunk by
+        ``1e-6`` x the zones' extent (a dent smaller than that is rounding)."""
+        P = np.asarray(P, dtype=float).reshape(-1, 2)
+        Q = np.asarray(Q, dtype=float).reshape(-1, 2)
+        if self._shrunk is None:
+            shrunk = shapely.buffer(self.buffered, -1e3 * self._tol, join_style="mitre")
+            self._shrunk = shapely.STRtree(shrunk)
+        if not len(P):
+            return np.zeros(0, np.intp), np.zeros(0, np.intp)
+        same = (P == Q).all(axis=1)
+        geoms = np.where(same, shapely.points(P),
+                         shapely.linestrings(np.stack([P, np.where(same[:, None], P, Q)],
+                                                      axis=1)))
+        si, zi = self._shrunk.query(geoms, predicate="intersects")
+        by = np.lexsort((zi, si))
+        return si[by], zi[by]
 
     def blocked(self, P, Q) -> np.ndarray:
         """Boolean ``(k,)``: the straight segment ``P[i] -> Q[i]`` enters a zone."""
