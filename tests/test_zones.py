@@ -302,3 +302,42 @@ def test_the_field_docs_show_the_example_zone_file():
                                            .read_text())
     assert "tourplan export field_zoned_plan.json --out field_zoned.plan" in text
     assert (root / "docs" / "field_zoned.png").stat().st_size > 10_000
+
+
+@st.composite
+def segments_and_stars(draw):
+    seed = draw(st.integers(0, 2**31 - 1))
+    rng = np.random.default_rng(seed)
+    polys = []
+    for _ in range(draw(st.integers(1, 3))):
+        k = int(rng.integers(3, 12))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        rad = rng.uniform(0.5, 3, k)
+        c = rng.uniform(0, 10, 2)
+        polys.append(Polygon(c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])))
+    polys = [p for p in polys if p.is_valid and p.area > 0.1] or [Polygon(BOX)]
+    z = Zones(polys)
+    # segments between random points, zone corners and points on the zones' edges
+    corners = np.vstack([np.asarray(p.exterior.coords)[:-1] for p in polys])
+    pts = np.vstack([rng.uniform(-2, 12, (20, 2)), corners,
+                     [p.exterior.interpolate(t, normalized=True).coords[0]
+                      for p in polys for t in (0.3, 0.7)]])
+    i, j = rng.integers(0, len(pts), (2, 60))
+    return z, pts[i], pts[j]
+
+
+@settings(max_examples=40, deadline=None)
+@given(segments_and_stars())
+def test_the_planners_crossing_test_agrees_with_shapely(case):
+    z, P, Q = case
+    mine = z.blocked(P, Q)
+
+    lines = [LineString([p, q]) if not np.array_equal(p, q) else shapely.Point(p)
+             for p, q in zip(P, Q, strict=True)]
+    def enters(g, depth):
+        return any(g.intersects(b.buffer(-depth)) for b in z.buffered)
+
+    deep = np.array([enters(g, 1e-6) for g in lines])     # enters by more than 1e-6
+    hair = np.array([enters(g, 1e-12) for g in lines])    # enters at all (up to rounding)
+    assert not (mine & ~hair).any()                      # never blocks a free segment
+    assert not (~mine & deep).any()                      # never lets one through a zone
