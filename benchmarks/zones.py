@@ -1,6 +1,6 @@
 """What no-fly zones cost in planning time (issue 17, item 3).
 
-Run:  python benchmarks/zones.py [--runs 3] [--n 1000] [--seed S] [--quick]
+Run:  python benchmarks/zones.py [--runs 3] [--n 1000] [--seed S] [--quick] [--defaults]
 
 For each run a fresh seed (printed) draws the paper's setup (n POIs in the
 50 x 50 square, r = 1, B = 10 % of the diagonal, C = 7 % stations) and ten
@@ -10,11 +10,16 @@ outside the zones serves are dropped from both instances, so the two
 instances differ only by the zones.  Both are planned with the same explicit
 pipeline (``cover="fastcover+", tour="local-search", energy="leg"``, seed 0)
 and the wall time of ``tp.plan`` is compared: the ratio zones / no zones
-(target <= 3 at n = 1000).  Each time is the best of two calls on a fresh
+(target <= 3 at n = 1000; a seed whose plan is infeasible in the leg
+model, with or without zones, is skipped and said so); ``--defaults`` runs
+``tp.plan(inst)`` with its default methods instead.  Each time is the best of two calls on a fresh
 copy of the instance (so the zones' cached visibility rows are not reused),
 after one warm-up plan that compiles the numba kernels.  The lengths of both
 plans and the number of bend points are printed too, and every plan with
-zones is replayed by the simulator (no segment enters a zone).
+zones is replayed by the simulator (no segment enters a zone).  The two
+lengths come from heuristics on different covers (centres moved out of the
+zones), so the plan with zones can come out a little shorter; the tests
+compare exact tours on the same locations, where it never is.
 """
 
 from __future__ import annotations
@@ -70,21 +75,31 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=None, help="first seed (default: fresh)")
     ap.add_argument("--quick", action="store_true", help="n = 300, one run")
+    ap.add_argument("--defaults", action="store_true", help="tp.plan's default methods")
     args = ap.parse_args()
+    if args.defaults:
+        PIPELINE.clear()
     n, runs = (300, 1) if args.quick else (args.n, args.runs)
     first = secrets.randbelow(10**6) if args.seed is None else args.seed
-    print(f"n = {n}, 10 zones x 20 vertices, buffer 0.2; seeds {first}..{first + runs - 1}")
+    print(f"n = {n}, 10 zones x 20 vertices, buffer 0.2; seeds from {first}, "
+          f"{'default methods' if args.defaults else PIPELINE}")
     warm, _ = case(60, 0)
     tp.plan(warm, **PIPELINE)
     tp.plan(warm.replace(zones=_[:2], zone_buffer=0.2), **PIPELINE)
     ratios = []
     print(f"{'seed':>8} {'n':>5} {'k':>4} {'plain s':>8} {'zones s':>8} {'ratio':>6} "
           f"{'plain len':>10} {'zones len':>10} {'bends':>6}")
-    for seed in range(first, first + runs):
+    seed = first - 1
+    while len(ratios) < runs:
+        seed += 1
         plain, polys = case(n, seed)
-        t0, p0 = timed(lambda plain=plain: plain.replace(name=plain.name))
-        t1, p1 = timed(lambda plain=plain, polys=polys: plain.replace(zones=polys,
-                                                                      zone_buffer=0.2))
+        try:
+            t0, p0 = timed(lambda plain=plain: plain.replace(name=plain.name))
+            t1, p1 = timed(lambda plain=plain, polys=polys: plain.replace(zones=polys,
+                                                                          zone_buffer=0.2))
+        except tp.InfeasibleError as exc:  # a location no chain of stations reaches
+            print(f"{seed:>8} skipped: {str(exc)[:70]}")
+            continue
         sim = tp.simulate(p1)
         assert sim.feasible and sim.verified["zones"], sim.problems
         bends = int(p1.route.mask(tp.Kind.VIA).sum())

@@ -186,6 +186,7 @@ class Zones:
         self.vertices = self._nodes()
         self._graph: tuple[np.ndarray, np.ndarray] | None = None
         self._shrunk = None
+        self._grown = None
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
 
     # ------------------------------------------------------------ description
@@ -417,19 +418,26 @@ class Zones:
         and within ``radius`` of every point of ``within``; None when there is none.
 
         The region is the intersection of the disks (polygons inscribed in them) minus
-        the zones grown by a hair (``1e-7 * radius``), so the point returned is strictly
-        outside every zone and strictly inside every disk.
+        the zones grown by a hair (``100`` x the rounding tolerance of the crossing
+        test), so the point returned is strictly outside every zone and strictly
+        inside every disk.
         """
         c = np.asarray(point, dtype=float).reshape(2)
         if within is None or not len(within):
             region = shapely.box(*(c - 1e9), *(c + 1e9))
-            hair = 1e-9 * max(1.0, float(np.abs(c).max()))
         else:
             W = np.asarray(within, dtype=float).reshape(-1, 2)
-            hair = 1e-7 * radius
             disks = shapely.buffer(shapely.points(W), radius * (1 - 1e-9), quad_segs=32)
             region = shapely.intersection_all(disks)
-        region = region.difference(self.union.buffer(hair, join_style="mitre"))
+        if self._grown is None:  # the merged zones grown by the hair, once
+            parts = np.array([g for g in getattr(self.union, "geoms", [self.union])],
+                             dtype=object)
+            grown = shapely.buffer(parts, 100 * self._tol, join_style="mitre")
+            self._grown = (grown, shapely.STRtree(grown))
+        grown, tree = self._grown
+        near_zones = grown[tree.query(region)]
+        if len(near_zones):
+            region = region.difference(shapely.union_all(near_zones))
         if region.is_empty:
             return None
         near = shapely.ops.nearest_points(region, shapely.Point(c))[0]
@@ -502,6 +510,7 @@ def _enters(px, py, qx, qy, E, zptr, bbox, tol, ts):
                           bbox[z, 2] + tol, bbox[z, 3] + tol):
             continue
         hit = False
+        touched = False  # does the segment meet an edge at all (within tol)?
         nt = 0
         for e in range(zptr[z], zptr[z + 1]):
             ax, ay, bx, by = E[e, 0], E[e, 1], E[e, 2], E[e, 3]
@@ -516,12 +525,19 @@ def _enters(px, py, qx, qy, E, zptr, bbox, tol, ts):
                     (d3 > ts_ and d4 < -ts_) or (d3 < -ts_ and d4 > ts_)):
                 hit = True
                 break
+            if not touched and min(d1, d2) <= te and max(d1, d2) >= -te and \
+                    min(d3, d4) <= ts_ and max(d3, d4) >= -ts_:
+                touched = True
             if ln > 0 and abs(d3) <= ts_:
                 t = ((ax - px) * dx + (ay - py) * dy) / (ln * ln)
                 if 0.0 < t < 1.0:
                     ts[nt] = t
                     nt += 1
-        if not hit and nt == 0:
+        if not hit and not touched:
+            # apart from the boundary: wholly inside or wholly outside, as its first point
+            if bbox[z, 0] <= px <= bbox[z, 2] and bbox[z, 1] <= py <= bbox[z, 3]:
+                hit = _strictly_inside(px, py, E, zptr[z], zptr[z + 1], tol)
+        elif not hit and nt == 0:
             hit = _strictly_inside(px + 0.5 * dx, py + 0.5 * dy, E, zptr[z], zptr[z + 1], tol)
         elif not hit:
             ts[nt] = 0.0
