@@ -174,10 +174,10 @@ class Zones:
         self.buffered: np.ndarray = arr
         shapely.prepare(self.buffered)
         self._edges, self._zptr, self._bbox = _edge_table(self.buffered)
-        lo, hi = self._bbox[:, :2].min(axis=0), self._bbox[:, 2:].max(axis=0)
+        lo, hi = self._bbox[:, :2].min(axis=0), self._bbox[:, 2:4].max(axis=0)
         # lengths below this are rounding: a point this close to an edge is on it
         self._tol = 1e-9 * float(np.hypot(*(hi - lo))) + 64 * np.finfo(float).eps * float(
-            np.abs(self._bbox).max())
+            np.abs(self._bbox[:, :4]).max())
         union = shapely.union_all(self.buffered)
         # a pocket that zones enclose cannot be reached from outside: it counts as a zone
         self.union = shapely.union_all([Polygon(g.exterior) for g in getattr(
@@ -454,9 +454,14 @@ def _edge_table(polys) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             rows.append(np.hstack([xy[:-1], xy[1:]]))
         zptr.append(zptr[-1] + sum(len(np.asarray(r.coords)) - 1
                                    for r in (p.exterior, *p.interiors)))
-        boxes.append(p.bounds)
+        # the bounding box, then a bounding circle: centre of the box, radius to the
+        # farthest vertex
+        lo, hi = np.asarray(p.bounds[:2]), np.asarray(p.bounds[2:])
+        c = (lo + hi) / 2
+        xy = np.asarray(p.exterior.coords)
+        boxes.append([*lo, *hi, *c, float(np.hypot(*(xy - c).T).max())])
     return (np.ascontiguousarray(np.vstack(rows)), np.asarray(zptr, dtype=np.int64),
-            np.asarray(boxes, dtype=float).reshape(-1, 4))
+            np.asarray(boxes, dtype=float).reshape(-1, 7))
 
 
 @numba.njit(cache=True)
@@ -505,6 +510,12 @@ def _enters(px, py, qx, qy, E, zptr, bbox, tol, ts):
     y0, y1 = min(py, qy) - tol, max(py, qy) + tol
     for z in range(len(zptr) - 1):
         if bbox[z, 0] > x1 or bbox[z, 2] < x0 or bbox[z, 1] > y1 or bbox[z, 3] < y0:
+            continue
+        # the segment's distance to the bounding circle's centre
+        cx, cy = bbox[z, 4] - px, bbox[z, 5] - py
+        t = 0.0 if ln == 0 else min(1.0, max(0.0, (cx * dx + cy * dy) / (ln * ln)))
+        ox, oy = cx - t * dx, cy - t * dy
+        if ox * ox + oy * oy > (bbox[z, 6] + tol) ** 2:
             continue
         if not _meets_box(px, py, qx, qy, bbox[z, 0] - tol, bbox[z, 1] - tol,
                           bbox[z, 2] + tol, bbox[z, 3] + tol):
