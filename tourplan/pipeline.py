@@ -162,11 +162,11 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
 def _cover(inst, state, method, options):
     res = COVER_METHODS.call(method, inst.pois, inst.radius, **options)
     if inst.zones is not None:  # no service location inside a no-fly zone
-        res = admissible(res, inst)
+        res = _admissible(res, inst)
     return res, State(locations=res.centres, assignment=res.assignment)
 
 
-def admissible(res, inst):
+def _admissible(res, inst):
     """A cover result with its centres moved out of ``inst``'s zones
     (:func:`tourplan.zones.admissible_cover`); more centres than before lose optimality."""
     centres, assignment = admissible_cover(inst.zones, inst.pois, inst.radius, res.centres,

@@ -238,14 +238,16 @@ class Zones:
             return np.zeros(0, dtype=bool)
         return shapely.contains_xy(self.union, pts[:, 0], pts[:, 1])
 
-    def unseen(self, points, radius: float) -> np.ndarray:
-        """Indices of the points whose disk of ``radius`` lies wholly inside the zones (no
-        point from which to serve them; the disk is a 64-gon inscribed in it)."""
+    def unseen(self, points, radius) -> np.ndarray:
+        """Indices of the points whose disk of ``radius`` (one number, or one per point)
+        lies wholly inside the zones (no point from which to serve them; the disk is a
+        64-gon inscribed in it)."""
         pts = np.asarray(points, dtype=float).reshape(-1, 2)
         near = np.flatnonzero(shapely.dwithin(self.union, shapely.points(pts), 0.0))
         if not len(near):
             return near
-        disks = shapely.buffer(shapely.points(pts[near]), radius, quad_segs=16)
+        r = np.broadcast_to(np.asarray(radius, dtype=float), (len(pts),))[near]
+        disks = shapely.buffer(shapely.points(pts[near]), r, quad_segs=16)
         return near[shapely.covered_by(disks, self.union)]
 
     def zone_of(self, point) -> int | None:
@@ -413,9 +415,10 @@ class Zones:
         return Route.from_waypoints(wps)
 
     # ------------------------------------------------------------ placing points
-    def admissible(self, point, within: list | None = None, radius: float = 0.0):
+    def admissible(self, point, within: list | None = None, radius=0.0):
         """The nearest point to ``point`` outside every zone (on or beyond its boundary)
-        and within ``radius`` of every point of ``within``; None when there is none.
+        and within ``radius`` (one number, or one per point of ``within``) of every point
+        of ``within``; None when there is none.
 
         The region is the intersection of the disks (polygons inscribed in them) minus
         the zones grown by a hair (``100`` x the rounding tolerance of the crossing
@@ -427,7 +430,8 @@ class Zones:
             region = shapely.box(*(c - 1e9), *(c + 1e9))
         else:
             W = np.asarray(within, dtype=float).reshape(-1, 2)
-            disks = shapely.buffer(shapely.points(W), radius * (1 - 1e-9), quad_segs=32)
+            r = np.broadcast_to(np.asarray(radius, dtype=float), (len(W),))
+            disks = shapely.buffer(shapely.points(W), r * (1 - 1e-9), quad_segs=32)
             region = shapely.intersection_all(disks)
         if self._grown is None:  # the merged zones grown by the hair, once
             parts = np.array([g for g in getattr(self.union, "geoms", [self.union])],
@@ -645,12 +649,13 @@ def _meets_box(px, py, qx, qy, x0, y0, x1, y1):
     return True
 
 
-def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
+def admissible_cover(zones: Zones, pois, radius, centres, assignment
                      ) -> tuple[np.ndarray, np.ndarray]:
     """A cover with no centre inside a zone: ``(centres, assignment)``.
 
     Each centre inside a zone moves to the nearest point outside the zones that is
-    still within ``radius`` of every POI assigned to it (:meth:`Zones.admissible`);
+    still within ``radius`` (one number, or one per POI) of every POI assigned to it
+    (:meth:`Zones.admissible`);
     when there is none, its POIs are split greedily among new centres, each at the
     admissible point nearest to its first POI.  Centres outside the zones stay
     exactly where they are, so a cover that honours the zones is returned unchanged.
@@ -662,13 +667,14 @@ def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
         refuses such POIs first).
     """
     pois = np.asarray(pois, dtype=float).reshape(-1, 2)
+    radii = np.broadcast_to(np.asarray(radius, dtype=float), (len(pois),))
     centres = np.array(centres, dtype=float).reshape(-1, 2)
     assignment = np.array(assignment, dtype=np.intp)
     bad = np.flatnonzero(zones.inside(centres))
     extra: list[np.ndarray] = []
     for j in bad:
         group = np.flatnonzero(assignment == j)
-        x = zones.admissible(centres[j], pois[group], radius)
+        x = zones.admissible(centres[j], pois[group], radii[group])
         if x is not None:
             centres[j] = x
             continue
@@ -676,11 +682,11 @@ def admissible_cover(zones: Zones, pois, radius: float, centres, assignment
         first = True
         while left:
             p = left[0]
-            x = zones.admissible(pois[p], pois[[p]], radius)
+            x = zones.admissible(pois[p], pois[[p]], radii[[p]])
             if x is None:
                 raise ValueError(f"POI {p} ({pois[p, 0]:.6g}, {pois[p, 1]:.6g}) has no point "
-                                 f"within r = {radius:g} outside the zones")
-            close = [q for q in left if np.hypot(*(pois[q] - x)) <= radius * (1 - 1e-9)]
+                                 f"within r = {radii[p]:g} outside the zones")
+            close = [q for q in left if np.hypot(*(pois[q] - x)) <= radii[q] * (1 - 1e-9)]
             close = close or [p]
             if first:
                 centres[j] = x
