@@ -341,3 +341,12 @@ def test_the_planners_crossing_test_agrees_with_shapely(case):
     hair = np.array([enters(g, 1e-12) for g in lines])    # enters at all (up to rounding)
     assert not (mine & ~hair).any()                      # never blocks a free segment
     assert not (~mine & deep).any()                      # never lets one through a zone
+
+
+def test_check_bounds_measures_tours_around_the_zones():
+    from tourplan.bounds import REFUTED, check_bounds
+
+    inst = _inst(zones=[TRI, BOX], pois=[[0, 0], [5, 5], [10, 0], [5, -4], [8, 3]])
+    p = tp.plan(inst, cover=_own_cover, tour="exact", energy="leg", time_limit=20)
+    tour_checks = [c for c in check_bounds(p, time_limit=10) if c.stage == "tour"]
+    assert tour_checks and all(c.verdict != REFUTED for c in tour_checks), tour_checks

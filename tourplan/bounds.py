@@ -120,8 +120,10 @@ def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
                 out += [BoundCheck(stage, c, NOT_VERIFIED, "the points it ordered are not in "
                                    "the plan") for c, _ in claims]
                 continue
-            lower, lname = _one_tree(pts, time_limit)
-            upper, uname = _tour(pts) if stage == "tour" else (None, "")
+            # around no-fly zones, over the travel distances the plan was made with
+            D = None if inst.zones is None else inst.travel(pts)
+            lower, lname = _one_tree(pts, time_limit, D)
+            upper, uname = _tour(pts, D) if stage == "tour" else (None, "")
         else:
             out += [BoundCheck(stage, c, NOT_VERIFIED, "no re-derivation for this stage")
                     for c, _ in claims]
@@ -168,19 +170,24 @@ def _cover(inst):
     return float(lb.value), "packing bound", float(ub.cost), "fastcover++"
 
 
-def _one_tree(pts, time_limit):
+def _one_tree(pts, time_limit, D=None):
+    """The 1-tree bound over ``pts``, or over their travel matrix ``D`` when given."""
     from formulations import tsp
 
     if len(pts) < 3:  # one location: the tour is there and back, exactly
-        return float(2 * np.hypot(*(pts[-1] - pts[0]))), "tour length"
-    lb = tsp.lower_bound(pts, method="one-tree", time_limit=time_limit)
+        return float(2 * (np.hypot(*(pts[-1] - pts[0])) if D is None else D[0, -1])), \
+            "tour length"
+    lb = (tsp.lower_bound(pts, method="one-tree", time_limit=time_limit) if D is None else
+          tsp.lower_bound(D, method="one-tree", metric="precomputed", time_limit=time_limit))
     return float(lb.value), "1-tree bound"
 
 
-def _tour(pts):
+def _tour(pts, D=None):
+    """A local-search tour over ``pts``, or over their travel matrix ``D`` when given."""
     from .tour import tour
 
-    return float(tour(pts).cost), "local search"
+    return float((tour(pts) if D is None else tour(D, metric="precomputed")).cost), \
+        "local search"
 
 
 def _num(x) -> str:
