@@ -50,6 +50,7 @@ from ..models import BATTERY, planned_model
 from ..results import EnergyResult, Status
 from ..route import Kind, Route
 from ..simulate import flown_legs
+from ..zones import travel
 from .base import (
     ENERGY_METHODS,
     SparseStationGraph,
@@ -115,15 +116,19 @@ class BatteryContext:
         self.k = inst.k
         K = len(self.nodes)
         # a duration's stop price lives in the dense chain lengths: priced searches stay dense
-        self.dense = dense_stations(K) or self.stop > 0
+        # and no-fly zones' travel distances too
+        self.dense = dense_stations(K) or self.stop > 0 or getattr(inst, "zones", None) is not None
         self._sp = self._to_nodes = None
+        # the travel matrix between the points around no-fly zones (None without zones:
+        # legs are straight and computed from the points)
+        self.travel = None if getattr(inst, "zones", None) is None else travel(inst, points)
         if self.dense:
             self.graph: StationGraph | SparseStationGraph = station_graph(
-                self.nodes, self.usable + self.tol, self.stop)
+                self.nodes, self.usable + self.tol, self.stop, inst)
             # a chain a ~> b of j hops makes j + 1 stops: its price holds the first one too
             self._sp = np.ascontiguousarray(self.graph.dist + self.stop if K
                                             else np.zeros((0, 0)))
-            self._to_nodes = (distance_matrix(points, self.nodes) if K
+            self._to_nodes = (travel(inst, points, self.nodes) if K
                               else np.zeros((len(points), 0)))
             # per point, the charge nodes within U sorted by distance (the only ones a
             # straight hop can reach), padded with -1
@@ -174,7 +179,8 @@ class BatteryContext:
     def _run(self, order, reconstruct: bool):
         order = np.asarray(order, dtype=np.int64)
         P = self.points[order]
-        legs = np.hypot(*np.diff(P, axis=0).T)
+        legs = (np.hypot(*np.diff(P, axis=0).T) if self.travel is None
+                else self.travel[order[:-1], order[1:]])
         nidx, ncnt = self.near_idx[order], self.near_cnt[order]
         if self.dense:
             sp, boff, tb, blk = (self._sp, np.empty(0, np.int64), np.empty(0, np.int64),
