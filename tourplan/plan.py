@@ -1,4 +1,4 @@
-"""The pipeline (the paper's Algorithm 4) and the Plan it returns."""
+"""The pipeline (a preset of stage methods, :mod:`tourplan.presets`) and the Plan it returns."""
 
 from __future__ import annotations
 
@@ -8,23 +8,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .cover import DEFAULT_COVER
 from .deadline import Deadline
-from .errors import FormatError
+from .errors import FormatError, InfeasibleError, NoSolutionError
 from .flights import split_flights
 from .instance import Instance
 from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
+from .presets import DEFAULT_PRESET, PRESETS, Preset, get_preset
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
+from .tour import DEFAULT_TOUR
 
 __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 
 PLAN_FORMAT = "tourplan.plan"
-DEFAULT_ENERGY = LEG.heuristic
 DEFAULT_RELOCATE = "socp"
-PAPER_TOUR = "christofides"  # tp.plan's default is the paper's pipeline, to reproduce it
 MODES = ("heuristic", "exact")
 _RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
                  "energy": EnergyResult}
@@ -295,6 +294,7 @@ def plan(
     tour: str | Callable | None = None,
     energy: str | Callable | None = None,
     *,
+    preset: str | Preset | None = None,
     relocate: bool | str | Callable | None = None,
     mode: str = "heuristic",
     model: str | None = None,
@@ -306,12 +306,13 @@ def plan(
     energy_options: dict | None = None,
     stages: dict | None = None,
 ) -> Plan:
-    """Plan a coverage tour: cover the POIs, order the locations, route every leg.
+    """Plan a coverage tour: cover the POIs, order the locations, relocate them, route the tour.
 
-    The paper's Algorithm 4: ``L = cover(S)``, ``T = tour(L + {s})``,
-    ``T_e = route(T, B, C)``; each stage runs through the stage contract
-    (:class:`~tourplan.registry.Registry`), which checks options and results,
-    and updates one pipeline state (:mod:`tourplan.pipeline`).
+    The stages run in order (:data:`~tourplan.pipeline.PIPELINE`), each through
+    the stage contract (:class:`~tourplan.registry.Registry`), which checks
+    options and results, and each updates one pipeline state
+    (:mod:`tourplan.pipeline`).  Which method each stage runs comes from a
+    preset (:data:`tourplan.presets.PRESETS`); explicit arguments override it.
 
     Parameters
     ----------
@@ -319,46 +320,63 @@ def plan(
         The instance.
     cover, tour, energy
         Method names (see :data:`COVER_METHODS`, :data:`TOUR_METHODS`,
-        :data:`ENERGY_METHODS`) or callables.  The defaults are the paper's
-        pipeline, so that ``plan(inst)`` reproduces it: FastCover+,
-        Christofides, per-leg shortest paths.  ``tour="local-search"`` (the
-        default of :func:`~tourplan.tour.tour`) gives shorter tours in less time.
+        :data:`ENERGY_METHODS`) or callables, overriding the preset's.
+    preset
+        A name in :data:`tourplan.presets.PRESETS` (or a
+        :class:`~tourplan.presets.Preset`).  ``"default"`` (when None): the
+        best flyable plan the heuristics find in a few seconds: the ``"auto"``
+        cover (the ILP when its candidate set fits 2 s, else the fewest disks of
+        it and greedy), a local-search tour (the default of
+        :func:`~tourplan.tour.tour`), relocation (``"socp"``) and
+        battery-search in the battery model, which keeps the instance's
+        ``reserve``.  ``"paper"``: the paper's Algorithm 4 exactly
+        (FastCover+, Christofides, per-leg shortest paths in the leg model, no
+        relocation), which reproduces the plans ``plan(inst)`` gave before
+        presets existed.
     relocate
         Run the relocation stage after the tour: True for its default method,
-        or a method name or callable (default: no relocation).
+        a method name or callable, False for none; None: the preset's.
     mode
-        ``"heuristic"`` (default): the methods above.  ``"exact"``: the ILP
-        cover (``"ilp"``), a local-search order as the warm start, then the
-        exact energy TSP of ``model`` (its ``exact`` method, ``"exact-battery"`` or
-        ``"exact-leg"``),
-        which chooses the order itself; each stage with its own
-        proven bound and status; methods given explicitly still win.
-        Stage-wise exactness is not joint optimality: the fewest locations do
-        not always give the shortest tour.
+        ``"heuristic"`` (default): the preset's methods.  ``"exact"``: the
+        preset's heuristic plan first, then the exact energy TSP of ``model``
+        (its ``exact`` method, ``"exact-battery"`` by default, or
+        ``"exact-leg"``; ``energy`` overrides) over that plan's locations,
+        started from its order (the warm start), keeping the better of the
+        two, so an exact plan is never longer than the heuristic one; the
+        energy result's status says whether the search was proved optimal
+        (for those locations) or stopped by the time limit.  When the
+        heuristic finds no plan, the exact pipeline runs on its own: the ILP
+        cover (``cover`` overrides), a local-search order as the warm start and
+        the exact energy TSP, which proves infeasibility where there is no
+        plan.  Stage-wise exactness is not joint optimality: the fewest
+        locations do not always give the shortest tour.
     model
-        An energy model of :data:`tourplan.models.MODELS` or its name (``"leg"``,
-        ``"battery"``): with ``mode="exact"`` its exact method (default the
-        battery model's), otherwise its heuristic method, unless ``energy`` is given.
+        An energy model of :data:`tourplan.models.MODELS` or its name: its
+        heuristic method (``mode="exact"``: its exact method) runs unless
+        ``energy`` is given; default the preset's (the battery model for
+        ``"default"``, the leg model for ``"paper"``).
     time_limit
         Seconds for the *whole* call (or a :class:`~tourplan.deadline.Deadline`):
         one deadline is created when the call starts and handed to every stage
         whose method takes ``time_limit``, so the stages share the limit
         instead of each getting all of it.  A stage's own ``time_limit``
-        option (in its ``*_options``) gives it at most that many seconds from
-        when it starts, and never past the call's deadline.  When the deadline
-        has passed before a later stage, that stage still runs and returns what
-        it can produce cheaply (a heuristic cover, a descent without kicks,
-        the relocation's input placement, the fixed-order charging DP of the
-        exact energy methods), with status TIME_LIMIT; a stage left with no
-        solution raises NoSolutionError (the status rules of
-        :func:`~tourplan.pipeline.run_stage`).  Stages whose methods take no
-        ``time_limit`` (the heuristics) always run to the end.
+        option (in its ``*_options``, or the preset's) gives it at most that
+        many seconds from when it starts, and never past the call's deadline.
+        When the deadline has passed before a later stage, that stage still
+        runs and returns what it can produce cheaply (a heuristic cover, a
+        descent without kicks, the relocation's input placement, the
+        fixed-order charging DP of the exact energy methods), with status
+        TIME_LIMIT; a stage left with no solution raises NoSolutionError (the
+        status rules of :func:`~tourplan.pipeline.run_stage`).  Stages whose
+        methods take no ``time_limit`` (most heuristics) always run to the end.
     seed
         Common option given to every stage whose method takes it (an explicit
         entry in a stage's options wins).
     cover_options, tour_options, relocate_options, energy_options
-        Keyword options for each stage's method; an option the method does not
-        take is a TypeError listing the valid ones.
+        Keyword options for each stage's method, over the preset's options
+        for that stage (which apply only while the stage runs the preset's own
+        method); an option the method does not take is a TypeError listing the
+        valid ones.
     stages
         Methods of further registered stages, ``{name: method}`` or
         ``{name: (method, options)}`` (see :func:`tourplan.pipeline.register_stage`).
@@ -371,38 +389,74 @@ def plan(
     ------
     InfeasibleError
         When a stage proves that no plan exists (the error names what cannot be
-        routed and carries the stage result).
+        routed and carries the stage result).  With a preset's own battery-model
+        energy method, the message says that no battery-model plan was found at
+        ``B`` and names ``preset="paper"``.
     NoSolutionError
         When a stage ends without a solution (e.g. its time limit was too short).
     MethodError
         When a method returns a result that fails its stage's check.
     ValueError
-        For an unknown method name (listing the valid ones) or mode.
+        For an unknown method name (listing the valid ones), preset or mode.
 
     References
     ----------
     A. Ghosh, A. Dutta, B. Sotolongo, "Minimalist Coverage and Energy-Aware Tour
-    Planning for a Mobile Robot", Algorithm 4.
+    Planning for a Mobile Robot", Algorithm 4 (``preset="paper"``).
     """
     if not isinstance(inst, Instance):
         raise TypeError(f"plan() needs a tourplan.Instance, got {type(inst).__name__}")
     if mode not in MODES:
         raise ValueError(f"unknown mode {mode!r}; valid: {', '.join(MODES)}")
+    chosen_preset = get_preset(DEFAULT_PRESET if preset is None else preset)
     energy_model = None if model is None else MODELS.get(model)
+    # one deadline for the whole call, created once and shared by every stage
+    deadline = None if time_limit is None else Deadline.of(time_limit)
+    args = dict(cover=cover, tour=tour, relocate=relocate, seed=seed,
+                cover_options=cover_options, tour_options=tour_options,
+                relocate_options=relocate_options, stages=stages)
     if mode == "exact":
-        cover = "ilp" if cover is None else cover
-        tour = "local-search" if tour is None else tour  # the exact stage's warm start
-        energy = (energy_model or BATTERY).exact if energy is None else energy
-    elif energy_model is not None and energy is None:
-        energy = energy_model.heuristic
+        return _exact(inst, chosen_preset, energy, energy_model, energy_options, deadline, args)
+    calls = _calls(inst, chosen_preset, energy=energy, energy_model=energy_model,
+                   energy_options=energy_options, deadline=deadline, **args)
+    return _run(inst, calls, deadline, chosen_preset, own_energy=energy is None)
+
+
+def _with(preset_options, explicit) -> dict:
+    return {**(preset_options or {}), **(explicit or {})}
+
+
+def _calls(inst, preset: Preset, *, cover, tour, energy, energy_model, relocate, seed, deadline,
+           cover_options, tour_options, energy_options, relocate_options, stages,
+           exact_cover: bool = False) -> list:
+    """``(stage, method, options)`` per stage to run, every name resolved and option checked."""
+    own = preset.options
+
+    def pick(stage, given, default, options):
+        if given is not None:
+            return given, dict(options or {})
+        return default, _with(own.get(stage), options)
+
     chosen = {
-        "cover": (DEFAULT_COVER if cover is None else cover, cover_options),
-        "tour": (PAPER_TOUR if tour is None else tour, tour_options),
-        "energy": (DEFAULT_ENERGY if energy is None else energy, energy_options),
+        "cover": (cover, dict(cover_options or {})) if cover is not None else
+        ("ilp", dict(cover_options or {})) if exact_cover else
+        pick("cover", None, preset.cover, cover_options),
+        "tour": pick("tour", tour, preset.tour, tour_options),
     }
-    if relocate not in (None, False):
+    if energy is not None:
+        chosen["energy"] = (energy, dict(energy_options or {}))
+    else:
+        default = energy_model.heuristic if energy_model is not None else (
+            preset.energy or MODELS.get(preset.model or LEG.name).heuristic)
+        chosen["energy"] = (default, _with(own.get("energy"), energy_options))
+    if relocate is None and preset.relocate is not None:
+        chosen["relocate"] = (preset.relocate, _with(own.get("relocate"), relocate_options))
+    elif relocate not in (None, False):
         method = DEFAULT_RELOCATE if relocate is True else relocate
-        options = dict(relocate_options or {})
+        inherit = own.get("relocate") if method == preset.relocate else None
+        chosen["relocate"] = (method, _with(inherit, relocate_options))
+    if "relocate" in chosen:
+        method, options = chosen["relocate"]
         # relocate for the model the energy method declares it plans for
         declared = getattr(STAGES["energy"].registry.resolve(chosen["energy"][0])[1], "model",
                            None)
@@ -410,15 +464,12 @@ def plan(
         takes = reloc.options(reloc.resolve(method)[1])
         if declared is not None and (takes is None or "model" in takes):
             options.setdefault("model", declared)
-        chosen["relocate"] = (method, options)
     for name, spec in (stages or {}).items():
         chosen[name] = spec if isinstance(spec, tuple) else (spec, None)
     unknown = sorted(set(chosen) - set(STAGES))
     if unknown:
         raise ValueError(f"unknown stage(s) {', '.join(unknown)}; registered: "
                          f"{', '.join(PIPELINE)}")
-    # one deadline for the whole call, created once and shared by every stage
-    deadline = None if time_limit is None else Deadline.of(time_limit)
     common = {k: v for k, v in (("time_limit", deadline), ("seed", seed)) if v is not None}
     # resolve every name and check every option first, so a typo fails before any work
     calls = []
@@ -431,17 +482,83 @@ def plan(
         key, fn = registry.resolve(method)
         registry.check_options(key, fn, options)
         calls.append((name, method, options))
-    state = State()
-    results: dict[str, Result] = {}
-    runtimes: dict[str, float] = {}
+    return calls
+
+
+def _run(inst, calls, deadline, preset: Preset | None = None, own_energy: bool = False,
+         state: State | None = None, results: dict | None = None) -> Plan:
+    """Run the stages of ``calls`` from ``state`` and return the plan."""
+    state = State() if state is None else state
+    results = dict(results or {})
+    runtimes: dict[str, float] = {name: res.runtime for name, res in results.items()}
     with Stopwatch() as total:
         for name, method, options in calls:
             own = options.get("time_limit")
             if deadline is not None and own is not None and not isinstance(own, Deadline):
                 # a stage's own limit starts now and never runs past the call's deadline
                 options = {**options, "time_limit": deadline.child(own)}
-            res, state = run_stage(name, inst, state, method, options)
+            try:
+                res, state = run_stage(name, inst, state, method, options)
+            except InfeasibleError as exc:
+                if preset is not None and own_energy and preset is not PRESETS.get("paper"):
+                    raise no_plan_error(inst, preset, calls, exc) from exc
+                raise
             results[name] = res
             runtimes[name] = res.runtime
     runtimes["total"] = total.elapsed
     return Plan(instance=inst, state=state, results=results, runtimes=runtimes)
+
+
+def no_plan_error(inst, preset: Preset, calls, exc: InfeasibleError) -> InfeasibleError:
+    """The error of a preset's plan that does not exist at ``B``: what was tried, what to try.
+
+    One place for the message (the free-location budget is added here too).
+    """
+    energy = next((m for name, m, _ in calls if name == "energy"), None)
+    fn = STAGES["energy"].registry.resolve(energy)[1] if energy is not None else None
+    model = MODELS.get(fn.model) if getattr(fn, "model", None) in MODELS else None
+    where = f"in the {model.name} model " if model is not None else ""
+    reserve = f" with reserve {inst.reserve:g}" if inst.reserve else ""
+    msg = (f"{exc}; so the {preset.name!r} preset found no plan {where}at B = "
+           f"{inst.budget:.6g}{reserve}; tp.plan(inst, preset='paper') (`--preset paper`) "
+           f"gives the paper's per-leg plan (leg model), which need not fly in the battery model")
+    return InfeasibleError(msg, locations=exc.locations, min_budget=exc.min_budget,
+                           result=exc.result)
+
+
+def _exact(inst, preset, energy, energy_model, energy_options, deadline, args) -> Plan:
+    """``mode="exact"``: the heuristic plan, then the exact energy stage started from it."""
+    method = energy if energy is not None else (energy_model or BATTERY).exact
+    declared = getattr(STAGES["energy"].registry.resolve(method)[1], "model", None)
+    heuristic_model = MODELS.get(declared) if declared in MODELS else energy_model
+    options = {k: v for k, v in (("time_limit", deadline), ("seed", args["seed"]))
+               if v is not None}
+    options.update(energy_options or {})
+    STAGES["energy"].registry.check_options(*STAGES["energy"].registry.resolve(method), options)
+    try:
+        calls = _calls(inst, preset, energy=None, energy_model=heuristic_model,
+                       energy_options=None, deadline=deadline, **args)
+        first = _run(inst, calls, deadline)
+    except (InfeasibleError, NoSolutionError):
+        first = None
+    if first is None:
+        # no heuristic plan: the exact pipeline on its own (it proves infeasibility)
+        calls = _calls(inst, preset, energy=method, energy_model=None,
+                       energy_options=energy_options, deadline=deadline,
+                       **{**args, "tour": args["tour"] or DEFAULT_TOUR, "relocate": False},
+                       exact_cover=True)
+        return _run(inst, calls, deadline)
+    # the exact stage over the heuristic plan's locations, its order the warm start
+    state = first.state.replace(route=None, length=None)
+    results = {k: v for k, v in first.results.items() if k != "energy"}
+    try:
+        better = _run(inst, [("energy", method, options)], deadline, state=state,
+                      results=results)
+    except NoSolutionError:
+        return first
+    if better.length <= first.length * (1 + 1e-12):
+        runtimes = {**better.runtimes, "heuristic": first.runtimes["total"],
+                    "total": first.runtimes["total"] + better.runtimes["total"]}
+        return Plan(instance=inst, state=better.state, results=better.results,
+                    runtimes=runtimes)
+    return first
