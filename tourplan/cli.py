@@ -43,6 +43,7 @@ from .errors import FormatError, InfeasibleError, NoSolutionError, TourplanError
 from .instance import Instance
 from .interrupt import EXIT_INTERRUPTED, INTERRUPTED_MESSAGE, quiet_broken_pipe, supervised
 from .models import MODELS
+from .presets import DEFAULT_PRESET, PRESETS
 from .tour import TOUR_METHODS
 
 EXIT_OK, EXIT_ERROR, EXIT_USAGE, EXIT_INFEASIBLE, EXIT_NO_SOLUTION = 0, 1, 2, 3, 4
@@ -509,13 +510,15 @@ def cmd_demo(args) -> int:
                   plots=("--plot", "the battery plot"))
     inst = Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
     print(describe(inst))
-    p = plan(inst, **{k: v for k, v in common_options(args).items()})
+    print(f"\npreset paper ({PRESETS['paper'].description}):")
+    p = plan(inst, preset="paper", **common_options(args))
     print_plan(p)
-    better = plan(inst, tour="local-search", **common_options(args))
+    better = plan(inst, preset="paper", tour="local-search", **common_options(args))
     print(f"with tour=local-search instead: tour {better.tour.cost:.2f} "
           f"({100 * (better.tour.cost / p.tour.cost - 1):+.1f} %), routed "
           f"{better.length:.2f} ({100 * (better.length / p.length - 1):+.1f} %), "
           f"tour stage {better.runtimes['tour']:.3f} s")
+    print(f"\npreset {DEFAULT_PRESET} ({PRESETS[DEFAULT_PRESET].description}):")
     flyable = battery_demo(inst, common_options(args))
     write(p, args.out)
     write_plot(lambda plot: plot.plot_plan(p), args.plot or DEMO_PLOT)
@@ -525,10 +528,16 @@ def cmd_demo(args) -> int:
 
 
 def battery_demo(inst, options: dict):
-    """Plan the demo instance in the battery model at a budget where a plan exists, and say so."""
+    """The default preset on the demo instance, at a budget where a battery plan exists."""
     from .energy.budget import MinBudgetUnproven, min_budget
     from .plan import plan
 
+    try:
+        plan(inst, **options)
+    except InfeasibleError as exc:
+        print(f"at B = {inst.budget:.4g}: {exc}")
+    else:  # pragma: no cover - the demo instance has no battery plan at its B
+        pass
     try:
         b_star = min_budget(inst, model="battery")
     except MinBudgetUnproven:
@@ -536,19 +545,18 @@ def battery_demo(inst, options: dict):
     print(f"battery model: no plan at B = {inst.budget:.4g} flies (the per-leg plans above "
           f"travel far more than B between charges); the smallest budget with a plan over "
           f"these locations is B* = {b_star:.4g} = {b_star / inst.budget:.2f} B")
-    energy = "battery-search"  # chooses the order for the battery model
     budget = b_star
-    for _ in range(6):  # B* admits some order; the searched one may need a little more
+    for _ in range(6):  # B* admits some plan over those locations; ours may need a little more
         try:
-            p = plan(inst.replace(budget=budget), tour="local-search", energy=energy, **options)
+            p = plan(inst.replace(budget=budget), **options)
         except InfeasibleError:
             budget *= 1.05
             continue
-        print(f"planned with energy={energy} at B = {budget:.4g} ({budget / b_star:.2f} B*), "
-              f"a budget where one exists:")
+        print(f"planned with the {DEFAULT_PRESET} preset at B = {budget:.4g} "
+              f"({budget / b_star:.2f} B*), a budget where one exists:")
         print_plan(p)
         return p
-    print(f"no {energy} plan found up to B = {budget:.4g}")
+    print(f"no plan of the {DEFAULT_PRESET} preset found up to B = {budget:.4g}")
     return None
 
 
@@ -629,26 +637,32 @@ def cmd_cover(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from .plan import DEFAULT_ENERGY, PAPER_TOUR, plan
+    from .plan import plan
+    from .presets import get_preset
 
     check_outputs({"--out": args.out, "--plot": args.plot}, (args.file, args.stations),
                   plots=("--plot",))
-    cover = args.cover or ("ilp" if args.mode == "exact" else None)
-    tour = args.tour or (None if args.mode == "exact" else PAPER_TOUR)
-    energy = args.energy
-    chosen = {"cover": cover or "fastcover+", "tour": tour or PAPER_TOUR,
-              "energy": energy or DEFAULT_ENERGY}
-    opts = {stage: stage_options(args, stage, name) for stage, name in chosen.items()}
+    preset = get_preset(args.preset)
+    exact = args.mode == "exact"
+    model = MODELS.get(args.model) if args.model else None
+    chosen = {"cover": args.cover or ("ilp" if exact else preset.cover),
+              "tour": args.tour or preset.tour,
+              "energy": args.energy or (model.heuristic if model is not None and not exact else
+                                        None if exact else
+                                        preset.energy or MODELS.get(preset.model).heuristic)}
+    opts = {stage: stage_options(args, stage, name) for stage, name in chosen.items()
+            if name is not None}
     for stage, name in chosen.items():
-        if stage == "energy" and energy is None and args.mode == "exact":
+        if name is None:
             continue  # the exact energy method is chosen by plan() from --model
         check_method(stage, name, {**common_options(args), **opts[stage]}, f"--{stage}-option",
                      dict(getattr(args, f"{stage}_option", None) or []))
     inst = read_instance(args)
     print(describe(inst))
-    p = plan(inst, cover=cover, tour=tour, energy=energy, mode=args.mode, model=args.model,
-             cover_options=opts["cover"], tour_options=opts["tour"],
-             energy_options=opts["energy"], **common_options(args))
+    p = plan(inst, cover=args.cover, tour=args.tour, energy=args.energy, preset=preset,
+             relocate=args.relocate, mode=args.mode, model=args.model,
+             cover_options=opts["cover"] or None, tour_options=opts["tour"] or None,
+             energy_options=opts.get("energy") or None, **common_options(args))
     print_plan(p)
     write(p, args.out)
     write_plot(lambda plot: plot.plot_plan(p), args.plot)
@@ -845,13 +859,24 @@ def build_parser() -> argparse.ArgumentParser:
 
     pl = sub.add_parser("plan", help="plan a tour: cover, order, route through stations")
     _instance_args(pl, file_help="instance JSON, or CSV of POIs (with --radius and --budget)")
-    pl.add_argument("--cover", help="cover method (default fastcover+; ilp with --mode exact)")
-    pl.add_argument("--tour", help="tour method (default christofides, the paper's; try "
-                                   "local-search)")
-    pl.add_argument("--energy", help="energy method (default leg)")
-    pl.add_argument("--mode", choices=("heuristic", "exact"), default="heuristic")
+    pl.add_argument("--preset", default=DEFAULT_PRESET, choices=list(PRESETS),
+                    help="the stage methods to run (default %(default)s: "
+                         f"{PRESETS[DEFAULT_PRESET].description}; paper: "
+                         f"{PRESETS['paper'].description}); the options below override it")
+    pl.add_argument("--cover", help="cover method (default: the preset's)")
+    pl.add_argument("--tour", help="tour method (default: the preset's)")
+    pl.add_argument("--energy", help="energy method (default: the heuristic of the preset's "
+                                     "model or of --model)")
+    pl.add_argument("--relocate", action="store_const", const=True, default=None,
+                    help="run the relocation stage (method socp; the default preset does)")
+    pl.add_argument("--no-relocate", dest="relocate", action="store_const", const=False,
+                    help="no relocation stage")
+    pl.add_argument("--mode", choices=("heuristic", "exact"), default="heuristic",
+                    help="exact: the preset's plan, then the exact energy TSP of --model "
+                         "started from it (the better of the two is kept)")
     pl.add_argument("--model", choices=MODELS.names(),
-                    help="energy model (of --mode exact, or the energy method's)")
+                    help="energy model (default: the preset's; battery for the default, leg "
+                         "for paper)")
     pl.add_argument("--out", help="write the plan as JSON")
     pl.add_argument("--plot", help="write a PNG of the plan")
     _solver_args(pl, "cover", "tour", "energy")
