@@ -30,7 +30,7 @@ def paper_instance() -> tp.Instance:
 @pytest.fixture(scope="session")
 def paper_plan(paper_instance) -> tp.Plan:
     """The paper's pipeline on :func:`paper_instance` (fastcover+, christofides, leg)."""
-    return tp.plan(paper_instance)
+    return tp.plan(paper_instance, preset="paper")
 
 
 @pytest.fixture(scope="session")

@@ -179,7 +179,7 @@ def test_every_battery_plan_passes_the_simulator():
         order = tp.tour(pts, method="local-search").order
         inst = inst.replace(budget=scale * order_budget(inst, pts, order))
         try:
-            plan = tp.plan(inst, tour="local-search", energy="battery")
+            plan = tp.plan(inst, tour="local-search", energy="battery", preset="paper")
         except tp.InfeasibleError:
             # the DP is exact, so the brute force must agree that the order is infeasible
             assert brute_cost(inst, pts, order) == np.inf
@@ -233,7 +233,7 @@ def test_depot_charging_route_recharges_at_s():
                      tp.Kind.START]
     with pytest.raises(tp.InfeasibleError):
         route_battery(inst.replace(depot_charges=False), pts, order)
-    plan = tp.plan(inst, tour="local-search", energy="battery")
+    plan = tp.plan(inst, tour="local-search", energy="battery", preset="paper")
     assert tp.simulate(plan, "battery").feasible
     # the same route replayed without depot charging runs out
     assert not tp.simulate(_replan(plan, inst.replace(depot_charges=False)), "battery").feasible
@@ -254,7 +254,7 @@ def test_reserve_is_honoured():
     with pytest.raises(tp.InfeasibleError):
         route_battery(inst.replace(reserve=0.05), pts, order)
     inst = inst.replace(budget=10.1)  # the grid cover's centre is 10.04 out and back
-    plan = tp.plan(inst, energy="battery")
+    plan = tp.plan(inst, energy="battery", preset="paper")
     assert tp.simulate(plan, "battery").feasible
     assert not tp.simulate(_replan(plan, inst.replace(reserve=0.05)), "battery").feasible
 
@@ -341,10 +341,10 @@ def _fake_plan(inst, pts, route):
 
 def test_paper_size_plan_is_feasible_and_flights_add_up():
     inst = tp.Instance.paper(n=1000, budget_pct=25, stations_pct=7, seed=0)
-    plan = tp.plan(inst, tour="local-search", energy="battery")
+    plan = tp.plan(inst, tour="local-search", energy="battery", preset="paper")
     sim = tp.simulate(plan, "battery")
     assert sim.feasible and plan.energy.model == "battery"
-    assert plan.length >= tp.plan(inst, tour="local-search", energy="leg").length
+    assert plan.length >= tp.plan(inst, tour="local-search", energy="leg", preset="paper").length
     flights = split_flights(inst, plan.route)
     assert sum(f.length for f in flights) == pytest.approx(plan.length, rel=1e-12)
     assert sum(f.energy for f in flights) == pytest.approx(plan.length, rel=1e-12)

@@ -162,9 +162,9 @@ def test_plans_fly_with_reserve_and_depot_charges(seed, m, k, budget, reserve, d
 def test_plan_pipeline_with_battery_search():
     inst = dataclasses.replace(tp.Instance.paper(40, 20, 7, 1), reserve=0.1, depot_charges=True)
     plan = tp.plan(inst, tour="local-search", energy="battery-search",
-                   energy_options=dict(max_rounds=2))
+                   energy_options=dict(max_rounds=2), preset="paper")
     assert tp.simulate(plan, "battery").feasible
-    ref = tp.plan(inst, tour="local-search", energy="battery")
+    ref = tp.plan(inst, tour="local-search", energy="battery", preset="paper")
     assert plan.length <= ref.length * (1 + 1e-12)
     assert np.array_equal(flown_order(plan.route), plan.energy.order)
 
@@ -244,7 +244,7 @@ def test_rejects_bad_options():
     with pytest.raises(ValueError, match="max_rounds"):
         battery_search(inst, pts, order, max_rounds=-1)
     with pytest.raises(TypeError):
-        tp.plan(inst, energy="battery-search", energy_options=dict(rounds=3))
+        tp.plan(inst, energy="battery-search", energy_options=dict(rounds=3), preset="paper")
 
 
 def test_time_limit_returns_a_plan_no_worse_than_battery():

@@ -142,7 +142,7 @@ def test_plan_covers_every_poi_and_is_not_below_the_proven_optimum(key):
     b = BEST[key]
     inst = tp.Instance.from_cetsp(DATA / b.file, b.radius_factor)
     p = tp.plan(inst, cover="fastcover+", tour="local-search", relocate=True, energy="leg",
-                time_limit=None, seed=0)
+                time_limit=None, seed=0, preset="paper")
     sim = tp.simulate(p)
     assert sim.feasible, sim
     # every POI within the radius of a stop, checked here as well as by the simulator

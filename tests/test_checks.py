@@ -25,7 +25,7 @@ def trusted():
 
 @pytest.fixture(scope="module")
 def good(trusted):
-    return tp.plan(trusted, tour="local-search")
+    return tp.plan(trusted, tour="local-search", preset="paper")
 
 
 @pytest.fixture(scope="module")
@@ -226,7 +226,8 @@ def _relabelled(p):
 
 
 def test_relabelled_heuristic_claims_are_not_believed(trusted):
-    p = _relabelled(tp.plan(trusted))  # FastCover+ and Christofides, claimed optimal
+    # FastCover+ and Christofides, claimed optimal
+    p = _relabelled(tp.plan(trusted, preset="paper"))
     assert tp.simulate(p, instance=trusted).feasible  # the route is fine: only claims changed
     checks = {(c.stage, c.claim.split()[0].rstrip(",")): c for c in tp.check_bounds(p)}
     assert checks["cover", "bound"].verdict == "REFUTED"
@@ -244,7 +245,7 @@ def test_proven_claims_are_verified():
     assert checks and all(c.verdict == "verified" for c in checks), checks
     # a heuristic plan claims no bound and no optimum but where it is trivially exact
     inst = tp.Instance.paper(n=30, seed=2)
-    assert tp.check_bounds(tp.plan(inst)) == []
+    assert tp.check_bounds(tp.plan(inst, preset="paper")) == []
 
 
 def test_check_says_what_it_verified_and_what_it_only_read(good, trusted, tmp_path, capsys):

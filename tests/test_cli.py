@@ -16,6 +16,9 @@ import tourplan as tp
 from tourplan.cli import main
 from tourplan.io import read_route_csv
 
+# `tourplan plan` as it ran before presets: the paper's pipeline
+PAPER_PLAN = ["plan", "--preset", "paper"]
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -59,14 +62,15 @@ def test_instance_from_csv_files_round_trips(ex, capsys):
                  "--out", "inst.json"]) == 0
     assert tp.load("inst.json") == tp.load("instance.json")
     # a plan's instance can be written out too
-    assert main(["plan", "instance.json", "--out", "p.json"]) == 0
+    assert main([*PAPER_PLAN, "instance.json", "--out", "p.json"]) == 0
     assert main(["instance", "p.json", "--out", "again.json"]) == 0
     assert tp.load("again.json") == tp.load("instance.json")
 
 
 def test_plan_from_csv_with_options_seed_and_time_limit(ex, capsys):
-    argv = ["plan", "pois.csv", "--stations", "stations.csv", "--radius", "1", "--budget", "4.5",
-            "--start", "0,0", "--tour", "local-search", "--tour-option", "kicks=50", "--seed", "3",
+    argv = [*PAPER_PLAN, "pois.csv", "--stations", "stations.csv", "--radius", "1",
+            "--budget", "4.5", "--start", "0,0", "--tour", "local-search", "--tour-option",
+            "kicks=50", "--seed", "3",
             "--time-limit", "20", "--out", "p.json", "--plot", "p.png"]
     assert main(argv) == 0
     p = tp.load("p.json")
@@ -93,7 +97,7 @@ def test_verbose_shows_exact_progress(ex, capsys):
 
 
 def test_check_and_export(ex, capsys):
-    assert main(["plan", "instance.json", "--tour", "local-search", "--out", "p.json"]) == 0
+    assert main([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--out", "p.json"]) == 0
     assert main(["check", "p.json", "--instance", "instance.json"]) == 0
     out = capsys.readouterr().out
     assert "verdict: feasible in the leg model" in out and "battery model: INFEASIBLE" in out
@@ -124,28 +128,28 @@ def test_check_and_export(ex, capsys):
         (["cover", "pts.csv"], 1, "give --radius"),
         (["cover", "bad.json"], 1, "invalid JSON at line 1"),
         (["cover", "pts.csv", "--radius", "1", "--method", "nope"], 1, "unknown cover method"),
-        (["plan", "--paper", "n=x"], 1, "n must be int"),
-        (["plan", "--paper", "colour=3"], 1, "expected key=value"),
+        ([*PAPER_PLAN, "--paper", "n=x"], 1, "n must be int"),
+        ([*PAPER_PLAN, "--paper", "colour=3"], 1, "expected key=value"),
         (["plan"], 1, "give an instance file"),
-        (["plan", "pts.csv", "--radius", "1"], 1, "give --budget"),
-        (["plan", "instance.json", "--tour", "nope"], 1, "unknown tour method 'nope'"),
-        (["plan", "instance.json", "--tour-option", "bogus=1"], 1, "takes no option(s) bogus"),
-        (["plan", "instance.json", "--out", "nodir/p.json"], 1, "does not exist"),
-        (["plan", "instance.json", "--plot", "."], 1, "is a directory"),
-        (["plan", "p.json"], 1, "is a saved plan, not an instance"),
-        (["plan", "pts.csv", "--radius", "1", "--budget", "4", "--stations", "instance.json"],
+        ([*PAPER_PLAN, "pts.csv", "--radius", "1"], 1, "give --budget"),
+        ([*PAPER_PLAN, "instance.json", "--tour", "nope"], 1, "unknown tour method 'nope'"),
+        ([*PAPER_PLAN, "instance.json", "--tour-option", "bogus=1"], 1, "takes no option(s) bogus"),
+        ([*PAPER_PLAN, "instance.json", "--out", "nodir/p.json"], 1, "does not exist"),
+        ([*PAPER_PLAN, "instance.json", "--plot", "."], 1, "is a directory"),
+        ([*PAPER_PLAN, "p.json"], 1, "is a saved plan, not an instance"),
+        ([*PAPER_PLAN, "pts.csv", "--radius", "1", "--budget", "4", "--stations", "instance.json"],
          1, "is JSON, not a CSV"),
-        (["plan", "pts.csv", "--radius", "1", "--budget", "1e20"], 1, "rescale"),
+        ([*PAPER_PLAN, "pts.csv", "--radius", "1", "--budget", "1e20"], 1, "rescale"),
         (["check", "instance.json"], 1, "is an instance, not a plan"),
-        (["plan", "instance.json", "--budget", "2"], 3, "cannot route the leg"),
-        (["plan", "instance.json", "--tour", "ortools", "--tour-option", "time_limit=1e-9"],
+        ([*PAPER_PLAN, "instance.json", "--budget", "2"], 3, "cannot route the leg"),
+        ([*PAPER_PLAN, "instance.json", "--tour", "ortools", "--tour-option", "time_limit=1e-9"],
          None, ""),
     ],
 )
 def test_errors_are_one_line_with_their_exit_code(ex, capsys, argv, code, words):
     Path("pts.csv").write_text("0,0\n1,1\n")
     Path("bad.json").write_text("{oops")
-    main(["plan", "instance.json", "--out", "p.json"])
+    main([*PAPER_PLAN, "instance.json", "--out", "p.json"])
     capsys.readouterr()
     got = main(argv)
     err = capsys.readouterr().err
@@ -158,30 +162,30 @@ def test_errors_are_one_line_with_their_exit_code(ex, capsys, argv, code, words)
 
 
 def test_usage_errors_exit_2(capsys):
-    assert main(["plan", "--bogus"]) == 2
+    assert main([*PAPER_PLAN, "--bogus"]) == 2
     assert main(["cover", "x.csv", "--time-limit", "nan"]) == 2
     assert main(["cover", "x.csv", "--time-limit", "-1"]) == 2
-    assert main(["plan", "x.csv", "--start", "1"]) == 2
+    assert main([*PAPER_PLAN, "x.csv", "--start", "1"]) == 2
     err = capsys.readouterr().err
     assert "time-limit" in err and err.count("\n") == 4  # one line each
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["plan", "instance.json", "--tour", "local-search", "--tour-option", "kicks=-5"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--tour-option", "kicks=-5"],
      "--tour-option kicks=-5: expected an integer >= 0"),
-    (["plan", "instance.json", "--tour", "local-search", "--tour-option", "kicks=abc"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--tour-option", "kicks=abc"],
      "--tour-option kicks=abc: expected an integer >= 0"),
-    (["plan", "instance.json", "--tour", "2-opt", "--tour-option", "kicks=2.5"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "2-opt", "--tour-option", "kicks=2.5"],
      "--tour-option kicks=2.5: expected an integer >= 0"),
-    (["plan", "instance.json", "--tour", "local-search", "--tour-option", "kicks=true"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--tour-option", "kicks=true"],
      "--tour-option kicks=true: expected an integer"),
-    (["plan", "instance.json", "--tour", "ortools", "--tour-option", "first_solution=5"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "ortools", "--tour-option", "first_solution=5"],
      "--tour-option first_solution=5: expected text"),
-    (["plan", "instance.json", "--tour", "local-search", "--tour-option", "time_limit=-1"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--tour-option", "time_limit=-1"],
      "--tour-option time_limit must be finite and > 0"),
-    (["plan", "instance.json", "--tour", "christofides", "--tour-option", "time_limit=0"],
+    ([*PAPER_PLAN, "instance.json", "--tour", "christofides", "--tour-option", "time_limit=0"],
      "--tour-option time_limit must be finite and > 0"),  # a method that takes no limit
-    (["plan", "instance.json", "--energy", "battery-search", "--energy-option",
+    ([*PAPER_PLAN, "instance.json", "--energy", "battery-search", "--energy-option",
       "max_rounds=-1"], "--energy-option max_rounds=-1: expected an integer >= 0"),
     (["cover", "instance.json", "--method", "ilp", "--option", "threads=-3"],
      "--option threads=-3: expected an integer >= 0"),
@@ -190,7 +194,7 @@ def test_usage_errors_exit_2(capsys):
     (["cover", "instance.json", "--method", "ilp", "--option", "verbose=1"],
      "--option verbose=1: expected true or false"),
     (["diagnose", "instance.json", "--show", "-1"], "argument --show: expected an integer >= 0"),
-    (["plan", "instance.json", "--seed", "-1"], "argument --seed: expected an integer >= 0"),
+    ([*PAPER_PLAN, "instance.json", "--seed", "-1"], "argument --seed: expected an integer >= 0"),
 ])
 def test_bad_option_values_are_usage_errors_naming_option_and_value(ex, capsys, argv, words):
     assert main(argv) == 2
@@ -201,18 +205,18 @@ def test_bad_option_values_are_usage_errors_naming_option_and_value(ex, capsys, 
 
 
 def test_good_option_values_still_pass(ex, capsys):
-    assert main(["plan", "instance.json", "--tour", "local-search", "--tour-option", "kicks=0",
+    assert main([*PAPER_PLAN, "instance.json", "--tour", "local-search", "--tour-option", "kicks=0",
                  "--tour-option", "kicks=null", "--tour-option", "neighbours=5"]) == 0
     assert main(["cover", "instance.json", "--method", "ilp", "--option", "threads=null",
                  "--option", "verbose=false", "--option", "time_limit=30"]) == 0
 
 
 @pytest.mark.parametrize("argv", [
-    ["plan", "instance.json", "--out", "instance.json"],
-    ["plan", "instance.json", "--out", "./sub/../instance.json"],
-    ["plan", "instance.json", "--out", "link.json"],  # a hard link to instance.json
-    ["plan", "instance.json", "--plot", "instance.json"],
-    ["plan", "pois.csv", "--stations", "stations.csv", "--radius", "1", "--budget", "4.5",
+    [*PAPER_PLAN, "instance.json", "--out", "instance.json"],
+    [*PAPER_PLAN, "instance.json", "--out", "./sub/../instance.json"],
+    [*PAPER_PLAN, "instance.json", "--out", "link.json"],  # a hard link to instance.json
+    [*PAPER_PLAN, "instance.json", "--plot", "instance.json"],
+    [*PAPER_PLAN, "pois.csv", "--stations", "stations.csv", "--radius", "1", "--budget", "4.5",
      "--out", "stations.csv"],
     ["instance", "pois.csv", "--radius", "1", "--budget", "4.5", "--out", "pois.csv"],
     ["instance", "instance.json", "--out", "instance.json"],
@@ -220,7 +224,7 @@ def test_good_option_values_still_pass(ex, capsys):
     ["export", "p.json", "--out", "p.json", "--format", "geojson"],
 ])
 def test_out_never_overwrites_an_input(ex, capsys, argv):
-    main(["plan", "instance.json", "--out", "p.json"])
+    main([*PAPER_PLAN, "instance.json", "--out", "p.json"])
     Path("sub").mkdir()
     os.link("instance.json", "link.json")
     before = {f: Path(f).read_bytes() for f in ("instance.json", "pois.csv", "stations.csv",
@@ -234,11 +238,12 @@ def test_out_never_overwrites_an_input(ex, capsys, argv):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["plan", "--paper", "n=50", "--out", "p.png", "--plot", "p.png"], "also the file of --out"),
-    (["plan", "--paper", "n=50", "--plot", "p.txt"], "give a file name ending in .png"),
-    (["plan", "--paper", "n=50", "--plot", "p"], "give a file name ending in .png"),
+    ([*PAPER_PLAN, "--paper", "n=50", "--out", "p.png", "--plot", "p.png"],
+     "also the file of --out"),
+    ([*PAPER_PLAN, "--paper", "n=50", "--plot", "p.txt"], "give a file name ending in .png"),
+    ([*PAPER_PLAN, "--paper", "n=50", "--plot", "p"], "give a file name ending in .png"),
     (["instance", "--paper", "n=50", "--plot", "p.json"], "give a file name ending in .png"),
-    (["plan", "--paper", "n=50", "--out", "instance.json/p.json"], "is not a directory"),
+    ([*PAPER_PLAN, "--paper", "n=50", "--out", "instance.json/p.json"], "is not a directory"),
     (["demo", "--out", "tourplan-demo.png"], "also the file of --out"),
     (["demo", "--out", "tourplan-demo-battery.png"], "also the file of --out"),
 ])
@@ -259,8 +264,9 @@ def test_closed_pipe_is_quiet(tmp_path):
     assert proc.stderr == ""
     # and the command itself, not only head, ended with 0
     proc = subprocess.run(f"set -o pipefail; {sys.executable} -m tourplan.cli plan "
-                          f"--paper n=50 | head -1", shell=True, cwd=tmp_path, env=_env(),
-                          capture_output=True, text=True, timeout=120, executable="/bin/bash")
+                          f"--preset paper --paper n=50 | head -1", shell=True, cwd=tmp_path,
+                          env=_env(), capture_output=True, text=True, timeout=120,
+                          executable="/bin/bash")
     assert proc.returncode == 0 and proc.stderr == ""
 
 
@@ -395,7 +401,7 @@ def test_stage_outcomes_map_to_exit_codes(ex, capsys, monkeypatch, how, code, wo
         return dataclasses.replace(res, cost=res.cost / 2)
 
     monkeypatch.setitem(TOUR_METHODS._methods, "test-outcome", method)
-    assert main(["plan", "instance.json", "--tour", "test-outcome"]) == code
+    assert main([*PAPER_PLAN, "instance.json", "--tour", "test-outcome"]) == code
     err = capsys.readouterr().err
     assert err.startswith(words) and err.count("\n") == 1 and "Traceback" not in err, err
 

@@ -23,7 +23,7 @@ def inst():
 
 @pytest.fixture(scope="module")
 def good(inst):
-    return tp.plan(inst, tour="local-search")
+    return tp.plan(inst, tour="local-search", preset="paper")
 
 
 # ----------------------------------------------------------------- lying methods
@@ -76,26 +76,26 @@ def energy_liar(lie):
 @pytest.mark.parametrize("lie", ["cost", "bound", "nan", "uncovered"])
 def test_cover_liars_are_refused(inst, lie):
     with pytest.raises(tp.MethodError, match="cover method"):
-        tp.plan(inst, cover=cover_liar(lie))
+        tp.plan(inst, cover=cover_liar(lie), preset="paper")
 
 
 @pytest.mark.parametrize("lie", ["cost", "bound", "nan", "cycle"])
 def test_tour_liars_are_refused(inst, lie):
     with pytest.raises(tp.MethodError, match="tour method"):
-        tp.plan(inst, tour=tour_liar(lie))
+        tp.plan(inst, tour=tour_liar(lie), preset="paper")
 
 
 @pytest.mark.parametrize("lie", ["cost", "bound", "nan", "order", "route"])
 def test_energy_liars_are_refused(inst, lie):
     with pytest.raises(tp.MethodError, match="energy method"):
-        tp.plan(inst, tour="local-search", energy=energy_liar(lie))
+        tp.plan(inst, tour="local-search", energy=energy_liar(lie), preset="paper")
 
 
 @pytest.mark.parametrize("stage,liar", [("cover", cover_liar), ("tour", tour_liar),
                                         ("energy", energy_liar)])
 def test_no_solution_is_never_an_empty_plan(inst, stage, liar):
     with pytest.raises(tp.NoSolutionError, match="without a solution") as err:
-        tp.plan(inst, **{stage: liar("none")})
+        tp.plan(inst, **{stage: liar("none")}, preset="paper")
     assert err.value.result.status is tp.Status.NO_SOLUTION
 
 
@@ -104,7 +104,7 @@ def test_infeasible_status_raises_with_the_result(inst):
         return tp.EnergyResult(cost=None, bound=123.0, status=tp.Status.INFEASIBLE, route=None)
 
     with pytest.raises(tp.InfeasibleError) as err:
-        tp.plan(inst, energy=proves_infeasible)
+        tp.plan(inst, energy=proves_infeasible, preset="paper")
     assert err.value.result.status is tp.Status.INFEASIBLE and err.value.result.bound == 123.0
 
 
@@ -114,7 +114,7 @@ def test_relocation_liar_is_refused(inst, good):
                                  order=order, cost=1.0)
 
     with pytest.raises(tp.MethodError, match="relocate method"):
-        tp.plan(inst, relocate=moves_away)
+        tp.plan(inst, relocate=moves_away, preset="paper")
 
 
 def test_an_energy_stage_that_reorders_sets_the_plan_order(inst):
@@ -123,7 +123,7 @@ def test_an_energy_stage_that_reorders_sets_the_plan_order(inst):
         res = route_legs(inst, points, flown)
         return dataclasses.replace(res, order=flown)
 
-    p = tp.plan(inst, tour="local-search", energy=reverse)
+    p = tp.plan(inst, tour="local-search", energy=reverse, preset="paper")
     assert np.array_equal(p.order, p.tour.order[::-1])
     assert tp.simulate(p).feasible
 
@@ -139,12 +139,12 @@ def test_unknown_options_are_refused_for_every_size(n):
         tp.cover(pts, 1.0, "fastcover+", bogus=1)
     inst = tp.Instance(pois=pts, radius=1.0, budget=50.0)
     with pytest.raises(TypeError, match="energy method 'leg' takes no option"):
-        tp.plan(inst, energy_options={"bogus": 1})
+        tp.plan(inst, energy_options={"bogus": 1}, preset="paper")
 
 
 def test_common_options_reach_the_methods_that_take_them(inst):
-    p = tp.plan(inst, tour="local-search", seed=3, time_limit=5)
-    q = tp.plan(inst, tour="local-search", seed=3, time_limit=5)
+    p = tp.plan(inst, tour="local-search", seed=3, time_limit=5, preset="paper")
+    q = tp.plan(inst, tour="local-search", seed=3, time_limit=5, preset="paper")
     assert np.array_equal(p.order, q.order)
 
 
@@ -156,7 +156,7 @@ def test_unknown_options_fail_before_any_work(inst):
         return tp.cover(points, radius)
 
     with pytest.raises(TypeError):
-        tp.plan(inst, cover=counting, tour_options={"nope": 1})
+        tp.plan(inst, cover=counting, tour_options={"nope": 1}, preset="paper")
     assert calls == []
 
 
@@ -297,6 +297,6 @@ def test_exact_methods_are_plugins_listed_without_import():
 @pytest.mark.parametrize("bad", [float("nan"), float("inf"), 0, -1, "5", True])
 def test_time_limit_is_checked_for_every_method(inst, bad):
     with pytest.raises(ValueError, match="time_limit"):
-        tp.plan(inst, tour="local-search", time_limit=bad)
+        tp.plan(inst, tour="local-search", time_limit=bad, preset="paper")
     with pytest.raises(ValueError, match="time_limit"):
         tp.tour(np.random.default_rng(0).uniform(size=(8, 2)), "christofides", time_limit=bad)

@@ -29,6 +29,9 @@ from tourplan.results import Status
 from tourplan.tour import TOUR_METHODS
 from tourplan.tour.local_search import improve
 
+# `tourplan plan` as it ran before presets: the paper's pipeline
+PAPER_PLAN = ["plan", "--preset", "paper"]
+
 KS = (0, 1, 5, 20, 100)
 AFTER = 8  # checks a call may still make after the one that expired (its loops unwinding)
 VALID = (Status.OPTIMAL, Status.FEASIBLE, Status.TIME_LIMIT, Status.NO_SOLUTION)
@@ -213,7 +216,7 @@ def test_relocation_option_is_no_longer_dropped(paper):
 # ------------------------------------------------------------------ plan
 def _plan_or_no_solution(inst, **kw):
     try:
-        return tp.plan(inst, **kw)
+        return tp.plan(inst, **kw, preset="paper")
     except tp.NoSolutionError as exc:
         assert exc.result.status is Status.NO_SOLUTION
         return None
@@ -222,7 +225,7 @@ def _plan_or_no_solution(inst, **kw):
 @pytest.mark.parametrize("k", KS)
 def test_plan_heuristic_with_relocation_shares_one_deadline(paper, k):
     d = Deadline.after_checks(k)
-    p = tp.plan(paper, tour="local-search", relocate=True, time_limit=d)
+    p = tp.plan(paper, tour="local-search", relocate=True, time_limit=d, preset="paper")
     assert tp.simulate(p).feasible
     for res in p.results.values():
         sound(res)
@@ -250,9 +253,9 @@ def test_plan_stage_limit_is_a_child_of_the_call_deadline(paper):
         seen["limit"] = time_limit
         return TOUR_METHODS.call("nearest-neighbour", D, points)
 
-    tp.plan(paper, tour=probe, time_limit=100, tour_options={"time_limit": 500})
+    tp.plan(paper, tour=probe, time_limit=100, tour_options={"time_limit": 500}, preset="paper")
     assert isinstance(seen["limit"], Deadline) and seen["limit"].time_limit <= 100
-    tp.plan(paper, tour=probe, time_limit=100)
+    tp.plan(paper, tour=probe, time_limit=100, preset="paper")
     first = seen["limit"]
     assert isinstance(first, Deadline) and first.time_limit == 100  # the call's own deadline
 
@@ -347,7 +350,7 @@ def test_bad_time_limits_are_refused_by_every_entry_point(battery, paper, bad):
         lambda: min_budget(inst, locs, "leg", time_limit=bad),
         lambda: tp.cover(locs, 0.5, method="ilp", time_limit=bad),
         lambda: tp.tour(pts, method="exact", time_limit=bad),
-        lambda: tp.plan(paper, time_limit=bad),
+        lambda: tp.plan(paper, time_limit=bad, preset="paper"),
         lambda: tp.plan(paper, mode="exact", time_limit=bad),
     ]
     for i, call in enumerate(calls):
@@ -386,7 +389,7 @@ def test_cli_time_limit_is_one_deadline_for_the_whole_command(monkeypatch, capsy
         return made[-1]
 
     monkeypatch.setattr(cli, "time_limit_arg", one)
-    code = cli.main(["plan", "--paper", "n=30,budget=40,seed=1", "--mode", "exact",
+    code = cli.main([*PAPER_PLAN, "--paper", "n=30,budget=40,seed=1", "--mode", "exact",
                      "--model", "leg", "--tour", "exact", "--time-limit", "5"])
     out = capsys.readouterr().out
     assert len(made) == 1 and made[0].checks >= 2  # the stages all asked the same deadline

@@ -93,7 +93,7 @@ def test_infeasible_leg_names_locations_and_distances():
     inst = tp.Instance(pois=[[0.0, 0.0], [20.0, 0.0]], radius=0.5, budget=5.0,
                        stations=[[4.0, 0.0], [16.0, 0.0]], start=(0.0, 0.0))
     with pytest.raises(tp.InfeasibleError) as err:
-        tp.plan(inst)
+        tp.plan(inst, preset="paper")
     msg = str(err.value)
     assert "cannot route the leg" in msg and "B = 5" in msg
     assert "no chain of stations" in msg and "(20" in msg
@@ -102,19 +102,20 @@ def test_infeasible_leg_names_locations_and_distances():
 
 def test_no_stations_and_short_legs_need_no_charging():
     inst = tp.Instance(pois=[[1.0, 0.0], [3.0, 0.0]], radius=0.5, budget=5.0)
-    p = tp.plan(inst)
+    p = tp.plan(inst, preset="paper")
     assert p.n_charges == 0 and tp.simulate(p, "leg").feasible
     with pytest.raises(tp.InfeasibleError, match="no charging stations"):
-        tp.plan(inst.replace(budget=1.0))
+        tp.plan(inst.replace(budget=1.0), preset="paper")
 
 
 def test_unknown_energy_method():
     with pytest.raises(ValueError, match="unknown energy method 'x'; valid: .*battery.*leg") as e:
-        tp.plan(tp.Instance.paper(n=10), energy="x")
+        tp.plan(tp.Instance.paper(n=10), energy="x", preset="paper")
     assert all(name in str(e.value) for name in tp.ENERGY_METHODS.names())
 
 
 @pytest.mark.parametrize("method", ["leg", "leg-astar"])
 def test_energy_methods_reject_unknown_options(method):
     with pytest.raises(TypeError, match=f"energy method '{method}' takes no option"):
-        tp.plan(tp.Instance.paper(n=20, seed=0), energy=method, energy_options={"budget": 3})
+        tp.plan(tp.Instance.paper(n=20, seed=0), energy=method, energy_options={"budget": 3},
+                preset="paper")

@@ -241,13 +241,13 @@ def test_no_heuristic_leg_plan_beats_the_leg_optimum(seed):
     inst = tp.Instance.paper(n=40, budget_pct=10, stations_pct=7, seed=seed)
     best = None
     for tour in ("christofides", "greedy", "nearest-neighbour", "local-search"):
-        plan = tp.plan(inst, tour=tour, energy="leg")
+        plan = tp.plan(inst, tour=tour, energy="leg", preset="paper")
         if best is None:
             best = energy_tsp.solve(inst, plan.locations, "leg", 30)
             assert best.status is tp.Status.OPTIMAL
             check_plan(inst, plan.locations, best)
         assert plan.length >= best.cost * (1 - 1e-9), tour
-    paper = tp.plan(inst)
+    paper = tp.plan(inst, preset="paper")
     assert paper.length >= best.cost * (1 - 1e-9)
     warm = energy_tsp.exact_leg(inst, np.vstack([inst.start, paper.locations]), paper.order,
                                 time_limit=30)
@@ -263,7 +263,7 @@ def test_heuristic_plans_on_tiny_instances():
             continue
         for tour in ("christofides", "nearest-neighbour", "local-search"):
             try:
-                plan = tp.plan(inst, cover=at_locations, tour=tour, energy="leg")
+                plan = tp.plan(inst, cover=at_locations, tour=tour, energy="leg", preset="paper")
             except tp.InfeasibleError:
                 continue  # a heuristic order may hold a leg that cannot be routed
             compared += 1

@@ -16,6 +16,9 @@ from tourplan.cli import main
 from tourplan.errors import FormatError
 from tourplan.io import read_points_csv, read_points_table
 
+# `tourplan plan` as it ran before presets: the paper's pipeline
+PAPER_PLAN = ["plan", "--preset", "paper"]
+
 # (lon, lat) fields of a few hundred metres: Berlin, Sydney (south), both sides of the UTM
 # zone boundary at 12 E, near the antimeridian, Quito (the equator), Tromso (north)
 PLACES = {
@@ -158,7 +161,7 @@ def test_a_plan_on_a_lonlat_instance_turns_back_into_lonlat(tmp_path):
     lonlat = field(*PLACES["berlin"], n=20, seed=3)
     stations = field(*PLACES["berlin"], n=3, seed=4)
     inst = tp.Instance.from_lonlat(lonlat, stations, radius=40, budget=2500)
-    p = tp.plan(inst)
+    p = tp.plan(inst, preset="paper")
     assert tp.simulate(p).feasible
     route_ll = inst.to_lonlat(p.route.points)
     assert route_ll.shape == p.route.points.shape
@@ -256,7 +259,7 @@ def test_cli_lonlat_csv_is_projected_and_plans(tmp_path, capsys, monkeypatch):
     assert inst.crs == "EPSG:32633" and inst.poi_ids == tuple(f"p{i}" for i in range(8))
     assert np.allclose(inst.to_lonlat(inst.pois), lonlat, atol=1e-9)
     assert np.allclose(inst.to_lonlat(inst.start), [13.4, 52.52], atol=1e-9)
-    assert main(["plan", "inst.json", "--out", "plan.json"]) == 0
+    assert main([*PAPER_PLAN, "inst.json", "--out", "plan.json"]) == 0
     # --crs names the target CRS of a lon/lat file
     assert main(["instance", "pois.csv", "--radius", "40", "--budget", "3000",
                  "--crs", "EPSG:25833", "--out", "etrs.json"]) == 0

@@ -28,12 +28,12 @@ def geo_plan():
     inst = tp.Instance.from_lonlat(POIS, STATIONS, START, radius=60, budget=900,
                                    poi_ids=[f"P{i}" for i in range(len(POIS))],
                                    depot_charges=True)
-    return tp.plan(inst, model="battery")
+    return tp.plan(inst, model="battery", preset="paper")
 
 
 @pytest.fixture(scope="module")
 def planar_plan():
-    return tp.plan(tp.Instance.paper(n=30, budget_pct=30, stations_pct=10, seed=1))
+    return tp.plan(tp.Instance.paper(n=30, budget_pct=30, stations_pct=10, seed=1), preset="paper")
 
 
 def text(plan, fmt, tmp_path, **kw) -> str:
@@ -183,7 +183,7 @@ def test_southern_western_site_and_ids_needing_escapes(tmp_path):
     lonlat = np.array([[-78.470, -0.180], [-78.468, -0.182], [-78.472, -0.179]])
     ids = ["a&b", "<c>", 'd"e']
     inst = tp.Instance.from_lonlat(lonlat, radius=50, budget=5000, poi_ids=ids)
-    p = tp.plan(inst)
+    p = tp.plan(inst, preset="paper")
     d = json.loads(text(p, "qgc", tmp_path))
     lat, lon = d["mission"]["plannedHomePosition"][:2]
     assert (lat, lon) == pytest.approx((-0.180, -78.470))

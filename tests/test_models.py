@@ -20,7 +20,7 @@ def depot_plan():
     # s charges; the best plan comes home between the two far locations (16 long, B = 9)
     inst = tp.Instance(pois=[[4.0, 0.0], [-4.0, 0.0]], radius=0.1, budget=9.0,
                        stations=[[50.0, 50.0]], start=(0.0, 0.0), depot_charges=True)
-    return tp.plan(inst, tour="local-search", energy="battery")
+    return tp.plan(inst, tour="local-search", energy="battery", preset="paper")
 
 
 def test_registry_lists_models_in_order_and_refuses_unknown_names():
@@ -29,7 +29,7 @@ def test_registry_lists_models_in_order_and_refuses_unknown_names():
     with pytest.raises(ValueError, match="unknown energy model 'x'; valid: leg, battery"):
         MODELS.get("x")
     with pytest.raises(ValueError, match="valid: leg, battery"):
-        tp.plan(tp.Instance(pois=[[1.0, 0.0]], radius=0.5, budget=5.0), model="x")
+        tp.plan(tp.Instance(pois=[[1.0, 0.0]], radius=0.5, budget=5.0), model="x", preset="paper")
     with pytest.raises(ValueError, match="already registered"):
         register_model(type("L", (EnergyModel,), {"name": "leg"})())
 
@@ -64,7 +64,7 @@ def test_flights_follow_the_model(depot_plan):
 def test_leg_plans_write_no_flights_and_battery_plans_do(depot_plan):
     assert "flights" in depot_plan.to_dict()
     inst = tp.Instance.paper(n=40, budget_pct=30, stations_pct=7, seed=1)
-    leg_plan = tp.plan(inst, tour="local-search")
+    leg_plan = tp.plan(inst, tour="local-search", preset="paper")
     assert leg_plan.model is LEG
     assert "flights" not in leg_plan.to_dict()
     assert tp.Plan.from_dict(leg_plan.to_dict()).length == leg_plan.length
@@ -111,7 +111,7 @@ def test_a_third_model_is_one_registration(heavy, depot_plan):
     assert not sim.feasible and sim.max_between_charges == pytest.approx(2 * lengths.max())
     assert any("runs out" in p for p in sim.problems)
     roomy = tp.plan(depot_plan.instance.replace(budget=40.0), tour="local-search",
-                    energy="battery")
+                    energy="battery", preset="paper")
     assert tp.simulate(roomy, heavy).feasible  # 16 flown, 32 drained, 40 held
     assert not tp.simulate(roomy, heavy, instance=roomy.instance.replace(budget=30.0)).feasible
 
@@ -125,7 +125,7 @@ def test_a_method_returning_another_model_than_it_declares_is_refused():
 
     liar.model = "leg"
     with pytest.raises(MethodError, match="declares model 'leg'"):
-        tp.plan(inst, energy=liar)
+        tp.plan(inst, energy=liar, preset="paper")
 
 
 def test_energy_methods_declare_a_registered_model():
@@ -136,7 +136,7 @@ def test_energy_methods_declare_a_registered_model():
 
 def test_relocation_follows_the_declared_model_of_the_energy_method():
     inst = tp.Instance.paper(n=60, budget_pct=30, stations_pct=7, seed=2)
-    p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
+    p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True, preset="paper")
     assert p.model is BATTERY and tp.simulate(p).feasible
 
 

@@ -53,11 +53,11 @@ def test_plan_from_bad_json():
 @pytest.mark.parametrize("stage", ["cover", "tour", "energy"])
 def test_unknown_methods_fail_before_any_work(stage):
     with pytest.raises(ValueError, match=f"unknown {stage} method 'bogus'"):
-        tp.plan(tp.Instance.paper(n=5), **{stage: "bogus"})
+        tp.plan(tp.Instance.paper(n=5), **{stage: "bogus"}, preset="paper")
 
 
 def test_other_cover_and_tour_methods(plan):
     inst = plan.instance
-    alt = tp.plan(inst, cover="fastcover", tour="greedy", energy="leg-astar")
+    alt = tp.plan(inst, cover="fastcover", tour="greedy", energy="leg-astar", preset="paper")
     assert tp.simulate(alt).feasible
     assert len(alt.locations) >= len(plan.locations)

@@ -36,11 +36,11 @@ def test_battery_and_relocated_plans_plot(tmp_path):
     from tourplan import plot
 
     inst = tp.Instance.paper(n=40, budget_pct=25, stations_pct=7, seed=0)
-    p = tp.plan(inst, tour="local-search", energy="battery-search")
+    p = tp.plan(inst, tour="local-search", energy="battery-search", preset="paper")
     ax = plot.plot_plan(p)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "flights between charges" in labels and len(labels) == len(set(labels))
-    q = tp.plan(tp.Instance.paper(n=40, seed=1), tour="local-search", relocate=True)
+    q = tp.plan(tp.Instance.paper(n=40, seed=1), tour="local-search", relocate=True, preset="paper")
     ax = plot.plot_plan(q, regions=True)
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert "coverage region" in labels and len(labels) == len(set(labels))

@@ -23,7 +23,7 @@ def euclid_tour(inst, X, order):
 def paper_case(n, budget, stations, seed, tour="local-search"):
     inst = tp.Instance.paper(n=n, budget_pct=budget, stations_pct=stations, seed=seed)
     try:
-        p = tp.plan(inst, cover="fastcover+", tour=tour)
+        p = tp.plan(inst, cover="fastcover+", tour=tour, preset="paper")
     except tp.InfeasibleError:
         return inst, None
     return inst, p
@@ -87,7 +87,7 @@ def test_ilp_centres_on_disk_boundaries_stay_covered_for_the_simulator():
     # ILP centres have POIs exactly at distance r; relocation must not creep past the
     # simulator's tolerance (this instance once ended 1.0000000010 r away, rejected)
     inst = tp.Instance.paper(n=200, budget_pct=8, stations_pct=5, seed=6)
-    p = tp.plan(inst, cover="ilp", tour="local-search")
+    p = tp.plan(inst, cover="ilp", tour="local-search", preset="paper")
     res = relocate(inst, p)
     d = np.hypot(*(res.locations[res.assignment] - inst.pois).T)
     assert d.max() <= inst.radius
@@ -279,12 +279,13 @@ def test_relocation_stage_in_the_battery_model_makes_plans_flyable():
     # at B = 20 % this instance has a location no station reaches; relocation pulls it in
     inst = tp.Instance.paper(n=100, budget_pct=20, stations_pct=7, seed=2)
     with pytest.raises(tp.InfeasibleError):
-        tp.plan(inst, tour="local-search", energy="battery-search")
-    p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
+        tp.plan(inst, tour="local-search", energy="battery-search", preset="paper")
+    p = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True, preset="paper")
     assert p.relocate is not None and tp.simulate(p, "battery").feasible
     assert tp.simulate(p, "battery", instance=inst).feasible
     # and where a plan exists without relocation, the relocated one is shorter here
     inst = tp.Instance.paper(n=100, budget_pct=20, stations_pct=7, seed=0)
-    plain = tp.plan(inst, tour="local-search", energy="battery-search")
-    moved = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True)
+    plain = tp.plan(inst, tour="local-search", energy="battery-search", preset="paper")
+    moved = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True,
+                    preset="paper")
     assert tp.simulate(moved, "battery").feasible and moved.length < plain.length

@@ -22,6 +22,9 @@ from tourplan.deadline import Deadline
 from tourplan.energy import ENERGY_METHODS
 from tourplan.report import families, folder
 
+# `tourplan plan` as it ran before presets: the paper's pipeline
+PAPER_PLAN = ["plan", "--preset", "paper"]
+
 sweep_mod = importlib.import_module("tourplan.report.sweeps")
 
 TL = 60.0  # per task; far above what these tiny tasks take, so no number depends on the clock
@@ -401,8 +404,8 @@ def test_a_failing_sweep_releases_its_lock(tmp_path, monkeypatch):
 def test_gap_refuses_a_plan_as_a_family_like_plan_does(tmp_path, capsys):
     """Before: the plan's instance was swept silently."""
     inst = tp.Instance.paper(10, 30, 7, 0)
-    tp.save(tp.plan(inst), tmp_path / "plan.json")
-    code = cli.run(["plan", str(tmp_path / "plan.json")])
+    tp.save(tp.plan(inst, preset="paper"), tmp_path / "plan.json")
+    code = cli.run([*PAPER_PLAN, str(tmp_path / "plan.json")])
     plan_err = capsys.readouterr().err
     code_gap = cli.run(["gap", "--family", str(tmp_path / "plan.json"), "--out",
                         str(tmp_path / "o"), "--no-progress"])

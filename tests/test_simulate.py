@@ -11,7 +11,7 @@ from tourplan.route import Kind, Route
 
 @pytest.fixture(scope="module")
 def paper_plan():
-    return tp.plan(tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0))
+    return tp.plan(tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0), preset="paper")
 
 
 @given(st.integers(0, 10**6), st.integers(1, 120), st.sampled_from([8, 10]),
@@ -19,7 +19,7 @@ def paper_plan():
 def test_simulate_accepts_every_leg_plan(seed, n, budget, stations, tour):
     inst = tp.Instance.paper(n=n, budget_pct=budget, stations_pct=stations, seed=seed)
     try:
-        p = tp.plan(inst, tour=tour)
+        p = tp.plan(inst, tour=tour, preset="paper")
     except tp.InfeasibleError:
         assume(False)
     sim = tp.simulate(p, "leg")
@@ -84,7 +84,7 @@ def at_pois(points, radius, **options):
 def line_plan(budget):
     # s=(0,0), station at (5,0), one location at (10,0): s -> c -> v -> c -> s
     inst = tp.Instance(pois=[[10.0, 0.0]], radius=1.0, budget=budget, stations=[[5.0, 0.0]])
-    return tp.plan(inst, cover=at_pois)
+    return tp.plan(inst, cover=at_pois, preset="paper")
 
 
 def test_battery_replay_by_hand():
@@ -104,7 +104,7 @@ def test_battery_replay_by_hand():
 def test_battery_counts_from_the_last_station():
     inst = tp.Instance(pois=[[3.0, 0.0], [-3.0, 0.0]], radius=0.5, budget=7.0,
                        stations=[[0.0, 0.0]])
-    p = tp.plan(inst, cover=at_pois)
+    p = tp.plan(inst, cover=at_pois, preset="paper")
     # s -> (3,0) -> (-3,0) -> s: all legs <= B, no station stop, 12 without a charge
     sim = tp.simulate(p, "battery")
     assert p.n_charges == 0 and not sim.feasible
@@ -123,7 +123,7 @@ def small_plan():
                        stations=[[1.0, 1.0]])
     cover = lambda pts, r: tp.CoverResult(cost=len(pts), centres=pts,  # noqa: E731
                                           assignment=np.arange(len(pts)), radius=r)
-    return inst, tp.plan(inst, cover=cover)
+    return inst, tp.plan(inst, cover=cover, preset="paper")
 
 
 def moved(plan, dx, far=None):
@@ -192,7 +192,7 @@ def test_the_energy_stage_checks_each_leg():
     reshuffled.model = "leg"
     inst = tp.Instance.paper(n=40, budget_pct=10, stations_pct=7, seed=1)
     with pytest.raises(tp.MethodError, match="leg length"):
-        tp.plan(inst, energy=reshuffled)
+        tp.plan(inst, energy=reshuffled, preset="paper")
 
 
 def test_flown_legs_follow_the_service_visits():

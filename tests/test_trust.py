@@ -36,7 +36,7 @@ def trusted(example_instance):
 
 @pytest.fixture(scope="module")
 def plan_dict(trusted):
-    p = tp.plan(trusted, tour="local-search")
+    p = tp.plan(trusted, tour="local-search", preset="paper")
     assert p.n_charges > 0, "the example must route through stations"
     assert tp.simulate(p, instance=trusted).feasible
     return json.loads(p.to_json())
@@ -269,7 +269,7 @@ def test_packing_without_candidates_is_the_packing_on_candidates(seed):
 def test_reprs_are_one_line_without_arrays(trusted):
     from formulations import disk_cover
 
-    p = tp.plan(trusted, tour="local-search")
+    p = tp.plan(trusted, tour="local-search", preset="paper")
     objs = [p, p.cover, p.tour, p.energy, trusted, tp.simulate(p, "battery"),
             disk_cover.candidates(trusted.pois, trusted.radius),
             disk_cover.lower_bound(trusted.pois, trusted.radius)]
@@ -291,7 +291,7 @@ def test_a_bound_formats_like_a_number():
 def test_plot_is_public_and_labelled(trusted):
     import sys
 
-    p = tp.plan(trusted)
+    p = tp.plan(trusted, preset="paper")
     ax = tp.plot.plot_plan(p)
     assert ax.get_xlabel() and ax.get_ylabel()
     ax = tp.plot.plot_instance(trusted)
@@ -380,9 +380,9 @@ def test_lying_tour_methods_are_refused(trusted, lie):
         order[1] = order[2]
         return dataclasses.replace(res, order=order)
 
-    assert tp.plan(trusted, tour=_honest_tour).tour.method  # the honest one passes
+    assert tp.plan(trusted, tour=_honest_tour, preset="paper").tour.method  # the honest one passes
     with pytest.raises((tp.MethodError, tp.NoSolutionError)):
-        tp.plan(trusted, tour=liar)
+        tp.plan(trusted, tour=liar, preset="paper")
 
 
 def test_nonfinite_centres_are_refused(trusted):
@@ -395,4 +395,4 @@ def test_nonfinite_centres_are_refused(trusted):
         return dataclasses.replace(res, centres=c)
 
     with pytest.raises(tp.MethodError):
-        tp.plan(trusted, cover=liar)
+        tp.plan(trusted, cover=liar, preset="paper")

@@ -2,8 +2,11 @@
 
 >>> import tourplan as tp
 >>> inst = tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
->>> plan = tp.plan(inst)                      # FastCover+, Christofides, per-leg routing
+>>> plan = tp.plan(inst, preset="paper")     # FastCover+, Christofides, per-leg routing
 >>> tp.simulate(plan, model="leg").feasible
+True
+>>> flyable = tp.plan(inst.replace(budget=20))  # the default: a plan in the battery model
+>>> tp.simulate(flyable, model="battery").feasible
 True
 """
 
