@@ -20,6 +20,7 @@ from .mission import export
 from .models import MODELS, EnergyModel, register_model
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
+from .presets import PRESETS, Preset
 from .relocation import RELOCATE_METHODS, relocate
 from .results import (
     BoundResult,
@@ -41,6 +42,8 @@ __all__ = [
     "cover",
     "tour",
     "plan",
+    "PRESETS",
+    "Preset",
     "simulate",
     "simulate_route",
     "save",
