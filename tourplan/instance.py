@@ -180,6 +180,15 @@ class Instance:
         return len(self.stations)
 
     # --------------------------------------------------------------- variants
+    def plot(self, cover=None, ax=None, **options):
+        """Draw the instance (:func:`tourplan.plot.plot_instance`, its options); returns the axes.
+
+        :mod:`tourplan.plot` (a front end, with matplotlib) is loaded on first use.
+        """
+        import importlib
+
+        return importlib.import_module("tourplan.plot").plot_instance(self, cover, ax, **options)
+
     def replace(self, **changes) -> Instance:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)

@@ -149,6 +149,14 @@ class Plan:
                      f"{self.runtimes.get('total', 0):.3f}"))
         return rows
 
+    def plot(self, ax=None, **options):
+        """Draw the plan (:func:`tourplan.plot.plot_plan`, its options); returns the axes."""
+        return _front_end().plot_plan(self, ax, **options)
+
+    def _repr_html_(self) -> str:
+        """A notebook's view: the summary table and the plot (inline SVG)."""
+        return _front_end().plan_html(self)
+
     def summary(self) -> str:
         """A short table of the stages (method, result, status, bound, gap, time)."""
         rows = [tuple(map(str, r)) for r in self.summary_rows()]
@@ -279,6 +287,13 @@ class Plan:
                 raise FormatError(f"{where}: 'flights' does not match the route (the file was "
                                   f"edited); remove the field to have it recomputed")
         return plan
+
+
+def _front_end():
+    """:mod:`tourplan.plot`, loaded on first use (it imports matplotlib, as ``tp.plot``)."""
+    import importlib
+
+    return importlib.import_module("tourplan.plot")
 
 
 def _field(state: dict, name: str, integer: bool = False) -> np.ndarray:
@@ -556,7 +571,7 @@ def _exact(inst, preset, energy, energy_model, energy_options, deadline, args) -
                       results=results)
     except NoSolutionError:
         return first
-    if better.length <= first.length * (1 + 1e-12):
+    if better.length <= first.length:  # never longer, not even by rounding
         runtimes = {**better.runtimes, "heuristic": first.runtimes["total"],
                     "total": first.runtimes["total"] + better.runtimes["total"]}
         return Plan(instance=inst, state=better.state, results=better.results,

@@ -14,7 +14,7 @@ from matplotlib.patches import Circle
 
 from .route import Kind
 
-__all__ = ["plot_instance", "plot_plan", "draw_relocation", "save"]
+__all__ = ["plot_instance", "plot_plan", "draw_relocation", "save", "to_svg", "plan_html"]
 
 POI_STYLE = dict(marker="s", s=9, color="#c0392b", zorder=3, label="POI")
 STATION_STYLE = dict(marker="x", s=22, color="#555555", linewidths=1.0, zorder=2,
@@ -233,3 +233,39 @@ def draw_relocation(ax, inst, before, after, assignment, *, regions: bool = True
     ax.set_title(title if title is not None else f"{inst.name or 'relocation'}", fontsize=10)
     _legend(ax)
     return ax
+
+
+def to_svg(ax) -> str:
+    """The figure of ``ax`` as an SVG document (a string), for inline HTML."""
+    import io
+
+    buf = io.StringIO()
+    ax.figure.savefig(buf, format="svg", bbox_inches="tight")
+    text = buf.getvalue()
+    return text[text.index("<svg"):]  # without the XML prolog, to embed in HTML
+
+
+def _table(header, rows) -> str:
+    from html import escape
+
+    head = "".join(f"<th>{escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{escape(str(c))}</td>" for c in r) + "</tr>"
+                   for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def plan_html(plan, *, plot: bool = True) -> str:
+    """HTML for a notebook: the plan's summary table, its flights and its plot (inline SVG)."""
+    from html import escape
+
+    header = ("stage", "method", "result", "status", "bound", "gap", "time (s)")
+    title = escape(repr(plan))
+    parts = [f"<div><p><b>{title}</b></p>", _table(header, plan.summary_rows())]
+    tail = plan.summary().split("\n")[-1]
+    if "flight(s)" in tail:
+        parts.append(f"<p>{escape(tail)}</p>")
+    if plot:
+        ax = plot_plan(plan)
+        parts.append(to_svg(ax))
+    parts.append("</div>")
+    return "".join(parts)

@@ -117,10 +117,12 @@ def auto_cover(points, radius: float, *,
     if exact.status is Status.OPTIMAL:
         return exact
     greedy = COVER_METHODS.call("greedy", points, radius)
-    if greedy.cost >= exact.cost:
-        return exact
-    return CoverResult(cost=greedy.cost, bound=exact.bound, status=Status.FEASIBLE,
-                       centres=greedy.centres, assignment=greedy.assignment, radius=radius)
+    best = exact if exact.cost <= greedy.cost else greedy
+    # a cover as small as the proven bound is optimal, whoever found it
+    proved = exact.bound is not None and best.cost <= exact.bound
+    return CoverResult(cost=best.cost, bound=exact.bound,
+                       status=Status.OPTIMAL if proved else exact.status,
+                       centres=best.centres, assignment=best.assignment, radius=radius)
 
 
 PAPER = register_preset(Preset(

@@ -145,6 +145,19 @@ class Result:
         except (TypeError, ValueError) as exc:
             raise FormatError(f"{where}: {exc}") from None
 
+    def _repr_html_(self) -> str:
+        """A notebook's view: one table row of method, cost, bound, gap, status and time."""
+        from html import escape
+
+        gap = "-" if self.gap is None else f"{100 * self.gap:.2f}%"
+        cells = (type(self).__name__, self.method or "?", _fmt(self.cost),
+                 "-" if self.bound is None else _fmt(self.bound), gap, self.status.value,
+                 f"{self.runtime:.3f}")
+        head = ("result", "method", "cost", "bound", "gap", "status", "time (s)")
+        return ("<table><thead><tr>" + "".join(f"<th>{h}</th>" for h in head)
+                + "</tr></thead><tbody><tr>"
+                + "".join(f"<td>{escape(str(c))}</td>" for c in cells) + "</tr></tbody></table>")
+
     def summary(self) -> str:
         """One line: method, cost, bound, gap, status and runtime."""
         parts = [f"{self.method or '?'}: cost {_fmt(self.cost)}"]
