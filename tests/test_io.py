@@ -14,9 +14,6 @@ import tourplan as tp
 from tourplan.cli import main
 from tourplan.io import read_points_csv
 
-# `tourplan plan` as it ran before presets: the paper's pipeline
-PAPER_PLAN = ["plan", "--preset", "paper"]
-
 ROOT = Path(__file__).resolve().parent.parent
 INST = tp.Instance(pois=[[0.0, 0.0], [1.0, 1.0], [3.0, 0.5]], radius=1.0, budget=5.0,
                    stations=[[2.0, 2.0]], name="small")
@@ -132,7 +129,7 @@ def test_format_errors_name_the_field(corpus, name, field):
         tp.load(d / name)
 
 
-@pytest.mark.parametrize("command", [*PAPER_PLAN, "check", "cover", "instance"])
+@pytest.mark.parametrize("command", ["plan", "check", "cover", "instance"])
 def test_cli_answers_the_corpus_with_one_line(corpus, capsys, command):
     d, names = corpus
     for name in names:
@@ -211,7 +208,7 @@ CSV_CORPUS = {"empty.csv": b"", "header_only.csv": b"x,y\n", "words.csv": b"x,y\
 
 
 @pytest.mark.parametrize("name", sorted(CSV_CORPUS))
-@pytest.mark.parametrize("command", [*PAPER_PLAN, "instance"])
+@pytest.mark.parametrize("command", ["plan", "instance"])
 def test_cli_answers_bad_csv_with_one_line(tmp_path, capsys, name, command):
     f = tmp_path / name
     if CSV_CORPUS[name] is None:
