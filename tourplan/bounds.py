@@ -48,7 +48,8 @@ import numpy as np
 from .checks import check_time_limit
 from .results import Status
 
-__all__ = ["BoundCheck", "check_bounds", "VERIFIED", "REFUTED", "NOT_VERIFIED"]
+__all__ = ["BoundCheck", "check_bounds", "whole_plan_bound", "VERIFIED", "REFUTED",
+           "NOT_VERIFIED"]
 
 VERIFIED, REFUTED, NOT_VERIFIED = "verified", "REFUTED", "not verified"
 _REL = 1e-9  # rounding slack of a re-derived bound / cost against a claimed one
@@ -156,6 +157,29 @@ def _verdict(stage, claim, value, lower, lname, upper, uname, *, optimal) -> Bou
                                            else "")
     return BoundCheck(stage, claim, NOT_VERIFIED,
                       f"{between}: neither proves nor refutes it", lower, upper)
+
+
+def whole_plan_bound(inst, model=None, deadline=None) -> tuple[float, str]:
+    """``(value, name)``: a length no plan for ``inst`` can beat, whatever its locations.
+
+    The one place the report's ``"plan"`` stage (plan length / bound) gets its
+    bound: :func:`formulations.plan_bound.lower_bound` when that module is
+    installed (it bounds every choice of locations, in ``model``), else the
+    best bound available without it: the farthest-POI round trip.  Proof of
+    the latter: a plan's route is a closed walk from ``s`` that passes within
+    ``r`` of every POI ``p``, so it reaches a point ``q`` with ``|q p| <= r``
+    and returns, and is at least ``2 |s q| >= 2 max(0, |s p| - r)`` long, in
+    every energy model (charging detours only add length).
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("formulations.plan_bound") is not None:
+        from formulations import plan_bound
+
+        res = plan_bound.lower_bound(inst, model=model, time_limit=deadline)
+        return float(res), getattr(res, "method", None) or "plan bound"
+    far = float(np.max(np.hypot(*(inst.pois - inst.start).T))) - inst.radius
+    return 2.0 * max(0.0, far), "farthest-POI round trip"
 
 
 def _cover(inst):

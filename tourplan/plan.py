@@ -571,7 +571,7 @@ def _exact(inst, preset, energy, energy_model, energy_options, deadline, args) -
                       results=results)
     except NoSolutionError:
         return first
-    if better.length <= first.length:  # never longer, not even by rounding
+    if better.length <= first.length * (1 + 1e-12):  # not longer (beyond rounding)
         runtimes = {**better.runtimes, "heuristic": first.runtimes["total"],
                     "total": first.runtimes["total"] + better.runtimes["total"]}
         return Plan(instance=inst, state=better.state, results=better.results,

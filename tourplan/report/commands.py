@@ -124,7 +124,8 @@ def add_commands(subparsers) -> None:
                           "--paper's stations=)")
     gap.add_argument("--budget", "--stations", action=_Renamed)
     gap.add_argument("--stages", type=_names, default=["cover", "tour", "energy"],
-                     help="comma-separated: cover,tour,energy")
+                     help="comma-separated: cover,tour,energy,plan (plan: whole plans of the "
+                          "presets and exact mode, over a bound on every plan)")
     gap.add_argument("--time-limit", type=_time_limit, default=20.0, metavar="SECONDS",
                      help="seconds per task, one instance and stage: its heuristics, exact "
                           "model and bounds share them (default 20)")

@@ -25,6 +25,8 @@ from .sweeps import Row, write_rows
 __all__ = ["render", "ratio_table", "status_table", "best_known_table", "PLOTS"]
 
 PLOTS = ("ratio_distribution.png", "ratio_vs_n.png", "runtime_vs_n.png")
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+LINES = ("-", "--", ":")
 
 
 def _group_label(stage: str, model: str) -> str:
@@ -35,7 +37,7 @@ def _groups(rows) -> dict[tuple, list[Row]]:
     out: dict[tuple, list[Row]] = defaultdict(list)
     for r in rows:
         out[(r.stage, r.model)].append(r)
-    order = {"cover": 0, "tour": 1, "energy": 2}
+    order = {"cover": 0, "tour": 1, "energy": 2, "plan": 3}
     return dict(sorted(out.items(), key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])))
 
 
@@ -61,8 +63,16 @@ def ratio_table(rows) -> list[dict]:
                 "worst_ratio": float(np.max(ratios)) if ratios else None,
                 "mean_runtime": float(np.mean([r.runtime for r in rs])),
                 "infeasible": sum(r.status == "infeasible" for r in rs),
+                # the absolute numbers beside the ratios: a ratio alone hides the scale
+                "mean_cost": _mean([r.cost for r in rs]),
+                "mean_bound": _mean([r.bound for r in rs]),
             })
     return out
+
+
+def _mean(values) -> float | None:
+    vals = [v for v in values if v is not None]
+    return float(np.mean(vals)) if vals else None
 
 
 def ratio_by_n(rows) -> tuple[list[int], list[tuple]]:
@@ -171,7 +181,8 @@ def _figures(rows):
         nplots = max(1, len(use))
         fig, axes = plt.subplots(1, nplots, figsize=(4.2 * nplots, 3.6), squeeze=False)
         for ax, ((stage, model), grp) in zip(axes[0], use.items(), strict=False):
-            for m in _methods(grp):
+            meths = _methods(grp)
+            for j, m in enumerate(meths):
                 by_n = defaultdict(list)
                 for r in grp:
                     v = getattr(r, field)
@@ -180,7 +191,11 @@ def _figures(rows):
                 if not by_n:
                     continue
                 ns = sorted(by_n)
-                ax.plot(ns, [np.mean(by_n[k]) for k in ns], marker="o", ms=3, label=m)
+                # overlapping methods stay visible: a marker each, a small offset in n, alpha
+                shift = 1.0 + 0.012 * (j - (len(meths) - 1) / 2)
+                ax.plot([k * shift for k in ns], [np.mean(by_n[k]) for k in ns],
+                        marker=MARKERS[j % len(MARKERS)], ms=4, alpha=0.75, lw=1.2,
+                        ls=LINES[(j // len(MARKERS)) % len(LINES)], label=m)
             ax.set_title(_group_label(stage, model), fontsize=10)
             ax.set_xlabel("n (POIs)")
             ax.set_ylabel(ylabel)
@@ -214,10 +229,11 @@ def _html_table(header, rows) -> str:
 
 def _sections(rows, settings):
     rt = ratio_table(rows)
-    ratio_hdr = ("stage", "model", "method", "kind", "runs", "with ratio", "mean ratio",
-                 "worst ratio", "mean runtime (s)", "infeasible")
+    ratio_hdr = ("stage", "model", "method", "kind", "runs", "with ratio", "mean cost",
+                 "mean bound", "mean ratio", "worst ratio", "mean runtime (s)", "infeasible")
     ratio_rows = [(d["stage"], d["model"], d["method"], d["kind"], d["runs"], d["with_ratio"],
-                   d["mean_ratio"], d["worst_ratio"], d["mean_runtime"], d["infeasible"])
+                   d["mean_cost"], d["mean_bound"], d["mean_ratio"], d["worst_ratio"],
+                   d["mean_runtime"], d["infeasible"])
                   for d in rt]
     st = status_table(rows)
     statuses = sorted({k for d in st for k in d} - {"stage", "model", "method", "runs"})

@@ -22,10 +22,15 @@ from ..models import MODELS
 from ..registry import BOUND_TOL
 from ..results import Status
 
-__all__ = ["Row", "FIELDS", "STAGES", "KINDS", "STATUSES", "write_rows", "read_rows",
-           "row_problems", "bound_problems", "with_ratios"]
+__all__ = ["Row", "FIELDS", "STAGES", "DEFAULT_STAGES", "KINDS", "STATUSES", "write_rows",
+           "read_rows", "row_problems", "bound_problems", "with_ratios"]
 
-STAGES = ("cover", "tour", "energy")
+STAGES = ("cover", "tour", "energy", "plan")
+"""Every stage a row may belong to; ``"plan"`` rows are whole plans (presets, exact mode)."""
+DEFAULT_STAGES = ("cover", "tour", "energy")
+"""The stages a sweep runs unless told (the ``"plan"`` stage runs whole pipelines: opt in)."""
+MODEL_STAGES = ("energy", "plan")
+"""Stages whose rows carry an energy model."""
 KINDS = ("heuristic", "exact", "bound")
 STATUSES = (*(s.value for s in Status), "error")
 """Every value a row's ``status`` may hold: a :class:`~tourplan.results.Status` value, or
@@ -217,7 +222,7 @@ def row_problems(r: Row, methods: set | None = None) -> list[str]:
         p.append(f"kind {r.kind!r} is not one of {', '.join(KINDS)}")
     if r.status not in STATUSES:
         p.append(f"status {r.status!r} is not one of {', '.join(STATUSES)}")
-    if r.stage == "energy":
+    if r.stage in MODEL_STAGES:
         if r.model not in MODELS and not (r.model == "" and r.cost is None):
             p.append(f"model {r.model!r} is not one of {', '.join(MODELS)}")
     elif r.model != "":

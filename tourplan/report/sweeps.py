@@ -75,6 +75,7 @@ from ..results import BoundResult, Result, Status
 from .families import InstanceSpec, instances
 from .folder import SweepLock, load_done
 from .rows import (
+    DEFAULT_STAGES,
     FIELDS,
     STAGES,
     Row,
@@ -319,7 +320,62 @@ def _run_energy(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
     return rows
 
 
-_RUNNERS = {"cover": _run_cover, "tour": _run_tour, "energy": _run_energy}
+PLAN_RUNS = (("leg", "paper", "heuristic"), ("leg", "default", "heuristic"),
+             ("battery", "default", "heuristic"), ("battery", "default", "exact"))
+"""The whole plans of the ``"plan"`` stage: ``(model, preset, mode)``."""
+PLAN_BOUND = "whole-plan"
+
+
+def _plan_method(preset: str, mode: str) -> str:
+    return f"preset:{preset}" if mode == "heuristic" else f"exact:{preset}"
+
+
+def _run_plan(spec: InstanceSpec, cfg: dict, deadline: Deadline) -> list[Row]:
+    """Whole plans (the presets, and exact mode started from the default), and a bound on any
+    plan (:func:`tourplan.bounds.whole_plan_bound`), so that a ratio is plan length / bound.
+
+    An exact plan's row has no bound (its energy bound holds for its own locations only, not
+    for every plan); its status is ``time_limit`` when a limit cut the exact search, and its
+    note says so."""
+    from ..bounds import whole_plan_bound
+    from ..plan import plan
+
+    inst = spec.instance
+    base = _base(spec, "plan")
+    rows = []
+    for model, preset, mode in PLAN_RUNS:
+        if model not in cfg["energy_models"]:
+            continue
+        method = _plan_method(preset, mode)
+        t0 = time.perf_counter()
+        try:
+            p = plan(inst, preset=preset, model=model, mode=mode, seed=spec.seed,
+                     time_limit=deadline)
+        except Exception as exc:  # noqa: BLE001  (recorded in the row's status and note)
+            rows.append(_failed_row(base, model, method, mode, exc, time.perf_counter() - t0,
+                                    None))
+            continue
+        cut = [name for name, res in p.results.items() if res.status is Status.TIME_LIMIT]
+        rows.append(Row(**base, model=p.energy_model, method=method, kind=mode,
+                        cost=float(p.length), bound=None,
+                        status=(Status.TIME_LIMIT if cut else p.energy.status).value,
+                        runtime=p.runtimes["total"], locations=len(p.locations),
+                        note=f"a time limit cut the search: {', '.join(cut)}" if cut else ""))
+    for model in sorted({r.model for r in rows if r.model}):
+        t0 = time.perf_counter()
+        try:
+            value, _ = whole_plan_bound(inst, model, deadline)
+        except Exception as exc:  # noqa: BLE001
+            rows.append(_failed_row(base, model, PLAN_BOUND, "bound", exc,
+                                    time.perf_counter() - t0, None))
+            continue
+        rows.append(Row(**base, model=model, method=PLAN_BOUND, kind="bound", cost=None,
+                        bound=float(value), status=Status.FEASIBLE.value,
+                        runtime=time.perf_counter() - t0, locations=None))
+    return rows
+
+
+_RUNNERS = {"cover": _run_cover, "tour": _run_tour, "energy": _run_energy, "plan": _run_plan}
 
 
 def expected_methods(cfg: dict) -> set[tuple[str, str, str]]:
@@ -332,6 +388,8 @@ def expected_methods(cfg: dict) -> set[tuple[str, str, str]]:
             for en in cfg["energy_methods"]}
     if cfg["exact"]:
         out |= {(stage, "exact", name) for stage, name in EXACT_METHODS.items()}
+    out |= {("plan", mode, _plan_method(preset, mode)) for _, preset, mode in PLAN_RUNS}
+    out.add(("plan", "bound", PLAN_BOUND))
     return out
 
 
@@ -456,7 +514,7 @@ def _map(todo, cfg, jobs, backend, scheduler):
 
 
 def sweep(family="paper", n=(30,), seeds=1, budget: float = 10.0, stations: float = 7.0,
-          stages=STAGES, time_limit: float | None = 20.0, jobs: int = 1, out=None,
+          stages=DEFAULT_STAGES, time_limit: float | None = 20.0, jobs: int = 1, out=None,
           backend: str = "joblib", scheduler=None, progress: bool = True,
           methods: dict | None = None) -> list[Row]:
     """Run every chosen stage's heuristics, exact model and bounds on a family of instances.
