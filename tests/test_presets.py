@@ -155,3 +155,36 @@ def test_cli_preset_and_relocate(tmp_path, monkeypatch, capsys):
     assert main(["plan", "--paper", "n=60,seed=2"]) == 3
     err = capsys.readouterr().err
     assert "--preset paper" in err and "battery model" in err
+
+
+# ------------------------------------------------------------------ the report's plan stage
+def _plan_rows(inst, deadline):
+    from tourplan.report.families import InstanceSpec
+    from tourplan.report.sweeps import _config, run_task
+
+    cfg = _config(("plan",), 20.0, None)
+    spec = InstanceSpec("paper", inst.name, inst.n, 0, inst)
+    _, rows = run_task(spec, "plan", cfg, deadline)
+    return rows
+
+
+def test_the_report_plan_stage_gives_plan_over_whole_plan_bound():
+    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
+    rows = _plan_rows(inst, Deadline.of(30))
+    by = {(r.model, r.method): r for r in rows}
+    assert {("leg", "preset:paper"), ("leg", "preset:default"), ("battery", "preset:default"),
+            ("battery", "exact:default"), ("leg", "whole-plan"), ("battery", "whole-plan")} \
+        <= set(by)
+    for r in rows:
+        assert r.status != "error", r.note
+        if r.kind != "bound":
+            assert r.ratio is not None and r.ratio >= 1.0  # plan length / whole-plan bound
+            assert r.bound is None  # a stage bound is no bound on every plan
+    assert by[("battery", "exact:default")].cost <= by[("battery", "preset:default")].cost
+
+
+def test_the_report_plan_stage_says_when_a_limit_cut_the_search():
+    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
+    rows = _plan_rows(inst, Deadline.after_checks(2))
+    cut = [r for r in rows if r.status == "time_limit"]
+    assert cut and all("a time limit cut the search" in r.note for r in cut)
