@@ -180,7 +180,9 @@ def test_the_report_plan_stage_gives_plan_over_whole_plan_bound():
         if r.kind != "bound":
             assert r.ratio is not None and r.ratio >= 1.0  # plan length / whole-plan bound
             assert r.bound is None  # a stage bound is no bound on every plan
-    assert by[("battery", "exact:default")].cost <= by[("battery", "preset:default")].cost
+    # never longer (beyond the rounding of two sums of the same legs)
+    assert by[("battery", "exact:default")].cost <= by[("battery", "preset:default")].cost * (
+        1 + 1e-12)
 
 
 def test_the_report_plan_stage_says_when_a_limit_cut_the_search():
