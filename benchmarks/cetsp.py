@@ -2,7 +2,7 @@
 
 Runs, on each instance of ``BEST_KNOWN.json`` (Mennell's TSPLIB-based CETSP
 instances), ``tp.plan(inst, cover=c, tour="local-search", relocate=True,
-energy="leg")`` with the cover ``c`` each of ``--covers`` (default FastCover+
+energy="leg", preset="paper")`` with the cover ``c`` each of ``--covers`` (default FastCover+
 and the ILP) and keeps the shorter plan, after checking it with the
 simulator (every POI within the radius of a stop, the leg model).  The
 instance has no stations and a budget no plan reaches
@@ -56,7 +56,7 @@ def run(data: Path, time_limit: float, covers, only=None):
         per_cover = {}
         for c in covers:
             p = tp.plan(inst, cover=c, tour="local-search", relocate=True, energy="leg",
-                        time_limit=time_limit, seed=0)
+                        time_limit=time_limit, seed=0, preset="paper")
             sim = tp.simulate(p)
             if not sim.feasible:
                 raise AssertionError(f"{bk.key} cover {c}: the simulator refuses the plan: {sim}")

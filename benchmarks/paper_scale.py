@@ -7,7 +7,7 @@ Part 1 (speed).  For n = 100, 200, ..., 1000 POIs and (B, C) in {8, 10} % x
 whose tour the per-leg model can route) is
 planned twice in the same process:
 
-- ours: ``tp.plan(inst)`` (FastCover+, Christofides, per-leg routing on the
+- ours: ``tp.plan(inst, preset="paper")`` (FastCover+, Christofides, per-leg routing on the
   station graph's all-pairs shortest paths);
 - reference: the same algorithms built the obvious way: plain-Python
   FastCover+, ``networkx.approximation.christofides`` on a complete networkx
@@ -90,7 +90,7 @@ def valid_seeds(n: int, budget: int, stations: int, want: int, start: int = 0,
     for seed in count(start):
         inst = tp.Instance.paper(n=n, budget_pct=budget, stations_pct=stations, seed=seed)
         try:
-            out.append((seed, tp.plan(inst, cover=cover, tour=tour)))
+            out.append((seed, tp.plan(inst, cover=cover, tour=tour, preset="paper")))
         except tp.InfeasibleError:
             continue
         if len(out) == want:
@@ -98,7 +98,7 @@ def valid_seeds(n: int, budget: int, stations: int, want: int, start: int = 0,
 
 
 def speed(ns, repeats: int, first_seed: int = 0) -> None:
-    tp.plan(tp.Instance.paper(n=50, seed=0))  # load the compiled kernels
+    tp.plan(tp.Instance.paper(n=50, seed=0), preset="paper")  # load the compiled kernels
     rows = []
     for n in tqdm(ns, desc="speed: n"):
         for budget, stations in CONFIGS:
@@ -110,7 +110,7 @@ def speed(ns, repeats: int, first_seed: int = 0) -> None:
                     ref = reference_plan(inst)
                 except tp.InfeasibleError:
                     start = seed + 1
-            runs = [tp.plan(inst) for _ in range(repeats)]
+            runs = [tp.plan(inst, preset="paper") for _ in range(repeats)]
             ours = min(runs, key=lambda p: p.runtimes["total"])
             rows.append((n, budget, stations, seed, ours, ref))
     print("\n## Speed: tourplan vs the networkx reference pipeline (same process)\n")

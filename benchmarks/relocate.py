@@ -1,6 +1,15 @@
 """Relocation of service locations (issue 11) on the paper's setup.
 
-Run:  python benchmarks/relocate.py [--seeds 10] [--big-seeds 3] [--quick]
+Run:  python benchmarks/relocate.py [--seeds 10] [--big-seeds 3] [--quick] [--base SEED]
+
+Part 0 (issue 18, the default preset).  The leg model at the paper's
+(B, C) = (10, 7) %: ``tp.plan(inst, model="leg")`` (the default preset: the
+``auto`` cover, local search, relocation) beside the relocated ILP +
+local-search plan of issue 11 (``preset="paper", cover="ilp",
+tour="local-search", relocate=True``), mean routed length over the first
+``--seeds`` seeds at n = 200 (``--big-seeds`` at n = 1000) from a fresh random
+base seed (printed; ``--base`` repeats a run) where both route.  Targets:
+<= 400 at n = 200, <= 680 at n = 1000.
 
 Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
 the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
@@ -43,13 +52,41 @@ CONFIGS = [(8, 5), (8, 7), (10, 5), (10, 7)]
 PAPER_N200 = {(8, 5): 562.7, (8, 7): 529.9, (10, 5): 514.5, (10, 7): 513.5}
 
 
+def part0(base, seeds, big_seeds):
+    print(f"Part 0: the default preset in the leg model, (B, C) = (10, 7) %, seeds from "
+          f"{base} (--base {base} repeats this run)")
+    print(f"{'n':>5} {'seeds':>6} {'ILP+LS reloc.':>14} {'default':>8} {'ratio':>6} "
+          f"{'target':>7} {'default s':>10} {'max s':>6} {'seeds used'}")
+    for n, k, target in ((200, seeds, 400.0), (1000, big_seeds, 680.0)):
+        peer, ours, secs, used = [], [], [], []
+        for seed in count(base):
+            inst = tp.Instance.paper(n, 10, 7, seed)
+            try:
+                q = tp.plan(inst, preset="paper", cover="ilp", tour="local-search",
+                            relocate=True)
+                t = time.perf_counter()
+                p = tp.plan(inst, model="leg", seed=0)
+                secs.append(time.perf_counter() - t)
+            except tp.InfeasibleError:
+                continue
+            assert tp.simulate(p, "leg").feasible
+            peer.append(q.length)
+            ours.append(p.length)
+            used.append(seed)
+            if len(used) == k:
+                break
+        mp, mo = statistics.mean(peer), statistics.mean(ours)
+        print(f"{n:>5} {len(used):>6} {mp:>14.1f} {mo:>8.1f} {mo / mp:>6.3f} {target:>7.0f} "
+              f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {used}", flush=True)
+
+
 def valid_plans(n, b, c, k, cover="ilp"):
     """The first k seeds whose plan routes in the leg model."""
     out = []
     for seed in count():
         inst = tp.Instance.paper(n, b, c, seed)
         try:
-            p = tp.plan(inst, cover=cover, tour="local-search")
+            p = tp.plan(inst, preset="paper", cover=cover, tour="local-search")
         except tp.InfeasibleError:
             continue
         out.append((seed, p))
@@ -157,13 +194,18 @@ def main():
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--big-seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 big seed")
-    ap.add_argument("--parts", default="1234", help="which parts to run (default 1234)")
+    ap.add_argument("--parts", default="01234", help="which parts to run (default 01234)")
+    ap.add_argument("--base", type=int, default=None,
+                    help="first seed of part 0 (default: a fresh random one, printed)")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.big_seeds = 2, 1
     # compile the numba kernels and warm cvxpy up outside the timings
-    p = tp.plan(tp.Instance.paper(60, 10, 7, 0), cover="ilp", tour="local-search")
+    p = tp.plan(tp.Instance.paper(60, 10, 7, 0), preset="paper", cover="ilp", tour="local-search")
     relocate(p.instance, p, model="leg")
+    if "0" in args.parts:
+        base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
+        part0(base, args.seeds, args.big_seeds)
     if "1" in args.parts:
         part1(args.seeds)
     if "2" in args.parts:

@@ -5,7 +5,7 @@ Cases (fresh seeds every run, printed):
 - ``energy_tsp``: ``formulations.energy_tsp.solve(model="battery")`` on 80
   locations and 30 stations (``benchmarks/energy_exact.py``'s instance: 10 x 10
   square, B = 5), ``time_limit`` 1, 3, 5 s;
-- ``relocate``: ``tp.plan(tp.Instance.paper(n=3000), relocate=True, time_limit=1)``;
+- ``relocate``: ``tp.plan(tp.Instance.paper(n=3000), relocate=True, time_limit=1, preset="paper")``;
 - ``plan exact``: ``tp.plan(tp.Instance.paper(n=200), mode="exact", time_limit=20)``,
   at the paper's budget (B = 10 %: the battery model is infeasible there, proven
   at once) and at B = 25 % (mostly feasible: the exact energy stage runs to the limit);
@@ -78,7 +78,7 @@ def energy_case(limit, seed):
 def plan_case(case, inst, limit, **kw):
     t = time.perf_counter()
     try:
-        p = tp.plan(inst, time_limit=limit, **kw)
+        p = tp.plan(inst, time_limit=limit, **kw, preset="paper")
     except tp.InfeasibleError as exc:
         elapsed = time.perf_counter() - t
         ok = row(case, limit, elapsed, "infeasible (raised)", None, None)
@@ -136,7 +136,7 @@ def main() -> int:
     # warm numba's on-disk caches and the imports (not timed)
     inst, locs = battery_instance(8, 4, 0)
     energy_tsp.solve(inst, locs, "battery", time_limit=5)
-    tp.plan(tp.Instance.paper(n=30, seed=0), relocate=True)
+    tp.plan(tp.Instance.paper(n=30, seed=0), relocate=True, preset="paper")
 
     print("| case | limit (s) | elapsed (s) | status | cost | bound | ok |")
     print("|---|---|---|---|---|---|---|")
