@@ -645,7 +645,7 @@ def cmd_plan(args) -> int:
     preset = get_preset(args.preset)
     exact = args.mode == "exact"
     model = MODELS.get(args.model) if args.model else None
-    chosen = {"cover": args.cover or ("ilp" if exact else preset.cover),
+    chosen = {"cover": args.cover or preset.cover,  # exact mode starts from the preset's plan
               "tour": args.tour or preset.tour,
               "energy": args.energy or (model.heuristic if model is not None and not exact else
                                         None if exact else
