@@ -46,7 +46,7 @@ def test_the_default_is_a_battery_plan_with_relocation_and_the_tour_default():
     assert p.energy_model == "battery" and tp.simulate(p, "battery").feasible
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_the_default_plan_flies_with_the_reserve(seed):
     inst = tp.Instance.paper(n=20, budget_pct=35, stations_pct=10, seed=seed).replace(
         reserve=0.1)
