@@ -21,7 +21,7 @@ GOOD = json.dumps(INST.to_dict())
 
 
 def _plan_text():
-    return tp.plan(INST).to_json()
+    return tp.plan(INST, preset="paper").to_json()
 
 
 def _sub(text, old, new):
@@ -188,7 +188,7 @@ def test_csv_reader_reads_header_comments_and_extra_columns(tmp_path):
 def test_save_and_load_every_type(tmp_path):
     from formulations import disk_cover, tsp
 
-    p = tp.plan(INST, tour="local-search")
+    p = tp.plan(INST, tour="local-search", preset="paper")
     objs = [INST, p, p.cover, p.tour, p.energy, disk_cover.lower_bound(INST.pois, 1.0),
             tsp.lower_bound(np.vstack([INST.start, INST.pois]))]
     for k, obj in enumerate(objs):

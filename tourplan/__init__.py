@@ -2,8 +2,11 @@
 
 >>> import tourplan as tp
 >>> inst = tp.Instance.paper(n=200, budget_pct=10, stations_pct=7, seed=0)
->>> plan = tp.plan(inst)                      # FastCover+, Christofides, per-leg routing
+>>> plan = tp.plan(inst, preset="paper")     # FastCover+, Christofides, per-leg routing
 >>> tp.simulate(plan, model="leg").feasible
+True
+>>> flyable = tp.plan(inst.replace(budget=20))  # the default: a plan in the battery model
+>>> tp.simulate(flyable, model="battery").feasible
 True
 """
 
@@ -17,6 +20,7 @@ from .mission import export
 from .models import MODELS, EnergyModel, TimeModel, register_model
 from .pipeline import PIPELINE, STAGES, State
 from .plan import Plan, plan
+from .presets import PRESETS, Preset
 from .relocation import RELOCATE_METHODS, relocate
 from .results import (
     BoundResult,
@@ -38,6 +42,8 @@ __all__ = [
     "cover",
     "tour",
     "plan",
+    "PRESETS",
+    "Preset",
     "simulate",
     "simulate_route",
     "save",
