@@ -165,7 +165,7 @@ def test_plans_with_per_poi_radii_serve_every_poi_within_its_own_radius(seed):
 
 def test_relocation_moves_into_each_pois_own_disk():
     inst = per_poi_instance(3)
-    before = tp.plan(inst, cover="greedy", tour="local-search", energy="leg")
+    before = tp.plan(inst, cover="greedy", tour="local-search", energy="leg", relocate=False)
     after = tp.plan(inst, cover="greedy", tour="local-search", energy="leg", relocate=True)
     assert after.length <= before.length + 1e-9
     # the small-radius POIs bind: relocation must keep them within their own r_i, not r_max
@@ -173,10 +173,17 @@ def test_relocation_moves_into_each_pois_own_disk():
     assert (d <= inst.radii * (1 + 1e-9) + 1e-9).all()
 
 
-def test_the_default_cover_takes_per_poi_radii():
+def test_the_default_covers_take_per_poi_radii():
     inst = per_poi_instance(4, n=20)
-    plan = tp.plan(inst, tour="local-search", energy="leg")
-    assert plan.cover.method == "greedy" and tp.simulate(plan).feasible
+    plan = tp.plan(inst, energy="leg")  # the default preset's cover
+    assert tp.simulate(plan).feasible
+    assert tp.cover(inst.pois, inst.radius, "auto").cost == plan.cover.cost
+    # the paper's FastCover+ needs one radius: its preset says so, by name
+    with pytest.raises(ValueError, match="'fastcover\\+' needs one radius"):
+        tp.plan(inst, preset="paper")
+    # the library's default for a bare cover (and min_budget's locations) is greedy
+    from tourplan.cover import default_cover
+    assert default_cover(inst.radius) == "greedy" and default_cover(1.0) == "fastcover+"
 
 
 def test_the_simulator_checks_each_pois_own_radius(tmp_path):
@@ -205,7 +212,7 @@ def test_plots_draw_each_pois_disk(tmp_path, monkeypatch):
         drawn.append((np.asarray(centres), np.broadcast_to(radius, (len(centres),)))),
         real(ax, centres, radius, **kw)))
     inst = per_poi_instance(5, n=12)
-    plan = tp.plan(inst, cover="greedy", tour="local-search", energy="leg")
+    plan = tp.plan(inst, cover="greedy", tour="local-search", energy="leg", relocate=False)
     ax = plot.plot_plan(plan)
     (centres, radii), = drawn
     np.testing.assert_array_equal(centres, inst.pois)
