@@ -24,8 +24,10 @@ from ..deadline import Deadline
 from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
 from ..models import MODELS, EnergyModel
+from .free_budget import Sorties, free_min_budget, round_up, sortie_locations
 
-__all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
+__all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT",
+           "sortie_locations", "Sorties", "round_up"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
@@ -52,6 +54,11 @@ class MinBudgetUnproven(TourplanError):
 
 
 def _locations(inst, locations):
+    if isinstance(locations, str) and locations == "fixed":
+        locations = None
+    if isinstance(locations, str):
+        raise ValueError(f"min_budget locations: {locations!r}; valid: 'free', 'fixed', None "
+                         "(the fastcover+ cover) or an (m, 2) array")
     if locations is None:
         from ..cover import cover
 
@@ -159,7 +166,10 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
                time_limit: float | Deadline | None = None) -> float:
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
-    The visiting order is free; the stations, ``s``, ``reserve`` and
+    With ``locations="free"`` the locations are free too: ``B*`` is the least
+    budget at which *some* choice of service locations has a plan (see
+    :func:`~tourplan.energy.free_budget.free_min_budget`'s argument below,
+    under **Free locations**).  The visiting order is free; the stations, ``s``, ``reserve`` and
     ``depot_charges`` are the instance's.  The result is exact (no bound):
     when a sub-problem is too large to solve exactly,
     :class:`MinBudgetUnproven` is raised with the bounds found.
@@ -169,7 +179,9 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     inst
         The instance (its own ``budget`` is ignored).
     locations
-        ``(m, 2)`` service locations; default the ``fastcover+`` cover's centres.
+        ``(m, 2)`` service locations; None or ``"fixed"`` (the default): the
+        ``fastcover+`` cover's centres; ``"free"``: any locations (the smallest
+        budget over all plans).
     model
         ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
     time_limit
@@ -258,6 +270,8 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     """
     model = _check_model(model)
     deadline = Deadline.of(time_limit)
+    if isinstance(locations, str) and locations == "free":
+        return free_min_budget(inst, model, time_limit=deadline)
     L = _locations(inst, locations)
     if len(L) == 0:
         return 0.0

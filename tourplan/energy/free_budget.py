@@ -1,0 +1,588 @@
+"""The smallest budget over all plans, whatever service locations they choose.
+
+:func:`free_min_budget` is ``tp.min_budget(inst, model=..., locations="free")``;
+:func:`sortie_locations` returns the per-POI sortie points that fly at that
+budget (a fall-back for the POIs a chosen cover cannot serve).  The argument
+is in :func:`free_min_budget`'s docstring and in ``docs/bounds.md``.
+
+Terms: ``D_p`` is the disk of radius ``r`` about POI ``p`` (a plan serves
+``p`` from a location in ``D_p``); ``U = (1 - reserve) * B`` the distance
+one charge covers in the battery model; the *charge nodes* are the stations,
+and ``s`` too when ``depot_charges``; ``g_p(x, y) = min over q in D_p of
+|x q| + |q y|`` (a convex problem, solved by :func:`sortie_point`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+
+from ..deadline import Deadline
+from ..geometry import distance_matrix
+
+__all__ = ["free_min_budget", "sortie_locations", "Sorties", "sortie_point", "round_up"]
+
+
+def round_up(x: float, digits: int = 6) -> float:
+    """``x`` rounded up to ``digits`` significant digits, so a printed budget is plannable.
+
+    >>> round_up(23.69592), round_up(2.0)
+    (23.696, 2.0)
+    """
+    x = float(x)
+    if not math.isfinite(x) or x == 0:
+        return x
+    e = math.floor(math.log10(abs(x))) - digits + 1
+    scale = 10.0 ** e
+    y = math.ceil(x / scale - 1e-12) * scale  # 1e-12: 2.0 stays 2.0, not 2.00001
+    y = float(f"{y:.{digits}g}")
+    while y < x:  # the decimal form printed must not be below x
+        y = float(f"{y + scale:.{digits}g}")
+    return y
+
+
+# ---------------------------------------------------------------- the convex sortie
+@numba.njit(cache=True)
+def _f(x0, x1, y0, y1, q0, q1):
+    return math.hypot(q0 - x0, q1 - x1) + math.hypot(q0 - y0, q1 - y1)
+
+
+@numba.njit(cache=True)
+def _sortie(x0, x1, y0, y1, c0, c1, r):
+    """``min over |q - c| <= r of |x q| + |q y|`` and its minimiser ``q``.
+
+    If the segment ``x y`` meets the disk the minimum is ``|x y|``, at the
+    segment's point nearest ``c``.  Otherwise the minimiser is on the circle
+    (the objective is convex and has no minimiser inside the disk off the
+    segment), on the arc between the rays ``c -> x`` and ``c -> y`` (below);
+    there ``phi(t) = f(c + r (cos t, sin t))`` is minimised by sampling 65
+    angles and a golden-section search in the best sample's bracket to an
+    angle step of 1e-13: ``phi'`` vanishes at the minimum, so the value is
+    within ``phi'' * 1e-26`` of it.  The value returned is always the
+    objective at the returned point of the circle (an attainable sortie).
+    """
+    dx, dy = y0 - x0, y1 - x1
+    L2 = dx * dx + dy * dy
+    t = 0.0
+    if L2 > 0:
+        t = ((c0 - x0) * dx + (c1 - x1) * dy) / L2
+        t = min(1.0, max(0.0, t))
+    p0, p1 = x0 + t * dx, x1 + t * dy
+    if math.hypot(p0 - c0, p1 - c1) <= r:
+        return math.sqrt(L2), p0, p1
+    # the minimiser lies on the arc between the rays c -> x and c -> y: a point of the
+    # circle outside that cone, reflected in the line of the nearer ray, gets nearer to
+    # one end and no farther from the other
+    ax = math.atan2(x1 - c1, x0 - c0)
+    dlt = math.atan2(y1 - c1, y0 - c0) - ax
+    while dlt > math.pi:
+        dlt -= 2 * math.pi
+    while dlt < -math.pi:
+        dlt += 2 * math.pi
+    m = 65
+    best, bi = np.inf, 0
+    h = dlt / (m - 1)
+    for i in range(m):
+        a = ax + i * h
+        v = _f(x0, x1, y0, y1, c0 + r * math.cos(a), c1 + r * math.sin(a))
+        if v < best:
+            best, bi = v, i
+    lo, hi = ax + max(bi - 1, 0) * h, ax + min(bi + 1, m - 1) * h
+    if lo > hi:
+        lo, hi = hi, lo
+    g = (math.sqrt(5) - 1) / 2
+    a1 = hi - g * (hi - lo)
+    a2 = lo + g * (hi - lo)
+    f1 = _f(x0, x1, y0, y1, c0 + r * math.cos(a1), c1 + r * math.sin(a1))
+    f2 = _f(x0, x1, y0, y1, c0 + r * math.cos(a2), c1 + r * math.sin(a2))
+    while hi - lo > 1e-13:
+        if f1 <= f2:
+            hi, a2, f2 = a2, a1, f1
+            a1 = hi - g * (hi - lo)
+            f1 = _f(x0, x1, y0, y1, c0 + r * math.cos(a1), c1 + r * math.sin(a1))
+        else:
+            lo, a1, f1 = a1, a2, f2
+            a2 = lo + g * (hi - lo)
+            f2 = _f(x0, x1, y0, y1, c0 + r * math.cos(a2), c1 + r * math.sin(a2))
+    a = a1 if f1 <= f2 else a2
+    q0, q1 = c0 + r * math.cos(a), c1 + r * math.sin(a)
+    v = _f(x0, x1, y0, y1, q0, q1)
+    if v <= best:
+        return v, q0, q1
+    a = ax + bi * h
+    q0, q1 = c0 + r * math.cos(a), c1 + r * math.sin(a)
+    return best, q0, q1
+
+
+def sortie_point(x, y, c, r: float) -> tuple[float, np.ndarray]:
+    """``g = min over q in disk(c, r) of |x q| + |q y|`` and the ``q`` attaining it.
+
+    >>> g, q = sortie_point((0, 0), (0, 0), (3, 3), 1.0)
+    >>> round(g, 12) == round(2 * (18 ** 0.5 - 1), 12)
+    True
+    """
+    v, q0, q1 = _sortie(float(x[0]), float(x[1]), float(y[0]), float(y[1]),
+                        float(c[0]), float(c[1]), float(r))
+    return float(v), np.array([q0, q1])
+
+
+@numba.njit(cache=True)
+def _pair_entries(P, X, r, cap, diagonal_only):
+    """The sorties ``g_p(X[a], X[b])`` (``a <= b``) that may matter: those whose lower bound
+    ``max(|ab|, d(a, D_p) + d(b, D_p))`` is below ``cap[p]``.  Returns ``(p, a, b, g)``."""
+    n, K = P.shape[0], X.shape[0]
+    cnt = 0
+    for rep in range(2):
+        if rep == 1:
+            ep = np.empty(cnt, np.int64)
+            ea = np.empty(cnt, np.int64)
+            eb = np.empty(cnt, np.int64)
+            ev = np.empty(cnt)
+        e = 0
+        near = np.empty(K, np.int64)
+        dd = np.empty(K)
+        for p in range(n):
+            c0, c1 = P[p, 0], P[p, 1]
+            q = 0
+            for a in range(K):
+                d = max(0.0, math.hypot(X[a, 0] - c0, X[a, 1] - c1) - r)
+                if d < cap[p] and (not diagonal_only or 2 * d < cap[p]):
+                    near[q], dd[q] = a, d
+                    q += 1
+            for i in range(q):
+                a = near[i]
+                for j in range(i, q if not diagonal_only else i + 1):
+                    b = near[j]
+                    lb = max(math.hypot(X[a, 0] - X[b, 0], X[a, 1] - X[b, 1]), dd[i] + dd[j])
+                    if lb >= cap[p]:
+                        continue
+                    if rep == 1:
+                        if a == b:
+                            v = 2 * dd[i]
+                        else:
+                            v, _, _ = _sortie(X[a, 0], X[a, 1], X[b, 0], X[b, 1], c0, c1, r)
+                        ep[e], ea[e], eb[e], ev[e] = p, a, b, v
+                    e += 1
+        cnt = e
+    return ep, ea, eb, ev
+
+
+@numba.njit(cache=True)
+def _from_point(P, x, Z, r, cap):
+    """``F[p, z] = g_p(x, Z[z])`` where its lower bound ``max(|x z|, d(x, D_p) + d(z, D_p))``
+    is below ``cap``; elsewhere an upper bound (the path through the disk's point nearest
+    the segment's midpoint), flagged False in the second array."""
+    n, K = P.shape[0], Z.shape[0]
+    F = np.empty((n, K))
+    ok = np.zeros((n, K), np.bool_)
+    for p in range(n):
+        c0, c1 = P[p, 0], P[p, 1]
+        dx = max(0.0, math.hypot(x[0] - c0, x[1] - c1) - r)
+        for z in range(K):
+            dz = max(0.0, math.hypot(Z[z, 0] - c0, Z[z, 1] - c1) - r)
+            lb = max(math.hypot(Z[z, 0] - x[0], Z[z, 1] - x[1]), dx + dz)
+            if lb < cap:
+                F[p, z], _, _ = _sortie(x[0], x[1], Z[z, 0], Z[z, 1], c0, c1, r)
+                ok[p, z] = True
+            else:
+                m0, m1 = (x[0] + Z[z, 0]) / 2 - c0, (x[1] + Z[z, 1]) / 2 - c1
+                L = math.hypot(m0, m1)
+                q0, q1 = c0 + m0 * min(1.0, r / L), c1 + m1 * min(1.0, r / L)
+                F[p, z] = _f(x[0], x[1], Z[z, 0], Z[z, 1], q0, q1)
+    return F, ok
+
+
+@numba.njit(cache=True)
+def _best_in(ep, ea, eb, ev, inK, n):
+    """Per POI, the least ``ev`` over the entries whose two ends are in ``inK``."""
+    m = np.full(n, np.inf)
+    for e in range(len(ep)):
+        if inK[ea[e]] and inK[eb[e]] and ev[e] < m[ep[e]]:
+            m[ep[e]] = ev[e]
+    return m
+
+
+# ----------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class Sorties:
+    """Per-POI sortie locations that have a plan at every ``B >= budget``.
+
+    Attributes
+    ----------
+    budget
+        The smallest budget over all plans (``B*``, free locations).
+    points
+        ``(n, 2)``: POI ``i`` is served from ``points[i]`` (within ``r`` of it).
+    pairs
+        ``(n, 2)`` int: the charge points the sortie of POI ``i`` leaves from and
+        returns to, as indices into ``nodes``.
+    nodes
+        ``(k + 1, 2)``: ``nodes[0]`` is ``s``, ``nodes[1:]`` the stations.
+    need
+        ``(n,)``: the budget each POI's sortie needs on its own (battery: its
+        flight length over ``1 - reserve``; leg: its longer segment), without the
+        trips between charge points.
+    order
+        A closed visiting order over ``s`` (0) and the points (``1..n``) that
+        flies at ``budget``: sorties leaving from ``s`` without depot charging
+        first, those returning to it last.
+    lower
+        A proven lower bound on ``B*``; ``lower == budget`` when the sorties are
+        optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
+        bound on it and ``reason`` says which case was not solved.
+    reason
+        ``""`` when exact, else the unsolved case (as in :class:`MinBudgetUnproven`).
+    """
+
+    budget: float
+    points: np.ndarray
+    pairs: np.ndarray
+    nodes: np.ndarray
+    need: np.ndarray
+    order: np.ndarray
+    lower: float = 0.0
+    reason: str = ""
+
+    @property
+    def exact(self) -> bool:
+        """True when ``budget`` is proven to be ``B*``."""
+        return not self.reason
+
+
+class _Unproven(Exception):
+    def __init__(self, message, lower, upper, reason):
+        super().__init__(message)
+        self.lower, self.upper, self.reason = lower, upper, reason
+
+
+def _bottleneck(D: np.ndarray, root: int) -> np.ndarray:
+    from .budget import _bottleneck_from
+
+    return _bottleneck_from(D, root)
+
+
+def _dist_disk(X, P, r):
+    """``d(x, D_p)`` for every point (rows) and POI (columns)."""
+    return np.maximum(distance_matrix(X, P) - r, 0.0)
+
+
+# ------------------------------------------------------------------ the answer
+def free_min_budget(inst, model, *, time_limit: float | Deadline | None = None) -> float:
+    """See :func:`tourplan.energy.budget.min_budget` (``locations="free"``)."""
+    from .budget import MinBudgetUnproven
+
+    res = _solve(inst, model, Deadline.of(time_limit))
+    if not res.exact:
+        raise MinBudgetUnproven(
+            f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
+            f"({res.lower:.6g} <= B* <= {round_up(res.budget):.6g})",
+            lower=res.lower, upper=res.budget, reason=res.reason)
+    return res.budget
+
+
+def sortie_locations(inst, model="battery", *,
+                     time_limit: float | Deadline | None = None) -> Sorties:
+    """Per-POI sortie locations with which a plan exists at every ``B >= B*`` (free).
+
+    Each POI ``i`` gets its own location ``points[i]``, the minimiser of its
+    sortie ``pairs[i]`` in the proof of :func:`~tourplan.energy.budget.min_budget`
+    (``locations="free"``): a pipeline may fall back to these for the POIs its
+    cover cannot serve at ``B``.  In the battery model any visiting order that
+    keeps ``order``'s first and last location where they are flies at ``B*``
+    (the router picks the charge points between sorties); in the leg model any
+    order does.
+
+    When ``B*`` cannot be proven (``result.exact`` False: a one-flight tour,
+    first and last flights through three or more disks, or in the leg model
+    chains of locations might do better), the sorties are still a plan at
+    ``result.budget``, an upper bound on ``B*``, and ``result.lower`` a lower one.
+
+    Raises
+    ------
+    MinBudgetUnproven
+        When no per-POI sortie plan exists (the battery model without stations or
+        depot charging and more than one POI) or the time limit passed.
+    """
+    from .budget import MinBudgetUnproven
+
+    res = _solve(inst, model, Deadline.of(time_limit))
+    if not np.isfinite(res.budget):
+        raise MinBudgetUnproven(
+            f"sortie_locations: no plan of per-POI sorties exists ({res.reason})",
+            lower=res.lower, upper=np.inf, reason=res.reason)
+    return res
+
+
+def _solve(inst, model, deadline: Deadline) -> Sorties:
+    from .budget import MinBudgetUnproven
+
+    model = _model(model)
+    try:
+        if model.per_segment:
+            return _leg(inst, deadline)
+        if inst.depot_charges:
+            return _battery_depot(inst, model)
+        return _battery_no_depot(inst, model, deadline)
+    except _Unproven as exc:
+        raise MinBudgetUnproven(str(exc), lower=exc.lower, upper=exc.upper,
+                                reason=exc.reason) from None
+
+
+def _model(model):
+    from ..models import MODELS
+
+    return MODELS.get(model)
+
+
+def _nodes(inst):
+    return np.vstack([np.asarray(inst.start, float).reshape(1, 2),
+                      np.asarray(inst.stations, float).reshape(-1, 2)])
+
+
+def _result(inst, budget, pts, pairs, need, first=(), last=(), lower=None, reason=""):
+    n = inst.n
+    first, last = list(first), list(last)
+    mid = [i for i in range(n) if i not in first and i not in last]
+    order = np.array([0] + [i + 1 for i in first + mid + last] + [0], dtype=np.intp)
+    return Sorties(budget=float(budget), points=np.asarray(pts, float),
+                   pairs=np.asarray(pairs, np.intp), nodes=_nodes(inst),
+                   need=np.asarray(need, float), order=order,
+                   lower=float(budget if lower is None else lower), reason=reason)
+
+
+def _points(inst, X, idx, pairs):
+    """The minimisers of the chosen sorties (node indices ``pairs`` into ``X``)."""
+    P, r = inst.pois, inst.radius
+    out = np.empty((inst.n, 2))
+    for i in range(inst.n):
+        a, b = (int(v) for v in pairs[i])
+        _, out[i] = sortie_point(X[a], X[b], P[i], r)
+    return out
+
+
+def _battery_depot(inst, model) -> Sorties:
+    """Depot charging: ``U* = max_p min_{x, y} max(beta(x), beta(y), g_p(x, y))``."""
+    P, r = inst.pois, inst.radius
+    n = len(P)
+    X = _nodes(inst)  # s first: a charge node here
+    beta = _bottleneck(distance_matrix(X), 0)
+    single = np.maximum(beta[:, None], 2 * _dist_disk(X, P, r)).min(axis=0)  # x = y sorties
+    ep, ea, eb, ev = _pair_entries(P, X, r, single * (1 + 1e-12) + 1e-300, False)
+    val = np.maximum(np.maximum(beta[ea], beta[eb]), ev)
+    by = np.lexsort((val, ep))
+    first = by[np.r_[True, np.diff(ep[by]) != 0]]           # best entry per POI
+    assert len(first) == n and np.array_equal(ep[first], np.arange(n))
+    pairs = np.column_stack([ea[first], eb[first]])
+    keep = model.usable(inst.replace(budget=1.0))
+    return _result(inst, val[first].max() / keep, _points(inst, X, None, pairs), pairs,
+                   ev[first] / keep)
+
+
+def _components(DS, t):
+    k = len(DS)
+    i, j = np.nonzero(np.triu(DS <= t, 1))
+    return connected_components(csr_matrix((np.ones(len(i)), (i, j)), shape=(k, k)),
+                                directed=False)
+
+
+def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
+    """``s`` is left full once and reached once: the proof's charging case and one flight."""
+    P, r = inst.pois, inst.radius
+    n = len(P)
+    s = np.asarray(inst.start, float)
+    keep = model.usable(inst.replace(budget=1.0))
+    ds_disk = np.maximum(np.hypot(*(P - s).T) - r, 0.0)
+    # one flight (no charge): a closed curve from s through every disk
+    if n == 1:
+        one = 2 * float(ds_disk[0])
+        one_lower = one
+    else:
+        D = np.maximum(distance_matrix(P) - 2 * r, 0.0)
+        tri = ds_disk[:, None] + D + ds_disk[None, :]
+        one_lower = max(2 * float(ds_disk.max()), float(tri.max()))
+        one = np.inf
+    best = (np.inf, None)
+    hard = np.inf
+    if inst.k:
+        best, hard = _charging(inst, P, r, s, deadline)
+    U_ch = best[0]
+    if one <= U_ch:
+        X = _nodes(inst)
+        pairs = np.zeros((n, 2), np.intp)
+        return _result(inst, one / keep, _points(inst, X, None, pairs), pairs,
+                       np.array([one / keep]))
+    lower = min(one_lower, hard, U_ch)
+    reason = ("one flight through every disk" if one_lower < U_ch else
+              "first and last flights through three or more disks" if hard < U_ch else "")
+    if not np.isfinite(U_ch):
+        X = _nodes(inst)
+        upper = _one_flight_upper(s, P)
+        pairs = np.zeros((n, 2), np.intp)
+        return Sorties(budget=np.inf, points=P.copy(), pairs=pairs, nodes=X,
+                       need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
+                       lower=lower / keep, reason=f"{reason}; a tour through the POIs flies "
+                       f"at {round_up(upper / keep):.6g}")
+    U, X, pairs, first, last, need = best
+    return _result(inst, U / keep, _points(inst, X, None, pairs), pairs, need / keep,
+                   first, last, lower=lower / keep, reason=reason)
+
+
+def _one_flight_upper(s, P) -> float:
+    """A closed tour from ``s`` through the POIs themselves (each in its own disk)."""
+    from ..tour import tour
+
+    X = np.vstack([s[None, :], P])
+    return float(tour(X, method="local-search").cost) if len(X) > 3 else float(
+        sum(np.hypot(*(X[(i + 1) % len(X)] - X[i])) for i in range(len(X))))
+
+
+def _dendrogram(DS, upto):
+    """The components of the station graph ``G_t`` over all ``t``: member masks, and the
+    interval ``[birth, death)`` of ``t`` on which each is a component (single linkage)."""
+    k = len(DS)
+    comps = [np.eye(k, dtype=bool)[i] for i in range(k)]
+    birth, death = [0.0] * k, [np.inf] * k
+    root = list(range(k))             # component id of each union-find root
+    parent = list(range(k))
+
+    def find(a):
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        return a
+
+    iu, ju = np.triu_indices(k, 1)
+    w = DS[iu, ju]
+    for e in np.argsort(w, kind="stable"):
+        if w[e] > upto:
+            break
+        a, b = find(int(iu[e])), find(int(ju[e]))
+        if a == b:
+            continue
+        ca, cb = root[a], root[b]
+        death[ca] = death[cb] = float(w[e])
+        comps.append(comps[ca] | comps[cb])
+        birth.append(float(w[e]))
+        death.append(np.inf)
+        parent[b] = a
+        root[a] = len(comps) - 1
+    return comps, np.array(birth), np.array(death)
+
+
+def _charging(inst, P, r, s, deadline: Deadline):
+    """The charging case over the components of the station graph (see min_budget's Notes).
+
+    Returns ``((U, nodes, pairs, first, last, need), hard)``: the least usable budget of a
+    plan of sorties (``inf`` if none) and the least lower bound of the plans putting three
+    or more POIs on the first and last flights (not solved; ``inf`` if none can beat U).
+    """
+    S = np.asarray(inst.stations, float)
+    k, n = len(S), len(P)
+    DS = distance_matrix(S)
+    dsS = np.hypot(*(S - s).T)
+    # F[p, z] = g_p(s, z): POI p alone on the first (or, reversed, the last) flight, ending at z
+    # a cheap upper bound first: every station one component, every POI on a single sortie
+    # (x = y) from its nearest station, the first flight to the station nearest s
+    iu = np.triu_indices(k, 1)
+    t_all = 0.0 if k == 1 else float(
+        minimum_spanning_tree(csr_matrix(np.where(DS > 0, DS, 1e-300))).max())
+    ub0 = max(t_all, float(dsS.min()), 2 * float(_dist_disk(S, P, r).min(axis=0).max()))
+    del iu
+    F, ok = _from_point(P, s, S, r, ub0 * (1 + 1e-12))
+    fp, fz = (a.ravel() for a in np.indices((n, k)))
+    fv = np.where(ok.ravel(), F.ravel(), np.inf)
+
+    def solve(ep, ea, eb, ev, upto):
+        comps, birth, death = _dendrogram(DS, upto)
+        best, hard = (np.inf, None), np.inf
+        for c in np.argsort(birth, kind="stable"):
+            t, nxt = float(birth[c]), float(death[c])
+            if t >= nxt or t >= best[0]:
+                continue
+            if deadline.expired():
+                raise _Unproven("min_budget (free locations): the time limit passed",
+                                0.0, best[0], "time limit")
+            inK = comps[c]
+            K = np.flatnonzero(inK)
+            m = _best_in(ep, ea, eb, ev, inK, n)          # best middle sortie in K
+            f = _best_in(fp, fz, fz, fv, inK, n)          # best first/last flight into K
+            dsK = float(dsS[K].min())
+            by = np.argsort(-m, kind="stable")
+            ms = np.r_[m[by], 0.0]
+            cand = [(max(ms[0], dsK), 0), (max(ms[1], dsK, f[by[0]]), 1)]
+            if n >= 2:
+                cand.append((max(ms[2], dsK, f[by[0]], f[by[1]]), 2))
+            val, i_star = min(cand)
+            v = max(t, val)
+            if n >= 3:  # three or more POIs on the first and last flights: bounded only
+                pref = np.maximum.accumulate(f[by])
+                lbs = np.maximum(np.maximum(ms[3:n + 1], dsK), pref[2:n])
+                lb = max(t, float(lbs.min()))
+                if lb < min(v, nxt):
+                    hard = min(hard, lb)
+            if v < nxt and v < best[0]:
+                best = (v, K, by[:i_star].tolist(), m)
+        return best, hard
+
+    diag = _pair_entries(P, S, r, np.full(n, ub0 * (1 + 1e-12)), True)
+    (ub, *_), _ = solve(*diag, np.inf)
+    if not np.isfinite(ub):
+        return (np.inf, None), np.inf
+    ent = _pair_entries(P, S, r, np.full(n, ub * (1 + 1e-12)), False)
+    (U, K, off, m), hard = solve(*ent, ub * (1 + 1e-12))
+    ep, ea, eb, ev = ent
+    inK = np.zeros(k, bool)
+    inK[K] = True
+    sel = inK[ea] & inK[eb]
+    ep, ea, eb, ev = ep[sel], ea[sel], eb[sel], ev[sel]
+    by = np.lexsort((ev, ep))
+    firsts = by[np.r_[True, np.diff(ep[by]) != 0]]
+    pairs = np.zeros((n, 2), np.intp)
+    pairs[ep[firsts]] = np.column_stack([ea[firsts], eb[firsts]]) + 1
+    need = m.copy()
+    first, last = [], []
+    for e, p in enumerate(off):
+        cand = np.flatnonzero((fp == p) & inK[fz])
+        z = int(fz[cand[np.argmin(fv[cand])]]) + 1
+        need[p] = float(fv[cand].min())
+        pairs[p] = (0, z) if e == 0 else (z, 0)
+        (first if e == 0 else last).append(p)
+    return (U, _nodes(inst), pairs, first, last, need), hard
+
+
+def _leg(inst, deadline: Deadline) -> Sorties:
+    """Leg model: per-POI sorties ``x -> q -> x`` (one segment each way) from a station
+    reachable from ``s`` (or from ``s`` itself for a single POI); exact when the bottleneck
+    of the graph on ``s``, the stations and the disks meets them."""
+    P, r = inst.pois, inst.radius
+    n = len(P)
+    X = _nodes(inst)
+    beta = _bottleneck(distance_matrix(X), 0)
+    dX = _dist_disk(X, P, r)                                  # (K, n)
+    val = np.maximum(beta[:, None], dX)
+    if n > 1:  # the leg router relays through stations only: s is no mid-route charge point
+        val[0] = np.inf
+    best = val.argmin(axis=0)
+    upper = val[best, np.arange(n)]
+    B_up = float(upper.max())
+    # lower bound: every segment joins two of s, the stations and the disks (a location
+    # serves a POI, so lies in its disk); they must all be connected by segments <= B
+    # (disk-disk max(0, |pq| - 2r), point-disk d(x, D_p)), and a location with s as its only
+    # neighbour within B needs n = 1
+    DD = np.maximum(distance_matrix(P) - 2 * r, 0.0)
+    H = np.block([[distance_matrix(X), dX], [dX.T, DD]])
+    low = float(_bottleneck(H, 0)[len(X):].max())
+    pairs = np.column_stack([best, best])
+    pts = np.empty((n, 2))
+    for i in range(n):
+        d = P[i] - X[best[i]]
+        L = float(np.hypot(*d))
+        pts[i] = P[i] if L <= r else P[i] - d / L * r
+    exact = low >= B_up * (1 - 1e-12)
+    return _result(inst, B_up, pts, pairs, dX[best, np.arange(n)], lower=min(low, B_up),
+                   reason="" if exact else "chains of locations through nearby disks")
