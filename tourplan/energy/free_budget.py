@@ -15,7 +15,7 @@ and ``s`` too when ``depot_charges``; ``g_p(x, y) = min over q in D_p of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -276,8 +276,20 @@ def free_min_budget(inst, model, *, time_limit: float | Deadline | None = None) 
     """See :func:`tourplan.energy.budget.min_budget` (``locations="free"``)."""
     from .budget import MinBudgetUnproven
 
-    res = _solve(inst, model, Deadline.of(time_limit))
+    deadline = Deadline.of(time_limit)
+    res = _solve(inst, model, deadline)
     if not res.exact:
+        # any fixed set of locations is one choice: its B* bounds the free one from above
+        from .budget import min_budget
+
+        try:
+            fixed = min_budget(inst, None, model, time_limit=deadline)
+        except MinBudgetUnproven as exc:
+            fixed = exc.upper
+        if fixed <= res.lower * (1 + 1e-12):
+            return float(fixed)
+        if fixed < res.budget:
+            res = replace(res, budget=float(fixed))
         raise MinBudgetUnproven(
             f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
             f"({res.lower:.6g} <= B* <= {round_up(res.budget):.6g})",
@@ -556,33 +568,48 @@ def _charging(inst, P, r, s, deadline: Deadline):
 
 
 def _leg(inst, deadline: Deadline) -> Sorties:
-    """Leg model: per-POI sorties ``x -> q -> x`` (one segment each way) from a station
-    reachable from ``s`` (or from ``s`` itself for a single POI); exact when the bottleneck
-    of the graph on ``s``, the stations and the disks meets them."""
+    """Leg model: per-POI sorties ``x -> q -> x`` (one segment each way) from the stations of
+    one component ``K`` of the station graph that ``s`` reaches (the leg router relays through
+    stations only), or from ``s`` itself for a single POI; exact when the bottleneck of the
+    graph on ``s``, the stations and the disks meets them."""
     P, r = inst.pois, inst.radius
     n = len(P)
     X = _nodes(inst)
-    beta = _bottleneck(distance_matrix(X), 0)
-    dX = _dist_disk(X, P, r)                                  # (K, n)
-    val = np.maximum(beta[:, None], dX)
-    if n > 1:  # the leg router relays through stations only: s is no mid-route charge point
-        val[0] = np.inf
-    best = val.argmin(axis=0)
-    upper = val[best, np.arange(n)]
-    B_up = float(upper.max())
-    # lower bound: every segment joins two of s, the stations and the disks (a location
-    # serves a POI, so lies in its disk); they must all be connected by segments <= B
-    # (disk-disk max(0, |pq| - 2r), point-disk d(x, D_p)), and a location with s as its only
-    # neighbour within B needs n = 1
+    dX = _dist_disk(X, P, r)                                  # (k + 1, n), s first
+    B_up, pick = (float(dX[0, 0]), np.zeros(1, np.intp)) if n == 1 else (np.inf, None)
+    if inst.k:
+        S = X[1:]
+        comps, birth, death = _dendrogram(distance_matrix(S), np.inf)
+        dsS = np.hypot(*(S - X[0]).T)
+        for c in np.argsort(birth, kind="stable"):
+            t, nxt = float(birth[c]), float(death[c])
+            if t >= nxt or t >= B_up:
+                continue
+            if deadline.expired():
+                raise _Unproven("min_budget (free locations): the time limit passed",
+                                0.0, B_up, "time limit")
+            K = np.flatnonzero(comps[c])
+            sub = dX[1:][K]
+            near = sub.argmin(axis=0)
+            v = max(t, float(dsS[K].min()), float(sub[near, np.arange(n)].max()))
+            if v < nxt and v < B_up:
+                B_up, pick = v, K[near] + 1
     DD = np.maximum(distance_matrix(P) - 2 * r, 0.0)
     H = np.block([[distance_matrix(X), dX], [dX.T, DD]])
     low = float(_bottleneck(H, 0)[len(X):].max())
-    pairs = np.column_stack([best, best])
+    if pick is None:  # no stations, several POIs: chains of locations only
+        return Sorties(budget=np.inf, points=P.copy(), pairs=np.zeros((n, 2), np.intp),
+                       nodes=X, need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
+                       lower=low, reason="chains of locations (no station)")
+    # lower bound: every segment joins two of s, the stations and the disks (a location
+    # serves a POI, so lies in its disk); they must all be connected by segments <= B
+    # (disk-disk max(0, |pq| - 2r), point-disk d(x, D_p))
+    pairs = np.column_stack([pick, pick])
     pts = np.empty((n, 2))
     for i in range(n):
-        d = P[i] - X[best[i]]
+        d = P[i] - X[pick[i]]
         L = float(np.hypot(*d))
         pts[i] = P[i] if L <= r else P[i] - d / L * r
     exact = low >= B_up * (1 - 1e-12)
-    return _result(inst, B_up, pts, pairs, dX[best, np.arange(n)], lower=min(low, B_up),
+    return _result(inst, B_up, pts, pairs, dX[pick, np.arange(n)], lower=min(low, B_up),
                    reason="" if exact else "chains of locations through nearby disks")
