@@ -555,7 +555,7 @@ def battery_demo(inst, options: dict):
 def cmd_diagnose(args) -> int:
     """Which locations cannot be served, and the smallest budget per model."""
     from .cover import cover as run_cover
-    from .energy.budget import MinBudgetUnproven, diagnose, min_budget
+    from .energy.budget import budgets, diagnose
 
     inst = read_instance(args)
     print(describe(inst), flush=True)
@@ -568,13 +568,11 @@ def cmd_diagnose(args) -> int:
     worst = EXIT_OK
     for model in (args.model,) if args.model else MODELS:
         bad = diagnose(inst, cov.centres, model)
-        try:
-            b_star = f"{min_budget(inst, cov.centres, model, **limit):.6g}"
-        except MinBudgetUnproven as exc:
-            b_star = f"unproven ({exc})"
+        b = budgets(inst, cov.centres, model, **limit)  # printed rounded up: plannable
         verdict = "every location can be served on its own" if not bad else \
             f"{len(bad)} location(s) cannot be served"
-        print(f"{model} model: {verdict}; smallest budget with a plan B* = {b_star} "
+        print(f"{model} model: {verdict}; smallest budget with a plan B* = {b['fixed']['text']} "
+              f"over these locations, {b['free']['text']} over all plans (any locations) "
               f"(B = {inst.budget:.6g})", flush=True)
         for d in bad[:args.show]:
             print(f"  location {d['index']} ({d['x']:.4g}, {d['y']:.4g}): shortest round trip "

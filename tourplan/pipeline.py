@@ -26,7 +26,7 @@ import numpy as np
 
 from .cover import COVER_METHODS
 from .energy import ENERGY_METHODS
-from .energy.budget import explain
+from .energy.budget import explain, free_budget_note, round_up
 from .errors import InfeasibleError, NoSolutionError
 from .models import MODELS
 from .registry import Registry
@@ -138,7 +138,15 @@ def run_stage(name: str, inst, state: State, method, options: dict) -> tuple[Res
     missing = [f for f in stage.needs if getattr(state, f) is None]
     if missing:
         raise ValueError(f"stage {name!r} needs {', '.join(missing)} from an earlier stage")
-    result, new = stage.apply(inst, state, method, options)
+    try:
+        result, new = stage.apply(inst, state, method, options)
+    except InfeasibleError as exc:
+        # a method that raised for a budget: add the smallest budget over all plans
+        model = getattr(stage.registry.resolve(method)[1], "model", None)
+        if stage.explain is not None and model in MODELS and len(exc.args) == 1:
+            exc.args = (exc.args[0] + free_budget_note(inst, model,
+                                                       time_limit=options.get("time_limit")),)
+        raise
     if result.status is Status.INFEASIBLE:
         # the explanation runs on the stage's deadline too (min_budget stops at it)
         locations, min_budget, why = stage.explain(inst, state, result,
@@ -191,7 +199,9 @@ def _explain_energy(inst, state, result, deadline=None):
     locations, need = explain(inst, state.locations, result.model, time_limit=deadline)
     why = (f"; {len(locations)} location(s) cannot be served on their own" if locations else "")
     if need is not None:
-        why += f"; the smallest budget with a plan is {need:.6g} (B = {inst.budget:.6g})"
+        why += (f"; the smallest budget with a plan over these locations is "
+                f"{round_up(need):.6g} (B = {inst.budget:.6g})")
+    why += free_budget_note(inst, result.model, time_limit=deadline)
     return locations, need, why
 
 

@@ -390,7 +390,7 @@ def battery_plan(ctx: BatteryContext, order) -> EnergyResult:
 
 
 def _infeasible(inst, points, order, failed: int) -> InfeasibleError:
-    from .budget import explain
+    from .budget import explain, round_up
 
     locs = points[1:]
     bad, need = explain(inst, locs, "battery")
@@ -405,6 +405,7 @@ def _infeasible(inst, points, order, failed: int) -> InfeasibleError:
         f"gets past the leg {u} -> {v} (position {failed})")
     msg = f"battery model infeasible: {what}"
     if need is not None:
-        msg += f"; the smallest budget with a plan over these locations is {need:.6g}"
+        msg += (f"; the smallest budget with a plan over these locations is "
+                f"{round_up(need):.6g}")
     return InfeasibleError(msg, locations=bad, min_budget=need, leg=(u, v), position=failed,
                            budget=inst.budget, usable_budget=U)

@@ -27,7 +27,7 @@ from ..models import MODELS, EnergyModel
 from .free_budget import Sorties, free_min_budget, round_up, sortie_locations
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT",
-           "sortie_locations", "Sorties", "round_up"]
+           "sortie_locations", "Sorties", "round_up", "budgets", "free_budget_note"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
@@ -146,6 +146,58 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
     return [{"index": int(i), "x": float(L[i, 0]), "y": float(L[i, 1]),
              "round_trip": float(trip[i]), "excess": float(trip[i] - limit),
              "nearest_station": float(dC[i])} for i in np.flatnonzero(bad)]
+
+
+# ------------------------------------------------- fixed and free budgets side by side
+def budgets(inst, locations=None, model: str | EnergyModel = "battery", *,
+            time_limit: float | Deadline | None = None) -> dict:
+    """The smallest budget over ``locations`` (fixed) and over all plans (free), side by side.
+
+    Returns
+    -------
+    dict
+        ``fixed`` and ``free``: each ``{"value": B*, "lower": ..., "upper": ...,
+        "proven": bool, "text": str}``, where ``text`` is the value rounded *up* to 6
+        significant digits (planning at the printed figure never fails for rounding), or
+        ``"unproven (lower <= B* <= upper)"``; ``value`` is None when unproven.
+
+    Examples
+    --------
+    >>> import tourplan as tp
+    >>> b = budgets(tp.Instance(pois=[[3, 3]], radius=1, budget=7), model="battery")
+    >>> b["free"]["text"], b["fixed"]["text"]
+    ('6.48529', '10')
+    """
+    deadline = Deadline.of(time_limit)
+    out = {}
+    for key, locs in (("fixed", locations), ("free", "free")):
+        try:
+            v = min_budget(inst, locs, model, time_limit=deadline)
+            out[key] = {"value": v, "lower": v, "upper": v, "proven": True,
+                        "text": f"{round_up(v):.6g}"}
+        except MinBudgetUnproven as exc:
+            out[key] = {"value": None, "lower": exc.lower, "upper": exc.upper, "proven": False,
+                        "text": f"unproven ({exc.lower:.6g} <= B* <= {round_up(exc.upper):.6g}, "
+                                f"{exc.reason})"}
+    return out
+
+
+def free_budget_note(inst, model: str | EnergyModel = "battery", *,
+                     time_limit: float | Deadline | None = None) -> str:
+    """What an :class:`InfeasibleError` for a budget adds: the smallest budget over all plans
+    (any locations, rounded up) and that ``preset="paper"`` is the paper's pipeline."""
+    try:
+        v = min_budget(inst, "free", model, time_limit=time_limit)
+        what = f"the smallest budget over all plans (any locations) is {round_up(v):.6g}"
+    except MinBudgetUnproven as exc:
+        if not np.isfinite(exc.upper):
+            return (f"; the smallest budget over all plans (any locations) was not found "
+                    f"({exc.reason}; preset='paper', --preset paper, is the paper's pipeline "
+                    f"over fixed cover locations)")
+        what = (f"the smallest budget over all plans (any locations) is between "
+                f"{exc.lower:.6g} and {round_up(exc.upper):.6g}")
+    return (f"; {what} (tp.min_budget(inst, locations='free'); preset='paper', "
+            f"--preset paper, is the paper's pipeline over fixed cover locations)")
 
 
 # ---------------------------------------------------------------- min_budget
