@@ -73,3 +73,18 @@ def test_time_limit_keeps_a_valid_bound():
     b = lower_bound(inst, time_limit=Deadline.after_checks(1))
     assert b.status is tp.Status.TIME_LIMIT and b.value >= 0
     assert b <= lower_bound(inst).value + 1e-9
+
+
+def test_check_bounds_has_the_whole_plan_row():
+    from tourplan.bounds import REFUTED, VERIFIED, check_bounds
+
+    inst = tp.Instance.paper(n=30, seed=2)
+    p = tp.plan(inst, cover="fastcover+", tour="christofides", energy="leg")
+    row = [c for c in check_bounds(p, time_limit=5) if c.stage == "plan"]
+    assert len(row) == 1 and row[0].verdict == VERIFIED and row[0].lower <= p.length
+    from types import SimpleNamespace
+
+    from tourplan.bounds import _whole_plan
+
+    short = SimpleNamespace(instance=inst, length=0.5 * row[0].lower)  # claims too short
+    assert _whole_plan(short, 5).verdict == REFUTED

@@ -28,6 +28,10 @@ tour
     centres when a relocation moved them afterwards): ``LB`` Held and Karp's
     1-tree bound (``formulations.tsp.lower_bound(method="one-tree")``), ``UB``
     a local-search tour.
+plan
+    ``LB``: :func:`formulations.plan_bound.lower_bound`, a bound on every plan
+    of the instance whatever its locations; the plan's length below it is
+    **refuted** (impossible), otherwise **verified** with the ratio length / LB.
 energy
     ``LB``: the same 1-tree bound over the start and the plan's locations
     (every route that starts at ``s``, visits every location and returns is
@@ -129,7 +133,25 @@ def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
         for claim, value in claims:
             out.append(_verdict(stage, claim, value, lower, lname, upper, uname,
                                 optimal=claim.startswith("optimal")))
+    if plan.length is not None:
+        out.append(_whole_plan(plan, time_limit))
     return out
+
+
+def _whole_plan(plan, time_limit) -> BoundCheck:
+    """The plan's length against the bound on every plan (any locations): a length below it
+    is impossible (REFUTED); otherwise the ratio says how far the plan may be from optimal."""
+    from formulations.plan_bound import lower_bound
+
+    lb = float(lower_bound(plan.instance, time_limit=time_limit).value)
+    length = float(plan.length)
+    claim = f"length {_num(length)}"
+    if length < lb - _REL * max(1.0, lb):
+        return BoundCheck("plan", claim, REFUTED, f"no plan is shorter than the whole-plan "
+                          f"bound {_num(lb)}", lb)
+    ratio = f", {length / lb:.3f} x it" if lb > 0 else ""
+    return BoundCheck("plan", claim, VERIFIED, f"the whole-plan bound {_num(lb)} <= the "
+                      f"length{ratio}", lb)
 
 
 def _claims(res) -> list[tuple[str, float]]:
