@@ -24,7 +24,8 @@ from tourplan.geometry import distance_matrix
 from tourplan.models import MODELS, EnergyModel
 from tourplan.results import BoundResult, Status
 
-__all__ = ["lower_bound", "disk_matrix", "independent_sets", "cycle_bound", "gtsp_bound",
+__all__ = ["lower_bound", "disk_matrix", "charge_weights", "independent_sets", "cycle_bound",
+           "gtsp_bound",
            "EXACT_DISKS", "GTSP_DISKS"]
 
 EXACT_DISKS = 12
@@ -47,6 +48,42 @@ def disk_matrix(start, centres, radius: float) -> np.ndarray:
     W[1:, 0] -= radius
     np.fill_diagonal(W, 0.0)
     return np.maximum(W, 0.0)
+
+
+def charge_weights(inst, model: EnergyModel, centres, W: np.ndarray) -> np.ndarray:
+    """``W`` raised where two disks (or ``s`` and a disk) cannot be met on one flight.
+
+    For a model limiting each flight between charges to ``U`` (not
+    :attr:`~tourplan.models.EnergyModel.per_segment`): a flight meeting ``D_a`` and then
+    ``D_b`` runs from a charge point or ``s`` (``x``) to one (``y``), so it is at least
+    ``d(x, D_a) + W[a, b] + d(D_b, y)``.  When that exceeds ``U`` for every ``x, y``, the
+    route charges between them, at some charge node ``z``: their distance along the route is
+    at least ``min_z d(D_a, z) + d(z, D_b)``.  Likewise from ``s`` (left full) to the first
+    disk and from the last back to ``s``.  Per-segment models return ``W`` unchanged.
+    """
+    if model.per_segment:
+        return W
+    U = float(model.usable(inst))
+    C = np.asarray(centres, float)
+    s = np.asarray(inst.start, float).reshape(1, 2)
+    N = np.asarray(model.charge_nodes(inst), float).reshape(-1, 2)
+    ends = np.vstack([s, N])
+    r = float(inst.radius)
+    dE = np.maximum(distance_matrix(C, ends) - r, 0.0).min(axis=1)     # to a flight's end
+    W2 = W.copy()
+    if len(N) == 0:
+        return W2
+    dN = np.maximum(distance_matrix(C, N) - r, 0.0)                     # (q, |N|)
+    via = (dN[:, None, :] + dN[None, :, :]).min(axis=2)
+    one = dE[:, None] + W[1:, 1:] + dE[None, :]
+    apart = one > U * (1 + 1e-9)
+    np.fill_diagonal(apart, False)
+    W2[1:, 1:] = np.where(apart, np.maximum(W[1:, 1:], via), W[1:, 1:])
+    dsN = np.hypot(*(N - s).T)
+    from_s = (dsN[None, :] + dN).min(axis=1)
+    far = W[0, 1:] + dE > U * (1 + 1e-9)
+    W2[0, 1:] = W2[1:, 0] = np.where(far, np.maximum(W[0, 1:], from_s), W[0, 1:])
+    return W2
 
 
 def independent_sets(P, radius: float, rng, tries: int):
@@ -218,14 +255,18 @@ def lower_bound(inst, model: str | EnergyModel = "battery", *,
     at one point, which the disk-to-disk weights do not (three disks in a row:
     the weights add two gaps, the route crosses the middle disk too).
 
-    **Energy.**  The route of every model includes its charging detours, so the
-    bound holds in every model; it does not yet add what the detours must cost.
+    **Energy.**  The route of every model includes its charging detours.  In a
+    model limiting each flight to ``U`` (the battery model), :func:`charge_weights`
+    raises the weight of two disks that no flight can meet together (nor
+    ``s`` and a disk) to the shortest way between them through a charge node:
+    between their first meetings the route must charge.  Per-segment models
+    (the leg model) keep the disk weights.
 
     The result is the largest of the bounds found (each proven), never more than
     the length of any plan's route.
     """
     t0 = time.perf_counter()
-    MODELS.get(model)  # a bound on every model's route: validated, otherwise unused
+    model = MODELS.get(model)
     deadline = Deadline.of(time_limit)
     P = np.asarray(inst.pois, float)
     r = float(inst.radius)
@@ -239,7 +280,8 @@ def lower_bound(inst, model: str | EnergyModel = "battery", *,
         if deadline.expired():
             complete = False
             break
-        v, done = cycle_bound(disk_matrix(s, P[Q], r), deadline)
+        v, done = cycle_bound(charge_weights(inst, model, P[Q], disk_matrix(s, P[Q], r)),
+                              deadline)
         complete &= done
         if v > best_cycle:
             best_cycle, best_set = v, Q

@@ -80,7 +80,7 @@ def test_check_bounds_has_the_whole_plan_row():
 
     inst = tp.Instance.paper(n=30, seed=2)
     p = tp.plan(inst, cover="fastcover+", tour="christofides", energy="leg")
-    row = [c for c in check_bounds(p, time_limit=5) if c.stage == "plan"]
+    row = [c for c in check_bounds(p, time_limit=5, whole_plan=True) if c.stage == "plan"]
     assert len(row) == 1 and row[0].verdict == VERIFIED and row[0].lower <= p.length
     from types import SimpleNamespace
 
@@ -88,3 +88,17 @@ def test_check_bounds_has_the_whole_plan_row():
 
     short = SimpleNamespace(instance=inst, length=0.5 * row[0].lower)  # claims too short
     assert _whole_plan(short, 5).verdict == REFUTED
+
+
+def test_charging_detours_raise_the_battery_bound():
+    """Two disks no flight can meet together: the route charges at s between them."""
+    inst = tp.Instance(pois=[[10.0, 0], [10, 6]], radius=1.0, budget=22.0, depot_charges=True)
+    two_sorties = 2 * 9 + 2 * (np.hypot(10, 6) - 1)
+    assert lower_bound(inst, "battery").value == pytest.approx(two_sorties, 1e-9)
+    assert lower_bound(inst, "leg").value < 0.7 * two_sorties  # 9 + 4 + 9.66 for one flight
+    from tourplan.energy.budget import sortie_locations
+
+    so = sortie_locations(inst, "battery")  # the best plan: a sortie from s to each
+    res = tp.ENERGY_METHODS.call("battery-search", inst, np.vstack([inst.start, so.points]),
+                                 so.order)
+    assert res.cost == pytest.approx(two_sorties, 1e-9)

@@ -87,7 +87,8 @@ class BoundCheck:
         return f"{self.stage}: {self.claim}: {self.verdict} ({self.reason})"
 
 
-def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
+def check_bounds(plan, *, time_limit: float | None = 10.0,
+                 whole_plan: bool = False) -> list[BoundCheck]:
     """Check each stage's claimed bound and optimality against cheaply re-derived ones.
 
     Parameters
@@ -98,6 +99,9 @@ def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
         ones).
     time_limit
         Seconds for each 1-tree bound (its value is valid when cut short).
+    whole_plan
+        Also check the plan's length against the bound on every plan of the
+        instance (a ``"plan"`` row; ``tourplan check --bounds`` asks for it).
 
     Returns
     -------
@@ -133,7 +137,7 @@ def check_bounds(plan, *, time_limit: float | None = 10.0) -> list[BoundCheck]:
         for claim, value in claims:
             out.append(_verdict(stage, claim, value, lower, lname, upper, uname,
                                 optimal=claim.startswith("optimal")))
-    if plan.length is not None:
+    if whole_plan and plan.length is not None:
         out.append(_whole_plan(plan, time_limit))
     return out
 

@@ -674,7 +674,7 @@ def cmd_check(args) -> int:
     if args.bounds:
         from .bounds import check_bounds
 
-        bounds = check_bounds(p)
+        bounds = check_bounds(p, whole_plan=True)
     print()
     print(claims_table(p, sims, model, bounds, args.instance))
     ok = sims[model].feasible

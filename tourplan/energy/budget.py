@@ -21,10 +21,16 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..deadline import Deadline
-from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
 from ..models import MODELS, EnergyModel
-from .free_budget import Sorties, free_min_budget, round_up, sortie_locations
+from .free_budget import (
+    MinBudgetUnproven,
+    Sorties,
+    _bottleneck_from,
+    free_sorties,
+    round_up,
+    sortie_locations,
+)
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT",
            "sortie_locations", "Sorties", "round_up", "budgets", "free_budget_note"]
@@ -32,25 +38,6 @@ __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMI
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
 
-
-
-class MinBudgetUnproven(TourplanError):
-    """:func:`min_budget` could only bound the answer, not prove it.
-
-    Attributes
-    ----------
-    lower, upper
-        ``lower <= B* <= upper`` (``upper`` may be ``inf``).
-    reason
-        Which sub-problem was too large to solve exactly, or ``"time limit"``
-        when the deadline of the call passed first.
-    """
-
-    def __init__(self, message: str, *, lower: float, upper: float, reason: str):
-        super().__init__(message)
-        self.lower = lower
-        self.upper = upper
-        self.reason = reason
 
 
 def _locations(inst, locations):
@@ -323,7 +310,7 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     model = _check_model(model)
     deadline = Deadline.of(time_limit)
     if isinstance(locations, str) and locations == "free":
-        return free_min_budget(inst, model, time_limit=deadline)
+        return _free(inst, model, deadline)
     L = _locations(inst, locations)
     if len(L) == 0:
         return 0.0
@@ -333,6 +320,26 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     if inst.depot_charges:
         return _depot_charging(inst, L) / keep  # closed form: no loop to stop
     return _battery_no_depot(inst, L, deadline) / keep
+
+
+def _free(inst, model, deadline: Deadline) -> float:
+    """``min_budget(locations="free")``: the sorties' value when proven, else the best of it
+    and the fixed locations' ``B*`` when that meets the lower bound, else unproven."""
+    res = free_sorties(inst, model, time_limit=deadline)
+    if res.exact:
+        return res.budget
+    # any fixed set of locations is one choice: its B* bounds the free one from above
+    try:
+        fixed = min_budget(inst, None, model, time_limit=deadline)
+    except MinBudgetUnproven as exc:
+        fixed = exc.upper
+    if fixed <= res.lower * (1 + 1e-12):
+        return float(fixed)
+    upper = min(float(fixed), res.budget)
+    raise MinBudgetUnproven(
+        f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
+        f"({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
+        lower=res.lower, upper=upper, reason=res.reason)
 
 
 class _Bounds:
@@ -349,32 +356,6 @@ class _Bounds:
             raise MinBudgetUnproven(
                 f"min_budget: the time limit passed before B* was proven "
                 f"({lo:.6g} <= B* <= {hi:.6g})", lower=lo, upper=hi, reason="time limit")
-
-
-def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
-    """Minimax path value from ``root`` to every node of the complete graph ``D``."""
-    K = len(D)
-    if K == 1:
-        return np.zeros(1)
-    # minimax paths run along a minimum spanning tree; csgraph drops zero weights
-    W = np.where(D > 0, D, np.finfo(float).tiny)
-    np.fill_diagonal(W, 0)
-    T = minimum_spanning_tree(csr_matrix(W)).tocoo()
-    adj = [[] for _ in range(K)]
-    for a, b, w in zip(T.row.tolist(), T.col.tolist(), T.data.tolist(), strict=True):
-        w = float(D[a, b])
-        adj[a].append((b, w))
-        adj[b].append((a, w))
-    beta = np.full(K, np.inf)
-    beta[root] = 0.0
-    stack = [root]
-    while stack:
-        a = stack.pop()
-        for b, w in adj[a]:
-            if beta[b] == np.inf:
-                beta[b] = max(beta[a], w)
-                stack.append(b)
-    return beta
 
 
 def _depot_charging(inst, L) -> float:

@@ -1,9 +1,9 @@
 """The smallest budget over all plans, whatever service locations they choose.
 
-:func:`free_min_budget` is ``tp.min_budget(inst, model=..., locations="free")``;
+:func:`free_sorties` is what ``tp.min_budget(inst, model=..., locations="free")`` computes;
 :func:`sortie_locations` returns the per-POI sortie points that fly at that
 budget (a fall-back for the POIs a chosen cover cannot serve).  The argument
-is in :func:`free_min_budget`'s docstring and in ``docs/bounds.md``.
+is in :func:`tourplan.energy.budget.min_budget`'s docstring and in ``docs/bounds.md``.
 
 Terms: ``D_p`` is the disk of radius ``r`` about POI ``p`` (a plan serves
 ``p`` from a location in ``D_p``); ``U = (1 - reserve) * B`` the distance
@@ -15,7 +15,7 @@ and ``s`` too when ``depot_charges``; ``g_p(x, y) = min over q in D_p of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -23,9 +23,11 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..deadline import Deadline
+from ..errors import TourplanError
 from ..geometry import distance_matrix
 
-__all__ = ["free_min_budget", "sortie_locations", "Sorties", "sortie_point", "round_up"]
+__all__ = ["free_sorties", "sortie_locations", "MinBudgetUnproven", "Sorties", "sortie_point",
+           "round_up"]
 
 
 def round_up(x: float, digits: int = 6) -> float:
@@ -254,16 +256,58 @@ class Sorties:
         return not self.reason
 
 
+class MinBudgetUnproven(TourplanError):
+    """:func:`min_budget` could only bound the answer, not prove it.
+
+    Attributes
+    ----------
+    lower, upper
+        ``lower <= B* <= upper`` (``upper`` may be ``inf``).
+    reason
+        Which sub-problem was too large to solve exactly, or ``"time limit"``
+        when the deadline of the call passed first.
+    """
+
+    def __init__(self, message: str, *, lower: float, upper: float, reason: str):
+        super().__init__(message)
+        self.lower = lower
+        self.upper = upper
+        self.reason = reason
+
+
 class _Unproven(Exception):
     def __init__(self, message, lower, upper, reason):
         super().__init__(message)
         self.lower, self.upper, self.reason = lower, upper, reason
 
 
-def _bottleneck(D: np.ndarray, root: int) -> np.ndarray:
-    from .budget import _bottleneck_from
+def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
+    """Minimax path value from ``root`` to every node of the complete graph ``D``."""
+    K = len(D)
+    if K == 1:
+        return np.zeros(1)
+    # minimax paths run along a minimum spanning tree; csgraph drops zero weights
+    W = np.where(D > 0, D, np.finfo(float).tiny)
+    np.fill_diagonal(W, 0)
+    T = minimum_spanning_tree(csr_matrix(W)).tocoo()
+    adj = [[] for _ in range(K)]
+    for a, b, w in zip(T.row.tolist(), T.col.tolist(), T.data.tolist(), strict=True):
+        w = float(D[a, b])
+        adj[a].append((b, w))
+        adj[b].append((a, w))
+    beta = np.full(K, np.inf)
+    beta[root] = 0.0
+    stack = [root]
+    while stack:
+        a = stack.pop()
+        for b, w in adj[a]:
+            if beta[b] == np.inf:
+                beta[b] = max(beta[a], w)
+                stack.append(b)
+    return beta
 
-    return _bottleneck_from(D, root)
+
+_bottleneck = _bottleneck_from
 
 
 def _dist_disk(X, P, r):
@@ -272,29 +316,12 @@ def _dist_disk(X, P, r):
 
 
 # ------------------------------------------------------------------ the answer
-def free_min_budget(inst, model, *, time_limit: float | Deadline | None = None) -> float:
-    """See :func:`tourplan.energy.budget.min_budget` (``locations="free"``)."""
-    from .budget import MinBudgetUnproven
-
-    deadline = Deadline.of(time_limit)
-    res = _solve(inst, model, deadline)
-    if not res.exact:
-        # any fixed set of locations is one choice: its B* bounds the free one from above
-        from .budget import min_budget
-
-        try:
-            fixed = min_budget(inst, None, model, time_limit=deadline)
-        except MinBudgetUnproven as exc:
-            fixed = exc.upper
-        if fixed <= res.lower * (1 + 1e-12):
-            return float(fixed)
-        if fixed < res.budget:
-            res = replace(res, budget=float(fixed))
-        raise MinBudgetUnproven(
-            f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
-            f"({res.lower:.6g} <= B* <= {round_up(res.budget):.6g})",
-            lower=res.lower, upper=res.budget, reason=res.reason)
-    return res.budget
+def free_sorties(inst, model, *, time_limit: float | Deadline | None = None) -> Sorties:
+    """The per-POI sortie plan and what is proven about ``B*`` (free locations): ``budget``
+    is ``B*`` when ``exact``, else an upper bound (``inf`` when no sortie plan exists) with
+    ``lower`` a lower one.  :func:`tourplan.energy.budget.min_budget` turns it into the
+    answer."""
+    return _solve(inst, model, Deadline.of(time_limit))
 
 
 def sortie_locations(inst, model="battery", *,
@@ -320,8 +347,6 @@ def sortie_locations(inst, model="battery", *,
         When no per-POI sortie plan exists (the battery model without stations or
         depot charging and more than one POI) or the time limit passed.
     """
-    from .budget import MinBudgetUnproven
-
     res = _solve(inst, model, Deadline.of(time_limit))
     if not np.isfinite(res.budget):
         raise MinBudgetUnproven(
@@ -331,8 +356,6 @@ def sortie_locations(inst, model="battery", *,
 
 
 def _solve(inst, model, deadline: Deadline) -> Sorties:
-    from .budget import MinBudgetUnproven
-
     model = _model(model)
     try:
         if model.per_segment:
