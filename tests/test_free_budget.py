@@ -151,3 +151,16 @@ def test_round_up_is_plannable():
         y = round_up(x)
         assert y >= x and float(f"{y:.6g}") == y
         assert y - x <= 1e-5 * abs(x)
+
+
+def test_printed_budgets_are_plannable():
+    """diagnose's figures are rounded up: a value printed is never below B*."""
+    from tourplan.energy.budget import budgets
+
+    for seed in range(4):
+        inst = random_instance(seed)
+        for model in MODELS:
+            b = budgets(inst, model=model)
+            for key in ("fixed", "free"):
+                if b[key]["proven"]:
+                    assert float(b[key]["text"]) >= b[key]["value"]

@@ -217,7 +217,8 @@ class Sorties:
     Attributes
     ----------
     budget
-        The smallest budget over all plans (``B*``, free locations).
+        The budget at which these sorties fly: the smallest budget over all plans
+        (``B*``, free locations) when :attr:`exact`, else an upper bound on it.
     points
         ``(n, 2)``: POI ``i`` is served from ``points[i]`` (within ``r`` of it).
     pairs
