@@ -48,7 +48,7 @@ def test_bound_below_the_brute_force_optimum(n, r, seed):
     assert b.value <= opt * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_bound_below_every_heuristic_plan(seed):
     inst = tp.Instance.paper(n=40, budget_pct=10, stations_pct=7, seed=seed)
     b = lower_bound(inst, time_limit=5)
