@@ -18,6 +18,9 @@ locations="free")``, battery model) beside the fixed-location one (FastCover+),
 and the tightness of the bound on tiny instances (n = 3..6, no energy limit):
 bound / the whole problem's optimum over fine candidate locations (each POI's
 centre and 64 points of its circle, the exact generalised TSP over them).
+Last, the battery model at 1.1 x the free ``B*`` (no battery plan exists at
+B = 10 %): battery-search with relocation against the battery bound (which
+adds the charging detours) and the leg bound.
 """
 
 from __future__ import annotations
@@ -114,6 +117,29 @@ def tightness(first: int, count: int) -> None:
           f"max {max(rows):.3f}")
 
 
+def battery(ns, first: int, seeds: int, time_limit: float) -> None:
+    print("\n## Battery model at 1.1 x the free-location B* (B = 10 % is below it), "
+          "FastCover+ + local search + relocation + battery-search\n")
+    print("| n | seed | B | plan length | battery bound | leg bound | plan / battery bound |")
+    print("|---|---|---|---|---|---|---|")
+    for n in ns:
+        for seed in range(first, first + seeds):
+            inst = tp.Instance.paper(n=n, budget_pct=10, stations_pct=7, seed=seed)
+            try:
+                at = inst.replace(budget=1.1 * tp.min_budget(inst, model="battery",
+                                                             locations="free"))
+                p = tp.plan(at, cover="fastcover+", tour="local-search",
+                            energy="battery-search", relocate=True)
+            except (tp.InfeasibleError, tp.MinBudgetUnproven) as exc:
+                print(f"| {n} | {seed} | - | {type(exc).__name__} | - | - | - |")
+                continue
+            bb = lower_bound(at, model="battery", time_limit=time_limit).value
+            bl = lower_bound(at, model="leg", time_limit=time_limit).value
+            assert bb <= p.length * (1 + 1e-9)
+            print(f"| {n} | {seed} | {at.budget:.4g} | {p.length:.2f} | {bb:.2f} | {bl:.2f} | "
+                  f"{p.length / bb:.3f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="n = 20, 50 only, one seed each")
@@ -127,6 +153,7 @@ def main() -> None:
     run(ns, 1 if args.quick else args.seeds, first, args.time_limit)
     budgets(200, first, 1 if args.quick else 3)
     tightness(first, 5 if args.quick else 30)
+    battery(ns, first, 1 if args.quick else 2, args.time_limit)
 
 
 if __name__ == "__main__":
