@@ -21,37 +21,31 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
 
 from ..deadline import Deadline
-from ..errors import TourplanError
 from ..geometry import as_points, distance_matrix
 from ..models import MODELS, EnergyModel
+from .free_budget import (
+    MinBudgetUnproven,
+    Sorties,
+    _bottleneck_from,
+    free_sorties,
+    round_up,
+    sortie_locations,
+)
 
-__all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT"]
+__all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT",
+           "sortie_locations", "Sorties", "round_up", "budgets", "free_budget_note"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
 
 
 
-class MinBudgetUnproven(TourplanError):
-    """:func:`min_budget` could only bound the answer, not prove it.
-
-    Attributes
-    ----------
-    lower, upper
-        ``lower <= B* <= upper`` (``upper`` may be ``inf``).
-    reason
-        Which sub-problem was too large to solve exactly, or ``"time limit"``
-        when the deadline of the call passed first.
-    """
-
-    def __init__(self, message: str, *, lower: float, upper: float, reason: str):
-        super().__init__(message)
-        self.lower = lower
-        self.upper = upper
-        self.reason = reason
-
-
 def _locations(inst, locations):
+    if isinstance(locations, str) and locations == "fixed":
+        locations = None
+    if isinstance(locations, str):
+        raise ValueError(f"min_budget locations: {locations!r}; valid: 'free', 'fixed', None "
+                         "(the fastcover+ cover) or an (m, 2) array")
     if locations is None:
         from ..cover import cover, default_cover
 
@@ -142,6 +136,58 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
              "nearest_station": float(dC[i])} for i in np.flatnonzero(bad)]
 
 
+# ------------------------------------------------- fixed and free budgets side by side
+def budgets(inst, locations=None, model: str | EnergyModel = "battery", *,
+            time_limit: float | Deadline | None = None) -> dict:
+    """The smallest budget over ``locations`` (fixed) and over all plans (free), side by side.
+
+    Returns
+    -------
+    dict
+        ``fixed`` and ``free``: each ``{"value": B*, "lower": ..., "upper": ...,
+        "proven": bool, "text": str}``, where ``text`` is the value rounded *up* to 6
+        significant digits (planning at the printed figure never fails for rounding), or
+        ``"unproven (lower <= B* <= upper)"``; ``value`` is None when unproven.
+
+    Examples
+    --------
+    >>> import tourplan as tp
+    >>> b = budgets(tp.Instance(pois=[[3, 3]], radius=1, budget=7), model="battery")
+    >>> b["free"]["text"], b["fixed"]["text"]
+    ('6.48529', '10')
+    """
+    deadline = Deadline.of(time_limit)
+    out = {}
+    for key, locs in (("fixed", locations), ("free", "free")):
+        try:
+            v = min_budget(inst, locs, model, time_limit=deadline)
+            out[key] = {"value": v, "lower": v, "upper": v, "proven": True,
+                        "text": f"{round_up(v):.6g}"}
+        except MinBudgetUnproven as exc:
+            out[key] = {"value": None, "lower": exc.lower, "upper": exc.upper, "proven": False,
+                        "text": f"unproven ({exc.lower:.6g} <= B* <= {round_up(exc.upper):.6g}, "
+                                f"{exc.reason})"}
+    return out
+
+
+def free_budget_note(inst, model: str | EnergyModel = "battery", *,
+                     time_limit: float | Deadline | None = None) -> str:
+    """What an :class:`InfeasibleError` for a budget adds: the smallest budget over all plans
+    (any locations, rounded up) and that ``preset="paper"`` is the paper's pipeline."""
+    try:
+        v = min_budget(inst, "free", model, time_limit=time_limit)
+        what = f"the smallest budget over all plans (any locations) is {round_up(v):.6g}"
+    except MinBudgetUnproven as exc:
+        if not np.isfinite(exc.upper):
+            return (f"; the smallest budget over all plans (any locations) was not found "
+                    f"({exc.reason}; preset='paper', --preset paper, is the paper's pipeline "
+                    f"over fixed cover locations)")
+        what = (f"the smallest budget over all plans (any locations) is between "
+                f"{exc.lower:.6g} and {round_up(exc.upper):.6g}")
+    return (f"; {what} (tp.min_budget(inst, locations='free'); preset='paper', "
+            f"--preset paper, is the paper's pipeline over fixed cover locations)")
+
+
 # ---------------------------------------------------------------- min_budget
 def explain(inst, locations, model: str | EnergyModel = "battery", *,
             time_limit: float | Deadline | None = None) -> tuple[list[dict], float | None]:
@@ -160,7 +206,10 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
                time_limit: float | Deadline | None = None) -> float:
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
-    The visiting order is free; the stations, ``s``, ``reserve`` and
+    With ``locations="free"`` the locations are free too: ``B*`` is the least
+    budget at which *some* choice of service locations has a plan (see
+    :func:`~tourplan.energy.free_budget.free_min_budget`'s argument below,
+    under **Free locations**).  The visiting order is free; the stations, ``s``, ``reserve`` and
     ``depot_charges`` are the instance's.  The result is exact (no bound):
     when a sub-problem is too large to solve exactly,
     :class:`MinBudgetUnproven` is raised with the bounds found.
@@ -170,7 +219,9 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     inst
         The instance (its own ``budget`` is ignored).
     locations
-        ``(m, 2)`` service locations; default the ``fastcover+`` cover's centres.
+        ``(m, 2)`` service locations; None or ``"fixed"`` (the default): the
+        ``fastcover+`` cover's centres; ``"free"``: any locations (the smallest
+        budget over all plans).
     model
         ``"battery"`` (state of charge) or ``"leg"`` (the paper's per-leg model).
     time_limit
@@ -259,6 +310,8 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     """
     model = _check_model(model)
     deadline = Deadline.of(time_limit)
+    if isinstance(locations, str) and locations == "free":
+        return _free(inst, model, deadline)
     L = _locations(inst, locations)
     if len(L) == 0:
         return 0.0
@@ -270,6 +323,26 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     if inst.depot_charges:
         return per_metre * _depot_charging(inst, L) / keep  # closed form: no loop to stop
     return per_metre * _battery_no_depot(inst, L, deadline) / keep
+
+
+def _free(inst, model, deadline: Deadline) -> float:
+    """``min_budget(locations="free")``: the sorties' value when proven, else the best of it
+    and the fixed locations' ``B*`` when that meets the lower bound, else unproven."""
+    res = free_sorties(inst, model, time_limit=deadline)
+    if res.exact:
+        return res.budget
+    # any fixed set of locations is one choice: its B* bounds the free one from above
+    try:
+        fixed = min_budget(inst, None, model, time_limit=deadline)
+    except MinBudgetUnproven as exc:
+        fixed = exc.upper
+    if fixed <= res.lower * (1 + 1e-12):
+        return float(fixed)
+    upper = min(float(fixed), res.budget)
+    raise MinBudgetUnproven(
+        f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
+        f"({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
+        lower=res.lower, upper=upper, reason=res.reason)
 
 
 class _Bounds:
@@ -286,32 +359,6 @@ class _Bounds:
             raise MinBudgetUnproven(
                 f"min_budget: the time limit passed before B* was proven "
                 f"({lo:.6g} <= B* <= {hi:.6g})", lower=lo, upper=hi, reason="time limit")
-
-
-def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
-    """Minimax path value from ``root`` to every node of the complete graph ``D``."""
-    K = len(D)
-    if K == 1:
-        return np.zeros(1)
-    # minimax paths run along a minimum spanning tree; csgraph drops zero weights
-    W = np.where(D > 0, D, np.finfo(float).tiny)
-    np.fill_diagonal(W, 0)
-    T = minimum_spanning_tree(csr_matrix(W)).tocoo()
-    adj = [[] for _ in range(K)]
-    for a, b, w in zip(T.row.tolist(), T.col.tolist(), T.data.tolist(), strict=True):
-        w = float(D[a, b])
-        adj[a].append((b, w))
-        adj[b].append((a, w))
-    beta = np.full(K, np.inf)
-    beta[root] = 0.0
-    stack = [root]
-    while stack:
-        a = stack.pop()
-        for b, w in adj[a]:
-            if beta[b] == np.inf:
-                beta[b] = max(beta[a], w)
-                stack.append(b)
-    return beta
 
 
 def _depot_charging(inst, L) -> float:
