@@ -308,7 +308,7 @@ def euler_circuit(m: int, edges: np.ndarray, start: int = 0) -> list[int]:
     return circuit[::-1]
 
 
-@TOUR_METHODS.register("christofides")
+@TOUR_METHODS.register("christofides", coordinates=True)
 def christofides(D: np.ndarray | None, *, points=None, matching: str = "auto") -> TourResult:
     """Christofides' 1.5-approximation (the paper's Algorithm 2).
 

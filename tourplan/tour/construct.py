@@ -15,7 +15,7 @@ import numpy as np
 
 from ..distances import cycle_from_neighbours
 from ..unionfind import find
-from .base import TOUR_METHODS, make_result
+from .base import TOUR_METHODS, make_result, rotate_to_zero
 
 __all__ = ["nearest_neighbour", "greedy"]
 
@@ -82,14 +82,21 @@ def _greedy_edges(D, iu, ju, order):
     return adj
 
 
-@TOUR_METHODS.register("greedy")
-def greedy(D: np.ndarray, *, points=None):
+@TOUR_METHODS.register("greedy", coordinates=True)
+def greedy(D: np.ndarray | None, *, points=None):
     """Greedy edge tour: add edges shortest first unless they make a vertex of degree 3
-    or close a cycle early; O(m^2 log m).
+    or close a cycle early; O(m^2 log m) on the matrix ``D``.  With ``D`` None and
+    ``points``, the same rule on KD-tree candidate edges
+    (:func:`tourplan.tour.local_search.greedy_cycle`, O(m log m), no ``m^2`` list).
 
     Guarantee: at most ``(log2 m) / 2 + 1`` times optimal (Ong and Moore 1984); in
     practice 15-20 % above optimal on random uniform instances (Johnson and McGeoch 1997).
     """
+    if D is None:
+        from .local_search import greedy_cycle
+
+        cycle = greedy_cycle(points)
+        return make_result(None, rotate_to_zero(cycle), "greedy", points=points)
     m = len(D)
     iu, ju = np.triu_indices(m, 1)
     order = np.argsort(D[iu, ju], kind="stable")

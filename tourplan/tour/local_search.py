@@ -38,9 +38,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from ..deadline import Deadline
+from ..distances import cycle_from_neighbours
 from ..results import Status
-from .base import TOUR_METHODS, check_tour, make_result, rotate_to_zero, tour_length
+from ..unionfind import find
+from .base import TOUR_METHODS, check_tour, make_result, rotate_to_zero, tour_cost
 
 __all__ = [
     "two_opt",
@@ -48,15 +52,42 @@ __all__ = [
     "local_search",
     "improve",
     "neighbour_lists",
+    "candidate_lists",
+    "greedy_cycle",
     "start_tour",
+    "default_kicks",
 ]
 
 DEFAULT_NEIGHBOURS = 10
+#: Quadrant neighbours per quadrant added to the coordinate candidate lists.
+DEFAULT_QUADRANT = 2
 DEFAULT_SEGMENT = 100
 KICK_BATCH = 2000
+#: The moves a descent may use (joined with "+").
+MOVES = ("2-opt", "or-opt", "or-3opt")
+DEFAULT_MOVES = "2-opt+or-opt+or-3opt"
+#: Default kicks of "local-search": this many per location, at most MAX_KICKS.
+KICKS_PER_LOCATION = 20
+MAX_KICKS = 40000
+#: greedy_cycle joins fragments on all pairs of their ends once at most this many remain.
+ALL_PAIRS = 1500
 
 # ---------------------------------------------------------------------------
 # numba kernels
+#
+# Every kernel takes ``D`` and ``P``: with ``P`` of shape ``(0, 2)`` distances are
+# read from the dense matrix ``D`` (the dense path); otherwise they are computed
+# from the coordinates ``P`` (``D`` is then a 1 x 1 placeholder).  The formula is
+# scipy's ``cdist`` one, so both paths see the same floating-point distances.
+
+
+@numba.njit(cache=True, inline="always")
+def _d(D, P, a, b):
+    if P.shape[0] == 0:
+        return D[a, b]
+    dx = P[a, 0] - P[b, 0]
+    dy = P[a, 1] - P[b, 1]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 @numba.njit(cache=True)
@@ -76,25 +107,12 @@ def _pred(tour, pos, v):
 
 
 @numba.njit(cache=True)
-def _reverse(tour, pos, b, c):
-    """Reverse the path ``b .. c`` (forward), or its complement when that is shorter.
-
-    Both give the same cycle (up to orientation), which is all a symmetric tour needs.
-    """
+def _flip(tour, pos, i, length):
+    """Reverse the ``length`` positions ``i, i + 1, ...`` (cyclic): its own inverse."""
     m = tour.shape[0]
-    i = pos[b]
-    j = pos[c]
-    length = j - i
-    if length < 0:
-        length += m
-    length += 1
-    if 2 * length > m:
-        i, j = j + 1, i - 1
-        if i == m:
-            i = 0
-        if j < 0:
-            j = m - 1
-        length = m - length
+    j = i + length - 1
+    if j >= m:
+        j -= m
     for _ in range(length // 2):
         u = tour[i]
         w = tour[j]
@@ -111,15 +129,46 @@ def _reverse(tour, pos, b, c):
 
 
 @numba.njit(cache=True)
-def _exchange(tour, pos, a, b, c, d):
+def _reverse(tour, pos, b, c, log, lst):
+    """Reverse the path ``b .. c`` (forward), or its complement when that is shorter.
+
+    Both give the same cycle (up to orientation), which is all a symmetric tour
+    needs, so a move costs at most ``m / 2`` swaps.  While ``lst[1]`` is set the
+    reversal is written to ``log`` (``lst[0]`` entries; ``lst[2]`` set on overflow)
+    so a rejected kick can be undone without copying the tour.
+    """
+    m = tour.shape[0]
+    i = pos[b]
+    j = pos[c]
+    length = j - i
+    if length < 0:
+        length += m
+    length += 1
+    if 2 * length > m:
+        i = j + 1
+        if i == m:
+            i = 0
+        length = m - length
+    if lst[1]:
+        if lst[0] < log.shape[0]:
+            log[lst[0], 0] = i
+            log[lst[0], 1] = length
+            lst[0] += 1
+        else:
+            lst[2] = 1
+    _flip(tour, pos, i, length)
+
+
+@numba.njit(cache=True)
+def _exchange(tour, pos, a, b, c, d, log, lst):
     """2-opt exchange: remove tour edges (a, b), (c, d), add (a, c), (b, d).
 
     Requires ``b = succ(a)`` and ``d = succ(c)`` in one of the two orientations.
     """
     if _succ(tour, pos, a) == b:
-        _reverse(tour, pos, b, c)
+        _reverse(tour, pos, b, c, log, lst)
     else:
-        _reverse(tour, pos, a, d)
+        _reverse(tour, pos, a, d, log, lst)
 
 
 @numba.njit(cache=True)
@@ -147,7 +196,7 @@ def _pop(queue, inq, state):
 
 
 @numba.njit(cache=True)
-def _try_two_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
+def _try_two_opt(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst):
     """Best improving 2-opt move with one new edge (a, c), c a neighbour of a; 0 if none."""
     best = eps
     bb = -1
@@ -155,16 +204,18 @@ def _try_two_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
     bd = -1
     for direction in range(2):
         b = _succ(tour, pos, a) if direction == 0 else _pred(tour, pos, a)
-        dab = D[a, b]
+        dab = _d(D, P, a, b)
         for k in range(neigh.shape[1]):
             c = neigh[a, k]
-            g1 = dab - D[a, c]
+            if c < 0:
+                break
+            g1 = dab - _d(D, P, a, c)
             if g1 <= eps:
                 break
             d = _succ(tour, pos, c) if direction == 0 else _pred(tour, pos, c)
             if c == b or d == a:
                 continue
-            gain = g1 + D[c, d] - D[b, d]
+            gain = g1 + _d(D, P, c, d) - _d(D, P, b, d)
             if gain > best:
                 best = gain
                 bb = b
@@ -172,7 +223,7 @@ def _try_two_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
                 bd = d
     if bb < 0:
         return 0.0
-    _exchange(tour, pos, a, bb, bc, bd)
+    _exchange(tour, pos, a, bb, bc, bd, log, lst)
     _push(queue, inq, state, a)
     _push(queue, inq, state, bb)
     _push(queue, inq, state, bc)
@@ -181,7 +232,7 @@ def _try_two_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
 
 
 @numba.njit(cache=True)
-def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
+def _try_or_opt(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst):
     """Best improving move of a segment of 1-3 locations with end a next to a neighbour.
 
     The segment is inserted between a neighbour c of one of its ends and c's
@@ -207,7 +258,7 @@ def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
                 break
             p = _pred(tour, pos, first) if direction == 0 else _succ(tour, pos, first)
             n = _succ(tour, pos, last) if direction == 0 else _pred(tour, pos, last)
-            g_rem = D[p, first] + D[last, n] - D[p, n]
+            g_rem = _d(D, P, p, first) + _d(D, P, last, n) - _d(D, P, p, n)
             if g_rem <= eps:
                 continue
             for end in range(2):
@@ -215,7 +266,9 @@ def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
                 o = last if end == 0 else first
                 for kk in range(neigh.shape[1]):
                     c = neigh[e, kk]
-                    g1 = g_rem - D[e, c]
+                    if c < 0:
+                        break
+                    g1 = g_rem - _d(D, P, e, c)
                     if g1 <= eps:
                         break
                     if c == first or c == last or c == mid:
@@ -226,7 +279,7 @@ def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
                             continue
                         if (c == p and c2 == n) or (c == n and c2 == p):
                             continue
-                        gain = g1 + D[c, c2] - D[o, c2]
+                        gain = g1 + _d(D, P, c, c2) - _d(D, P, o, c2)
                         if gain > best:
                             best = gain
                             b_first = first
@@ -252,11 +305,11 @@ def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
     else:
         u, w = b_c2, b_c
     forward = (b_c == u and b_e == f) or (b_c == w and b_e == l)
-    _exchange(tour, pos, p, f, u, w)
+    _exchange(tour, pos, p, f, u, w, log, lst)
     if u != n:
-        _exchange(tour, pos, p, u, n, l)
+        _exchange(tour, pos, p, u, n, l, log, lst)
     if forward and f != l:
-        _exchange(tour, pos, u, l, f, w)
+        _exchange(tour, pos, u, l, f, w, log, lst)
     _push(queue, inq, state, a)
     _push(queue, inq, state, p)
     _push(queue, inq, state, n)
@@ -268,16 +321,106 @@ def _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state):
 
 
 @numba.njit(cache=True)
-def _descend(D, neigh, tour, pos, queue, inq, state, use_two, use_or, eps):
+def _between(pos, m, a, b, c, fwd):
+    """Is ``b`` on the tour path from ``a`` to ``c`` (inclusive), walking forward if ``fwd``?"""
+    x = pos[b] - pos[a]
+    y = pos[c] - pos[a]
+    if not fwd:
+        x = -x
+        y = -y
+    if x < 0:
+        x += m
+    if y < 0:
+        y += m
+    return x <= y
+
+
+@numba.njit(cache=True)
+def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
+    """Best improving sequential 3-opt move from ``t1`` (Lin-Kernighan depth 3, "or-3opt").
+
+    In the orientation where ``t2`` follows ``t1``: remove (t1, t2), add (t2, t3)
+    for a neighbour t3 of t2, remove (t3, t4) with t4 before t3 (a 2-opt flip,
+    closing edge (t4, t1)); then remove that closing edge again, add (t4, t5) for
+    a neighbour t5 of t4, remove (t5, t6) with t6 before t5 in the flipped tour,
+    and close with (t6, t1).  Both partial sums of the gain must stay positive
+    (Lin and Kernighan's gain criterion), so the neighbour lists are cut short
+    as soon as they cannot help.  The flipped tour is never built while
+    searching: which side of t5 is "before" comes from one :func:`_between`.
+    The move found is applied as two 2-opt exchanges.
+    """
+    m = tour.shape[0]
+    best = eps
+    b1 = -1
+    b2 = -1
+    b3 = -1
+    b4 = -1
+    b5 = -1
+    b6 = -1
+    K = neigh.shape[1]
+    for direction in range(2):
+        fwd = direction == 0
+        t2 = _succ(tour, pos, t1) if fwd else _pred(tour, pos, t1)
+        d12 = _d(D, P, t1, t2)
+        for k3 in range(K):
+            t3 = neigh[t2, k3]
+            if t3 < 0:
+                break
+            g1 = d12 - _d(D, P, t2, t3)
+            if g1 <= eps:
+                break
+            if t3 == t1:
+                continue
+            t4 = _pred(tour, pos, t3) if fwd else _succ(tour, pos, t3)
+            if t4 == t2:
+                continue
+            g1b = g1 + _d(D, P, t3, t4)
+            for k5 in range(K):
+                t5 = neigh[t4, k5]
+                if t5 < 0:
+                    break
+                g2 = g1b - _d(D, P, t4, t5)
+                if g2 <= eps:
+                    break
+                if t5 == t1 or t5 == t3 or t5 == t4:
+                    continue
+                if _between(pos, m, t2, t5, t4, fwd):  # t5 on the reversed path t2 .. t4
+                    t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
+                    if t6 == t4:
+                        continue
+                else:
+                    t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
+                gain = g2 + _d(D, P, t5, t6) - _d(D, P, t6, t1)
+                if gain > best:
+                    best = gain
+                    b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
+    if b1 < 0:
+        return 0.0
+    _exchange(tour, pos, b1, b2, b4, b3, log, lst)
+    _exchange(tour, pos, b1, b4, b6, b5, log, lst)
+    _push(queue, inq, state, b1)
+    _push(queue, inq, state, b2)
+    _push(queue, inq, state, b3)
+    _push(queue, inq, state, b4)
+    _push(queue, inq, state, b5)
+    _push(queue, inq, state, b6)
+    return best
+
+
+@numba.njit(cache=True)
+def _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3, eps,
+             log, lst):
     """Apply improving moves until the queue of active locations is empty; return the gain."""
     total = 0.0
     while state[1] > 0:
         a = _pop(queue, inq, state)
         g = 0.0
         if use_two:
-            g = _try_two_opt(D, neigh, tour, pos, a, eps, queue, inq, state)
+            g = _try_two_opt(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst)
         if g <= 0.0 and use_or:
-            g = _try_or_opt(D, neigh, tour, pos, a, eps, queue, inq, state)
+            g = _try_or_opt(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst)
+        if g <= 0.0 and use_or3:
+            g = _try_or3(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst)
         if g > 0.0:
             total += g
             _push(queue, inq, state, a)
@@ -285,7 +428,7 @@ def _descend(D, neigh, tour, pos, queue, inq, state, use_two, use_or, eps):
 
 
 @numba.njit(cache=True)
-def _improve(D, neigh, tour, use_two, use_or, eps):
+def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps):
     """Local optimum from ``tour`` (modified in place); return the gain.
 
     Don't-look bits can miss a move whose improving end was set aside before a
@@ -300,24 +443,28 @@ def _improve(D, neigh, tour, use_two, use_or, eps):
     queue = np.empty(m, np.int64)
     inq = np.zeros(m, np.bool_)
     state = np.zeros(2, np.int64)
+    log = np.empty((1, 2), np.int64)
+    lst = np.zeros(3, np.int64)  # not logging
     total = 0.0
     while True:
         for i in range(m):
             _push(queue, inq, state, tour[i])
-        gain = _descend(D, neigh, tour, pos, queue, inq, state, use_two, use_or, eps)
+        gain = _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3,
+                        eps, log, lst)
         total += gain
         if gain <= 0.0:
             return total
 
 
 @numba.njit(cache=True)
-def _kicks(D, neigh, tour, rand, max_segment, use_two, use_or, eps):
+def _kicks(D, P, neigh, tour, rand, max_segment, use_two, use_or, use_or3, eps):
     """Iterated local search: one segment-exchange kick per row of ``rand``.
 
     A kick turns ``A B C D`` into ``A C B D`` for consecutive segments B, C of
     1..max_segment locations; the descent then runs from the six end points.
-    The result is kept when the tour is not longer, otherwise undone.
-    Returns ``(total change of length, accepted kicks)``.
+    The result is kept when the tour is not longer, otherwise undone from the
+    log of the reversals the descent made (so a kick costs what its moves
+    cost, never ``O(m)``).  Returns ``(total change of length, accepted kicks)``.
     """
     m = tour.shape[0]
     pos = np.empty(m, np.int64)
@@ -326,7 +473,8 @@ def _kicks(D, neigh, tour, rand, max_segment, use_two, use_or, eps):
     queue = np.empty(m, np.int64)
     inq = np.zeros(m, np.bool_)
     state = np.zeros(2, np.int64)
-    backup = tour.copy()
+    log = np.empty((4 * m + 4096, 2), np.int64)
+    lst = np.zeros(3, np.int64)
     seg = np.empty(2 * max_segment, np.int64)
     total = 0.0
     accepted = 0
@@ -344,11 +492,10 @@ def _kicks(D, neigh, tour, rand, max_segment, use_two, use_or, eps):
         jc = jb + l2
         c1 = tour[jc % m]
         d0 = tour[(jc + 1) % m]
-        delta = (D[a_end, c0] + D[c1, b0] + D[b1, d0]
-                 - D[a_end, b0] - D[b1, c0] - D[c1, d0])
+        delta = (_d(D, P, a_end, c0) + _d(D, P, c1, b0) + _d(D, P, b1, d0)
+                 - _d(D, P, a_end, b0) - _d(D, P, b1, c0) - _d(D, P, c1, d0))
         for k in range(l1 + l2):
-            backup_idx = (i + k) % m
-            seg[k] = tour[backup_idx]
+            seg[k] = tour[(i + k) % m]
         # rewrite positions i .. i+l1+l2-1 as C then B
         for k in range(l2):
             v = seg[l1 + k]
@@ -366,17 +513,99 @@ def _kicks(D, neigh, tour, rand, max_segment, use_two, use_or, eps):
         _push(queue, inq, state, c0)
         _push(queue, inq, state, c1)
         _push(queue, inq, state, d0)
-        gain = _descend(D, neigh, tour, pos, queue, inq, state, use_two, use_or, eps)
+        lst[0] = 0
+        lst[1] = 1
+        lst[2] = 0
+        gain = _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3,
+                        eps, log, lst)
+        lst[1] = 0
         change = delta - gain
-        if change <= 0.0:
+        if change <= 0.0 or lst[2]:  # (an overflowing log cannot be undone: kept)
             total += change
             accepted += 1
-            backup[:] = tour
         else:
-            tour[:] = backup
-            for k in range(m):
-                pos[tour[k]] = k
+            for r in range(lst[0] - 1, -1, -1):
+                _flip(tour, pos, log[r, 0], log[r, 1])
+            for k in range(l1 + l2):
+                v = seg[k]
+                idx = (i + k) % m
+                tour[idx] = v
+                pos[v] = idx
     return total, accepted
+
+
+@numba.njit(cache=True)
+def _greedy_round(P, ei, ej, deg, parent, adj, added, m):
+    """Add candidate edges ``(ei[t], ej[t])`` in order unless one makes a vertex of degree 3
+    or closes a cycle; return the number of edges in the forest of paths."""
+    for t in range(ei.shape[0]):
+        a = ei[t]
+        b = ej[t]
+        if deg[a] >= 2 or deg[b] >= 2:
+            continue
+        ra = find(parent, a)
+        rb = find(parent, b)
+        if ra == rb:
+            continue
+        parent[ra] = rb
+        adj[a, deg[a]] = b
+        adj[b, deg[b]] = a
+        deg[a] += 1
+        deg[b] += 1
+        added += 1
+        if added == m - 1:
+            break
+    return added
+
+
+@numba.njit(cache=True)
+def _edge_lengths(D, P, ei, ej):
+    w = np.empty(ei.shape[0])
+    for t in range(ei.shape[0]):
+        w[t] = _d(D, P, ei[t], ej[t])
+    return w
+
+
+@numba.njit(cache=True)
+def _cand_lengths(D, P, cand):
+    m, k = cand.shape
+    w = np.full((m, k), np.inf)
+    for i in range(m):
+        for j in range(k):
+            c = cand[i, j]
+            if c >= 0:
+                w[i, j] = _d(D, P, i, c)
+    return w
+
+
+@numba.njit(cache=True)
+def _quadrant_merge(P, pool, poolw, k, q):
+    """Each row: the ``k`` nearest of ``pool`` plus the ``q`` nearest in each quadrant
+    around the point, nearest first, padded with -1."""
+    m = pool.shape[0]
+    width = k + 4 * q
+    out = np.full((m, width), -1, np.int64)
+    for i in range(m):
+        cnt = np.zeros(4, np.int64)
+        n = 0
+        for j in range(pool.shape[1]):
+            c = pool[i, j]
+            if c < 0 or c == i:
+                continue
+            dx = P[c, 0] - P[i, 0]
+            dy = P[c, 1] - P[i, 1]
+            quad = (0 if dx >= 0 else 1) + (0 if dy >= 0 else 2)
+            if n < k:
+                out[i, n] = c
+                n += 1
+                cnt[quad] += 1
+            elif cnt[quad] < q:
+                out[i, n] = c
+                n += 1
+                cnt[quad] += 1
+            if n == width:
+                break
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -384,9 +613,11 @@ def _kicks(D, neigh, tour, rand, max_segment, use_two, use_or, eps):
 
 
 def neighbour_lists(D: np.ndarray, k: int = DEFAULT_NEIGHBOURS) -> np.ndarray:
-    """``(m, k)`` indices of each location's ``k`` nearest others, nearest first.
+    """``(m, k)`` indices of each location's ``k`` nearest others in the matrix ``D``.
 
-    Ties are broken by index (stable sort), so the lists are deterministic.
+    Nearest first; ties are broken by index (stable sort), so the lists are
+    deterministic.  The dense path (no coordinates); :func:`candidate_lists`
+    builds the lists from coordinates.
     """
     m = len(D)
     k = int(max(1, min(k, m - 1)))
@@ -403,16 +634,99 @@ def neighbour_lists(D: np.ndarray, k: int = DEFAULT_NEIGHBOURS) -> np.ndarray:
     return np.ascontiguousarray(idx, dtype=np.int64)
 
 
-def start_tour(D: np.ndarray, start, points=None) -> np.ndarray:
+def candidate_lists(points: np.ndarray, k: int = DEFAULT_NEIGHBOURS,
+                    quadrant: int = DEFAULT_QUADRANT) -> np.ndarray:
+    """Candidate neighbours from coordinates: each point's ``k`` nearest others plus the
+    ``quadrant`` nearest in each of its four quadrants (among its ``3 k`` nearest).
+
+    A KD-tree query (scipy.spatial.cKDTree), ``O(m k log m)`` time and ``O(m k)``
+    memory.  Quadrant neighbours keep clustered inputs connected across gaps
+    (Johnson and McGeoch 1997).  Rows are nearest first, padded with -1.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    m = len(points)
+    k = int(max(1, min(k, m - 1)))
+    pool_k = int(min(m, 3 * k + 1)) if quadrant > 0 else k + 1
+    _, pool = cKDTree(points).query(points, pool_k)
+    pool = np.where(pool >= m, -1, pool).astype(np.int64).reshape(m, pool_k)
+    return _quadrant_merge(points, pool, np.empty(0), k, int(quadrant))
+
+
+def greedy_cycle(points: np.ndarray, D: np.ndarray | None = None,
+                 cand: np.ndarray | None = None) -> np.ndarray:
+    """Greedy-edge tour on coordinates without the ``m^2`` edge list (a cyclic order).
+
+    Shortest candidate edges first (:func:`candidate_lists`, ties by index),
+    skipping those that give a vertex degree 3 or close a cycle; the path
+    fragments left are joined by the same rule on the ``k`` nearest fragment
+    ends (k doubling each round), and on all pairs of ends once at most
+    :data:`ALL_PAIRS` remain.  ``D`` (optional) supplies the distances.
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    m = len(points)
+    DD, PP = _dist_args(D, points)
+    if cand is None:
+        cand = candidate_lists(points)
+    deg = np.zeros(m, np.int64)
+    parent = np.arange(m, dtype=np.int64)
+    adj = np.full((m, 2), -1, np.int64)
+    ids = np.arange(m, dtype=np.int64)
+    nb = cand
+    added = 0
+    k = cand.shape[1]
+    while added < m - 1:
+        if nb is None:
+            ids = np.flatnonzero(deg < 2).astype(np.int64)
+            if len(ids) <= ALL_PAIRS:
+                iu, ju = np.triu_indices(len(ids), 1)
+                ei, ej = ids[iu], ids[ju]
+            else:
+                k = 2 * k
+                _, q = cKDTree(points[ids]).query(points[ids], min(k + 1, len(ids)))
+                ei = np.repeat(ids, q.shape[1])
+                ej = ids[np.minimum(q, len(ids) - 1)].ravel()
+        else:
+            ei = np.repeat(ids, nb.shape[1])
+            ej = nb.ravel()
+            nb = None
+        keep = (ej >= 0) & (ei != ej)
+        ei, ej = ei[keep], ej[keep]
+        lo, hi = np.minimum(ei, ej), np.maximum(ei, ej)
+        w = _edge_lengths(DD, PP, lo, hi)
+        by = np.lexsort((hi, lo, w))
+        added = _greedy_round(PP, lo[by], hi[by], deg, parent, adj, added, m)
+    ends = np.flatnonzero(deg < 2)
+    if m == 1:
+        return np.zeros(1, np.int64)
+    a, b = ends[0], ends[-1]
+    adj[a, deg[a]] = b
+    adj[b, deg[b]] = a
+    return np.ascontiguousarray(cycle_from_neighbours(adj)[:-1], dtype=np.int64)
+
+
+def _dist_args(D, points):
+    """``(D, P)`` for the kernels: the dense matrix when there is one, else the coordinates."""
+    if D is not None:
+        return np.ascontiguousarray(D, dtype=np.float64), np.empty((0, 2))
+    return np.zeros((1, 1)), np.ascontiguousarray(points, dtype=np.float64)
+
+
+def start_tour(D: np.ndarray | None, start, points=None, cand=None) -> np.ndarray:
     """The initial cyclic order (length ``m``) for ``start``.
 
     ``start`` is the name of a tour method (``"greedy"``, ``"christofides"``,
     ``"nearest-neighbour"``, ...) or an order of ``0..m-1``, open (length ``m``)
-    or closed (length ``m + 1``, first == last).
+    or closed (length ``m + 1``, first == last).  With ``points``, ``"greedy"``
+    is :func:`greedy_cycle` (candidate edges, no ``m^2`` list).
     """
-    m = len(D)
+    m = len(D) if D is not None else len(points)
     if isinstance(start, str):
-        _, fn = TOUR_METHODS.resolve(start)
+        name, fn = TOUR_METHODS.resolve(start)
+        if name == "greedy" and points is not None:
+            return greedy_cycle(points, D, cand)
+        if D is None and not getattr(fn, "coordinates", False):
+            raise ValueError(f"start {start!r} needs a distance matrix; without one use "
+                             f"start='greedy' or 'christofides'")
         order = np.asarray(fn(D, points=points).order, dtype=np.int64)
     else:
         order = np.asarray(start, dtype=np.int64).ravel()
@@ -426,28 +740,47 @@ def start_tour(D: np.ndarray, start, points=None) -> np.ndarray:
     return cycle
 
 
-def _eps(D: np.ndarray) -> float:
+def _eps(D: np.ndarray | None, points=None) -> float:
     # gains below this are rounding noise; it keeps the descent from cycling
-    top = float(np.max(D)) if D.size else 0.0
+    if D is not None:
+        top = float(np.max(D)) if D.size else 0.0
+    else:
+        top = float(np.hypot(*np.ptp(points, axis=0)))
     return 1e-10 * top + 1e-300
 
 
-def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
+def _moves(moves: str) -> tuple[bool, bool, bool]:
+    parts = moves.split("+")
+    if not parts or any(p not in MOVES for p in parts) or len(set(parts)) != len(parts):
+        raise ValueError(f"moves must be '+'-joined names from {', '.join(MOVES)} "
+                         f"(e.g. '2-opt+or-opt'), got {moves!r}")
+    return "2-opt" in parts, "or-opt" in parts, "or-3opt" in parts
+
+
+def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-opt",
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
             segment: int = DEFAULT_SEGMENT, seed=None,
-            time_limit: float | Deadline | None = None) -> np.ndarray:
+            time_limit: float | Deadline | None = None,
+            quadrant: int | None = None) -> np.ndarray:
     """Improve a start tour by local search; return the closed order from 0.
 
     Parameters
     ----------
     D
-        Symmetric ``(m, m)`` distance matrix.
+        Symmetric ``(m, m)`` distance matrix, or None with ``points`` (Euclidean
+        distances computed from the coordinates: no ``m x m`` matrix).
     start
         A tour method name or an order (see :func:`start_tour`).
+    points
+        ``(m, 2)`` coordinates behind ``D`` (Euclidean or a nondecreasing
+        function of it).  With points the candidate lists come from a KD-tree
+        (:func:`candidate_lists`); without, from ``D`` (:func:`neighbour_lists`).
+        Where both are given, distances are read from ``D``.
     moves
-        ``"2-opt"``, ``"or-opt"`` or ``"2-opt+or-opt"``.
+        ``"+"``-joined names from ``"2-opt"``, ``"or-opt"`` and ``"or-3opt"``
+        (the sequential 3-opt move of :func:`_try_or3`).
     neighbours
-        Length ``K`` of the neighbour lists.
+        Length ``K`` of the neighbour lists (nearest neighbours).
     kicks
         Number of segment-exchange kicks of the iterated local search after the descent.
     segment
@@ -459,6 +792,9 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
         Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller,
         after which the remaining kicks are skipped (checked before each batch of
         :data:`KICK_BATCH` kicks; the descent always finishes).
+    quadrant
+        Quadrant neighbours per quadrant added to the lists (coordinates only;
+        default :data:`DEFAULT_QUADRANT`).
 
     Returns
     -------
@@ -466,20 +802,27 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
         Closed order (``m + 1`` entries from 0), never longer than the start.
     """
     deadline = Deadline.of(time_limit)
-    D = np.ascontiguousarray(D, dtype=float)
-    m = len(D)
-    cycle = start_tour(D, start, points)
+    if D is None and points is None:
+        raise ValueError("local search needs a distance matrix D or points")
+    if points is not None:
+        points = np.ascontiguousarray(points, dtype=np.float64)
+    if D is not None:
+        D = np.ascontiguousarray(D, dtype=float)
+    m = len(D) if D is not None else len(points)
+    use_two, use_or, use_or3 = _moves(moves)
+    cand = None
+    if points is not None and m > 3:
+        cand = candidate_lists(points, neighbours,
+                               DEFAULT_QUADRANT if quadrant is None else quadrant)
+    cycle = start_tour(D, start, points, cand)
     start_order = rotate_to_zero(cycle)
     if m <= 3:
         return start_order
-    use_two = "2-opt" in moves
-    use_or = "or-opt" in moves
-    if not (use_two or use_or) or moves not in ("2-opt", "or-opt", "2-opt+or-opt"):
-        raise ValueError(f"moves must be '2-opt', 'or-opt' or '2-opt+or-opt', got {moves!r}")
-    neigh = neighbour_lists(D, neighbours)
-    eps = _eps(D)
+    neigh = cand if cand is not None else neighbour_lists(D, neighbours)
+    DD, PP = _dist_args(D, points)
+    eps = _eps(D, points)
     tour = cycle.copy()
-    _improve(D, neigh, tour, use_two, use_or, eps)
+    _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps)
     if kicks > 0 and m >= 8:
         # None means 0 as well: tours are reproducible unless a seed is chosen
         rng = np.random.default_rng(0 if seed is None else seed)
@@ -488,12 +831,13 @@ def improve(D: np.ndarray, start, *, points=None, moves: str = "2-opt+or-opt",
         for lo in range(0, len(rand), KICK_BATCH):
             if deadline.expired():
                 break
-            _kicks(D, neigh, tour, rand[lo:lo + KICK_BATCH], seg, use_two, use_or, eps)
-        _improve(D, neigh, tour, use_two, use_or, eps)
+            _kicks(DD, PP, neigh, tour, rand[lo:lo + KICK_BATCH], seg, use_two, use_or,
+                   use_or3, eps)
+        _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps)
     order = rotate_to_zero(tour)
     check_tour(order, m, "local search")
     # the moves only shorten the tour; this guards against accumulated rounding
-    if tour_length(D, order) > tour_length(D, start_order):
+    if tour_cost(D, points, order) > tour_cost(D, points, start_order):
         return start_order
     return order
 
@@ -504,17 +848,19 @@ def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, 
                     segment=segment, seed=seed, time_limit=deadline)
     # TIME_LIMIT when the deadline cut the kicks short (asking does not count as a check)
     stopped = kicks > 0 and deadline.limited and deadline.remaining() <= 0
-    return make_result(D, order, name, status=Status.TIME_LIMIT if stopped else Status.FEASIBLE)
+    return make_result(D, order, name, status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
+                       points=points)
 
 
-@TOUR_METHODS.register("2-opt")
-def two_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="greedy",
+@TOUR_METHODS.register("2-opt", coordinates=True)
+def two_opt(D: np.ndarray | None, *, points=None, seed=None, time_limit=None, start="greedy",
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
             segment: int = DEFAULT_SEGMENT):
     """2-opt local search from ``start`` to a local optimum (Croes 1958).
 
     Neighbour lists of ``neighbours`` nearest locations and don't-look bits
-    (Bentley 1992); each move reverses the shorter side of the tour.
+    (Bentley 1992); each move reverses the shorter side of the tour.  ``D``
+    may be None when ``points`` are given (see :func:`improve`).
 
     Parameters
     ----------
@@ -532,8 +878,8 @@ def two_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="gr
                    kicks=kicks, segment=segment, seed=seed, time_limit=time_limit)
 
 
-@TOUR_METHODS.register("or-opt")
-def or_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="greedy",
+@TOUR_METHODS.register("or-opt", coordinates=True)
+def or_opt(D: np.ndarray | None, *, points=None, seed=None, time_limit=None, start="greedy",
            neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
            segment: int = DEFAULT_SEGMENT):
     """Or-opt local search from ``start``: move segments of 1-3 locations (Or 1976).
@@ -547,16 +893,18 @@ def or_opt(D: np.ndarray, *, points=None, seed=None, time_limit=None, start="gre
                    kicks=kicks, segment=segment, seed=seed, time_limit=time_limit)
 
 
-@TOUR_METHODS.register("local-search")
-def local_search(D: np.ndarray, *, points=None, seed=0, time_limit=None, start="greedy",
-                 neighbours: int = DEFAULT_NEIGHBOURS, kicks: int | None = None,
-                 segment: int = DEFAULT_SEGMENT):
-    """Default tour method: greedy start, 2-opt + Or-opt descent, then kicks.
+@TOUR_METHODS.register("local-search", coordinates=True)
+def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
+                 start="greedy", neighbours: int = DEFAULT_NEIGHBOURS,
+                 kicks: int | None = None, segment: int = DEFAULT_SEGMENT,
+                 moves: str = DEFAULT_MOVES):
+    """Default tour method: greedy start, 2-opt + Or-opt + or-3opt descent, then kicks.
 
-    The 2-opt and Or-opt moves share one queue of active locations, so the
-    descent ends in a tour that neither neighbourhood improves.  It is followed
-    by ``kicks`` rounds of iterated local search (segment-exchange kicks, see
-    the module docstring); ``kicks=None`` means ``20 * m`` capped at 40000.
+    The moves share one queue of active locations, so the descent ends in a
+    tour that no neighbourhood improves.  It is followed by ``kicks`` rounds
+    of iterated local search (segment-exchange kicks, see the module
+    docstring); ``kicks=None`` means :func:`default_kicks` (``m``).  ``D`` may be
+    None when ``points`` are given: nothing of size ``m x m`` is built.
 
     Parameters
     ----------
@@ -569,13 +917,20 @@ def local_search(D: np.ndarray, *, points=None, seed=0, time_limit=None, start="
         result is reproducible).
     time_limit
         Seconds after which remaining kicks are skipped.
+    moves
+        The descent's moves (default ``"2-opt+or-opt+or-3opt"``, see :func:`improve`).
 
     Guarantee: never longer than the start tour (with ``start="christofides"``
     therefore at most 1.5 x optimal on metric inputs).
     """
-    m = len(D)
+    m = len(D) if D is not None else len(points)
     if kicks is None:
-        kicks = min(20 * m, 40000)
-    return _method(D, "local-search", "2-opt+or-opt", points=points, start=start,
+        kicks = default_kicks(m)
+    return _method(D, "local-search", moves, points=points, start=start,
                    neighbours=neighbours, kicks=kicks, segment=segment, seed=seed,
                    time_limit=time_limit)
+
+
+def default_kicks(m: int) -> int:
+    """The default number of kicks of ``"local-search"`` for ``m`` locations."""
+    return int(min(KICKS_PER_LOCATION * m, MAX_KICKS))
