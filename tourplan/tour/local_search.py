@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import numba
 import numpy as np
-
 from scipy.spatial import cKDTree
 
 from ..deadline import Deadline
@@ -340,12 +339,14 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
     """Best improving sequential 3-opt move from ``t1`` (Lin-Kernighan depth 3, "or-3opt").
 
     In the orientation where ``t2`` follows ``t1``: remove (t1, t2), add (t2, t3)
-    for a neighbour t3 of t2, remove (t3, t4) with t4 before t3 (a 2-opt flip,
-    closing edge (t4, t1)); then remove that closing edge again, add (t4, t5) for
-    a neighbour t5 of t4, remove (t5, t6) with t6 before t5 in the flipped tour,
-    and close with (t6, t1).  Both partial sums of the gain must stay positive
-    (Lin and Kernighan's gain criterion), so the neighbour lists are cut short
-    as soon as they cannot help.  The flipped tour is never built while
+    for a neighbour t3 of t2, remove (t3, t4), add (t4, t5) for a neighbour t5
+    of t4, remove (t5, t6) and close with (t6, t1).  Both reconnections are
+    searched: t4 before t3 (the first step is a 2-opt flip and t6 is the
+    vertex before t5 in the flipped tour) and t4 after t3 (t2 .. t3 closes
+    into a cycle that (t5, t6) breaks again: a segment move of any length,
+    with or without reversal, which generalises Or-opt).  Both partial sums
+    of the gain must stay positive (Lin and Kernighan's gain criterion), so
+    the neighbour lists are cut short as soon as they cannot help.  The flipped tour is never built while
     searching: which side of t5 is "before" comes from one :func:`_between`.
     The move found is applied as two 2-opt exchanges.
     """
@@ -357,6 +358,7 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
     b4 = -1
     b5 = -1
     b6 = -1
+    bcase = 0
     K = neigh.shape[1]
     for direction in range(2):
         fwd = direction == 0
@@ -371,33 +373,67 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
                 break
             if t3 == t1:
                 continue
-            t4 = _pred(tour, pos, t3) if fwd else _succ(tour, pos, t3)
-            if t4 == t2:
-                continue
-            g1b = g1 + _d(D, P, t3, t4)
-            for k5 in range(K):
-                t5 = neigh[t4, k5]
-                if t5 < 0:
-                    break
-                g2 = g1b - _d(D, P, t4, t5)
-                if g2 <= eps:
-                    break
-                if t5 == t1 or t5 == t3 or t5 == t4:
-                    continue
-                if _between(pos, m, t2, t5, t4, fwd):  # t5 on the reversed path t2 .. t4
-                    t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
-                    if t6 == t4:
+            for case in range(2):
+                # case 0: t4 before t3 (a 2-opt flip); case 1: t4 after t3 (t2 .. t3 a cycle)
+                if case == 0:
+                    t4 = _pred(tour, pos, t3) if fwd else _succ(tour, pos, t3)
+                    if t4 == t2:
                         continue
                 else:
-                    t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
-                gain = g2 + _d(D, P, t5, t6) - _d(D, P, t6, t1)
-                if gain > best:
-                    best = gain
-                    b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
+                    t4 = _succ(tour, pos, t3) if fwd else _pred(tour, pos, t3)
+                    if t4 == t1:
+                        continue
+                g1b = g1 + _d(D, P, t3, t4)
+                for k5 in range(K):
+                    t5 = neigh[t4, k5]
+                    if t5 < 0:
+                        break
+                    g2 = g1b - _d(D, P, t4, t5)
+                    if g2 <= eps:
+                        break
+                    if t5 == t1 or t5 == t3 or t5 == t4:
+                        continue
+                    if case == 0:
+                        if _between(pos, m, t2, t5, t4, fwd):  # on the reversed path t2..t4
+                            t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
+                            if t6 == t4:
+                                continue
+                        else:
+                            t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
+                        gain = g2 + _d(D, P, t5, t6) - _d(D, P, t6, t1)
+                        if gain > best:
+                            best = gain
+                            b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
+                            bcase = 0
+                    else:
+                        if not _between(pos, m, t2, t5, t3, fwd):
+                            continue  # (t5, t6) must break the cycle t2 .. t3
+                        for side in range(2):
+                            if side == 0:
+                                if t5 == t3:
+                                    continue
+                                t6 = _succ(tour, pos, t5) if fwd else _pred(tour, pos, t5)
+                            else:
+                                if t5 == t2:
+                                    continue
+                                t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
+                            gain = g2 + _d(D, P, t5, t6) - _d(D, P, t6, t1)
+                            if gain > best:
+                                best = gain
+                                b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
+                                bcase = 1 + side
     if b1 < 0:
         return 0.0
-    _exchange(tour, pos, b1, b2, b4, b3, log, lst)
-    _exchange(tour, pos, b1, b4, b6, b5, log, lst)
+    if bcase == 0:
+        _exchange(tour, pos, b1, b2, b4, b3, log, lst)
+        _exchange(tour, pos, b1, b4, b6, b5, log, lst)
+    elif bcase == 1:  # t1 [t2..t5][t6..t3] t4 -> t1 [t6..t3][t2..t5] t4
+        _exchange(tour, pos, b1, b2, b5, b6, log, lst)
+        _exchange(tour, pos, b2, b6, b3, b4, log, lst)
+        _exchange(tour, pos, b1, b5, b6, b4, log, lst)
+    else:  # t1 [t2..t6][t5..t3] t4 -> t1 [t6..t2][t3..t5] t4
+        _exchange(tour, pos, b1, b2, b6, b5, log, lst)
+        _exchange(tour, pos, b2, b5, b3, b4, log, lst)
     _push(queue, inq, state, b1)
     _push(queue, inq, state, b2)
     _push(queue, inq, state, b3)
