@@ -346,9 +346,10 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
     into a cycle that (t5, t6) breaks again: a segment move of any length,
     with or without reversal, which generalises Or-opt).  Both partial sums
     of the gain must stay positive (Lin and Kernighan's gain criterion), so
-    the neighbour lists are cut short as soon as they cannot help.  The flipped tour is never built while
-    searching: which side of t5 is "before" comes from one :func:`_between`.
-    The move found is applied as two 2-opt exchanges.
+    the neighbour lists are cut short as soon as they cannot help.  The
+    flipped tour is never built while searching: which side of t5 is
+    "before" comes from one :func:`_between`.  The move found is applied as
+    two or three 2-opt exchanges.
     """
     m = tour.shape[0]
     best = eps
