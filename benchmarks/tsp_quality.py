@@ -11,18 +11,39 @@ method's length is reported as a percentage above it.  networkx's
 search with a time limit) are measured in the same run.  The exact solver
 runs with a time limit on the smaller instances.
 
+Beside LKH (``--lkh``, issue 19): LKH-2 through ``elkai`` (the ``bench`` extra; never a
+library dependency) in the same run, on
+
+- ``--lkh-instances`` (10) paper instances with n = 1000 POIs (600-630 FastCover+
+  locations plus the start), fresh seeds each run (printed; ``--first-seed`` repeats
+  a run): local-search's length / LKH's and its time per instance, and the mean
+  (target: <= LKH + 0.2 % in <= 1 s);
+- 5,000 and 50,000 uniform random locations: local-search's length against LKH
+  where LKH finishes within ``--lkh-timeout`` seconds (one run, a few trials), else
+  against the Beardwood-Halton-Hammersley estimate ``0.7124 sqrt(m A)``; time and
+  peak memory (``ru_maxrss`` of a fresh process, and tracemalloc's peak) of the tour.
+
+LKH gets the coordinates scaled so its integer EUC_2D lengths are 10^6 across the
+square (rounding below 10^-6 of the side); lengths are recomputed in floats.
+
 Usage::
 
     python benchmarks/tsp_quality.py            # full run
     python benchmarks/tsp_quality.py --quick    # smoke run: one small instance of each kind
+    python benchmarks/tsp_quality.py --lkh      # beside LKH only (about 15 minutes)
+    python benchmarks/tsp_quality.py --lkh --quick   # 2 paper instances and 5,000 only
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing as mp
+import resource
+import secrets
 import sys
 import time
+import tracemalloc
 from pathlib import Path
 
 import networkx as nx
@@ -167,7 +188,19 @@ def main(argv=None):
     ap.add_argument("--exact-time", type=float, default=60.0, help="exact solver time limit (s)")
     ap.add_argument("--exact-max-m", type=int, default=300,
                     help="run the exact solver up to this many locations")
+    ap.add_argument("--lkh", action="store_true",
+                    help="only the comparison beside LKH (elkai): paper n = 1000, 5k, 50k")
+    ap.add_argument("--lkh-instances", type=int, default=10, help="paper n = 1000 instances")
+    ap.add_argument("--first-seed", type=int, default=None,
+                    help="first paper seed (default: fresh, printed)")
+    ap.add_argument("--lkh-runs", type=int, default=1, help="LKH's RUNS")
+    ap.add_argument("--lkh-timeout", type=float, default=300.0,
+                    help="seconds LKH may take per large instance before the estimate is used")
+    ap.add_argument("--sizes", type=str, default="5000,50000",
+                    help="large uniform instances (locations), comma-separated")
     cfg = ap.parse_args(argv)
+    if cfg.lkh:
+        return lkh_main(cfg)
     if cfg.quick:
         cfg.seeds, cfg.ortools_time, cfg.ortools_time_large = 1, 1.0, 2.0
         cfg.exact_time = 20.0
@@ -229,5 +262,130 @@ def print_targets(summary):
                   f"(target 21282 proven optimal)")
 
 
+# --------------------------------------------------------------------------- beside LKH
+
+LS_OPTIONS: dict = {}
+"""local-search's options in the comparison beside LKH (its defaults)."""
+
+
+def lkh_tour(points: np.ndarray, *, runs: int = 1, max_trials: int | None = None,
+             time_limit: float | None = None) -> np.ndarray:
+    """LKH's tour (closed order from 0) through ``points``, via elkai's LKH library."""
+    from elkai import _elkai
+
+    pts = np.asarray(points, dtype=float)
+    span = float(np.ptp(pts, axis=0).max()) or 1.0
+    q = (pts - pts.min(axis=0)) * (1e6 / span)
+    params = f"RUNS = {runs}\nPROBLEM_FILE = :stdin:\n"
+    if max_trials is not None:
+        params += f"MAX_TRIALS = {max_trials}\n"
+    if time_limit is not None:
+        params += f"TIME_LIMIT = {time_limit:g}\n"
+    lines = [f"TYPE : TSP\nDIMENSION : {len(pts)}\nEDGE_WEIGHT_TYPE : EUC_2D\nNODE_COORD_SECTION"]
+    lines += [f"{i + 1} {x:.3f} {y:.3f}" for i, (x, y) in enumerate(q)]
+    sol = np.asarray(_elkai.solve_problem(params, "\n".join(lines) + "\n"), dtype=np.intp) - 1
+    order = rotate_to_zero(sol)
+    check_tour(order, len(pts), "LKH")
+    return order
+
+
+def euclid_length(points, order) -> float:
+    d = points[order[1:]] - points[order[:-1]]
+    return float(np.sqrt((d * d).sum(axis=1)).sum())
+
+
+def _in_child(job, conn):
+    """Run ``job`` in a fresh process; send back its result, peak RSS and tracemalloc peak."""
+    kind, points, opts = job
+    try:
+        tracemalloc.start()
+        t0 = time.perf_counter()
+        if kind == "lkh":
+            order = lkh_tour(points, **opts)
+            cost = euclid_length(points, order)
+        else:
+            tour(points[:50], "local-search")  # compile outside the measurement
+            tracemalloc.reset_peak()
+            t0 = time.perf_counter()
+            r = tour(points, "local-search", **opts)
+            cost = r.cost
+        secs = time.perf_counter() - t0
+        peak = tracemalloc.get_traced_memory()[1]
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+        conn.send((cost, secs, rss, peak))
+    except Exception as e:  # report, never hang the parent
+        conn.send(e)
+
+
+def run_child(job, timeout: float | None):
+    """``(cost, seconds, peak RSS bytes, tracemalloc peak bytes)``, or None on timeout."""
+    ctx = mp.get_context("spawn")
+    a, b = ctx.Pipe(duplex=False)
+    p = ctx.Process(target=_in_child, args=(job, b))
+    p.start()
+    got = a.recv() if a.poll(timeout) else None
+    if got is None:
+        p.kill()
+    p.join()
+    if isinstance(got, Exception):
+        raise got
+    return got
+
+
+def lkh_main(cfg):
+    try:
+        import elkai  # noqa: F401
+    except ImportError:
+        print("elkai is not installed (pip install -e '.[bench]')")
+        return 1
+    first = cfg.first_seed if cfg.first_seed is not None else secrets.randbelow(10**6)
+    k = 2 if cfg.quick else cfg.lkh_instances
+    sizes = [5000] if cfg.quick else [int(x) for x in cfg.sizes.split(",") if x]
+    print(f"# tsp_quality beside LKH: paper seeds {first}..{first + k - 1}, "
+          f"local-search options {LS_OPTIONS or 'defaults'}, LKH RUNS = {cfg.lkh_runs}\n")
+    tour(np.random.default_rng(0).uniform(size=(60, 2)), "local-search")  # compile
+    print("| paper seed | m | LKH length | LKH s | local-search length | ratio | time (s) |")
+    print("|---|---|---|---|---|---|---|")
+    ratios, times = [], []
+    for seed in range(first, first + k):
+        inst = tp.Instance.paper(n=1000, seed=seed)
+        X = np.vstack([inst.start, tp.cover(inst.pois, inst.radius, "fastcover+").centres])
+        t0 = time.perf_counter()
+        lk = euclid_length(X, lkh_tour(X, runs=cfg.lkh_runs))
+        lk_s = time.perf_counter() - t0
+        r = tour(X, "local-search", **LS_OPTIONS)
+        ratios.append(r.cost / lk)
+        times.append(r.runtime)
+        print(f"| {seed} | {len(X)} | {lk:.4f} | {lk_s:.1f} | {r.cost:.4f} | "
+              f"{r.cost / lk:.5f} | {r.runtime:.3f} |", flush=True)
+    mean_r, mean_t = float(np.mean(ratios)), float(np.mean(times))
+    ok = mean_r <= 1.002 and max(times) <= 1.0
+    print(f"\nmean ratio {mean_r:.5f} (+{100 * (mean_r - 1):.3f} % over LKH), mean time "
+          f"{mean_t:.3f} s, slowest {max(times):.3f} s: target <= 1.002 in <= 1 s per "
+          f"instance: {'met' if ok else 'NOT met'}\n")
+
+    print("| m | local-search length | time (s) | peak RSS (MB) | tracemalloc peak (MB) | "
+          "reference | reference length | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
+    for m in sizes:
+        side = float(np.sqrt(m))  # unit density: A = m
+        X = np.random.default_rng(first + m).uniform(0, side, size=(m, 2))
+        ours = run_child(("ours", X, LS_OPTIONS), None)
+        got = run_child(("lkh", X, {"runs": 1, "max_trials": 10,
+                                    "time_limit": cfg.lkh_timeout / 2}), cfg.lkh_timeout)
+        est = 0.7124 * np.sqrt(m * side * side)
+        if got is not None:
+            ref, ref_len = f"LKH ({got[1]:.0f} s, 10 trials)", got[0]
+        else:
+            ref, ref_len = f"0.7124 sqrt(m A) (LKH > {cfg.lkh_timeout:g} s)", est
+        print(f"| {m} | {ours[0]:.1f} | {ours[1]:.2f} | {ours[2] / 2**20:.0f} | "
+              f"{ours[3] / 2**20:.0f} | {ref} | {ref_len:.1f} | {ours[0] / ref_len:.4f} |",
+              flush=True)
+        if got is not None:
+            print(f"|   | (estimate) |   |   |   | 0.7124 sqrt(m A) | {est:.1f} | "
+                  f"{ours[0] / est:.4f} |")
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -108,8 +108,8 @@ def test_real_limit_and_time_limit():
 @given(st.integers(4, 120), st.integers(0, 2**32 - 1),
        st.sampled_from(["uniform", "clustered", "duplicates", "line", "grid"]),
        st.sampled_from(["2-opt", "or-opt", "or-3opt", "2-opt+or-opt+or-3opt"]),
-       st.integers(0, 400), st.integers(1, 12))
-def test_every_result_is_a_hamiltonian_cycle(m, seed, kind, moves, kicks, k):
+       st.integers(0, 400), st.integers(1, 12), st.integers(3, 8))
+def test_every_result_is_a_hamiltonian_cycle(m, seed, kind, moves, kicks, k, depth):
     rng = np.random.default_rng(seed)
     if kind == "uniform":
         pts = uniform(m, seed)
@@ -124,15 +124,15 @@ def test_every_result_is_a_hamiltonian_cycle(m, seed, kind, moves, kicks, k):
         pts = np.argwhere(np.ones((g, g)))[:m].astype(float)
     start = rng.permutation(m)
     order = L.improve(None, start, points=pts, moves=moves, kicks=kicks, seed=seed,
-                      neighbours=k, segment=int(rng.integers(1, 60)))
+                      neighbours=k, segment=int(rng.integers(1, 60)), depth=depth)
     check_tour(order, m)
     assert tour_cost(None, pts, order) <= tour_cost(None, pts, np.append(start, start[0])) + 1e-9
     check_tour(L.rotate_to_zero(L.start_tour(None, "greedy", pts)), m)
 
 
 @settings(max_examples=30, deadline=None)
-@given(st.integers(6, 80), st.integers(0, 2**32 - 1), st.booleans())
-def test_claimed_gains_are_the_real_ones(m, seed, dense):
+@given(st.integers(6, 80), st.integers(0, 2**32 - 1), st.booleans(), st.integers(3, 8))
+def test_claimed_gains_are_the_real_ones(m, seed, dense, depth):
     """The descent's and the kicks' bookkeeping (or-3opt gains; kicks undone from the
     reversal log) agree with the recomputed length."""
     rng = np.random.default_rng(seed)
@@ -142,13 +142,13 @@ def test_claimed_gains_are_the_real_ones(m, seed, dense):
     DD, PP = L._dist_args(D, pts)
     t = rng.permutation(m).astype(np.int64)
     before = tour_cost(None, pts, np.append(t, t[0]))
-    gain = L._improve(DD, PP, cand, t, True, True, True, 1e-12)
+    gain = L._improve(DD, PP, cand, t, True, True, True, 1e-12, depth)
     mid = tour_cost(None, pts, np.append(t, t[0]))
     assert before - mid == pytest.approx(gain, abs=1e-7)
     if m >= 8:
         rand = rng.integers(0, 2**62, size=(300, 3), dtype=np.int64)
         change, accepted = L._kicks(DD, PP, cand, t, rand, min(20, (m - 2) // 2),
-                                    True, True, True, 1e-12)
+                                    True, True, True, 1e-12, depth)
         check_tour(L.rotate_to_zero(t), m)
         assert tour_cost(None, pts, np.append(t, t[0])) - mid == pytest.approx(change, abs=1e-7)
         assert change <= 1e-9 and 0 <= accepted <= 300

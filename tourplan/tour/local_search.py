@@ -65,6 +65,8 @@ KICK_BATCH = 2000
 #: The moves a descent may use (joined with "+").
 MOVES = ("2-opt", "or-opt", "or-3opt")
 DEFAULT_MOVES = "2-opt+or-opt+or-3opt"
+#: Levels of the Lin-Kernighan-style or-3opt move (3: plain sequential 3-opt; at most 8).
+DEFAULT_DEPTH = 5
 #: Default kicks of "local-search": this many per location, at most MAX_KICKS.
 KICKS_PER_LOCATION = 20
 MAX_KICKS = 40000
@@ -156,6 +158,7 @@ def _reverse(tour, pos, b, c, log, lst):
         else:
             lst[2] = 1
     _flip(tour, pos, i, length)
+    return i, length
 
 
 @numba.njit(cache=True)
@@ -165,9 +168,8 @@ def _exchange(tour, pos, a, b, c, d, log, lst):
     Requires ``b = succ(a)`` and ``d = succ(c)`` in one of the two orientations.
     """
     if _succ(tour, pos, a) == b:
-        _reverse(tour, pos, b, c, log, lst)
-    else:
-        _reverse(tour, pos, a, d, log, lst)
+        return _reverse(tour, pos, b, c, log, lst)
+    return _reverse(tour, pos, a, d, log, lst)
 
 
 @numba.njit(cache=True)
@@ -335,7 +337,7 @@ def _between(pos, m, a, b, c, fwd):
 
 
 @numba.njit(cache=True)
-def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
+def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst, depth):
     """Best improving sequential 3-opt move from ``t1`` (Lin-Kernighan depth 3, "or-3opt").
 
     In the orientation where ``t2`` follows ``t1``: remove (t1, t2), add (t2, t3)
@@ -361,6 +363,12 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
     b6 = -1
     bcase = 0
     K = neigh.shape[1]
+    open_best = eps  # the best case-0 partial move by its open gain, to deepen from
+    o2 = -1
+    o3 = -1
+    o4 = -1
+    o5 = -1
+    o6 = -1
     for direction in range(2):
         fwd = direction == 0
         t2 = _succ(tour, pos, t1) if fwd else _pred(tour, pos, t1)
@@ -401,11 +409,15 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
                                 continue
                         else:
                             t6 = _pred(tour, pos, t5) if fwd else _succ(tour, pos, t5)
-                        gain = g2 + _d(D, P, t5, t6) - _d(D, P, t6, t1)
+                        g3 = g2 + _d(D, P, t5, t6)
+                        gain = g3 - _d(D, P, t6, t1)
                         if gain > best:
                             best = gain
                             b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
                             bcase = 0
+                        if depth > 3 and g3 > open_best:
+                            open_best = g3
+                            o2, o3, o4, o5, o6 = t2, t3, t4, t5, t6
                     else:
                         if not _between(pos, m, t2, t5, t3, fwd):
                             continue  # (t5, t6) must break the cycle t2 .. t3
@@ -424,7 +436,10 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
                                 b1, b2, b3, b4, b5, b6 = t1, t2, t3, t4, t5, t6
                                 bcase = 1 + side
     if b1 < 0:
-        return 0.0
+        if o2 < 0:
+            return 0.0
+        return _deepen(D, P, neigh, tour, pos, t1, o2, o3, o4, o5, o6, open_best, depth, eps,
+                       queue, inq, state, log, lst)
     if bcase == 0:
         _exchange(tour, pos, b1, b2, b4, b3, log, lst)
         _exchange(tour, pos, b1, b4, b6, b5, log, lst)
@@ -445,8 +460,120 @@ def _try_or3(D, P, neigh, tour, pos, t1, eps, queue, inq, state, log, lst):
 
 
 @numba.njit(cache=True)
+def _deepen(D, P, neigh, tour, pos, t1, t2, t3, t4, t5, t6, g3, depth, eps, queue, inq, state,
+            log, lst):
+    """Continue a non-improving depth-3 move as Lin and Kernighan do, up to ``depth`` levels.
+
+    The two flips of the partial move (t1 .. t6, open gain ``g3``) are made, then
+    each further level removes the closing edge (t1, last), adds (last, t) for
+    the neighbour t with the largest open gain, removes (t', t) with t' before
+    t (one more flip; an edge added in this move is never removed again) and
+    closes with (t', t1).  The tour at the level with the best closed gain is
+    kept if that gain is positive; otherwise every flip is undone.  Tentative
+    flips are kept out of the kick log; only the kept ones are written to it.
+    """
+    MAXF = 2 * depth
+    fi = np.empty(MAXF, np.int64)
+    fl = np.empty(MAXF, np.int64)
+    added = np.empty((depth + 2, 2), np.int64)
+    touched = np.empty(2 * depth + 2, np.int64)
+    logging = lst[1]
+    lst[1] = 0
+    nf = 0
+    i, ln = _exchange(tour, pos, t1, t2, t4, t3, log, lst)
+    fi[nf] = i
+    fl[nf] = ln
+    nf += 1
+    i, ln = _exchange(tour, pos, t1, t4, t6, t5, log, lst)
+    fi[nf] = i
+    fl[nf] = ln
+    nf += 1
+    added[0, 0] = t2
+    added[0, 1] = t3
+    added[1, 0] = t4
+    added[1, 1] = t5
+    na = 2
+    touched[0] = t1
+    touched[1] = t2
+    touched[2] = t3
+    touched[3] = t4
+    touched[4] = t5
+    touched[5] = t6
+    nt = 6
+    best = eps
+    best_nf = 0
+    best_nt = 0
+    G = g3
+    last = t6
+    for _level in range(depth - 3):
+        fwd = _succ(tour, pos, t1) == last
+        bg = eps
+        b7 = -1
+        b8 = -1
+        for k in range(neigh.shape[1]):
+            t7 = neigh[last, k]
+            if t7 < 0:
+                break
+            g = G - _d(D, P, last, t7)
+            if g <= eps:
+                break
+            if t7 == t1 or t7 == last:
+                continue
+            t8 = _pred(tour, pos, t7) if fwd else _succ(tour, pos, t7)
+            if t8 == last:
+                continue
+            again = False
+            for r in range(na):
+                if (added[r, 0] == t7 and added[r, 1] == t8) or \
+                        (added[r, 0] == t8 and added[r, 1] == t7):
+                    again = True
+            if again:
+                continue
+            g4 = g + _d(D, P, t7, t8)
+            if g4 > bg:
+                bg = g4
+                b7 = t7
+                b8 = t8
+        if b7 < 0:
+            break
+        i, ln = _exchange(tour, pos, t1, last, b8, b7, log, lst)
+        fi[nf] = i
+        fl[nf] = ln
+        nf += 1
+        added[na, 0] = last
+        added[na, 1] = b7
+        na += 1
+        touched[nt] = b7
+        touched[nt + 1] = b8
+        nt += 2
+        G = bg
+        closed = G - _d(D, P, b8, t1)
+        if closed > best:
+            best = closed
+            best_nf = nf
+            best_nt = nt
+        last = b8
+    for r in range(nf - 1, best_nf - 1, -1):
+        _flip(tour, pos, fi[r], fl[r])
+    lst[1] = logging
+    if best_nf == 0:
+        return 0.0
+    if logging:
+        for r in range(best_nf):
+            if lst[0] < log.shape[0]:
+                log[lst[0], 0] = fi[r]
+                log[lst[0], 1] = fl[r]
+                lst[0] += 1
+            else:
+                lst[2] = 1
+    for r in range(best_nt):
+        _push(queue, inq, state, touched[r])
+    return best
+
+
+@numba.njit(cache=True)
 def _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3, eps,
-             log, lst):
+             log, lst, depth):
     """Apply improving moves until the queue of active locations is empty; return the gain."""
     total = 0.0
     while state[1] > 0:
@@ -457,7 +584,7 @@ def _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3
         if g <= 0.0 and use_or:
             g = _try_or_opt(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst)
         if g <= 0.0 and use_or3:
-            g = _try_or3(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst)
+            g = _try_or3(D, P, neigh, tour, pos, a, eps, queue, inq, state, log, lst, depth)
         if g > 0.0:
             total += g
             _push(queue, inq, state, a)
@@ -465,7 +592,7 @@ def _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3
 
 
 @numba.njit(cache=True)
-def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps):
+def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps, depth):
     """Local optimum from ``tour`` (modified in place); return the gain.
 
     Don't-look bits can miss a move whose improving end was set aside before a
@@ -487,14 +614,14 @@ def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps):
         for i in range(m):
             _push(queue, inq, state, tour[i])
         gain = _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3,
-                        eps, log, lst)
+                        eps, log, lst, depth)
         total += gain
         if gain <= 0.0:
             return total
 
 
 @numba.njit(cache=True)
-def _kicks(D, P, neigh, tour, rand, max_segment, use_two, use_or, use_or3, eps):
+def _kicks(D, P, neigh, tour, rand, max_segment, use_two, use_or, use_or3, eps, depth):
     """Iterated local search: one segment-exchange kick per row of ``rand``.
 
     A kick turns ``A B C D`` into ``A C B D`` for consecutive segments B, C of
@@ -554,7 +681,7 @@ def _kicks(D, P, neigh, tour, rand, max_segment, use_two, use_or, use_or3, eps):
         lst[1] = 1
         lst[2] = 0
         gain = _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3,
-                        eps, log, lst)
+                        eps, log, lst, depth)
         lst[1] = 0
         change = delta - gain
         if change <= 0.0 or lst[2]:  # (an overflowing log cannot be undone: kept)
@@ -798,7 +925,7 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
             segment: int = DEFAULT_SEGMENT, seed=None,
             time_limit: float | Deadline | None = None,
-            quadrant: int | None = None) -> np.ndarray:
+            quadrant: int | None = None, depth: int = DEFAULT_DEPTH) -> np.ndarray:
     """Improve a start tour by local search; return the closed order from 0.
 
     Parameters
@@ -832,6 +959,9 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
     quadrant
         Quadrant neighbours per quadrant added to the lists (coordinates only;
         default :data:`DEFAULT_QUADRANT`).
+    depth
+        Levels of the or-3opt move (3 to 8; :data:`DEFAULT_DEPTH`): beyond 3, a
+        non-improving 3-opt move is continued Lin-Kernighan style (:func:`_deepen`).
 
     Returns
     -------
@@ -847,6 +977,9 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
         D = np.ascontiguousarray(D, dtype=float)
     m = len(D) if D is not None else len(points)
     use_two, use_or, use_or3 = _moves(moves)
+    if not 3 <= depth <= 8:
+        raise ValueError(f"depth must be 3..8, got {depth!r}")
+    depth = int(depth)
     cand = None
     if points is not None and m > 3:
         cand = candidate_lists(points, neighbours,
@@ -859,7 +992,7 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
     DD, PP = _dist_args(D, points)
     eps = _eps(D, points)
     tour = cycle.copy()
-    _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps)
+    _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps, depth)
     if kicks > 0 and m >= 8:
         # None means 0 as well: tours are reproducible unless a seed is chosen
         rng = np.random.default_rng(0 if seed is None else seed)
@@ -869,8 +1002,8 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
             if deadline.expired():
                 break
             _kicks(DD, PP, neigh, tour, rand[lo:lo + KICK_BATCH], seg, use_two, use_or,
-                   use_or3, eps)
-        _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps)
+                   use_or3, eps, depth)
+        _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps, depth)
     order = rotate_to_zero(tour)
     check_tour(order, m, "local search")
     # the moves only shorten the tour; this guards against accumulated rounding
@@ -879,10 +1012,11 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
     return order
 
 
-def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit):
+def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit,
+            depth=DEFAULT_DEPTH):
     deadline = Deadline.of(time_limit)
     order = improve(D, start, points=points, moves=moves, neighbours=neighbours, kicks=kicks,
-                    segment=segment, seed=seed, time_limit=deadline)
+                    segment=segment, seed=seed, time_limit=deadline, depth=depth)
     # TIME_LIMIT when the deadline cut the kicks short (asking does not count as a check)
     stopped = kicks > 0 and deadline.limited and deadline.remaining() <= 0
     return make_result(D, order, name, status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
@@ -934,7 +1068,7 @@ def or_opt(D: np.ndarray | None, *, points=None, seed=None, time_limit=None, sta
 def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
                  start="greedy", neighbours: int = DEFAULT_NEIGHBOURS,
                  kicks: int | None = None, segment: int = DEFAULT_SEGMENT,
-                 moves: str = DEFAULT_MOVES):
+                 moves: str = DEFAULT_MOVES, depth: int = DEFAULT_DEPTH):
     """Default tour method: greedy start, 2-opt + Or-opt + or-3opt descent, then kicks.
 
     The moves share one queue of active locations, so the descent ends in a
@@ -956,6 +1090,8 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
         Seconds after which remaining kicks are skipped.
     moves
         The descent's moves (default ``"2-opt+or-opt+or-3opt"``, see :func:`improve`).
+    depth
+        Levels of the or-3opt move (default :data:`DEFAULT_DEPTH`, see :func:`improve`).
 
     Guarantee: never longer than the start tour (with ``start="christofides"``
     therefore at most 1.5 x optimal on metric inputs).
@@ -965,7 +1101,7 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
         kicks = default_kicks(m)
     return _method(D, "local-search", moves, points=points, start=start,
                    neighbours=neighbours, kicks=kicks, segment=segment, seed=seed,
-                   time_limit=time_limit)
+                   time_limit=time_limit, depth=depth)
 
 
 def default_kicks(m: int) -> int:
