@@ -1,24 +1,29 @@
-"""Tour improvement: 2-opt and Or-opt with neighbour lists and don't-look bits.
+"""Tour improvement: 2-opt, Or-opt and Lin-Kernighan-style 3-opt with candidate lists and
+don't-look bits, on a distance matrix or on coordinates alone.
 
 The tour is an array ``tour`` (a cyclic order of ``0..m-1``) with its inverse
 ``pos``.  Every move is a sequence of 2-opt exchanges, each of which reverses
 the shorter side of the cycle, so a move costs ``O(min(L, m - L))`` for a
 reversed path of ``L`` locations.  Candidate moves only join a location to one
-of its ``K`` nearest neighbours, and a FIFO queue of "active" locations plays
-the role of don't-look bits (Bentley 1992): a location leaves the queue when no
-improving move starts at it, and re-enters it when one of its tour edges
-changes.  The descent therefore ends in a local optimum of the neighbour-list
-restricted 2-opt / Or-opt neighbourhoods, and every applied move strictly
-shortens the tour.
+of its candidates (its ``K`` nearest, plus quadrant neighbours when there are
+coordinates: :func:`candidate_lists`, a KD-tree), and a FIFO queue of "active"
+locations plays the role of don't-look bits (Bentley 1992): a location leaves
+the queue when no improving move starts at it, and re-enters it when one of
+its tour edges changes.  The descent therefore ends in a local optimum of the
+candidate-restricted neighbourhoods, and every applied move strictly shortens
+the tour.  Distances come from ``D`` when it is given, else from the
+coordinates (``D=None``): nothing of size ``m x m`` is built then, and the
+two paths compute the same floats, so they give the same tour.
 
 ``"local-search"`` (the default tour method) adds an iterated local search
 after the descent: a fixed number of segment-exchange kicks (the double-bridge
 ``A B C D -> A C B D`` of Martin, Otto and Felten 1991, on two consecutive
-segments of at most ``segment`` (default 100) locations at a random position),
+segments of at most ``segment`` (default 50) locations at a random position),
 each followed by a descent from the six touched locations and kept only if the
-tour is not longer; a final descent with every location active ends it.  The
-kicks are drawn from ``numpy.random.default_rng(seed)``, so the result is
-deterministic for a given seed unless ``time_limit`` cuts the kicks short.
+tour is not longer (otherwise undone from a log of the reversals made); a
+final descent with every location active ends it.  The kicks are drawn from
+``numpy.random.default_rng(seed)``, so the result is deterministic for a given
+seed unless ``time_limit`` cuts the kicks short.
 
 References
 ----------
@@ -31,6 +36,8 @@ O. Martin, S. W. Otto, E. W. Felten, "Large-step Markov chains for the traveling
 salesman problem", Complex Systems 5(3), 1991.
 D. S. Johnson, L. A. McGeoch, "The traveling salesman problem: a case study in
 local optimization", in Local Search in Combinatorial Optimization, 1997.
+S. Lin, B. W. Kernighan, "An effective heuristic algorithm for the traveling-salesman
+problem", Oper. Res. 21(2), 1973.
 """
 
 from __future__ import annotations
@@ -64,11 +71,15 @@ DEFAULT_SEGMENT = 100
 KICK_BATCH = 2000
 #: The moves a descent may use (joined with "+").
 MOVES = ("2-opt", "or-opt", "or-3opt")
-DEFAULT_MOVES = "2-opt+or-opt+or-3opt"
+#: "local-search"'s moves, candidate-list length and kick segment (tuned beside LKH on the
+#: paper's n = 1000 instances: docs/tsp.md).
+DEFAULT_MOVES = "2-opt+or-3opt"
+LS_NEIGHBOURS = 8
+LS_SEGMENT = 50
 #: Levels of the Lin-Kernighan-style or-3opt move (3: plain sequential 3-opt; at most 8).
 DEFAULT_DEPTH = 5
 #: Default kicks of "local-search": this many per location, at most MAX_KICKS.
-KICKS_PER_LOCATION = 20
+KICKS_PER_LOCATION = 50
 MAX_KICKS = 40000
 #: greedy_cycle joins fragments on all pairs of their ends once at most this many remain.
 ALL_PAIRS = 1500
@@ -1066,15 +1077,15 @@ def or_opt(D: np.ndarray | None, *, points=None, seed=None, time_limit=None, sta
 
 @TOUR_METHODS.register("local-search", coordinates=True)
 def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
-                 start="greedy", neighbours: int = DEFAULT_NEIGHBOURS,
-                 kicks: int | None = None, segment: int = DEFAULT_SEGMENT,
+                 start="greedy", neighbours: int = LS_NEIGHBOURS,
+                 kicks: int | None = None, segment: int = LS_SEGMENT,
                  moves: str = DEFAULT_MOVES, depth: int = DEFAULT_DEPTH):
-    """Default tour method: greedy start, 2-opt + Or-opt + or-3opt descent, then kicks.
+    """Default tour method: greedy start, 2-opt + or-3opt descent, then kicks.
 
     The moves share one queue of active locations, so the descent ends in a
     tour that no neighbourhood improves.  It is followed by ``kicks`` rounds
     of iterated local search (segment-exchange kicks, see the module
-    docstring); ``kicks=None`` means :func:`default_kicks` (``m``).  ``D`` may be
+    docstring); ``kicks=None`` means :func:`default_kicks`.  ``D`` may be
     None when ``points`` are given: nothing of size ``m x m`` is built.
 
     Parameters
@@ -1089,7 +1100,9 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
     time_limit
         Seconds after which remaining kicks are skipped.
     moves
-        The descent's moves (default ``"2-opt+or-opt+or-3opt"``, see :func:`improve`).
+        The descent's moves (default ``"2-opt+or-3opt"``, see :func:`improve`).
+    neighbours, segment
+        Candidate-list length (default 8) and largest kick segment (default 50).
     depth
         Levels of the or-3opt move (default :data:`DEFAULT_DEPTH`, see :func:`improve`).
 
@@ -1105,5 +1118,6 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
 
 
 def default_kicks(m: int) -> int:
-    """The default number of kicks of ``"local-search"`` for ``m`` locations."""
+    """The default number of kicks of ``"local-search"`` for ``m`` locations:
+    ``min(KICKS_PER_LOCATION * m, MAX_KICKS)`` (50 m, at most 40000)."""
     return int(min(KICKS_PER_LOCATION * m, MAX_KICKS))
