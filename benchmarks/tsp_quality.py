@@ -55,7 +55,7 @@ sys.path.insert(0, str(ROOT))
 
 import tourplan as tp  # noqa: E402
 from formulations import tsp  # noqa: E402
-from tourplan.tour import distances, tour, tour_length  # noqa: E402
+from tourplan.tour import TOUR_METHODS, distances, tour, tour_length  # noqa: E402
 from tourplan.tour.base import check_tour, rotate_to_zero  # noqa: E402
 from tourplan.tsplib import read_tsplib  # noqa: E402
 
@@ -304,7 +304,8 @@ def _in_child(job, conn):
             order = lkh_tour(points, **opts)
             cost = euclid_length(points, order)
         else:
-            tour(points[:50], "local-search")  # compile outside the measurement
+            # compile outside the measurement (the coordinate path, D=None)
+            TOUR_METHODS.call("local-search", None, points[:300], kicks=100)
             tracemalloc.reset_peak()
             t0 = time.perf_counter()
             r = tour(points, "local-search", **opts)

@@ -57,9 +57,10 @@ def tour(X, method: str | Callable = DEFAULT_TOUR, *, metric: str = "euclidean",
         ``metric="precomputed"``.
     method
         A name in :data:`TOUR_METHODS` or a callable with the registry's
-        signature.  Default ``"local-search"`` (greedy start, 2-opt + Or-opt,
-        seeded kicks: about 1 % above the Held-Karp bound on the paper's
-        instances in a fraction of a second); ``"christofides"`` is the paper's.
+        signature.  Default ``"local-search"`` (greedy start, 2-opt and a
+        Lin-Kernighan-style 3-opt move, seeded kicks: a few tenths of a percent
+        above LKH on the paper's instances, docs/tsp.md); ``"christofides"`` is
+        the paper's.
     metric
         ``"euclidean"`` (default), ``"tsplib"`` (nint of Euclidean) or ``"precomputed"``.
         A Euclidean input of more than :data:`DENSE_TOUR_LIMIT` points is toured
