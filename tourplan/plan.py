@@ -548,12 +548,53 @@ def _run(inst, calls, deadline, preset: Preset | None = None, own_energy: bool =
                     res, state = run_stage(name, inst, state, method, options)
             except InfeasibleError as exc:
                 if preset is not None and own_energy and preset is not PRESETS.get("paper"):
+                    flown = (_fly_anyway(inst, calls, state, results, deadline)
+                             if name in ("relocate", "energy") else None)
+                    if flown is not None:
+                        return flown
                     raise no_plan_error(inst, preset, calls, exc) from exc
                 raise
             results[name] = res
             runtimes[name] = res.runtime
     runtimes["total"] = total.elapsed
     return Plan(instance=inst, state=state, results=results, runtimes=runtimes)
+
+
+def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | None:
+    """A preset's plan when its own locations cannot fly: per-POI sorties (issue 18).
+
+    The free-location budget's proof (:func:`tourplan.energy.budget.min_budget`,
+    ``locations="free"``) flies every POI on its own sortie at any ``B >= B*``.  So
+    first only the locations no plan can serve are replaced by their POIs' sortie
+    locations (relocation method ``"sorties"``), the tour reordered and the energy
+    stage run again; if that still finds no plan, every POI gets its sortie
+    location in the proof's order, which the energy method starts from.  None when
+    neither flies (``B < B*``, or no sortie plan exists).
+    """
+    from .energy.free_budget import MinBudgetUnproven
+
+    energy = next((c for c in calls if c[0] == "energy"), None)
+    tour = next((c for c in calls if c[0] == "tour"), None)
+    if energy is None or state.locations is None or state.order is None:
+        return None
+    _, method, options = energy
+    fn = STAGES["energy"].registry.resolve(method)[1]
+    model = options.get("model") or getattr(fn, "model", None)
+    if model is None:
+        return None
+    for only_needed in (True, False):
+        steps = [("relocate", "sorties", {"model": model, "only_needed": only_needed,
+                                          **({"time_limit": deadline} if deadline else {})})]
+        if only_needed and tour is not None:
+            steps.append(tour)
+        steps.append(energy)
+        before = {k: v for k, v in results.items() if k not in ("energy",)}
+        try:
+            plan = _run(inst, steps, deadline, state=state, results=before)
+        except (InfeasibleError, NoSolutionError, MinBudgetUnproven):
+            continue
+        return plan
+    return None
 
 
 def no_plan_error(inst, preset: Preset, calls, exc: InfeasibleError) -> InfeasibleError:

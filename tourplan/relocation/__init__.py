@@ -79,3 +79,6 @@ def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-
     cost = res.cost if res.energy is not None else tour_length(inst.travel(points), res.order)
     return RelocateResult(locations=res.locations, assignment=res.assignment, order=res.order,
                           cost=float(cost), status=res.status, method="socp")
+
+
+from . import sorties  # noqa: E402,F401  (registers "sorties")
