@@ -47,6 +47,7 @@ Problem: A Computational Study, Princeton University Press, 2006.
 from __future__ import annotations
 
 import math
+import time
 
 import highspy
 import numba
@@ -60,7 +61,7 @@ from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
 
-from ._highs import new_highs, run_highs
+from ._highs import new_highs
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -481,8 +482,201 @@ def _lower_bound(X, method, metric, deadline: Deadline) -> tuple[float, bool]:
     return _round_bound(value, integral, float(D.max()) if m else 1.0), complete
 
 
+# ---------------------------------------------------------------------------
+# branch and cut on SCIP
+
+
+def _sides_key(side: np.ndarray) -> bytes:
+    return np.packbits(side).tobytes()
+
+
+class _Subtours:
+    """Subtour constraints ``x(E(S)) <= |S| - 1`` separated lazily inside one SCIP search.
+
+    A pyscipopt constraint handler without constraints of its own: it checks
+    and enforces integral solutions (connected components of the chosen
+    edges) and separates fractional LP solutions (components of the support
+    graph, then the minimum cuts of Gusfield's tree at the root and every
+    ``tree_every``-th node below it).  Every cut found is added as a global
+    linear constraint, so it holds in the whole tree.  ``deadline`` is asked
+    in every callback; when it has passed the search is interrupted.
+    """
+
+    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 8):
+        from pyscipopt import SCIP_RESULT as R
+        from pyscipopt import Conshdlr, quicksum
+
+        outer = self
+        self.m, self.ei, self.ej, self.xs = m, ei, ej, xs
+        self.deadline = deadline
+        self.known = known
+        self.expired = False
+        self.ncuts = 0
+        self.rounds = 0
+        self.t_values = self.t_flow = 0.0
+        self.nflow = 0
+
+        def values(model, sol):
+            return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
+
+        def add(model, side) -> bool:
+            if side.sum() * 2 > m:
+                side = ~side
+            if side.sum() < 2:
+                return False
+            key = _sides_key(side)
+            if key in outer.known:
+                return False
+            outer.known.add(key)
+            cols = np.flatnonzero(side[ei] & side[ej])
+            model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1),
+                          name=f"sub{len(outer.known)}", removable=False)
+            outer.ncuts += 1
+            return True
+
+        def integral_cuts(model, x) -> int:
+            sel = x > 0.5
+            ncomp, labels = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
+            if ncomp == 1:
+                return 0
+            return sum(add(model, labels == c) for c in range(ncomp)) or -1
+
+        def stop(model):
+            if outer.deadline.expired():
+                outer.expired = True
+                model.interruptSolve()
+                return True
+            return False
+
+        class Handler(Conshdlr):
+            def conscheck(self, constraints, solution, checkintegrality, checklprows,
+                          printreason, completely):
+                x = values(self.model, solution)
+                sel = x > 0.5
+                ncomp, _ = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
+                return {"result": R.FEASIBLE if ncomp == 1 else R.INFEASIBLE}
+
+            def consenfolp(self, constraints, nusefulconss, solinfeasible):
+                stop(self.model)
+                k = integral_cuts(self.model, values(self.model, None))
+                if k == 0:
+                    return {"result": R.FEASIBLE}
+                # a known cut violated means SCIP dropped it from the LP: still infeasible
+                return {"result": R.CONSADDED if k > 0 else R.INFEASIBLE}
+
+            def consenfops(self, constraints, nusefulconss, solinfeasible, objinfeasible):
+                stop(self.model)
+                k = integral_cuts(self.model, values(self.model, None))
+                if k == 0:
+                    return {"result": R.FEASIBLE}
+                return {"result": R.CONSADDED if k > 0 else R.INFEASIBLE}
+
+            def conssepalp(self, constraints, nusefulconss):
+                model = self.model
+                if stop(model):
+                    return {"result": R.DIDNOTRUN}
+                outer.rounds += 1
+                t0 = time.perf_counter()
+                x = values(model, None)
+                outer.t_values += time.perf_counter() - t0
+                ncomp, labels = _components(m, ei, ej, x)
+                added = 0
+                if ncomp > 1:
+                    added = sum(add(model, labels == c) for c in range(ncomp))
+                else:
+                    node = model.getCurrentNode()
+                    depth = 0 if node is None else node.getDepth()
+                    number = 0 if node is None else node.getNumber()
+                    if depth == 0 or number % tree_every == 0:
+                        t0 = time.perf_counter()
+                        outer.nflow += 1
+                        sides = _min_cuts(m, ei, ej, x, outer.deadline)
+                        outer.t_flow += time.perf_counter() - t0
+                        for side in sides:
+                            cross = side[ei] != side[ej]
+                            if x[cross].sum() < 2.0 - _CUT_TOL:
+                                added += add(model, side)
+                return {"result": R.CONSADDED if added else R.DIDNOTFIND}
+
+            def conslock(self, constraint, locktype, nlockspos, nlocksneg):
+                pass  # the degree equations lock every variable both ways
+
+        self.handler = Handler()
+
+
+def _branch_and_cut(D, ei, ej, cuts, upper_order, upper, bound, *, integral, deadline, log):
+    """The TSP on the edges ``(ei, ej)`` by branch and cut on SCIP.
+
+    ``cuts`` (boolean masks) start in the model; ``upper_order`` is the
+    incumbent.  Returns ``(order, cost, bound, proven)``: the bound covers
+    every tour on these edges.
+    """
+    from pyscipopt import Model, quicksum
+
+    m = len(D)
+    model = Model("tsp")
+    if not __import__("os").environ.get("TP_SCIP_OUT"):
+        model.hideOutput()
+    model.setParam("misc/allowstrongdualreds", False)
+    model.setParam("limits/gap", 0.0)
+    model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
+    model.setParam("randomization/randomseedshift", 0)
+    model.setParam("presolving/maxrounds", 0)  # nothing to presolve; probing 42k binaries is slow
+    left = deadline.limit()
+    if left is not None:
+        model.setParam("limits/time", max(float(left), 1e-3))
+    xs = [model.addVar(vtype="B", obj=float(D[a, b]), name=f"x{a}_{b}")
+          for a, b in zip(ei.tolist(), ej.tolist(), strict=True)]
+    inc = [[] for _ in range(m)]
+    for k, (a, b) in enumerate(zip(ei.tolist(), ej.tolist(), strict=True)):
+        inc[a].append(k)
+        inc[b].append(k)
+    for v in range(m):
+        model.addCons(quicksum(xs[k] for k in inc[v]) == 2, name=f"deg{v}")
+    known = set()
+    for side in cuts:
+        known.add(_sides_key(side))
+        cols = np.flatnonzero(side[ei] & side[ej])
+        model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1))
+    sub = _Subtours(m, ei, ej, xs, deadline, known)
+    model.includeConshdlr(sub.handler, "subtour", "subtour elimination", sepapriority=1000,
+                          enfopriority=-1, chckpriority=-1, sepafreq=1, propfreq=-1,
+                          eagerfreq=-1, maxprerounds=0, delaysepa=False, needscons=False)
+    pos = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(ei, ej, strict=True))}
+    sol = model.createSol()
+    for a, b in zip(upper_order[:-1].tolist(), upper_order[1:].tolist(), strict=True):
+        model.setSolVal(sol, xs[pos[(min(a, b), max(a, b))]], 1.0)
+    model.addSol(sol, free=True)
+    interrupted = False
+    try:
+        model.optimize()
+    except KeyboardInterrupt:
+        interrupted = True
+    status = model.getStatus()
+    if status == "userinterrupt" and not sub.expired:
+        raise KeyboardInterrupt
+    if interrupted:
+        raise KeyboardInterrupt
+    best_order, best = upper_order, upper
+    if model.getNSols() > 0:
+        s = model.getBestSol()
+        x = np.array([model.getSolVal(s, v) for v in xs])
+        sel = x > 0.5
+        order = cycle_from_edges(m, ei[sel], ej[sel])
+        cost = tour_length(D, order)
+        if cost < best:
+            best_order, best = order, cost
+    dual = model.getDualbound()
+    if np.isfinite(dual):
+        bound = max(bound, min(float(dual), best))
+    log(f"branch and cut: {status}, {model.getNNodes()} nodes, {sub.ncuts} lazy cuts in "
+        f"{sub.rounds} separation rounds ({sub.t_values:.1f} s reading x, {sub.nflow} min-cut "
+        f"passes {sub.t_flow:.1f} s), bound {bound:.6g}, tour {best:.6g}")
+    return best_order, best, bound, status == "optimal"
+
+
 def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
-    """Binary program over the edges that survive reduced-cost fixing.
+    """Branch and cut over the edges that survive reduced-cost fixing.
 
     Returns ``(order, cost, bound, proven)``.
     """
@@ -496,95 +690,11 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     tour_edges[np.minimum(a, b), np.maximum(a, b)] = True
     keep |= tour_edges[iu]
     ei, ej = iu[0][keep], iu[1][keep]
-    n = len(ei)
-    log(f"mip: {n} of {len(iu[0])} edges after reduced-cost fixing")
-    h = new_highs()
-    h.setOptionValue("random_seed", 0)
-    h.setOptionValue("mip_rel_gap", 0.0)
-    h.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
-    # rows: degrees, then the LP's cuts restricted to these edges
-    starts = [0]
-    idx_rows: list[np.ndarray] = []
-    for v in range(m):
-        idx_rows.append(np.flatnonzero((ei == v) | (ej == v)))
-    lo = [2.0] * m
-    hi = [2.0] * m
-    for side in lp.cuts:
-        idx_rows.append(np.flatnonzero(side[ei] & side[ej]))
-        lo.append(-highspy.kHighsInf)
-        hi.append(float(side.sum() - 1))
-    h.addVars(n, np.zeros(n), np.ones(n))
-    h.changeColsCost(n, np.arange(n, dtype=np.int32), D[ei, ej])
-    h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
-                            np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))
-    for r in idx_rows:
-        starts.append(starts[-1] + len(r))
-    h.addRows(len(idx_rows), np.array(lo), np.array(hi), starts[-1],
-              np.array(starts[:-1], np.int32),
-              np.concatenate(idx_rows).astype(np.int32), np.ones(starts[-1]))
-    pos = {(int(u), int(v)): k for k, (u, v) in enumerate(zip(ei, ej, strict=True))}
-    best_order, best = upper_order, upper
-    bound = lp.bound
-    seen_cuts: set[bytes] = {np.packbits(s).tobytes() for s in lp.cuts}
-    use_hint = True
-    while True:
-        if deadline.expired():
-            return best_order, best, bound, False
-        left = deadline.limit()
-        if left is not None:
-            h.setOptionValue("time_limit", float(left))
-        hint = np.zeros(n)
-        for u, v in zip(best_order[:-1].tolist(), best_order[1:].tolist(), strict=True):
-            hint[pos[(min(u, v), max(u, v))]] = 1.0
-        if use_hint:
-            h.setSolution(n, np.arange(n, dtype=np.int32), hint)
-        run_highs(h)  # the MIP can run for minutes: Ctrl-C must stop it
-        status = h.getModelStatus()
-        info = h.getInfo()
-        if status == highspy.HighsModelStatus.kOptimal:
-            x = np.asarray(h.getSolution().col_value)
-            # the MIP relaxes the TSP on the kept edges, which hold every tour <= upper
-            bound = max(bound, min(float(info.mip_dual_bound), best))
-            sel = x > 0.5
-            ncomp, labels = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
-            log(f"mip: optimum {info.objective_function_value:.6g}, {ncomp} subtour(s)")
-            if ncomp == 1:
-                order = _cycle_order(m, ei[sel], ej[sel])
-                cost = tour_length(D, order)
-                claimed = float(info.objective_function_value)
-                if use_hint and cost > claimed + 1e-6 * max(1.0, abs(claimed)):
-                    # highspy can return the hint's vector with a better objective than it
-                    # has (seen with 1.16): solve again from scratch rather than trust it
-                    log(f"mip: solution costs {cost:.6g}, objective {claimed:.6g}; re-solving "
-                        f"without the start solution")
-                    use_hint = False
-                    h.clearSolver()
-                    continue
-                if cost < best:
-                    best_order, best = order, cost
-                # the MIP's dual bound covers every tour on the kept edges; the dropped
-                # edges are in no tour shorter than `upper`
-                return best_order, best, min(float(info.mip_dual_bound), best), True
-            rows_added = 0
-            for c in range(ncomp):
-                side = labels == c
-                if side.sum() * 2 > m:
-                    side = ~side
-                key = np.packbits(side).tobytes()
-                if key in seen_cuts:
-                    continue
-                seen_cuts.add(key)
-                cols = np.flatnonzero(side[ei] & side[ej]).astype(np.int32)
-                h.addRow(-highspy.kHighsInf, float(side.sum() - 1), len(cols), cols,
-                         np.ones(len(cols)))
-                rows_added += 1
-            if rows_added == 0:
-                # cannot happen with exact arithmetic; stop rather than loop
-                return best_order, best, bound, False
-        else:
-            if np.isfinite(info.mip_dual_bound):
-                bound = max(bound, min(float(info.mip_dual_bound), best))
-            return best_order, best, bound, False
+    log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
+    # the cuts binding at the LP optimum start in the model; the others are found again
+    # lazily if they are ever violated
+    return _branch_and_cut(D, ei, ej, lp.cuts, upper_order, upper, lp.bound,
+                           integral=integral, deadline=deadline, log=log)
 
 
 def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,137 @@
+"""The exact TSP (formulations.tsp.solve): how fast it proves, beside an older code tree.
+
+Part 1, the paper's n = 1000 instances: the paper's generator
+(``tp.Instance.paper(n=1000)``), covered by FastCover+ (about 610 disk
+centres plus the start), solved to proven optimality with a time limit of
+``--time`` seconds each (target: proven on 10 of 10 within 300 s).  Seeds are
+fresh each run (drawn from the clock unless ``--first-seed`` is given) and
+printed, so a run can be repeated.
+
+Part 2, TSPLIB: the symmetric EUC_2D instances in ``--tsplib`` (default
+/work/shared/data/tsplib, else tests/data/tsplib) up to a280, with their
+published optima (OPTIMA.json): the cost must equal the optimum and the
+status be OPTIMAL.
+
+Each solve runs in a subprocess (``PYTHONPATH`` = the code tree), so
+``--old-tree DIR`` (e.g. /work/main, the code before branch and cut) runs
+the same instances on that tree and prints the time ratio old / new.
+
+Usage::
+
+    python benchmarks/tsp_exact.py [--quick] [--seeds 10] [--time 300]
+        [--old-tree /work/main] [--skip-paper] [--skip-tsplib]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parents[1]
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+from formulations import tsp
+d = json.loads(sys.argv[1])
+if d["kind"] == "paper":
+    import tourplan as tp
+    inst = tp.Instance.paper(n=d["n"], seed=d["seed"])
+    c = tp.cover(inst.pois, inst.radius, "fastcover+")
+    X, metric = np.vstack([inst.start, c.centres]), "euclidean"
+else:
+    from tourplan.tsplib import read_tsplib
+    X, _, _ = read_tsplib(d["path"])
+    metric = "tsplib"
+t = time.perf_counter()
+r = tsp.solve(X, metric=metric, time_limit=d["time"], seed=d["seed"])
+print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cost": float(r.cost),
+                  "bound": None if r.bound is None else float(r.bound),
+                  "status": r.status.name}))
+"""
+
+
+def run(tree: Path, job: dict) -> dict:
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True,
+                         text=True, env=env, cwd=str(tree), check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def gap(r: dict) -> float:
+    if r["bound"] is None:
+        return float("inf")
+    return (r["cost"] - r["bound"]) / r["cost"]
+
+
+def line(label: str, r: dict, old: dict | None) -> str:
+    s = (f"{label:>14} m={r['m']:4d} {r['status']:>10} {r['time']:7.1f} s gap {gap(r):7.3%} "
+         f"cost {r['cost']:.6g}")
+    if old is not None:
+        s += (f" | old {old['status']:>10} {old['time']:7.1f} s gap {gap(old):7.3%} "
+              f"ratio {old['time'] / r['time']:5.2f}x")
+    return s
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="2 paper seeds, TSPLIB up to 130")
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=None)
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--time", type=float, default=300.0)
+    ap.add_argument("--tsplib", type=Path, default=None)
+    ap.add_argument("--old-tree", type=Path, default=None)
+    ap.add_argument("--skip-paper", action="store_true")
+    ap.add_argument("--skip-tsplib", action="store_true")
+    args = ap.parse_args(argv)
+    seeds = 2 if args.quick else args.seeds
+    first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
+    ok = True
+    if not args.skip_paper:
+        print(f"paper n = {args.n}, FastCover+ cover, time limit {args.time:g} s, seeds "
+              f"{first}..{first + seeds - 1} (--first-seed {first} repeats this run)")
+        proven = 0
+        for seed in range(first, first + seeds):
+            job = {"kind": "paper", "n": args.n, "seed": seed, "time": args.time}
+            r = run(HERE, job)
+            old = run(args.old_tree, job) if args.old_tree else None
+            proven += r["status"] == "OPTIMAL"
+            print(line(f"seed {seed}", r, old), flush=True)
+        print(f"proven {proven} of {seeds}")
+        ok &= proven == seeds
+    if not args.skip_tsplib:
+        root = args.tsplib or (Path("/work/shared/data/tsplib")
+                               if Path("/work/shared/data/tsplib").is_dir()
+                               else HERE / "tests" / "data" / "tsplib")
+        optima = {k: v for k, v in json.loads((root / "OPTIMA.json").read_text()).items()
+                  if not k.startswith("_") and (root / f"{k}.tsp").exists()}
+        names = sorted(optima, key=lambda k: int("".join(c for c in k if c.isdigit())))
+        if args.quick:
+            names = [k for k in names if int("".join(c for c in k if c.isdigit())) <= 130]
+        print(f"TSPLIB from {root}, time limit {args.time:g} s")
+        tot_new = tot_old = 0.0
+        for name in names:
+            job = {"kind": "tsplib", "path": str(root / f"{name}.tsp"), "seed": 0,
+                   "time": args.time}
+            r = run(HERE, job)
+            old = run(args.old_tree, job) if args.old_tree else None
+            right = r["status"] == "OPTIMAL" and r["cost"] == optima[name]
+            ok &= right
+            tot_new += r["time"]
+            tot_old += old["time"] if old else 0.0
+            print(line(name, r, old) + ("" if right else f"  WRONG (optimum {optima[name]})"),
+                  flush=True)
+        if args.old_tree:
+            print(f"TSPLIB total: new {tot_new:.1f} s, old {tot_old:.1f} s, "
+                  f"ratio {tot_old / tot_new:.2f}x")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
