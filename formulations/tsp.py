@@ -154,13 +154,18 @@ class _SubtourLP:
     """The subtour-elimination LP on HiGHS, with column generation over all edges."""
 
     def __init__(self, D: np.ndarray, tour_order: np.ndarray, *,
-                 neighbours: int = _INIT_NEIGHBOURS):
+                 neighbours: int = _INIT_NEIGHBOURS, blossoms: bool = False):
         self.D = D
+        self.use_blossoms = blossoms
         m = self.m = len(D)
         self.in_model = np.zeros((m, m), dtype=bool)
         self.ei = np.empty(0, dtype=np.intp)
         self.ej = np.empty(0, dtype=np.intp)
-        self.cuts: list[np.ndarray] = []  # boolean masks, the smaller side of each cut
+        # row k: sum over the sets S of rows[k] of x(E(S)) <= rhs[k]; subtour cuts have one
+        # set (the smaller side), blossoms a handle and their teeth
+        self.cuts: list[np.ndarray] = []  # the subtour cuts' sets (boolean masks)
+        self.rows: list[list[np.ndarray]] = []
+        self.rhs: list[float] = []
         self._cut_keys: set[bytes] = set()
         self.h = new_highs()
         self.h.setOptionValue("random_seed", 0)
@@ -191,15 +196,20 @@ class _SubtourLP:
         self.in_model[a, b] = True
         starts, idx, vals = [], [], []
         nnz = 0
-        member = np.array(self.cuts).T if self.cuts else None  # (m, K)
+        sets, row_of = self._sets()
+        member = sets.T if len(sets) else None  # (m, number of sets)
         for u, v in zip(a.tolist(), b.tolist(), strict=True):
             starts.append(nnz)
             rows = [u, v]
+            coef = [1.0, 1.0]
             if member is not None:
                 inside = np.flatnonzero(member[u] & member[v])
-                rows.extend((self.m + inside).tolist())
+                if len(inside):
+                    r, c = np.unique(row_of[inside], return_counts=True)
+                    rows.extend((self.m + r).tolist())
+                    coef.extend(c.astype(float).tolist())
             idx.extend(rows)
-            vals.extend([1.0] * len(rows))
+            vals.extend(coef)
             nnz += len(rows)
         n = len(a)
         self.h.addCols(n, self.D[a, b], np.zeros(n), np.ones(n), nnz,
@@ -220,11 +230,72 @@ class _SubtourLP:
         if key in self._cut_keys:
             return False
         self._cut_keys.add(key)
-        cols = np.flatnonzero(side[self.ei] & side[self.ej]).astype(np.int32)
-        k = float(side.sum() - 1)
-        self.h.addRow(-highspy.kHighsInf, k, len(cols), cols, np.ones(len(cols)))
         self.cuts.append(side)
+        self._add_row([side], float(side.sum() - 1))
         return True
+
+    def _sets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every set of every row as a (number of sets, m) boolean matrix, and its row."""
+        if not self.rows:
+            return np.zeros((0, self.m), dtype=bool), np.zeros(0, dtype=np.intp)
+        sets = np.array([S for row in self.rows for S in row])
+        row_of = np.repeat(np.arange(len(self.rows)), [len(row) for row in self.rows])
+        return sets, row_of
+
+    def _add_row(self, row: list[np.ndarray], rhs: float) -> None:
+        coef = np.zeros(len(self.ei))
+        for S in row:
+            coef += S[self.ei] & S[self.ej]
+        cols = np.flatnonzero(coef).astype(np.int32)
+        self.h.addRow(-highspy.kHighsInf, rhs, len(cols), cols, coef[cols])
+        self.rows.append(row)
+        self.rhs.append(rhs)
+
+    def blossoms(self) -> int:
+        """Add violated blossom inequalities found by the fast heuristic; return how many.
+
+        Handles are the connected components of the fractional edges
+        (``0 < x_e < 1``); the teeth of a handle ``H`` are the edges with
+        ``x_e = 1`` and one end in ``H``.  With an odd number ``k >= 3`` of
+        pairwise disjoint teeth, ``x(E(H)) + sum_teeth x_e <= |H| + (k - 1) / 2``
+        holds for every tour (a comb whose teeth have two locations; Padberg and
+        Hong 1980) and is added when violated.
+        """
+        m, x, ei, ej = self.m, self.x, self.ei, self.ej
+        frac = (x > _CUT_TOL) & (x < 1 - _CUT_TOL)
+        if not frac.any():
+            return 0
+        g = csr_matrix((np.ones(int(frac.sum())), (ei[frac], ej[frac])), shape=(m, m))
+        ncomp, labels = connected_components(g, directed=False)
+        touched = np.zeros(m, dtype=bool)
+        touched[ei[frac]] = touched[ej[frac]] = True
+        one = x >= 1 - _CUT_TOL
+        added = 0
+        for c in np.unique(labels[touched]):
+            H = labels == c
+            if H.sum() < 3:
+                continue
+            t = np.flatnonzero(one & (H[ei] != H[ej]))
+            k = len(t)
+            ends = np.concatenate([ei[t], ej[t]])
+            if k < 3 or k % 2 == 0 or len(np.unique(ends)) != 2 * k:
+                continue
+            lhs = float(x[H[ei] & H[ej]].sum() + x[t].sum())
+            rhs = float(H.sum() + (k - 1) // 2)
+            if lhs <= rhs + _CUT_TOL:
+                continue
+            key = b"B" + np.packbits(H).tobytes()
+            if key in self._cut_keys:
+                continue
+            self._cut_keys.add(key)
+            teeth = []
+            for e in t.tolist():
+                T = np.zeros(m, dtype=bool)
+                T[ei[e]] = T[ej[e]] = True
+                teeth.append(T)
+            self._add_row([H, *teeth], rhs)
+            added += 1
+        return added
 
     # -- solving
 
@@ -253,20 +324,26 @@ class _SubtourLP:
         u = self.y[:m]
         w = np.minimum(self.y[m:], 0.0)  # duals of the cuts present at the last solve
         R = self.D - u[:, None] - u[None, :]
-        active = np.flatnonzero(w < 0)
-        cut_term = 0.0
+        cut_term = float((np.asarray(self.rhs[:len(w)]) * w).sum()) if len(w) else 0.0
+        sets, row_of = self._sets()
+        solved = row_of < len(w)  # rows added after the last solve have no dual yet
+        sets, row_of = sets[solved], row_of[solved]
+        ws = w[row_of]
+        active = np.flatnonzero(ws < 0)
         if len(active):
-            M = np.array([self.cuts[k] for k in active], dtype=float)  # (K, m)
-            wa = w[active]
-            R = R - M.T @ (wa[:, None] * M)
-            cut_term = float(((M.sum(axis=1) - 1) * wa).sum())
+            M = sets[active].astype(float)  # (sets of rows with a dual, m)
+            R = R - M.T @ (ws[active, None] * M)
         iu = np.triu_indices(m, 1)
         neg = np.minimum(R[iu], 0.0).sum()
         bound = 2.0 * u.sum() + cut_term + float(neg)
         return R, bound
 
-    def separate(self, deadline: Deadline | None = None) -> int:
-        """Add violated subtour cuts for the current LP solution; return how many."""
+    def separate(self, deadline: Deadline | None = None, *, min_cut: bool = True) -> int:
+        """Add violated subtour cuts for the current LP solution; return how many.
+
+        The components of the support graph first; when it is connected and
+        ``min_cut``, the minimum cuts of Gusfield's tree.
+        """
         m, x = self.m, self.x
         ncomp, labels = _components(m, self.ei, self.ej, x)
         added = 0
@@ -274,6 +351,8 @@ class _SubtourLP:
             for c in range(ncomp):
                 added += self.add_cut(labels == c)
             return added
+        if not min_cut:
+            return 0
         for side in _min_cuts(m, self.ei, self.ej, x, deadline):
             cross = side[self.ei] != side[self.ej]
             if x[cross].sum() < 2.0 - _CUT_TOL:
@@ -296,6 +375,9 @@ class _SubtourLP:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
+            # the cheap separators first: Gusfield's m - 1 max-flows only when they find nothing
+            if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
+                continue
             if self.separate(deadline):
                 continue
             if deadline.expired():
@@ -419,7 +501,7 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
 def _heuristic(D: np.ndarray, seed, initial, time_limit: Deadline | None) -> np.ndarray:
     start = "greedy" if initial is None else initial
     m = len(D)
-    return improve(D, start, kicks=min(20 * m, 50000), seed=seed, time_limit=time_limit)
+    return improve(D, start, kicks=min(500 * m, 500000), seed=seed, time_limit=time_limit)
 
 
 def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
@@ -502,7 +584,7 @@ class _Subtours:
     in every callback; when it has passed the search is interrupted.
     """
 
-    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 8):
+    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32):
         from pyscipopt import SCIP_RESULT as R
         from pyscipopt import Conshdlr, quicksum
 
@@ -604,11 +686,14 @@ class _Subtours:
         self.handler = Handler()
 
 
-def _branch_and_cut(D, ei, ej, cuts, upper_order, upper, bound, *, integral, deadline, log):
+def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integral, deadline,
+                    log):
     """The TSP on the edges ``(ei, ej)`` by branch and cut on SCIP.
 
-    ``cuts`` (boolean masks) start in the model; ``upper_order`` is the
-    incumbent.  Returns ``(order, cost, bound, proven)``: the bound covers
+    ``rows`` (pairs of a list of sets and a right-hand side: ``sum_S x(E(S)) <=
+    rhs``) start in the model, ``cuts`` (the subtour sets among them) are not
+    separated again; ``upper_order`` is the incumbent.  Returns ``(order, cost, bound,
+    proven)``: the bound covers
     every tour on these edges.
     """
     from pyscipopt import Model, quicksum
@@ -633,11 +718,13 @@ def _branch_and_cut(D, ei, ej, cuts, upper_order, upper, bound, *, integral, dea
         inc[b].append(k)
     for v in range(m):
         model.addCons(quicksum(xs[k] for k in inc[v]) == 2, name=f"deg{v}")
-    known = set()
-    for side in cuts:
-        known.add(_sides_key(side))
-        cols = np.flatnonzero(side[ei] & side[ej])
-        model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1))
+    known = {_sides_key(side) for side in cuts}
+    for sets, rhs in rows:
+        coef = np.zeros(len(ei))
+        for S in sets:
+            coef += S[ei] & S[ej]
+        cols = np.flatnonzero(coef)
+        model.addCons(quicksum(float(coef[k]) * xs[k] for k in cols.tolist()) <= rhs)
     sub = _Subtours(m, ei, ej, xs, deadline, known)
     model.includeConshdlr(sub.handler, "subtour", "subtour elimination", sepapriority=1000,
                           enfopriority=-1, chckpriority=-1, sepafreq=1, propfreq=-1,
@@ -682,18 +769,20 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     """
     m = len(D)
     iu = np.triu_indices(m, 1)
-    tol = 1e-9 * max(1.0, upper)
-    # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
-    keep = lp.R_bound + lp.R[iu] <= upper + tol
-    tour_edges = np.zeros((m, m), dtype=bool)
-    a, b = upper_order[:-1], upper_order[1:]
-    tour_edges[np.minimum(a, b), np.maximum(a, b)] = True
-    keep |= tour_edges[iu]
+    rows = list(zip(lp.rows, lp.rhs, strict=True))
+
+    def kept(order, upper):
+        # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
+        keep = lp.R_bound + lp.R[iu] <= upper + 1e-9 * max(1.0, upper)
+        tour_edges = np.zeros((m, m), dtype=bool)
+        a, b = order[:-1], order[1:]
+        tour_edges[np.minimum(a, b), np.maximum(a, b)] = True
+        return keep | tour_edges[iu], tour_edges
+
+    keep, _ = kept(upper_order, upper)
     ei, ej = iu[0][keep], iu[1][keep]
     log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
-    # the cuts binding at the LP optimum start in the model; the others are found again
-    # lazily if they are ever violated
-    return _branch_and_cut(D, ei, ej, lp.cuts, upper_order, upper, lp.bound,
+    return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
                            integral=integral, deadline=deadline, log=log)
 
 
@@ -778,9 +867,10 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
             status = Status.FEASIBLE
         return make_result(D, order, "exact", status=status, bound=bound)
 
-    lp = _SubtourLP(D, order)
+    lp = _SubtourLP(D, order, blossoms=True)
     converged = lp.run(deadline)
-    log(f"subtour LP: bound {lp.bound:.6g}, {len(lp.cuts)} cuts, {len(lp.ei)} columns, "
+    log(f"subtour LP: bound {lp.bound:.6g}, {len(lp.cuts)} subtour cuts, "
+        f"{len(lp.rows) - len(lp.cuts)} blossoms, {len(lp.ei)} columns, "
         f"converged={converged}")
     if not converged:
         return result(order, upper, lp.bound, False)

@@ -164,3 +164,113 @@ def test_bound_le_exact_le_heuristic(m, seed):
         assert tsp.lower_bound(pts, method) <= res.cost * (1 + 1e-7) + 1e-9
     for method in ("christofides", "local-search", "2-opt"):
         assert tour(pts, method).cost >= res.cost * (1 - 1e-9) - 1e-9
+
+
+def held_karp_dp(D: np.ndarray) -> float:
+    """The Held-Karp dynamic program over subsets (exact, O(2^m m^2))."""
+    m = len(D)
+    n = m - 1  # subsets of 1..m-1, bit i for location i + 1
+    C = np.full((1 << n, n), np.inf)
+    for i in range(n):
+        C[1 << i, i] = D[0, i + 1]
+    for S in range(1, 1 << n):
+        for j in range(n):
+            if not S >> j & 1 or not np.isfinite(C[S, j]):
+                continue
+            rest = np.array([k for k in range(n) if not S >> k & 1], dtype=int)
+            if len(rest):
+                T = S | (1 << rest)
+                C[T, rest] = np.minimum(C[T, rest], C[S, j] + D[j + 1, rest + 1])
+    return float(min(C[(1 << n) - 1, j] + D[j + 1, 0] for j in range(n)))
+
+
+def all_edges_bac(D: np.ndarray, deadline=None):
+    """Branch and cut alone: every edge, no starting cut, the identity tour as incumbent."""
+    from tourplan.deadline import Deadline
+
+    m = len(D)
+    ei, ej = np.triu_indices(m, 1)
+    order = np.arange(m + 1) % m
+    return tsp._branch_and_cut(D, ei, ej, [], [], order, tour_length(D, order), -np.inf,
+                               integral=False, deadline=Deadline.of(deadline),
+                               log=lambda _: None)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(5, 11), st.integers(0, 2**32 - 1), st.booleans())
+def test_branch_and_cut_matches_held_karp_dp(m, seed, clustered):
+    # the lazy subtour cuts alone (no LP cuts to start from) must reach the DP's optimum
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, 100, size=(m, 2))
+    if clustered:  # several separate clusters: the first LP solutions are many subtours
+        pts = pts / 10 + rng.integers(0, 3, size=(m, 1)) * 50
+    D, _ = distances(pts, "euclidean")
+    best = held_karp_dp(D)
+    order, cost, bound, proven = all_edges_bac(D)
+    assert proven
+    check_tour(order, m)
+    assert cost == pytest.approx(best, rel=1e-9)
+    assert tour_length(D, order) == pytest.approx(best, rel=1e-9)
+    assert bound <= best * (1 + 1e-9)
+    res = tsp.solve(pts)
+    assert res.status is Status.OPTIMAL and res.cost == pytest.approx(best, rel=1e-9)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(6, 11), st.integers(0, 2**32 - 1))
+def test_blossom_lp_bound_is_valid(m, seed):
+    # the LP with blossoms is a relaxation: never above the optimum, never below Held-Karp
+    rng = np.random.default_rng(seed)
+    D, _ = distances(rng.uniform(0, 100, size=(m, 2)), "euclidean")
+    best = held_karp_dp(D)
+    order = np.arange(m + 1) % m
+    plain = tsp._SubtourLP(D, order)
+    assert plain.run()
+    strong = tsp._SubtourLP(D, order, blossoms=True)
+    assert strong.run()
+    assert plain.bound - 1e-7 <= strong.bound <= best * (1 + 1e-9)
+
+
+def test_blossoms_raise_the_bound_on_a_known_instance():
+    # eil51: the subtour bound is 422.5 (test_exact_on_matrix_and_registry); blossoms lift it
+    points, _, _ = read_tsplib(DATA / "eil51.tsp")
+    D, _ = distances(points, "tsplib")
+    order = np.arange(len(D) + 1) % len(D)
+    lp = tsp._SubtourLP(D, order, blossoms=True)
+    assert lp.run()
+    assert len(lp.rows) > len(lp.cuts)  # some blossom was added
+    assert 422.5 + 1e-6 < lp.bound <= 426
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 10, 40])
+def test_branch_and_cut_time_limit_keeps_incumbent_and_bound(k):
+    # a deadline that expires after k checks, inside the search: the best tour so far and a
+    # bound no higher than the optimum, never an exception
+    from tourplan.deadline import Deadline
+
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0, 100, size=(11, 2))
+    D, _ = distances(pts, "euclidean")
+    best = held_karp_dp(D)
+    order, cost, bound, proven = all_edges_bac(D, Deadline.after_checks(k))
+    check_tour(order, len(D))
+    assert tour_length(D, order) == pytest.approx(cost)
+    assert cost >= best * (1 - 1e-9)
+    assert bound <= best * (1 + 1e-9)
+    if not proven:
+        assert cost <= tour_length(D, np.arange(len(D) + 1) % len(D)) + 1e-9
+
+
+@pytest.mark.parametrize("k", [2, 5, 20, 60, 200])
+def test_solve_after_checks_returns_incumbent_and_valid_bound(k):
+    from tourplan.deadline import Deadline
+
+    points, _, _ = read_tsplib(DATA / "kroA100.tsp")
+    res = tsp.solve(points, metric="tsplib", time_limit=Deadline.after_checks(k))
+    check_tour(res.order, len(points))
+    D, _ = distances(points, "tsplib")
+    assert tour_length(D, res.order) == res.cost >= OPTIMA["kroA100"]
+    assert res.bound is None or res.bound <= OPTIMA["kroA100"]
+    assert res.status in (Status.TIME_LIMIT, Status.OPTIMAL)
+    if res.status is Status.OPTIMAL:
+        assert res.cost == OPTIMA["kroA100"]
