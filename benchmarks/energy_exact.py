@@ -68,7 +68,7 @@ def replay(inst, locs, route, length, model):
     return tp.simulate_route(inst, locs, None, route, length, model)
 
 
-def small(sizes, seeds, time_limit):
+def small(sizes, seeds, time_limit, first=0):
     print(f"## Small instances: 10 x 10 square, B = {BUDGET:g}, time limit {time_limit:g} s\n")
     print("| model | m | k | proven | optimal | infeasible | mean s | worst s | "
           "x TSP time | charges | paper above opt | paper battery-ok | chr+dp above opt |")
@@ -76,7 +76,7 @@ def small(sizes, seeds, time_limit):
     for m in sizes:
         k = 5 if m == 10 else 10
         rows = {model: [] for model in (LEG, BATTERY)}
-        for seed in range(seeds):
+        for seed in range(first, first + seeds):
             inst, locs = instance(m, k, seed)
             points = np.vstack([inst.start, locs])
             t0 = time.perf_counter()
@@ -134,13 +134,13 @@ def small(sizes, seeds, time_limit):
     print()
 
 
-def paper_scale(seeds, time_limit):
+def paper_scale(seeds, time_limit, first=0):
     print(f"## Leg model on the paper's instances (n = 200, B = 10 %, C = 7 %), "
-          f"time limit {time_limit:g} s\n")
+          f"time limit {time_limit:g} s, seeds {first}..{first + seeds - 1}\n")
     print("| seed | locations | status | time s | optimum | bound | paper (Christofides + legs) | "
           "paper above opt | exact Euclidean TSP s |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for seed in range(seeds):
+    for seed in range(first, first + seeds):
         inst = tp.Instance.paper(200, 10, 7, seed)
         cover = tp.cover(inst.pois, inst.radius, method="fastcover+")
         locs = cover.centres
@@ -176,15 +176,19 @@ def main(argv=None):
     ap.add_argument("--sizes", default=None, help="comma-separated location counts ('' for none)")
     ap.add_argument("--time-limit", type=float, default=120.0)
     ap.add_argument("--paper-seeds", type=int, default=None)
+    ap.add_argument("--first-seed", type=int, default=None,
+                    help="first seed (default: fresh from the clock, printed)")
     args = ap.parse_args(argv)
+    first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
+    print(f"seeds from {first} (--first-seed {first} repeats this run)\n")
     seeds = args.seeds or (3 if args.quick else 10)
     sizes = [int(s) for s in args.sizes.split(",") if s] if args.sizes is not None else (
         [10, 15] if args.quick else [10, 15, 20, 25])
     paper_seeds = args.paper_seeds if args.paper_seeds is not None else (2 if args.quick else 10)
     if sizes:
-        small(sizes, seeds, args.time_limit)
+        small(sizes, seeds, args.time_limit, first)
     if paper_seeds:
-        paper_scale(paper_seeds, 60.0)
+        paper_scale(paper_seeds, 60.0, first)
 
 
 if __name__ == "__main__":

@@ -116,7 +116,8 @@ def _components(m: int, ei, ej, x) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
-def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None) -> list[np.ndarray]:
+def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
+              shrink: bool = True) -> list[np.ndarray]:
     """Source sides of the m - 1 minimum cuts of Gusfield's flow-equivalent tree.
 
     Capacities are ``x`` scaled to integers (scipy's max-flow needs them); the
@@ -125,6 +126,16 @@ def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None) -> list[np.nd
     found whenever one exists (up to the scaling).  Past ``deadline`` the cuts
     found so far are returned.
     """
+    # contract the edges at 1 first (Padberg and Rinaldi's safe shrinking: with degrees 2,
+    # a cut of value < 2 between the ends of such an edge stays below 2 when one end
+    # moves to the other side), then the tree on the shrunken graph
+    one = (x >= 1 - _SUPPORT_TOL) & shrink
+    shrunk, label = connected_components(
+        csr_matrix((np.ones(int(one.sum())), (ei[one], ej[one])), shape=(m, m)), directed=False)
+    if shrunk < m:
+        keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
+        return [side[label] for side in _min_cuts(shrunk, label[ei[keep]], label[ej[keep]],
+                                                   x[keep], deadline, shrink=False)]
     keep = x > _SUPPORT_TOL
     a, b = ei[keep], ej[keep]
     cap = np.maximum(np.rint(x[keep] * _FLOW_SCALE), 1).astype(np.int32)
@@ -707,6 +718,10 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
     model.setParam("randomization/randomseedshift", 0)
     model.setParam("presolving/maxrounds", 0)  # nothing to presolve; probing 42k binaries is slow
+    # the dense general-purpose cuts slow every LP down on TSPs; zero-half cuts (which
+    # include the combs' blossoms) and the subtour cuts do the work
+    for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
+        model.setParam(f"separating/{sepa}/freq", -1)
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
