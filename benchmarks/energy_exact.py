@@ -22,7 +22,8 @@ Part 2: the leg model on the paper's n = 200 instances (FastCover+ cover,
 about 180 locations), and how far above it the paper pipeline is
 (``cost / optimum - 1``; "gap" is kept for ``|cost - bound| / |cost|``).
 
-Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]``
+Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]
+[--side 20 --budget 14] [--first-seed S]`` (seeds are fresh from the clock unless given)
 """
 
 from __future__ import annotations
@@ -178,7 +179,12 @@ def main(argv=None):
     ap.add_argument("--paper-seeds", type=int, default=None)
     ap.add_argument("--first-seed", type=int, default=None,
                     help="first seed (default: fresh from the clock, printed)")
+    ap.add_argument("--side", type=float, default=SIDE, help="square side of the small instances")
+    ap.add_argument("--budget", type=float, default=None,
+                    help="B of the small instances (default: half the side)")
     args = ap.parse_args(argv)
+    global SIDE, BUDGET
+    SIDE, BUDGET = args.side, args.budget if args.budget is not None else 0.5 * args.side
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
     print(f"seeds from {first} (--first-seed {first} repeats this run)\n")
     seeds = args.seeds or (3 if args.quick else 10)

@@ -711,8 +711,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
 
     m = len(D)
     model = Model("tsp")
-    if not __import__("os").environ.get("TP_SCIP_OUT"):
-        model.hideOutput()
+    model.hideOutput()
     model.setParam("misc/allowstrongdualreds", False)
     model.setParam("limits/gap", 0.0)
     model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
