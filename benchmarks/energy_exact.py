@@ -171,6 +171,7 @@ def paper_scale(seeds, time_limit, first=0):
 
 
 def main(argv=None):
+    global SIDE, BUDGET
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="3 seeds, sizes 10 and 15, 2 paper seeds")
     ap.add_argument("--seeds", type=int, default=None)
@@ -183,7 +184,6 @@ def main(argv=None):
     ap.add_argument("--budget", type=float, default=None,
                     help="B of the small instances (default: half the side)")
     args = ap.parse_args(argv)
-    global SIDE, BUDGET
     SIDE, BUDGET = args.side, args.budget if args.budget is not None else 0.5 * args.side
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
     print(f"seeds from {first} (--first-seed {first} repeats this run)\n")
