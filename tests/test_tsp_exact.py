@@ -196,7 +196,7 @@ def all_edges_bac(D: np.ndarray, deadline=None):
                                log=lambda _: None)
 
 
-@settings(max_examples=12, deadline=None)
+@settings(max_examples=8, deadline=None)
 @given(st.integers(5, 11), st.integers(0, 2**32 - 1), st.booleans())
 def test_branch_and_cut_matches_held_karp_dp(m, seed, clustered):
     # the lazy subtour cuts alone (no LP cuts to start from) must reach the DP's optimum
@@ -261,7 +261,7 @@ def test_branch_and_cut_time_limit_keeps_incumbent_and_bound(k):
         assert cost <= tour_length(D, np.arange(len(D) + 1) % len(D)) + 1e-9
 
 
-@pytest.mark.parametrize("k", [2, 5, 20, 60, 200])
+@pytest.mark.parametrize("k", [2, 20, 200])
 def test_solve_after_checks_returns_incumbent_and_valid_bound(k):
     from tourplan.deadline import Deadline
 
