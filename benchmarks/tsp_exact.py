@@ -13,7 +13,8 @@ published optima (OPTIMA.json): the cost must equal the optimum and the
 status be OPTIMAL.
 
 Each solve runs in a subprocess (``PYTHONPATH`` = the code tree), so
-``--old-tree DIR`` (e.g. /work/main, the code before branch and cut) runs
+``--old-tree DIR`` (e.g. a checkout of the code before branch and cut,
+``git archive 9e57c9c | tar -x -C /tmp/old``) runs
 the same instances on that tree and prints the time ratio old / new.
 
 Usage::
@@ -59,7 +60,9 @@ print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cost": float(r.
 def run(tree: Path, job: dict) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run([sys.executable, "-c", CHILD, json.dumps(job)], capture_output=True,
-                         text=True, env=env, cwd=str(tree), check=True)
+                         text=True, env=env, cwd=str(tree))
+    if out.returncode:
+        raise RuntimeError(f"the solve on {tree} failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
