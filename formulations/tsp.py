@@ -1,25 +1,29 @@
 """The exact symmetric TSP and its Held-Karp lower bounds.
 
-:func:`solve` proves optimal tours with a MILP on HiGHS:
+:func:`solve` proves optimal tours by branch and cut:
 
-1. An upper bound from tourplan's ``"local-search"`` tour.
-2. The subtour-elimination LP (the Held-Karp bound): degree constraints
-   ``x(delta(v)) = 2``, ``0 <= x_e <= 1`` and subtour constraints
-   ``x(E(S)) <= |S| - 1`` separated as they are violated, by connected
-   components of the support graph and, when it is connected, by the
-   ``m - 1`` minimum cuts of Gusfield's flow-equivalent tree (scipy max-flow).
-   The LP starts on the 8-nearest-neighbour edges plus the tour's edges and
-   prices the rest from the duals, so its value is the bound over all edges.
+1. An upper bound from tourplan's local search (greedy start, iterated kicks).
+2. The root LP on HiGHS (the Held-Karp bound, strengthened): degree
+   constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
+   ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
+   components of the support graph, the fast blossom heuristic (Padberg and
+   Hong), and only when both find nothing the ``m - 1`` minimum cuts of
+   Gusfield's flow-equivalent tree (scipy max-flow) on the support graph with
+   its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
+   starts on the 8-nearest-neighbour edges plus the tour's edges and prices
+   the rest from the duals, so its value is a bound over all edges.
 3. Reduced-cost fixing: an edge whose LP reduced cost lifts the bound above
    the upper bound is in no better tour and is dropped.
-4. The binary program over the remaining edges with every cut found so far,
-   started from the heuristic tour; subtours of its solutions are cut off and
-   the MIP is solved again until its optimum is a single cycle.
+4. One SCIP search (pyscipopt) over the remaining edges with every root-LP
+   row, the heuristic tour as incumbent, and a constraint handler that adds
+   subtour cuts lazily: for integral solutions (components) and for
+   fractional LP solutions (components, shrunken min cuts at the root and at
+   every 32nd node), at the root and in the tree, never restarting.
 
 Every bound reported is a proven one: the LP bound is computed from dual
-values by weak duality (valid even before the LP has converged), the MIP
-bound is HiGHS's dual bound, and with integral distances (TSPLIB) bounds are
-rounded up.  A time limit returns the best tour and bound with status
+values by weak duality (valid even before the LP has converged), the
+branch-and-cut bound is SCIP's dual bound, and with integral distances
+(TSPLIB) bounds are rounded up.  A time limit returns the best tour and bound with status
 TIME_LIMIT; OPTIMAL is reported only when ``bound == cost`` up to tolerance.
 
 :func:`lower_bound` computes the subtour LP (``"held-karp"``) or the
@@ -40,6 +44,8 @@ M. Padberg, G. Rinaldi, "A branch-and-cut algorithm for the resolution of
 large-scale symmetric traveling salesman problems", SIAM Rev. 33(1), 1991.
 D. Gusfield, "Very simple methods for all pairs network flow analysis",
 SIAM J. Comput. 19(1), 1990.
+M. W. Padberg, S. Hong, "On the symmetric travelling salesman problem: a
+computational study", Math. Program. Study 12, 1980.
 D. L. Applegate, R. E. Bixby, V. Chvatal, W. J. Cook, The Traveling Salesman
 Problem: A Computational Study, Princeton University Press, 2006.
 """
@@ -815,7 +821,7 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
         distance matrix.
     time_limit
         Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller
-        (checked in every cut round and MIP round).  When hit, the best tour and
+        (checked in every cut round and every SCIP callback).  When hit, the best tour and
         the best bound proven so far are returned with status TIME_LIMIT (never
         an exception).  A string, NaN or a value ``<= 0`` is a ValueError.
     metric
@@ -827,7 +833,7 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
     initial
         Optional start tour (an order of ``0..m-1``) for that local search.
     verbose
-        Print the phases (LP rounds, edges kept, MIP rounds).
+        Print the phases (LP, edges kept, branch and cut).
 
     Returns
     -------
@@ -838,9 +844,10 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
     Notes
     -----
     Held-Karp bounds are typically within 1-2 % of the optimum on Euclidean
-    instances, so after reduced-cost fixing few edges remain and instances of
-    a hundred or two locations are usually proven in seconds; the MIP grows
-    quickly beyond that.
+    instances (blossoms close part of that), so after reduced-cost fixing few
+    edges remain and instances of a hundred or two locations are usually
+    proven in seconds; at 600 locations the search often needs more than
+    300 s.
     """
     if options:
         raise TypeError(f"unexpected option(s) {', '.join(sorted(options))}")
