@@ -1,25 +1,29 @@
 """The exact symmetric TSP and its Held-Karp lower bounds.
 
-:func:`solve` proves optimal tours with a MILP on HiGHS:
+:func:`solve` proves optimal tours by branch and cut:
 
-1. An upper bound from tourplan's ``"local-search"`` tour.
-2. The subtour-elimination LP (the Held-Karp bound): degree constraints
-   ``x(delta(v)) = 2``, ``0 <= x_e <= 1`` and subtour constraints
-   ``x(E(S)) <= |S| - 1`` separated as they are violated, by connected
-   components of the support graph and, when it is connected, by the
-   ``m - 1`` minimum cuts of Gusfield's flow-equivalent tree (scipy max-flow).
-   The LP starts on the 8-nearest-neighbour edges plus the tour's edges and
-   prices the rest from the duals, so its value is the bound over all edges.
+1. An upper bound from tourplan's local search (greedy start, iterated kicks).
+2. The root LP on HiGHS (the Held-Karp bound, strengthened): degree
+   constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
+   ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
+   components of the support graph, the fast blossom heuristic (Padberg and
+   Hong), and only when both find nothing the ``m - 1`` minimum cuts of
+   Gusfield's flow-equivalent tree (scipy max-flow) on the support graph with
+   its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
+   starts on the 8-nearest-neighbour edges plus the tour's edges and prices
+   the rest from the duals, so its value is a bound over all edges.
 3. Reduced-cost fixing: an edge whose LP reduced cost lifts the bound above
    the upper bound is in no better tour and is dropped.
-4. The binary program over the remaining edges with every cut found so far,
-   started from the heuristic tour; subtours of its solutions are cut off and
-   the MIP is solved again until its optimum is a single cycle.
+4. One SCIP search (pyscipopt) over the remaining edges with every root-LP
+   row, the heuristic tour as incumbent, and a constraint handler that adds
+   subtour cuts lazily: for integral solutions (components) and for
+   fractional LP solutions (components, shrunken min cuts at the root and at
+   every 32nd node), at the root and in the tree, never restarting.
 
 Every bound reported is a proven one: the LP bound is computed from dual
-values by weak duality (valid even before the LP has converged), the MIP
-bound is HiGHS's dual bound, and with integral distances (TSPLIB) bounds are
-rounded up.  A time limit returns the best tour and bound with status
+values by weak duality (valid even before the LP has converged), the
+branch-and-cut bound is SCIP's dual bound, and with integral distances
+(TSPLIB) bounds are rounded up.  A time limit returns the best tour and bound with status
 TIME_LIMIT; OPTIMAL is reported only when ``bound == cost`` up to tolerance.
 
 :func:`lower_bound` computes the subtour LP (``"held-karp"``) or the
@@ -40,6 +44,8 @@ M. Padberg, G. Rinaldi, "A branch-and-cut algorithm for the resolution of
 large-scale symmetric traveling salesman problems", SIAM Rev. 33(1), 1991.
 D. Gusfield, "Very simple methods for all pairs network flow analysis",
 SIAM J. Comput. 19(1), 1990.
+M. W. Padberg, S. Hong, "On the symmetric travelling salesman problem: a
+computational study", Math. Program. Study 12, 1980.
 D. L. Applegate, R. E. Bixby, V. Chvatal, W. J. Cook, The Traveling Salesman
 Problem: A Computational Study, Princeton University Press, 2006.
 """
@@ -47,6 +53,7 @@ Problem: A Computational Study, Princeton University Press, 2006.
 from __future__ import annotations
 
 import math
+import time
 
 import highspy
 import numba
@@ -60,7 +67,7 @@ from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists
 
-from ._highs import new_highs, run_highs
+from ._highs import new_highs
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -115,7 +122,8 @@ def _components(m: int, ei, ej, x) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
-def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None) -> list[np.ndarray]:
+def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
+              shrink: bool = True) -> list[np.ndarray]:
     """Source sides of the m - 1 minimum cuts of Gusfield's flow-equivalent tree.
 
     Capacities are ``x`` scaled to integers (scipy's max-flow needs them); the
@@ -124,6 +132,16 @@ def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None) -> list[np.nd
     found whenever one exists (up to the scaling).  Past ``deadline`` the cuts
     found so far are returned.
     """
+    # contract the edges at 1 first (Padberg and Rinaldi's safe shrinking: with degrees 2,
+    # a cut of value < 2 between the ends of such an edge stays below 2 when one end
+    # moves to the other side), then the tree on the shrunken graph
+    one = (x >= 1 - _SUPPORT_TOL) & shrink
+    shrunk, label = connected_components(
+        csr_matrix((np.ones(int(one.sum())), (ei[one], ej[one])), shape=(m, m)), directed=False)
+    if shrunk < m:
+        keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
+        return [side[label] for side in _min_cuts(shrunk, label[ei[keep]], label[ej[keep]],
+                                                   x[keep], deadline, shrink=False)]
     keep = x > _SUPPORT_TOL
     a, b = ei[keep], ej[keep]
     cap = np.maximum(np.rint(x[keep] * _FLOW_SCALE), 1).astype(np.int32)
@@ -153,13 +171,18 @@ class _SubtourLP:
     """The subtour-elimination LP on HiGHS, with column generation over all edges."""
 
     def __init__(self, D: np.ndarray, tour_order: np.ndarray, *,
-                 neighbours: int = _INIT_NEIGHBOURS):
+                 neighbours: int = _INIT_NEIGHBOURS, blossoms: bool = False):
         self.D = D
+        self.use_blossoms = blossoms
         m = self.m = len(D)
         self.in_model = np.zeros((m, m), dtype=bool)
         self.ei = np.empty(0, dtype=np.intp)
         self.ej = np.empty(0, dtype=np.intp)
-        self.cuts: list[np.ndarray] = []  # boolean masks, the smaller side of each cut
+        # row k: sum over the sets S of rows[k] of x(E(S)) <= rhs[k]; subtour cuts have one
+        # set (the smaller side), blossoms a handle and their teeth
+        self.cuts: list[np.ndarray] = []  # the subtour cuts' sets (boolean masks)
+        self.rows: list[list[np.ndarray]] = []
+        self.rhs: list[float] = []
         self._cut_keys: set[bytes] = set()
         self.h = new_highs()
         self.h.setOptionValue("random_seed", 0)
@@ -190,15 +213,20 @@ class _SubtourLP:
         self.in_model[a, b] = True
         starts, idx, vals = [], [], []
         nnz = 0
-        member = np.array(self.cuts).T if self.cuts else None  # (m, K)
+        sets, row_of = self._sets()
+        member = sets.T if len(sets) else None  # (m, number of sets)
         for u, v in zip(a.tolist(), b.tolist(), strict=True):
             starts.append(nnz)
             rows = [u, v]
+            coef = [1.0, 1.0]
             if member is not None:
                 inside = np.flatnonzero(member[u] & member[v])
-                rows.extend((self.m + inside).tolist())
+                if len(inside):
+                    r, c = np.unique(row_of[inside], return_counts=True)
+                    rows.extend((self.m + r).tolist())
+                    coef.extend(c.astype(float).tolist())
             idx.extend(rows)
-            vals.extend([1.0] * len(rows))
+            vals.extend(coef)
             nnz += len(rows)
         n = len(a)
         self.h.addCols(n, self.D[a, b], np.zeros(n), np.ones(n), nnz,
@@ -219,11 +247,72 @@ class _SubtourLP:
         if key in self._cut_keys:
             return False
         self._cut_keys.add(key)
-        cols = np.flatnonzero(side[self.ei] & side[self.ej]).astype(np.int32)
-        k = float(side.sum() - 1)
-        self.h.addRow(-highspy.kHighsInf, k, len(cols), cols, np.ones(len(cols)))
         self.cuts.append(side)
+        self._add_row([side], float(side.sum() - 1))
         return True
+
+    def _sets(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every set of every row as a (number of sets, m) boolean matrix, and its row."""
+        if not self.rows:
+            return np.zeros((0, self.m), dtype=bool), np.zeros(0, dtype=np.intp)
+        sets = np.array([S for row in self.rows for S in row])
+        row_of = np.repeat(np.arange(len(self.rows)), [len(row) for row in self.rows])
+        return sets, row_of
+
+    def _add_row(self, row: list[np.ndarray], rhs: float) -> None:
+        coef = np.zeros(len(self.ei))
+        for S in row:
+            coef += S[self.ei] & S[self.ej]
+        cols = np.flatnonzero(coef).astype(np.int32)
+        self.h.addRow(-highspy.kHighsInf, rhs, len(cols), cols, coef[cols])
+        self.rows.append(row)
+        self.rhs.append(rhs)
+
+    def blossoms(self) -> int:
+        """Add violated blossom inequalities found by the fast heuristic; return how many.
+
+        Handles are the connected components of the fractional edges
+        (``0 < x_e < 1``); the teeth of a handle ``H`` are the edges with
+        ``x_e = 1`` and one end in ``H``.  With an odd number ``k >= 3`` of
+        pairwise disjoint teeth, ``x(E(H)) + sum_teeth x_e <= |H| + (k - 1) / 2``
+        holds for every tour (a comb whose teeth have two locations; Padberg and
+        Hong 1980) and is added when violated.
+        """
+        m, x, ei, ej = self.m, self.x, self.ei, self.ej
+        frac = (x > _CUT_TOL) & (x < 1 - _CUT_TOL)
+        if not frac.any():
+            return 0
+        g = csr_matrix((np.ones(int(frac.sum())), (ei[frac], ej[frac])), shape=(m, m))
+        ncomp, labels = connected_components(g, directed=False)
+        touched = np.zeros(m, dtype=bool)
+        touched[ei[frac]] = touched[ej[frac]] = True
+        one = x >= 1 - _CUT_TOL
+        added = 0
+        for c in np.unique(labels[touched]):
+            H = labels == c
+            if H.sum() < 3:
+                continue
+            t = np.flatnonzero(one & (H[ei] != H[ej]))
+            k = len(t)
+            ends = np.concatenate([ei[t], ej[t]])
+            if k < 3 or k % 2 == 0 or len(np.unique(ends)) != 2 * k:
+                continue
+            lhs = float(x[H[ei] & H[ej]].sum() + x[t].sum())
+            rhs = float(H.sum() + (k - 1) // 2)
+            if lhs <= rhs + _CUT_TOL:
+                continue
+            key = b"B" + np.packbits(H).tobytes()
+            if key in self._cut_keys:
+                continue
+            self._cut_keys.add(key)
+            teeth = []
+            for e in t.tolist():
+                T = np.zeros(m, dtype=bool)
+                T[ei[e]] = T[ej[e]] = True
+                teeth.append(T)
+            self._add_row([H, *teeth], rhs)
+            added += 1
+        return added
 
     # -- solving
 
@@ -252,20 +341,26 @@ class _SubtourLP:
         u = self.y[:m]
         w = np.minimum(self.y[m:], 0.0)  # duals of the cuts present at the last solve
         R = self.D - u[:, None] - u[None, :]
-        active = np.flatnonzero(w < 0)
-        cut_term = 0.0
+        cut_term = float((np.asarray(self.rhs[:len(w)]) * w).sum()) if len(w) else 0.0
+        sets, row_of = self._sets()
+        solved = row_of < len(w)  # rows added after the last solve have no dual yet
+        sets, row_of = sets[solved], row_of[solved]
+        ws = w[row_of]
+        active = np.flatnonzero(ws < 0)
         if len(active):
-            M = np.array([self.cuts[k] for k in active], dtype=float)  # (K, m)
-            wa = w[active]
-            R = R - M.T @ (wa[:, None] * M)
-            cut_term = float(((M.sum(axis=1) - 1) * wa).sum())
+            M = sets[active].astype(float)  # (sets of rows with a dual, m)
+            R = R - M.T @ (ws[active, None] * M)
         iu = np.triu_indices(m, 1)
         neg = np.minimum(R[iu], 0.0).sum()
         bound = 2.0 * u.sum() + cut_term + float(neg)
         return R, bound
 
-    def separate(self, deadline: Deadline | None = None) -> int:
-        """Add violated subtour cuts for the current LP solution; return how many."""
+    def separate(self, deadline: Deadline | None = None, *, min_cut: bool = True) -> int:
+        """Add violated subtour cuts for the current LP solution; return how many.
+
+        The components of the support graph first; when it is connected and
+        ``min_cut``, the minimum cuts of Gusfield's tree.
+        """
         m, x = self.m, self.x
         ncomp, labels = _components(m, self.ei, self.ej, x)
         added = 0
@@ -273,6 +368,8 @@ class _SubtourLP:
             for c in range(ncomp):
                 added += self.add_cut(labels == c)
             return added
+        if not min_cut:
+            return 0
         for side in _min_cuts(m, self.ei, self.ej, x, deadline):
             cross = side[self.ei] != side[self.ej]
             if x[cross].sum() < 2.0 - _CUT_TOL:
@@ -295,6 +392,9 @@ class _SubtourLP:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
+            # the cheap separators first: Gusfield's m - 1 max-flows only when they find nothing
+            if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
+                continue
             if self.separate(deadline):
                 continue
             if deadline.expired():
@@ -418,7 +518,7 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
 def _heuristic(D: np.ndarray, seed, initial, time_limit: Deadline | None) -> np.ndarray:
     start = "greedy" if initial is None else initial
     m = len(D)
-    return improve(D, start, kicks=min(20 * m, 50000), seed=seed, time_limit=time_limit)
+    return improve(D, start, kicks=min(500 * m, 500000), seed=seed, time_limit=time_limit)
 
 
 def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
@@ -481,110 +581,229 @@ def _lower_bound(X, method, metric, deadline: Deadline) -> tuple[float, bool]:
     return _round_bound(value, integral, float(D.max()) if m else 1.0), complete
 
 
+# ---------------------------------------------------------------------------
+# branch and cut on SCIP
+
+
+def _sides_key(side: np.ndarray) -> bytes:
+    return np.packbits(side).tobytes()
+
+
+class _Subtours:
+    """Subtour constraints ``x(E(S)) <= |S| - 1`` separated lazily inside one SCIP search.
+
+    A pyscipopt constraint handler without constraints of its own: it checks
+    and enforces integral solutions (connected components of the chosen
+    edges) and separates fractional LP solutions (components of the support
+    graph, then the minimum cuts of Gusfield's tree at the root and every
+    ``tree_every``-th node below it).  Every cut found is added as a global
+    linear constraint, so it holds in the whole tree.  ``deadline`` is asked
+    in every callback; when it has passed the search is interrupted.
+    """
+
+    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32):
+        from pyscipopt import SCIP_RESULT as R
+        from pyscipopt import Conshdlr, quicksum
+
+        outer = self
+        self.m, self.ei, self.ej, self.xs = m, ei, ej, xs
+        self.deadline = deadline
+        self.known = known
+        self.expired = False
+        self.ncuts = 0
+        self.rounds = 0
+        self.t_values = self.t_flow = 0.0
+        self.nflow = 0
+
+        def values(model, sol):
+            return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
+
+        def add(model, side) -> bool:
+            if side.sum() * 2 > m:
+                side = ~side
+            if side.sum() < 2:
+                return False
+            key = _sides_key(side)
+            if key in outer.known:
+                return False
+            outer.known.add(key)
+            cols = np.flatnonzero(side[ei] & side[ej])
+            model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1),
+                          name=f"sub{len(outer.known)}", removable=False)
+            outer.ncuts += 1
+            return True
+
+        def integral_cuts(model, x) -> int:
+            sel = x > 0.5
+            ncomp, labels = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
+            if ncomp == 1:
+                return 0
+            return sum(add(model, labels == c) for c in range(ncomp)) or -1
+
+        def stop(model):
+            if outer.deadline.expired():
+                outer.expired = True
+                model.interruptSolve()
+                return True
+            return False
+
+        class Handler(Conshdlr):
+            def conscheck(self, constraints, solution, checkintegrality, checklprows,
+                          printreason, completely):
+                x = values(self.model, solution)
+                sel = x > 0.5
+                ncomp, _ = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
+                return {"result": R.FEASIBLE if ncomp == 1 else R.INFEASIBLE}
+
+            def consenfolp(self, constraints, nusefulconss, solinfeasible):
+                stop(self.model)
+                k = integral_cuts(self.model, values(self.model, None))
+                if k == 0:
+                    return {"result": R.FEASIBLE}
+                # a known cut violated means SCIP dropped it from the LP: still infeasible
+                return {"result": R.CONSADDED if k > 0 else R.INFEASIBLE}
+
+            def consenfops(self, constraints, nusefulconss, solinfeasible, objinfeasible):
+                stop(self.model)
+                k = integral_cuts(self.model, values(self.model, None))
+                if k == 0:
+                    return {"result": R.FEASIBLE}
+                return {"result": R.CONSADDED if k > 0 else R.INFEASIBLE}
+
+            def conssepalp(self, constraints, nusefulconss):
+                model = self.model
+                if stop(model):
+                    return {"result": R.DIDNOTRUN}
+                outer.rounds += 1
+                t0 = time.perf_counter()
+                x = values(model, None)
+                outer.t_values += time.perf_counter() - t0
+                ncomp, labels = _components(m, ei, ej, x)
+                added = 0
+                if ncomp > 1:
+                    added = sum(add(model, labels == c) for c in range(ncomp))
+                else:
+                    node = model.getCurrentNode()
+                    depth = 0 if node is None else node.getDepth()
+                    number = 0 if node is None else node.getNumber()
+                    if depth == 0 or number % tree_every == 0:
+                        t0 = time.perf_counter()
+                        outer.nflow += 1
+                        sides = _min_cuts(m, ei, ej, x, outer.deadline)
+                        outer.t_flow += time.perf_counter() - t0
+                        for side in sides:
+                            cross = side[ei] != side[ej]
+                            if x[cross].sum() < 2.0 - _CUT_TOL:
+                                added += add(model, side)
+                return {"result": R.CONSADDED if added else R.DIDNOTFIND}
+
+            def conslock(self, constraint, locktype, nlockspos, nlocksneg):
+                pass  # the degree equations lock every variable both ways
+
+        self.handler = Handler()
+
+
+def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integral, deadline,
+                    log):
+    """The TSP on the edges ``(ei, ej)`` by branch and cut on SCIP.
+
+    ``rows`` (pairs of a list of sets and a right-hand side: ``sum_S x(E(S)) <=
+    rhs``) start in the model, ``cuts`` (the subtour sets among them) are not
+    separated again; ``upper_order`` is the incumbent.  Returns ``(order, cost, bound,
+    proven)``: the bound covers
+    every tour on these edges.
+    """
+    from pyscipopt import Model, quicksum
+
+    m = len(D)
+    model = Model("tsp")
+    model.hideOutput()
+    model.setParam("misc/allowstrongdualreds", False)
+    model.setParam("limits/gap", 0.0)
+    model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
+    model.setParam("randomization/randomseedshift", 0)
+    model.setParam("presolving/maxrounds", 0)  # nothing to presolve; probing 42k binaries is slow
+    # the dense general-purpose cuts slow every LP down on TSPs; zero-half cuts (which
+    # include the combs' blossoms) and the subtour cuts do the work
+    for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
+        model.setParam(f"separating/{sepa}/freq", -1)
+    left = deadline.limit()
+    if left is not None:
+        model.setParam("limits/time", max(float(left), 1e-3))
+    xs = [model.addVar(vtype="B", obj=float(D[a, b]), name=f"x{a}_{b}")
+          for a, b in zip(ei.tolist(), ej.tolist(), strict=True)]
+    inc = [[] for _ in range(m)]
+    for k, (a, b) in enumerate(zip(ei.tolist(), ej.tolist(), strict=True)):
+        inc[a].append(k)
+        inc[b].append(k)
+    for v in range(m):
+        model.addCons(quicksum(xs[k] for k in inc[v]) == 2, name=f"deg{v}")
+    known = {_sides_key(side) for side in cuts}
+    for sets, rhs in rows:
+        coef = np.zeros(len(ei))
+        for S in sets:
+            coef += S[ei] & S[ej]
+        cols = np.flatnonzero(coef)
+        model.addCons(quicksum(float(coef[k]) * xs[k] for k in cols.tolist()) <= rhs)
+    sub = _Subtours(m, ei, ej, xs, deadline, known)
+    model.includeConshdlr(sub.handler, "subtour", "subtour elimination", sepapriority=1000,
+                          enfopriority=-1, chckpriority=-1, sepafreq=1, propfreq=-1,
+                          eagerfreq=-1, maxprerounds=0, delaysepa=False, needscons=False)
+    pos = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(ei, ej, strict=True))}
+    sol = model.createSol()
+    for a, b in zip(upper_order[:-1].tolist(), upper_order[1:].tolist(), strict=True):
+        model.setSolVal(sol, xs[pos[(min(a, b), max(a, b))]], 1.0)
+    model.addSol(sol, free=True)
+    interrupted = False
+    try:
+        model.optimize()
+    except KeyboardInterrupt:
+        interrupted = True
+    status = model.getStatus()
+    if status == "userinterrupt" and not sub.expired:
+        raise KeyboardInterrupt
+    if interrupted:
+        raise KeyboardInterrupt
+    best_order, best = upper_order, upper
+    if model.getNSols() > 0:
+        s = model.getBestSol()
+        x = np.array([model.getSolVal(s, v) for v in xs])
+        sel = x > 0.5
+        order = cycle_from_edges(m, ei[sel], ej[sel])
+        cost = tour_length(D, order)
+        if cost < best:
+            best_order, best = order, cost
+    dual = model.getDualbound()
+    if np.isfinite(dual):
+        bound = max(bound, min(float(dual), best))
+    log(f"branch and cut: {status}, {model.getNNodes()} nodes, {sub.ncuts} lazy cuts in "
+        f"{sub.rounds} separation rounds ({sub.t_values:.1f} s reading x, {sub.nflow} min-cut "
+        f"passes {sub.t_flow:.1f} s), bound {bound:.6g}, tour {best:.6g}")
+    return best_order, best, bound, status == "optimal"
+
+
 def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
-    """Binary program over the edges that survive reduced-cost fixing.
+    """Branch and cut over the edges that survive reduced-cost fixing.
 
     Returns ``(order, cost, bound, proven)``.
     """
     m = len(D)
     iu = np.triu_indices(m, 1)
-    tol = 1e-9 * max(1.0, upper)
-    # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
-    keep = lp.R_bound + lp.R[iu] <= upper + tol
-    tour_edges = np.zeros((m, m), dtype=bool)
-    a, b = upper_order[:-1], upper_order[1:]
-    tour_edges[np.minimum(a, b), np.maximum(a, b)] = True
-    keep |= tour_edges[iu]
+    rows = list(zip(lp.rows, lp.rhs, strict=True))
+
+    def kept(order, upper):
+        # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
+        keep = lp.R_bound + lp.R[iu] <= upper + 1e-9 * max(1.0, upper)
+        tour_edges = np.zeros((m, m), dtype=bool)
+        a, b = order[:-1], order[1:]
+        tour_edges[np.minimum(a, b), np.maximum(a, b)] = True
+        return keep | tour_edges[iu], tour_edges
+
+    keep, _ = kept(upper_order, upper)
     ei, ej = iu[0][keep], iu[1][keep]
-    n = len(ei)
-    log(f"mip: {n} of {len(iu[0])} edges after reduced-cost fixing")
-    h = new_highs()
-    h.setOptionValue("random_seed", 0)
-    h.setOptionValue("mip_rel_gap", 0.0)
-    h.setOptionValue("mip_abs_gap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
-    # rows: degrees, then the LP's cuts restricted to these edges
-    starts = [0]
-    idx_rows: list[np.ndarray] = []
-    for v in range(m):
-        idx_rows.append(np.flatnonzero((ei == v) | (ej == v)))
-    lo = [2.0] * m
-    hi = [2.0] * m
-    for side in lp.cuts:
-        idx_rows.append(np.flatnonzero(side[ei] & side[ej]))
-        lo.append(-highspy.kHighsInf)
-        hi.append(float(side.sum() - 1))
-    h.addVars(n, np.zeros(n), np.ones(n))
-    h.changeColsCost(n, np.arange(n, dtype=np.int32), D[ei, ej])
-    h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
-                            np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))
-    for r in idx_rows:
-        starts.append(starts[-1] + len(r))
-    h.addRows(len(idx_rows), np.array(lo), np.array(hi), starts[-1],
-              np.array(starts[:-1], np.int32),
-              np.concatenate(idx_rows).astype(np.int32), np.ones(starts[-1]))
-    pos = {(int(u), int(v)): k for k, (u, v) in enumerate(zip(ei, ej, strict=True))}
-    best_order, best = upper_order, upper
-    bound = lp.bound
-    seen_cuts: set[bytes] = {np.packbits(s).tobytes() for s in lp.cuts}
-    use_hint = True
-    while True:
-        if deadline.expired():
-            return best_order, best, bound, False
-        left = deadline.limit()
-        if left is not None:
-            h.setOptionValue("time_limit", float(left))
-        hint = np.zeros(n)
-        for u, v in zip(best_order[:-1].tolist(), best_order[1:].tolist(), strict=True):
-            hint[pos[(min(u, v), max(u, v))]] = 1.0
-        if use_hint:
-            h.setSolution(n, np.arange(n, dtype=np.int32), hint)
-        run_highs(h)  # the MIP can run for minutes: Ctrl-C must stop it
-        status = h.getModelStatus()
-        info = h.getInfo()
-        if status == highspy.HighsModelStatus.kOptimal:
-            x = np.asarray(h.getSolution().col_value)
-            # the MIP relaxes the TSP on the kept edges, which hold every tour <= upper
-            bound = max(bound, min(float(info.mip_dual_bound), best))
-            sel = x > 0.5
-            ncomp, labels = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
-            log(f"mip: optimum {info.objective_function_value:.6g}, {ncomp} subtour(s)")
-            if ncomp == 1:
-                order = _cycle_order(m, ei[sel], ej[sel])
-                cost = tour_length(D, order)
-                claimed = float(info.objective_function_value)
-                if use_hint and cost > claimed + 1e-6 * max(1.0, abs(claimed)):
-                    # highspy can return the hint's vector with a better objective than it
-                    # has (seen with 1.16): solve again from scratch rather than trust it
-                    log(f"mip: solution costs {cost:.6g}, objective {claimed:.6g}; re-solving "
-                        f"without the start solution")
-                    use_hint = False
-                    h.clearSolver()
-                    continue
-                if cost < best:
-                    best_order, best = order, cost
-                # the MIP's dual bound covers every tour on the kept edges; the dropped
-                # edges are in no tour shorter than `upper`
-                return best_order, best, min(float(info.mip_dual_bound), best), True
-            rows_added = 0
-            for c in range(ncomp):
-                side = labels == c
-                if side.sum() * 2 > m:
-                    side = ~side
-                key = np.packbits(side).tobytes()
-                if key in seen_cuts:
-                    continue
-                seen_cuts.add(key)
-                cols = np.flatnonzero(side[ei] & side[ej]).astype(np.int32)
-                h.addRow(-highspy.kHighsInf, float(side.sum() - 1), len(cols), cols,
-                         np.ones(len(cols)))
-                rows_added += 1
-            if rows_added == 0:
-                # cannot happen with exact arithmetic; stop rather than loop
-                return best_order, best, bound, False
-        else:
-            if np.isfinite(info.mip_dual_bound):
-                bound = max(bound, min(float(info.mip_dual_bound), best))
-            return best_order, best, bound, False
+    log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
+    return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
+                           integral=integral, deadline=deadline, log=log)
 
 
 def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -602,7 +821,7 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
         distance matrix.
     time_limit
         Seconds, or a :class:`~tourplan.deadline.Deadline` shared with the caller
-        (checked in every cut round and MIP round).  When hit, the best tour and
+        (checked in every cut round and every SCIP callback).  When hit, the best tour and
         the best bound proven so far are returned with status TIME_LIMIT (never
         an exception).  A string, NaN or a value ``<= 0`` is a ValueError.
     metric
@@ -614,7 +833,7 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
     initial
         Optional start tour (an order of ``0..m-1``) for that local search.
     verbose
-        Print the phases (LP rounds, edges kept, MIP rounds).
+        Print the phases (LP, edges kept, branch and cut).
 
     Returns
     -------
@@ -625,9 +844,10 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
     Notes
     -----
     Held-Karp bounds are typically within 1-2 % of the optimum on Euclidean
-    instances, so after reduced-cost fixing few edges remain and instances of
-    a hundred or two locations are usually proven in seconds; the MIP grows
-    quickly beyond that.
+    instances (blossoms close part of that), so after reduced-cost fixing few
+    edges remain and instances of a hundred or two locations are usually
+    proven in seconds; at 600 locations the search often needs more than
+    300 s.
     """
     if options:
         raise TypeError(f"unexpected option(s) {', '.join(sorted(options))}")
@@ -668,9 +888,10 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
             status = Status.FEASIBLE
         return make_result(D, order, "exact", status=status, bound=bound)
 
-    lp = _SubtourLP(D, order)
+    lp = _SubtourLP(D, order, blossoms=True)
     converged = lp.run(deadline)
-    log(f"subtour LP: bound {lp.bound:.6g}, {len(lp.cuts)} cuts, {len(lp.ei)} columns, "
+    log(f"subtour LP: bound {lp.bound:.6g}, {len(lp.cuts)} subtour cuts, "
+        f"{len(lp.rows) - len(lp.cuts)} blossoms, {len(lp.ei)} columns, "
         f"converged={converged}")
     if not converged:
         return result(order, upper, lp.bound, False)
