@@ -552,7 +552,7 @@ def _run(inst, calls, deadline, preset: Preset | None = None, own_energy: bool =
                              if name in ("relocate", "energy") else None)
                     if flown is not None:
                         return flown
-                    raise no_plan_error(inst, preset, calls, exc) from exc
+                    raise no_plan_error(inst, preset, calls, exc, stage=name) from exc
                 raise
             results[name] = res
             runtimes[name] = res.runtime
@@ -597,16 +597,24 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
     return None
 
 
-def no_plan_error(inst, preset: Preset, calls, exc: InfeasibleError) -> InfeasibleError:
+def no_plan_error(inst, preset: Preset, calls, exc: InfeasibleError,
+                  stage: str = "energy") -> InfeasibleError:
     """The error of a preset's plan that does not exist at ``B``: what was tried, what to try.
 
-    One place for the message (the free-location budget is added here too).
+    One place for the message.  The energy stage's own errors already carry the
+    smallest budget over all plans (:func:`tourplan.pipeline.run_stage`); for an
+    earlier stage's (relocation's) it is added here.
     """
+    from .energy.budget import free_budget_note
+
     energy = next((m for name, m, _ in calls if name == "energy"), None)
     fn = STAGES["energy"].registry.resolve(energy)[1] if energy is not None else None
     model = MODELS.get(fn.model) if getattr(fn, "model", None) in MODELS else None
     where = f"in the {model.name} model " if model is not None else ""
     reserve = f" with reserve {inst.reserve:g}" if inst.reserve else ""
+    if stage != "energy" and model is not None:
+        exc = InfeasibleError(f"{exc}{free_budget_note(inst, model)}", locations=exc.locations,
+                              min_budget=exc.min_budget, result=exc.result)
     msg = (f"{exc}; so the {preset.name!r} preset found no plan {where}at B = "
            f"{inst.budget:.6g}{reserve}; tp.plan(inst, preset='paper') (`--preset paper`) "
            f"gives the paper's per-leg plan (leg model), which need not fly in the battery model")
