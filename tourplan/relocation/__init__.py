@@ -79,3 +79,9 @@ def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-
     cost = res.cost if res.energy is not None else tour_length(distance_matrix(points), res.order)
     return RelocateResult(locations=res.locations, assignment=res.assignment, order=res.order,
                           cost=float(cost), status=res.status, method="socp")
+
+
+# the close-enough TSP heuristic (tourplan.relocation.close_enough): the whole problem at once
+from .close_enough import cetsp as _cetsp  # noqa: E402
+
+RELOCATE_METHODS.register("cetsp")(_cetsp)

@@ -1,0 +1,748 @@
+"""Relocation method ``"cetsp"``: a close-enough TSP heuristic for the whole problem.
+
+Without an energy limit, choosing the service locations and the tour together is
+the close-enough travelling salesman problem (CETSP): a closed tour from the
+start ``s`` that meets the disk of radius ``r_i`` around every POI ``i``.  This
+method ignores the cover's locations and solves that problem directly:
+
+turn points (block coordinate descent)
+    The tour is the start, then a sequence of *active* disks with one turn
+    point ``q`` in each, then the start.  For a fixed sequence the shortest
+    tour is a second-order cone programme; it is solved by block coordinate
+    descent (BCD): each turn point in turn is moved to the point of its disk
+    that minimises ``|p_prev q| + |q p_next|`` with its two neighbours fixed,
+    which has a closed form when the segment ``p_prev p_next`` meets the disk
+    (its point nearest the centre) and is otherwise a one-dimensional
+    minimisation on the disk's boundary arc between the directions of the two
+    neighbours (safeguarded Newton on the angle).  Every step shortens the tour;
+    sweeps (alternately forwards and backwards) run until the tour gains less
+    than a relative ``1e-10``.
+passive disks
+    A disk that the tour meets anyway needs no turn point: an active disk met
+    by the segment between its two neighbours is dropped from the sequence,
+    and a passive disk that a move leaves unmet is inserted where its exact
+    insertion cost (the best point of the disk between the two ends of a
+    segment) is least.  A tour is only accepted when it meets every disk.
+order moves
+    2-opt on the turn points (every pair), and a disk Or-opt: an active disk is
+    removed (gaining ``|a q| + |q b| - |a b|``) and re-inserted at its cheapest
+    position among the segments next to its 12 nearest disks, with the exact
+    disk insertion cost; each round of moves is followed by the BCD and the
+    repair of unmet disks.
+iterated local search
+    Until the time limit (or ``iterations``): a perturbation (ruin and
+    recreate: a random disk and its nearest active disks are made passive and
+    re-inserted at their cheapest positions; or a double bridge on the
+    sequence), the local search above, and acceptance when the tour is shorter
+    (back to the best tour after ``patience`` failures).  Deterministic for a
+    given ``seed`` when ``iterations`` bounds it rather than the clock.
+
+Service locations are the turn points, plus, for passive disks that no turn
+point is within ``r_i`` of, a few points on the segments that cross them (the
+fewest points stabbing their intervals on the segment, which are collinear and
+add no length): every POI is assigned a location within its radius.  Radii may
+be one per POI (``inst.radius`` broadcast to ``(n,)``).
+
+Under an energy model the result goes to the energy stage as usual (the leg
+model routes detours to stations on the chosen locations and order).  When a
+per-segment model cannot route the tour, or routes the input's relocation
+shorter, the SOCP relocation of the input (``"socp"``) is returned instead.
+
+References
+----------
+J. Mennell, "Heuristics for solving three routing problems: close-enough
+traveling salesman problem, close-enough vehicle routing problem,
+sequence-dependent team orienteering problem", PhD thesis, University of
+Maryland, 2009.
+W. P. Coutinho, R. Q. do Nascimento, A. A. Pessoa, A. Subramanian, "A
+branch-and-bound algorithm for the close-enough traveling salesman problem",
+INFORMS J. Comput. 28(4), 2016.
+Z. Lei, J.-K. Hao, "A memetic algorithm for the close-enough traveling salesman
+problem", Applied Soft Computing 153, 2024.
+E. G. Birgin, E. Ertel, M. Matos, block coordinate descent methods for the
+CETSP (ILS-BCD, MA-CETSP-BCD), 2026.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ..deadline import Deadline
+from ..energy.leg import route_legs
+from ..errors import InfeasibleError
+from ..models import MODELS as ENERGY_MODELS
+from ..results import RelocateResult, Status, Stopwatch
+
+__all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd",
+           "RADIUS_SHRINK"]
+
+RADIUS_SHRINK = 1e-9
+"""Relative amount by which every radius is shrunk while optimising (rounding margin)."""
+_EPS = 1e-12
+_NEIGH = 12
+
+
+# ---------------------------------------------------------------------------
+# numba kernels: points in disks
+
+
+@numba.njit(cache=True)
+def _best_point(ax, ay, bx, by, cx, cy, r):
+    """min over q in disk(c, r) of |a q| + |q b|: (value, qx, qy)."""
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0
+    if L2 > 0.0:
+        t = ((cx - ax) * dx + (cy - ay) * dy) / L2
+        t = min(1.0, max(0.0, t))
+    px, py = ax + t * dx, ay + t * dy
+    if math.hypot(px - cx, py - cy) <= r:
+        return math.sqrt(L2), px, py
+    ta = math.atan2(ay - cy, ax - cx)
+    tb = math.atan2(by - cy, bx - cx)
+    delta = tb - ta
+    while delta > math.pi:
+        delta -= 2.0 * math.pi
+    while delta <= -math.pi:
+        delta += 2.0 * math.pi
+    lo, hi, s = 0.0, 1.0, 0.5
+    for _ in range(60):
+        th = ta + s * delta
+        ex, ey = math.cos(th), math.sin(th)
+        qx, qy = cx + r * ex, cy + r * ey
+        ux, uy = qx - ax, qy - ay
+        vx, vy = qx - bx, qy - by
+        ha = max(math.hypot(ux, uy), 1e-300)
+        hb = max(math.hypot(vx, vy), 1e-300)
+        da = r * (-ux * ey + uy * ex) / ha
+        db = r * (-vx * ey + vy * ex) / hb
+        g = (da + db) * delta
+        h2 = ((r * r - r * (ux * ex + uy * ey)) / ha - da * da / ha
+              + (r * r - r * (vx * ex + vy * ey)) / hb - db * db / hb) * delta * delta
+        if g > 0.0:
+            hi = s
+        else:
+            lo = s
+        if h2 > 0.0:
+            sn = s - g / h2
+            if not (lo < sn < hi):
+                sn = 0.5 * (lo + hi)
+        else:
+            sn = 0.5 * (lo + hi)
+        if abs(sn - s) < 1e-13 or hi - lo < 1e-13:
+            s = sn
+            break
+        s = sn
+    th = ta + s * delta
+    qx, qy = cx + r * math.cos(th), cy + r * math.sin(th)
+    return math.hypot(qx - ax, qy - ay) + math.hypot(bx - qx, by - qy), qx, qy
+
+
+@numba.njit(cache=True)
+def _seg_dist(ax, ay, bx, by, cx, cy):
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0
+    if L2 > 0.0:
+        t = ((cx - ax) * dx + (cy - ay) * dy) / L2
+        t = min(1.0, max(0.0, t))
+    return math.hypot(ax + t * dx - cx, ay + t * dy - cy)
+
+
+@numba.njit(cache=True)
+def _px(P, k, i, dep):
+    if i < 0 or i >= k:
+        return dep[0], dep[1]
+    return P[i, 0], P[i, 1]
+
+
+@numba.njit(cache=True)
+def _length(P, k, dep):
+    if k == 0:
+        return 0.0
+    s = math.hypot(P[0, 0] - dep[0], P[0, 1] - dep[1])
+    for i in range(k - 1):
+        s += math.hypot(P[i + 1, 0] - P[i, 0], P[i + 1, 1] - P[i, 1])
+    s += math.hypot(P[k - 1, 0] - dep[0], P[k - 1, 1] - dep[1])
+    return s
+
+
+@numba.njit(cache=True)
+def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol):
+    """Block coordinate descent on the turn points of seq[:k]; returns the length."""
+    cur = _length(P, k, dep)
+    if k == 0:
+        return cur
+    dirty = np.ones(k, dtype=np.bool_)
+    for sweep in range(max_sweeps):
+        gain = 0.0
+        for jj in range(k):
+            i = jj if sweep % 2 == 0 else k - 1 - jj
+            if not dirty[i]:
+                continue
+            dirty[i] = False
+            ax, ay = _px(P, k, i - 1, dep)
+            bx, by = _px(P, k, i + 1, dep)
+            d = seq[i]
+            old = math.hypot(P[i, 0] - ax, P[i, 1] - ay) + math.hypot(bx - P[i, 0], by - P[i, 1])
+            val, qx, qy = _best_point(ax, ay, bx, by, C[d, 0], C[d, 1], R[d])
+            if val < old - 1e-15 * (1.0 + old):
+                gain += old - val
+                moved = math.hypot(qx - P[i, 0], qy - P[i, 1])
+                P[i, 0], P[i, 1] = qx, qy
+                if moved > 1e-13 * (1.0 + R[d]):
+                    if i > 0:
+                        dirty[i - 1] = True
+                    if i < k - 1:
+                        dirty[i + 1] = True
+        cur -= gain
+        if gain <= rtol * cur:
+            break
+    return _length(P, k, dep)
+
+
+# ---------------------------------------------------------------------------
+# numba kernels: the sequence (insert, drop, repair)
+
+
+@numba.njit(cache=True)
+def _insert_at(seq, k, P, j, d, qx, qy):
+    for t in range(k, j, -1):
+        seq[t] = seq[t - 1]
+        P[t, 0], P[t, 1] = P[t - 1, 0], P[t - 1, 1]
+    seq[j] = d
+    P[j, 0], P[j, 1] = qx, qy
+    return k + 1
+
+
+@numba.njit(cache=True)
+def _remove_at(seq, k, P, i):
+    for t in range(i, k - 1):
+        seq[t] = seq[t + 1]
+        P[t, 0], P[t, 1] = P[t + 1, 0], P[t + 1, 1]
+    return k - 1
+
+
+@numba.njit(cache=True)
+def _cheapest(P, k, C, R, dep, d):
+    """Cheapest segment j (between points j-1 and j) to insert disk d: (cost, j, qx, qy)."""
+    best, bj, bx_, by_ = np.inf, 0, 0.0, 0.0
+    for j in range(k + 1):
+        ax, ay = _px(P, k, j - 1, dep)
+        bx, by = _px(P, k, j, dep)
+        val, qx, qy = _best_point(ax, ay, bx, by, C[d, 0], C[d, 1], R[d])
+        c = val - math.hypot(bx - ax, by - ay)
+        if c < best:
+            best, bj, bx_, by_ = c, j, qx, qy
+    return best, bj, bx_, by_
+
+
+@numba.njit(cache=True)
+def _unmet(seq, k, P, C, R, active, dep, hint):
+    """Passive disks not met by the tour (hint[d]: a segment that met d last time)."""
+    n = len(C)
+    out = np.empty(n, dtype=np.int64)
+    m = 0
+    for d in range(n):
+        if active[d]:
+            continue
+        cx, cy, r = C[d, 0], C[d, 1], R[d]
+        j = hint[d]
+        if 0 <= j <= k:
+            ax, ay = _px(P, k, j - 1, dep)
+            bx, by = _px(P, k, j, dep)
+            if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
+                continue
+        met = False
+        for j in range(k + 1):
+            ax, ay = _px(P, k, j - 1, dep)
+            bx, by = _px(P, k, j, dep)
+            if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
+                hint[d] = j
+                met = True
+                break
+        if not met:
+            out[m] = d
+            m += 1
+    return out[:m]
+
+
+@numba.njit(cache=True)
+def _drop(seq, k, P, C, R, active, dep):
+    """Drop active disks met by the segment between their neighbours."""
+    i = 0
+    while i < k and k > 1:
+        d = seq[i]
+        ax, ay = _px(P, k, i - 1, dep)
+        bx, by = _px(P, k, i + 1, dep)
+        if _seg_dist(ax, ay, bx, by, C[d, 0], C[d, 1]) <= R[d]:
+            active[d] = False
+            k = _remove_at(seq, k, P, i)
+        else:
+            i += 1
+    return k
+
+
+@numba.njit(cache=True)
+def _repair(seq, k, P, C, R, active, dep, hint, rounds):
+    """BCD, drops and insertions of unmet disks until stable; ends with every disk met."""
+    for _ in range(rounds):
+        _bcd(seq, k, P, C, R, dep, 200, 1e-10)
+        k0 = k
+        k = _drop(seq, k, P, C, R, active, dep)
+        dropped = k != k0
+        un = _unmet(seq, k, P, C, R, active, dep, hint)
+        for d in un:
+            if k == 0:
+                q = C[d]
+                k = _insert_at(seq, k, P, 0, d, q[0], q[1])
+            else:
+                _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
+                k = _insert_at(seq, k, P, j, d, qx, qy)
+            active[d] = True
+        if not dropped and len(un) == 0:
+            return k
+    _bcd(seq, k, P, C, R, dep, 200, 1e-10)
+    while True:  # insertions only, until every disk is met (at most n of them)
+        un = _unmet(seq, k, P, C, R, active, dep, hint)
+        if len(un) == 0:
+            return k
+        d = un[0]
+        _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
+        k = _insert_at(seq, k, P, j, d, qx, qy)
+        active[d] = True
+
+
+# ---------------------------------------------------------------------------
+# numba kernels: order moves
+
+
+@numba.njit(cache=True)
+def _two_opt(seq, k, P, dep):
+    """First-improvement 2-opt on the turn points (start fixed); True if it moved."""
+    moved = False
+    improved = True
+    while improved:
+        improved = False
+        for i in range(-1, k - 1):
+            ax, ay = _px(P, k, i, dep)
+            bx, by = _px(P, k, i + 1, dep)
+            dab = math.hypot(bx - ax, by - ay)
+            for j in range(i + 2, k):
+                cx, cy = _px(P, k, j, dep)
+                ex, ey = _px(P, k, j + 1, dep)
+                delta = (math.hypot(cx - ax, cy - ay) + math.hypot(ex - bx, ey - by)
+                         - dab - math.hypot(ex - cx, ey - cy))
+                if delta < -1e-10 * (1.0 + dab):
+                    lo, hi = i + 1, j
+                    while lo < hi:
+                        seq[lo], seq[hi] = seq[hi], seq[lo]
+                        t0, t1 = P[lo, 0], P[lo, 1]
+                        P[lo, 0], P[lo, 1] = P[hi, 0], P[hi, 1]
+                        P[hi, 0], P[hi, 1] = t0, t1
+                        lo += 1
+                        hi -= 1
+                    improved = True
+                    moved = True
+                    bx, by = _px(P, k, i + 1, dep)
+                    dab = math.hypot(bx - ax, by - ay)
+    return moved
+
+
+@numba.njit(cache=True)
+def _disk_or_opt(seq, k, P, C, R, active, dep, neigh):
+    """Move single active disks to cheaper positions (exact disk insertion cost)."""
+    n = len(C)
+    pos = np.full(n, -1, dtype=np.int64)
+    moved = False
+    i = 0
+    while i < k:
+        for t in range(k):
+            pos[seq[t]] = t
+        d = seq[i]
+        ax, ay = _px(P, k, i - 1, dep)
+        bx, by = _px(P, k, i + 1, dep)
+        qx0, qy0 = P[i, 0], P[i, 1]
+        gain = (math.hypot(qx0 - ax, qy0 - ay) + math.hypot(bx - qx0, by - qy0)
+                - math.hypot(bx - ax, by - ay))
+        if gain <= 1e-10:
+            i += 1
+            continue
+        best, bj, bqx, bqy = gain - 1e-10 * (1.0 + gain), -1, 0.0, 0.0
+        for e in neigh[d]:
+            pe = pos[e]
+            if pe < 0 or pe == i:
+                continue
+            for j in (pe, pe + 1):  # segment j is between points j-1 and j
+                if j == i or j == i + 1:
+                    continue
+                sx, sy = _px(P, k, j - 1, dep)
+                tx, ty = _px(P, k, j, dep)
+                val, qx, qy = _best_point(sx, sy, tx, ty, C[d, 0], C[d, 1], R[d])
+                c = val - math.hypot(tx - sx, ty - sy)
+                if c < best:
+                    best, bj, bqx, bqy = c, j, qx, qy
+        if bj < 0:
+            i += 1
+            continue
+        k = _remove_at(seq, k, P, i)
+        if bj > i:
+            bj -= 1
+        k = _insert_at(seq, k, P, bj, d, bqx, bqy)
+        moved = True
+        # fix the two neighbours of the removed and of the inserted point
+        for t in (i - 1, i, bj - 1, bj + 1):
+            if 0 <= t < k:
+                e = seq[t]
+                sx, sy = _px(P, k, t - 1, dep)
+                tx, ty = _px(P, k, t + 1, dep)
+                val, qx, qy = _best_point(sx, sy, tx, ty, C[e, 0], C[e, 1], R[e])
+                P[t, 0], P[t, 1] = qx, qy
+        if bj >= i:
+            i += 1
+    return k, moved
+
+
+# ---------------------------------------------------------------------------
+# the search (Python level)
+
+
+class _State:
+    __slots__ = ("seq", "k", "P", "active", "hint", "length")
+
+    def __init__(self, seq, k, P, active, hint, length):
+        self.seq, self.k, self.P, self.active, self.hint = seq, k, P, active, hint
+        self.length = length
+
+    def copy(self):
+        return _State(self.seq.copy(), self.k, self.P.copy(), self.active.copy(),
+                      self.hint.copy(), self.length)
+
+
+class CetspTour:
+    """A close-enough tour: the start, the turn points in ``order``, the start.
+
+    Attributes
+    ----------
+    sequence
+        Disk (POI) indices with a turn point, in tour order.
+    points
+        ``(k, 2)`` turn points, ``points[t]`` inside the disk ``sequence[t]``.
+    length
+        The closed tour's length from the start.
+    """
+
+    def __init__(self, sequence, points, length):
+        self.sequence = np.asarray(sequence, dtype=np.intp)
+        self.points = np.asarray(points, dtype=float)
+        self.length = float(length)
+
+
+def _radii(radius, n) -> np.ndarray:
+    R = np.broadcast_to(np.asarray(radius, dtype=float), (n,)).astype(float)
+    if not (np.isfinite(R).all() and (R > 0).all()):
+        raise ValueError(f"radius must be finite and > 0 (one or one per POI), got {radius!r}")
+    return R
+
+
+def _neighbours(C, K):
+    n = len(C)
+    K = min(K, n - 1)
+    if K <= 0:
+        return np.zeros((n, 0), dtype=np.int64)
+    from scipy.spatial import cKDTree
+    _, idx = cKDTree(C).query(C, K + 1)
+    return np.ascontiguousarray(idx[:, 1:], dtype=np.int64)
+
+
+def _initial(C, R, dep, seed, deadline):
+    """All disks in the order of a local-search tour over the centres, then repaired."""
+    from ..geometry import distance_matrix
+    from ..tour.local_search import improve
+
+    n = len(C)
+    pts = np.vstack([dep, C])
+    if n >= 3:
+        order = improve(distance_matrix(pts), "greedy", kicks=min(20 * n, 4000), seed=seed,
+                        time_limit=deadline.child(max(0.5, 0.1 * (deadline.remaining() or 10.0)))
+                        if deadline.limited else None)
+        seq0 = np.asarray(order[1:-1], dtype=np.int64) - 1
+    else:
+        seq0 = np.arange(n, dtype=np.int64)
+    seq = np.zeros(n, dtype=np.int64)
+    seq[:n] = seq0
+    P = np.zeros((n, 2))
+    P[:n] = C[seq0]
+    active = np.ones(n, dtype=np.bool_)
+    hint = np.full(n, -1, dtype=np.int64)
+    k = _repair(seq, n, P, C, R, active, dep, hint, 50)
+    return _State(seq, k, P, active, hint, _length(P, k, dep))
+
+
+def _local(st, C, R, dep, neigh, rounds=30):
+    """Order moves and repairs until the tour stops getting shorter; returns the best state."""
+    best = st.copy()
+    for _ in range(rounds):
+        a = _two_opt(st.seq, st.k, st.P, dep)
+        st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh)
+        st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, 20)
+        st.length = _length(st.P, st.k, dep)
+        if st.length < best.length - 1e-10 * best.length:
+            best = st.copy()
+        elif not (a or b) or st.length >= best.length:
+            break
+    return best
+
+
+def _perturb(st, C, R, dep, neigh, rng):
+    st = st.copy()
+    k = st.k
+    if k >= 8 and rng.random() < 0.3:
+        # double bridge on the sequence: A B C D -> A C B D
+        i, j, l = np.sort(rng.choice(np.arange(1, k), size=3, replace=False))
+        idx = np.concatenate([np.arange(0, i), np.arange(j, l), np.arange(i, j), np.arange(l, k)])
+        st.seq[:k] = st.seq[idx]
+        st.P[:k] = st.P[idx]
+    else:
+        # ruin: a random disk and its nearest active ones lose their turn points
+        d = int(rng.integers(len(C)))
+        size = int(rng.integers(2, 9))
+        gone = {d, *[int(e) for e in neigh[d][:size] if st.active[e]]}
+        keep = [t for t in range(k) if int(st.seq[t]) not in gone]
+        idx = np.asarray(keep, dtype=np.int64)
+        nk = len(idx)
+        st.seq[:nk] = st.seq[idx]
+        st.P[:nk] = st.P[idx]
+        st.active[list(gone)] = False
+        st.k = nk
+        # the ruined disks come back (cheapest insertion) in a random order
+        order = rng.permutation(sorted(gone))
+        for e in order:
+            if not _met(st, C, R, dep, e):
+                if st.k == 0:
+                    st.k = _insert_at(st.seq, 0, st.P, 0, e, C[e, 0], C[e, 1])
+                else:
+                    _, j, qx, qy = _cheapest(st.P, st.k, C, R, dep, e)
+                    st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy)
+                st.active[e] = True
+    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, 20)
+    st.length = _length(st.P, st.k, dep)
+    return st
+
+
+def _met(st, C, R, dep, e):
+    k = st.k
+    if k == 0:
+        return False
+    pts = np.vstack([dep, st.P[:k], dep])
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("ij,ij->i", C[e] - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    return bool((np.hypot(*(a + t[:, None] * ab - C[e]).T) <= R[e]).any())
+
+
+def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
+                iterations: int | None = None, patience: int = 200) -> CetspTour:
+    """A short closed tour from ``start`` meeting every disk (the module's heuristic).
+
+    Parameters
+    ----------
+    centres
+        ``(n, 2)`` disk centres (the POIs).
+    radius
+        One radius or ``(n,)`` radii (``r_i`` per disk).
+    start
+        ``(2,)`` the start (and end) of the tour.
+    seed
+        Seed of the perturbations (``numpy.random.default_rng``).
+    time_limit
+        Seconds or a :class:`~tourplan.deadline.Deadline`; the local search from
+        the first tour always finishes.  With neither ``time_limit`` nor
+        ``iterations``, ``iterations`` is ``50 n`` capped at 5000.
+    iterations
+        Most perturbations of the iterated local search (None: until the deadline).
+    patience
+        Non-improving perturbations after which the search goes back to the best tour.
+
+    Returns
+    -------
+    CetspTour
+        The best tour found (every disk met by it, within the shrunk radius).
+    """
+    deadline = Deadline.of(time_limit)
+    C = np.ascontiguousarray(np.asarray(centres, dtype=float).reshape(-1, 2))
+    n = len(C)
+    R = _radii(radius, n) * (1.0 - RADIUS_SHRINK)
+    dep = np.ascontiguousarray(np.asarray(start, dtype=float).reshape(2))
+    if n == 0:
+        return CetspTour([], np.empty((0, 2)), 0.0)
+    if iterations is None and not deadline.limited:
+        iterations = min(50 * n, 5000)
+    neigh = _neighbours(C, _NEIGH)
+    rng = np.random.default_rng(seed)
+    cur = _local(_initial(C, R, dep, seed, deadline), C, R, dep, neigh)
+    best = cur.copy()
+    fails = it = 0
+    while (iterations is None or it < iterations) and not deadline.expired():
+        it += 1
+        cand = _local(_perturb(cur, C, R, dep, neigh, rng), C, R, dep, neigh)
+        if cand.length < cur.length - 1e-10 * cur.length:
+            cur = cand
+            if cand.length < best.length - 1e-10 * best.length:
+                best = cand.copy()
+                fails = 0
+        else:
+            fails += 1
+            if fails >= patience:
+                cur, fails = best.copy(), 0
+    k = best.k
+    return CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+
+
+def best_point(a, b, centre, radius) -> tuple[np.ndarray, float]:
+    """The point ``q`` of the disk minimising ``|a q| + |q b|``, and that sum."""
+    val, qx, qy = _best_point(float(a[0]), float(a[1]), float(b[0]), float(b[1]),
+                              float(centre[0]), float(centre[1]), float(radius))
+    return np.array([qx, qy]), float(val)
+
+
+def sequence_length(points, start) -> float:
+    """Length of the closed tour ``start, points..., start``."""
+    P = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+    return float(_length(P, len(P), np.asarray(start, dtype=float).reshape(2)))
+
+
+def bcd(centres, radius, start, sequence, points=None, *, max_sweeps: int = 10000,
+        tol: float = 1e-12) -> tuple[np.ndarray, float]:
+    """Turn points for a fixed disk ``sequence`` by block coordinate descent.
+
+    Returns the ``(k, 2)`` points (``points`` or the centres as the start) and the
+    closed tour's length (an upper bound on the SOCP optimum of the sequence).
+    """
+    C = np.ascontiguousarray(np.asarray(centres, dtype=float).reshape(-1, 2))
+    R = _radii(radius, len(C))
+    seq = np.asarray(sequence, dtype=np.int64)
+    P = np.ascontiguousarray(C[seq] if points is None else np.asarray(points, dtype=float))
+    dep = np.asarray(start, dtype=float).reshape(2)
+    length = _bcd(seq, len(seq), P, C, R, dep, max_sweeps, tol)
+    return P, float(length)
+
+
+# ---------------------------------------------------------------------------
+# service locations from a tour
+
+
+def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Service locations, assignment and closed order for a close-enough tour.
+
+    The turn points, plus points on the segments for the POIs no turn point is
+    within ``r_i`` of (the fewest per segment, by interval stabbing); each POI is
+    assigned its nearest location within its radius.
+    """
+    pois = np.asarray(inst.pois, dtype=float)
+    n = len(pois)
+    R = _radii(inst.radius, n)
+    Rs = R * (1.0 - RADIUS_SHRINK)
+    start = np.asarray(inst.start, dtype=float)
+    T = tour.points
+    k = len(T)
+    served = np.zeros(n, dtype=bool)
+    if k:
+        d = np.hypot(pois[:, None, 0] - T[None, :, 0], pois[:, None, 1] - T[None, :, 1])
+        served = (d <= Rs[:, None]).any(axis=1)
+    ends = np.vstack([start, T, start])
+    extra: list[list[tuple[float, np.ndarray]]] = [[] for _ in range(k + 1)]
+    todo = np.flatnonzero(~served)
+    if len(todo):
+        a, b = ends[:-1], ends[1:]
+        ab = b - a
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        for j in range(k + 1):
+            if not len(todo):
+                break
+            if L2[j] <= 0:
+                continue
+            P = pois[todo]
+            t = (P - a[j]) @ ab[j] / L2[j]
+            foot = a[j] + np.clip(t, 0, 1)[:, None] * ab[j]
+            h = np.hypot(*(P - foot).T)
+            hit = h <= Rs[todo]
+            if not hit.any():
+                continue
+            L = math.sqrt(L2[j])
+            half = np.sqrt(np.maximum(Rs[todo][hit] ** 2 - np.hypot(
+                *(P[hit] - (a[j] + t[hit, None] * ab[j])).T) ** 2, 0.0)) / L
+            lo = np.clip(t[hit] - half, 0, 1)
+            hi = np.clip(t[hit] + half, 0, 1)
+            ids = todo[hit]
+            # interval stabbing: the fewest points meeting every interval
+            for o in np.argsort(hi, kind="stable"):
+                if extra[j] and extra[j][-1][0] >= lo[o] - 1e-15:
+                    continue
+                s = float(min(hi[o], max(lo[o], 0.0)))
+                extra[j].append((s, a[j] + s * ab[j]))
+            served[ids] = True
+            todo = todo[~hit]
+        if len(todo):  # should not happen (every disk is met); give them their own stop
+            for i in todo:
+                extra[0].append((0.5, pois[i].copy()))
+    pts = []
+    for j in range(k + 1):
+        pts.extend(p for _, p in sorted(extra[j], key=lambda e: e[0]))
+        if j < k:
+            pts.append(T[j])
+    X = np.array(pts, dtype=float).reshape(-1, 2)
+    dist = np.hypot(pois[:, None, 0] - X[None, :, 0], pois[:, None, 1] - X[None, :, 1])
+    within = dist <= R[:, None]
+    assign = np.argmin(np.where(within, dist, np.inf), axis=1)
+    none = ~within.any(axis=1)
+    assign[none] = np.argmin(dist[none], axis=1)
+    order = np.concatenate([[0], np.arange(1, len(X) + 1), [0]]).astype(np.intp)
+    return X, assign.astype(np.intp), order
+
+
+def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
+          iterations: int | None = None, patience: int = 200, fallback: bool = True,
+          time_limit: float | Deadline | None = None) -> RelocateResult:
+    """Relocation method ``"cetsp"``: the close-enough TSP heuristic of this module.
+
+    The cover's ``locations`` are replaced by the turn points of a tour that meets
+    every POI's disk (see the module docstring).  ``model`` names the energy model
+    the plan is routed in: in a per-segment model (the leg model) the tour is
+    routed with :func:`~tourplan.energy.leg.route_legs`, and when it cannot be, or
+    ``fallback`` and the SOCP relocation of the input routes shorter, that one is
+    returned.  Without ``time_limit``, ``iterations`` defaults to ``50 n`` (at
+    most 5000) perturbations.
+    """
+    from . import socp  # the registered "socp" method (module-level import would be circular)
+
+    deadline = Deadline.of(time_limit)
+    with Stopwatch():
+        tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
+                           iterations=iterations, patience=patience)
+        X, a, o = locations_of(inst, tour)
+    cost = tour.length
+    em = None if model is None or model == "euclidean" else ENERGY_MODELS.get(model)
+    routed = em is not None and em.per_segment
+    status = Status.TIME_LIMIT if deadline.limited and deadline.remaining() <= 0 \
+        else Status.FEASIBLE
+    if routed:
+        try:
+            cost = float(route_legs(inst, np.vstack([inst.start, X]), o).cost)
+        except InfeasibleError:
+            cost = np.inf
+        if fallback and (not np.isfinite(cost) or len(inst.stations)):
+            other = socp(inst, locations, assignment, order, model=model, seed=seed,
+                         time_limit=None if not np.isfinite(cost) else deadline.child(5.0))
+            if other.cost < cost:
+                return RelocateResult(locations=other.locations, assignment=other.assignment,
+                                      order=other.order, cost=other.cost, status=other.status,
+                                      method="cetsp")
+        if not np.isfinite(cost):
+            route_legs(inst, np.vstack([inst.start, X]), o)  # raises the error that says why
+    return RelocateResult(locations=X, assignment=a, order=o, cost=float(cost), status=status,
+                          method="cetsp")
