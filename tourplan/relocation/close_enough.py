@@ -646,7 +646,8 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
     pois = np.asarray(inst.pois, dtype=float)
     n = len(pois)
     R = _radii(inst.radius, n)
-    Rs = R * (1.0 - RADIUS_SHRINK)
+    # the tour met every disk of radius R (1 - RADIUS_SHRINK): tested halfway to R
+    Rs = R * (1.0 - 0.5 * RADIUS_SHRINK)
     start = np.asarray(inst.start, dtype=float)
     T = tour.points
     k = len(T)
@@ -687,9 +688,16 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
                 extra[j].append((s, a[j] + s * ab[j]))
             served[ids] = True
             todo = todo[~hit]
-        if len(todo):  # should not happen (every disk is met); give them their own stop
-            for i in todo:
-                extra[0].append((0.5, pois[i].copy()))
+        for i in todo:  # not met (rounding; should not happen): the nearest point of the tour
+            p = pois[i]
+            t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1.0), 0, 1)
+            foot = a + t[:, None] * ab
+            h = np.hypot(*(foot - p).T)
+            j = int(np.argmin(h))
+            q = foot[j]
+            if h[j] > Rs[i]:
+                q = p + (q - p) * (Rs[i] / h[j])
+            extra[j].append((float(t[j]), q))
     pts = []
     for j in range(k + 1):
         pts.extend(p for _, p in sorted(extra[j], key=lambda e: e[0]))

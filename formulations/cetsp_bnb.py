@@ -1,0 +1,293 @@
+"""Proven optima of the close-enough TSP (the whole problem without an energy limit).
+
+A branch and bound over partial disk sequences with SOCP subproblems, in the
+manner of Coutinho, da Nascimento, Pessoa and Subramanian (2016).
+
+The bound
+    A node is a sequence ``S = (d_1, ..., d_k)`` of disks.  Its bound is the
+    optimum of the SOCP
+
+        min  sum_j t_j   s.t.  ||p_j - p_{j-1}|| <= t_j,  ||q_i - c_{d_i}|| <= r_{d_i},
+
+    over turn points ``q_i`` (``p`` is the start, ``q_1 .. q_k``, the start).
+    Every tour whose disk order (each disk at the first point where the tour
+    meets it) contains ``S`` as a subsequence is at least that long: dropping
+    the other disks' points from the tour only shortens it (triangle
+    inequality), and what is left is a feasible point of the node's SOCP.
+    The bound used is Clarabel's dual objective (less its tolerance), a
+    certified lower bound of the SOCP.
+Branching
+    When the node's optimal tour meets every disk it is a feasible tour, and
+    the best possible for every order the node stands for: the node is closed
+    (and its length an upper bound).  Otherwise the unmet disk farthest from
+    the tour is inserted at each of the ``k + 1`` positions of the sequence;
+    every order containing ``S`` contains it at one of them, so the children
+    partition the node.  The root is the sequence of the disk farthest from
+    the start; its one child with the second disk (the two positions give the
+    same tour reversed).
+Search
+    Best first (least bound), with the incumbent from the close-enough heuristic
+    (:func:`tourplan.relocation.close_enough.solve_cetsp`); nodes whose bound is
+    within ``rtol`` of the incumbent are pruned.  At the time limit the best tour
+    and the least open bound come back (status TIME_LIMIT).
+
+It proves the optimum of instances of 10-20 POIs in seconds to minutes
+(the number of open sequences grows quickly with the number of disks a
+tour has to turn at).
+
+Radii may be one per POI.
+
+References
+----------
+W. P. Coutinho, R. Q. do Nascimento, A. A. Pessoa, A. Subramanian, "A
+branch-and-bound algorithm for the close-enough traveling salesman problem",
+INFORMS J. Comput. 28(4):752-765, 2016.
+P. J. Goulart, Y. Chen, "Clarabel: an interior-point solver for conic programs
+with quadratic objectives", arXiv:2405.12762, 2024.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from tourplan.deadline import Deadline
+from tourplan.results import Status, Stopwatch
+
+__all__ = ["solve", "sequence_socp", "brute_force", "CetspOptimum"]
+
+_TOL = 1e-9  # relative tolerance of the SOCP bound
+
+
+@dataclass(frozen=True)
+class CetspOptimum:
+    """The branch and bound's answer.
+
+    Attributes
+    ----------
+    length
+        The best tour found (a feasible close-enough tour from the start).
+    bound
+        A proven lower bound on the optimum (``bound <= length``; equal up to
+        ``rtol`` when ``status`` is OPTIMAL).
+    sequence, points
+        The best tour's disks with a turn point, in order, and the turn points.
+    status
+        OPTIMAL, or TIME_LIMIT with the least open bound.
+    nodes
+        Number of SOCPs solved.
+    runtime
+        Seconds.
+    """
+
+    length: float
+    bound: float
+    sequence: np.ndarray
+    points: np.ndarray
+    status: Status
+    nodes: int
+    runtime: float
+
+    @property
+    def gap(self) -> float:
+        """``(length - bound) / length`` (0 for a zero-length tour)."""
+        return 0.0 if self.length <= 0 else (self.length - self.bound) / self.length
+
+
+def _radii(radius, n):
+    R = np.broadcast_to(np.asarray(radius, dtype=float), (n,)).astype(float)
+    if not (np.isfinite(R).all() and (R > 0).all()):
+        raise ValueError(f"radius must be finite and > 0 (one or one per POI), got {radius!r}")
+    return R
+
+
+def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.ndarray]:
+    """The SOCP of a disk sequence: (certified lower bound, length of its tour, turn points).
+
+    Solved with Clarabel directly (variables: the ``2 k`` coordinates and the
+    ``k + 1`` segment lengths; one 3-dimensional second-order cone per segment and
+    per disk).  The lower bound is the dual objective less a relative ``1e-9``;
+    the length is that of the closed tour through the returned points.
+    """
+    import clarabel
+
+    C = np.asarray(centres, dtype=float).reshape(-1, 2)
+    R = _radii(radius, len(C))
+    s = np.asarray(start, dtype=float).reshape(2)
+    seq = np.asarray(sequence, dtype=np.intp)
+    k = len(seq)
+    if k == 0:
+        return 0.0, 0.0, np.empty((0, 2))
+    nv = 3 * k + 1  # q (2k), t (k + 1)
+    rows, cols, vals = [], [], []
+    b = np.zeros(3 * (k + 1) + 3 * k)
+    r0 = 0
+    for j in range(k + 1):  # segment j: from point j-1 to point j (-1 and k are the start)
+        rows.append(r0)
+        cols.append(2 * k + j)
+        vals.append(-1.0)
+        for c in range(2):
+            if j < k:
+                rows.append(r0 + 1 + c)
+                cols.append(2 * j + c)
+                vals.append(-1.0)
+            else:
+                b[r0 + 1 + c] += s[c]
+            if j > 0:
+                rows.append(r0 + 1 + c)
+                cols.append(2 * (j - 1) + c)
+                vals.append(1.0)
+            else:
+                b[r0 + 1 + c] -= s[c]
+        r0 += 3
+    for i, d in enumerate(seq):  # disk cone: (r, q_i - c)
+        b[r0] = R[d]
+        for c in range(2):
+            rows.append(r0 + 1 + c)
+            cols.append(2 * i + c)
+            vals.append(-1.0)
+            b[r0 + 1 + c] = -C[d, c]
+        r0 += 3
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(r0, nv))
+    q = np.concatenate([np.zeros(2 * k), np.ones(k + 1)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_rel = 1e-10
+    settings.tol_gap_abs = 1e-10
+    settings.tol_feas = 1e-10
+    cones = [clarabel.SecondOrderConeT(3)] * (2 * k + 1)
+    sol = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, A, b, cones, settings).solve()
+    x = np.asarray(sol.x, dtype=float)
+    Q = x[:2 * k].reshape(k, 2)
+    # pull each point into its disk (the solver's feasibility error) before measuring
+    off = Q - C[seq]
+    norm = np.hypot(*off.T)
+    over = norm > R[seq]
+    Q[over] = C[seq][over] + off[over] * (R[seq][over] / norm[over])[:, None]
+    pts = np.vstack([s, Q, s])
+    length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    status = str(sol.status)
+    if "Solved" not in status:
+        return 0.0, length, Q  # no certificate: a trivially valid bound
+    lb = min(float(sol.obj_val_dual), float(sol.obj_val))
+    lb -= _TOL * max(1.0, abs(lb))
+    return max(lb, 0.0), length, Q
+
+
+def _unmet(C, R, start, Q, members):
+    """Disks not in ``members`` that the closed tour through Q misses, farthest first."""
+    pts = np.vstack([start, Q, start])
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    out = []
+    for d in range(len(C)):
+        if d in members:
+            continue
+        t = np.clip(np.einsum("ij,ij->i", C[d] - a, ab) / np.where(L2 > 0, L2, 1.0), 0, 1)
+        h = np.hypot(*(a + t[:, None] * ab - C[d]).T).min() - R[d]
+        if h > 1e-9 * max(1.0, R[d]):
+            out.append((h, d))
+    out.sort(reverse=True)
+    return [d for _, d in out]
+
+
+def solve(centres, radius, start, *, time_limit: float | Deadline | None = None,
+          rtol: float = 1e-6, incumbent: tuple | None = None, seed=0) -> CetspOptimum:
+    """The close-enough TSP optimum by branch and bound (see the module docstring).
+
+    Parameters
+    ----------
+    centres
+        ``(n, 2)`` disk centres (POIs).
+    radius
+        One radius or ``(n,)`` radii.
+    start
+        ``(2,)`` the start and end of the tour.
+    time_limit
+        Seconds or a Deadline (checked before every SOCP); None: no limit.
+    rtol
+        Relative optimality tolerance: nodes whose bound is within ``rtol`` of
+        the incumbent are pruned.
+    incumbent
+        ``(sequence, points)`` of a known tour; default the close-enough heuristic's.
+    seed
+        Seed of the heuristic incumbent.
+
+    Returns
+    -------
+    CetspOptimum
+    """
+    from tourplan.relocation.close_enough import sequence_length, solve_cetsp
+
+    deadline = Deadline.of(time_limit)
+    with Stopwatch() as sw:
+        C = np.asarray(centres, dtype=float).reshape(-1, 2)
+        n = len(C)
+        R = _radii(radius, n)
+        s = np.asarray(start, dtype=float).reshape(2)
+        if incumbent is None:
+            h = solve_cetsp(C, R, s, seed=seed, iterations=min(30 * n, 600))
+            incumbent = (h.sequence, h.points)
+        best_seq = np.asarray(incumbent[0], dtype=np.intp)
+        best_pts = np.asarray(incumbent[1], dtype=float).reshape(-1, 2)
+        best = sequence_length(best_pts, s)
+        nodes = 0
+        first = _unmet(C, R, s, np.empty((0, 2)), set())
+        heap: list = []
+        counter = itertools.count()
+        if not first:
+            best, best_seq, best_pts = 0.0, np.empty(0, np.intp), np.empty((0, 2))
+        else:
+            heap.append((0.0, next(counter), (first[0],)))
+        stopped = False
+        while heap:
+            lb_parent, _, seq = heap[0]
+            if lb_parent >= best * (1 - rtol):
+                break
+            if deadline.expired():
+                stopped = True
+                break
+            heapq.heappop(heap)
+            lb, length, Q = sequence_socp(C, R, s, seq)
+            nodes += 1
+            lb = max(lb, lb_parent)
+            if lb >= best * (1 - rtol):
+                continue
+            missing = _unmet(C, R, s, Q, set(seq))
+            if not missing:
+                if length < best:
+                    best, best_seq, best_pts = length, np.asarray(seq, np.intp), Q
+                continue
+            d = missing[0]
+            positions = range(1) if len(seq) == 1 else range(len(seq) + 1)
+            for p in positions:
+                child = seq[:p] + (d,) + seq[p:]
+                heapq.heappush(heap, (lb, next(counter), child))
+        bound = best if not heap else min(best, heap[0][0])
+        status = Status.TIME_LIMIT if stopped else Status.OPTIMAL
+    return CetspOptimum(length=float(best), bound=float(min(bound, best)), sequence=best_seq,
+                        points=best_pts, status=status, nodes=nodes, runtime=sw.elapsed)
+
+
+def brute_force(centres, radius, start) -> float:
+    """The optimum over all disk orders with SOCP placement (n <= 8; for tests).
+
+    Every tour meets the disks in some order, and the SOCP of that order is at
+    most its length, so the least SOCP over all orders is the optimum.
+    """
+    C = np.asarray(centres, dtype=float).reshape(-1, 2)
+    n = len(C)
+    if n > 8:
+        raise ValueError(f"brute_force takes at most 8 disks, got {n}")
+    best = np.inf
+    for perm in itertools.permutations(range(n)):
+        if n > 1 and perm[0] > perm[-1]:
+            continue  # the reversed order gives the same tour
+        _, length, _ = sequence_socp(C, radius, start, perm)
+        best = min(best, length)
+    return float(best)
