@@ -53,15 +53,12 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from tourplan.deadline import Deadline
+from tourplan.relocation.close_enough import sequence_socp
 from tourplan.results import Status, Stopwatch
 
 __all__ = ["solve", "sequence_socp", "brute_force", "CetspOptimum"]
-
-_TOL = 1e-9  # relative tolerance of the SOCP bound
-
 
 @dataclass(frozen=True)
 class CetspOptimum:
@@ -103,79 +100,6 @@ def _radii(radius, n):
     if not (np.isfinite(R).all() and (R > 0).all()):
         raise ValueError(f"radius must be finite and > 0 (one or one per POI), got {radius!r}")
     return R
-
-
-def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.ndarray]:
-    """The SOCP of a disk sequence: (certified lower bound, length of its tour, turn points).
-
-    Solved with Clarabel directly (variables: the ``2 k`` coordinates and the
-    ``k + 1`` segment lengths; one 3-dimensional second-order cone per segment and
-    per disk).  The lower bound is the dual objective less a relative ``1e-9``;
-    the length is that of the closed tour through the returned points.
-    """
-    import clarabel
-
-    C = np.asarray(centres, dtype=float).reshape(-1, 2)
-    R = _radii(radius, len(C))
-    s = np.asarray(start, dtype=float).reshape(2)
-    seq = np.asarray(sequence, dtype=np.intp)
-    k = len(seq)
-    if k == 0:
-        return 0.0, 0.0, np.empty((0, 2))
-    nv = 3 * k + 1  # q (2k), t (k + 1)
-    rows, cols, vals = [], [], []
-    b = np.zeros(3 * (k + 1) + 3 * k)
-    r0 = 0
-    for j in range(k + 1):  # segment j: from point j-1 to point j (-1 and k are the start)
-        rows.append(r0)
-        cols.append(2 * k + j)
-        vals.append(-1.0)
-        for c in range(2):
-            if j < k:
-                rows.append(r0 + 1 + c)
-                cols.append(2 * j + c)
-                vals.append(-1.0)
-            else:
-                b[r0 + 1 + c] += s[c]
-            if j > 0:
-                rows.append(r0 + 1 + c)
-                cols.append(2 * (j - 1) + c)
-                vals.append(1.0)
-            else:
-                b[r0 + 1 + c] -= s[c]
-        r0 += 3
-    for i, d in enumerate(seq):  # disk cone: (r, q_i - c)
-        b[r0] = R[d]
-        for c in range(2):
-            rows.append(r0 + 1 + c)
-            cols.append(2 * i + c)
-            vals.append(-1.0)
-            b[r0 + 1 + c] = -C[d, c]
-        r0 += 3
-    A = sp.csc_matrix((vals, (rows, cols)), shape=(r0, nv))
-    q = np.concatenate([np.zeros(2 * k), np.ones(k + 1)])
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_rel = 1e-10
-    settings.tol_gap_abs = 1e-10
-    settings.tol_feas = 1e-10
-    cones = [clarabel.SecondOrderConeT(3)] * (2 * k + 1)
-    sol = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, A, b, cones, settings).solve()
-    x = np.asarray(sol.x, dtype=float)
-    Q = x[:2 * k].reshape(k, 2)
-    # pull each point into its disk (the solver's feasibility error) before measuring
-    off = Q - C[seq]
-    norm = np.hypot(*off.T)
-    over = norm > R[seq]
-    Q[over] = C[seq][over] + off[over] * (R[seq][over] / norm[over])[:, None]
-    pts = np.vstack([s, Q, s])
-    length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
-    status = str(sol.status)
-    if "Solved" not in status:
-        return 0.0, length, Q  # no certificate: a trivially valid bound
-    lb = min(float(sol.obj_val_dual), float(sol.obj_val))
-    lb -= _TOL * max(1.0, abs(lb))
-    return max(lb, 0.0), length, Q
 
 
 def _unmet(C, R, start, Q, members):

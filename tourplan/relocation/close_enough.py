@@ -76,13 +76,14 @@ from ..errors import InfeasibleError
 from ..models import MODELS as ENERGY_MODELS
 from ..results import RelocateResult, Status, Stopwatch
 
-__all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd",
-           "RADIUS_SHRINK"]
+__all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
+           "locations_of", "RADIUS_SHRINK"]
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
 _EPS = 1e-12
 _NEIGH = 12
+_SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 
 
 # ---------------------------------------------------------------------------
@@ -546,7 +547,8 @@ def _met(st, C, R, dep, e):
 
 
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
-                iterations: int | None = None, patience: int = 200) -> CetspTour:
+                iterations: int | None = None, patience: int = 200,
+                polish: bool = True) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -567,6 +569,9 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         Most perturbations of the iterated local search (None: until the deadline).
     patience
         Non-improving perturbations after which the search goes back to the best tour.
+    polish
+        Solve the SOCP of the best sequence at the end (Clarabel) and search again
+        from its turn points when it is shorter (default True).
 
     Returns
     -------
@@ -599,8 +604,26 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
             fails += 1
             if fails >= patience:
                 cur, fails = best.copy(), 0
+    if polish:
+        best = _polish(best, C, R, dep, neigh)
     k = best.k
     return CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+
+
+def _polish(st, C, R, dep, neigh):
+    """The exact turn points of the sequence (SOCP), then the repair and local search again:
+    the block coordinate descent can stall where consecutive turn points meet."""
+    if st.k == 0:
+        return st
+    _, length, Q = sequence_socp(C, R, dep, st.seq[:st.k])
+    if not length < st.length:
+        return st
+    new = st.copy()
+    new.P[:new.k] = Q
+    new.k = _repair(new.seq, new.k, new.P, C, R, new.active, dep, new.hint, 20)
+    new.length = _length(new.P, new.k, dep)
+    new = _local(new, C, R, dep, neigh)
+    return new if new.length < st.length else st
 
 
 def best_point(a, b, centre, radius) -> tuple[np.ndarray, float]:
@@ -630,6 +653,80 @@ def bcd(centres, radius, start, sequence, points=None, *, max_sweeps: int = 1000
     dep = np.asarray(start, dtype=float).reshape(2)
     length = _bcd(seq, len(seq), P, C, R, dep, max_sweeps, tol)
     return P, float(length)
+
+
+def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.ndarray]:
+    """The SOCP of a disk sequence: (certified lower bound, length of its tour, turn points).
+
+    Solved with Clarabel directly (variables: the ``2 k`` coordinates and the
+    ``k + 1`` segment lengths; one 3-dimensional second-order cone per segment and
+    per disk).  The lower bound is the dual objective less a relative ``1e-9``;
+    the length is that of the closed tour through the returned points.
+    """
+    import clarabel
+    import scipy.sparse as sp
+
+    C = np.asarray(centres, dtype=float).reshape(-1, 2)
+    R = _radii(radius, len(C))
+    s = np.asarray(start, dtype=float).reshape(2)
+    seq = np.asarray(sequence, dtype=np.intp)
+    k = len(seq)
+    if k == 0:
+        return 0.0, 0.0, np.empty((0, 2))
+    nv = 3 * k + 1  # q (2k), t (k + 1)
+    rows, cols, vals = [], [], []
+    b = np.zeros(3 * (k + 1) + 3 * k)
+    r0 = 0
+    for j in range(k + 1):  # segment j: from point j-1 to point j (-1 and k are the start)
+        rows.append(r0)
+        cols.append(2 * k + j)
+        vals.append(-1.0)
+        for c in range(2):
+            if j < k:
+                rows.append(r0 + 1 + c)
+                cols.append(2 * j + c)
+                vals.append(-1.0)
+            else:
+                b[r0 + 1 + c] += s[c]
+            if j > 0:
+                rows.append(r0 + 1 + c)
+                cols.append(2 * (j - 1) + c)
+                vals.append(1.0)
+            else:
+                b[r0 + 1 + c] -= s[c]
+        r0 += 3
+    for i, d in enumerate(seq):  # disk cone: (r, q_i - c)
+        b[r0] = R[d]
+        for c in range(2):
+            rows.append(r0 + 1 + c)
+            cols.append(2 * i + c)
+            vals.append(-1.0)
+            b[r0 + 1 + c] = -C[d, c]
+        r0 += 3
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(r0, nv))
+    q = np.concatenate([np.zeros(2 * k), np.ones(k + 1)])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_rel = 1e-10
+    settings.tol_gap_abs = 1e-10
+    settings.tol_feas = 1e-10
+    cones = [clarabel.SecondOrderConeT(3)] * (2 * k + 1)
+    sol = clarabel.DefaultSolver(sp.csc_matrix((nv, nv)), q, A, b, cones, settings).solve()
+    x = np.asarray(sol.x, dtype=float)
+    Q = x[:2 * k].reshape(k, 2)
+    # pull each point into its disk (the solver's feasibility error) before measuring
+    off = Q - C[seq]
+    norm = np.hypot(*off.T)
+    over = norm > R[seq]
+    Q[over] = C[seq][over] + off[over] * (R[seq][over] / norm[over])[:, None]
+    pts = np.vstack([s, Q, s])
+    length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
+    status = str(sol.status)
+    if "Solved" not in status:
+        return 0.0, length, Q  # no certificate: a trivially valid bound
+    lb = min(float(sol.obj_val_dual), float(sol.obj_val))
+    lb -= _SOCP_TOL * max(1.0, abs(lb))
+    return max(lb, 0.0), length, Q
 
 
 # ---------------------------------------------------------------------------
