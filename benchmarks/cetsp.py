@@ -19,6 +19,7 @@ Usage::
 
     python benchmarks/cetsp.py [--data DIR] [--time-limit S] [--only KEY,...] [--old]
                                [--seed N] [--json OUT]
+    python benchmarks/cetsp.py --paper 10 [--time-limit S]   # n = 200, (B, C) = (10, 7) %
 
 ``--data`` defaults to ``../shared/data/cetsp`` beside the repository when it
 exists, else the repository's ``tests/data/cetsp`` (two of the seven files).
@@ -90,6 +91,34 @@ def run(data: Path, time_limit: float, covers, only=None, old=False, seed=0):
     return rows
 
 
+def paper(seeds: int, time_limit: float, b=10, c=7, n=200):
+    """The paper's setup (n = 200, B = 10 %, C = 7 %, leg model): the first ``seeds`` seeds
+    whose ILP cover + local-search tour routes, relocated with "cetsp" and with "socp"."""
+    from itertools import count
+
+    ours, old = [], []
+    for seed in count():
+        if len(ours) == seeds:
+            break
+        inst = tp.Instance.paper(n, b, c, seed)
+        try:
+            q = tp.plan(inst, cover="ilp", tour="local-search", energy="leg")
+        except tp.InfeasibleError:
+            continue
+        t0 = time.perf_counter()
+        p = tp.plan(inst, cover="ilp", tour="local-search", energy="leg", relocate="cetsp",
+                    time_limit=time_limit, seed=0)
+        secs = time.perf_counter() - t0
+        r = tp.plan(inst, cover="ilp", tour="local-search", energy="leg", relocate="socp",
+                    seed=0)
+        ours.append(_checked(p, f"paper seed {seed}", "cetsp"))
+        old.append(_checked(r, f"paper seed {seed}", "socp"))
+        print(f"| {seed} | {q.length:.1f} | {old[-1]:.1f} | {ours[-1]:.1f} | {secs:.0f} |",
+              flush=True)
+    print(f"\nn = {n}, (B, C) = ({b}, {c}) %: mean over {seeds} routable seeds: "
+          f"relocate='socp' {np.mean(old):.1f}, relocate='cetsp' {np.mean(ours):.1f}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=None, help="directory with BEST_KNOWN.json "
@@ -102,7 +131,14 @@ def main(argv=None) -> int:
     ap.add_argument("--covers", default="fastcover+,ilp", help="comma-separated cover methods")
     ap.add_argument("--only", default="", help="comma-separated BEST_KNOWN keys (default all)")
     ap.add_argument("--json", type=Path, default=None, help="write the rows as JSON here")
+    ap.add_argument("--paper", type=int, default=0, metavar="SEEDS", help="instead, the "
+                    "paper's n = 200, (B, C) = (10, 7) %% leg model on this many routable seeds")
     args = ap.parse_args(argv)
+    if args.paper:
+        print("| seed | ilp + local-search | relocate='socp' | relocate='cetsp' | s |")
+        print("|---|---|---|---|---|")
+        paper(args.paper, args.time_limit)
+        return 0
     data = args.data or _default_data()
     covers = [c for c in args.covers.split(",") if c]
     only = {k for k in args.only.split(",") if k}
