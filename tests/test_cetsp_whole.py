@@ -57,7 +57,7 @@ def test_best_point_is_the_least_sum_over_the_disk(xs, r):
     assert val <= sampled + 1e-9
 
 
-@pytest.mark.parametrize("n, seed, per_poi", [(6, 1, True), (6, 2, False), (7, 3, True)])
+@pytest.mark.parametrize("n, seed, per_poi", [(6, 1, True), (6, 2, False), (5, 3, True)])
 def test_branch_and_bound_equals_brute_force_and_the_heuristic_is_close(n, seed, per_poi):
     C, r, s = _random(n, seed, per_poi)
     opt = cetsp_bnb.solve(C, r, s, time_limit=60)

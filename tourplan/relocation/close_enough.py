@@ -75,6 +75,7 @@ from ..energy.leg import route_legs
 from ..errors import InfeasibleError
 from ..models import MODELS as ENERGY_MODELS
 from ..results import RelocateResult, Status, Stopwatch
+from .socp import EUCLIDEAN
 
 __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
            "locations_of", "RADIUS_SHRINK"]
@@ -831,7 +832,7 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
                            iterations=iterations, patience=patience)
         X, a, o = locations_of(inst, tour)
     cost = tour.length
-    em = None if model is None or model == "euclidean" else ENERGY_MODELS.get(model)
+    em = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
     routed = em is not None and em.per_segment
     status = Status.TIME_LIMIT if deadline.limited and deadline.remaining() <= 0 \
         else Status.FEASIBLE
