@@ -84,6 +84,9 @@ RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
 _EPS = 1e-12
 _NEIGH = 12
+BCD_RTOL = 1e-7  # the descent stops when a sweep gains less (the final SOCP is exact)
+REPAIR_ROUNDS = 4  # descent, drop and insert rounds per repair before insertions only
+BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 
 
@@ -173,7 +176,7 @@ def _length(P, k, dep):
 
 
 @numba.njit(cache=True)
-def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol):
+def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, move_tol=1e-6):
     """Block coordinate descent on the turn points of seq[:k]; returns the length."""
     cur = _length(P, k, dep)
     if k == 0:
@@ -195,7 +198,7 @@ def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol):
                 gain += old - val
                 moved = math.hypot(qx - P[i, 0], qy - P[i, 1])
                 P[i, 0], P[i, 1] = qx, qy
-                if moved > 1e-13 * (1.0 + R[d]):
+                if moved > move_tol * R[d]:
                     if i > 0:
                         dirty[i - 1] = True
                     if i < k - 1:
@@ -273,14 +276,51 @@ def _unmet(seq, k, P, C, R, active, dep, hint):
 
 
 @numba.njit(cache=True)
+def _met_any(P, k, C, R, dep, d):
+    for j in range(k + 1):
+        ax, ay = _px(P, k, j - 1, dep)
+        bx, by = _px(P, k, j, dep)
+        if _seg_dist(ax, ay, bx, by, C[d, 0], C[d, 1]) <= R[d]:
+            return True
+    return False
+
+
+@numba.njit(cache=True)
 def _drop(seq, k, P, C, R, active, dep):
-    """Drop active disks met by the segment between their neighbours."""
+    """Drop active disks met by the segment between their neighbours, unless a passive
+    disk that only their two segments meet would be left unmet."""
+    n = len(C)
     i = 0
     while i < k and k > 1:
         d = seq[i]
         ax, ay = _px(P, k, i - 1, dep)
         bx, by = _px(P, k, i + 1, dep)
-        if _seg_dist(ax, ay, bx, by, C[d, 0], C[d, 1]) <= R[d]:
+        if _seg_dist(ax, ay, bx, by, C[d, 0], C[d, 1]) > R[d]:
+            i += 1
+            continue
+        qx, qy = P[i, 0], P[i, 1]
+        ok = True
+        for e in range(n):
+            if active[e]:
+                continue
+            cx, cy, r = C[e, 0], C[e, 1], R[e]
+            if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
+                continue
+            if (_seg_dist(ax, ay, qx, qy, cx, cy) > r and _seg_dist(qx, qy, bx, by, cx, cy) > r):
+                continue
+            met = False  # e relies on d's segments: is another segment meeting it?
+            for j in range(k + 1):
+                if j == i or j == i + 1:
+                    continue
+                sx, sy = _px(P, k, j - 1, dep)
+                tx, ty = _px(P, k, j, dep)
+                if _seg_dist(sx, sy, tx, ty, cx, cy) <= r:
+                    met = True
+                    break
+            if not met:
+                ok = False
+                break
+        if ok:
             active[d] = False
             k = _remove_at(seq, k, P, i)
         else:
@@ -292,7 +332,7 @@ def _drop(seq, k, P, C, R, active, dep):
 def _repair(seq, k, P, C, R, active, dep, hint, rounds):
     """BCD, drops and insertions of unmet disks until stable; ends with every disk met."""
     for _ in range(rounds):
-        _bcd(seq, k, P, C, R, dep, 200, 1e-10)
+        _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
         k0 = k
         k = _drop(seq, k, P, C, R, active, dep)
         dropped = k != k0
@@ -307,15 +347,17 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
             active[d] = True
         if not dropped and len(un) == 0:
             return k
-    _bcd(seq, k, P, C, R, dep, 200, 1e-10)
+    _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
     while True:  # insertions only, until every disk is met (at most n of them)
         un = _unmet(seq, k, P, C, R, active, dep, hint)
         if len(un) == 0:
             return k
-        d = un[0]
-        _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
-        k = _insert_at(seq, k, P, j, d, qx, qy)
-        active[d] = True
+        for d in un:
+            if _met_any(P, k, C, R, dep, d):
+                continue
+            _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
+            k = _insert_at(seq, k, P, j, d, qx, qy)
+            active[d] = True
 
 
 # ---------------------------------------------------------------------------
@@ -351,6 +393,71 @@ def _two_opt(seq, k, P, dep):
                     moved = True
                     bx, by = _px(P, k, i + 1, dep)
                     dab = math.hypot(bx - ax, by - ay)
+    return moved
+
+
+@numba.njit(cache=True)
+def _reverse(seq, P, pos, lo, hi):
+    while lo < hi:
+        a, b = seq[lo], seq[hi]
+        seq[lo], seq[hi] = b, a
+        pos[b], pos[a] = lo, hi
+        t0, t1 = P[lo, 0], P[lo, 1]
+        P[lo, 0], P[lo, 1] = P[hi, 0], P[hi, 1]
+        P[hi, 0], P[hi, 1] = t0, t1
+        lo += 1
+        hi -= 1
+
+
+@numba.njit(cache=True)
+def _two_opt_nb(seq, k, P, dep, neigh):
+    """2-opt on the turn points with the disks' neighbour lists; True if it moved."""
+    n = len(neigh)
+    pos = np.full(n, -1, dtype=np.int64)
+    for t in range(k):
+        pos[seq[t]] = t
+    moved = False
+    improved = True
+    rounds = 0
+    while improved and rounds < 1000:
+        improved = False
+        rounds += 1
+        for i in range(k):
+            ax, ay = P[i, 0], P[i, 1]
+            for side in range(2):
+                o = i + 1 if side == 0 else i - 1  # the successor, then the predecessor
+                bx, by = _px(P, k, o, dep)
+                dab = math.hypot(bx - ax, by - ay)
+                for e in neigh[seq[i]]:
+                    c = pos[e]
+                    if c < 0 or c == i or c == o:
+                        continue
+                    cx, cy = P[c, 0], P[c, 1]
+                    dac = math.hypot(cx - ax, cy - ay)
+                    if dac >= dab:
+                        continue
+                    dd = c + 1 if side == 0 else c - 1
+                    if dd == i:
+                        continue
+                    ex, ey = _px(P, k, dd, dep)
+                    gain = dab + math.hypot(ex - cx, ey - cy) - dac - math.hypot(ex - bx, ey - by)
+                    if gain <= 1e-10 * (1.0 + dab):
+                        continue
+                    if side == 0:
+                        if c > i:
+                            _reverse(seq, P, pos, i + 1, c)
+                        else:
+                            _reverse(seq, P, pos, c + 1, i)
+                    else:
+                        if c < i:
+                            _reverse(seq, P, pos, c, i - 1)
+                        else:
+                            _reverse(seq, P, pos, i, c - 1)
+                    improved = True
+                    moved = True
+                    break
+                if improved:
+                    break
     return moved
 
 
@@ -488,9 +595,9 @@ def _local(st, C, R, dep, neigh, rounds=30):
     """Order moves and repairs until the tour stops getting shorter; returns the best state."""
     best = st.copy()
     for _ in range(rounds):
-        a = _two_opt(st.seq, st.k, st.P, dep)
+        a = _two_opt_nb(st.seq, st.k, st.P, dep, neigh)
         st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh)
-        st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, 20)
+        st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
         st.length = _length(st.P, st.k, dep)
         if st.length < best.length - 1e-10 * best.length:
             best = st.copy()
@@ -530,7 +637,7 @@ def _perturb(st, C, R, dep, neigh, rng):
                     _, j, qx, qy = _cheapest(st.P, st.k, C, R, dep, e)
                     st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy)
                 st.active[e] = True
-    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, 20)
+    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
     st.length = _length(st.P, st.k, dep)
     return st
 
@@ -621,7 +728,7 @@ def _polish(st, C, R, dep, neigh):
         return st
     new = st.copy()
     new.P[:new.k] = Q
-    new.k = _repair(new.seq, new.k, new.P, C, R, new.active, dep, new.hint, 20)
+    new.k = _repair(new.seq, new.k, new.P, C, R, new.active, dep, new.hint, REPAIR_ROUNDS)
     new.length = _length(new.P, new.k, dep)
     new = _local(new, C, R, dep, neigh)
     return new if new.length < st.length else st
