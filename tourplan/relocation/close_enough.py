@@ -85,6 +85,10 @@ RADIUS_SHRINK = 1e-9
 _EPS = 1e-12
 _NEIGH = 12
 BCD_RTOL = 1e-7  # the descent stops when a sweep gains less (the final SOCP is exact)
+RESTARTS = 2  # searches from different starts under a clock, the best then continued
+TSP_EVERY = 25  # every so many iterations the order is re-optimised as a TSP
+RUIN_MAX = 8  # most neighbours of the random disk that lose their turn points
+INITIAL_SHARE = 0.3  # of the time left, at most, for the centres' tour
 REPAIR_ROUNDS = 4  # descent, drop and insert rounds per repair before insertions only
 BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
@@ -550,6 +554,13 @@ class CetspTour:
         self.length = float(length)
 
 
+def _part(deadline, share):
+    """A child deadline of ``share`` of the time left (None without a limit)."""
+    if not deadline.limited:
+        return None
+    return deadline.child(max(share * deadline.remaining(), 1e-3))
+
+
 def _radii(radius, n) -> np.ndarray:
     R = np.broadcast_to(np.asarray(radius, dtype=float), (n,)).astype(float)
     if not (np.isfinite(R).all() and (R > 0).all()):
@@ -567,7 +578,7 @@ def _neighbours(C, K):
     return np.ascontiguousarray(idx[:, 1:], dtype=np.int64)
 
 
-def _initial(C, R, dep, seed, deadline):
+def _initial(C, R, dep, seed, deadline, share=None):
     """All disks in the order of a local-search tour over the centres, then repaired."""
     from ..geometry import distance_matrix
     from ..tour.local_search import improve
@@ -575,9 +586,9 @@ def _initial(C, R, dep, seed, deadline):
     n = len(C)
     pts = np.vstack([dep, C])
     if n >= 3:
-        order = improve(distance_matrix(pts), "greedy", kicks=min(20 * n, 4000), seed=seed,
-                        time_limit=deadline.child(max(0.5, 0.1 * (deadline.remaining() or 10.0)))
-                        if deadline.limited else None)
+        # the centres' tour (iterated 2-opt + Or-opt): at small radii most of the answer
+        order = improve(distance_matrix(pts), "greedy", kicks=min(200 * n, 100000), seed=seed,
+                        time_limit=_part(deadline, INITIAL_SHARE if share is None else share))
         seq0 = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
         seq0 = np.arange(n, dtype=np.int64)
@@ -588,6 +599,31 @@ def _initial(C, R, dep, seed, deadline):
     active = np.ones(n, dtype=np.bool_)
     hint = np.full(n, -1, dtype=np.int64)
     k = _repair(seq, n, P, C, R, active, dep, hint, 50)
+    return _State(seq, k, P, active, hint, _length(P, k, dep))
+
+
+def _from_stops(C, R, dep, X, reps, seed, deadline, share):
+    """A tour through given stops ``X`` (each inside the disk ``reps[i]``, e.g. a cover's
+    locations), ordered by the tour method's iterated local search, then repaired."""
+    from ..geometry import distance_matrix
+    from ..tour.local_search import improve
+
+    n, m = len(C), len(X)
+    pts = np.vstack([dep, X])
+    if m >= 3:
+        order = improve(distance_matrix(pts), "greedy", kicks=min(200 * m, 100000), seed=seed,
+                        time_limit=_part(deadline, share))
+        idx = np.asarray(order[1:-1], dtype=np.int64) - 1
+    else:
+        idx = np.arange(m, dtype=np.int64)
+    seq = np.zeros(n, dtype=np.int64)
+    P = np.zeros((n, 2))
+    seq[:m] = np.asarray(reps, dtype=np.int64)[idx]
+    P[:m] = X[idx]
+    active = np.zeros(n, dtype=np.bool_)
+    active[seq[:m]] = True
+    hint = np.full(n, -1, dtype=np.int64)
+    k = _repair(seq, m, P, C, R, active, dep, hint, 50)
     return _State(seq, k, P, active, hint, _length(P, k, dep))
 
 
@@ -618,7 +654,7 @@ def _perturb(st, C, R, dep, neigh, rng):
     else:
         # ruin: a random disk and its nearest active ones lose their turn points
         d = int(rng.integers(len(C)))
-        size = int(rng.integers(2, 9))
+        size = int(rng.integers(2, RUIN_MAX + 1))
         gone = {d, *[int(e) for e in neigh[d][:size] if st.active[e]]}
         keep = [t for t in range(k) if int(st.seq[t]) not in gone]
         idx = np.asarray(keep, dtype=np.int64)
@@ -642,6 +678,27 @@ def _perturb(st, C, R, dep, neigh, rng):
     return st
 
 
+def _reorder(st, C, R, dep, seed, deadline):
+    """A new order of the active disks: the tour method's iterated local search over the
+    turn points (then repaired: passive disks the new segments miss are inserted)."""
+    from ..geometry import distance_matrix
+    from ..tour.local_search import improve
+
+    k = st.k
+    if k < 4:
+        return st.copy()
+    st = st.copy()
+    pts = np.vstack([dep, st.P[:k]])
+    order = improve(distance_matrix(pts), np.arange(k + 1), kicks=min(5 * k, 5000),
+                    seed=seed, time_limit=_part(deadline, 0.02))
+    idx = np.asarray(order[1:-1], dtype=np.int64) - 1
+    st.seq[:k] = st.seq[idx]
+    st.P[:k] = st.P[idx]
+    st.k = _repair(st.seq, k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
+    st.length = _length(st.P, st.k, dep)
+    return st
+
+
 def _met(st, C, R, dep, e):
     k = st.k
     if k == 0:
@@ -656,7 +713,7 @@ def _met(st, C, R, dep, e):
 
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
-                polish: bool = True) -> CetspTour:
+                polish: bool = True, stops=None) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -677,6 +734,11 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         Most perturbations of the iterated local search (None: until the deadline).
     patience
         Non-improving perturbations after which the search goes back to the best tour.
+    stops
+        Further starts: ``[(X, reps), ...]``, stops ``X`` (``(m, 2)``) each inside the
+        disk ``reps[i]`` and together within the radius of every POI (a cover's
+        locations, each with one of the POIs it serves); the search continues from
+        the shortest start.
     polish
         Solve the SOCP of the best sequence at the end (Clarabel) and search again
         from its turn points when it is shorter (default True).
@@ -697,12 +759,43 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         iterations = min(50 * n, 5000)
     neigh = _neighbours(C, _NEIGH)
     rng = np.random.default_rng(seed)
-    cur = _local(_initial(C, R, dep, seed, deadline), C, R, dep, neigh)
+    # under a clock, RESTARTS searches from different starts share the first part of the
+    # time, and the best of them continues for the rest
+    runs = RESTARTS if iterations is None and deadline.limited else 1
+    best = None
+    for run in range(runs):
+        part = _part(deadline, 1.0 / (runs + 1 - run)) if runs > 1 else deadline
+        part = deadline if part is None else part
+        s = seed + run
+        share = INITIAL_SHARE / (1 + len(stops or ()))
+        cur = _local(_initial(C, R, dep, s, part, share), C, R, dep, neigh)
+        for X, reps in (stops or ()) if run == 0 else ():
+            other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
+                                       reps, s, part, share), C, R, dep, neigh)
+            if other.length < cur.length:
+                cur = other
+        found = _ils(cur, C, R, dep, neigh, rng, part, iterations, patience, s)
+        if best is None or found.length < best.length:
+            best = found
+    if runs > 1:
+        best = _ils(best, C, R, dep, neigh, rng, deadline, None, patience, seed + runs)
+    if polish:
+        best = _polish(best, C, R, dep, neigh)
+    k = best.k
+    return CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+
+
+def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
+    """The iterated local search from ``cur`` (see the module docstring); the best state."""
     best = cur.copy()
     fails = it = 0
     while (iterations is None or it < iterations) and not deadline.expired():
         it += 1
-        cand = _local(_perturb(cur, C, R, dep, neigh, rng), C, R, dep, neigh)
+        if it % TSP_EVERY == 1:
+            # the order as a TSP over the current turn points (iterated 2-opt + Or-opt)
+            cand = _local(_reorder(cur, C, R, dep, seed + it, deadline), C, R, dep, neigh)
+        else:
+            cand = _local(_perturb(cur, C, R, dep, neigh, rng), C, R, dep, neigh)
         if cand.length < cur.length - 1e-10 * cur.length:
             cur = cand
             if cand.length < best.length - 1e-10 * best.length:
@@ -712,10 +805,7 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
             fails += 1
             if fails >= patience:
                 cur, fails = best.copy(), 0
-    if polish:
-        best = _polish(best, C, R, dep, neigh)
-    k = best.k
-    return CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+    return best
 
 
 def _polish(st, C, R, dep, neigh):
@@ -918,6 +1008,26 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
     return X, assign.astype(np.intp), order
 
 
+def _cover_start(inst, locations, assignment):
+    """The input cover as a start: each location with the POI it serves farthest away (a
+    location within the radius of all its POIs); none when it is not within them."""
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    a = np.asarray(assignment, dtype=np.intp)
+    R = _radii(inst.radius, inst.n) * (1.0 - RADIUS_SHRINK)
+    if len(a) != inst.n or len(X) == 0:
+        return None
+    d = np.hypot(*(X[a] - inst.pois).T)
+    if (d > R).any():
+        return None
+    reps = np.full(len(X), -1, dtype=np.int64)
+    far = np.full(len(X), -1.0)
+    for i in range(inst.n):
+        if d[i] > far[a[i]]:
+            far[a[i]], reps[a[i]] = d[i], i
+    used = reps >= 0
+    return [(X[used], reps[used])]
+
+
 def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
           iterations: int | None = None, patience: int = 200, fallback: bool = True,
           time_limit: float | Deadline | None = None) -> RelocateResult:
@@ -935,8 +1045,9 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
 
     deadline = Deadline.of(time_limit)
     with Stopwatch():
+        stops = _cover_start(inst, locations, assignment)
         tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
-                           iterations=iterations, patience=patience)
+                           iterations=iterations, patience=patience, stops=stops)
         X, a, o = locations_of(inst, tour)
     cost = tour.length
     em = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
