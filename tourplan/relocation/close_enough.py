@@ -86,7 +86,9 @@ _EPS = 1e-12
 _NEIGH = 12
 BCD_RTOL = 1e-7  # the descent stops when a sweep gains less (the final SOCP is exact)
 RESTARTS = 2  # searches from different starts under a clock, the best then continued
-TSP_EVERY = 25  # every so many iterations the order is re-optimised as a TSP
+RESTART_MAX_N = 600  # above this many POIs one search gets all the time (depth over breadth)
+TSP_MIN_SHARE = 0.2  # the TSP re-orders only while this share of the disks is active
+TSP_EVERY = 25  # the order is re-optimised as a TSP every so many iterations (at first)
 RUIN_MAX = 8  # most neighbours of the random disk that lose their turn points
 INITIAL_SHARE = 0.3  # of the time left, at most, for the centres' tour
 REPAIR_ROUNDS = 4  # descent, drop and insert rounds per repair before insertions only
@@ -713,7 +715,7 @@ def _met(st, C, R, dep, e):
 
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
-                polish: bool = True, stops=None) -> CetspTour:
+                polish: bool = True, stops=None, restarts: int | None = None) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -739,6 +741,11 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         disk ``reps[i]`` and together within the radius of every POI (a cover's
         locations, each with one of the POIs it serves); the search continues from
         the shortest start.
+    restarts
+        Under a clock (no ``iterations``), searches from this many starts (seeds
+        ``seed``, ``seed + 1``, ...) share the first ``restarts / (restarts + 1)`` of
+        the time and the best continues; default :data:`RESTARTS` up to
+        :data:`RESTART_MAX_N` POIs, else 1.
     polish
         Solve the SOCP of the best sequence at the end (Clarabel) and search again
         from its turn points when it is shorter (default True).
@@ -761,7 +768,9 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     rng = np.random.default_rng(seed)
     # under a clock, RESTARTS searches from different starts share the first part of the
     # time, and the best of them continues for the rest
-    runs = RESTARTS if iterations is None and deadline.limited else 1
+    if restarts is None:
+        restarts = RESTARTS if n <= RESTART_MAX_N else 1
+    runs = int(restarts) if iterations is None and deadline.limited else 1
     best = None
     for run in range(runs):
         part = _part(deadline, 1.0 / (runs + 1 - run)) if runs > 1 else deadline
@@ -789,13 +798,21 @@ def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
     """The iterated local search from ``cur`` (see the module docstring); the best state."""
     best = cur.copy()
     fails = it = 0
+    every, next_tsp = TSP_EVERY, 1
     while (iterations is None or it < iterations) and not deadline.expired():
         it += 1
-        if it % TSP_EVERY == 1:
-            # the order as a TSP over the current turn points (iterated 2-opt + Or-opt)
+        # where the tour turns at many of the disks its order is nearly a TSP's
+        tsp = it == next_tsp and cur.k >= TSP_MIN_SHARE * len(C)
+        if tsp:
+            # the order as a TSP over the current turn points (iterated 2-opt + Or-opt);
+            # when that gains nothing it is tried half as often
             cand = _local(_reorder(cur, C, R, dep, seed + it, deadline), C, R, dep, neigh)
         else:
             cand = _local(_perturb(cur, C, R, dep, neigh, rng), C, R, dep, neigh)
+        if it == next_tsp:
+            if tsp and not cand.length < cur.length - 1e-10 * cur.length:
+                every *= 2
+            next_tsp = it + every
         if cand.length < cur.length - 1e-10 * cur.length:
             cur = cand
             if cand.length < best.length - 1e-10 * best.length:
