@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 import tourplan as tp
 from formulations import cetsp_bnb
 from tourplan.deadline import Deadline
+from tourplan.relocation import RELOCATE_METHODS
 from tourplan.relocation.close_enough import (
     CetspTour,
     bcd,
@@ -137,3 +138,16 @@ def test_locations_serve_passive_disks_on_the_segments():
     assert (np.hypot(*(X[a] - pois).T) <= 0.5).all()
     pts = np.vstack([inst.start, X])[o]
     assert np.hypot(*np.diff(pts, axis=0).T).sum() == pytest.approx(19.0)
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 12])
+def test_the_method_stopped_at_any_check_returns_a_plan_serving_every_poi(k):
+    # a deadline that passes while the search splits its time (a child of 0 s was an error)
+    C, r, s = _random(25, 8)
+    inst = tp.Instance(pois=C, radius=0.8, budget=1e6, start=s)
+    cov = tp.plan(inst, cover="fastcover+", tour="greedy", energy="leg")
+    d = Deadline.after_checks(k)
+    res = RELOCATE_METHODS.call("cetsp", inst, cov.locations, cov.cover.assignment, cov.order,
+                                time_limit=d)
+    assert (np.hypot(*(res.locations[res.assignment] - C).T) <= 0.8 * (1 + 1e-9)).all()
+    assert res.status in (tp.Status.TIME_LIMIT, tp.Status.FEASIBLE)

@@ -29,13 +29,30 @@ order moves
     position among the segments next to its 12 nearest disks, with the exact
     disk insertion cost; each round of moves is followed by the BCD and the
     repair of unmet disks.
+starts
+    The disks in the order of an iterated 2-opt + Or-opt tour over their
+    centres (:func:`tourplan.tour.local_search.improve`, 30 % of the time at
+    most), and, as the relocation method, the input cover's locations as turn
+    points (each inside the disk of the POI it serves farthest away), ordered
+    the same way; the search continues from the shorter.
 iterated local search
     Until the time limit (or ``iterations``): a perturbation (ruin and
     recreate: a random disk and its nearest active disks are made passive and
     re-inserted at their cheapest positions; or a double bridge on the
     sequence), the local search above, and acceptance when the tour is shorter
-    (back to the best tour after ``patience`` failures).  Deterministic for a
-    given ``seed`` when ``iterations`` bounds it rather than the clock.
+    (back to the best tour after ``patience`` failures).  While at least 20 %
+    of the disks are active (small radii: the order is nearly a TSP's), every
+    25th iteration re-orders the turn points by the tour method's iterated
+    local search instead (half as often after each such step that gains
+    nothing).  Under a clock, on up to 600 POIs, two searches from different
+    seeds share two thirds of the time and the better continues.
+    Deterministic for a given ``seed`` when ``iterations`` bounds it rather
+    than the clock.
+polish
+    The descent can stall where consecutive turn points meet (it moves one at
+    a time); at the end the SOCP of the best sequence is solved with Clarabel
+    (:func:`sequence_socp`) and the search resumes from its points when they
+    are shorter.
 
 Service locations are the turn points, plus, for passive disks that no turn
 point is within ``r_i`` of, a few points on the segments that cross them (the
