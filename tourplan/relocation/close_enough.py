@@ -24,7 +24,8 @@ passive disks
     insertion cost (the best point of the disk between the two ends of a
     segment) is least.  A tour is only accepted when it meets every disk.
 order moves
-    2-opt on the turn points (every pair), and a disk Or-opt: an active disk is
+    2-opt on the turn points (each joined to the turn points of its disk's 12
+    nearest disks), and a disk Or-opt: an active disk is
     removed (gaining ``|a q| + |q b| - |a b|``) and re-inserted at its cheapest
     position among the segments next to its 12 nearest disks, with the exact
     disk insertion cost; each round of moves is followed by the BCD and the
@@ -385,38 +386,6 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
 
 # ---------------------------------------------------------------------------
 # numba kernels: order moves
-
-
-@numba.njit(cache=True)
-def _two_opt(seq, k, P, dep):
-    """First-improvement 2-opt on the turn points (start fixed); True if it moved."""
-    moved = False
-    improved = True
-    while improved:
-        improved = False
-        for i in range(-1, k - 1):
-            ax, ay = _px(P, k, i, dep)
-            bx, by = _px(P, k, i + 1, dep)
-            dab = math.hypot(bx - ax, by - ay)
-            for j in range(i + 2, k):
-                cx, cy = _px(P, k, j, dep)
-                ex, ey = _px(P, k, j + 1, dep)
-                delta = (math.hypot(cx - ax, cy - ay) + math.hypot(ex - bx, ey - by)
-                         - dab - math.hypot(ex - cx, ey - cy))
-                if delta < -1e-10 * (1.0 + dab):
-                    lo, hi = i + 1, j
-                    while lo < hi:
-                        seq[lo], seq[hi] = seq[hi], seq[lo]
-                        t0, t1 = P[lo, 0], P[lo, 1]
-                        P[lo, 0], P[lo, 1] = P[hi, 0], P[hi, 1]
-                        P[hi, 0], P[hi, 1] = t0, t1
-                        lo += 1
-                        hi -= 1
-                    improved = True
-                    moved = True
-                    bx, by = _px(P, k, i + 1, dep)
-                    dab = math.hypot(bx - ax, by - ay)
-    return moved
 
 
 @numba.njit(cache=True)
