@@ -1041,12 +1041,18 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
     the plan is routed in: in a per-segment model (the leg model) the tour is
     routed with :func:`~tourplan.energy.leg.route_legs`, and when it cannot be, or
     ``fallback`` and the SOCP relocation of the input routes shorter, that one is
-    returned.  Without ``time_limit``, ``iterations`` defaults to ``50 n`` (at
-    most 5000) perturbations.
+    returned; so is it, at once, for an instance with no-fly zones (``inst.zones``:
+    travel is then not the Euclidean length this heuristic minimises).  Without
+    ``time_limit``, ``iterations`` defaults to ``50 n`` (at most 5000) perturbations.
     """
     from . import socp  # the registered "socp" method (module-level import would be circular)
 
     deadline = Deadline.of(time_limit)
+    if getattr(inst, "zones", None) is not None:
+        # the close-enough tour is Euclidean: where travel goes around no-fly zones, the
+        # SOCP relocation (which measures travel) is the method
+        return socp(inst, locations, assignment, order, model=model, seed=seed,
+                    time_limit=deadline)
     with Stopwatch():
         stops = _cover_start(inst, locations, assignment)
         tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
