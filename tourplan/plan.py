@@ -462,8 +462,41 @@ def plan(
     return _run(inst, calls, deadline, chosen_preset, own_energy=energy is None)
 
 
+class PresetSeconds(float):
+    """A stage's time limit that comes from its preset: the seconds it takes when the call
+    has no time limit; under one, its share of the time left (see :func:`_stage_limit`)."""
+
+
 def _with(preset_options, explicit) -> dict:
-    return {**(preset_options or {}), **(explicit or {})}
+    merged = {**(preset_options or {}), **(explicit or {})}
+    if "time_limit" in (preset_options or {}) and "time_limit" not in (explicit or {}):
+        merged["time_limit"] = PresetSeconds(merged["time_limit"])
+    return merged
+
+
+def _takes_time(name: str, method) -> bool:
+    registry = STAGES[name].registry
+    accepted = registry.options(registry.resolve(method)[1])
+    return accepted is None or "time_limit" in accepted
+
+
+def _stage_limit(calls, t: int, deadline: Deadline):
+    """The time limit of stage ``calls[t]`` under the call's ``deadline``.
+
+    A preset's seconds (:class:`PresetSeconds`) become the stage's share of the time
+    left, in proportion to them among this and the later stages that have them and
+    take a time limit, so ``tp.plan(inst, time_limit=30)`` spends the 30 s as the
+    preset weighs its stages; other own limits start now.  Never past ``deadline``.
+    """
+    own = calls[t][2]["time_limit"]
+    left = deadline.remaining()
+    if isinstance(own, PresetSeconds) and np.isfinite(left):
+        weights = sum(float(o) for name, method, opts in calls[t:]
+                      if isinstance(o := opts.get("time_limit"), PresetSeconds)
+                      and _takes_time(name, method))
+        if weights > 0:
+            return deadline.child(max(left * float(own) / weights, 1e-6))
+    return deadline.child(float(own))
 
 
 def _calls(inst, preset: Preset, *, cover, tour, energy, energy_model, relocate, seed, deadline,
@@ -538,11 +571,10 @@ def _run(inst, calls, deadline, preset: Preset | None = None, own_energy: bool =
     results = dict(results or {})
     runtimes: dict[str, float] = {name: res.runtime for name, res in results.items()}
     with Stopwatch() as total:
-        for name, method, options in calls:
+        for t, (name, method, options) in enumerate(calls):
             own = options.get("time_limit")
             if deadline is not None and own is not None and not isinstance(own, Deadline):
-                # a stage's own limit starts now and never runs past the call's deadline
-                options = {**options, "time_limit": deadline.child(own)}
+                options = {**options, "time_limit": _stage_limit(calls, t, deadline)}
             try:
                 with step(_stage_line(name, method, inst, state)):
                     res, state = run_stage(name, inst, state, method, options)

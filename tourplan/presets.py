@@ -131,8 +131,9 @@ PAPER = register_preset(Preset(
 
 DEFAULT = register_preset(Preset(
     "default", "the best flyable plan in a few seconds: ILP cover when it fits, local search, "
-               "relocation, battery-search with the instance's reserve (battery model)",
-    cover="auto", tour="local-search", energy=None, model="battery", relocate="socp",
+               "the close-enough TSP relocation, battery-search with the instance's reserve "
+               "(battery model)",
+    cover="auto", tour="local-search", energy=None, model="battery", relocate="cetsp",
     options={"cover": {"time_limit": AUTO_COVER_SECONDS},
              "relocate": {"time_limit": 3.0},
              "energy": {"time_limit": 3.0}}))

@@ -81,4 +81,8 @@ def socp(inst, locations, assignment, order, *, model: str = "leg", tour="local-
                           cost=float(cost), status=res.status, method="socp")
 
 
+# the close-enough TSP heuristic (tourplan.relocation.close_enough): the whole problem at once
+from .close_enough import cetsp as _cetsp  # noqa: E402
+
+RELOCATE_METHODS.register("cetsp")(_cetsp)
 from . import sorties  # noqa: E402,F401  (registers "sorties")
