@@ -864,7 +864,13 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
             res = make_result(D, small, "exact", status=Status.OPTIMAL, bound=tour_length(D, small))
         else:
             res = _solve(D, deadline, seed, initial, log)
-    return TourResult(cost=res.cost, bound=res.bound, status=res.status, order=res.order,
+    # one orientation of the cycle (the smaller neighbour of 0 second), so that the length,
+    # summed along it, does not depend on which search found the cycle first
+    order, cost = np.asarray(res.order), res.cost
+    if len(order) > 3 and order[1] > order[-2]:
+        order = order[::-1].copy()
+        cost = tour_length(D, order)
+    return TourResult(cost=cost, bound=res.bound, status=res.status, order=order,
                       runtime=sw.elapsed, method="exact")
 
 

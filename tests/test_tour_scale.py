@@ -86,7 +86,7 @@ def test_plan_tour_stage_builds_no_matrix(monkeypatch):
     real = T.distances
     monkeypatch.setattr(T, "distances", lambda *a, **k: built.append(1) or real(*a, **k))
     res = tp.plan(inst, cover="fastcover+", tour="local-search", energy="leg",
-                  tour_options={"kicks": 300})
+                  tour_options={"kicks": 300}, preset="paper")
     assert not built
     pts = np.vstack([inst.start, tp.cover(inst.pois, inst.radius, "fastcover+").centres])
     alone = TOUR_METHODS.call("local-search", None, pts, kicks=300)

@@ -699,6 +699,11 @@ def _met(st, C, R, dep, e):
     return bool((np.hypot(*(a + t[:, None] * ab - C[e]).T) <= R[e]).any())
 
 
+SEARCH_SHARE = 0.85
+"""Share of :func:`solve_cetsp`'s time limit the search may take (the rest: polish, locations,
+and the stages after it)."""
+
+
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
                 polish: bool = True, stops=None, restarts: int | None = None) -> CetspTour:
@@ -742,6 +747,10 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         The best tour found (every disk met by it, within the shrunk radius).
     """
     deadline = Deadline.of(time_limit)
+    if deadline.limited and np.isfinite(deadline.remaining()):
+        # the search stops at SEARCH_SHARE of the time: the final SOCP, the locations and
+        # the energy stage after it run in the rest, so the whole call keeps its limit
+        deadline = deadline.child(max(SEARCH_SHARE * deadline.remaining(), 1e-6))
     C = np.ascontiguousarray(np.asarray(centres, dtype=float).reshape(-1, 2))
     n = len(C)
     R = _radii(radius, n) * (1.0 - RADIUS_SHRINK)
