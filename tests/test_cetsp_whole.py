@@ -145,7 +145,7 @@ def test_the_method_stopped_at_any_check_returns_a_plan_serving_every_poi(k):
     # a deadline that passes while the search splits its time (a child of 0 s was an error)
     C, r, s = _random(25, 8)
     inst = tp.Instance(pois=C, radius=0.8, budget=1e6, start=s)
-    cov = tp.plan(inst, cover="fastcover+", tour="greedy", energy="leg")
+    cov = tp.plan(inst, cover="fastcover+", tour="greedy", energy="leg", preset="paper")
     d = Deadline.after_checks(k)
     res = RELOCATE_METHODS.call("cetsp", inst, cov.locations, cov.cover.assignment, cov.order,
                                 time_limit=d)

@@ -209,7 +209,7 @@ def test_a_cover_centre_inside_a_zone_moves_to_the_nearest_admissible_point():
 
 def test_the_simulator_names_the_segment_and_the_zone():
     inst = _inst(zones=[TRI, BOX])
-    p = tp.plan(inst, cover=_own_cover, tour="exact", energy="leg")
+    p = tp.plan(inst, cover=_own_cover, tour="exact", energy="leg", preset="paper")
     assert tp.simulate(p).feasible
     straight = Route(codes=p.route.codes[~p.route.mask(Kind.VIA)],
                      indices=p.route.indices[~p.route.mask(Kind.VIA)],
