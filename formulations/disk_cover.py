@@ -55,8 +55,8 @@ if TYPE_CHECKING:
     from tourplan.deadline import Deadline
     from tourplan.results import BoundResult, CoverResult
 
-__all__ = ["solve", "lower_bound", "ilp", "candidates", "packing", "estimate_entries",
-           "LOWER_BOUNDS", "BUILD_RATE", "MAX_ENTRIES"]
+__all__ = ["solve", "lower_bound", "ilp", "candidates", "packing",  # noqa: F822
+           "estimate_entries", "LOWER_BOUNDS", "BUILD_RATE", "MAX_ENTRIES"]
 
 LOWER_BOUNDS = ("lp", "packing")
 # Integer objective: a dual bound within this of an integer proves that integer.
@@ -436,7 +436,7 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     Hochbaum and Maass, J. ACM 1985 (candidate centres); HiGHS (Huangfu and
     Hall 2018).
     """
-    from tourplan.cover.candidates import build, csr_rows
+    from tourplan.cover.candidates import MAX_ENTRIES, build, csr_rows, estimate_entries
     from tourplan.cover.greedy import greedy_cover
     from tourplan.deadline import Deadline, DeadlineExpired
     from tourplan.results import CoverResult, Status
@@ -526,26 +526,18 @@ BUILD_RATE = 3e-6
 shared 2-core machine, kept pessimistic)."""
 BUILD_SHARE = 0.5
 """Share of the time left that building the candidates may take (the rest is for HiGHS)."""
-MAX_ENTRIES = 3e7
-"""Candidate-cover entries above which the candidate set is not built (about 1 GB at peak)."""
 _MAX_PACKING_PAIRS = 2e7
 
 
-def estimate_entries(points: np.ndarray, radius: float) -> float:
-    """About how many (candidate, covered POI) entries the candidate set of ``points`` holds.
+def __getattr__(name: str):
+    # the memory cap and the size estimate live beside the candidates they measure
+    # (tourplan.cover.candidates, which the "auto" cover reads too); imported on use, so
+    # that the HiGHS worker, which imports this module, stays light
+    if name in ("MAX_ENTRIES", "estimate_entries"):
+        from tourplan.cover import candidates
 
-    ``n + 2 p2`` candidates (``p2`` pairs within ``2 r``), each covering about
-    as many POIs as a POI has within ``r`` (``1 + 2 p1 / n``): two KD-tree pair
-    counts, which take milliseconds even where building takes minutes.
-    """
-    from scipy.spatial import cKDTree
-
-    n = len(points)
-    tree = cKDTree(points)
-    radius = float(np.max(radius))  # per-POI radii: an overestimate from the largest
-    p2 = (float(tree.count_neighbors(tree, 2.0 * radius)) - n) / 2
-    p1 = (float(tree.count_neighbors(tree, radius)) - n) / 2
-    return (n + 2 * p2) * (1 + 2 * p1 / n)
+        return getattr(candidates, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _fallback(pts, r, t0, deadline, log) -> CoverResult:

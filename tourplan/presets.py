@@ -21,7 +21,8 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 
 from .cover import COVER_METHODS
-from .deadline import Deadline
+from .cover.candidates import MAX_ENTRIES, estimate_entries
+from .deadline import Deadline, DeadlineExpired
 from .results import CoverResult, Status
 
 __all__ = ["Preset", "PRESETS", "DEFAULT_PRESET", "register_preset", "get_preset", "auto_cover"]
@@ -113,10 +114,14 @@ def auto_cover(points, radius: float, *,
         Seconds (or a :class:`~tourplan.deadline.Deadline`) for the ILP; default
         :data:`AUTO_COVER_SECONDS`.  None: the ILP without a limit.
     """
-    exact = COVER_METHODS.call("ilp", points, radius, time_limit=time_limit)
-    if exact.status is Status.OPTIMAL:
+    deadline = Deadline.of(time_limit)
+    exact = COVER_METHODS.call("ilp", points, radius, time_limit=deadline)
+    if exact.status is Status.OPTIMAL or estimate_entries(points, radius) > MAX_ENTRIES:
+        return exact  # proven, or too many candidates for greedy too (the ILP said so)
+    try:  # on the same clock: building greedy's candidates can take minutes on dense inputs
+        greedy = COVER_METHODS.call("greedy", points, radius, time_limit=deadline)
+    except DeadlineExpired:
         return exact
-    greedy = COVER_METHODS.call("greedy", points, radius)
     best = exact if exact.cost <= greedy.cost else greedy
     # a cover as small as the proven bound is optimal, whoever found it
     proved = exact.bound is not None and best.cost <= exact.bound

@@ -64,7 +64,7 @@ from ..deadline import Deadline
 from ..geometry import coordinate_scale, coverage_tolerance, radius_text
 
 __all__ = ["CandidateSet", "build", "pair_centres", "close_pairs", "cover_lists",
-           "distinct_points", "disk_pairs",
+           "distinct_points", "disk_pairs", "estimate_entries", "MAX_ENTRIES",
            "dominated", "pois_tolerance", "csr_rows", "transpose"]
 
 
@@ -90,6 +90,25 @@ def close_pairs(points: np.ndarray, limit: float) -> np.ndarray:
     pairs.sort(axis=1)
     order = np.lexsort((pairs[:, 1], pairs[:, 0]))
     return pairs[order]
+
+
+MAX_ENTRIES = 3e7
+"""Candidate-cover entries above which the candidate set is not built (about 1 GB at peak)."""
+
+
+def estimate_entries(points: np.ndarray, radius: float) -> float:
+    """About how many (candidate, covered POI) entries the candidate set of ``points`` holds.
+
+    ``n + 2 p2`` candidates (``p2`` pairs within ``2 r``), each covering about
+    as many POIs as a POI has within ``r`` (``1 + 2 p1 / n``): two KD-tree pair
+    counts, which take milliseconds even where building takes minutes.
+    """
+    n = len(points)
+    tree = cKDTree(points)
+    radius = float(np.max(radius))  # per-POI radii: an overestimate from the largest
+    p2 = (float(tree.count_neighbors(tree, 2.0 * radius)) - n) / 2
+    p1 = (float(tree.count_neighbors(tree, radius)) - n) / 2
+    return (n + 2 * p2) * (1 + 2 * p1 / n)
 
 
 def distinct_points(points: np.ndarray, radius: float | np.ndarray

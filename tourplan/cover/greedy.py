@@ -17,6 +17,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..deadline import Deadline
 from ..results import CoverResult, Status
 from . import candidates as cand_mod
 from .base import COVER_METHODS
@@ -136,7 +137,8 @@ def greedy_cover(indptr: np.ndarray, indices: np.ndarray, n: int) -> np.ndarray:
 
 
 @COVER_METHODS.register("greedy")
-def greedy(points: np.ndarray, radius: float) -> CoverResult:
+def greedy(points: np.ndarray, radius: float, *,
+           time_limit: float | Deadline | None = None) -> CoverResult:
     """Greedy set cover over the exact candidate centres, with a lazy priority queue.
 
     Builds the candidate centres of :mod:`tourplan.cover.candidates` (POIs and
@@ -157,6 +159,12 @@ def greedy(points: np.ndarray, radius: float) -> CoverResult:
     incidences; building the candidates costs ``O(p log n)`` for ``p`` close
     pairs.
 
+    ``time_limit`` (a Deadline from the contract) is checked between the phases of
+    building the candidates; when it has passed there,
+    :class:`~tourplan.deadline.DeadlineExpired` is raised (dense inputs at a large
+    radius have millions of candidates: a caller with a clock falls back to
+    another cover).
+
     Returns
     -------
     CoverResult
@@ -167,7 +175,8 @@ def greedy(points: np.ndarray, radius: float) -> CoverResult:
     D. S. Johnson, J. Comput. System Sci. 1974; V. Chvatal, Math. Oper. Res.
     1979; M. Minoux, LNCS 7, 1978 (lazy greedy).
     """
-    cs = cand_mod.build(points, radius)
+    cs = cand_mod.build(points, radius,
+                        deadline=None if time_limit is None else Deadline.of(time_limit))
     chosen = greedy_cover(cs.indptr, cs.indices, len(cs.points))
     chosen = np.sort(chosen)
     return CoverResult(cost=len(chosen), centres=cs.centres[chosen], assignment=cs.assign(chosen),
