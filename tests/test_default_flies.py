@@ -33,7 +33,7 @@ def test_the_default_flies_at_b_star_on_20_instances():
             b_star = min_budget(inst, "free", model="battery")
         except MinBudgetUnproven:
             continue
-        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)), time_limit=10)
+        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)), time_limit=4)
         sim = tp.simulate(plan)
         assert sim.feasible and sim.model == "battery", (seed, sim.problems)
         flown += 1

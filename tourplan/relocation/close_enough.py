@@ -699,6 +699,10 @@ def _met(st, C, R, dep, e):
     return bool((np.hypot(*(a + t[:, None] * ab - C[e]).T) <= R[e]).any())
 
 
+ITERATIONS_PER_DISK = 100
+"""Under a time limit, the most perturbations :func:`solve_cetsp` makes per disk (a few-POI
+plan ends in a fraction of a second instead of at its deadline)."""
+
 SEARCH_SHARE = 0.85
 """Share of :func:`solve_cetsp`'s time limit the search may take (the rest: polish, locations,
 and the stages after it)."""
@@ -759,6 +763,8 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         return CetspTour([], np.empty((0, 2)), 0.0)
     if iterations is None and not deadline.limited:
         iterations = min(50 * n, 5000)
+    # under a clock too, a small instance need not spend it all: at most 100 n perturbations
+    cap = ITERATIONS_PER_DISK * n if iterations is None else iterations
     neigh = _neighbours(C, _NEIGH)
     rng = np.random.default_rng(seed)
     # under a clock, RESTARTS searches from different starts share the first part of the
@@ -778,11 +784,11 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
                                        reps, s, part, share), C, R, dep, neigh)
             if other.length < cur.length:
                 cur = other
-        found = _ils(cur, C, R, dep, neigh, rng, part, iterations, patience, s)
+        found = _ils(cur, C, R, dep, neigh, rng, part, cap, patience, s)
         if best is None or found.length < best.length:
             best = found
     if runs > 1:
-        best = _ils(best, C, R, dep, neigh, rng, deadline, None, patience, seed + runs)
+        best = _ils(best, C, R, dep, neigh, rng, deadline, cap, patience, seed + runs)
     if polish:
         best = _polish(best, C, R, dep, neigh)
     k = best.k
