@@ -12,7 +12,8 @@ pipeline (``cover="fastcover+", tour="local-search", energy="leg"``, seed 0)
 and the wall time of ``tp.plan`` is compared: the ratio zones / no zones
 (target <= 3 at n = 1000; a seed whose plan is infeasible in the leg
 model, with or without zones, is skipped and said so); ``--defaults`` runs
-``tp.plan(inst)`` with its default methods instead.  Each time is the best of two calls on a fresh
+the default preset in the leg model instead (``tp.plan(inst, model="leg")``: at
+the paper's budget its battery model has no plan).  Each time is the best of two calls on a fresh
 copy of the instance (so the zones' cached visibility rows are not reused),
 after one warm-up plan that compiles the numba kernels.  The lengths of both
 plans and the number of bend points are printed too, and every plan with
@@ -75,10 +76,13 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=None, help="first seed (default: fresh)")
     ap.add_argument("--quick", action="store_true", help="n = 300, one run")
-    ap.add_argument("--defaults", action="store_true", help="tp.plan's default methods")
+    ap.add_argument("--defaults", action="store_true", help="the default preset (leg model)")
     args = ap.parse_args()
     if args.defaults:
+        # the default preset, in the leg model: at the paper's budget its battery model has
+        # no plan (the paper's B is a per-leg budget)
         PIPELINE.clear()
+        PIPELINE.update(model="leg", seed=0)
     n, runs = (300, 1) if args.quick else (args.n, args.runs)
     first = secrets.randbelow(10**6) if args.seed is None else args.seed
     print(f"n = {n}, 10 zones x 20 vertices, buffer 0.2; seeds from {first}, "
