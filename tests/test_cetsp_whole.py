@@ -151,3 +151,21 @@ def test_the_method_stopped_at_any_check_returns_a_plan_serving_every_poi(k):
                                 time_limit=d)
     assert (np.hypot(*(res.locations[res.assignment] - C).T) <= 0.8 * (1 + 1e-9)).all()
     assert res.status in (tp.Status.TIME_LIMIT, tp.Status.FEASIBLE)
+
+
+def test_the_whole_plan_bound_uses_the_branch_and_bound_on_small_instances():
+    from tourplan.bounds import whole_plan_bound
+
+    rng = np.random.default_rng(3)
+    P = rng.uniform(0, 10, (6, 2))
+    inst = tp.Instance(pois=P, radius=0.8, budget=1e4)
+    value, name = whole_plan_bound(inst, "leg", None)
+    optimum = cetsp_bnb.brute_force(P, 0.8, inst.start)
+    assert name == "close-enough TSP branch and bound"
+    # the CETSP optimum bounds every plan; without an energy limit it is the plan optimum
+    assert optimum * (1 - 2e-6) <= value <= optimum
+    assert value <= tp.plan(inst, energy="leg").length
+    # with stations and a binding budget it still bounds the plans
+    tight = inst.replace(budget=9.0, stations=rng.uniform(0, 10, (4, 2)))
+    v2, _ = whole_plan_bound(tight, "battery", None)
+    assert v2 <= tp.plan(tight, energy="battery-search", relocate=False).length

@@ -201,13 +201,42 @@ def whole_plan_bound(inst, model=None, deadline=None) -> tuple[float, str]:
     """
     import importlib.util
 
+    from .deadline import Deadline
+
+    deadline = Deadline.of(deadline)
+    best, name = 0.0, "farthest-POI round trip"
     if importlib.util.find_spec("formulations.plan_bound") is not None:
         from formulations import plan_bound
 
-        res = plan_bound.lower_bound(inst, model=model, time_limit=deadline)
-        return float(res), getattr(res, "method", None) or "plan bound"
-    far = float(np.max(np.hypot(*(inst.pois - inst.start).T))) - inst.radius
-    return 2.0 * max(0.0, far), "farthest-POI round trip"
+        left = deadline.remaining()
+        part = deadline.child(left / 2) if np.isfinite(left) and inst.n <= CETSP_BNB_MAX \
+            else deadline
+        res = plan_bound.lower_bound(inst, model=model, time_limit=part)
+        best, name = float(res), getattr(res, "method", None) or "plan bound"
+        if inst.n <= CETSP_BNB_MAX and not deadline.expired():
+            # the close-enough TSP optimum bounds every plan too: a route is a closed walk
+            # from s within r_i of every POI, whatever the energy model adds to it
+            from formulations import cetsp_bnb
+
+            left = deadline.remaining()
+            opt = cetsp_bnb.solve(inst.pois, inst.radius, inst.start, rtol=CETSP_BNB_RTOL,
+                                  time_limit=left if np.isfinite(left) else CETSP_BNB_SECONDS)
+            # it prunes within rtol of its incumbent: the optimum is >= bound (1 - rtol)
+            certified = float(opt.bound) * (1.0 - CETSP_BNB_RTOL)
+            if certified > best:
+                best, name = certified, "close-enough TSP branch and bound"
+        return best, name
+    far = float(np.max(np.hypot(*(inst.pois - inst.start).T)) - inst.radii)
+    return 2.0 * max(0.0, far), name
+
+
+CETSP_BNB_MAX = 12
+"""Up to this many POIs :func:`whole_plan_bound` also runs the close-enough TSP branch and
+bound (:mod:`formulations.cetsp_bnb`), whose bound holds for every plan."""
+CETSP_BNB_SECONDS = 10.0
+"""Its time limit when the caller gives none."""
+CETSP_BNB_RTOL = 1e-6
+"""Its relative pruning tolerance (the bound it certifies is its value times ``1 - rtol``)."""
 
 
 def _cover(inst):
