@@ -20,6 +20,7 @@ import numba
 import numpy as np
 
 from tourplan.deadline import Deadline
+from tourplan.energy.budget import held_karp_cycle
 from tourplan.geometry import distance_matrix
 from tourplan.models import MODELS, EnergyModel
 from tourplan.results import BoundResult, Status
@@ -104,34 +105,6 @@ def independent_sets(P, radius: float, rng, tries: int):
     return out
 
 
-@numba.njit(cache=True)
-def _cycle_dp(W):
-    """Shortest Hamiltonian cycle of ``W`` through node 0 (Held-Karp DP), ``len(W) >= 2``."""
-    q = W.shape[0] - 1
-    full = 1 << q
-    h = np.full((full, q), np.inf)
-    for i in range(q):
-        h[1 << i, i] = W[0, i + 1]
-    for S in range(1, full):
-        for w in range(q):
-            hw = h[S, w]
-            if hw == np.inf or not (S >> w) & 1:
-                continue
-            for x in range(q):
-                if (S >> x) & 1:
-                    continue
-                v = hw + W[w + 1, x + 1]
-                T = S | (1 << x)
-                if v < h[T, x]:
-                    h[T, x] = v
-    best = np.inf
-    for w in range(q):
-        v = h[full - 1, w] + W[w + 1, 0]
-        if v < best:
-            best = v
-    return best
-
-
 def cycle_bound(W: np.ndarray, deadline: Deadline) -> tuple[float, bool]:
     """The shortest cycle through ``s`` (node 0) and every other node of ``W``, or a lower
     bound on it: exact up to :data:`EXACT_DISKS` nodes, else Held and Karp's 1-tree bound.
@@ -142,7 +115,7 @@ def cycle_bound(W: np.ndarray, deadline: Deadline) -> tuple[float, bool]:
     if q == 1:
         return float(2 * W[0, 1]), True
     if q <= EXACT_DISKS:
-        return float(_cycle_dp(W)), True
+        return held_karp_cycle(W), True
     from .tsp import lower_bound as tsp_bound
 
     b = tsp_bound(W, method="one-tree", metric="precomputed", time_limit=deadline)

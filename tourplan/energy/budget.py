@@ -33,7 +33,8 @@ from .free_budget import (
 )
 
 __all__ = ["min_budget", "diagnose", "explain", "MinBudgetUnproven", "EXACT_LIMIT",
-           "sortie_locations", "Sorties", "round_up", "budgets", "free_budget_note"]
+           "sortie_locations", "Sorties", "round_up", "budgets", "free_budget_note",
+           "held_karp_cycle"]
 
 EXACT_LIMIT = 16
 """Most locations a subset dynamic programme (Held-Karp, ``2^q q^2``) is run on."""
@@ -400,6 +401,15 @@ def _paths(ds, D, dend):
             if val < f[S]:
                 f[S] = val
     return f
+
+
+def held_karp_cycle(W: np.ndarray) -> float:
+    """Length of the shortest Hamiltonian cycle through node 0 and every other node of the
+    symmetric ``(q + 1, q + 1)`` matrix ``W`` (Held-Karp DP, :func:`_paths`; ``q >= 1``)."""
+    W = np.asarray(W, dtype=float)
+    f = _paths(np.ascontiguousarray(W[0, 1:]), np.ascontiguousarray(W[1:, 1:]),
+               np.ascontiguousarray(W[1:, 0]))
+    return float(f[-1])
 
 
 def _tsp_length(s, L, inst=None) -> float:
