@@ -332,14 +332,19 @@ def read_instance(args, *, allow_plan: bool = False) -> Instance:
                          "or --paper n=...,budget=...,stations=...")
     elif is_csv(args.file):
         check_input(args.file, "POI file")
+        # per-POI radii: --radius-col, or a 'radius' column (the table is read once, here)
+        pois = (_poi_table(args) if getattr(args, "radius", None) is None
+                and getattr(args, "radius_col", None) is None else None)
+        radii = getattr(args, "radius_col", None) is not None or (
+            pois is not None and pois.radii is not None)
         missing = [f"--{k}" for k in ("radius", "budget") if getattr(args, k, None) is None
-                   and not (k == "radius" and _has_radius_column(args))]
+                   and not (k == "radius" and radii)]
         if missing:
             raise UsageError(f"{args.file} is a CSV of POIs: give {' and '.join(missing)} to "
                              f"make an instance of it (or, for per-POI radii, a 'radius' "
                              f"column or --radius-col)")
         try:
-            return _with_extras(_instance_from_csv(args), args)
+            return _with_extras(_instance_from_csv(args, pois), args)
         except (FormatError, UsageError):
             raise
         except ValueError as exc:  # name the files the values came from
@@ -380,14 +385,7 @@ def _poi_table(args):
                              radius_col=getattr(args, "radius_col", None))
 
 
-def _has_radius_column(args) -> bool:
-    """Whether the POI CSV gives per-POI radii (a 'radius' column, or --radius-col)."""
-    if getattr(args, "radius_col", None) is not None:
-        return True
-    return _poi_table(args).radii is not None
-
-
-def _instance_from_csv(args) -> Instance:
+def _instance_from_csv(args, pois=None) -> Instance:
     """The instance of a POI CSV (and a stations CSV): columns by header name
     (:func:`tourplan.io.read_points_table`); longitude/latitude columns, or ``--crs``
     naming a geographic CRS, are projected (:meth:`Instance.from_lonlat`, to ``--crs``
@@ -395,7 +393,7 @@ def _instance_from_csv(args) -> Instance:
     with ``--crs`` naming a projected CRS are kept in it."""
     from .io import read_points_table
 
-    pois = _poi_table(args)
+    pois = _poi_table(args) if pois is None else pois
     stations = (read_points_table(args.stations, what="stations", allow_empty=True)
                 if args.stations else None)
     crs = getattr(args, "crs", None)
