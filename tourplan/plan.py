@@ -614,13 +614,13 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
     model = options.get("model") or getattr(fn, "model", None)
     if model is None:
         return None
+    before = {k: v for k, v in results.items() if k != "energy"}
     for only_needed in (True, False):
         steps = [("relocate", "sorties", {"model": model, "only_needed": only_needed,
                                           **({"time_limit": deadline} if deadline else {})})]
         if only_needed and tour is not None:
             steps.append(tour)
         steps.append(energy)
-        before = {k: v for k, v in results.items() if k not in ("energy",)}
         try:
             plan = _run(inst, steps, deadline, state=state, results=before)
         except (InfeasibleError, NoSolutionError, MinBudgetUnproven):
