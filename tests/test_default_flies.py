@@ -50,3 +50,25 @@ def test_below_b_star_the_default_says_so():
     with pytest.raises(tp.InfeasibleError, match="preset='paper'") as err:
         tp.plan(inst.replace(budget=b_star * 0.999), time_limit=10)
     assert "smallest budget over all plans" in str(err.value)
+
+
+def small_field(seed: int) -> tp.Instance:
+    rng = np.random.default_rng(seed)
+    n, k = int(rng.integers(3, 9)), int(rng.integers(0, 4))
+    return tp.Instance(pois=rng.uniform(0, 16, (n, 2)), radius=float(rng.uniform(0.5, 1.5)),
+                       budget=10.0, stations=rng.uniform(0, 16, (k, 2)).reshape(-1, 2),
+                       name=f"small field {seed}")
+
+
+def test_the_default_flies_at_the_leg_b_star_on_20_instances():
+    """The leg model's B* is exact (no MinBudgetUnproven) and the default pipeline in that
+    model flies at B* (1 + 1e-9): where its cover cannot, the proof's chain plan does."""
+    fell_back = 0
+    for seed in range(20):
+        inst = small_field(seed)
+        b_star = min_budget(inst, "free", model="leg")
+        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)), model="leg", time_limit=0.5)
+        sim = tp.simulate(plan)
+        assert sim.feasible and sim.model == "leg", (seed, sim.problems)
+        fell_back += plan.relocate is not None and plan.relocate.method == "sorties"
+    assert fell_back > 0

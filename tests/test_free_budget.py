@@ -1,6 +1,5 @@
 """The smallest budget over all plans (``min_budget(locations="free")``) and its sorties."""
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -78,27 +77,28 @@ def test_locations_option_is_checked():
         tp.min_budget(inst, locations="anywhere")
 
 
-def _fly(inst, so, model, method):
-    B = so.budget * (1 + 1e-9)
+def _fly(inst, so, model, method, B=None):
+    B = so.budget * (1 + 1e-9) if B is None else B
     at = inst.replace(budget=B)
     pts = np.vstack([at.start, so.points])
     res = tp.ENERGY_METHODS.call(method, at, pts, so.order)
     order = so.order if res.order is None else res.order
     return simulate_route(at, so.points, order, res.route, res.cost, model=model,
-                          assignment=np.arange(inst.n))
+                          assignment=so.assignment)
 
 
 @pytest.mark.parametrize("seed", range(20))
 def test_sorties_fly_at_the_budget(seed):
-    """battery-search and the leg router fly the sortie locations at B* (1 + 1e-9)."""
+    """battery-search and the leg router fly the proof's locations at B* (1 + 1e-9)."""
     inst = random_instance(seed)
     for model, method in (("battery", "battery-search"), ("leg", "leg")):
         so = sortie_locations(inst, model)
-        assert np.all(np.hypot(*(so.points - inst.pois).T) <= inst.radius * (1 + 1e-12))
+        served = so.points[so.assignment]
+        assert np.all(np.hypot(*(served - inst.pois).T) <= inst.radius * (1 + 1e-12))
         sim = _fly(inst, so, model, method)
         assert sim.feasible, (model, sim)
+        assert so.exact
         if model == "battery":  # exact in the battery model on these instances
-            assert so.exact
             assert so.budget == tp.min_budget(inst, model=model, locations="free")
 
 
@@ -133,17 +133,106 @@ def test_condition_fails_below_the_budget(seed):
     assert not _battery_condition(inst, B * 0.999)
 
 
-def test_leg_condition_fails_below_the_budget():
-    """Where the leg value is exact (its lower bound meets the sorties), 0.999 B* leaves a
-    disk that no segment <= B joins to s (the bottleneck condition)."""
-    inst = tp.Instance(pois=[[5, 4], [5, -4]], radius=1, budget=10, start=[0, 0],
-                       stations=[[5, 0]])
+def test_leg_closed_forms():
+    """The leg model relays through stations and through chains of locations, never
+    through s (the route leaves it once and reaches it once)."""
+    one = tp.Instance(pois=[[3, 3]], radius=1, budget=7)
+    assert tp.min_budget(one, model="leg", locations="free") == pytest.approx(np.sqrt(18) - 1,
+                                                                              1e-13)
+    # two disks on either side of s: each is 2 from s, but 4 from each other
+    two = tp.Instance(pois=[[3, 0], [-3, 0]], radius=1, budget=7)
+    assert tp.min_budget(two, model="leg", locations="free") == pytest.approx(4, 1e-13)
+    # a station beside s relays between them
+    relay = two.replace(stations=[[0, 0.5]])
+    want = np.hypot(3, 0.5) - 1
+    assert tp.min_budget(relay, model="leg", locations="free") == pytest.approx(want, 1e-13)
+    # per-POI radii: the disk-disk gap is |pq| - r_p - r_q
+    radii = tp.Instance(pois=[[2, 0], [10, 0]], radius=[1.5, 2.5], budget=7)
+    assert tp.min_budget(radii, model="leg", locations="free") == pytest.approx(4, 1e-13)
+    for inst in (one, two, relay, radii):
+        assert _fly(inst, sortie_locations(inst, "leg"), "leg", "leg").feasible
+
+
+def _least(a, ra, b, rb):
+    """The least distance between a point of disk (a, ra) and one of disk (b, rb)."""
+    return max(0.0, float(np.hypot(*(np.asarray(a) - b))) - ra - rb)
+
+
+def _leg_condition(inst, B) -> bool:
+    """The proof's necessary condition at B: the stations and disks joined by least
+    distances <= B have one component holding every disk and a node within B of s."""
+    S, P, R, s = inst.stations, inst.pois, inst.radii, inst.start
+    nodes = [(c, 0.0) for c in S] + list(zip(P, R, strict=True))
+    W = np.array([[_least(a, ra, b, rb) for b, rb in nodes] for a, ra in nodes])
+    _, lab = connected_components(W <= B, directed=False)
+    near = np.array([_least(s, 0.0, a, ra) <= B for a, ra in nodes])
+    disks = lab[inst.k:]
+    return bool((disks == disks[0]).all() and near[lab == disks[0]].any())
+
+
+def _grid_budget(inst, rings=6, angles=24):
+    """The least B at which some plan over a polar grid of locations in each disk exists
+    (copies allowed: the closed walk over a spanning tree), by bisection over distances;
+    and the grid's covering radius."""
+    S, P, R, s = inst.stations, inst.pois, inst.radii, inst.start
+    t = np.linspace(0, 2 * np.pi, angles, endpoint=False)
+    ring = np.c_[np.cos(t), np.sin(t)]
+    cand = np.vstack([p + (rho[:, None, None] * ring[None]).reshape(-1, 2)
+                      for p, r in zip(P, R, strict=True) for rho in [np.linspace(0, r, rings)]])
+    X = np.vstack([S, cand])
+    covers = distance_matrix(X, P) <= R * (1 + 1e-12)
+    covers[:inst.k] = False          # a station is no service location
+    D = distance_matrix(X)
+    ds = np.hypot(*(X - s).T)
+
+    def ok(B):
+        _, lab = connected_components(D <= B, directed=False)
+        return any(covers[lab == c].any(axis=0).all() for c in np.unique(lab[ds <= B]))
+
+    vals = np.unique(np.r_[D[np.triu_indices(len(X), 1)], ds])
+    lo, hi = 0, len(vals) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        lo, hi = (lo, mid) if ok(vals[mid]) else (mid + 1, hi)
+    return float(vals[lo]), float(np.max(R)) * max(1 / (rings - 1), np.pi / angles)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_leg_budget_equals_a_grid_brute_force(seed):
+    """B* <= the grid's least budget <= B* + 2 h (h: the grid's covering radius): a grid
+    plan is a plan, and the disks' points are within h of the grid's."""
+    rng = np.random.default_rng(1000 + seed)
+    n, k = int(rng.integers(2, 4)), int(rng.integers(0, 2))
+    inst = tp.Instance(pois=rng.uniform(0, 10, (n, 2)), radius=float(rng.uniform(0.5, 2)),
+                       budget=10.0, stations=rng.uniform(0, 10, (k, 2)).reshape(-1, 2),
+                       start=rng.uniform(0, 10, 2))
+    b = tp.min_budget(inst, model="leg", locations="free")
+    grid, h = _grid_budget(inst)
+    assert b <= grid * (1 + 1e-12)
+    assert grid <= b + 2 * h
+    assert _leg_condition(inst, b * (1 + 1e-9)) and not _leg_condition(inst, 0.999 * b)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_leg_chain_plan_flies_at_b_star(seed):
+    """The chain plan flies at B* (1 + 1e-9) (and, built for it, at 1.5 B*); the proof's
+    necessary condition holds there and fails at 0.999 B*."""
+    inst = random_instance(seed)
+    if seed % 2:
+        inst = inst.replace(radius=np.random.default_rng(seed).uniform(0.5, 3, inst.n))
     so = sortie_locations(inst, "leg")
-    assert so.exact and so.budget == pytest.approx(5, 1e-12) and so.lower == so.budget
-    assert tp.min_budget(inst, model="leg", locations="free") == so.budget
+    b = tp.min_budget(inst, model="leg", locations="free")
+    assert so.exact and so.budget == b and so.lower == b
+    served = so.points[so.assignment]
+    assert np.all(np.hypot(*(served - inst.pois).T) <= inst.radii * (1 + 1e-12))
     assert _fly(inst, so, "leg", "leg").feasible
-    with pytest.raises(tp.InfeasibleError):  # s -> station is 5 > 0.999 B*
-        _fly(inst, dataclasses.replace(so, budget=0.999 * so.budget), "leg", "leg")
+    wide = sortie_locations(inst, "leg", budget=1.5 * b)
+    assert len(wide.points) <= len(so.points)
+    assert _fly(inst, wide, "leg", "leg", B=1.5 * b).feasible
+    assert _leg_condition(inst, b * (1 + 1e-9))
+    assert not _leg_condition(inst, 0.999 * b)
+    with pytest.raises(tp.InfeasibleError):  # the chain itself needs B*
+        _fly(inst, so, "leg", "leg", B=0.999 * b)
 
 
 def test_round_up_is_plannable():

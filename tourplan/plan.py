@@ -596,12 +596,15 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
     """A preset's plan when its own locations cannot fly: per-POI sorties (issue 18).
 
     The free-location budget's proof (:func:`tourplan.energy.budget.min_budget`,
-    ``locations="free"``) flies every POI on its own sortie at any ``B >= B*``.  So
+    ``locations="free"``) builds a plan at any ``B >= B*``.  So
     first only the locations no plan can serve are replaced by their POIs' sortie
     locations (relocation method ``"sorties"``), the tour reordered and the energy
-    stage run again; if that still finds no plan, every POI gets its sortie
-    location in the proof's order, which the energy method starts from.  None when
-    neither flies (``B < B*``, or no sortie plan exists).
+    stage run again; if that still finds no plan, all of the proof's locations in its
+    order (the battery model's per-POI sorties, the leg model's chains built for
+    ``B``), which the energy method starts from and which fly whenever ``B >= B*``;
+    then the tour stage's order over those locations replaces the proof's where it
+    flies and is shorter.  None when neither flies (``B < B*``, or no plan of the
+    proof exists).
     """
     from .energy.free_budget import MinBudgetUnproven
 
@@ -625,6 +628,17 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
             plan = _run(inst, steps, deadline, state=state, results=before)
         except (InfeasibleError, NoSolutionError, MinBudgetUnproven):
             continue
+        if not only_needed and tour is not None:
+            # then improve: the tour stage's order over the proof's locations, when it flies
+            # and is shorter (the proof's own order is a depth-first walk or sorties)
+            try:
+                better = _run(inst, [tour, energy], deadline,
+                              state=plan.state.replace(route=None, length=None),
+                              results={k: v for k, v in plan.results.items() if k != "energy"})
+            except (InfeasibleError, NoSolutionError):
+                better = None
+            if better is not None and better.length < plan.length:
+                plan = better
         return plan
     return None
 

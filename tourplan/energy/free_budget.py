@@ -212,34 +212,42 @@ def _best_in(ep, ea, eb, ev, inK, n):
 # ----------------------------------------------------------------------- results
 @dataclass(frozen=True)
 class Sorties:
-    """Per-POI sortie locations that have a plan at every ``B >= budget``.
+    """Service locations and a visiting order that have a plan at every ``B >= budget``.
+
+    Battery model: one location per POI, each on its own sortie between charge
+    points (``points[i]`` serves POI ``i``).  Leg model: the chain plan of
+    :func:`_leg_chain` (locations along a bottleneck spanning tree of the stations and
+    the disks, several per disk where the walk passes a disk more than once).
 
     Attributes
     ----------
     budget
-        The budget at which these sorties fly: the smallest budget over all plans
+        The budget at which these locations fly: the smallest budget over all plans
         (``B*``, free locations) when :attr:`exact`, else an upper bound on it.
     points
-        ``(n, 2)``: POI ``i`` is served from ``points[i]`` (within ``r`` of it).
+        ``(m, 2)`` service locations (battery: ``m = n``, POI ``i`` served from
+        ``points[i]``).
     pairs
-        ``(n, 2)`` int: the charge points the sortie of POI ``i`` leaves from and
-        returns to, as indices into ``nodes``.
+        ``(m, 2)`` int, battery model: the charge points the sortie of location ``j``
+        leaves from and returns to, as indices into ``nodes``; ``-1`` in the leg model.
     nodes
         ``(k + 1, 2)``: ``nodes[0]`` is ``s``, ``nodes[1:]`` the stations.
     need
-        ``(n,)``: the budget each POI's sortie needs on its own (battery: its
-        flight length over ``1 - reserve``; leg: its longer segment), without the
-        trips between charge points.
+        ``(m,)``: the budget each location needs on its own (battery: its sortie's
+        flight length over ``1 - reserve``; leg: the longer of the straight segments
+        into and out of it on the chain's walk), without the trips between charge points.
     order
-        A closed visiting order over ``s`` (0) and the points (``1..n``) that
-        flies at ``budget``: sorties leaving from ``s`` without depot charging
-        first, those returning to it last.
+        A closed visiting order over ``s`` (0) and the locations (``1..m``) that
+        flies at ``budget`` (battery: sorties leaving from ``s`` without depot
+        charging first, those returning to it last; leg: the chain's walk).
     lower
-        A proven lower bound on ``B*``; ``lower == budget`` when the sorties are
+        A proven lower bound on ``B*``; ``lower == budget`` when the locations are
         optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
         bound on it and ``reason`` says which case was not solved.
     reason
         ``""`` when exact, else the unsolved case (as in :class:`MinBudgetUnproven`).
+    assignment
+        ``(n,)`` int: the location serving each POI (default ``arange(n)``).
     """
 
     budget: float
@@ -250,6 +258,11 @@ class Sorties:
     order: np.ndarray
     lower: float = 0.0
     reason: str = ""
+    assignment: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.assignment is None:
+            object.__setattr__(self, "assignment", np.arange(len(self.points), dtype=np.intp))
 
     @property
     def exact(self) -> bool:
@@ -325,30 +338,38 @@ def free_sorties(inst, model, *, time_limit: float | Deadline | None = None) -> 
     return _solve(inst, model, Deadline.of(time_limit))
 
 
-def sortie_locations(inst, model="battery", *,
+def sortie_locations(inst, model="battery", *, budget: float | None = None,
                      time_limit: float | Deadline | None = None) -> Sorties:
-    """Per-POI sortie locations with which a plan exists at every ``B >= B*`` (free).
+    """Service locations and an order with which a plan exists at every ``B >= B*`` (free).
 
-    Each POI ``i`` gets its own location ``points[i]``, the minimiser of its
-    sortie ``pairs[i]`` in the proof of :func:`~tourplan.energy.budget.min_budget`
-    (``locations="free"``): a pipeline may fall back to these for the POIs its
-    cover cannot serve at ``B``.  In the battery model any visiting order that
-    keeps ``order``'s first and last location where they are flies at ``B*``
-    (the router picks the charge points between sorties); in the leg model any
-    order does.
+    Battery model: each POI ``i`` gets its own location ``points[i]``, the
+    minimiser of its sortie ``pairs[i]`` in the proof of
+    :func:`~tourplan.energy.budget.min_budget` (``locations="free"``): a pipeline
+    may fall back to these for the POIs its cover cannot serve at ``B``.  Any
+    visiting order that keeps ``order``'s first and last location where they are
+    flies at ``B*`` (the router picks the charge points between sorties).
 
-    When ``B*`` cannot be proven (``result.exact`` False: a one-flight tour,
-    first and last flights through three or more disks, or in the leg model
-    chains of locations might do better), the sorties are still a plan at
+    Leg model: the chain plan of the proof (:func:`_leg`): locations along a
+    bottleneck spanning tree of the stations and the disks, several in a disk the
+    walk passes more than once or crosses in steps, in ``order`` (which the leg
+    router flies at ``budget``; another order need not fly); ``assignment`` maps
+    each POI to one of them.  The chain is built for ``max(B*, budget)`` when
+    ``budget`` is given (fewer, shorter chains at a larger budget; that plan then
+    flies at ``budget`` only), else for ``B*``.
+
+    When ``B*`` cannot be proven (``result.exact`` False: in the battery model a
+    one-flight tour or first and last flights through three or more disks
+    beyond the certified search), the sorties are still a plan at
     ``result.budget``, an upper bound on ``B*``, and ``result.lower`` a lower one.
 
     Raises
     ------
     MinBudgetUnproven
         When no per-POI sortie plan exists (the battery model without stations or
-        depot charging and more than one POI) or the time limit passed.
+        depot charging and more than one POI, unless one flight is proven best) or
+        the time limit passed.
     """
-    res = _solve(inst, model, Deadline.of(time_limit))
+    res = _solve(inst, model, Deadline.of(time_limit), budget)
     if not np.isfinite(res.budget):
         raise MinBudgetUnproven(
             f"sortie_locations: no plan of per-POI sorties exists ({res.reason})",
@@ -356,11 +377,11 @@ def sortie_locations(inst, model="battery", *,
     return res
 
 
-def _solve(inst, model, deadline: Deadline) -> Sorties:
+def _solve(inst, model, deadline: Deadline, budget: float | None = None) -> Sorties:
     model = _model(model)
     try:
         if model.per_segment:
-            return _leg(inst, deadline)
+            return _leg(inst, deadline, budget)
         if inst.depot_charges:
             return _battery_depot(inst, model)
         return _battery_no_depot(inst, model, deadline)
@@ -591,49 +612,212 @@ def _charging(inst, P, r, s, deadline: Deadline):
     return (U, _nodes(inst), pairs, first, last, need), hard
 
 
-def _leg(inst, deadline: Deadline) -> Sorties:
-    """Leg model: per-POI sorties ``x -> q -> x`` (one segment each way) from the stations of
-    one component ``K`` of the station graph that ``s`` reaches (the leg router relays through
-    stations only), or from ``s`` itself for a single POI; exact when the bottleneck of the
-    graph on ``s``, the stations and the disks meets them."""
-    P, r = inst.pois, inst.radius
-    n = len(P)
-    X = _nodes(inst)
-    dX = _dist_disk(X, P, r)                                  # (k + 1, n), s first
-    B_up, pick = (float(dX[0, 0]), np.zeros(1, np.intp)) if n == 1 else (np.inf, None)
-    if inst.k:
-        S = X[1:]
-        comps, birth, death = _dendrogram(distance_matrix(S), np.inf)
-        dsS = np.hypot(*(S - X[0]).T)
-        for c in np.argsort(birth, kind="stable"):
-            t, nxt = float(birth[c]), float(death[c])
-            if t >= nxt or t >= B_up:
+def _leg_graph(inst):
+    """The graph of the leg model's proof: nodes ``0..k-1`` the stations, ``k..k+n-1`` the
+    disks; ``W`` the weights (point-point ``|xy|``, point-disk ``max(0, |xp| - r_p)``,
+    disk-disk ``max(0, |pq| - r_p - r_q)``: the least distance between a point of one and a
+    point of the other) and ``hs`` the weights from ``s`` to every node."""
+    P, R = inst.pois, inst.radii
+    S = np.asarray(inst.stations, float).reshape(-1, 2)
+    s = np.asarray(inst.start, float)
+    dSD = np.maximum(distance_matrix(S, P) - R[None, :], 0.0)
+    dDD = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
+    W = np.block([[distance_matrix(S), dSD], [dSD.T, dDD]])
+    hs = np.r_[np.hypot(*(S - s).T), np.maximum(np.hypot(*(P - s).T) - R, 0.0)]
+    return W, hs
+
+
+def _leg_value(inst):
+    """``B*`` of the leg model, the node ``k0`` the walk starts from and the minimum
+    spanning tree of :func:`_leg_graph` (``(a, b)`` edge arrays)."""
+    W, hs = _leg_graph(inst)
+    k = inst.k
+    V = len(W)
+    if V == 1:
+        a = b = np.zeros(0, np.intp)
+    else:
+        Wt = np.where(W > 0, W, np.finfo(float).tiny)  # csgraph drops zero weights
+        np.fill_diagonal(Wt, 0)
+        T = minimum_spanning_tree(csr_matrix(Wt)).tocoo()
+        a, b = T.row.astype(np.intp), T.col.astype(np.intp)
+    beta = _tree_minimax(V, a, b, W[a, b], k)              # from disk 0, s excluded
+    b1 = float(beta[k:].max())
+    val = np.maximum(hs, beta)
+    k0 = int(np.argmin(val))
+    return max(b1, float(val[k0])), k0, (a, b), W
+
+
+def _tree_minimax(V, a, b, w, root):
+    """Minimax edge from ``root`` to every node along the tree with edges ``(a, b, w)``."""
+    adj = [[] for _ in range(V)]
+    for x, y, z in zip(a.tolist(), b.tolist(), np.asarray(w).tolist(), strict=True):
+        adj[x].append((y, z))
+        adj[y].append((x, z))
+    beta = np.full(V, np.inf)
+    beta[root] = 0.0
+    stack = [root]
+    while stack:
+        x = stack.pop()
+        for y, z in adj[x]:
+            if beta[y] == np.inf:
+                beta[y] = max(beta[x], z)
+                stack.append(y)
+    return beta
+
+
+def _closest(inst, u, v):
+    """The points of nodes ``u`` and ``v`` (stations ``< k``, then disks) realising their
+    weight of :func:`_leg_graph`; ``v = -1`` stands for ``s``.  Symmetric: the pair for
+    ``(v, u)`` is the same two points swapped."""
+    k = inst.k
+    P, R = inst.pois, inst.radii
+
+    def where(x):
+        if x < 0:
+            return np.asarray(inst.start, float), 0.0
+        if x < k:
+            return np.asarray(inst.stations[x], float), 0.0
+        return P[x - k], float(R[x - k])
+
+    if v >= 0 and v < u:
+        b, a = _closest(inst, v, u)
+        return a, b
+    (cu, ru), (cv, rv) = where(u), where(v)
+    d = cv - cu
+    L = float(np.hypot(*d))
+    if L <= ru + rv:          # the two sets meet: one common point for both
+        if L == 0:
+            return cu.copy(), cu.copy()
+        q = cu + d * (min(ru, L) / L)
+        return q, q.copy()
+    return cu + d * (ru / L), cv - d * (rv / L)
+
+
+def _leg_chain(inst, B_star: float, k0: int, edges, W, fly: float) -> Sorties:
+    """The leg model's plan at ``fly >= B*`` (see :func:`_leg`): the tree's edges
+    ``<= B*`` that join the disks, pruned of station leaves, walked depth first from
+    ``k0``; every passage through a disk is a chain of new locations along the segment
+    from the point the walk enters it to the point it leaves (steps ``<= fly``); then
+    locations whose POIs another location serves are dropped where their two
+    neighbours are within ``fly`` of each other (a direct leg, never longer)."""
+    k, n = inst.k, inst.n
+    V = k + n
+    a, b = edges
+    lim = B_star * (1 + 1e-12)
+    keep_e = W[a, b] <= lim
+    adj = [set() for _ in range(V)]
+    for x, y in zip(a[keep_e].tolist(), b[keep_e].tolist(), strict=True):
+        adj[x].add(y)
+        adj[y].add(x)
+    # the component of k0 holds every disk (their minimax from disk 0 and k0's are <= B*);
+    # station leaves other than k0 carry no disk: pruned
+    leaves = [x for x in range(k) if len(adj[x]) <= 1 and x != k0]
+    while leaves:
+        x = leaves.pop()
+        for y in adj[x]:
+            adj[y].discard(x)
+            if y < k and y != k0 and len(adj[y]) <= 1:
+                leaves.append(y)
+        adj[x] = set()
+    # the depth-first closed walk from k0, children nearest first
+    walk = [k0]
+    stack = [(k0, -1, None)]
+    while stack:
+        x, parent, it = stack[-1]
+        if it is None:
+            kids = sorted((y for y in adj[x] if y != parent), key=lambda y: W[x, y])
+            it = iter(kids)
+            stack[-1] = (x, parent, it)
+        y = next(it, None)
+        if y is None:
+            stack.pop()
+            if stack:
+                walk.append(stack[-1][0])
+            continue
+        walk.append(y)
+        stack.append((y, x, None))
+    # the walk's points: s, then for each visit its entry and exit points, then s
+    pts, node_of = [np.asarray(inst.start, float)], [-1]
+    T = len(walk)
+    for t, x in enumerate(walk):
+        enter = _closest(inst, x, -1)[0] if t == 0 else _closest(inst, x, walk[t - 1])[0]
+        leave = _closest(inst, x, -1)[0] if t == T - 1 else _closest(inst, x, walk[t + 1])[0]
+        if x < k:
+            pts.append(np.asarray(inst.stations[x], float))
+            node_of.append(x)
+            continue
+        m = int(math.ceil(float(np.hypot(*(leave - enter))) / fly)) if fly > 0 else 0
+        for j in range(m + 1):
+            pts.append(enter + (leave - enter) * (j / max(m, 1)))
+            node_of.append(x)
+            if m == 0:
+                break
+    pts.append(np.asarray(inst.start, float))
+    node_of.append(-1)
+    pts = np.array(pts)
+    node_of = np.array(node_of)
+    return _leg_drop(inst, B_star, pts, node_of, fly)
+
+
+def _leg_drop(inst, B_star, pts, node_of, fly) -> Sorties:
+    """Locations of the walk ``pts`` (``node_of >= k``), the redundant ones dropped."""
+    k = inst.k
+    P, R = inst.pois, inst.radii
+    loc = np.flatnonzero(node_of >= k)
+    X = pts[loc]
+    covers = distance_matrix(X, P) <= R[None, :] * (1 + 1e-12)
+    covers[np.arange(len(loc)), node_of[loc] - k] = True   # its own disk, whatever rounding
+    count = covers.sum(axis=0)
+    # the route: s, locations and stations; a location's neighbours on it are waypoints
+    alive = np.ones(len(pts), bool)
+    prev = np.arange(len(pts)) - 1
+    nxt = np.arange(len(pts)) + 1
+    changed = True
+    while changed:
+        changed = False
+        for j, w in enumerate(loc):
+            if not alive[w] or not (count[covers[j]] >= 2).all():
                 continue
-            if deadline.expired():
-                raise _Unproven("min_budget (free locations): the time limit passed",
-                                0.0, B_up, "time limit")
-            K = np.flatnonzero(comps[c])
-            sub = dX[1:][K]
-            near = sub.argmin(axis=0)
-            v = max(t, float(dsS[K].min()), float(sub[near, np.arange(n)].max()))
-            if v < nxt and v < B_up:
-                B_up, pick = v, K[near] + 1
-    DD = np.maximum(distance_matrix(P) - 2 * r, 0.0)
-    H = np.block([[distance_matrix(X), dX], [dX.T, DD]])
-    low = float(_bottleneck(H, 0)[len(X):].max())
-    if pick is None:  # no stations, several POIs: chains of locations only
-        return Sorties(budget=np.inf, points=P.copy(), pairs=np.zeros((n, 2), np.intp),
-                       nodes=X, need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
-                       lower=low, reason="chains of locations (no station)")
-    # lower bound: every segment joins two of s, the stations and the disks (a location
-    # serves a POI, so lies in its disk); they must all be connected by segments <= B
-    # (disk-disk max(0, |pq| - 2r), point-disk d(x, D_p))
-    pairs = np.column_stack([pick, pick])
-    pts = np.empty((n, 2))
-    for i in range(n):
-        d = P[i] - X[pick[i]]
-        L = float(np.hypot(*d))
-        pts[i] = P[i] if L <= r else P[i] - d / L * r
-    exact = low >= B_up * (1 - 1e-12)
-    return _result(inst, B_up, pts, pairs, dX[pick, np.arange(n)], lower=min(low, B_up),
-                   reason="" if exact else "chains of locations through nearby disks")
+            u, v = prev[w], nxt[w]
+            if np.hypot(*(pts[v] - pts[u])) > fly:
+                continue
+            alive[w] = False
+            count[covers[j]] -= 1
+            nxt[u], prev[v] = v, u
+            changed = True
+    kept = np.flatnonzero(alive[loc])
+    Xk, ck = X[kept], covers[kept]
+    # each POI to the nearest kept location that serves it
+    D = np.where(ck, distance_matrix(Xk, P), np.inf)
+    assignment = D.argmin(axis=0).astype(np.intp)
+    route = np.flatnonzero(alive)
+    seg = np.hypot(*np.diff(pts[route], axis=0).T)
+    pos = np.flatnonzero(node_of[route] >= k)
+    need = np.maximum(seg[pos - 1], seg[pos])
+    order = np.r_[0, np.arange(1, len(kept) + 1), 0].astype(np.intp)
+    return Sorties(budget=float(B_star), points=Xk, pairs=np.full((len(kept), 2), -1, np.intp),
+                   nodes=_nodes(inst), need=need, order=order, lower=float(B_star),
+                   assignment=assignment)
+
+
+def _leg(inst, deadline: Deadline, fly: float | None = None) -> Sorties:
+    """Leg model: ``B*`` and the chain plan flying at ``max(B*, fly)``.
+
+    A plan's route ``s, w_1, ..., w_M, s`` passes stations and service locations, each
+    location inside some POI's disk; the leg router relays through stations only (never
+    ``s``, which the route leaves once and reaches once).  Map each ``w_i`` to its station
+    or to a disk holding it; consecutive ones are joined in the graph :func:`_leg_graph`
+    by an edge no longer than their segment (the weights are least distances), so at
+    budget ``B`` all of them lie in one component ``K`` of that graph's edges ``<= B``
+    (stations and disks, without ``s``), every disk is in ``K`` (a disk holding a
+    location mapped elsewhere meets that disk: weight 0), and ``w_1`` gives a node of
+    ``K`` within ``B`` of ``s``.  Conversely, when such a ``K`` exists the chain plan of
+    :func:`_leg_chain` flies at ``B``.  With ``beta(x)`` the minimax edge from disk 0 to
+    node ``x`` (read off a minimum spanning tree),
+    ``B* = max(max_p beta(D_p), min_x max(d(s, x), beta(x)))``.
+    """
+    B_star, k0, edges, W = _leg_value(inst)
+    fly = B_star if fly is None or fly < B_star else float(fly)
+    if fly <= 0:
+        fly = float(inst.budget)  # B* = 0 (s in a chain of overlapping disks): any B > 0
+    return _leg_chain(inst, B_star, k0, edges, W, fly)

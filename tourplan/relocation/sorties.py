@@ -1,10 +1,11 @@
-"""The relocation method ``"sorties"``: per-POI sortie locations where a cover cannot fly.
+"""The relocation method ``"sorties"``: the free budget's locations where a cover cannot fly.
 
 The proof of the free-location budget (:func:`tourplan.energy.budget.min_budget`
-with ``locations="free"``) serves every POI on its own sortie between charge
-points, from the point of its disk that makes that sortie shortest
-(:func:`tourplan.energy.free_budget.sortie_locations`); those locations have a
-plan at every ``B >= B*``.  This method swaps them in for the locations that
+with ``locations="free"``) builds a plan at every ``B >= B*``
+(:func:`tourplan.energy.free_budget.sortie_locations`): in the battery model every POI
+on its own sortie between charge points, from the point of its disk that makes that
+sortie shortest; in the leg model chains of locations along a bottleneck spanning tree
+of the stations and the disks.  This method swaps them in for the locations that
 need them, so the default pipeline still flies where its cover cannot.
 """
 
@@ -37,10 +38,12 @@ def sorties(inst, locations, assignment, order, *, model="battery", only_needed:
     only_needed
         True (default): only the locations that no plan can serve in ``model``
         (:func:`tourplan.energy.budget.diagnose`) are replaced, each by the sortie
-        locations of its POIs, appended to the order (the tour stage should then
-        reorder them).  False: every POI gets its own sortie location, in the
-        order of :attr:`~tourplan.energy.free_budget.Sorties.order`, which flies at
-        every ``B >= B*`` (the guarantee of the free budget's proof).
+        locations serving its POIs, appended to the order (the tour stage should then
+        reorder them).  False: all of the proof's locations, in the order of
+        :attr:`~tourplan.energy.free_budget.Sorties.order`, which flies at ``B``
+        whenever ``B >= B*`` (the guarantee of the free budget's proof: per-POI
+        sorties in the battery model, the chain plan built for ``B`` in the leg
+        model).
     time_limit
         Bounds the sorties' budget computation (a Deadline from the contract).
 
@@ -57,7 +60,7 @@ def sorties(inst, locations, assignment, order, *, model="battery", only_needed:
     from ..energy.budget import diagnose
     from ..energy.free_budget import sortie_locations
 
-    s = sortie_locations(inst, model, time_limit=time_limit)
+    s = sortie_locations(inst, model, budget=inst.budget, time_limit=time_limit)
     X = np.asarray(locations, dtype=float).reshape(-1, 2)
     a = np.asarray(assignment, dtype=np.intp)
     o = np.asarray(order, dtype=np.intp)
@@ -65,17 +68,19 @@ def sorties(inst, locations, assignment, order, *, model="battery", only_needed:
         bad = np.array(sorted({int(d["index"]) for d in diagnose(inst, X, model)}), dtype=np.intp)
         keep = np.setdiff1d(np.arange(len(X)), bad)
         moved = np.flatnonzero(np.isin(a, bad))
+        # the sortie locations serving the moved POIs (one each in the battery model)
+        used, slot = np.unique(s.assignment[moved], return_inverse=True)
         new_index = np.full(len(X), -1, dtype=np.intp)
         new_index[keep] = np.arange(len(keep))
-        new_X = np.vstack([X[keep], s.points[moved]])
+        new_X = np.vstack([X[keep], s.points[used]])
         new_a = new_index[a]
-        new_a[moved] = len(keep) + np.arange(len(moved))
+        new_a[moved] = len(keep) + slot.reshape(-1)
         kept_order = [int(new_index[v - 1]) + 1 for v in o[1:-1] if new_index[v - 1] >= 0]
-        new_o = np.array([0, *kept_order, *(len(keep) + 1 + np.arange(len(moved))), 0],
+        new_o = np.array([0, *kept_order, *(len(keep) + 1 + np.arange(len(used))), 0],
                          dtype=np.intp)
     else:
         new_X = s.points
-        new_a = np.arange(inst.n, dtype=np.intp)
+        new_a = np.asarray(s.assignment, dtype=np.intp)
         new_o = np.asarray(s.order, dtype=np.intp)
     pts = np.vstack([inst.start, new_X])
     cost = tour_length(inst.travel(pts), new_o)
