@@ -253,3 +253,28 @@ def test_printed_budgets_are_plannable():
             for key in ("fixed", "free"):
                 if b[key]["proven"]:
                     assert float(b[key]["text"]) >= b[key]["value"]
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_battery_one_flight_equals_the_cetsp_brute_force(seed):
+    """Without depot charging and without a station in reach, one flight through every
+    disk is the only plan: B* is the close-enough TSP optimum over 1 - reserve (the
+    certified search), which the brute force over all disk orders confirms."""
+    from formulations.cetsp_bnb import brute_force
+
+    rng = np.random.default_rng(2000 + seed)
+    n = int(rng.integers(2, 6))
+    far = [] if seed % 2 else [[500.0, 500.0]]  # a station no flight can use
+    inst = tp.Instance(pois=rng.uniform(0, 20, (n, 2)), radius=float(rng.uniform(0.5, 2)),
+                       budget=10.0, stations=np.reshape(far, (-1, 2)),
+                       start=rng.uniform(0, 20, 2), reserve=float(rng.choice([0, 0.1])))
+    keep = 1 - inst.reserve
+    want = brute_force(inst.pois, inst.radius, inst.start) / keep
+    b = tp.min_budget(inst, model="battery", locations="free")
+    assert b == pytest.approx(want, rel=2e-6)
+    assert b <= tp.min_budget(inst, model="battery") * (1 + 1e-12)  # never above fixed
+    so = sortie_locations(inst, "battery")
+    assert so.exact and so.budget == b
+    assert _fly(inst, so, "battery", "battery-search").feasible
+    # the necessary condition (a closed tour through every disk of length <= U) fails
+    assert want * keep > 0.999 * b * keep

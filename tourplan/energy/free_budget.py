@@ -448,36 +448,58 @@ def _components(DS, t):
 
 
 def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
-    """``s`` is left full once and reached once: the proof's charging case and one flight."""
+    """``s`` is left full once and reached once: one flight (the close-enough TSP), or the
+    proof's charging case, whichever is smaller.
+
+    ``U* = min(T*, U_ch)`` with ``T*`` the shortest closed tour from ``s`` through every
+    disk and ``U_ch`` the charging case (:func:`_charging`).  ``T*`` is decided by the
+    certified search :func:`_one_flight` (for at most :data:`ONE_FLIGHT_LIMIT` POIs, before
+    the deadline) wherever its lower bound is below ``U_ch``; else it is bounded below by
+    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``."""
     P, r = inst.pois, inst.radius
+    R = inst.radii
     n = len(P)
     s = np.asarray(inst.start, float)
     keep = model.usable(inst.replace(budget=1.0))
-    ds_disk = np.maximum(np.hypot(*(P - s).T) - r, 0.0)
-    # one flight (no charge): a closed curve from s through every disk
-    if n == 1:
-        one = 2 * float(ds_disk[0])
-        one_lower = one
-    else:
-        D = np.maximum(distance_matrix(P) - 2 * r, 0.0)
-        tri = ds_disk[:, None] + D + ds_disk[None, :]
-        one_lower = max(2 * float(ds_disk.max()), float(tri.max()))
-        one = np.inf
+    ds_disk = np.maximum(np.hypot(*(P - s).T) - R, 0.0)
     best = (np.inf, None)
     hard = np.inf
     if inst.k:
         best, hard = _charging(inst, P, r, s, deadline)
     U_ch = best[0]
-    if one <= U_ch:
-        X = _nodes(inst)
+    # one flight (no charge): a closed curve from s through every disk
+    D = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
+    one_lo = max(2 * float(ds_disk.max()),
+                 float((ds_disk[:, None] + D + ds_disk[None, :]).max()))
+    flight = None
+    if n == 1:
+        d = P[0] - s
+        L = float(np.hypot(*d))
+        q = (s if L <= R[0] else P[0] - d / L * R[0]).reshape(1, 2)
+        flight = _Flight(2 * float(ds_disk[0]), 2 * float(ds_disk[0]), q,
+                         np.array([0, 1, 0], np.intp), True)
+    elif one_lo < U_ch and not deadline.expired():
+        # certified for small n; beyond, the heuristic tour alone (a plan, not a proof)
+        flight = _one_flight(P, R, s, U_ch, deadline, search=n <= ONE_FLIGHT_LIMIT)
+    one_up = np.inf if flight is None else flight.length
+    if flight is not None:
+        one_lo = max(one_lo, flight.bound)
+    ch_lo = min(hard, U_ch)
+    upper = min(one_up, U_ch)
+    lower = min(one_lo, ch_lo, upper)
+    def below(lo):  # lo leaves room under upper beyond the one-flight search's tolerance
+        return lo * (1 + 1e-12) < upper * (1 - ONE_FLIGHT_RTOL)
+
+    reason = ("" if not below(lower) else
+              "one flight through every disk" if below(one_lo) else
+              "first and last flights through three or more disks")
+    X = _nodes(inst)
+    if np.isfinite(one_up) and one_up <= U_ch:  # one flight is the plan
         pairs = np.zeros((n, 2), np.intp)
-        return _result(inst, one / keep, _points(inst, X, None, pairs), pairs,
-                       np.array([one / keep]))
-    lower = min(one_lower, hard, U_ch)
-    reason = ("one flight through every disk" if one_lower < U_ch else
-              "first and last flights through three or more disks" if hard < U_ch else "")
+        return Sorties(budget=one_up / keep, points=flight.points, pairs=pairs, nodes=X,
+                       need=np.full(n, one_up / keep), order=flight.order,
+                       lower=lower / keep, reason=reason)
     if not np.isfinite(U_ch):
-        X = _nodes(inst)
         upper = _one_flight_upper(s, P)
         pairs = np.zeros((n, 2), np.intp)
         return Sorties(budget=np.inf, points=P.copy(), pairs=pairs, nodes=X,
@@ -487,6 +509,109 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     U, X, pairs, first, last, need = best
     return _result(inst, U / keep, _points(inst, X, None, pairs), pairs, need / keep,
                    first, last, lower=lower / keep, reason=reason)
+
+
+ONE_FLIGHT_LIMIT = 12
+"""Most POIs for which the one-flight case (a closed tour from ``s`` through every disk,
+the close-enough TSP) is decided by the certified branch and bound of :func:`_one_flight`."""
+
+ONE_FLIGHT_RTOL = 1e-6
+"""Relative tolerance of that search: the one-flight value returned is a tour's length,
+within this of the proven lower bound."""
+
+
+@dataclass(frozen=True)
+class _Flight:
+    length: float        # the best closed tour found through every disk (inf: none below cap)
+    bound: float         # a proven lower bound on the shortest one
+    points: np.ndarray   # (n, 2): POI i served from points[i], on the tour
+    order: np.ndarray    # closed order over s (0) and the points (1..n)
+    proven: bool         # the search finished (not stopped by the deadline)
+
+
+def _tour_points(P, R, s, Q):
+    """One location per POI on (or, by rounding, within 1e-9 of) the closed tour through
+    the turn points ``Q``, and the order in which the tour meets them."""
+    pts = np.vstack([s, Q, s])
+    a, ab = pts[:-1], np.diff(pts, axis=0)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    out, key = np.empty((len(P), 2)), np.empty(len(P))
+    for i, c in enumerate(P):
+        t = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.where(L2 > 0, L2, 1.0), 0, 1)
+        near = a + t[:, None] * ab
+        j = int(np.argmin(np.hypot(*(near - c).T)))
+        q = near[j]
+        d = float(np.hypot(*(q - c)))
+        out[i] = q if d <= R[i] else c + (q - c) * (R[i] / d)  # into the disk
+        key[i] = j + t[j]
+    order = np.r_[0, np.argsort(key, kind="stable") + 1, 0].astype(np.intp)
+    return out, order
+
+
+def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
+    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``:
+    the branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over disk
+    sequences, each node's certified SOCP bound
+    (:func:`tourplan.relocation.close_enough.sequence_socp`) holding for every tour whose
+    disk order contains the node's sequence, with the incumbent ``min(cap, heuristic
+    tour)``: nodes whose bound reaches it within :data:`ONE_FLIGHT_RTOL` are pruned.  A
+    finished search proves ``length`` within that tolerance of the optimum, or (``length``
+    inf) that no tour is below ``cap (1 - ONE_FLIGHT_RTOL)``.  ``search`` False: the
+    heuristic tour only (``bound`` 0, not proven)."""
+    import heapq
+    import itertools
+
+    from ..relocation.close_enough import sequence_length, sequence_socp, solve_cetsp
+
+    n = len(P)
+    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
+    best, best_q = sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2)
+    if best >= cap:
+        best, best_q = np.inf, None
+    cut = lambda: min(best, cap) * (1 - ONE_FLIGHT_RTOL)  # noqa: E731
+
+    def unmet(Q, members):
+        pts = np.vstack([s, Q, s])
+        a, ab = pts[:-1], np.diff(pts, axis=0)
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
+                    / np.where(L2 > 0, L2, 1.0), 0, 1)
+        gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
+        gap = gap.min(axis=1) - R
+        gap[list(members)] = -np.inf
+        far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
+        return far[np.argsort(-gap[far], kind="stable")]
+
+    first = unmet(np.empty((0, 2)), ())
+    if not len(first):  # s is in every disk
+        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
+    count = itertools.count()
+    heap = [(0.0, next(count), (int(first[0]),))]
+    proven = search
+    while search and heap and heap[0][0] < cut():
+        if deadline.expired():
+            proven = False
+            break
+        lb_parent, _, seq = heapq.heappop(heap)
+        lb, length, Q = sequence_socp(P, R, s, seq)
+        lb = max(lb, lb_parent)
+        if lb >= cut():
+            continue
+        missing = unmet(Q, seq)
+        if not len(missing):
+            if length < min(best, cap):
+                best, best_q = length, Q
+            continue
+        d = int(missing[0])
+        for p in range(1) if len(seq) == 1 else range(len(seq) + 1):
+            heapq.heappush(heap, (lb, next(count), seq[:p] + (d,) + seq[p:]))
+    # finished: every tour is >= cut (pruned or closed); stopped: >= the least open bound
+    bound = cut() if proven else min(cut(), heap[0][0] if heap else np.inf)
+    if best_q is None:
+        return _Flight(np.inf, bound, np.empty((0, 2)), np.zeros(0, np.intp), proven)
+    pts, order = _tour_points(P, R, s, best_q)
+    length = sequence_length(pts[order[1:-1] - 1], s)  # the tour through the locations
+    return _Flight(length, min(bound, length), pts, order, proven)
 
 
 def _one_flight_upper(s, P) -> float:
@@ -598,7 +723,7 @@ def _charging(inst, P, r, s, deadline: Deadline):
     sel = inK[ea] & inK[eb]
     ep, ea, eb, ev = ep[sel], ea[sel], eb[sel], ev[sel]
     by = np.lexsort((ev, ep))
-    firsts = by[np.r_[True, np.diff(ep[by]) != 0]]
+    firsts = by[np.r_[True, np.diff(ep[by]) != 0]] if len(by) else by  # none: all on s's
     pairs = np.zeros((n, 2), np.intp)
     pairs[ep[firsts]] = np.column_stack([ea[firsts], eb[firsts]]) + 1
     need = m.copy()
