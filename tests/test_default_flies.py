@@ -72,3 +72,17 @@ def test_the_default_flies_at_the_leg_b_star_on_20_instances():
         assert sim.feasible and sim.model == "leg", (seed, sim.problems)
         fell_back += plan.relocate is not None and plan.relocate.method == "sorties"
     assert fell_back > 0
+
+
+def test_the_default_flies_one_flight_at_b_star():
+    """No stations, no depot charging: the only plan is one flight through every disk;
+    B* is the close-enough TSP optimum (certified) and the default flies there."""
+    for seed in range(5):
+        rng = np.random.default_rng(300 + seed)
+        inst = tp.Instance(pois=rng.uniform(0, 16, (int(rng.integers(2, 7)), 2)), radius=1.0,
+                           budget=10.0, reserve=float(rng.choice([0.0, 0.1])))
+        b_star = min_budget(inst, "free", model="battery")
+        assert np.isfinite(b_star)
+        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)), time_limit=1)
+        sim = tp.simulate(plan)
+        assert sim.feasible and sim.model == "battery", (seed, sim.problems)
