@@ -1,15 +1,24 @@
 """The smallest budget over all plans, whatever service locations they choose.
 
 :func:`free_sorties` is what ``tp.min_budget(inst, model=..., locations="free")`` computes;
-:func:`sortie_locations` returns the per-POI sortie points that fly at that
-budget (a fall-back for the POIs a chosen cover cannot serve).  The argument
-is in :func:`tourplan.energy.budget.min_budget`'s docstring and in ``docs/bounds.md``.
+:func:`sortie_locations` returns a plan's locations and order that fly at that
+budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are in
+``docs/bounds.md`` ("The smallest budget over all plans") and below:
 
-Terms: ``D_p`` is the disk of radius ``r`` about POI ``p`` (a plan serves
-``p`` from a location in ``D_p``); ``U = (1 - reserve) * B`` the distance
-one charge covers in the battery model; the *charge nodes* are the stations,
-and ``s`` too when ``depot_charges``; ``g_p(x, y) = min over q in D_p of
-|x q| + |q y|`` (a convex problem, solved by :func:`sortie_point`).
+- battery model with depot charging: :func:`_battery_depot` (per-POI sorties, exact);
+- battery model without: :func:`_battery_no_depot` (one flight through every disk,
+  the close-enough TSP decided by the certified search :func:`_one_flight` for at
+  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, exact
+  unless three or more POIs need the first and last flights);
+- leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
+  relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
+
+Terms: ``D_p`` is the disk of radius ``r_p`` about POI ``p`` (a plan serves
+``p`` from a location in ``D_p``; every location lies in some disk); ``U = (1 -
+reserve) * B`` the distance one charge covers in the battery model; the *charge
+nodes* are the stations, and ``s`` too when ``depot_charges``; ``g_p(x, y) = min
+over q in D_p of |x q| + |q y|`` (a convex problem, solved by :func:`sortie_point`).
+No-fly zones are not taken into account (distances are straight).
 """
 
 from __future__ import annotations
@@ -331,8 +340,8 @@ def _dist_disk(X, P, r):
 
 # ------------------------------------------------------------------ the answer
 def free_sorties(inst, model, *, time_limit: float | Deadline | None = None) -> Sorties:
-    """The per-POI sortie plan and what is proven about ``B*`` (free locations): ``budget``
-    is ``B*`` when ``exact``, else an upper bound (``inf`` when no sortie plan exists) with
+    """The proof's plan and what is proven about ``B*`` (free locations): ``budget``
+    is ``B*`` when ``exact``, else an upper bound (``inf`` when no plan was found) with
     ``lower`` a lower one.  :func:`tourplan.energy.budget.min_budget` turns it into the
     answer."""
     return _solve(inst, model, Deadline.of(time_limit))
