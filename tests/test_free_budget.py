@@ -278,3 +278,16 @@ def test_battery_one_flight_equals_the_cetsp_brute_force(seed):
     assert _fly(inst, so, "battery", "battery-search").feasible
     # the necessary condition (a closed tour through every disk of length <= U) fails
     assert want * keep > 0.999 * b * keep
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_battery_per_poi_radii(seed):
+    """Per-POI radii (each POI's own disk) in the battery model: the sorties fly at B* and
+    B* is never above the fixed locations' (the compiled sorties took one radius only)."""
+    inst = random_instance(seed)
+    inst = inst.replace(radius=np.random.default_rng(seed).uniform(0.5, 3, inst.n))
+    so = sortie_locations(inst, "battery")
+    served = so.points[so.assignment]
+    assert np.all(np.hypot(*(served - inst.pois).T) <= inst.radii * (1 + 1e-12))
+    assert _fly(inst, so, "battery", "battery-search").feasible
+    assert so.budget <= tp.min_budget(inst, model="battery") * (1 + 1e-12)

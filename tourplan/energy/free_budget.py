@@ -143,9 +143,10 @@ def sortie_point(x, y, c, r: float) -> tuple[float, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _pair_entries(P, X, r, cap, diagonal_only):
+def _pair_entries(P, X, R, cap, diagonal_only):
     """The sorties ``g_p(X[a], X[b])`` (``a <= b``) that may matter: those whose lower bound
-    ``max(|ab|, d(a, D_p) + d(b, D_p))`` is below ``cap[p]``.  Returns ``(p, a, b, g)``."""
+    ``max(|ab|, d(a, D_p) + d(b, D_p))`` is below ``cap[p]`` (``R[p]`` the radius of
+    ``D_p``).  Returns ``(p, a, b, g)``."""
     n, K = P.shape[0], X.shape[0]
     cnt = 0
     for rep in range(2):
@@ -158,7 +159,7 @@ def _pair_entries(P, X, r, cap, diagonal_only):
         near = np.empty(K, np.int64)
         dd = np.empty(K)
         for p in range(n):
-            c0, c1 = P[p, 0], P[p, 1]
+            c0, c1, r = P[p, 0], P[p, 1], R[p]
             q = 0
             for a in range(K):
                 d = max(0.0, math.hypot(X[a, 0] - c0, X[a, 1] - c1) - r)
@@ -184,7 +185,7 @@ def _pair_entries(P, X, r, cap, diagonal_only):
 
 
 @numba.njit(cache=True)
-def _from_point(P, x, Z, r, cap):
+def _from_point(P, x, Z, R, cap):
     """``F[p, z] = g_p(x, Z[z])`` where its lower bound ``max(|x z|, d(x, D_p) + d(z, D_p))``
     is below ``cap``; elsewhere an upper bound (the path through the disk's point nearest
     the segment's midpoint), flagged False in the second array."""
@@ -192,7 +193,7 @@ def _from_point(P, x, Z, r, cap):
     F = np.empty((n, K))
     ok = np.zeros((n, K), np.bool_)
     for p in range(n):
-        c0, c1 = P[p, 0], P[p, 1]
+        c0, c1, r = P[p, 0], P[p, 1], R[p]
         dx = max(0.0, math.hypot(x[0] - c0, x[1] - c1) - r)
         for z in range(K):
             dz = max(0.0, math.hypot(Z[z, 0] - c0, Z[z, 1] - c1) - r)
@@ -333,8 +334,13 @@ def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
 _bottleneck = _bottleneck_from
 
 
+def _radii(inst) -> np.ndarray:
+    """The ``(n,)`` radii, contiguous (the compiled kernels index them per POI)."""
+    return np.ascontiguousarray(inst.radii, dtype=float)
+
+
 def _dist_disk(X, P, r):
-    """``d(x, D_p)`` for every point (rows) and POI (columns)."""
+    """``d(x, D_p)`` for every point (rows) and POI (columns); ``r`` one or ``(n,)`` radii."""
     return np.maximum(distance_matrix(X, P) - r, 0.0)
 
 
@@ -423,17 +429,17 @@ def _result(inst, budget, pts, pairs, need, first=(), last=(), lower=None, reaso
 
 def _points(inst, X, idx, pairs):
     """The minimisers of the chosen sorties (node indices ``pairs`` into ``X``)."""
-    P, r = inst.pois, inst.radius
+    P, R = inst.pois, inst.radii
     out = np.empty((inst.n, 2))
     for i in range(inst.n):
         a, b = (int(v) for v in pairs[i])
-        _, out[i] = sortie_point(X[a], X[b], P[i], r)
+        _, out[i] = sortie_point(X[a], X[b], P[i], R[i])
     return out
 
 
 def _battery_depot(inst, model) -> Sorties:
     """Depot charging: ``U* = max_p min_{x, y} max(beta(x), beta(y), g_p(x, y))``."""
-    P, r = inst.pois, inst.radius
+    P, r = inst.pois, _radii(inst)
     n = len(P)
     X = _nodes(inst)  # s first: a charge node here
     beta = _bottleneck(distance_matrix(X), 0)
@@ -465,8 +471,7 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     certified search :func:`_one_flight` (for at most :data:`ONE_FLIGHT_LIMIT` POIs, before
     the deadline) wherever its lower bound is below ``U_ch``; else it is bounded below by
     ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``."""
-    P, r = inst.pois, inst.radius
-    R = inst.radii
+    P, R = inst.pois, _radii(inst)
     n = len(P)
     s = np.asarray(inst.start, float)
     keep = model.usable(inst.replace(budget=1.0))
@@ -474,7 +479,7 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     best = (np.inf, None)
     hard = np.inf
     if inst.k:
-        best, hard = _charging(inst, P, r, s, deadline)
+        best, hard = _charging(inst, P, R, s, deadline)
     U_ch = best[0]
     # one flight (no charge): a closed curve from s through every disk
     D = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
