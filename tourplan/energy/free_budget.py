@@ -772,18 +772,41 @@ def _leg_value(inst):
     W, hs = _leg_graph(inst)
     k = inst.k
     V = len(W)
-    if V == 1:
-        a = b = np.zeros(0, np.intp)
-    else:
-        Wt = np.where(W > 0, W, np.finfo(float).tiny)  # csgraph drops zero weights
-        np.fill_diagonal(Wt, 0)
-        T = minimum_spanning_tree(csr_matrix(Wt)).tocoo()
-        a, b = T.row.astype(np.intp), T.col.astype(np.intp)
+    a, b = _prim(W)
     beta = _tree_minimax(V, a, b, W[a, b], k)              # from disk 0, s excluded
     b1 = float(beta[k:].max())
     val = np.maximum(hs, beta)
     k0 = int(np.argmin(val))
     return max(b1, float(val[k0])), k0, (a, b), W
+
+
+@numba.njit(cache=True)
+def _prim_edges(W):
+    V = W.shape[0]
+    a = np.empty(max(V - 1, 0), np.int64)
+    b = np.empty(max(V - 1, 0), np.int64)
+    done = np.zeros(V, np.bool_)
+    best = W[0].copy()
+    frm = np.zeros(V, np.int64)
+    done[0] = True
+    for e in range(V - 1):
+        j, bj = -1, np.inf
+        for x in range(V):
+            if not done[x] and best[x] < bj:
+                j, bj = x, best[x]
+        done[j] = True
+        a[e], b[e] = frm[j], j
+        for x in range(V):
+            if not done[x] and W[j, x] < best[x]:
+                best[x], frm[x] = W[j, x], j
+    return a, b
+
+
+def _prim(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A minimum spanning tree of the complete graph ``W`` (dense Prim, ``O(V^2)``):
+    its edges as two index arrays."""
+    a, b = _prim_edges(np.ascontiguousarray(W, dtype=float))
+    return a.astype(np.intp), b.astype(np.intp)
 
 
 def _tree_minimax(V, a, b, w, root):
@@ -804,12 +827,12 @@ def _tree_minimax(V, a, b, w, root):
     return beta
 
 
-def _closest(inst, u, v):
-    """The points of nodes ``u`` and ``v`` (stations ``< k``, then disks) realising their
-    weight of :func:`_leg_graph`; ``v = -1`` stands for ``s``.  Symmetric: the pair for
-    ``(v, u)`` is the same two points swapped."""
+def _closest(inst, R, u, v):
+    """The points of nodes ``u`` and ``v`` (stations ``< k``, then disks of radii ``R``)
+    realising their weight of :func:`_leg_graph`; ``v = -1`` stands for ``s``.
+    Symmetric: the pair for ``(v, u)`` is the same two points swapped."""
     k = inst.k
-    P, R = inst.pois, inst.radii
+    P = inst.pois
 
     def where(x):
         if x < 0:
@@ -819,7 +842,7 @@ def _closest(inst, u, v):
         return P[x - k], float(R[x - k])
 
     if v >= 0 and v < u:
-        b, a = _closest(inst, v, u)
+        b, a = _closest(inst, R, v, u)
         return a, b
     (cu, ru), (cv, rv) = where(u), where(v)
     d = cv - cu
@@ -841,6 +864,7 @@ def _leg_chain(inst, B_star: float, k0: int, edges, W, fly: float) -> Sorties:
     neighbours are within ``fly`` of each other (a direct leg, never longer)."""
     k, n = inst.k, inst.n
     V = k + n
+    R = _radii(inst)
     a, b = edges
     lim = B_star * (1 + 1e-12)
     keep_e = W[a, b] <= lim
@@ -879,8 +903,8 @@ def _leg_chain(inst, B_star: float, k0: int, edges, W, fly: float) -> Sorties:
     pts, node_of = [np.asarray(inst.start, float)], [-1]
     T = len(walk)
     for t, x in enumerate(walk):
-        enter = _closest(inst, x, -1)[0] if t == 0 else _closest(inst, x, walk[t - 1])[0]
-        leave = _closest(inst, x, -1)[0] if t == T - 1 else _closest(inst, x, walk[t + 1])[0]
+        enter = _closest(inst, R, x, walk[t - 1] if t else -1)[0]
+        leave = _closest(inst, R, x, walk[t + 1] if t < T - 1 else -1)[0]
         if x < k:
             pts.append(np.asarray(inst.stations[x], float))
             node_of.append(x)
