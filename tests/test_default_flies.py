@@ -72,6 +72,9 @@ def test_the_default_flies_at_the_leg_b_star_on_20_instances():
         assert sim.feasible and sim.model == "leg", (seed, sim.problems)
         fell_back += plan.relocate is not None and plan.relocate.method == "sorties"
     assert fell_back > 0
+    # below B* no plan exists at all, and the error gives B*
+    with pytest.raises(tp.InfeasibleError, match="smallest budget over all plans"):
+        tp.plan(inst.replace(budget=b_star * 0.999), model="leg", time_limit=0.5)
 
 
 def test_the_default_flies_one_flight_at_b_star():
