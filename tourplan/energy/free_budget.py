@@ -1,15 +1,24 @@
 """The smallest budget over all plans, whatever service locations they choose.
 
 :func:`free_sorties` is what ``tp.min_budget(inst, model=..., locations="free")`` computes;
-:func:`sortie_locations` returns the per-POI sortie points that fly at that
-budget (a fall-back for the POIs a chosen cover cannot serve).  The argument
-is in :func:`tourplan.energy.budget.min_budget`'s docstring and in ``docs/bounds.md``.
+:func:`sortie_locations` returns a plan's locations and order that fly at that
+budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are in
+``docs/bounds.md`` ("The smallest budget over all plans") and below:
 
-Terms: ``D_p`` is the disk of radius ``r`` about POI ``p`` (a plan serves
-``p`` from a location in ``D_p``); ``U = (1 - reserve) * B`` the distance
-one charge covers in the battery model; the *charge nodes* are the stations,
-and ``s`` too when ``depot_charges``; ``g_p(x, y) = min over q in D_p of
-|x q| + |q y|`` (a convex problem, solved by :func:`sortie_point`).
+- battery model with depot charging: :func:`_battery_depot` (per-POI sorties, exact);
+- battery model without: :func:`_battery_no_depot` (one flight through every disk,
+  the close-enough TSP decided by the certified search :func:`_one_flight` for at
+  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, exact
+  unless three or more POIs need the first and last flights);
+- leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
+  relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
+
+Terms: ``D_p`` is the disk of radius ``r_p`` about POI ``p`` (a plan serves
+``p`` from a location in ``D_p``; every location lies in some disk); ``U = (1 -
+reserve) * B`` the distance one charge covers in the battery model; the *charge
+nodes* are the stations, and ``s`` too when ``depot_charges``; ``g_p(x, y) = min
+over q in D_p of |x q| + |q y|`` (a convex problem, solved by :func:`sortie_point`).
+No-fly zones are not taken into account (distances are straight).
 """
 
 from __future__ import annotations
@@ -134,9 +143,10 @@ def sortie_point(x, y, c, r: float) -> tuple[float, np.ndarray]:
 
 
 @numba.njit(cache=True)
-def _pair_entries(P, X, r, cap, diagonal_only):
+def _pair_entries(P, X, R, cap, diagonal_only):
     """The sorties ``g_p(X[a], X[b])`` (``a <= b``) that may matter: those whose lower bound
-    ``max(|ab|, d(a, D_p) + d(b, D_p))`` is below ``cap[p]``.  Returns ``(p, a, b, g)``."""
+    ``max(|ab|, d(a, D_p) + d(b, D_p))`` is below ``cap[p]`` (``R[p]`` the radius of
+    ``D_p``).  Returns ``(p, a, b, g)``."""
     n, K = P.shape[0], X.shape[0]
     cnt = 0
     for rep in range(2):
@@ -149,7 +159,7 @@ def _pair_entries(P, X, r, cap, diagonal_only):
         near = np.empty(K, np.int64)
         dd = np.empty(K)
         for p in range(n):
-            c0, c1 = P[p, 0], P[p, 1]
+            c0, c1, r = P[p, 0], P[p, 1], R[p]
             q = 0
             for a in range(K):
                 d = max(0.0, math.hypot(X[a, 0] - c0, X[a, 1] - c1) - r)
@@ -175,7 +185,7 @@ def _pair_entries(P, X, r, cap, diagonal_only):
 
 
 @numba.njit(cache=True)
-def _from_point(P, x, Z, r, cap):
+def _from_point(P, x, Z, R, cap):
     """``F[p, z] = g_p(x, Z[z])`` where its lower bound ``max(|x z|, d(x, D_p) + d(z, D_p))``
     is below ``cap``; elsewhere an upper bound (the path through the disk's point nearest
     the segment's midpoint), flagged False in the second array."""
@@ -183,7 +193,7 @@ def _from_point(P, x, Z, r, cap):
     F = np.empty((n, K))
     ok = np.zeros((n, K), np.bool_)
     for p in range(n):
-        c0, c1 = P[p, 0], P[p, 1]
+        c0, c1, r = P[p, 0], P[p, 1], R[p]
         dx = max(0.0, math.hypot(x[0] - c0, x[1] - c1) - r)
         for z in range(K):
             dz = max(0.0, math.hypot(Z[z, 0] - c0, Z[z, 1] - c1) - r)
@@ -212,34 +222,42 @@ def _best_in(ep, ea, eb, ev, inK, n):
 # ----------------------------------------------------------------------- results
 @dataclass(frozen=True)
 class Sorties:
-    """Per-POI sortie locations that have a plan at every ``B >= budget``.
+    """Service locations and a visiting order that have a plan at every ``B >= budget``.
+
+    Battery model: one location per POI, each on its own sortie between charge
+    points (``points[i]`` serves POI ``i``).  Leg model: the chain plan of
+    :func:`_leg_chain` (locations along a bottleneck spanning tree of the stations and
+    the disks, several per disk where the walk passes a disk more than once).
 
     Attributes
     ----------
     budget
-        The budget at which these sorties fly: the smallest budget over all plans
+        The budget at which these locations fly: the smallest budget over all plans
         (``B*``, free locations) when :attr:`exact`, else an upper bound on it.
     points
-        ``(n, 2)``: POI ``i`` is served from ``points[i]`` (within ``r`` of it).
+        ``(m, 2)`` service locations (battery: ``m = n``, POI ``i`` served from
+        ``points[i]``).
     pairs
-        ``(n, 2)`` int: the charge points the sortie of POI ``i`` leaves from and
-        returns to, as indices into ``nodes``.
+        ``(m, 2)`` int, battery model: the charge points the sortie of location ``j``
+        leaves from and returns to, as indices into ``nodes``; ``-1`` in the leg model.
     nodes
         ``(k + 1, 2)``: ``nodes[0]`` is ``s``, ``nodes[1:]`` the stations.
     need
-        ``(n,)``: the budget each POI's sortie needs on its own (battery: its
-        flight length over ``1 - reserve``; leg: its longer segment), without the
-        trips between charge points.
+        ``(m,)``: the budget each location needs on its own (battery: its sortie's
+        flight length over ``1 - reserve``; leg: the longer of the straight segments
+        into and out of it on the chain's walk), without the trips between charge points.
     order
-        A closed visiting order over ``s`` (0) and the points (``1..n``) that
-        flies at ``budget``: sorties leaving from ``s`` without depot charging
-        first, those returning to it last.
+        A closed visiting order over ``s`` (0) and the locations (``1..m``) that
+        flies at ``budget`` (battery: sorties leaving from ``s`` without depot
+        charging first, those returning to it last; leg: the chain's walk).
     lower
-        A proven lower bound on ``B*``; ``lower == budget`` when the sorties are
+        A proven lower bound on ``B*``; ``lower == budget`` when the locations are
         optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
         bound on it and ``reason`` says which case was not solved.
     reason
         ``""`` when exact, else the unsolved case (as in :class:`MinBudgetUnproven`).
+    assignment
+        ``(n,)`` int: the location serving each POI (default ``arange(n)``).
     """
 
     budget: float
@@ -250,6 +268,11 @@ class Sorties:
     order: np.ndarray
     lower: float = 0.0
     reason: str = ""
+    assignment: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.assignment is None:
+            object.__setattr__(self, "assignment", np.arange(len(self.points), dtype=np.intp))
 
     @property
     def exact(self) -> bool:
@@ -311,44 +334,57 @@ def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
 _bottleneck = _bottleneck_from
 
 
+def _radii(inst) -> np.ndarray:
+    """The ``(n,)`` radii, contiguous (the compiled kernels index them per POI)."""
+    return np.ascontiguousarray(inst.radii, dtype=float)
+
+
 def _dist_disk(X, P, r):
-    """``d(x, D_p)`` for every point (rows) and POI (columns)."""
+    """``d(x, D_p)`` for every point (rows) and POI (columns); ``r`` one or ``(n,)`` radii."""
     return np.maximum(distance_matrix(X, P) - r, 0.0)
 
 
 # ------------------------------------------------------------------ the answer
 def free_sorties(inst, model, *, time_limit: float | Deadline | None = None) -> Sorties:
-    """The per-POI sortie plan and what is proven about ``B*`` (free locations): ``budget``
-    is ``B*`` when ``exact``, else an upper bound (``inf`` when no sortie plan exists) with
+    """The proof's plan and what is proven about ``B*`` (free locations): ``budget``
+    is ``B*`` when ``exact``, else an upper bound (``inf`` when no plan was found) with
     ``lower`` a lower one.  :func:`tourplan.energy.budget.min_budget` turns it into the
     answer."""
     return _solve(inst, model, Deadline.of(time_limit))
 
 
-def sortie_locations(inst, model="battery", *,
+def sortie_locations(inst, model="battery", *, budget: float | None = None,
                      time_limit: float | Deadline | None = None) -> Sorties:
-    """Per-POI sortie locations with which a plan exists at every ``B >= B*`` (free).
+    """Service locations and an order with which a plan exists at every ``B >= B*`` (free).
 
-    Each POI ``i`` gets its own location ``points[i]``, the minimiser of its
-    sortie ``pairs[i]`` in the proof of :func:`~tourplan.energy.budget.min_budget`
-    (``locations="free"``): a pipeline may fall back to these for the POIs its
-    cover cannot serve at ``B``.  In the battery model any visiting order that
-    keeps ``order``'s first and last location where they are flies at ``B*``
-    (the router picks the charge points between sorties); in the leg model any
-    order does.
+    Battery model: each POI ``i`` gets its own location ``points[i]``, the
+    minimiser of its sortie ``pairs[i]`` in the proof of
+    :func:`~tourplan.energy.budget.min_budget` (``locations="free"``): a pipeline
+    may fall back to these for the POIs its cover cannot serve at ``B``.  Any
+    visiting order that keeps ``order``'s first and last location where they are
+    flies at ``B*`` (the router picks the charge points between sorties).
 
-    When ``B*`` cannot be proven (``result.exact`` False: a one-flight tour,
-    first and last flights through three or more disks, or in the leg model
-    chains of locations might do better), the sorties are still a plan at
+    Leg model: the chain plan of the proof (:func:`_leg`): locations along a
+    bottleneck spanning tree of the stations and the disks, several in a disk the
+    walk passes more than once or crosses in steps, in ``order`` (which the leg
+    router flies at ``budget``; another order need not fly); ``assignment`` maps
+    each POI to one of them.  The chain is built for ``max(B*, budget)`` when
+    ``budget`` is given (fewer, shorter chains at a larger budget; that plan then
+    flies at ``budget`` only), else for ``B*``.
+
+    When ``B*`` cannot be proven (``result.exact`` False: in the battery model a
+    one-flight tour or first and last flights through three or more disks
+    beyond the certified search), the sorties are still a plan at
     ``result.budget``, an upper bound on ``B*``, and ``result.lower`` a lower one.
 
     Raises
     ------
     MinBudgetUnproven
         When no per-POI sortie plan exists (the battery model without stations or
-        depot charging and more than one POI) or the time limit passed.
+        depot charging and more than one POI, unless one flight is proven best) or
+        the time limit passed.
     """
-    res = _solve(inst, model, Deadline.of(time_limit))
+    res = _solve(inst, model, Deadline.of(time_limit), budget)
     if not np.isfinite(res.budget):
         raise MinBudgetUnproven(
             f"sortie_locations: no plan of per-POI sorties exists ({res.reason})",
@@ -356,11 +392,11 @@ def sortie_locations(inst, model="battery", *,
     return res
 
 
-def _solve(inst, model, deadline: Deadline) -> Sorties:
+def _solve(inst, model, deadline: Deadline, budget: float | None = None) -> Sorties:
     model = _model(model)
     try:
         if model.per_segment:
-            return _leg(inst, deadline)
+            return _leg(inst, deadline, budget)
         if inst.depot_charges:
             return _battery_depot(inst, model)
         return _battery_no_depot(inst, model, deadline)
@@ -393,17 +429,17 @@ def _result(inst, budget, pts, pairs, need, first=(), last=(), lower=None, reaso
 
 def _points(inst, X, idx, pairs):
     """The minimisers of the chosen sorties (node indices ``pairs`` into ``X``)."""
-    P, r = inst.pois, inst.radius
+    P, R = inst.pois, inst.radii
     out = np.empty((inst.n, 2))
     for i in range(inst.n):
         a, b = (int(v) for v in pairs[i])
-        _, out[i] = sortie_point(X[a], X[b], P[i], r)
+        _, out[i] = sortie_point(X[a], X[b], P[i], R[i])
     return out
 
 
 def _battery_depot(inst, model) -> Sorties:
     """Depot charging: ``U* = max_p min_{x, y} max(beta(x), beta(y), g_p(x, y))``."""
-    P, r = inst.pois, inst.radius
+    P, r = inst.pois, _radii(inst)
     n = len(P)
     X = _nodes(inst)  # s first: a charge node here
     beta = _bottleneck(distance_matrix(X), 0)
@@ -427,36 +463,57 @@ def _components(DS, t):
 
 
 def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
-    """``s`` is left full once and reached once: the proof's charging case and one flight."""
-    P, r = inst.pois, inst.radius
+    """``s`` is left full once and reached once: one flight (the close-enough TSP), or the
+    proof's charging case, whichever is smaller.
+
+    ``U* = min(T*, U_ch)`` with ``T*`` the shortest closed tour from ``s`` through every
+    disk and ``U_ch`` the charging case (:func:`_charging`).  ``T*`` is decided by the
+    certified search :func:`_one_flight` (for at most :data:`ONE_FLIGHT_LIMIT` POIs, before
+    the deadline) wherever its lower bound is below ``U_ch``; else it is bounded below by
+    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``."""
+    P, R = inst.pois, _radii(inst)
     n = len(P)
     s = np.asarray(inst.start, float)
     keep = model.usable(inst.replace(budget=1.0))
-    ds_disk = np.maximum(np.hypot(*(P - s).T) - r, 0.0)
-    # one flight (no charge): a closed curve from s through every disk
-    if n == 1:
-        one = 2 * float(ds_disk[0])
-        one_lower = one
-    else:
-        D = np.maximum(distance_matrix(P) - 2 * r, 0.0)
-        tri = ds_disk[:, None] + D + ds_disk[None, :]
-        one_lower = max(2 * float(ds_disk.max()), float(tri.max()))
-        one = np.inf
+    ds_disk = np.maximum(np.hypot(*(P - s).T) - R, 0.0)
     best = (np.inf, None)
     hard = np.inf
     if inst.k:
-        best, hard = _charging(inst, P, r, s, deadline)
+        best, hard = _charging(inst, P, R, s, deadline)
     U_ch = best[0]
-    if one <= U_ch:
-        X = _nodes(inst)
+    # one flight (no charge): a closed curve from s through every disk
+    D = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
+    one_lo = max(2 * float(ds_disk.max()),
+                 float((ds_disk[:, None] + D + ds_disk[None, :]).max()))
+    flight = None
+    if n == 1:
+        d = P[0] - s
+        L = float(np.hypot(*d))
+        q = (s if L <= R[0] else P[0] - d / L * R[0]).reshape(1, 2)
+        flight = _Flight(2 * float(ds_disk[0]), 2 * float(ds_disk[0]), q,
+                         np.array([0, 1, 0], np.intp), True)
+    elif one_lo < U_ch and not deadline.expired():
+        # certified for small n; beyond, the heuristic tour alone (a plan, not a proof)
+        flight = _one_flight(P, R, s, U_ch, deadline, search=n <= ONE_FLIGHT_LIMIT)
+    one_up = np.inf if flight is None else flight.length
+    if flight is not None:
+        one_lo = max(one_lo, flight.bound)
+    ch_lo = min(hard, U_ch)
+    upper = min(one_up, U_ch)
+    lower = min(one_lo, ch_lo, upper)
+    def below(lo):  # lo leaves room under upper beyond the one-flight search's tolerance
+        return lo * (1 + 1e-12) < upper * (1 - ONE_FLIGHT_RTOL)
+
+    reason = ("" if not below(lower) else
+              "one flight through every disk" if below(one_lo) else
+              "first and last flights through three or more disks")
+    X = _nodes(inst)
+    if np.isfinite(one_up) and one_up <= U_ch:  # one flight is the plan
         pairs = np.zeros((n, 2), np.intp)
-        return _result(inst, one / keep, _points(inst, X, None, pairs), pairs,
-                       np.array([one / keep]))
-    lower = min(one_lower, hard, U_ch)
-    reason = ("one flight through every disk" if one_lower < U_ch else
-              "first and last flights through three or more disks" if hard < U_ch else "")
+        return Sorties(budget=one_up / keep, points=flight.points, pairs=pairs, nodes=X,
+                       need=np.full(n, one_up / keep), order=flight.order,
+                       lower=lower / keep, reason=reason)
     if not np.isfinite(U_ch):
-        X = _nodes(inst)
         upper = _one_flight_upper(s, P)
         pairs = np.zeros((n, 2), np.intp)
         return Sorties(budget=np.inf, points=P.copy(), pairs=pairs, nodes=X,
@@ -466,6 +523,109 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     U, X, pairs, first, last, need = best
     return _result(inst, U / keep, _points(inst, X, None, pairs), pairs, need / keep,
                    first, last, lower=lower / keep, reason=reason)
+
+
+ONE_FLIGHT_LIMIT = 12
+"""Most POIs for which the one-flight case (a closed tour from ``s`` through every disk,
+the close-enough TSP) is decided by the certified branch and bound of :func:`_one_flight`."""
+
+ONE_FLIGHT_RTOL = 1e-6
+"""Relative tolerance of that search: the one-flight value returned is a tour's length,
+within this of the proven lower bound."""
+
+
+@dataclass(frozen=True)
+class _Flight:
+    length: float        # the best closed tour found through every disk (inf: none below cap)
+    bound: float         # a proven lower bound on the shortest one
+    points: np.ndarray   # (n, 2): POI i served from points[i], on the tour
+    order: np.ndarray    # closed order over s (0) and the points (1..n)
+    proven: bool         # the search finished (not stopped by the deadline)
+
+
+def _tour_points(P, R, s, Q):
+    """One location per POI on (or, by rounding, within 1e-9 of) the closed tour through
+    the turn points ``Q``, and the order in which the tour meets them."""
+    pts = np.vstack([s, Q, s])
+    a, ab = pts[:-1], np.diff(pts, axis=0)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    out, key = np.empty((len(P), 2)), np.empty(len(P))
+    for i, c in enumerate(P):
+        t = np.clip(np.einsum("ij,ij->i", c - a, ab) / np.where(L2 > 0, L2, 1.0), 0, 1)
+        near = a + t[:, None] * ab
+        j = int(np.argmin(np.hypot(*(near - c).T)))
+        q = near[j]
+        d = float(np.hypot(*(q - c)))
+        out[i] = q if d <= R[i] else c + (q - c) * (R[i] / d)  # into the disk
+        key[i] = j + t[j]
+    order = np.r_[0, np.argsort(key, kind="stable") + 1, 0].astype(np.intp)
+    return out, order
+
+
+def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
+    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``:
+    the branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over disk
+    sequences, each node's certified SOCP bound
+    (:func:`tourplan.relocation.close_enough.sequence_socp`) holding for every tour whose
+    disk order contains the node's sequence, with the incumbent ``min(cap, heuristic
+    tour)``: nodes whose bound reaches it within :data:`ONE_FLIGHT_RTOL` are pruned.  A
+    finished search proves ``length`` within that tolerance of the optimum, or (``length``
+    inf) that no tour is below ``cap (1 - ONE_FLIGHT_RTOL)``.  ``search`` False: the
+    heuristic tour only (``bound`` 0, not proven)."""
+    import heapq
+    import itertools
+
+    from ..relocation.close_enough import sequence_length, sequence_socp, solve_cetsp
+
+    n = len(P)
+    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
+    best, best_q = sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2)
+    if best >= cap:
+        best, best_q = np.inf, None
+    cut = lambda: min(best, cap) * (1 - ONE_FLIGHT_RTOL)  # noqa: E731
+
+    def unmet(Q, members):
+        pts = np.vstack([s, Q, s])
+        a, ab = pts[:-1], np.diff(pts, axis=0)
+        L2 = np.einsum("ij,ij->i", ab, ab)
+        t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
+                    / np.where(L2 > 0, L2, 1.0), 0, 1)
+        gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
+        gap = gap.min(axis=1) - R
+        gap[list(members)] = -np.inf
+        far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
+        return far[np.argsort(-gap[far], kind="stable")]
+
+    first = unmet(np.empty((0, 2)), ())
+    if not len(first):  # s is in every disk
+        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
+    count = itertools.count()
+    heap = [(0.0, next(count), (int(first[0]),))]
+    proven = search
+    while search and heap and heap[0][0] < cut():
+        if deadline.expired():
+            proven = False
+            break
+        lb_parent, _, seq = heapq.heappop(heap)
+        lb, length, Q = sequence_socp(P, R, s, seq)
+        lb = max(lb, lb_parent)
+        if lb >= cut():
+            continue
+        missing = unmet(Q, seq)
+        if not len(missing):
+            if length < min(best, cap):
+                best, best_q = length, Q
+            continue
+        d = int(missing[0])
+        for p in range(1) if len(seq) == 1 else range(len(seq) + 1):
+            heapq.heappush(heap, (lb, next(count), seq[:p] + (d,) + seq[p:]))
+    # finished: every tour is >= cut (pruned or closed); stopped: >= the least open bound
+    bound = cut() if proven else min(cut(), heap[0][0] if heap else np.inf)
+    if best_q is None:
+        return _Flight(np.inf, bound, np.empty((0, 2)), np.zeros(0, np.intp), proven)
+    pts, order = _tour_points(P, R, s, best_q)
+    length = sequence_length(pts[order[1:-1] - 1], s)  # the tour through the locations
+    return _Flight(length, min(bound, length), pts, order, proven)
 
 
 def _one_flight_upper(s, P) -> float:
@@ -577,7 +737,7 @@ def _charging(inst, P, r, s, deadline: Deadline):
     sel = inK[ea] & inK[eb]
     ep, ea, eb, ev = ep[sel], ea[sel], eb[sel], ev[sel]
     by = np.lexsort((ev, ep))
-    firsts = by[np.r_[True, np.diff(ep[by]) != 0]]
+    firsts = by[np.r_[True, np.diff(ep[by]) != 0]] if len(by) else by  # none: all on s's
     pairs = np.zeros((n, 2), np.intp)
     pairs[ep[firsts]] = np.column_stack([ea[firsts], eb[firsts]]) + 1
     need = m.copy()
@@ -591,49 +751,236 @@ def _charging(inst, P, r, s, deadline: Deadline):
     return (U, _nodes(inst), pairs, first, last, need), hard
 
 
-def _leg(inst, deadline: Deadline) -> Sorties:
-    """Leg model: per-POI sorties ``x -> q -> x`` (one segment each way) from the stations of
-    one component ``K`` of the station graph that ``s`` reaches (the leg router relays through
-    stations only), or from ``s`` itself for a single POI; exact when the bottleneck of the
-    graph on ``s``, the stations and the disks meets them."""
-    P, r = inst.pois, inst.radius
-    n = len(P)
-    X = _nodes(inst)
-    dX = _dist_disk(X, P, r)                                  # (k + 1, n), s first
-    B_up, pick = (float(dX[0, 0]), np.zeros(1, np.intp)) if n == 1 else (np.inf, None)
-    if inst.k:
-        S = X[1:]
-        comps, birth, death = _dendrogram(distance_matrix(S), np.inf)
-        dsS = np.hypot(*(S - X[0]).T)
-        for c in np.argsort(birth, kind="stable"):
-            t, nxt = float(birth[c]), float(death[c])
-            if t >= nxt or t >= B_up:
+def _leg_graph(inst):
+    """The graph of the leg model's proof: nodes ``0..k-1`` the stations, ``k..k+n-1`` the
+    disks; ``W`` the weights (point-point ``|xy|``, point-disk ``max(0, |xp| - r_p)``,
+    disk-disk ``max(0, |pq| - r_p - r_q)``: the least distance between a point of one and a
+    point of the other) and ``hs`` the weights from ``s`` to every node."""
+    P, R = inst.pois, inst.radii
+    S = np.asarray(inst.stations, float).reshape(-1, 2)
+    s = np.asarray(inst.start, float)
+    dSD = np.maximum(distance_matrix(S, P) - R[None, :], 0.0)
+    dDD = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
+    W = np.block([[distance_matrix(S), dSD], [dSD.T, dDD]])
+    hs = np.r_[np.hypot(*(S - s).T), np.maximum(np.hypot(*(P - s).T) - R, 0.0)]
+    return W, hs
+
+
+def _leg_value(inst):
+    """``B*`` of the leg model, the node ``k0`` the walk starts from and the minimum
+    spanning tree of :func:`_leg_graph` (``(a, b)`` edge arrays)."""
+    W, hs = _leg_graph(inst)
+    k = inst.k
+    V = len(W)
+    a, b = _prim(W)
+    beta = _tree_minimax(V, a, b, W[a, b], k)              # from disk 0, s excluded
+    b1 = float(beta[k:].max())
+    val = np.maximum(hs, beta)
+    k0 = int(np.argmin(val))
+    return max(b1, float(val[k0])), k0, (a, b), W
+
+
+@numba.njit(cache=True)
+def _prim_edges(W):
+    V = W.shape[0]
+    a = np.empty(max(V - 1, 0), np.int64)
+    b = np.empty(max(V - 1, 0), np.int64)
+    done = np.zeros(V, np.bool_)
+    best = W[0].copy()
+    frm = np.zeros(V, np.int64)
+    done[0] = True
+    for e in range(V - 1):
+        j, bj = -1, np.inf
+        for x in range(V):
+            if not done[x] and best[x] < bj:
+                j, bj = x, best[x]
+        done[j] = True
+        a[e], b[e] = frm[j], j
+        for x in range(V):
+            if not done[x] and W[j, x] < best[x]:
+                best[x], frm[x] = W[j, x], j
+    return a, b
+
+
+def _prim(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A minimum spanning tree of the complete graph ``W`` (dense Prim, ``O(V^2)``):
+    its edges as two index arrays."""
+    a, b = _prim_edges(np.ascontiguousarray(W, dtype=float))
+    return a.astype(np.intp), b.astype(np.intp)
+
+
+def _tree_minimax(V, a, b, w, root):
+    """Minimax edge from ``root`` to every node along the tree with edges ``(a, b, w)``."""
+    adj = [[] for _ in range(V)]
+    for x, y, z in zip(a.tolist(), b.tolist(), np.asarray(w).tolist(), strict=True):
+        adj[x].append((y, z))
+        adj[y].append((x, z))
+    beta = np.full(V, np.inf)
+    beta[root] = 0.0
+    stack = [root]
+    while stack:
+        x = stack.pop()
+        for y, z in adj[x]:
+            if beta[y] == np.inf:
+                beta[y] = max(beta[x], z)
+                stack.append(y)
+    return beta
+
+
+def _closest(inst, R, u, v):
+    """The points of nodes ``u`` and ``v`` (stations ``< k``, then disks of radii ``R``)
+    realising their weight of :func:`_leg_graph`; ``v = -1`` stands for ``s``.
+    Symmetric: the pair for ``(v, u)`` is the same two points swapped."""
+    k = inst.k
+    P = inst.pois
+
+    def where(x):
+        if x < 0:
+            return np.asarray(inst.start, float), 0.0
+        if x < k:
+            return np.asarray(inst.stations[x], float), 0.0
+        return P[x - k], float(R[x - k])
+
+    if v >= 0 and v < u:
+        b, a = _closest(inst, R, v, u)
+        return a, b
+    (cu, ru), (cv, rv) = where(u), where(v)
+    d = cv - cu
+    L = float(np.hypot(*d))
+    if L <= ru + rv:          # the two sets meet: one common point for both
+        if L == 0:
+            return cu.copy(), cu.copy()
+        q = cu + d * (min(ru, L) / L)
+        return q, q.copy()
+    return cu + d * (ru / L), cv - d * (rv / L)
+
+
+def _leg_chain(inst, B_star: float, k0: int, edges, W, fly: float) -> Sorties:
+    """The leg model's plan at ``fly >= B*`` (see :func:`_leg`): the tree's edges
+    ``<= B*`` that join the disks, pruned of station leaves, walked depth first from
+    ``k0``; every passage through a disk is a chain of new locations along the segment
+    from the point the walk enters it to the point it leaves (steps ``<= fly``); then
+    locations whose POIs another location serves are dropped where their two
+    neighbours are within ``fly`` of each other (a direct leg, never longer)."""
+    k, n = inst.k, inst.n
+    V = k + n
+    R = _radii(inst)
+    a, b = edges
+    lim = B_star * (1 + 1e-12)
+    keep_e = W[a, b] <= lim
+    adj = [set() for _ in range(V)]
+    for x, y in zip(a[keep_e].tolist(), b[keep_e].tolist(), strict=True):
+        adj[x].add(y)
+        adj[y].add(x)
+    # the component of k0 holds every disk (their minimax from disk 0 and k0's are <= B*);
+    # station leaves other than k0 carry no disk: pruned
+    leaves = [x for x in range(k) if len(adj[x]) <= 1 and x != k0]
+    while leaves:
+        x = leaves.pop()
+        for y in adj[x]:
+            adj[y].discard(x)
+            if y < k and y != k0 and len(adj[y]) <= 1:
+                leaves.append(y)
+        adj[x] = set()
+    # the depth-first closed walk from k0, children nearest first
+    walk = [k0]
+    stack = [(k0, -1, None)]
+    while stack:
+        x, parent, it = stack[-1]
+        if it is None:
+            kids = sorted((y for y in adj[x] if y != parent), key=lambda y: W[x, y])
+            it = iter(kids)
+            stack[-1] = (x, parent, it)
+        y = next(it, None)
+        if y is None:
+            stack.pop()
+            if stack:
+                walk.append(stack[-1][0])
+            continue
+        walk.append(y)
+        stack.append((y, x, None))
+    # the walk's points: s, then for each visit its entry and exit points, then s
+    pts, node_of = [np.asarray(inst.start, float)], [-1]
+    T = len(walk)
+    for t, x in enumerate(walk):
+        enter = _closest(inst, R, x, walk[t - 1] if t else -1)[0]
+        leave = _closest(inst, R, x, walk[t + 1] if t < T - 1 else -1)[0]
+        if x < k:
+            pts.append(np.asarray(inst.stations[x], float))
+            node_of.append(x)
+            continue
+        m = int(math.ceil(float(np.hypot(*(leave - enter))) / fly)) if fly > 0 else 0
+        for j in range(m + 1):
+            pts.append(enter + (leave - enter) * (j / max(m, 1)))
+            node_of.append(x)
+            if m == 0:
+                break
+    pts.append(np.asarray(inst.start, float))
+    node_of.append(-1)
+    pts = np.array(pts)
+    node_of = np.array(node_of)
+    return _leg_drop(inst, B_star, pts, node_of, fly)
+
+
+def _leg_drop(inst, B_star, pts, node_of, fly) -> Sorties:
+    """Locations of the walk ``pts`` (``node_of >= k``), the redundant ones dropped."""
+    k = inst.k
+    P, R = inst.pois, inst.radii
+    loc = np.flatnonzero(node_of >= k)
+    X = pts[loc]
+    covers = distance_matrix(X, P) <= R[None, :] * (1 + 1e-12)
+    covers[np.arange(len(loc)), node_of[loc] - k] = True   # its own disk, whatever rounding
+    count = covers.sum(axis=0)
+    # the route: s, locations and stations; a location's neighbours on it are waypoints
+    alive = np.ones(len(pts), bool)
+    prev = np.arange(len(pts)) - 1
+    nxt = np.arange(len(pts)) + 1
+    changed = True
+    while changed:
+        changed = False
+        for j, w in enumerate(loc):
+            if not alive[w] or not (count[covers[j]] >= 2).all():
                 continue
-            if deadline.expired():
-                raise _Unproven("min_budget (free locations): the time limit passed",
-                                0.0, B_up, "time limit")
-            K = np.flatnonzero(comps[c])
-            sub = dX[1:][K]
-            near = sub.argmin(axis=0)
-            v = max(t, float(dsS[K].min()), float(sub[near, np.arange(n)].max()))
-            if v < nxt and v < B_up:
-                B_up, pick = v, K[near] + 1
-    DD = np.maximum(distance_matrix(P) - 2 * r, 0.0)
-    H = np.block([[distance_matrix(X), dX], [dX.T, DD]])
-    low = float(_bottleneck(H, 0)[len(X):].max())
-    if pick is None:  # no stations, several POIs: chains of locations only
-        return Sorties(budget=np.inf, points=P.copy(), pairs=np.zeros((n, 2), np.intp),
-                       nodes=X, need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
-                       lower=low, reason="chains of locations (no station)")
-    # lower bound: every segment joins two of s, the stations and the disks (a location
-    # serves a POI, so lies in its disk); they must all be connected by segments <= B
-    # (disk-disk max(0, |pq| - 2r), point-disk d(x, D_p))
-    pairs = np.column_stack([pick, pick])
-    pts = np.empty((n, 2))
-    for i in range(n):
-        d = P[i] - X[pick[i]]
-        L = float(np.hypot(*d))
-        pts[i] = P[i] if L <= r else P[i] - d / L * r
-    exact = low >= B_up * (1 - 1e-12)
-    return _result(inst, B_up, pts, pairs, dX[pick, np.arange(n)], lower=min(low, B_up),
-                   reason="" if exact else "chains of locations through nearby disks")
+            u, v = prev[w], nxt[w]
+            if np.hypot(*(pts[v] - pts[u])) > fly:
+                continue
+            alive[w] = False
+            count[covers[j]] -= 1
+            nxt[u], prev[v] = v, u
+            changed = True
+    kept = np.flatnonzero(alive[loc])
+    Xk, ck = X[kept], covers[kept]
+    # each POI to the nearest kept location that serves it
+    D = np.where(ck, distance_matrix(Xk, P), np.inf)
+    assignment = D.argmin(axis=0).astype(np.intp)
+    route = np.flatnonzero(alive)
+    seg = np.hypot(*np.diff(pts[route], axis=0).T)
+    pos = np.flatnonzero(node_of[route] >= k)
+    need = np.maximum(seg[pos - 1], seg[pos])
+    order = np.r_[0, np.arange(1, len(kept) + 1), 0].astype(np.intp)
+    return Sorties(budget=float(B_star), points=Xk, pairs=np.full((len(kept), 2), -1, np.intp),
+                   nodes=_nodes(inst), need=need, order=order, lower=float(B_star),
+                   assignment=assignment)
+
+
+def _leg(inst, deadline: Deadline, fly: float | None = None) -> Sorties:
+    """Leg model: ``B*`` and the chain plan flying at ``max(B*, fly)``.
+
+    A plan's route ``s, w_1, ..., w_M, s`` passes stations and service locations, each
+    location inside some POI's disk; the leg router relays through stations only (never
+    ``s``, which the route leaves once and reaches once).  Map each ``w_i`` to its station
+    or to a disk holding it; consecutive ones are joined in the graph :func:`_leg_graph`
+    by an edge no longer than their segment (the weights are least distances), so at
+    budget ``B`` all of them lie in one component ``K`` of that graph's edges ``<= B``
+    (stations and disks, without ``s``), every disk is in ``K`` (a disk holding a
+    location mapped elsewhere meets that disk: weight 0), and ``w_1`` gives a node of
+    ``K`` within ``B`` of ``s``.  Conversely, when such a ``K`` exists the chain plan of
+    :func:`_leg_chain` flies at ``B``.  With ``beta(x)`` the minimax edge from disk 0 to
+    node ``x`` (read off a minimum spanning tree),
+    ``B* = max(max_p beta(D_p), min_x max(d(s, x), beta(x)))``.
+    """
+    B_star, k0, edges, W = _leg_value(inst)
+    fly = B_star if fly is None or fly < B_star else float(fly)
+    if fly <= 0:
+        fly = float(inst.budget)  # B* = 0 (s in a chain of overlapping disks): any B > 0
+    return _leg_chain(inst, B_star, k0, edges, W, fly)
