@@ -23,6 +23,7 @@ non-dominated station paths).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ from tourplan.models import BATTERY
 from tourplan.route import Kind, Route
 from tourplan.zones import travel
 
-__all__ = ["Arcs", "build_arcs", "charge_order", "route_of", "ENERGY_TOL"]
+__all__ = ["Arcs", "build_arcs", "tighten", "charge_order", "route_of", "ENERGY_TOL"]
 
 ENERGY_TOL = 1e-10
 """Relative slack (of ``Q``) on every energy comparison: far below the simulator's 1e-9."""
@@ -67,6 +68,11 @@ class Arcs:
         arrival there, and the least still needed after it.
     Q
         Usable budget.
+    arr_lo, dep_need
+        Set by :func:`tighten` (None before): the least energy spent since the
+        last charge on arrival at the head over each arc, and the least energy
+        each arc needs on departure until the next charge (its own stretch
+        and what the cheapest compatible continuation still needs).
     """
 
     tail: np.ndarray
@@ -85,6 +91,8 @@ class Arcs:
     depot_index: int
     graph: object
     by_pair: dict
+    arr_lo: np.ndarray | None = None
+    dep_need: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.tail)
@@ -190,6 +198,98 @@ def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Ar
                 stops=arr_["stops"].astype(np.intp), first=arr_["first"].astype(np.intp),
                 last=arr_["last"].astype(np.intp), reach=reach, Q=Q, points=points,
                 charge_xy=cxy, depot_index=depot_index, graph=graph, by_pair=by_pair)
+
+
+def _arcs_by_point(arcs: Arcs, p: int):
+    ins = [np.flatnonzero(arcs.head == u) for u in range(p)]
+    outs = [np.flatnonzero(arcs.tail == u) for u in range(p)]
+    return ins, outs
+
+
+def compatible(arcs: Arcs, a_in: np.ndarray, b_out: np.ndarray) -> np.ndarray:
+    """``(len(a_in), len(b_out))``: may the arc ``a`` be followed by ``b`` (their energies)?"""
+    tol = ENERGY_TOL * arcs.Q
+    return arcs.arr_lo[a_in][:, None] + arcs.dep_need[b_out][None, :] <= arcs.Q + tol
+
+
+def tighten(arcs: Arcs, max_rounds: int = 50, deadline: Deadline | None = None) -> Arcs:
+    """The arcs that some feasible route can fly, with their energy bounds ``arr_lo``, ``dep_need``.
+
+    Two bounds per arc, raised to a fixed point: ``arr_lo(a)``, the least
+    energy spent on arrival over ``a`` (``arr`` for a station arc; for a
+    direct arc from ``w`` its length plus the least ``arr_lo`` of an arc into
+    ``w`` that may precede it, 0 from ``s``), and ``dep_need(a)``, the least
+    energy ``a`` needs on departure (``dep`` for a station arc; for a direct
+    arc into ``v`` its length plus the least ``dep_need`` of an arc out of
+    ``v`` that may follow it, nothing more into ``s``).  Arc ``a`` may be
+    followed by ``b`` only when ``arr_lo(a) + dep_need(b) <= Q``.  On a
+    feasible route the true energies are at least these bounds (by induction
+    along the route), so every arc of a feasible route keeps a compatible
+    predecessor and successor: the arcs left without one are dropped.  Exact.
+    """
+    check = (lambda: None) if deadline is None else deadline.check
+    p = len(arcs.points)
+    Q = arcs.Q
+    tol = ENERGY_TOL * Q
+    tail, head, st, ln = arcs.tail, arcs.head, arcs.station, arcs.length
+    rho = arcs.reach
+    arr_lo = np.where(st, arcs.arr, np.where(tail == 0, 0.0, rho[tail]) + ln)
+    dep_need = np.where(st, arcs.dep, ln + rho[head])
+    alive = np.ones(len(tail), dtype=bool)
+    ins, outs = _arcs_by_point(arcs, p)
+    for _ in range(max_rounds):
+        check()
+        changed = False
+        for u in range(1, p):
+            a_in = ins[u][alive[ins[u]]]
+            b_out = outs[u][alive[outs[u]]]
+            ok = arr_lo[a_in][:, None] + dep_need[b_out][None, :] <= Q + tol
+            dead_in = ~ok.any(axis=1)
+            dead_out = ~ok.any(axis=0)
+            if dead_in.any() or dead_out.any():
+                alive[a_in[dead_in]] = False
+                alive[b_out[dead_out]] = False
+                changed = True
+                keep_i, keep_o = ~dead_in, ~dead_out
+                a_in, b_out, ok = a_in[keep_i], b_out[keep_o], ok[np.ix_(keep_i, keep_o)]
+            if not len(a_in) or not len(b_out):
+                continue
+            # direct arcs into u: their need grows by the cheapest compatible continuation
+            nd = np.where(ok, dep_need[b_out][None, :], np.inf).min(axis=1)
+            di = ~st[a_in]
+            new = ln[a_in[di]] + nd[di]
+            grow = new > dep_need[a_in[di]] + tol
+            if grow.any():
+                dep_need[a_in[di][grow]] = new[grow]
+                changed = True
+            # direct arcs out of u: their arrival energy grows by the cheapest compatible entry
+            ok = arr_lo[a_in][:, None] + dep_need[b_out][None, :] <= Q + tol
+            na = np.where(ok, arr_lo[a_in][:, None], np.inf).min(axis=0)
+            do = ~st[b_out]
+            new = ln[b_out[do]] + na[do]
+            grow = new > arr_lo[b_out[do]] + tol
+            if grow.any():
+                arr_lo[b_out[do][grow]] = new[grow]
+                changed = True
+        # an arc whose own bounds exceed Q cannot be flown
+        bad = alive & ((dep_need > Q + tol) | (arr_lo > Q + tol))
+        if bad.any():
+            alive[bad] = False
+            changed = True
+        if not changed:
+            break
+    keep = np.flatnonzero(alive)
+    new_index = np.full(len(tail), -1)
+    new_index[keep] = np.arange(len(keep))
+    by_pair: dict[tuple[int, int], list[int]] = {}
+    for pair, idx in arcs.by_pair.items():
+        got = [int(new_index[i]) for i in idx if alive[i]]
+        if got:
+            by_pair[pair] = got
+    return dataclasses.replace(
+        arcs, tail=tail[keep], head=head[keep], station=st[keep], length=ln[keep],
+        dep=arcs.dep[keep], arr=arcs.arr[keep], stops=arcs.stops[keep], first=arcs.first[keep],
+        last=arcs.last[keep], by_pair=by_pair, arr_lo=arr_lo[keep], dep_need=dep_need[keep])
 
 
 def charge_order(arcs: Arcs, order) -> tuple[float, list[int]] | None:

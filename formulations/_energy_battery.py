@@ -18,7 +18,7 @@ from scipy.sparse.csgraph import maximum_flow
 
 from tourplan.deadline import Deadline
 
-from ._energy_arcs import Arcs
+from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
 __all__ = ["BatteryMILP"]
@@ -56,18 +56,17 @@ class BatteryMILP:
             rows.append((1.0, 1.0, np.flatnonzero(tail == u), None))
             rows.append((1.0, 1.0, np.flatnonzero(head == u), None))
         xs = np.arange(n)
-        reach_tail = arcs.reach[tail]
-        # g_a >= reach(u) x_a: the robot reached u from a charge at least that far away
-        for a in np.flatnonzero((tail != 0) & (reach_tail > 0)).tolist():
-            rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -reach_tail[a]])))
+        lo_g, cap = self._energy_bounds(arcs, p)
+        # g_a >= lo_a x_a: the robot reached the tail having spent at least that much
+        for a in np.flatnonzero((tail != 0) & (lo_g > 0)).tolist():
+            rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -lo_g[a]])))
         check()
-        # g_a <= cap_a x_a: enough charge left for the arc's first stretch (and, for a
-        # direct arc, for the way from its head to the nearest charge)
-        cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
-        cap = np.maximum(cap, 0.0)
+        # g_a <= cap_a x_a: enough charge left for what the arc needs until the next charge
         for a in np.flatnonzero(tail != 0).tolist():
             rows.append((-_INF, 0.0, np.array([n + a, a]), np.array([1.0, -cap[a]])))
         check()
+        if arcs.arr_lo is not None:
+            rows.extend(self._compatibility_rows(arcs, p, check))
         # conservation at every location: leave with what was spent on arrival
         for v in range(1, p):
             out = np.flatnonzero(tail == v)
@@ -95,6 +94,51 @@ class BatteryMILP:
         check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
+
+    @staticmethod
+    def _energy_bounds(arcs: Arcs, p: int):
+        """Per arc: the least and the most energy spent when leaving its tail."""
+        Q, tail, head = arcs.Q, arcs.tail, arcs.head
+        if arcs.arr_lo is None:
+            lo = arcs.reach[tail].copy()
+            cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
+        else:
+            lo = np.zeros(len(tail))
+            for u in range(1, p):
+                a_in, b_out = np.flatnonzero(head == u), np.flatnonzero(tail == u)
+                if len(a_in) and len(b_out):
+                    ok = compatible(arcs, a_in, b_out)
+                    lo[b_out] = np.where(ok, arcs.arr_lo[a_in][:, None], np.inf).min(axis=0)
+            lo = np.where(np.isfinite(lo), lo, 0.0)
+            cap = Q - arcs.dep_need
+        lo[tail == 0] = 0.0
+        return lo, np.maximum(cap, 0.0)
+
+    @staticmethod
+    def _compatibility_rows(arcs: Arcs, p: int, check):
+        """``x_a <= x(b out of head(a) that may follow a)`` and the same backwards.
+
+        At a location ``u`` an arc ``a`` in may be followed only by an arc
+        ``b`` out with ``arr_lo(a) + dep_need(b) <= Q``; with in- and
+        out-degree 1 these rows say so for the LP too (the energy rows alone
+        let fractional routes pour the spare charge into station arcs).
+        """
+        rows = []
+        for u in range(1, p):
+            check()
+            a_in, b_out = np.flatnonzero(arcs.head == u), np.flatnonzero(arcs.tail == u)
+            if not len(a_in) or not len(b_out):
+                continue
+            ok = compatible(arcs, a_in, b_out)
+            for i in np.flatnonzero(~ok.all(axis=1)).tolist():
+                got = b_out[ok[i]]
+                rows.append((-_INF, 0.0, np.concatenate([[a_in[i]], got]),
+                             np.concatenate([[1.0], -np.ones(len(got))])))
+            for j in np.flatnonzero(~ok.all(axis=0)).tolist():
+                got = a_in[ok[:, j]]
+                rows.append((-_INF, 0.0, np.concatenate([[b_out[j]], got]),
+                             np.concatenate([[1.0], -np.ones(len(got))])))
+        return rows
 
     def _add_rows(self, rows):
         if not rows:

@@ -132,7 +132,7 @@ from tourplan.route import Kind, Route
 from tourplan.zones import expand_route
 
 from . import tsp
-from ._energy_arcs import build_arcs, charge_order, route_of
+from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
@@ -396,6 +396,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
         arcs = build_arcs(inst, points, deadline=deadline)
+        n_built = len(arcs)
+        arcs = tighten(arcs, deadline=deadline)
     except DeadlineExpired:
         # no multigraph in time: the fixed-order DP of the candidate orders, the leg bound
         log("the time limit passed while building the arcs; fixed-order charging instead")
@@ -406,7 +408,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             unservable = diagnose(inst, points[1:], BATTERY)
             return None, None, lbound, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
         return got[0], got[1], lbound, Status.TIME_LIMIT
-    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations; "
+        f"{n_built - len(arcs)} dropped by the energy bounds)")
     # every point needs an arc in and out
     if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
             np.bincount(arcs.head, minlength=p) == 0).any():
