@@ -23,7 +23,12 @@ about 180 locations), and how far above it the paper pipeline is
 (``cost / optimum - 1``; "gap" is kept for ``|cost - bound| / |cost|``).
 
 Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]
-[--side 20 --budget 14] [--first-seed S]`` (seeds are fresh from the clock unless given)
+[--side 20 --budget 14] [--stations K] [--bstar F] [--models battery] [--first-seed S]``
+(seeds are fresh from the clock unless given).  ``--stations K`` sets the number of
+stations (default 5 for 10 locations, else 10); ``--bstar F`` then sets each
+instance's budget to ``F`` times its fixed-location minimum budget
+(``tp.min_budget(inst, locs, "battery")``), the locations drawn as above with the
+``--budget`` value.
 """
 
 from __future__ import annotations
@@ -69,16 +74,21 @@ def replay(inst, locs, route, length, model):
     return tp.simulate_route(inst, locs, None, route, length, model)
 
 
-def small(sizes, seeds, time_limit, first=0):
-    print(f"## Small instances: 10 x 10 square, B = {BUDGET:g}, time limit {time_limit:g} s\n")
+def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(LEG, BATTERY)):
+    budget = f"{bstar:g} x B* (fixed locations)" if bstar else f"{BUDGET:g}"
+    print(f"## Small instances: {SIDE:g} x {SIDE:g} square, B = {budget}, "
+          f"time limit {time_limit:g} s, seeds {first}..{first + seeds - 1}\n")
     print("| model | m | k | proven | optimal | infeasible | mean s | worst s | "
           "x TSP time | charges | paper above opt | paper battery-ok | chr+dp above opt |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m in sizes:
-        k = 5 if m == 10 else 10
-        rows = {model: [] for model in (LEG, BATTERY)}
+        k = stations if stations is not None else (5 if m == 10 else 10)
+        rows = {model: [] for model in models}
         for seed in range(first, first + seeds):
             inst, locs = instance(m, k, seed)
+            if bstar:
+                need = tp.min_budget(inst, locs, "battery")
+                inst = inst.replace(budget=bstar * need)
             points = np.vstack([inst.start, locs])
             t0 = time.perf_counter()
             tsp.solve(points, time_limit=60)
@@ -90,7 +100,7 @@ def small(sizes, seeds, time_limit, first=0):
                 paper = None
             arcs = build_arcs(inst, points)
             dp = charge_order(arcs, chris)
-            for model in (LEG, BATTERY):
+            for model in models:
                 res = energy_tsp.solve(inst, locs, model, time_limit, seed=seed)
                 if res.route is not None:
                     sim = replay(inst, locs, res.route, res.cost, model)
@@ -183,6 +193,11 @@ def main(argv=None):
     ap.add_argument("--side", type=float, default=SIDE, help="square side of the small instances")
     ap.add_argument("--budget", type=float, default=None,
                     help="B of the small instances (default: half the side)")
+    ap.add_argument("--stations", type=int, default=None,
+                    help="stations of the small instances (default 5 for 10 locations, else 10)")
+    ap.add_argument("--bstar", type=float, default=None,
+                    help="budget = this x the fixed-location minimum budget B* (battery)")
+    ap.add_argument("--models", default="leg,battery", help="comma-separated: leg, battery")
     args = ap.parse_args(argv)
     SIDE, BUDGET = args.side, args.budget if args.budget is not None else 0.5 * args.side
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
@@ -192,7 +207,8 @@ def main(argv=None):
         [10, 15] if args.quick else [10, 15, 20, 25])
     paper_seeds = args.paper_seeds if args.paper_seeds is not None else (2 if args.quick else 10)
     if sizes:
-        small(sizes, seeds, args.time_limit, first)
+        models = [{"leg": LEG, "battery": BATTERY}[name] for name in args.models.split(",")]
+        small(sizes, seeds, args.time_limit, first, args.stations, args.bstar, models)
     if paper_seeds:
         paper_scale(paper_seeds, 60.0, first)
 

@@ -123,6 +123,8 @@ from scipy.sparse.csgraph import connected_components
 from tourplan.checks import is_closed_order
 from tourplan.deadline import Deadline, DeadlineExpired
 from tourplan.energy.battery import BatteryContext, battery_plan
+from tourplan.energy.battery_search import battery_search
+from tourplan.errors import InfeasibleError
 from tourplan.energy.budget import diagnose
 from tourplan.energy.leg import leg_matrix
 from tourplan.geometry import as_points
@@ -350,6 +352,27 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
     return best
 
 
+def _battery_search_start(inst, points, arcs, best, deadline: Deadline, seed):
+    """``best`` or a shorter ``(cost, order, arcs)`` from battery-search's kicks (a few seeds).
+
+    :func:`tourplan.energy.battery_search.battery_search` prices its moves with
+    the exact fixed-order charging DP, so its orders are recharged on the
+    multigraph here (the same optimum for a fixed order).
+    """
+    rng = np.random.default_rng(seed)
+    while not deadline.expired():
+        try:
+            res = battery_search(inst, points, best[1], seed=int(rng.integers(2**31)),
+                                 time_limit=deadline, max_rounds=_KICKS_PER_POINT * len(points))
+        except InfeasibleError:
+            break
+        got = charge_order(arcs, res.order)
+        if got is None or got[0] >= best[0] - 1e-9 * max(1.0, best[0]):
+            break
+        best = (got[0], np.asarray(res.order, dtype=np.intp), got[1])
+    return best
+
+
 def _part(deadline: Deadline, share: float, cap: float | None = None) -> Deadline:
     """A child of ``deadline`` with ``share`` of its limit (at most ``cap`` seconds)."""
     if not deadline.limited:
@@ -440,6 +463,10 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             kicks=_KICKS_PER_POINT * p, seed=seed)
         best = (cost, order, chosen)
         log(f"heuristic {cost:.6g}")
+        best = _battery_search_start(inst, points, arcs, best,
+                                     _part(deadline, 0.1, _SEARCH_SECONDS_PER_POINT2 * p * p),
+                                     seed)
+        log(f"battery-search {best[0]:.6g}")
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
