@@ -28,6 +28,15 @@ _FLOW_SCALE = 1 << 20
 _INF = highspy.kHighsInf
 
 
+def _pick_row(a: int, others: np.ndarray, ok: np.ndarray):
+    """``x_a <= x(others[ok])``, or the same as ``x_a + x(others[~ok]) <= 1`` (``others``
+    sum to 1 by the degree rows) when that is the shorter row."""
+    if ok.sum() <= len(ok) // 2:
+        got = others[ok]
+        return (-_INF, 0.0, np.concatenate([[a], got]), np.concatenate([[1.0], -np.ones(len(got))]))
+    return (-_INF, 1.0, np.concatenate([[a], others[~ok]]), None)
+
+
 class BatteryMILP:
     """The MILP over an arc set; ``run`` returns the best arcs found and the bound."""
 
@@ -131,13 +140,9 @@ class BatteryMILP:
                 continue
             ok = compatible(arcs, a_in, b_out)
             for i in np.flatnonzero(~ok.all(axis=1)).tolist():
-                got = b_out[ok[i]]
-                rows.append((-_INF, 0.0, np.concatenate([[a_in[i]], got]),
-                             np.concatenate([[1.0], -np.ones(len(got))])))
+                rows.append(_pick_row(a_in[i], b_out, ok[i]))
             for j in np.flatnonzero(~ok.all(axis=0)).tolist():
-                got = a_in[ok[:, j]]
-                rows.append((-_INF, 0.0, np.concatenate([[b_out[j]], got]),
-                             np.concatenate([[1.0], -np.ones(len(got))])))
+                rows.append(_pick_row(b_out[j], a_in, ok[:, j]))
         return rows
 
     def _add_rows(self, rows):
