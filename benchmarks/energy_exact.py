@@ -78,9 +78,9 @@ def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(
     budget = f"{bstar:g} x B* (fixed locations)" if bstar else f"{BUDGET:g}"
     print(f"## Small instances: {SIDE:g} x {SIDE:g} square, B = {budget}, "
           f"time limit {time_limit:g} s, seeds {first}..{first + seeds - 1}\n")
-    print("| model | m | k | proven | optimal | infeasible | mean s | worst s | "
+    print("| model | m | k | proven | optimal | infeasible | mean s | worst s | worst cpu s | "
           "x TSP time | charges | paper above opt | paper battery-ok | chr+dp above opt |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m in sizes:
         k = stations if stations is not None else (5 if m == 10 else 10)
         rows = {model: [] for model in models}
@@ -101,11 +101,13 @@ def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(
             arcs = build_arcs(inst, points)
             dp = charge_order(arcs, chris)
             for model in models:
+                cpu = time.process_time()
                 res = energy_tsp.solve(inst, locs, model, time_limit, seed=seed)
+                cpu = time.process_time() - cpu
                 if res.route is not None:
                     sim = replay(inst, locs, res.route, res.cost, model)
                     assert sim.feasible, (inst.name, model, sim.problems)
-                row = dict(status=res.status, time=res.runtime, ratio=res.runtime / t_tsp,
+                row = dict(status=res.status, time=res.runtime, cpu=cpu, ratio=res.runtime / t_tsp,
                            cost=res.cost, gap=res.gap)
                 if res.status is tp.Status.OPTIMAL:
                     row["charges"] = int(res.route.mask(tp.route.Kind.STATION).sum())
@@ -125,6 +127,7 @@ def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(
             opt = sum(s is tp.Status.OPTIMAL for s in st)
             inf = sum(s is tp.Status.INFEASIBLE for s in st)
             times = np.array([r["time"] for r in rs])
+            cpus = np.array([r["cpu"] for r in rs])
             ratio = np.array([r["ratio"] for r in rs])
 
             def mean(key, rs=rs):
@@ -137,7 +140,8 @@ def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(
             note = f" (open gaps {', '.join(f'{100 * g:.2f} %' for g in unproven)})" \
                 if unproven else ""
             print(f"| {model.name} | {m} | {k} | {proven}/{len(rs)}{note} | {opt} | {inf} | "
-                  f"{times.mean():.2f} | {times.max():.2f} | {np.median(ratio):.1f} | "
+                  f"{times.mean():.2f} | {times.max():.2f} | {cpus.max():.2f} | "
+                  f"{np.median(ratio):.1f} | "
                   f"{np.mean(charges) if charges else float('nan'):.1f} | "
                   f"{mean('paper_excess') if model is LEG else '-'} | "
                   f"{f'{sum(ok)}/{len(ok)}' if model is BATTERY and ok else '-'} | "

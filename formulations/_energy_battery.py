@@ -308,3 +308,142 @@ class BatteryMILP:
         if state["stop"]:
             return "interrupted", chosen, bound, seen
         return "time", chosen, bound, seen
+
+
+class _Connectivity:
+    """The cuts ``x(delta^-(S)) >= 1`` separated lazily inside one SCIP search.
+
+    A pyscipopt constraint handler without constraints of its own: integral
+    solutions are checked and enforced by their cycles (one cut per cycle
+    not through ``s``); the LP rounds on HiGHS have separated the root's
+    fractional ones already.  Every cut is a global row.  ``deadline`` is
+    asked in every callback; past it the search stops.
+    """
+
+    def __init__(self, milp: BatteryMILP, xs, deadline: Deadline):
+        from pyscipopt import SCIP_RESULT as R
+        from pyscipopt import Conshdlr, quicksum
+
+        outer = self
+        self.expired = False
+        self.ncuts = 0
+        arcs, p = milp.arcs, milp.p
+        known = milp.cuts
+
+        def values(model, sol):
+            return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
+
+        def add(model, side) -> bool:
+            key = np.packbits(side).tobytes()
+            if key in known or side[0] or not side.any():
+                return False
+            known.add(key)
+            idx = np.flatnonzero(side[arcs.head] & ~side[arcs.tail])
+            model.addCons(quicksum(xs[k] for k in idx.tolist()) >= 1.0,
+                          name=f"conn{len(known)}", removable=False)
+            outer.ncuts += 1
+            return True
+
+        def one_cycle(x) -> list[np.ndarray] | None:
+            chosen = np.flatnonzero(x > 0.5)
+            if len(chosen) != p:
+                return []  # not a successor map (cannot happen with the degree rows)
+            cyc = milp.cycles(chosen)
+            return None if len(cyc) == 1 else cyc
+
+        def enforce(model):
+            stop(model)
+            cyc = one_cycle(values(model, None))
+            if cyc is None:
+                return {"result": R.FEASIBLE}
+            added = sum(add(model, c) for c in cyc if not c[0])
+            # a known cut violated means SCIP dropped it from the LP: still infeasible
+            return {"result": R.CONSADDED if added else R.INFEASIBLE}
+
+        def stop(model):
+            if deadline.expired():
+                outer.expired = True
+                model.interruptSolve()
+                return True
+            return False
+
+        class Handler(Conshdlr):
+            def conscheck(self, constraints, solution, checkintegrality, checklprows,
+                          printreason, completely):
+                cyc = one_cycle(values(self.model, solution))
+                return {"result": R.FEASIBLE if cyc is None else R.INFEASIBLE}
+
+            def consenfolp(self, constraints, nusefulconss, solinfeasible):
+                return enforce(self.model)
+
+            def consenfops(self, constraints, nusefulconss, solinfeasible, objinfeasible):
+                return enforce(self.model)
+
+            def conslock(self, constraint, locktype, nlockspos, nlocksneg):
+                pass  # the degree equations lock every arc both ways
+
+        self.handler = Handler()
+
+
+def scip_search(milp: BatteryMILP, deadline: Deadline, chosen=None, energy=None, log=None):
+    """Branch and cut on SCIP over the model built (and cut) so far on HiGHS.
+
+    The HiGHS model is handed over as an MPS file (every row, the LP rounds'
+    cuts included); connectivity is separated lazily (:class:`_Connectivity`)
+    inside the one search, and ``chosen`` / ``energy`` (an incumbent's arcs
+    and departure energies) start it.  Returns ``(status, chosen arcs or None,
+    dual bound)`` with status ``"optimal"``, ``"infeasible"`` or ``"time"``.
+    """
+    import os
+    import tempfile
+
+    from pyscipopt import Model
+
+    log = log or (lambda msg: None)
+    if deadline.expired():
+        return "time", None, -np.inf
+    n = milp.n
+    h = milp.h
+    model = Model("battery")
+    model.hideOutput()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "battery.mps")
+        h.writeModel(path)
+        model.readProblem(path)
+    model.setParam("misc/allowstrongdualreds", False)
+    model.setParam("limits/gap", 0.0)
+    model.setParam("limits/absgap", 1e-9)
+    model.setParam("randomization/randomseedshift", 0)
+    left = deadline.limit()
+    if left is not None:
+        model.setParam("limits/time", max(float(left), 1e-3))
+    byname = {v.name: v for v in model.getVars()}
+    cols = [byname[f"c{i}"] for i in range(2 * n)]
+    xs = cols[:n]
+    conn = _Connectivity(milp, xs, deadline)
+    model.includeConshdlr(conn.handler, "connectivity", "x(delta^-(S)) >= 1",
+                          sepapriority=1000, enfopriority=-1, chckpriority=-1, sepafreq=1,
+                          propfreq=-1, eagerfreq=-1, maxprerounds=0, delaysepa=False,
+                          needscons=False)
+    if chosen is not None:
+        sol = model.createSol()
+        for a, e in zip(np.asarray(chosen).tolist(), np.asarray(energy).tolist(), strict=True):
+            model.setSolVal(sol, xs[a], 1.0)
+            model.setSolVal(sol, cols[n + a], float(e))
+        model.addSol(sol, free=True)
+    model.optimize()
+    status = model.getStatus()
+    dual = model.getDualbound()
+    best = None
+    if model.getNSols() > 0:
+        s = model.getBestSol()
+        x = np.fromiter((model.getSolVal(s, v) for v in xs), float, n)
+        got = np.flatnonzero(x > 0.5)
+        if len(got) == milp.p and len(milp.cycles(got)) == 1:
+            best = got
+    log(f"SCIP {status}: {model.getNNodes()} nodes, {conn.ncuts} lazy cuts, bound {dual:.6g}")
+    if status == "infeasible":
+        return "infeasible", None, np.inf
+    if status == "optimal":
+        return "optimal", best, float(dual)
+    return "time", best, float(dual) if np.isfinite(dual) else -np.inf

@@ -124,9 +124,9 @@ from tourplan.checks import is_closed_order
 from tourplan.deadline import Deadline, DeadlineExpired
 from tourplan.energy.battery import BatteryContext, battery_plan
 from tourplan.energy.battery_search import battery_search
-from tourplan.errors import InfeasibleError
 from tourplan.energy.budget import diagnose
 from tourplan.energy.leg import leg_matrix
+from tourplan.errors import InfeasibleError
 from tourplan.geometry import as_points
 from tourplan.models import BATTERY, LEG, MODELS, EnergyModel
 from tourplan.results import EnergyResult, Status, Stopwatch
@@ -135,13 +135,14 @@ from tourplan.zones import expand_route
 
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
-from ._energy_battery import BatteryMILP
+from ._energy_battery import BatteryMILP, scip_search
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
+_SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -485,6 +486,19 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
+    if _SCIP:
+        kind, chosen, mbound = scip_search(
+            milp, deadline, None if best is None else best[2],
+            None if best is None else _departure_energies(arcs, best[2]), log)
+        if kind == "infeasible":
+            return (None, None, None, Status.INFEASIBLE) if best is None else done(best, bound)
+        bound = max(bound, mbound)
+        if chosen is not None:
+            order = _order_of(arcs, chosen)
+            got = charge_order(arcs, order)
+            if got is not None and (best is None or got[0] < best[0]):
+                best = (got[0], order, got[1])
+        return done(best, bound)
     while True:
         if best is not None:
             milp.hint(best[2], _departure_energies(arcs, best[2]))
