@@ -69,11 +69,19 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     since the last charge, within ``Q`` on every stretch by the caps.  So
     integer solutions are exactly the feasible routes of the multigraph.
     Arcs that no feasible route can fly (``rho_u + l + rho_v > Q`` and the
-    like) are dropped before the model is built.
+    like) are dropped before the model is built.  Compatibility rows
+    (:func:`formulations._energy_arcs.tighten` gives each arc ``arr_lo``,
+    the least energy spent on arrival over it, and ``dep_need``, the least
+    it needs on departure): at a location an arc ``a`` in may be followed
+    only by an arc ``b`` out with ``arr_lo(a) + dep_need(b) <= Q``, so
+    ``x_a <= x(compatible b)`` and the same backwards.  They hold on every
+    route (its true energies are at least these bounds) and keep the LP from
+    pouring the charge a route arrives with into the station arcs.
 
     *Search.*  A warm start from a fixed-order charging DP (label setting on
     (energy spent, length), exact for a fixed order) over the leg-model
-    optimum's order, the caller's order and their local-search neighbours;
+    optimum's order, the caller's order and their local-search neighbours,
+    then battery-search (:mod:`tourplan.energy.battery_search`) from the best;
     connectivity cuts separated by maximum flow on the LP relaxation in
     rounds, then from the MIP's subtour incumbents (the solve stops at the
     first one, adds the cycles of every subtour incumbent seen, and starts
