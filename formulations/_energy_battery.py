@@ -11,6 +11,8 @@ maximum flow, then on the integer solutions by their cycles.
 
 from __future__ import annotations
 
+import time
+
 import highspy
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -103,6 +105,7 @@ class BatteryMILP:
         check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
+        self.first_lp_seconds = 0.0  # the first LP solve from scratch (lp_rounds)
 
     @staticmethod
     def _energy_bounds(arcs: Arcs, p: int):
@@ -213,7 +216,10 @@ class BatteryMILP:
                 left = deadline.limit()
                 if left is not None:
                     h.setOptionValue("time_limit", float(left))
+                t0 = time.perf_counter()
                 h.run()
+                if rnd == 0:
+                    self.first_lp_seconds = time.perf_counter() - t0
                 if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
                     if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
                         return np.inf

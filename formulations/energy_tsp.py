@@ -494,6 +494,11 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
+    if deadline.remaining() < milp.first_lp_seconds:
+        # the MIP solves the root LP from scratch first: it would end past the deadline
+        # (HiGHS's presolve checks its limit seldom) without raising the bound
+        log(f"{deadline.remaining():.3g} s left, less than one LP solve: no MIP")
+        return done(best, bound)
     if _SCIP:
         kind, chosen, mbound = scip_search(
             milp, deadline, None if best is None else best[2],
