@@ -3,10 +3,13 @@
 Columns: ``x_a`` (binary, arc ``a`` of the multigraph is flown) and ``g_a``
 (continuous, energy spent since the last charge when the robot leaves the
 tail of ``a``; zero when ``x_a = 0``).  Rows: in- and out-degree 1 at every
-tour point, the energy bounds and conservation of ``g``, the aggregate cut
+tour point, the energy bounds and conservation of ``g``, the compatibility
+rows of consecutive arcs (their ``arr_lo`` and ``dep_need``, set by
+:func:`~formulations._energy_arcs.tighten`), the aggregate cut
 ``length <= Q (1 + stops)``, 2-cycle cuts, and connectivity cuts
 ``x(delta^-(S)) >= 1`` separated in rounds, first on the LP relaxation by
-maximum flow, then on the integer solutions by their cycles.
+maximum flow, then on the integer solutions by their cycles (HiGHS, restarted
+after cuts) or lazily inside one SCIP search (:func:`scip_search`).
 """
 
 from __future__ import annotations
@@ -23,7 +26,7 @@ from tourplan.deadline import Deadline
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
-__all__ = ["BatteryMILP"]
+__all__ = ["BatteryMILP", "scip_search"]
 
 _CUT_TOL = 1e-4
 _FLOW_SCALE = 1 << 20
