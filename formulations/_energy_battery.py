@@ -3,13 +3,18 @@
 Columns: ``x_a`` (binary, arc ``a`` of the multigraph is flown) and ``g_a``
 (continuous, energy spent since the last charge when the robot leaves the
 tail of ``a``; zero when ``x_a = 0``).  Rows: in- and out-degree 1 at every
-tour point, the energy bounds and conservation of ``g``, the aggregate cut
+tour point, the energy bounds and conservation of ``g``, the compatibility
+rows of consecutive arcs (their ``arr_lo`` and ``dep_need``, set by
+:func:`~formulations._energy_arcs.tighten`), the aggregate cut
 ``length <= Q (1 + stops)``, 2-cycle cuts, and connectivity cuts
 ``x(delta^-(S)) >= 1`` separated in rounds, first on the LP relaxation by
-maximum flow, then on the integer solutions by their cycles.
+maximum flow, then on the integer solutions by their cycles (HiGHS, restarted
+after cuts) or lazily inside one SCIP search (:func:`scip_search`).
 """
 
 from __future__ import annotations
+
+import time
 
 import highspy
 import numpy as np
@@ -18,14 +23,23 @@ from scipy.sparse.csgraph import maximum_flow
 
 from tourplan.deadline import Deadline
 
-from ._energy_arcs import Arcs
+from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
-__all__ = ["BatteryMILP"]
+__all__ = ["BatteryMILP", "scip_search"]
 
 _CUT_TOL = 1e-4
 _FLOW_SCALE = 1 << 20
 _INF = highspy.kHighsInf
+
+
+def _pick_row(a: int, others: np.ndarray, ok: np.ndarray):
+    """``x_a <= x(others[ok])``, or the same as ``x_a + x(others[~ok]) <= 1`` (``others``
+    sum to 1 by the degree rows) when that is the shorter row."""
+    if ok.sum() <= len(ok) // 2:
+        got = others[ok]
+        return (-_INF, 0.0, np.concatenate([[a], got]), np.concatenate([[1.0], -np.ones(len(got))]))
+    return (-_INF, 1.0, np.concatenate([[a], others[~ok]]), None)
 
 
 class BatteryMILP:
@@ -56,18 +70,17 @@ class BatteryMILP:
             rows.append((1.0, 1.0, np.flatnonzero(tail == u), None))
             rows.append((1.0, 1.0, np.flatnonzero(head == u), None))
         xs = np.arange(n)
-        reach_tail = arcs.reach[tail]
-        # g_a >= reach(u) x_a: the robot reached u from a charge at least that far away
-        for a in np.flatnonzero((tail != 0) & (reach_tail > 0)).tolist():
-            rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -reach_tail[a]])))
+        lo_g, cap = self._energy_bounds(arcs, p)
+        # g_a >= lo_a x_a: the robot reached the tail having spent at least that much
+        for a in np.flatnonzero((tail != 0) & (lo_g > 0)).tolist():
+            rows.append((0.0, _INF, np.array([n + a, a]), np.array([1.0, -lo_g[a]])))
         check()
-        # g_a <= cap_a x_a: enough charge left for the arc's first stretch (and, for a
-        # direct arc, for the way from its head to the nearest charge)
-        cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
-        cap = np.maximum(cap, 0.0)
+        # g_a <= cap_a x_a: enough charge left for what the arc needs until the next charge
         for a in np.flatnonzero(tail != 0).tolist():
             rows.append((-_INF, 0.0, np.array([n + a, a]), np.array([1.0, -cap[a]])))
         check()
+        if arcs.arr_lo is not None:
+            rows.extend(self._compatibility_rows(arcs, p, check))
         # conservation at every location: leave with what was spent on arrival
         for v in range(1, p):
             out = np.flatnonzero(tail == v)
@@ -95,6 +108,48 @@ class BatteryMILP:
         check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
+        self.first_lp_seconds = 0.0  # the first LP solve from scratch (lp_rounds)
+
+    @staticmethod
+    def _energy_bounds(arcs: Arcs, p: int):
+        """Per arc: the least and the most energy spent when leaving its tail."""
+        Q, tail, head = arcs.Q, arcs.tail, arcs.head
+        if arcs.arr_lo is None:
+            lo = arcs.reach[tail].copy()
+            cap = np.where(arcs.station, Q - arcs.dep, Q - arcs.length - arcs.reach[head])
+        else:
+            lo = np.zeros(len(tail))
+            for u in range(1, p):
+                a_in, b_out = np.flatnonzero(head == u), np.flatnonzero(tail == u)
+                if len(a_in) and len(b_out):
+                    ok = compatible(arcs, a_in, b_out)
+                    lo[b_out] = np.where(ok, arcs.arr_lo[a_in][:, None], np.inf).min(axis=0)
+            lo = np.where(np.isfinite(lo), lo, 0.0)
+            cap = Q - arcs.dep_need
+        lo[tail == 0] = 0.0
+        return lo, np.maximum(cap, 0.0)
+
+    @staticmethod
+    def _compatibility_rows(arcs: Arcs, p: int, check):
+        """``x_a <= x(b out of head(a) that may follow a)`` and the same backwards.
+
+        At a location ``u`` an arc ``a`` in may be followed only by an arc
+        ``b`` out with ``arr_lo(a) + dep_need(b) <= Q``; with in- and
+        out-degree 1 these rows say so for the LP too (the energy rows alone
+        let fractional routes pour the spare charge into station arcs).
+        """
+        rows = []
+        for u in range(1, p):
+            check()
+            a_in, b_out = np.flatnonzero(arcs.head == u), np.flatnonzero(arcs.tail == u)
+            if not len(a_in) or not len(b_out):
+                continue
+            ok = compatible(arcs, a_in, b_out)
+            for i in np.flatnonzero(~ok.all(axis=1)).tolist():
+                rows.append(_pick_row(a_in[i], b_out, ok[i]))
+            for j in np.flatnonzero(~ok.all(axis=0)).tolist():
+                rows.append(_pick_row(b_out[j], a_in, ok[:, j]))
+        return rows
 
     def _add_rows(self, rows):
         if not rows:
@@ -164,7 +219,10 @@ class BatteryMILP:
                 left = deadline.limit()
                 if left is not None:
                     h.setOptionValue("time_limit", float(left))
+                t0 = time.perf_counter()
                 h.run()
+                if rnd == 0:
+                    self.first_lp_seconds = time.perf_counter() - t0
                 if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
                     if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
                         return np.inf
@@ -259,3 +317,142 @@ class BatteryMILP:
         if state["stop"]:
             return "interrupted", chosen, bound, seen
         return "time", chosen, bound, seen
+
+
+class _Connectivity:
+    """The cuts ``x(delta^-(S)) >= 1`` separated lazily inside one SCIP search.
+
+    A pyscipopt constraint handler without constraints of its own: integral
+    solutions are checked and enforced by their cycles (one cut per cycle
+    not through ``s``); the LP rounds on HiGHS have separated the root's
+    fractional ones already.  Every cut is a global row.  ``deadline`` is
+    asked in every callback; past it the search stops.
+    """
+
+    def __init__(self, milp: BatteryMILP, xs, deadline: Deadline):
+        from pyscipopt import SCIP_RESULT as R
+        from pyscipopt import Conshdlr, quicksum
+
+        outer = self
+        self.expired = False
+        self.ncuts = 0
+        arcs, p = milp.arcs, milp.p
+        known = milp.cuts
+
+        def values(model, sol):
+            return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
+
+        def add(model, side) -> bool:
+            key = np.packbits(side).tobytes()
+            if key in known or side[0] or not side.any():
+                return False
+            known.add(key)
+            idx = np.flatnonzero(side[arcs.head] & ~side[arcs.tail])
+            model.addCons(quicksum(xs[k] for k in idx.tolist()) >= 1.0,
+                          name=f"conn{len(known)}", removable=False)
+            outer.ncuts += 1
+            return True
+
+        def one_cycle(x) -> list[np.ndarray] | None:
+            chosen = np.flatnonzero(x > 0.5)
+            if len(chosen) != p:
+                return []  # not a successor map (cannot happen with the degree rows)
+            cyc = milp.cycles(chosen)
+            return None if len(cyc) == 1 else cyc
+
+        def enforce(model):
+            stop(model)
+            cyc = one_cycle(values(model, None))
+            if cyc is None:
+                return {"result": R.FEASIBLE}
+            added = sum(add(model, c) for c in cyc if not c[0])
+            # a known cut violated means SCIP dropped it from the LP: still infeasible
+            return {"result": R.CONSADDED if added else R.INFEASIBLE}
+
+        def stop(model):
+            if deadline.expired():
+                outer.expired = True
+                model.interruptSolve()
+                return True
+            return False
+
+        class Handler(Conshdlr):
+            def conscheck(self, constraints, solution, checkintegrality, checklprows,
+                          printreason, completely):
+                cyc = one_cycle(values(self.model, solution))
+                return {"result": R.FEASIBLE if cyc is None else R.INFEASIBLE}
+
+            def consenfolp(self, constraints, nusefulconss, solinfeasible):
+                return enforce(self.model)
+
+            def consenfops(self, constraints, nusefulconss, solinfeasible, objinfeasible):
+                return enforce(self.model)
+
+            def conslock(self, constraint, locktype, nlockspos, nlocksneg):
+                pass  # the degree equations lock every arc both ways
+
+        self.handler = Handler()
+
+
+def scip_search(milp: BatteryMILP, deadline: Deadline, chosen=None, energy=None, log=None):
+    """Branch and cut on SCIP over the model built (and cut) so far on HiGHS.
+
+    The HiGHS model is handed over as an MPS file (every row, the LP rounds'
+    cuts included); connectivity is separated lazily (:class:`_Connectivity`)
+    inside the one search, and ``chosen`` / ``energy`` (an incumbent's arcs
+    and departure energies) start it.  Returns ``(status, chosen arcs or None,
+    dual bound)`` with status ``"optimal"``, ``"infeasible"`` or ``"time"``.
+    """
+    import os
+    import tempfile
+
+    from pyscipopt import Model
+
+    log = log or (lambda msg: None)
+    if deadline.expired():
+        return "time", None, -np.inf
+    n = milp.n
+    h = milp.h
+    model = Model("battery")
+    model.hideOutput()
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "battery.mps")
+        h.writeModel(path)
+        model.readProblem(path)
+    model.setParam("misc/allowstrongdualreds", False)
+    model.setParam("limits/gap", 0.0)
+    model.setParam("limits/absgap", 1e-9)
+    model.setParam("randomization/randomseedshift", 0)
+    left = deadline.limit()
+    if left is not None:
+        model.setParam("limits/time", max(float(left), 1e-3))
+    byname = {v.name: v for v in model.getVars()}
+    cols = [byname[f"c{i}"] for i in range(2 * n)]
+    xs = cols[:n]
+    conn = _Connectivity(milp, xs, deadline)
+    model.includeConshdlr(conn.handler, "connectivity", "x(delta^-(S)) >= 1",
+                          sepapriority=1000, enfopriority=-1, chckpriority=-1, sepafreq=1,
+                          propfreq=-1, eagerfreq=-1, maxprerounds=0, delaysepa=False,
+                          needscons=False)
+    if chosen is not None:
+        sol = model.createSol()
+        for a, e in zip(np.asarray(chosen).tolist(), np.asarray(energy).tolist(), strict=True):
+            model.setSolVal(sol, xs[a], 1.0)
+            model.setSolVal(sol, cols[n + a], float(e))
+        model.addSol(sol, free=True)
+    model.optimize()
+    status = model.getStatus()
+    dual = model.getDualbound()
+    best = None
+    if model.getNSols() > 0:
+        s = model.getBestSol()
+        x = np.fromiter((model.getSolVal(s, v) for v in xs), float, n)
+        got = np.flatnonzero(x > 0.5)
+        if len(got) == milp.p and len(milp.cycles(got)) == 1:
+            best = got
+    log(f"SCIP {status}: {model.getNNodes()} nodes, {conn.ncuts} lazy cuts, bound {dual:.6g}")
+    if status == "infeasible":
+        return "infeasible", None, np.inf
+    if status == "optimal":
+        return "optimal", best, float(dual)
+    return "time", best, float(dual) if np.isfinite(dual) else -np.inf

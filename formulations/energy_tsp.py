@@ -69,11 +69,19 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     since the last charge, within ``Q`` on every stretch by the caps.  So
     integer solutions are exactly the feasible routes of the multigraph.
     Arcs that no feasible route can fly (``rho_u + l + rho_v > Q`` and the
-    like) are dropped before the model is built.
+    like) are dropped before the model is built.  Compatibility rows
+    (:func:`formulations._energy_arcs.tighten` gives each arc ``arr_lo``,
+    the least energy spent on arrival over it, and ``dep_need``, the least
+    it needs on departure): at a location an arc ``a`` in may be followed
+    only by an arc ``b`` out with ``arr_lo(a) + dep_need(b) <= Q``, so
+    ``x_a <= x(compatible b)`` and the same backwards.  They hold on every
+    route (its true energies are at least these bounds) and keep the LP from
+    pouring the charge a route arrives with into the station arcs.
 
     *Search.*  A warm start from a fixed-order charging DP (label setting on
     (energy spent, length), exact for a fixed order) over the leg-model
-    optimum's order, the caller's order and their local-search neighbours;
+    optimum's order, the caller's order and their local-search neighbours,
+    then battery-search (:mod:`tourplan.energy.battery_search`) from the best;
     connectivity cuts separated by maximum flow on the LP relaxation in
     rounds, then from the MIP's subtour incumbents (the solve stops at the
     first one, adds the cycles of every subtour incumbent seen, and starts
@@ -123,8 +131,10 @@ from scipy.sparse.csgraph import connected_components
 from tourplan.checks import is_closed_order
 from tourplan.deadline import Deadline, DeadlineExpired
 from tourplan.energy.battery import BatteryContext, battery_plan
+from tourplan.energy.battery_search import battery_search
 from tourplan.energy.budget import diagnose
 from tourplan.energy.leg import leg_matrix
+from tourplan.errors import InfeasibleError
 from tourplan.geometry import as_points
 from tourplan.models import BATTERY, LEG, MODELS, EnergyModel
 from tourplan.results import EnergyResult, Status, Stopwatch
@@ -132,14 +142,15 @@ from tourplan.route import Kind, Route
 from tourplan.zones import expand_route
 
 from . import tsp
-from ._energy_arcs import build_arcs, charge_order, route_of
-from ._energy_battery import BatteryMILP
+from ._energy_arcs import build_arcs, charge_order, route_of, tighten
+from ._energy_battery import BatteryMILP, scip_search
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
 _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
+_SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -350,6 +361,27 @@ def _iterated_search(arcs, order, cost, chosen, deadline, kicks, seed):
     return best
 
 
+def _battery_search_start(inst, points, arcs, best, deadline: Deadline, seed):
+    """``best`` or a shorter ``(cost, order, arcs)`` from battery-search's kicks (a few seeds).
+
+    :func:`tourplan.energy.battery_search.battery_search` prices its moves with
+    the exact fixed-order charging DP, so its orders are recharged on the
+    multigraph here (the same optimum for a fixed order).
+    """
+    rng = np.random.default_rng(seed)
+    while not deadline.expired():
+        try:
+            res = battery_search(inst, points, best[1], seed=int(rng.integers(2**31)),
+                                 time_limit=deadline, max_rounds=_KICKS_PER_POINT * len(points))
+        except InfeasibleError:
+            break
+        got = charge_order(arcs, res.order)
+        if got is None or got[0] >= best[0] - 1e-9 * max(1.0, best[0]):
+            break
+        best = (got[0], np.asarray(res.order, dtype=np.intp), got[1])
+    return best
+
+
 def _part(deadline: Deadline, share: float, cap: float | None = None) -> Deadline:
     """A child of ``deadline`` with ``share`` of its limit (at most ``cap`` seconds)."""
     if not deadline.limited:
@@ -396,6 +428,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
         arcs = build_arcs(inst, points, deadline=deadline)
+        n_built = len(arcs)
+        arcs = tighten(arcs, deadline=deadline)
     except DeadlineExpired:
         # no multigraph in time: the fixed-order DP of the candidate orders, the leg bound
         log("the time limit passed while building the arcs; fixed-order charging instead")
@@ -406,7 +440,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             unservable = diagnose(inst, points[1:], BATTERY)
             return None, None, lbound, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
         return got[0], got[1], lbound, Status.TIME_LIMIT
-    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations)")
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations; "
+        f"{n_built - len(arcs)} dropped by the energy bounds)")
     # every point needs an arc in and out
     if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
             np.bincount(arcs.head, minlength=p) == 0).any():
@@ -437,6 +472,10 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             kicks=_KICKS_PER_POINT * p, seed=seed)
         best = (cost, order, chosen)
         log(f"heuristic {cost:.6g}")
+        best = _battery_search_start(inst, points, arcs, best,
+                                     _part(deadline, 0.1, _SEARCH_SECONDS_PER_POINT2 * p * p),
+                                     seed)
+        log(f"battery-search {best[0]:.6g}")
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
@@ -455,6 +494,24 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
+    if deadline.remaining() < milp.first_lp_seconds:
+        # the MIP solves the root LP from scratch first: it would end past the deadline
+        # (HiGHS's presolve checks its limit seldom) without raising the bound
+        log(f"{deadline.remaining():.3g} s left, less than one LP solve: no MIP")
+        return done(best, bound)
+    if _SCIP:
+        kind, chosen, mbound = scip_search(
+            milp, deadline, None if best is None else best[2],
+            None if best is None else _departure_energies(arcs, best[2]), log)
+        if kind == "infeasible":
+            return (None, None, None, Status.INFEASIBLE) if best is None else done(best, bound)
+        bound = max(bound, mbound)
+        if chosen is not None:
+            order = _order_of(arcs, chosen)
+            got = charge_order(arcs, order)
+            if got is not None and (best is None or got[0] < best[0]):
+                best = (got[0], order, got[1])
+        return done(best, bound)
     while True:
         if best is not None:
             milp.hint(best[2], _departure_energies(arcs, best[2]))
