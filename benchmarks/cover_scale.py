@@ -112,7 +112,7 @@ def previous(rev: str):
 
 
 def same(a, b) -> bool:
-    return all(np.array_equal(x, y) and x.dtype == y.dtype for x, y in zip(a, b))
+    return all(np.array_equal(x, y) and x.dtype == y.dtype for x, y in zip(a, b, strict=True))
 
 
 def main(argv=None) -> None:
@@ -155,8 +155,7 @@ def main(argv=None) -> None:
     failed = False
     for n in args.sizes:
         for name, pts in boxes(n, rng, args.boxes).items():
-            s = cell_size(1.0)
-            t_scan, _, _ = run(lambda p=pts: grid._scan(p, s), args.repeat)
+            t_scan, _, _ = run(lambda p=pts: grid._scan(p, cell_size(1.0)), args.repeat)
             t_new, mem_new, res = run(lambda p=pts: fastcover_plus(p, 1.0), args.repeat)
             new = (res.centres, res.assignment)
             t_fc, _, _ = run(lambda p=pts: fastcover(p, 1.0), args.repeat)

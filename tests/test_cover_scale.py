@@ -1,7 +1,8 @@
-"""FastCover+ at scale (issue 19, item 4): the one-pass tiled kernel (an array of tiles in a
-small box, a hash table of tiles in a large one) gives exactly what the previous path
-(cells sorted with ``np.unique``, ``(n, 4)`` neighbour ids) and the plain-Python reference
-give: the same centres in the same order and the same assignment."""
+"""The grid covers at scale (issue 19, item 4): one compiled pass (a bitmap and an id array in
+a small box, a hash table of occupied cells in a large one, wide keys in a box of more than
+2^62 cells, prefetching or not) gives exactly what the previous paths (cells sorted with
+``np.unique``) and the plain-Python reference give: the same centres in the same order and
+the same assignment, for FastCover+ and FastCover."""
 
 import numpy as np
 import pytest
@@ -10,31 +11,32 @@ from hypothesis import strategies as st
 
 from tourplan.cover import grid
 from tourplan.cover.grid import (
+    _fastcover_arrays,
     _fastcover_plus_arrays,
-    _fastcover_plus_hashed,
-    _fastcover_plus_hashed32,
+    _grid_points,
     cell_size,
+    fastcover,
     fastcover_plus,
     fastcover_plus_reference,
 )
-from tourplan.geometry import coordinate_scale, coverage_tolerance
+
+MODES = ["bitmap", "table", "wide"]
 
 
-def assert_same(points, radius, centres, assignment):
-    old_c, old_a = _fastcover_plus_arrays(points, radius)
-    assert np.array_equal(centres, old_c)
-    assert np.array_equal(assignment, old_a)
-    assert centres.dtype == old_c.dtype and assignment.dtype == old_a.dtype
+def assert_same(got, want):
+    for g, w in zip(got, want, strict=True):
+        g, w = np.asarray(g), np.asarray(w)
+        assert np.array_equal(g, w.reshape(g.shape) if w.size == g.size else w)
+    assert got[0].dtype == np.float64 and got[1].dtype == np.int64
 
 
-def hashed(points, radius, kernel=_fastcover_plus_hashed):
-    s = cell_size(radius)
-    lim = radius + coverage_tolerance(radius, coordinate_scale(points))
-    return kernel(np.ascontiguousarray(points, float), s, lim * lim)
+def yardstick(points, radius, plus):
+    return (_fastcover_plus_arrays if plus else _fastcover_arrays)(points, radius)
 
 
 def boxes(rng, n, radius):
-    """Dense, sparse (clusters over a huge box), negative, and on-cell-boundary points."""
+    """Dense, sparse (clusters over a huge box), negative, on-cell-boundary, far-offset and
+    duplicated points."""
     s = cell_size(radius)
     dense = rng.uniform(-20 * radius, 30 * radius, (n, 2))
     hubs = rng.uniform(-1e6, 1e6, (max(1, n // 50), 2)) * radius
@@ -44,59 +46,77 @@ def boxes(rng, n, radius):
     edges[:, 0] = np.round(edges[:, 0] / s) * s  # on vertical cell edges
     mixed = np.concatenate([dense[: n // 2], sparse[: n // 2]])
     return {"dense": dense, "sparse": sparse, "lattice": lattice, "edges": edges,
-            "mixed": mixed, "duplicates": dense[np.arange(n) % 7]}
+            "mixed": mixed, "offset": dense + 1e7 * radius, "negative": lattice - 1e7 * radius,
+            "duplicates": dense[np.arange(n) % 7]}
 
 
-@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("radius", [1.0, 0.37, 2.5e3])
-def test_new_path_equals_previous_path(seed, radius):
+def test_one_pass_equals_previous_paths(seed, radius):
     rng = np.random.default_rng(seed)
-    for pts in boxes(rng, 3000, radius).values():
-        res = fastcover_plus(pts, radius)
-        assert_same(pts, radius, res.centres, res.assignment)
-        # the hash-table kernels too, whatever the box (they serve large boxes only)
-        assert_same(pts, radius, *hashed(pts, radius))
-        assert_same(pts, radius, *hashed(pts, radius, _fastcover_plus_hashed32))
+    for name, pts in boxes(rng, 3000, radius).items():
+        for plus in (True, False):
+            want = yardstick(pts, radius, plus)
+            res = (fastcover_plus if plus else fastcover)(pts, radius)
+            assert_same((res.centres, res.assignment), want)
+            for mode in MODES if name not in ("sparse", "mixed") else MODES[1:]:
+                for ahead in (0, 1, 16):
+                    assert_same(_grid_points(pts, radius, plus, ahead, mode), want)
 
 
-def test_both_kernels_are_used(monkeypatch):
-    calls = []
+def test_layout_follows_the_box(monkeypatch):
+    seen = []
+    original = grid._grid_pass
+
+    def spy(*args):
+        bits, table = args[8], args[10]
+        seen.append("bitmap" if bits.size else "wide" if table.shape[1] == 3 else "table")
+        return original(*args)
+
+    monkeypatch.setattr(grid, "_grid_pass", spy)
     rng = np.random.default_rng(5)
-    dense, sparse = boxes(rng, 2000, 1.0)["dense"], boxes(rng, 2000, 1.0)["sparse"]
-    def spying(name):
-        original = getattr(grid, name)
-
-        def spy(*args):
-            calls.append(name)
-            return original(*args)
-        return spy
-
-    for kernel in ("_fastcover_plus_dense", "_fastcover_plus_hashed", "_fastcover_plus_hashed32"):
-        monkeypatch.setattr(grid, kernel, spying(kernel))
-    fastcover_plus(dense, 1.0)
-    fastcover_plus(sparse, 1.0)
-    huge = np.array([[0.0, 0.0], [1e12, -1e12], [3.0, 1.0]])  # tile indices beyond int32
-    fastcover_plus(huge, 1.0)
-    assert_same(huge, 1.0, *grid._fastcover_plus_points(huge, 1.0))
-    assert calls == ["_fastcover_plus_dense", "_fastcover_plus_hashed32",
-                     "_fastcover_plus_hashed", "_fastcover_plus_hashed"]
+    fastcover_plus(boxes(rng, 2000, 1.0)["dense"], 1.0)
+    fastcover(boxes(rng, 2000, 1.0)["sparse"], 1.0)
+    huge = np.array([[0.0, 0.0], [1e12, -1e12], [3.0, 1.0]])  # 10^24 cells: wide keys
+    res = fastcover_plus(huge, 1.0)
+    centres, assignment = fastcover_plus_reference(huge, 1.0)
+    assert_same((res.centres, res.assignment), (centres, assignment))
+    assert seen == ["bitmap", "table", "wide"]
 
 
-def test_hash_table_grows_past_many_tiles():
-    # isolated points: one tile per point, far past the initial table and pool sizes
+def test_fastcover_distinct_cells_in_a_huge_box():
+    # cells (0, 0) and (2^32, 0) in a box 2^32 cells high: the previous FastCover's int64
+    # cell keys wrapped around and gave both one disk (a point left 6e9 away from its centre)
+    s = cell_size(1.0)
+    pts = np.array([[0.5, 0.5], [(2**32 + 0.5) * s, 0.5], [0.5, (2**32 - 0.5) * s]])
+    res = fastcover(pts, 1.0)
+    assert res.cost == 3 and res.assignment.tolist() == [0, 1, 2]
+    cells = np.floor(pts / s)
+    assert np.array_equal(res.centres, (cells + 0.5) * s)
+
+
+def test_hash_table_probes_wrap_and_collide():
+    # isolated points, one cell each, more than the smallest table's rows: long probe runs
+    # that wrap past the table's end; and a dense block of cells, 16 per tile, in the table
     rng = np.random.default_rng(2)
-    pts = rng.permutation(np.arange(20_000)[:, None] * np.array([[97.0, -13.0]]))
-    for kernel in (_fastcover_plus_hashed, _fastcover_plus_hashed32):
-        centres, assignment = hashed(pts, 1.0, kernel)
-        assert len(centres) == len(pts) and np.array_equal(assignment, np.arange(len(pts)))
-        assert_same(pts, 1.0, centres, assignment)
+    line = rng.permutation(np.arange(5000)[:, None] * np.array([[97.0, -13.0]]))
+    block = rng.uniform(0, 60, (4000, 2))
+    for pts in (line, block, np.concatenate([line, block])):
+        for plus in (True, False):
+            want = yardstick(pts, 1.0, plus)
+            for mode in ("table", "wide"):
+                assert_same(_grid_points(pts, 1.0, plus, 16, mode), want)
+    centres, assignment = _grid_points(line, 1.0, True, 16, "table")
+    assert len(centres) == len(line) and np.array_equal(assignment, np.arange(len(line)))
 
 
 def test_empty_and_single_point():
     c, a = grid._fastcover_plus_points(np.empty((0, 2)), 1.0)
     assert c.shape == (0, 2) and a.shape == (0,)
-    res = fastcover_plus(np.array([[-1e9, 3e9]]), 1.0)
-    assert_same(np.array([[-1e9, 3e9]]), 1.0, res.centres, res.assignment)
+    one = np.array([[-1e9, 3e9]])
+    for plus in (True, False):
+        res = (fastcover_plus if plus else fastcover)(one, 1.0)
+        assert_same((res.centres, res.assignment), yardstick(one, 1.0, plus))
 
 
 coords = st.floats(-1e4, 1e4, allow_nan=False, allow_subnormal=False)
@@ -104,13 +124,20 @@ coords = st.floats(-1e4, 1e4, allow_nan=False, allow_subnormal=False)
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.tuples(coords, coords), min_size=1, max_size=80),
-       st.sampled_from([0.5, 1.0, 3.0]), st.sampled_from([1.0, 1e5]))
+       st.sampled_from([0.5, 1.0, 3.0]), st.sampled_from([1.0, 1e5, 1e9]))
 def test_matches_reference_on_any_box(raw, radius, spread):
-    # spread 1e5 puts the points in a box of ~10^18 cells: the hashed kernel
+    # spread 1e5 puts the points in a box of ~10^18 cells (the hash table), 1e9 in one of
+    # ~10^26 (wide keys)
     pts = np.array(raw) * np.array([[spread, 1.0]])
+    want = fastcover_plus_reference(pts, radius)
     res = fastcover_plus(pts, radius)
-    centres, assignment = fastcover_plus_reference(pts, radius)
-    assert np.array_equal(res.centres, np.array(centres).reshape(-1, 2))
-    assert res.assignment.tolist() == assignment
-    assert_same(pts, radius, *hashed(pts, radius))
-    assert_same(pts, radius, *hashed(pts, radius, _fastcover_plus_hashed32))
+    assert_same((res.centres, res.assignment), want)
+    for mode in ("table", "wide"):
+        assert_same(_grid_points(pts, radius, True, 16, mode), want)
+    # FastCover: a disk per occupied cell, in order of first occupation
+    s = cell_size(radius)
+    cells = [(int(np.floor(x / s)), int(np.floor(y / s))) for x, y in pts]
+    order = list(dict.fromkeys(cells))
+    got = fastcover(pts, radius)
+    assert got.assignment.tolist() == [order.index(c) for c in cells]
+    assert np.array_equal(got.centres, (np.array(order, dtype=float) + 0.5) * s)

@@ -20,6 +20,9 @@ import math
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from ..geometry import coordinate_scale, coverage_tolerance
 from ..results import CoverResult, Status
@@ -129,94 +132,150 @@ def _fastcover_plus_arrays(points: np.ndarray, radius: float) -> tuple[np.ndarra
     return _fastcover_plus_kernel(points, ij, own, nbr, ncells, s, lim2)
 
 
-# Placed disks are kept per tile of 4 x 4 cells (16 int32 disk ids: one cache line), so a
-# cell's edge neighbours are mostly in its own tile.  Tiles sit in an array over the padded
-# box when it is small, else in a pool indexed by an open-addressing hash table of tile
-# keys (linear probing, load <= 1/2): memory O(n) whatever the box.
+def _fastcover_arrays(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """The previous FastCover path (cells sorted with ``np.unique``): ``(centres,
+    assignment)``, the yardstick of :func:`fastcover` in the tests."""
+    points = np.asarray(points, dtype=np.float64)
+    ij, s, _ = _cells(points, radius)
+    lo, hi = _bounds(ij)
+    w = int(hi[1] - lo[1] + 1)
+    keys = (ij[:, 0] - lo[0]) * w + (ij[:, 1] - lo[1])
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    order = np.sort(first)
+    return (ij[order] + 0.5) * s, rank[inverse]
+
+
+# One compiled pass serves every box.  A cell (i, j) is addressed by (ri, rj) = (i - ilo,
+# j - jlo) >= 0 over the cell box padded by one cell on each side.  In a small box (at most
+# max(8 n, 2^16) cells) a bitmap of placed cells in tiles of 8 x 8 cells (one uint64 per
+# tile: a cell and its edge neighbours are mostly in one word, and the bitmap is n / 8 bytes
+# or less, so it stays in cache) says which cells hold a disk, and an int32 array over the
+# box holds their disk ids (read only to fill in the assignment: no branch waits for it).
+# In a larger box an open-addressing hash table of the occupied cells (linear probing,
+# load <= 1/2) replaces both; its hash keeps the 16 cells of a 4 x 4 tile in 16 consecutive
+# slots, so a cell's neighbours are mostly in the same cache lines.  A neighbour's table is
+# looked up only when its cell's centre covers the point.  Keys are ri * W + rj (W the
+# padded box's height in cells) when that fits in int64, else (ri, rj) in two arrays.
+@intrinsic
+def _prefetch(typingctx, arr, row):
+    """Hint the CPU to fetch ``arr[row]`` into the caches (``llvm.prefetch``; no effect on
+    the result)."""
+    sig = types.void(arr, row)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        index = [args[1]] + [context.get_constant(types.intp, 0)] * (aryty.ndim - 1)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, index, wraparound=False)
+        i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+# Points ahead whose own cell's slot is prefetched.
+_AHEAD = 16
+
 _MIX_I = np.uint64(0x9E3779B97F4A7C15)
 _MIX_J = np.uint64(0xC2B2AE3D27D4EB4F)
 
 
 @numba.njit(cache=True, inline="always")
-def _slot(ti, tj, mask):
-    h = np.uint64(ti) * _MIX_I + np.uint64(tj)
+def _home(ri, rj, mask):
+    """First slot probed for cell ``(ri, rj)``: its 4 x 4 tile hashed, then its place in the
+    tile."""
+    h = np.uint64(ri >> 2) * _MIX_I + np.uint64(rj >> 2)
     h ^= h >> np.uint64(32)
     h *= _MIX_J
     h ^= h >> np.uint64(29)
-    return np.int64(h & np.uint64(mask))
+    return np.int64(((h << np.uint64(4)) | np.uint64((ri & 3) * 4 + (rj & 3))) & np.uint64(mask))
 
 
 @numba.njit(cache=True, inline="always")
-def _tile(table, mask, ti, tj):
-    """Pool index of tile ``(ti, tj)``, or -1 if it holds no disk yet."""
-    k = _slot(ti, tj, mask)
+def _find(ri, rj, bits, table, wide, w, wt, mask):
+    """``(slot, placed)`` of cell ``(ri, rj)``: in a small box its index in the id array,
+    else its row in the hash table (the row it holds or would take); and whether it holds a
+    disk."""
+    if bits.size:  # small box: the bitmap
+        tid = (ri >> 3) * wt + (rj >> 3)
+        b = (ri & 7) * 8 + (rj & 7)
+        return tid * 64 + b, ((bits[tid] >> np.uint64(b)) & np.uint64(1)) != 0
+    key = ri + 1 if wide else ri * w + rj + 1
+    k = _home(ri, rj, mask)
     while True:
-        e = table[k, 2]
-        if e < 0 or (table[k, 0] == ti and table[k, 1] == tj):
-            return e
+        e = table[k, 0]
+        if e == 0:
+            return k, False
+        if e == key and (not wide or table[k, 2] == rj):
+            return k, True
         k = (k + 1) & mask
 
 
-@numba.njit(cache=True, inline="always")
-def _probe(pool, ni, nj, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt):
-    """Disk placed in cell ``(ni, nj)`` (a neighbour of a cell of tile ``tid``) if it covers
-    ``(px, py)``, else -1 (dense mode)."""
-    nti = ni >> 2
-    ntj = nj >> 2
-    ntid = tid if (nti == ti and ntj == tj) else (nti - tlo) * wt + (ntj - tjlo)
-    d = pool[ntid * 16 + (ni & 3) * 4 + (nj & 3)]
-    if d >= 0:
-        dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
-        dy = py - (nj + 0.5) * s
-        if dx * dx + dy * dy <= lim2:
-            return d
-    return -1
-
-
 @numba.njit(cache=True)
-def _centres(cells, m, s):
-    centres = np.empty((m, 2), np.float64)
-    for e in range(m):
-        centres[e, 0] = (cells[e, 0] + 0.5) * s
-        centres[e, 1] = (cells[e, 1] + 0.5) * s
-    return centres
-
-
-@numba.njit(cache=True)
-def _fastcover_plus_dense(points, s, lim2, tlo, tjlo, wt, ntiles):
-    """One pass of FastCover+ with the tiles in an array over the padded box."""
-    n = points.shape[0]
-    assignment = np.empty(n, np.int64)
-    cells = np.empty((n, 2), np.int64)
-    pool = np.full(ntiles * 16, -1, np.int32)
+def _grid_pass(points, s, lim2, plus, ilo, jlo, w, wt, bits, ids, table, centres, assignment,
+               ahead=_AHEAD):
+    """One pass of FastCover+ (``plus``) or FastCover over the points in input order, filling
+    ``centres`` (placement order) and ``assignment``; returns the number of disks.  With a
+    non-empty ``bits`` (tiles of 8 x 8 cells, ``wt`` tiles per tile row) the bitmap and the id
+    array ``ids`` over the box, else the hash table ``table``: a power of two at least twice
+    the number of points of rows ``[key + 1 (0: empty), disk id]``, or ``[ri + 1, disk id,
+    rj]`` for wide keys (the key and the id in one cache line)."""
+    wide = table.shape[1] == 3
+    mask = table.shape[0] - 1
     m = 0
+    n = points.shape[0]
     for t in range(n):
+        if ahead and t + ahead < n:  # memory a later point will need (random: cache misses)
+            fi = np.int64(np.floor(points[t + ahead, 0] / s)) - ilo
+            fj = np.int64(np.floor(points[t + ahead, 1] / s)) - jlo
+            if bits.size:
+                _prefetch(ids, ((fi >> 3) * wt + (fj >> 3)) * 64 + (fi & 7) * 8 + (fj & 7))
+            else:
+                _prefetch(table, _home(fi, fj, mask))
         px = points[t, 0]
         py = points[t, 1]
         i = np.int64(np.floor(px / s))
         j = np.int64(np.floor(py / s))
-        ti = i >> 2
-        tj = j >> 2
-        tid = (ti - tlo) * wt + (tj - tjlo)
-        o = tid * 16 + (i & 3) * 4 + (j & 3)
-        d = pool[o]
-        # neighbours in the order left, right, below, above
-        if d < 0:
-            d = _probe(pool, i - 1, j, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
-        if d < 0:
-            d = _probe(pool, i + 1, j, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
-        if d < 0:
-            d = _probe(pool, i, j - 1, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
-        if d < 0:
-            d = _probe(pool, i, j + 1, px, py, s, lim2, ti, tj, tid, tlo, tjlo, wt)
-        if d < 0:
-            d = m
-            pool[o] = m
-            cells[m, 0] = i
-            cells[m, 1] = j
-            m += 1
-        assignment[t] = d
-    return _centres(cells, m, s), assignment
+        ri = i - ilo
+        rj = j - jlo
+        slot, placed = _find(ri, rj, bits, table, wide, w, wt, mask)
+        if placed:
+            assignment[t] = ids[slot] if bits.size else table[slot, 1]
+            continue
+        if plus:  # the neighbours left, right, below, above
+            d = -1
+            for q in range(4):
+                ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+                nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (nj + 0.5) * s
+                if dx * dx + dy * dy <= lim2:
+                    nslot, nplaced = _find(ni - ilo, nj - jlo, bits, table, wide, w, wt, mask)
+                    if nplaced:
+                        d = ids[nslot] if bits.size else table[nslot, 1]
+                        break
+            if d >= 0:
+                assignment[t] = d
+                continue
+        if bits.size:
+            bits[slot >> 6] |= np.uint64(1) << np.uint64(slot & 63)
+            ids[slot] = m
+        else:
+            table[slot, 0] = ri + 1 if wide else ri * w + rj + 1
+            table[slot, 1] = m
+            if wide:
+                table[slot, 2] = rj
+        centres[m, 0] = (i + 0.5) * s
+        centres[m, 1] = (j + 0.5) * s
+        assignment[t] = m
+        m += 1
+    return m
 
 
 @numba.njit(cache=True)
@@ -251,200 +310,54 @@ def _scan(points, s):
     return scale, ilo, ihi, jlo, jhi
 
 
-@numba.njit(cache=True)
-def _fastcover_plus_hashed(points, s, lim2):
-    """One pass of FastCover+ with the tiles that hold a disk in a hash table."""
-    n = points.shape[0]
-    assignment = np.empty(n, np.int64)
-    cap = 1024
-    cells = np.empty((cap, 2), np.int64)
-    pool = np.full((1024, 16), -1, np.int32)
-    size = 2048
-    mask = size - 1
-    table = np.full((size, 3), -1, np.int64)
-    used = 0  # tiles in the pool
-    m = 0
-    for t in range(n):
-        px = points[t, 0]
-        py = points[t, 1]
-        i = np.int64(np.floor(px / s))
-        j = np.int64(np.floor(py / s))
-        ti = i >> 2
-        tj = j >> 2
-        tid = _tile(table, mask, ti, tj)
-        if tid >= 0:
-            d = pool[tid, (i & 3) * 4 + (j & 3)]
-            if d >= 0:
-                assignment[t] = d
-                continue
-        found = -1
-        for q in range(4):
-            ni = i - 1 if q == 0 else i + 1 if q == 1 else i
-            nj = j - 1 if q == 2 else j + 1 if q == 3 else j
-            nti = ni >> 2
-            ntj = nj >> 2
-            if nti == ti and ntj == tj:
-                ntid = tid
-            else:
-                ntid = _tile(table, mask, nti, ntj)
-            if ntid < 0:
-                continue
-            d = pool[ntid, (ni & 3) * 4 + (nj & 3)]
-            if d >= 0:
-                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
-                dy = py - (nj + 0.5) * s
-                if dx * dx + dy * dy <= lim2:
-                    found = d
-                    break
-        if found >= 0:
-            assignment[t] = found
-            continue
-        if tid < 0:  # a new tile
-            if used == pool.shape[0]:
-                grown = np.full((2 * used, 16), -1, np.int32)
-                grown[:used] = pool
-                pool = grown
-            if 2 * (used + 1) > size:
-                old = table
-                size *= 2
-                mask = size - 1
-                table = np.full((size, 3), -1, np.int64)
-                for e in range(old.shape[0]):
-                    if old[e, 2] >= 0:
-                        k = _slot(old[e, 0], old[e, 1], mask)
-                        while table[k, 2] >= 0:
-                            k = (k + 1) & mask
-                        table[k, 0] = old[e, 0]
-                        table[k, 1] = old[e, 1]
-                        table[k, 2] = old[e, 2]
-            k = _slot(ti, tj, mask)
-            while table[k, 2] >= 0:
-                k = (k + 1) & mask
-            table[k, 0] = ti
-            table[k, 1] = tj
-            table[k, 2] = used
-            tid = used
-            used += 1
-        if m == cap:
-            cap *= 2
-            grown_cells = np.empty((cap, 2), np.int64)
-            grown_cells[:m] = cells
-            cells = grown_cells
-        pool[tid, (i & 3) * 4 + (j & 3)] = m
-        cells[m, 0] = i
-        cells[m, 1] = j
-        assignment[t] = m
-        m += 1
-    return _centres(cells, m, s), assignment
+# Boxes of at most this many cells per point (or 2^16 cells) take the bitmap and id array.
+DENSE_CELLS_PER_POINT = 8
 
 
-_EMPTY = np.int32(-(2**31))
-
-
-@numba.njit(cache=True, inline="always")
-def _row(table, mask, ti, tj):
-    """Row of tile ``(ti, tj)`` in the int32 table, or of the empty row where it would go."""
-    k = _slot(ti, tj, mask)
-    while True:
-        if table[k, 0] == _EMPTY or (table[k, 0] == ti and table[k, 1] == tj):
-            return k
-        k = (k + 1) & mask
-
-
-@numba.njit(cache=True)
-def _fastcover_plus_hashed32(points, s, lim2):
-    """:func:`_fastcover_plus_hashed` with each tile's 16 disk ids inside its hash-table row
-    (int32 rows ``[ti, tj, ids...]``: one memory access per tile), for tile indices that
-    fit in int32."""
-    n = points.shape[0]
-    assignment = np.empty(n, np.int64)
-    cap = 1024
-    cells = np.empty((cap, 2), np.int64)
-    size = 2048
-    mask = size - 1
-    table = np.full((size, 18), -1, np.int32)
-    table[:, 0] = _EMPTY
-    used = 0
-    m = 0
-    for t in range(n):
-        px = points[t, 0]
-        py = points[t, 1]
-        i = np.int64(np.floor(px / s))
-        j = np.int64(np.floor(py / s))
-        ti = i >> 2
-        tj = j >> 2
-        k = _row(table, mask, ti, tj)
-        d = table[k, 2 + (i & 3) * 4 + (j & 3)]
-        if d >= 0:
-            assignment[t] = d
-            continue
-        found = -1
-        for q in range(4):
-            ni = i - 1 if q == 0 else i + 1 if q == 1 else i
-            nj = j - 1 if q == 2 else j + 1 if q == 3 else j
-            nti = ni >> 2
-            ntj = nj >> 2
-            nk = k if (nti == ti and ntj == tj) else _row(table, mask, nti, ntj)
-            d = table[nk, 2 + (ni & 3) * 4 + (nj & 3)]
-            if d >= 0:
-                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
-                dy = py - (nj + 0.5) * s
-                if dx * dx + dy * dy <= lim2:
-                    found = d
-                    break
-        if found >= 0:
-            assignment[t] = found
-            continue
-        if table[k, 0] == _EMPTY:  # a new tile
-            if 2 * (used + 1) > size:
-                old = table
-                size *= 2
-                mask = size - 1
-                table = np.full((size, 18), -1, np.int32)
-                table[:, 0] = _EMPTY
-                for e in range(old.shape[0]):
-                    if old[e, 0] != _EMPTY:
-                        r = _row(table, mask, np.int64(old[e, 0]), np.int64(old[e, 1]))
-                        table[r] = old[e]
-                k = _row(table, mask, ti, tj)
-            table[k, 0] = ti
-            table[k, 1] = tj
-            used += 1
-        if m == cap:
-            cap *= 2
-            grown_cells = np.empty((cap, 2), np.int64)
-            grown_cells[:m] = cells
-            cells = grown_cells
-        table[k, 2 + (i & 3) * 4 + (j & 3)] = m
-        cells[m, 0] = i
-        cells[m, 1] = j
-        assignment[t] = m
-        m += 1
-    return _centres(cells, m, s), assignment
-
-
-def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(centres, assignment)`` of FastCover+: one scan for the scale and the cell bounds,
-    then one pass, with the tiles of the padded cell box in an array when the box has at
-    most ``max(8 n, 2^16)`` cells, else in a hash table of the tiles that hold a disk."""
+def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AHEAD,
+                 mode: str | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres, assignment)`` of FastCover+ (``plus``) or FastCover: one scan for the
+    coordinate scale and the cell bounds, then :func:`_grid_pass` (``ahead``: points ahead
+    prefetched; ``mode``: ``"bitmap"``, ``"table"`` or ``"wide"`` forces that layout, for
+    the tests; default the bitmap in a box of at most ``max(8 n, 2^16)`` cells, the hash
+    table else, wide keys where ``ri * W + rj`` would not fit in int64)."""
     n = len(points)
     if n == 0:
         return np.empty((0, 2)), np.empty(0, np.int64)
-    if n >= 2**31 - 1:  # disk ids are int32 in the tiles
-        return _fastcover_plus_arrays(points, radius)
+    if n >= 2**31 - 1:  # disk ids are int32
+        return (_fastcover_plus_arrays if plus else _fastcover_arrays)(points, radius)
     s = cell_size(radius)
     scale, ilo, ihi, jlo, jhi = _scan(points, s)
     lim = radius + coverage_tolerance(radius, float(scale))
-    lim2 = lim * lim
-    tlo, thi = (int(ilo) - 1) >> 2, (int(ihi) + 1) >> 2
-    tjlo, tjhi = (int(jlo) - 1) >> 2, (int(jhi) + 1) >> 2
-    wt = tjhi - tjlo + 1
-    ntiles = (thi - tlo + 1) * wt
-    if 16 * ntiles <= max(8 * n, 1 << 16):
-        return _fastcover_plus_dense(points, s, lim2, tlo, tjlo, wt, ntiles)
-    if -(2**31) < min(tlo, tjlo) and max(thi, tjhi) < 2**31 - 1:
-        return _fastcover_plus_hashed32(points, s, lim2)
-    return _fastcover_plus_hashed(points, s, lim2)
+    ilo, jlo = int(ilo) - 1, int(jlo) - 1  # one empty cell of padding on each side
+    h, w = int(ihi) - ilo + 2, int(jhi) - jlo + 2  # padded box, in cells
+    ntiles, wt = ((h + 7) >> 3) * ((w + 7) >> 3), (w + 7) >> 3
+    if mode is None:
+        mode = "bitmap" if 64 * ntiles <= max(DENSE_CELLS_PER_POINT * n, 1 << 16) else "table"
+        if mode == "table" and h * w >= 2**62:
+            mode = "wide"
+    if mode != "bitmap":
+        ntiles = 0
+    # every array in numpy (so large ones are backed by huge pages: page faults cost as
+    # much as the pass), the table sized once for n disks (no growth in the pass)
+    assignment = np.empty(n, np.int64)
+    centres = np.empty((n, 2), np.float64)
+    if ntiles:
+        bits, ids = np.zeros(ntiles, np.uint64), np.empty(64 * ntiles, np.int32)
+        table = np.zeros((1, 2), np.int64)
+    else:
+        size = 1 << max(12, (2 * n - 1).bit_length())
+        bits, ids = np.zeros(0, np.uint64), np.zeros(0, np.int32)
+        table = np.zeros((size, 3 if mode == "wide" else 2), np.int64)
+    m = _grid_pass(points, s, lim * lim, plus, ilo, jlo, w, wt, bits, ids, table, centres,
+                   assignment, ahead)
+    centres.resize((m, 2), refcheck=False)  # in place (the buffer is ours alone)
+    return centres, assignment
+
+
+def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres, assignment)`` of FastCover+ (see :func:`_grid_points`)."""
+    return _grid_points(points, radius, True)
 
 
 @COVER_METHODS.register("fastcover+")
@@ -502,17 +415,9 @@ def fastcover(points: np.ndarray, radius: float) -> CoverResult:
     A. Ghosh, B. Hicks, R. Shevchenko, SEA 2019 (FastCover).
     """
     radius = one_radius(radius, "fastcover")
-    points = np.asarray(points, dtype=np.float64)
-    ij, s, _ = _cells(points, radius)
-    lo, hi = _bounds(ij)
-    w = int(hi[1] - lo[1] + 1)
-    keys = (ij[:, 0] - lo[0]) * w + (ij[:, 1] - lo[1])
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
-    order = np.sort(first)
-    centres = (ij[order] + 0.5) * s
-    return CoverResult(cost=len(centres), centres=centres, assignment=rank[inverse],
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    centres, assignment = _grid_points(points, radius, False)
+    return CoverResult(cost=len(centres), centres=centres, assignment=assignment,
                        radius=radius, method="fastcover", status=Status.FEASIBLE)
 
 
