@@ -23,7 +23,8 @@ as yardsticks, the plain-numpy path (``_fastcover_plus_arrays``: cells sorted wi
 ``np.unique``, ``(n, 4)`` neighbour ids, then a compiled pass; skip with ``--no-numpy``)
 and, with ``--previous REV``, ``fastcover_plus`` as it was at git revision ``REV``
 (``tourplan/cover/grid.py`` loaded from ``git show``); it checks that every one gives the
-same centres in the same order and the same assignment, and prints the speed ratios.
+same centres in the same order and the same assignment, and prints the CPU-time ratios
+(CPU time beside wall time: on a shared machine the wall time mostly measures the load).
 Target (issue 19, item 4): 10^7 points in <= 1 s in any box.
 """
 
@@ -82,18 +83,20 @@ def _reset_hwm() -> bool:
 
 
 def run(fn, repeat: int = 1):
-    """``(best seconds, peak MiB added or nan, result)`` of ``fn()``."""
-    best, out = np.inf, None
+    """``(best wall seconds, peak MiB added or nan, result, best CPU seconds)`` of ``fn()``
+    (CPU time: what the process ran, less inflated than the wall time on a loaded machine)."""
+    best, cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
         out = None
         ok = _reset_hwm()
         base = _hwm_kib()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
         top = _hwm_kib()
     mib = (top - base) / 1024 if ok and base is not None and top is not None else float("nan")
-    return best, mib, out
+    return best, mib, out, cpu
 
 
 def previous(rev: str):
@@ -143,33 +146,33 @@ def main(argv=None) -> None:
         if prev is not None:
             prev(w, 1.0)
     tp.cover(warm, 1.0, method="fastcover+")
-    cols = ["n", "box", "disks", "scan (s)", "pass (s)", "fastcover+ (s)", "MiB",
+    cols = ["n", "box", "disks", "scan (s)", "pass (s)", "fastcover+ (s)", "CPU (s)", "MiB",
             "fastcover (s)", "tp.cover (s)", "tp.cover MiB"]
     if not args.no_numpy:
-        cols += ["numpy path (s)", "numpy MiB", "ratio"]
+        cols += ["numpy path (s)", "CPU (s)", "MiB", "CPU ratio"]
     if prev is not None:
-        cols += [f"{args.previous} (s)", f"{args.previous} MiB", "ratio"]
+        cols += [f"{args.previous} (s)", "CPU (s)", "MiB", "CPU ratio"]
     cols.append("identical")
     print("| " + " | ".join(cols) + " |")
     print("|" + "---|" * len(cols))
     failed = False
     for n in args.sizes:
         for name, pts in boxes(n, rng, args.boxes).items():
-            t_scan, _, _ = run(lambda p=pts: grid._scan(p, cell_size(1.0)), args.repeat)
-            t_new, mem_new, res = run(lambda p=pts: fastcover_plus(p, 1.0), args.repeat)
+            t_scan, *_ = run(lambda p=pts: grid._scan(p, cell_size(1.0)), args.repeat)
+            t_new, mem_new, res, c_new = run(lambda p=pts: fastcover_plus(p, 1.0), args.repeat)
             new = (res.centres, res.assignment)
-            t_fc, _, _ = run(lambda p=pts: fastcover(p, 1.0), args.repeat)
-            t_cover, mem_cover, _ = run(lambda p=pts: tp.cover(p, 1.0, method="fastcover+"))
+            t_fc, *_ = run(lambda p=pts: fastcover(p, 1.0), args.repeat)
+            t_cover, mem_cover, *_ = run(lambda p=pts: tp.cover(p, 1.0, method="fastcover+"))
             row = [str(n), name, str(res.cost), f"{t_scan:.3f}", f"{t_new - t_scan:.3f}",
-                   f"{t_new:.3f}", f"{mem_new:.0f}", f"{t_fc:.3f}", f"{t_cover:.3f}",
-                   f"{mem_cover:.0f}"]
+                   f"{t_new:.3f}", f"{c_new:.3f}", f"{mem_new:.0f}", f"{t_fc:.3f}",
+                   f"{t_cover:.3f}", f"{mem_cover:.0f}"]
             ok = True
             peers = [] if args.no_numpy else [_fastcover_plus_arrays]
             peers += [] if prev is None else [prev]
             for peer in peers:
-                t_old, mem_old, out = run(lambda p=pts, f=peer: f(p, 1.0), args.repeat)
+                t_old, mem_old, out, c_old = run(lambda p=pts, f=peer: f(p, 1.0), args.repeat)
                 ok &= same(new, out)
-                row += [f"{t_old:.3f}", f"{mem_old:.0f}", f"{t_old / t_new:.1f}x"]
+                row += [f"{t_old:.3f}", f"{c_old:.3f}", f"{mem_old:.0f}", f"{c_old / c_new:.1f}x"]
                 del out
             failed |= not ok
             row.append(str(ok))

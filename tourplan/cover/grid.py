@@ -374,10 +374,12 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
 
     Runs in expected O(n) time and O(n) memory whatever the bounding box: one
     compiled scan for the coordinate scale and the cell bounds, then one
-    compiled pass over the points, with the placed disks kept per tile of
-    4 x 4 cells (one cache line), the tiles in an array over the padded cell
-    box when it has at most ``max(8 n, 2^16)`` cells, else in a hash table of
-    the tiles that hold a disk (no sorting, no per-point neighbour arrays).
+    compiled pass over the points (no sorting, no per-point neighbour arrays).
+    In a box of at most ``max(8 n, 2^16)`` cells the placed cells are a bitmap
+    of 8 x 8-cell tiles (one uint64 each) beside an int32 disk-id array over
+    the box; in a larger box, an open-addressing hash table of the occupied
+    cells (at least 2 n rows of key and id, the 16 cells of a 4 x 4 tile in
+    consecutive rows).  See docs/cover.md, "FastCover+ at scale".
 
     Parameters
     ----------
@@ -408,7 +410,8 @@ def fastcover(points: np.ndarray, radius: float) -> CoverResult:
     """One grid disk per occupied cell (FastCover), in order of first occupation.
 
     Every point is assigned to its own cell's disk.  Never fewer disks than
-    :func:`fastcover_plus`, which places a subset of these.
+    :func:`fastcover_plus`, which places a subset of these.  The same compiled
+    pass as :func:`fastcover_plus` without the neighbour test: O(n) whatever the box.
 
     References
     ----------
