@@ -76,6 +76,14 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
                 s += w[p]
         score[c] = s
     stamp = np.zeros(m, np.int64)  # step of the last change of each column
+    sol = np.empty(m, np.int64)  # the chosen columns, in any order
+    pos = np.full(m, -1, np.int64)
+    k = 0
+    for c in range(m):
+        if chosen[c]:
+            sol[k] = c
+            pos[c] = k
+            k += 1
     uncovered = np.empty(n, np.int64)
     where = np.full(n, -1, np.int64)
     n_unc = 0
@@ -93,8 +101,9 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         # pick the column to remove: the largest score (least loss), oldest on ties
         # (while a cover, remove even the one just added: the target shrinks)
         out = -1
-        for c in range(m):
-            if chosen[c] and (c != last_in or n_unc == 0):
+        for i in range(size):
+            c = sol[i]
+            if c != last_in or n_unc == 0:
                 if out < 0 or score[c] > score[out] or (score[c] == score[out]
                                                         and stamp[c] < stamp[out]):
                     out = c
@@ -103,6 +112,10 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         # remove `out`
         chosen[out] = False
         size -= 1
+        i = pos[out]
+        sol[i] = sol[size]
+        pos[sol[i]] = i
+        pos[out] = -1
         stamp[out] = step
         score[out] = 0
         for t in range(ptr[out], ptr[out + 1]):
@@ -139,6 +152,8 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         if inn < 0:
             inn = last_out
         chosen[inn] = True
+        sol[size] = inn
+        pos[inn] = size
         size += 1
         stamp[inn] = step
         score[inn] = 0

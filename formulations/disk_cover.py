@@ -56,9 +56,12 @@ if TYPE_CHECKING:
     from tourplan.results import BoundResult, CoverResult
 
 __all__ = ["solve", "lower_bound", "ilp", "candidates", "packing",  # noqa: F822
-           "estimate_entries", "LOWER_BOUNDS", "BUILD_RATE", "MAX_ENTRIES"]
+           "estimate_entries", "LOWER_BOUNDS", "SOLVERS", "BUILD_RATE", "MAX_ENTRIES",
+           "lp_dual", "fix_by_reduced_cost"]
 
 LOWER_BOUNDS = ("lp", "packing")
+SOLVERS = ("scip", "highs")
+"""The ILP solvers of :func:`solve`; SCIP (the default) proved the dense covers faster."""
 # Integer objective: a dual bound within this of an integer proves that integer.
 _INT_TOL = 1e-6
 
@@ -254,6 +257,127 @@ def _run_highs(indptr, indices, n, time_limit, threads, emit=None) -> dict:
             "optimal": h.getModelStatus() == highspy.HighsModelStatus.kOptimal}
 
 
+def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float, np.ndarray]:
+    """A rigorous LP bound of one set-cover ILP and the reduced cost of every column.
+
+    The LP relaxation is solved by HiGHS (simplex); its row duals ``y`` are
+    clipped at 0 and scaled down until every column's constraint
+    ``sum_{p in S_c} y_p <= 1`` holds, so ``sum y`` is a valid lower bound
+    whatever the solver's accuracy (or a ``time_limit`` in seconds that stops
+    it early), and the reduced costs ``d_c = 1 - sum_{p in S_c} y_p`` are ``>= 0``.
+
+    Returns
+    -------
+    (float, numpy.ndarray)
+        The bound ``sum y`` (not rounded) and ``d`` (one per column).
+    """
+    import highspy
+
+    ptr = np.asarray(indptr, dtype=np.int64)
+    ind = np.asarray(indices, dtype=np.int64)
+    m = len(ptr) - 1
+    h = new_highs()
+    h.setOptionValue("random_seed", 0)
+    h.setOptionValue("solver", "simplex")
+    if time_limit is not None:
+        h.setOptionValue("time_limit", max(float(time_limit), 1e-3))
+    lp = highspy.HighsLp()
+    lp.num_col_ = m
+    lp.num_row_ = n
+    lp.col_cost_ = np.ones(m)
+    lp.col_lower_ = np.zeros(m)
+    lp.col_upper_ = np.full(m, highspy.kHighsInf)
+    lp.row_lower_ = np.ones(n)
+    lp.row_upper_ = np.full(n, highspy.kHighsInf)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.num_col_ = m
+    lp.a_matrix_.num_row_ = n
+    lp.a_matrix_.start_ = ptr.astype(np.int32)
+    lp.a_matrix_.index_ = ind.astype(np.int32)
+    lp.a_matrix_.value_ = np.ones(len(ind))
+    h.passModel(lp)
+    h.run()
+    y = np.maximum(np.asarray(h.getSolution().row_dual, dtype=float), 0.0)
+    if len(y) != n:
+        y = np.zeros(n)
+    load = np.bincount(np.repeat(np.arange(m), np.diff(ptr)), weights=y[ind], minlength=m)
+    worst = max(1.0, float(load.max(initial=0.0)))
+    return float(y.sum() / worst), 1.0 - load / worst
+
+
+def fix_by_reduced_cost(d: np.ndarray, lb: float, ub: int) -> np.ndarray:
+    """Columns that may be 1 in a cover of at most ``ub - 1`` columns (a boolean mask).
+
+    With a dual-feasible ``y`` of value ``lb`` and reduced costs ``d`` (from
+    :func:`lp_dual`), every cover ``x`` has ``|x| >= lb + sum_c d_c x_c``; a
+    cover of at most ``ub - 1`` columns therefore uses no column with
+    ``d_c > ub - 1 - lb`` (the objective is integral).  Those columns are
+    dropped (a margin of 1e-9 keeps the rule safe from rounding).
+    """
+    return np.asarray(d) <= (ub - 1) - lb + 1e-9
+
+
+# SCIP settings for the dense set covers: its aggregation (c-MIR) separator found no cut on
+# them and took 40 % of the root time (measured on 500 POIs in 15 x 15, pyscipopt 6.3)
+_SCIP_PARAMS = {"separating/aggregation/freq": -1}
+
+
+def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
+    """Solve one set-cover ILP with SCIP (pyscipopt), looking for a cover smaller than ``start``.
+
+    ``start`` (a cover, or None) is the incumbent: SCIP receives the
+    objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
+    below it, i.e. of at most ``len(start) - 1`` columns), so an "infeasible" answer proves
+    ``start`` optimal (SCIP would discard ``start`` itself, above the limit).  Returns ``{"sol": chosen
+    columns or None, "bound": dual bound or None, "optimal": bool,
+    "infeasible": bool}``; with a start, ``bound`` is ``len(start)`` when SCIP
+    proves that no smaller cover exists.
+    """
+    from pyscipopt import Model, quicksum
+
+    ptr = np.asarray(indptr, dtype=np.int64)
+    ind = np.asarray(indices, dtype=np.int64)
+    m = len(ptr) - 1
+    mdl = Model()
+    mdl.hideOutput()
+    mdl.setParam("randomization/randomseedshift", 0)
+    for key, value in _SCIP_PARAMS.items():
+        mdl.setParam(key, value)
+    if time_limit is not None:
+        mdl.setParam("limits/time", max(float(time_limit), 1e-3))
+    x = [mdl.addVar(vtype="B", obj=1.0) for _ in range(m)]
+    order = np.argsort(ind, kind="stable")
+    col_of = np.repeat(np.arange(m), np.diff(ptr))[order]
+    cuts = np.searchsorted(ind[order], np.arange(n + 1))
+    for p in range(n):
+        mdl.addCons(quicksum(x[c] for c in col_of[cuts[p]:cuts[p + 1]]) >= 1)
+    mdl.setObjIntegral()
+    ub = None
+    if start is not None and len(start):
+        ub = len(start)
+        mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
+    mdl.optimize()
+    status = mdl.getStatus()
+    if status == "userinterrupt":  # SCIP caught Ctrl-C and stopped: pass it on
+        raise KeyboardInterrupt
+    best = None
+    if mdl.getNSols() > 0:
+        sol = mdl.getBestSol()
+        chosen = [c for c in range(m) if mdl.getSolVal(sol, x[c]) > 0.5]
+        if ub is None or len(chosen) < ub:
+            best = chosen
+    infeasible = status == "infeasible"
+    if infeasible:
+        bound = float(ub) if ub is not None else None
+    else:
+        db = float(mdl.getDualbound())
+        bound = db if np.isfinite(db) else None
+        if ub is not None and bound is not None:
+            bound = min(bound, float(ub))
+    return {"sol": best, "bound": bound, "optimal": status == "optimal" or infeasible,
+            "infeasible": infeasible}
+
+
 def _worker() -> None:
     """Entry point of the HiGHS worker process used under a time limit (see :func:`_solve_hard`).
 
@@ -367,7 +491,8 @@ def _solve_hard(models, time_limit, threads, on_message) -> None:
 
 
 def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
-          threads: int | None = None, verbose: bool = False, **options) -> CoverResult:
+          threads: int | None = None, verbose: bool = False, solver: str = "scip",
+          **options) -> CoverResult:
     """The minimum number of radius-``radius`` disks covering ``points``, proven where possible.
 
     Builds the exact candidate centres and solves the set-cover ILP over them
@@ -445,6 +570,8 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     unknown = {k for k, v in options.items() if v is not None and k != "seed"}
     if unknown:
         raise TypeError(f"disk_cover.solve got unexpected option(s) {', '.join(sorted(unknown))}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(map(repr, SOLVERS))}, got {solver!r}")
     pts, r = _validate(points, radius)
     deadline = Deadline.of(time_limit)
 
@@ -486,6 +613,17 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
             models.append((k, ptr, ind, len(g)))
     models.sort(key=lambda mdl: (mdl[3], mdl[0]))
     subs = {mdl[0]: mdl for mdl in models}
+    if models:
+        # a strong incumbent: local search from the greedy cover (a step budget, no clock)
+        from .cover_search import improve
+
+        for k, ptr, ind, n in models:
+            steps = _search_steps(n, deadline.limit())
+            if steps:
+                found = improve(ptr, ind, n, best[k], steps=steps)
+                if len(found) < len(best[k]) and _covers(ptr, ind, n, found):
+                    best[k] = found
+        log(f"local search: {sum(map(len, best))} disks")
 
     def on_message(msg: dict) -> None:
         k = msg["k"]
@@ -506,10 +644,15 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         if msg.get("optimal") and sol is not None and len(sol) == len(best[k]):
             bounds[k] = len(best[k])
 
-    if models and not deadline.expired():
+    if models and solver == "scip":
+        for k, ptr, ind, n in models:
+            if deadline.expired():
+                break
+            _solve_scip(k, ptr, ind, n, best, bounds, deadline, log)
+    elif models and not deadline.expired():
         left = deadline.limit()
-        log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); greedy "
-            f"{sum(map(len, best))} disks, packing {int(bounds.sum())}")
+        log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); "
+            f"incumbent {sum(map(len, best))} disks, packing {int(bounds.sum())}")
         _solve_hard(models, left, threads, on_message)
 
     chosen = np.concatenate([cs.comp_cands[k] + b for k, b in enumerate(best)])
@@ -519,6 +662,69 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     return CoverResult(cost=cost, bound=float(bound), status=status, centres=cs.centres[chosen],
                        assignment=cs.assign(chosen), radius=r, method="ilp",
                        runtime=time.perf_counter() - t0)
+
+
+def _covers(ptr, ind, n, cols) -> bool:
+    """Whether columns ``cols`` of the CSR ``ptr, ind`` cover all ``n`` rows."""
+    from tourplan.cover.candidates import csr_rows
+
+    covered = np.zeros(n, dtype=bool)
+    covered[ind[csr_rows(ptr, np.asarray(cols, dtype=np.int64))[1]]] = True
+    return bool(covered.all())
+
+
+SEARCH_STEPS = 400_000
+"""Local-search steps per component (at least; ``100 n`` for ``n`` POIs): found the optimum of
+four of five dense 500-POI instances in 0.6 s each."""
+_STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
+_SEARCH_SHARE = 0.2  # share of the time left the local search may take
+
+
+def _search_steps(n: int, left: float | None) -> int:
+    steps = max(SEARCH_STEPS, 100 * n)
+    if left is not None:
+        steps = min(steps, int(_SEARCH_SHARE * left / _STEP_SECONDS))
+    return max(steps, 0)
+
+
+def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
+    """Component ``k`` by its LP bound, reduced-cost fixing and SCIP; updates ``best, bounds``.
+
+    The LP bound (rounded up) may already prove the incumbent ``best[k]``;
+    otherwise the columns that no cover smaller than the incumbent can use
+    are dropped (:func:`fix_by_reduced_cost`) and SCIP searches the rest for
+    a smaller cover with the time left: its "infeasible" proves the incumbent.
+    """
+    from tourplan.cover.candidates import csr_rows
+
+    ub = len(best[k])
+    lb, d = lp_dual(ptr, ind, n, deadline.limit())
+    bounds[k] = max(bounds[k], _ceil(lb))
+    log(f"component {k} ({n} points): incumbent {ub}, LP bound {lb:.3f}")
+    if bounds[k] >= ub or deadline.expired():
+        return
+    cols = np.flatnonzero(fix_by_reduced_cost(d, lb, ub))
+    rows, pos = csr_rows(ptr, cols)
+    sub_ind = ind[pos]
+    sub_ptr = np.zeros(len(cols) + 1, dtype=np.int64)
+    np.cumsum(np.diff(ptr)[cols], out=sub_ptr[1:])
+    if len(np.unique(sub_ind)) < n:  # some POI lost all its columns: no smaller cover
+        bounds[k] = ub
+        log(f"component {k}: reduced-cost fixing proves {ub}")
+        return
+    log(f"component {k}: reduced-cost fixing keeps {len(cols)} of {len(ptr) - 1} candidates")
+    res = _run_scip(sub_ptr, sub_ind, n, deadline.limit(), start=best[k])
+    sol = res["sol"]
+    if sol is not None:
+        sol = np.sort(cols[np.asarray(sol, dtype=np.int64)])
+        if len(sol) < ub and _covers(ptr, ind, n, sol):  # guard against solver tolerances
+            best[k] = sol
+    if res["bound"] is not None:
+        bounds[k] = max(bounds[k], _ceil(res["bound"]))
+    if res["optimal"]:
+        bounds[k] = max(bounds[k], len(best[k]))
+    log(f"component {k}: SCIP {res['optimal'] and 'proved' or 'stopped at'} best "
+        f"{len(best[k])}, bound {bounds[k]}")
 
 
 BUILD_RATE = 3e-6
@@ -595,7 +801,7 @@ def _validate(points, radius) -> tuple[np.ndarray, float]:
 
 
 def ilp(points: np.ndarray, radius: float, *, time_limit: float | Deadline | None = None,
-        threads: int | None = None, verbose: bool = False) -> CoverResult:
+        threads: int | None = None, verbose: bool = False, solver: str = "scip") -> CoverResult:
     """The cover method ``"ilp"``: the minimum number of disks, by :func:`solve`.
 
     Registered lazily (entry point ``tourplan.cover``).  Status OPTIMAL with
@@ -605,4 +811,5 @@ def ilp(points: np.ndarray, radius: float, *, time_limit: float | Deadline | Non
     ----------
     D. S. Hochbaum, W. Maass, J. ACM 32(1), 1985 (the candidate centres).
     """
-    return solve(points, radius, time_limit=time_limit, threads=threads, verbose=verbose)
+    return solve(points, radius, time_limit=time_limit, threads=threads, verbose=verbose,
+                 solver=solver)

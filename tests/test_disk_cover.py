@@ -288,7 +288,8 @@ def test_time_limit_is_kept_even_where_highs_overruns(compiled, monkeypatch):
     pts = tp.Instance.paper(n=2000, seed=1, side=30.0).pois
     # a clock that stands still until the worker starts: the candidate build, however slow
     # on a loaded machine, leaves the worker its 4 s (which the worker spends asleep)
-    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(4.0, clock=lambda: 0.0))
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(4.0, clock=lambda: 0.0),
+                           solver="highs")
     assert len(made) == 1 and made[0].returncode == -signal.SIGKILL
     assert res.status is tp.Status.TIME_LIMIT and res.bound < res.cost
     _covers(pts, 1.0, res)

@@ -1,0 +1,177 @@
+"""The dense-cover levers of the exact ILP: local search, LP reduced-cost fixing, SCIP backend."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linprog
+from scipy.sparse import csc_matrix
+
+import tourplan as tp
+from formulations import cover_search, disk_cover
+from tourplan.cover import check_cover
+from tourplan.cover.greedy import greedy_cover
+from tourplan.deadline import Deadline
+
+
+# ----------------------------------------------------------------------------- helpers
+def _random_cover_instance(seed, n_rows=9, n_cols=14):
+    """A random set-cover instance (CSR of columns) in which every row has a column."""
+    rng = np.random.default_rng(seed)
+    cols = [np.flatnonzero(rng.random(n_rows) < rng.uniform(0.15, 0.5)) for _ in range(n_cols)]
+    for p in range(n_rows):  # every row coverable
+        if not any(p in c for c in cols):
+            cols[int(rng.integers(n_cols))] = np.union1d(cols[int(rng.integers(n_cols))], [p])
+    cols = [np.unique(c) for c in cols]
+    ptr = np.concatenate([[0], np.cumsum([len(c) for c in cols])]).astype(np.int64)
+    ind = np.concatenate(cols).astype(np.int64) if cols else np.empty(0, np.int64)
+    return ptr, ind, n_rows
+
+
+def _is_cover(ptr, ind, n, chosen):
+    cov = np.zeros(n, bool)
+    for c in chosen:
+        cov[ind[ptr[c]:ptr[c + 1]]] = True
+    return bool(cov.all())
+
+
+def _brute_min(ptr, ind, n, cols=None):
+    """Fewest columns (from ``cols``, default all) covering every row; None when none does."""
+    cols = range(len(ptr) - 1) if cols is None else list(cols)
+    for k in range(0, len(cols) + 1):
+        for combo in itertools.combinations(cols, k):
+            if _is_cover(ptr, ind, n, combo):
+                return k
+    return None
+
+
+def _lp_value(ptr, ind, n):
+    a = csc_matrix((np.ones(len(ind)), ind, ptr), shape=(n, len(ptr) - 1))
+    res = linprog(np.ones(a.shape[1]), A_ub=-a, b_ub=-np.ones(n), bounds=(0, None),
+                  method="highs")
+    return res.fun
+
+
+# ----------------------------------------------------------------------------- LP and fixing
+@pytest.mark.parametrize("seed", range(25))
+def test_lp_dual_is_a_bound_and_fixing_keeps_every_smaller_cover(seed):
+    ptr, ind, n = _random_cover_instance(seed)
+    opt = _brute_min(ptr, ind, n)
+    lb, d = disk_cover.lp_dual(ptr, ind, n)
+    assert lb <= _lp_value(ptr, ind, n) + 1e-7 <= opt + 1e-7
+    assert (d >= -1e-12).all()
+    # weak duality: every cover x has |x| >= lb + sum d_c x_c
+    m = len(ptr) - 1
+    for k in range(1, 5):
+        for combo in itertools.combinations(range(m), k):
+            if _is_cover(ptr, ind, n, combo):
+                assert k >= lb + d[list(combo)].sum() - 1e-9
+    # fixing for an incumbent of opt + 1 keeps a cover of size opt; for opt it keeps
+    # no cover smaller than opt (none exists)
+    for ub in (opt + 1, opt + 2):
+        kept = np.flatnonzero(disk_cover.fix_by_reduced_cost(d, lb, ub))
+        assert _brute_min(ptr, ind, n, kept) == opt
+    kept = np.flatnonzero(disk_cover.fix_by_reduced_cost(d, lb, opt))
+    best = _brute_min(ptr, ind, n, kept)
+    assert best is None or best >= opt
+
+
+# ----------------------------------------------------------------------------- SCIP
+@pytest.mark.parametrize("seed", range(8))
+def test_scip_finds_a_cover_smaller_than_its_start(seed):
+    # a start one or two above the optimum: SCIP must find the optimum and prove it (an
+    # objective limit one too tight would report "infeasible" and prove the start instead)
+    ptr, ind, n = _random_cover_instance(seed, n_rows=10, n_cols=16)
+    opt = _brute_min(ptr, ind, n)
+    start = list(range(len(ptr) - 1))  # every column: a cover
+    for size in (opt + 1, opt + 2):
+        some = next(c for k in [size] for c in itertools.combinations(range(len(ptr) - 1), k)
+                    if _is_cover(ptr, ind, n, c))
+        res = disk_cover._run_scip(ptr, ind, n, None, start=list(some))
+        assert res["optimal"] and not res["infeasible"]
+        assert len(res["sol"]) == opt and _is_cover(ptr, ind, n, res["sol"])
+        assert res["bound"] == pytest.approx(opt)
+    # an optimal start: "infeasible" (nothing smaller), which proves it
+    best = next(c for c in itertools.combinations(range(len(start)), opt)
+                if _is_cover(ptr, ind, n, c))
+    res = disk_cover._run_scip(ptr, ind, n, None, start=list(best))
+    assert res["infeasible"] and res["optimal"] and res["sol"] is None
+    assert res["bound"] == opt
+
+
+def test_scip_and_highs_prove_the_same_optima():
+    rng = np.random.default_rng(7)
+    for side, n in ((3.5, 40), (4.5, 70)):
+        pts = rng.uniform(0, side, (n, 2))
+        a = disk_cover.solve(pts, 1.0, solver="scip")
+        b = disk_cover.solve(pts, 1.0, solver="highs")
+        assert a.status is b.status is tp.Status.OPTIMAL
+        assert a.cost == b.cost == a.bound == b.bound
+        check_cover(a, pts, 1.0, name="ilp")
+
+
+def test_scip_takes_per_poi_radii():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 5, (70, 2))
+    radii = rng.uniform(0.6, 1.4, 70)
+    a = tp.cover(pts, radii, method="ilp", solver="scip")  # checks coverage per radius
+    b = tp.cover(pts, radii, method="ilp", solver="highs")
+    assert a.status is b.status is tp.Status.OPTIMAL and a.cost == b.cost
+
+
+def test_solver_is_validated():
+    with pytest.raises(ValueError, match="solver.*'cplex'"):
+        disk_cover.solve([[0, 0]], 1.0, solver="cplex")
+
+
+# ----------------------------------------------------------------------------- time limits
+def test_time_limit_at_every_check_returns_a_cover_and_a_bound():
+    # a dense instance (not provable by the LP alone) and a deadline expiring at its k-th
+    # check: during the candidate build, before the LP, before SCIP, or never
+    pts = tp.Instance.paper(n=90, seed=4, side=5.0).pois
+    opt = disk_cover.solve(pts, 1.0, solver="highs")
+    statuses = set()
+    for k in range(4, 10):
+        res = tp.cover(pts, 1.0, method="ilp", time_limit=Deadline.after_checks(k))
+        assert res.bound <= opt.cost <= res.cost
+        assert (res.status is tp.Status.OPTIMAL) == (res.bound == res.cost)
+        statuses.add(res.status)
+    assert statuses == {tp.Status.OPTIMAL, tp.Status.TIME_LIMIT}
+
+
+# ----------------------------------------------------------------------------- local search
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 10_000), steps=st.integers(0, 3000))
+def test_local_search_returns_a_cover_no_larger(seed, steps):
+    ptr, ind, n = _random_cover_instance(seed, n_rows=12, n_cols=20)
+    start = greedy_cover(ptr, ind, n)
+    out = cover_search.improve(ptr, ind, n, start, steps=steps, seed=seed)
+    assert _is_cover(ptr, ind, n, out)
+    assert len(out) <= len(set(start.tolist()))
+    assert len(out) >= _brute_min(ptr, ind, n)
+    assert np.array_equal(out, cover_search.improve(ptr, ind, n, start, steps=steps, seed=seed))
+
+
+def test_local_search_beats_greedy_on_a_dense_instance():
+    from tourplan.cover.candidates import build
+
+    pts = tp.Instance.paper(n=300, seed=9, side=12.0).pois
+    cs = build(pts, 1.0)
+    g = cs.comp_points()
+    k = int(np.argmax([len(x) for x in g]))
+    ptr, ind = cs.submatrix(k, g[k])
+    start = greedy_cover(ptr, ind, len(g[k]))
+    out = cover_search.improve(ptr, ind, len(g[k]), start, steps=50_000)
+    assert _is_cover(ptr, ind, len(g[k]), out)
+    assert len(out) < len(start)
+
+
+def test_drop_redundant():
+    # rows 0..3; column 2 = {0, 1, 2, 3} makes columns 0 = {0, 1} and 1 = {2} redundant
+    ptr = np.array([0, 2, 3, 7])
+    ind = np.array([0, 1, 2, 0, 1, 2, 3])
+    assert cover_search.drop_redundant(ptr, ind, 4, [0, 1, 2]).tolist() == [2]
