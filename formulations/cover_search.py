@@ -49,7 +49,8 @@ def _drop_redundant(ptr, ind, chosen_mask, cov):
 @numba.njit(cache=True)
 def _search(ptr, ind, tptr, tind, n, start, steps, seed):
     m = len(ptr) - 1
-    np.random.seed(seed)
+    # a 64-bit LCG (Knuth's MMIX constants): the same steps on every platform
+    rng = np.uint64(seed) * np.uint64(2862933555777941757) + np.uint64(3037000493)
     chosen = np.zeros(m, np.bool_)
     cov = np.zeros(n, np.int64)
     for c in start:
@@ -64,7 +65,8 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         size += chosen[c]
     best_size = size
     w = np.ones(n, np.int64)
-    # score[c]: chosen -> minus the weight it alone covers; unchosen -> the uncovered weight it covers
+    # score[c]: chosen -> minus the weight it alone covers;
+    # unchosen -> the uncovered weight it covers
     score = np.zeros(m, np.int64)
     for c in range(m):
         s = 0
@@ -140,7 +142,8 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         if was_cover or n_unc == 0:
             continue  # a cover shrank by one: the swaps start from the next step
         # a cover one smaller is the target: swap a column in for one uncovered row
-        p = uncovered[np.random.randint(n_unc)]
+        rng = rng * np.uint64(6364136223846793005) + np.uint64(1442695040888963407)
+        p = uncovered[np.int64((rng >> np.uint64(33)) % np.uint64(n_unc))]
         inn = -1
         for u in range(tptr[p], tptr[p + 1]):
             d = tind[u]
@@ -240,3 +243,4 @@ def drop_redundant(indptr: np.ndarray, indices: np.ndarray, n: int,
         cov[ind[ptr[c]:ptr[c + 1]]] += 1
     _drop_redundant(ptr, ind, mask, cov)
     return np.flatnonzero(mask)
+

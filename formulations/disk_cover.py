@@ -260,7 +260,7 @@ def _run_highs(indptr, indices, n, time_limit, threads, emit=None) -> dict:
 def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float, np.ndarray]:
     """A rigorous LP bound of one set-cover ILP and the reduced cost of every column.
 
-    The LP relaxation is solved by HiGHS (simplex); its row duals ``y`` are
+    The LP relaxation is solved by HiGHS (interior point); its row duals ``y`` are
     clipped at 0 and scaled down until every column's constraint
     ``sum_{p in S_c} y_p <= 1`` holds, so ``sum y`` is a valid lower bound
     whatever the solver's accuracy (or a ``time_limit`` in seconds that stops
@@ -278,7 +278,10 @@ def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float,
     m = len(ptr) - 1
     h = new_highs()
     h.setOptionValue("random_seed", 0)
-    h.setOptionValue("solver", "simplex")
+    # interior point without crossover: 2.0 s against the simplex's 7.5 s on 2,000 dense POIs,
+    # the same bound to 1e-6 (any dual-feasible y serves, not only a basic one)
+    h.setOptionValue("solver", "ipm")
+    h.setOptionValue("run_crossover", "off")
     if time_limit is not None:
         h.setOptionValue("time_limit", max(float(time_limit), 1e-3))
     lp = highspy.HighsLp()
@@ -327,11 +330,12 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
-    below it, i.e. of at most ``len(start) - 1`` columns), so an "infeasible" answer proves
-    ``start`` optimal (SCIP would discard ``start`` itself, above the limit).  Returns ``{"sol": chosen
-    columns or None, "bound": dual bound or None, "optimal": bool,
-    "infeasible": bool}``; with a start, ``bound`` is ``len(start)`` when SCIP
-    proves that no smaller cover exists.
+    below it, i.e. of at most ``len(start) - 1`` columns), so an "infeasible"
+    answer proves ``start`` optimal (SCIP would discard ``start`` itself,
+    above the limit).  Returns ``{"sol": chosen columns or None, "bound":
+    dual bound or None, "optimal": bool, "infeasible": bool}``; with a
+    start, ``bound`` is ``len(start)`` when SCIP proves that no smaller cover
+    exists.
     """
     from pyscipopt import Model, quicksum
 
