@@ -1,21 +1,28 @@
 """How far each cover heuristic is from the minimum number of disks (the exact ILP).
 
-Run:  python benchmarks/cover_gap.py [--quick] [--seeds 10] [--time-limit 60] [--out FILE]
+Run:  python benchmarks/cover_gap.py [--quick] [--seeds 10] [--first-seed S] [--time-limit T]
+      [--setups paper,dense500,dense2000] [--solver scip|highs] [--ilp-only] [--out FILE]
 
-Setups: the paper's (POIs uniform in a 50 x 50 square, r = 1) for
-n in {100, 200, 500, 1000}, and a denser case, n = 2000 in a 30 x 30 square;
-``--seeds`` instances each (``tp.Instance.paper(n, seed=s, side=...)``).  For
+Setups (r = 1, the paper's): ``paper`` -- POIs uniform in a 50 x 50 square for
+n in {100, 200, 500, 1000}; ``dense500`` -- n = 500 in a 15 x 15 square;
+``dense2000`` -- n = 2000 in a 30 x 30 square; ``--seeds`` instances each
+(``tp.Instance.paper(n, seed=s, side=...)``, seeds ``S, S + 1, ...``: fresh
+from the clock each run and printed, ``--first-seed S`` repeats a run).  For
 every instance the script runs each heuristic and the exact ILP
-(``disk_cover.solve``, with ``--time-limit``) through ``tp.cover``, which
-checks coverage, and both lower bounds.  The reference is the proven optimum, or, when the ILP
-stops on its time limit, the best bound (max of the ILP's dual bound, the LP
-and the packing bound): ratios against it are then upper estimates.
+(``disk_cover.solve`` with ``--solver``, under the setup's time limit) through
+``tp.cover``, which checks coverage, and both lower bounds (``--ilp-only``
+skips the heuristics and the bounds).  The reference is the proven optimum,
+or, when the ILP stops on its time limit, the best bound (max of the ILP's
+dual bound, the LP and the packing bound): ratios against it are then upper
+estimates.
 
 It prints, per setup and method, the mean and worst ratio of the method's
 disk count to the reference and its mean and worst time, as a markdown table,
-then the targets of the issue: n = 1000 (paper) proven optimal in <= 10 s,
-n = 2000 in 30 x 30 solved or bounded within 60 s.  ``--quick`` is a smoke
-run (n = 100 and 200, a dense n = 500 in 15 x 15, 2 seeds, 10 s limit).
+then the targets of the issue: paper n = 1000 and dense 500 in 15 x 15 proven
+optimal in <= 10 s (their time limit), dense 2000 in 30 x 30 within 1 % (the
+proven gap ``(cost - bound) / cost``) in 60 s.  ``--time-limit`` overrides the
+setups' limits.  ``--quick`` is a smoke run (paper n = 100 and 200, dense 500,
+2 seeds).
 """
 
 from __future__ import annotations
@@ -35,32 +42,43 @@ HEURISTICS = ["fastcover", "fastcover+", "fastcover++", "liu-lu", "greedy"]
 BOUNDS = ["lp", "packing"]
 
 
-def setups(quick: bool) -> list[tuple[str, int, float]]:
+# name -> [(label, n, side, time limit, target)]; target: "proven" (optimal within the limit)
+# or a proven gap
+SETUPS = {
+    "paper": [("paper 50x50", n, 50.0, 10.0, "proven" if n == 1000 else None)
+              for n in (100, 200, 500, 1000)],
+    "dense500": [("dense 15x15", 500, 15.0, 10.0, "proven")],
+    "dense2000": [("dense 30x30", 2000, 30.0, 60.0, 0.01)],
+}
+
+
+def setups(quick: bool, names: list[str]) -> list[tuple[str, int, float, float, object]]:
     if quick:
-        return [("paper 50x50", 100, 50.0), ("paper 50x50", 200, 50.0),
-                ("dense 15x15", 500, 15.0)]
-    return [("paper 50x50", n, 50.0) for n in (100, 200, 500, 1000)] + [
-        ("dense 30x30", 2000, 30.0)]
+        return [s for s in SETUPS["paper"] if s[1] <= 200] + SETUPS["dense500"]
+    return [s for name in names for s in SETUPS[name]]
 
 
-def run_instance(pts: np.ndarray, time_limit: float) -> dict:
+def run_instance(pts: np.ndarray, time_limit: float, solver: str, ilp_only: bool) -> dict:
     out = {}
-    for m in HEURISTICS:
+    for m in [] if ilp_only else HEURISTICS:
         res = tp.cover(pts, 1.0, method=m)
         out[m] = (res.cost, res.runtime)
-    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=time_limit)  # = disk_cover.solve
-    out["ilp"] = (ilp.cost, ilp.runtime)
+    t0 = time.perf_counter()
+    # = disk_cover.solve; timed here too: the limit counts the whole call
+    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=time_limit, solver=solver)
+    out["ilp"] = (ilp.cost, time.perf_counter() - t0)
     bounds = {}
-    for b in BOUNDS:
+    for b in [] if ilp_only else BOUNDS:
         t0 = time.perf_counter()
         bounds[b] = disk_cover.lower_bound(pts, 1.0, method=b)
         out[f"bound: {b}"] = (bounds[b], time.perf_counter() - t0)
-    best = max(ilp.bound, *bounds.values())
+    best = max([ilp.bound, *bounds.values()])
     if best > ilp.cost:
         raise SystemExit(f"a lower bound {best} exceeds the ILP cover {ilp.cost}")
     out["_ref"] = ilp.cost if ilp.status is tp.Status.OPTIMAL else best
     out["_proven"] = ilp.status is tp.Status.OPTIMAL
     out["_ilp_bound"] = ilp.bound
+    out["_gap"] = (ilp.cost - best) / ilp.cost
     return out
 
 
@@ -73,7 +91,7 @@ def warm_up() -> None:
         disk_cover.lower_bound(pts, 1.0, method=b)
 
 
-def table(results: dict, seeds: int) -> tuple[str, list[str]]:
+def table(results: dict, targets: dict, ilp_only: bool) -> tuple[str, list[str]]:
     lines = ["| setup | n | optimum proven | reference (mean) | method | mean ratio | worst ratio "
              "| mean time (ms) | worst time (ms) |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -82,7 +100,8 @@ def table(results: dict, seeds: int) -> tuple[str, list[str]]:
         proven = sum(r["_proven"] for r in runs)
         ref = np.array([r["_ref"] for r in runs], float)
         first = True
-        for m in [*HEURISTICS, "ilp", *(f"bound: {b}" for b in BOUNDS)]:
+        methods = ["ilp"] if ilp_only else [*HEURISTICS, "ilp", *(f"bound: {b}" for b in BOUNDS)]
+        for m in methods:
             cost = np.array([r[m][0] for r in runs], float)
             secs = np.array([r[m][1] for r in runs], float)
             ratio = cost / ref
@@ -93,10 +112,20 @@ def table(results: dict, seeds: int) -> tuple[str, list[str]]:
                          f"| {1e3 * secs.mean():.1f} | {1e3 * secs.max():.1f} |")
             first = False
         ilp_t = np.array([r["ilp"][1] for r in runs])
-        gaps = [(r["ilp"][0] - r["_ref"]) / r["ilp"][0] for r in runs]
-        notes.append(f"{name}, n = {n}: ILP proven optimal on {proven}/{len(runs)} instances; "
-                     f"ILP time mean {ilp_t.mean():.2f} s, max {ilp_t.max():.2f} s; "
-                     f"worst remaining gap {100 * max(gaps):.2f} %")
+        gaps = np.array([r["_gap"] for r in runs])
+        seeds = ", ".join(str(r["_seed"]) for r in runs)
+        line = (f"{name}, n = {n} (seeds {seeds}): ILP proven optimal on {proven}/{len(runs)}; "
+                f"ILP time mean {ilp_t.mean():.2f} s, max {ilp_t.max():.2f} s; proven gaps "
+                f"{', '.join(f'{100 * g:.2f}' for g in gaps)} % (worst {100 * gaps.max():.2f} %)")
+        target, limit = targets[(name, n)]
+        if target == "proven":
+            ok = proven == len(runs) and ilp_t.max() <= limit
+            line += f"; target proven <= {limit:g} s: {'met' if ok else 'NOT met'}"
+        elif target is not None:
+            ok = gaps.max() <= target and ilp_t.max() <= limit + 1.0
+            line += (f"; target gap <= {100 * target:g} % in {limit:g} s: "
+                     f"{'met' if ok else 'NOT met'}")
+        notes.append(line)
     return "\n".join(lines), notes
 
 
@@ -104,23 +133,43 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small smoke run")
     ap.add_argument("--seeds", type=int, default=None, help="instances per setup (default 10)")
-    ap.add_argument("--time-limit", type=float, default=None, help="ILP seconds (default 60)")
+    ap.add_argument("--first-seed", type=int, default=None,
+                    help="first seed (default: fresh from the clock, printed)")
+    ap.add_argument("--time-limit", type=float, default=None,
+                    help="ILP seconds for every setup (default: each setup's own, 10 or 60)")
+    ap.add_argument("--setups", default="paper,dense500,dense2000",
+                    help=f"comma-separated, of: {', '.join(SETUPS)}")
+    ap.add_argument("--solver", default="scip", choices=disk_cover.SOLVERS)
+    ap.add_argument("--ilp-only", action="store_true", help="skip the heuristics and bounds")
     ap.add_argument("--out", default=None, help="also write the table to this file")
     args = ap.parse_args(argv)
+    names = [x for x in args.setups.split(",") if x]
+    bad = [x for x in names if x not in SETUPS]
+    if bad:
+        ap.error(f"unknown setup(s) {', '.join(bad)}; valid: {', '.join(SETUPS)}")
     seeds = args.seeds or (2 if args.quick else 10)
-    time_limit = args.time_limit or (10.0 if args.quick else 60.0)
+    first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
+    print(f"seeds from {first} (--first-seed {first} repeats this run)\n")
 
     warm_up()
     results: dict = defaultdict(list)
+    targets = {}
     t_all = time.perf_counter()
-    for name, n, side in tqdm(setups(args.quick), desc="setups", file=sys.stderr):
-        for seed in tqdm(range(seeds), desc=f"{name} n={n}", leave=False, file=sys.stderr):
+    for name, n, side, limit, target in tqdm(setups(args.quick, names), desc="setups",
+                                             file=sys.stderr):
+        limit = args.time_limit or limit
+        targets[(name, n)] = (target, limit)
+        for seed in tqdm(range(first, first + seeds), desc=f"{name} n={n}", leave=False,
+                         file=sys.stderr):
             pts = tp.Instance.paper(n=n, seed=seed, side=side).pois
-            results[(name, n)].append(run_instance(pts, time_limit))
-    md, notes = table(results, seeds)
-    header = (f"r = 1; {seeds} seeds per setup (tp.Instance.paper POIs); ILP time limit "
-              f"{time_limit:g} s; ratio = disks / optimum (or / best bound when not proven; "
-              f"for bounds, bound / reference and 'worst' is the smallest)")
+            run = run_instance(pts, limit, args.solver, args.ilp_only)
+            run["_seed"] = seed
+            results[(name, n)].append(run)
+    md, notes = table(results, targets, args.ilp_only)
+    limits = ", ".join(f"{name} n={n}: {lim:g} s" for (name, n), (_, lim) in targets.items())
+    header = (f"r = 1; {seeds} seeds per setup from {first} (tp.Instance.paper POIs); ILP solver "
+              f"{args.solver}, time limits {limits}; ratio = disks / optimum (or / best bound "
+              f"when not proven; for bounds, bound / reference and 'worst' is the smallest)")
     print(header)
     print()
     print(md)

@@ -678,14 +678,15 @@ def _covers(ptr, ind, n, cols) -> bool:
 
 
 SEARCH_STEPS = 400_000
-"""Local-search steps per component (at least; ``100 n`` for ``n`` POIs): found the optimum of
-four of five dense 500-POI instances in 0.6 s each."""
+"""Local-search steps per component of ``n`` POIs: ``min(SEARCH_STEPS, 1000 n)`` (and at most a
+fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps found the
+optimum on all five, 100,000 on four (1-4 s each under load)."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 
 
 def _search_steps(n: int, left: float | None) -> int:
-    steps = max(SEARCH_STEPS, 100 * n)
+    steps = min(SEARCH_STEPS, 1000 * n)
     if left is not None:
         steps = min(steps, int(_SEARCH_SHARE * left / _STEP_SECONDS))
     return max(steps, 0)
