@@ -47,7 +47,7 @@ def _drop_redundant(ptr, ind, chosen_mask, cov):
 
 
 @numba.njit(cache=True)
-def _search(ptr, ind, tptr, tind, n, start, steps, seed):
+def _search(ptr, ind, tptr, tind, n, start, steps, seed, target, patience):
     m = len(ptr) - 1
     # a 64-bit LCG (Knuth's MMIX constants): the same steps on every platform
     rng = np.uint64(seed) * np.uint64(2862933555777941757) + np.uint64(3037000493)
@@ -92,12 +92,16 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
     last_in = -1
     last_out = -1
 
+    last_better = 0
     for step in range(1, steps + 1):
+        if step - last_better > patience:
+            break
         if n_unc == 0:
             if size < best_size or step == 1:
                 best[:] = chosen
                 best_size = size
-            if size <= 1:
+                last_better = step
+            if size <= max(target, 1):
                 break
         was_cover = n_unc == 0
         # pick the column to remove: the largest score (least loss), oldest on ties
@@ -192,11 +196,13 @@ def _search(ptr, ind, tptr, tind, n, start, steps, seed):
         if n_unc == 0 and size < best_size:
             best[:] = chosen
             best_size = size
+            last_better = step
     return np.flatnonzero(best)
 
 
 def improve(indptr: np.ndarray, indices: np.ndarray, n: int, start: np.ndarray, *,
-            steps: int = 20000, seed: int = 0) -> np.ndarray:
+            steps: int = 20000, seed: int = 0, target: int = 0,
+            patience: int | None = None) -> np.ndarray:
     """A cover no larger than ``start``, by row-weighting local search.
 
     Parameters
@@ -212,6 +218,10 @@ def improve(indptr: np.ndarray, indices: np.ndarray, n: int, start: np.ndarray, 
         Number of swap steps (the budget; deterministic, no clock).
     seed
         Seed of the random choice of the uncovered row.
+    target
+        Stop once a cover of at most ``target`` columns is found (a lower bound: it is optimal).
+    patience
+        Stop after this many steps without a smaller cover (None: never).
 
     Returns
     -------
@@ -228,7 +238,9 @@ def improve(indptr: np.ndarray, indices: np.ndarray, n: int, start: np.ndarray, 
     start = np.unique(np.asarray(start, dtype=np.int64))
     if m == 0 or n == 0:
         return start
-    return _search(ptr, ind, tptr, tind, int(n), start, int(steps), int(seed)).astype(np.int64)
+    wait = int(steps) if patience is None else int(patience)
+    return _search(ptr, ind, tptr, tind, int(n), start, int(steps), int(seed), int(target),
+                   wait).astype(np.int64)
 
 
 def drop_redundant(indptr: np.ndarray, indices: np.ndarray, n: int,

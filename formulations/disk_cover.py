@@ -617,16 +617,11 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
             models.append((k, ptr, ind, len(g)))
     models.sort(key=lambda mdl: (mdl[3], mdl[0]))
     subs = {mdl[0]: mdl for mdl in models}
-    if models:
-        # a strong incumbent: local search from the greedy cover (a step budget, no clock)
-        from .cover_search import improve
-
+    if models and solver == "highs":
+        # HiGHS starts cold (no MIP start, see _run_highs): the local search's cover is kept
+        # where HiGHS finds nothing better
         for k, ptr, ind, n in models:
-            steps = _search_steps(n, deadline.limit())
-            if steps:
-                found = improve(ptr, ind, n, best[k], steps=steps)
-                if len(found) < len(best[k]) and _covers(ptr, ind, n, found):
-                    best[k] = found
+            _improve(k, ptr, ind, n, best, bounds, deadline)
         log(f"local search: {sum(map(len, best))} disks")
 
     def on_message(msg: dict) -> None:
@@ -681,6 +676,8 @@ SEARCH_STEPS = 400_000
 """Local-search steps per component of ``n`` POIs: ``min(SEARCH_STEPS, 1000 n)`` (and at most a
 fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps found the
 optimum on all five, 100,000 on four (1-4 s each under load)."""
+SEARCH_PATIENCE = 150_000
+"""The local search stops after this many steps without a smaller cover."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 
@@ -692,20 +689,37 @@ def _search_steps(n: int, left: float | None) -> int:
     return max(steps, 0)
 
 
-def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
-    """Component ``k`` by its LP bound, reduced-cost fixing and SCIP; updates ``best, bounds``.
+def _improve(k, ptr, ind, n, best, bounds, deadline) -> None:
+    """``best[k]`` improved by the local search (a step budget, no clock), stopping early at
+    the bound ``bounds[k]``."""
+    from .cover_search import improve
 
-    The LP bound (rounded up) may already prove the incumbent ``best[k]``;
-    otherwise the columns that no cover smaller than the incumbent can use
-    are dropped (:func:`fix_by_reduced_cost`) and SCIP searches the rest for
-    a smaller cover with the time left: its "infeasible" proves the incumbent.
+    steps = _search_steps(n, deadline.limit())
+    if steps:
+        found = improve(ptr, ind, n, best[k], steps=steps, target=int(bounds[k]),
+                        patience=SEARCH_PATIENCE)
+        if len(found) < len(best[k]) and _covers(ptr, ind, n, found):
+            best[k] = found
+
+
+def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
+    """Component ``k`` by its LP bound, local search, reduced-cost fixing and SCIP; updates
+    ``best, bounds``.
+
+    The LP bound (rounded up) may already prove the greedy cover ``best[k]``;
+    otherwise the local search improves it (stopping at the bound), the
+    columns that no cover smaller than the incumbent can use are dropped
+    (:func:`fix_by_reduced_cost`) and SCIP searches the rest for a smaller
+    cover with the time left: its "infeasible" proves the incumbent.
     """
     from tourplan.cover.candidates import csr_rows
 
-    ub = len(best[k])
     lb, d = lp_dual(ptr, ind, n, deadline.limit())
     bounds[k] = max(bounds[k], _ceil(lb))
-    log(f"component {k} ({n} points): incumbent {ub}, LP bound {lb:.3f}")
+    if bounds[k] < len(best[k]):
+        _improve(k, ptr, ind, n, best, bounds, deadline)
+    ub = len(best[k])
+    log(f"component {k} ({n} points): incumbent {ub} (local search), LP bound {lb:.3f}")
     if bounds[k] >= ub or deadline.expired():
         return
     cols = np.flatnonzero(fix_by_reduced_cost(d, lb, ub))
