@@ -11,8 +11,9 @@ the connected components of the graph joining POIs at most ``2 r`` apart.
 
     min  sum_c x_c   s.t.  sum_{c covers p} x_c >= 1  for every POI p,  x in {0, 1}
 
-with HiGHS (through ``highspy``, which returns the incumbent and the dual
-bound on a time limit).  Components are first covered greedily and bounded by
+with SCIP (pyscipopt; the default) or HiGHS (through ``highspy``), both of
+which return the incumbent and the dual bound on a time limit; with SCIP
+after an LP bound, a local-search incumbent and reduced-cost fixing.  Components are first covered greedily and bounded by
 a packing; where both agree (most small components) no solver is called.
 
 :func:`lower_bound` gives the LP relaxation over the full candidate set
@@ -506,10 +507,15 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     1. every component is covered by greedy set cover and bounded by a
        packing; where the two agree the greedy cover is optimal and no solver
        runs (components of 1 or 2 POIs always end here);
-    2. the other components go to HiGHS with the time left, which proves
-       optimality or returns its best cover and dual bound (rounded up, the
-       objective being integral); the greedy cover is kept where HiGHS finds
-       nothing better.
+    2. the other components go to the ``solver`` with the time left.  With
+       ``"scip"``: the LP bound (:func:`lp_dual`, rounded up), the local
+       search's cover (:func:`formulations.cover_search.improve`, stopping at
+       that bound), reduced-cost fixing (:func:`fix_by_reduced_cost`) and
+       SCIP looking for a cover smaller than the incumbent.  With
+       ``"highs"``: the local search's cover, then HiGHS (which starts cold).
+       Either proves optimality or returns its best cover and dual bound
+       (rounded up, the objective being integral); the incumbent is kept where
+       the solver finds nothing better.
 
     Parameters
     ----------
@@ -540,7 +546,11 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         the time of one greedy cover per component (measured: ``+0.3 s`` on a
         dense 3000-point instance).
     threads
-        HiGHS threads (None: HiGHS default).
+        HiGHS threads (None: HiGHS default); SCIP runs on one thread.
+    solver
+        ``"scip"`` (default: it proved the dense covers faster) or ``"highs"``
+        (:data:`SOLVERS`).  Under a time limit SCIP runs in this process
+        (its own time checks are frequent), HiGHS in a child process (below).
     verbose
         Print progress on stderr: candidate counts, components, every
         improving cover and bound HiGHS reports.
@@ -563,7 +573,8 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     References
     ----------
     Hochbaum and Maass, J. ACM 1985 (candidate centres); HiGHS (Huangfu and
-    Hall 2018).
+    Hall 2018); SCIP (Bolusani et al., "The SCIP Optimization Suite 9.0",
+    2024); Gao, Weise and Li, EJOR 2015 (the local search).
     """
     from tourplan.cover.candidates import MAX_ENTRIES, build, csr_rows, estimate_entries
     from tourplan.cover.greedy import greedy_cover
