@@ -13,8 +13,9 @@ the connected components of the graph joining POIs at most ``2 r`` apart.
 
 with SCIP (pyscipopt; the default) or HiGHS (through ``highspy``), both of
 which return the incumbent and the dual bound on a time limit; with SCIP
-after an LP bound, a local-search incumbent and reduced-cost fixing.  Components are first covered greedily and bounded by
-a packing; where both agree (most small components) no solver is called.
+after an LP bound, a local-search incumbent and reduced-cost fixing.
+Components are first covered greedily and bounded by a packing; where both
+agree (most small components) no solver is called.
 
 :func:`lower_bound` gives the LP relaxation over the full candidate set
 (``"lp"``, Clarabel through cvxpy, rounded up per component) or a packing of
