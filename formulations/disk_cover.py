@@ -301,7 +301,7 @@ def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float,
     lp.a_matrix_.index_ = ind.astype(np.int32)
     lp.a_matrix_.value_ = np.ones(len(ind))
     h.passModel(lp)
-    h.run()
+    run_highs(h)  # Ctrl-C stops it at once
     y = np.maximum(np.asarray(h.getSolution().row_dual, dtype=float), 0.0)
     if len(y) != n:
         y = np.zeros(n)
