@@ -735,7 +735,7 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
     if bounds[k] >= ub or deadline.expired():
         return
     cols = np.flatnonzero(fix_by_reduced_cost(d, lb, ub))
-    rows, pos = csr_rows(ptr, cols)
+    _, pos = csr_rows(ptr, cols)
     sub_ind = ind[pos]
     sub_ptr = np.zeros(len(cols) + 1, dtype=np.int64)
     np.cumsum(np.diff(ptr)[cols], out=sub_ptr[1:])
@@ -752,7 +752,8 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
             best[k] = sol
     if res["bound"] is not None:
         bounds[k] = max(bounds[k], _ceil(res["bound"]))
-    if res["optimal"]:
+    if res["optimal"] and (sol is None or len(sol) == len(best[k])):
+        # proven: nothing smaller than the incumbent, or SCIP's optimum is the kept cover
         bounds[k] = max(bounds[k], len(best[k]))
     log(f"component {k}: SCIP {res['optimal'] and 'proved' or 'stopped at'} best "
         f"{len(best[k])}, bound {bounds[k]}")
