@@ -175,3 +175,14 @@ def test_drop_redundant():
     ptr = np.array([0, 2, 3, 7])
     ind = np.array([0, 1, 2, 0, 1, 2, 3])
     assert cover_search.drop_redundant(ptr, ind, 4, [0, 1, 2]).tolist() == [2]
+
+
+def test_a_scip_optimum_that_is_no_cover_proves_nothing(monkeypatch):
+    # SCIP "proves" a one-column optimum that covers nothing useful: the recheck drops it,
+    # and the incumbent must not be reported proven on SCIP's word
+    pts = tp.Instance.paper(n=500, seed=202, side=15.0).pois  # LP bound 54.8, best found 57
+    lie = {"sol": [0], "bound": 1.0, "optimal": True, "infeasible": False}
+    monkeypatch.setattr(disk_cover, "_run_scip", lambda *a, **k: lie)
+    res = disk_cover.solve(pts, 1.0)
+    assert res.bound == 55 < res.cost
+    assert res.status is tp.Status.TIME_LIMIT
