@@ -18,10 +18,14 @@ two paths compute the same floats, so they give the same tour.
 ``"local-search"`` (the default tour method) adds an iterated local search
 after the descent: a fixed number of segment-exchange kicks (the double-bridge
 ``A B C D -> A C B D`` of Martin, Otto and Felten 1991, on two consecutive
-segments of at most ``segment`` (default 50) locations at a random position),
-each followed by a descent from the six touched locations and kept only if the
-tour is not longer (otherwise undone from a log of the reversals made); a
-final descent with every location active ends it.  The kicks are drawn from
+segments of at most ``segment`` (default 200) locations at a random position,
+made as three reversals of the shorter side), each followed by a descent from
+the six touched locations and kept if the tour is not longer, or if it is
+longer by ``x`` with probability ``exp(-x / T)`` (their large-step Markov
+chain at temperature ``T``, a small fraction of the mean edge); a rejected
+kick is undone from a log of the reversals made.  The best tour seen is
+kept (copied only when the walk leaves it) and a final descent with every
+location active ends it.  The kicks are drawn from
 ``numpy.random.default_rng(seed)``, so the result is deterministic for a given
 seed unless ``time_limit`` cuts the kicks short.
 
@@ -75,7 +79,9 @@ MOVES = ("2-opt", "or-opt", "or-3opt")
 #: paper's n = 1000 instances: docs/tsp.md).
 DEFAULT_MOVES = "2-opt+or-3opt"
 LS_NEIGHBOURS = 8
-LS_SEGMENT = 50
+LS_SEGMENT = 200
+#: "local-search"'s Metropolis acceptance after a kick (fraction of the mean edge length).
+LS_TEMPERATURE = 0.03
 #: Levels of the Lin-Kernighan-style or-3opt move (3: plain sequential 3-opt; at most 8).
 DEFAULT_DEPTH = 5
 #: Default kicks of "local-search": this many per location, at most MAX_KICKS.
@@ -632,81 +638,88 @@ def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps, depth):
 
 
 @numba.njit(cache=True)
-def _kicks(D, P, neigh, tour, rand, max_segment, use_two, use_or, use_or3, eps, depth):
-    """Iterated local search: one segment-exchange kick per row of ``rand``.
+def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use_or3, eps,
+           depth, best, fst, ist, log):
+    """Iterated local search: one double-bridge kick per row of ``rand``.
 
     A kick turns ``A B C D`` into ``A C B D`` for consecutive segments B, C of
-    1..max_segment locations; the descent then runs from the six end points.
-    The result is kept when the tour is not longer, otherwise undone from the
-    log of the reversals the descent made (so a kick costs what its moves
-    cost, never ``O(m)``).  Returns ``(total change of length, accepted kicks)``.
+    1..max_segment locations (three 2-opt exchanges, each reversing the shorter
+    side); the descent then runs from the six end points.  The result is kept
+    when the tour is not longer, or when it is longer by ``change`` with
+    probability ``exp(-change / temp)`` (Metropolis; ``temp = 0``: never);
+    otherwise every reversal is undone from the log (so a kick costs what its
+    moves cost, never ``O(m)``).  The best tour is tracked across calls:
+    ``fst[0]`` is the current length minus the best, ``ist[0]`` is 1 while the
+    current tour is the best one (``best`` is then stale and is only written,
+    ``O(m)``, when a longer tour is accepted from the best).  Returns the
+    number of accepted kicks.
     """
     m = tour.shape[0]
-    pos = np.empty(m, np.int64)
-    for i in range(m):
-        pos[tour[i]] = i
     queue = np.empty(m, np.int64)
     inq = np.zeros(m, np.bool_)
     state = np.zeros(2, np.int64)
-    log = np.empty((4 * m + 4096, 2), np.int64)
     lst = np.zeros(3, np.int64)
-    seg = np.empty(2 * max_segment, np.int64)
-    total = 0.0
     accepted = 0
     for t in range(rand.shape[0]):
         l1 = 1 + rand[t, 1] % max_segment
         l2 = 1 + rand[t, 2] % max_segment
         if l1 + l2 + 2 > m:
             continue
-        i = rand[t, 0] % m
-        a_end = tour[i - 1] if i > 0 else tour[m - 1]
-        b0 = tour[i]
-        jb = i + l1 - 1
-        b1 = tour[jb % m]
-        c0 = tour[(jb + 1) % m]
-        jc = jb + l2
-        c1 = tour[jc % m]
-        d0 = tour[(jc + 1) % m]
-        delta = (_d(D, P, a_end, c0) + _d(D, P, c1, b0) + _d(D, P, b1, d0)
-                 - _d(D, P, a_end, b0) - _d(D, P, b1, c0) - _d(D, P, c1, d0))
-        for k in range(l1 + l2):
-            seg[k] = tour[(i + k) % m]
-        # rewrite positions i .. i+l1+l2-1 as C then B
-        for k in range(l2):
-            v = seg[l1 + k]
-            idx = (i + k) % m
-            tour[idx] = v
-            pos[v] = idx
-        for k in range(l1):
-            v = seg[k]
-            idx = (i + l2 + k) % m
-            tour[idx] = v
-            pos[v] = idx
-        _push(queue, inq, state, a_end)
+        p1 = rand[t, 0] % m
+        a1 = tour[p1]
+        b1 = tour[(p1 + l1) % m]
+        c1 = tour[(p1 + l1 + l2) % m]
+        b0 = _succ(tour, pos, a1)
+        c0 = _succ(tour, pos, b1)
+        d0 = _succ(tour, pos, c1)
+        delta = (_d(D, P, a1, c0) + _d(D, P, c1, b0) + _d(D, P, b1, d0)
+                 - _d(D, P, a1, b0) - _d(D, P, b1, c0) - _d(D, P, c1, d0))
+        lst[0] = 0
+        lst[1] = 1
+        lst[2] = 0
+        # A B C D -> A B^r C D -> A B^r C^r D -> A C B D
+        _exchange(tour, pos, a1, b0, b1, c0, log, lst)
+        _exchange(tour, pos, b0, c0, c1, d0, log, lst)
+        _exchange(tour, pos, a1, b1, c0, d0, log, lst)
+        _push(queue, inq, state, a1)
         _push(queue, inq, state, b0)
         _push(queue, inq, state, b1)
         _push(queue, inq, state, c0)
         _push(queue, inq, state, c1)
         _push(queue, inq, state, d0)
-        lst[0] = 0
-        lst[1] = 1
-        lst[2] = 0
         gain = _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3,
                         eps, log, lst, depth)
         lst[1] = 0
         change = delta - gain
-        if change <= 0.0 or lst[2]:  # (an overflowing log cannot be undone: kept)
-            total += change
+        if lst[2] == 1:
+            # an overflowing log cannot be undone: kept (and taken as the best when it was)
             accepted += 1
+            if ist[0] == 0:
+                fst[0] += change
+            continue
+        accept = change <= 0.0
+        if not accept and temp > 0.0:
+            u = (rand[t, 3] >> 10) * (1.0 / 4503599627370496.0)  # uniform in [0, 1)
+            accept = u < np.exp(-change / temp)
+            if accept and ist[0] == 1:
+                # leaving the best tour: undo, save it, redo (the flips are their own inverses)
+                for r in range(lst[0] - 1, -1, -1):
+                    _flip(tour, pos, log[r, 0], log[r, 1])
+                best[:] = tour
+                for r in range(lst[0]):
+                    _flip(tour, pos, log[r, 0], log[r, 1])
+                ist[0] = 0
+                fst[0] = 0.0
+        if accept:
+            accepted += 1
+            fst[0] += change
+            if fst[0] < 0.0:
+                fst[0] = 0.0
+                ist[0] = 1
         else:
             for r in range(lst[0] - 1, -1, -1):
                 _flip(tour, pos, log[r, 0], log[r, 1])
-            for k in range(l1 + l2):
-                v = seg[k]
-                idx = (i + k) % m
-                tour[idx] = v
-                pos[v] = idx
-    return total, accepted
+    return accepted
 
 
 @numba.njit(cache=True)
@@ -936,7 +949,8 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
             segment: int = DEFAULT_SEGMENT, seed=None,
             time_limit: float | Deadline | None = None,
-            quadrant: int | None = None, depth: int = DEFAULT_DEPTH) -> np.ndarray:
+            quadrant: int | None = None, depth: int = DEFAULT_DEPTH,
+            temperature: float = 0.0) -> np.ndarray:
     """Improve a start tour by local search; return the closed order from 0.
 
     Parameters
@@ -973,6 +987,12 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
     depth
         Levels of the or-3opt move (3 to 8; :data:`DEFAULT_DEPTH`): beyond 3, a
         non-improving 3-opt move is continued Lin-Kernighan style (:func:`_deepen`).
+    temperature
+        Acceptance of longer tours after a kick, as a fraction of the mean edge
+        length of the descended tour: a kick that lengthens the tour by ``x`` is
+        kept with probability ``exp(-x / T)`` (``T = temperature *`` mean edge);
+        the best tour seen is returned.  0 (default): only kicks that do not
+        lengthen the tour are kept.
 
     Returns
     -------
@@ -988,6 +1008,8 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
         D = np.ascontiguousarray(D, dtype=float)
     m = len(D) if D is not None else len(points)
     use_two, use_or, use_or3 = _moves(moves)
+    if not (np.isfinite(temperature) and temperature >= 0):
+        raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}")
     if not 3 <= depth <= 8:
         raise ValueError(f"depth must be 3..8, got {depth!r}")
     depth = int(depth)
@@ -1008,12 +1030,22 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
         # None means 0 as well: tours are reproducible unless a seed is chosen
         rng = np.random.default_rng(0 if seed is None else seed)
         seg = int(max(1, min(segment, (m - 2) // 2)))
-        rand = rng.integers(0, 2**62, size=(int(kicks), 3), dtype=np.int64)
+        rand = rng.integers(0, 2**62, size=(int(kicks), 4), dtype=np.int64)
+        pos = np.empty(m, np.int64)
+        pos[tour] = np.arange(m)
+        best = tour.copy()
+        fst = np.zeros(1)
+        ist = np.ones(1, np.int64)  # the current tour is the best one
+        log = np.empty((4 * m + 4096, 2), np.int64)
+        # Metropolis temperature: a fraction of the mean edge of the descended tour
+        temp = float(temperature) * tour_cost(D, points, np.append(tour, tour[0])) / m
         for lo in range(0, len(rand), KICK_BATCH):
             if deadline.expired():
                 break
-            _kicks(DD, PP, neigh, tour, rand[lo:lo + KICK_BATCH], seg, use_two, use_or,
-                   use_or3, eps, depth)
+            _kicks(DD, PP, neigh, tour, pos, rand[lo:lo + KICK_BATCH], seg, temp, use_two,
+                   use_or, use_or3, eps, depth, best, fst, ist, log)
+        if ist[0] == 0 and fst[0] > 0.0:
+            tour[:] = best
         _improve(DD, PP, neigh, tour, use_two, use_or, use_or3, eps, depth)
     order = rotate_to_zero(tour)
     check_tour(order, m, "local search")
@@ -1024,10 +1056,11 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
 
 
 def _method(D, name, moves, *, points, start, neighbours, kicks, segment, seed, time_limit,
-            depth=DEFAULT_DEPTH):
+            depth=DEFAULT_DEPTH, temperature=0.0):
     deadline = Deadline.of(time_limit)
     order = improve(D, start, points=points, moves=moves, neighbours=neighbours, kicks=kicks,
-                    segment=segment, seed=seed, time_limit=deadline, depth=depth)
+                    segment=segment, seed=seed, time_limit=deadline, depth=depth,
+                    temperature=temperature)
     # TIME_LIMIT when the deadline cut the kicks short (asking does not count as a check)
     stopped = kicks > 0 and deadline.limited and deadline.remaining() <= 0
     return make_result(D, order, name, status=Status.TIME_LIMIT if stopped else Status.FEASIBLE,
@@ -1079,7 +1112,8 @@ def or_opt(D: np.ndarray | None, *, points=None, seed=None, time_limit=None, sta
 def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
                  start="greedy", neighbours: int = LS_NEIGHBOURS,
                  kicks: int | None = None, segment: int = LS_SEGMENT,
-                 moves: str = DEFAULT_MOVES, depth: int = DEFAULT_DEPTH):
+                 moves: str = DEFAULT_MOVES, depth: int = DEFAULT_DEPTH,
+                 temperature: float = LS_TEMPERATURE):
     """Default tour method: greedy start, 2-opt + or-3opt descent, then kicks.
 
     The moves share one queue of active locations, so the descent ends in a
@@ -1102,7 +1136,10 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
     moves
         The descent's moves (default ``"2-opt+or-3opt"``, see :func:`improve`).
     neighbours, segment
-        Candidate-list length (default 8) and largest kick segment (default 50).
+        Candidate-list length (default 8) and largest kick segment (default 200).
+    temperature
+        Metropolis acceptance after a kick (default :data:`LS_TEMPERATURE`, a
+        fraction of the mean edge; see :func:`improve`); the best tour is returned.
     depth
         Levels of the or-3opt move (default :data:`DEFAULT_DEPTH`, see :func:`improve`).
 
@@ -1114,7 +1151,7 @@ def local_search(D: np.ndarray | None, *, points=None, seed=0, time_limit=None,
         kicks = default_kicks(m)
     return _method(D, "local-search", moves, points=points, start=start,
                    neighbours=neighbours, kicks=kicks, segment=segment, seed=seed,
-                   time_limit=time_limit, depth=depth)
+                   time_limit=time_limit, depth=depth, temperature=temperature)
 
 
 def default_kicks(m: int) -> int:
