@@ -344,25 +344,31 @@ def lkh_main(cfg):
     sizes = [5000] if cfg.quick else [int(x) for x in cfg.sizes.split(",") if x]
     print(f"# tsp_quality beside LKH: paper seeds {first}..{first + k - 1}, "
           f"local-search options {LS_OPTIONS or 'defaults'}, LKH RUNS = {cfg.lkh_runs}\n")
-    tour(np.random.default_rng(0).uniform(size=(60, 2)), "local-search")  # compile
-    print("| paper seed | m | LKH length | LKH s | local-search length | ratio | time (s) |")
-    print("|---|---|---|---|---|---|---|")
-    ratios, times = [], []
+    # load the cached numba kernels (dense path, kicks included) outside the measurement
+    tour(np.random.default_rng(0).uniform(size=(60, 2)), "local-search", **LS_OPTIONS)
+    print("| paper seed | m | LKH length | LKH s | local-search length | ratio | time (s) | "
+          "CPU (s) |")
+    print("|---|---|---|---|---|---|---|---|")
+    ratios, times, cpus = [], [], []
     for seed in range(first, first + k):
         inst = tp.Instance.paper(n=1000, seed=seed)
         X = np.vstack([inst.start, tp.cover(inst.pois, inst.radius, "fastcover+").centres])
         t0 = time.perf_counter()
         lk = euclid_length(X, lkh_tour(X, runs=cfg.lkh_runs))
         lk_s = time.perf_counter() - t0
+        c0 = time.process_time()
         r = tour(X, "local-search", **LS_OPTIONS)
+        cpu = time.process_time() - c0
         ratios.append(r.cost / lk)
         times.append(r.runtime)
+        cpus.append(cpu)
         print(f"| {seed} | {len(X)} | {lk:.4f} | {lk_s:.1f} | {r.cost:.4f} | "
-              f"{r.cost / lk:.5f} | {r.runtime:.3f} |", flush=True)
+              f"{r.cost / lk:.5f} | {r.runtime:.3f} | {cpu:.3f} |", flush=True)
     mean_r, mean_t = float(np.mean(ratios)), float(np.mean(times))
     ok = mean_r <= 1.002 and max(times) <= 1.0
     print(f"\nmean ratio {mean_r:.5f} (+{100 * (mean_r - 1):.3f} % over LKH), mean time "
-          f"{mean_t:.3f} s, slowest {max(times):.3f} s: target <= 1.002 in <= 1 s per "
+          f"{mean_t:.3f} s, slowest {max(times):.3f} s (CPU mean {np.mean(cpus):.3f} s, "
+          f"slowest {max(cpus):.3f} s): target <= 1.002 in <= 1 s per "
           f"instance: {'met' if ok else 'NOT met'}\n")
 
     print("| m | local-search length | time (s) | peak RSS (MB) | tracemalloc peak (MB) | "
