@@ -146,9 +146,11 @@ def test_claimed_gains_are_the_real_ones(m, seed, dense, depth):
     mid = tour_cost(None, pts, np.append(t, t[0]))
     assert before - mid == pytest.approx(gain, abs=1e-7)
     if m >= 8:
-        rand = rng.integers(0, 2**62, size=(300, 3), dtype=np.int64)
-        change, accepted = L._kicks(DD, PP, cand, t, rand, min(20, (m - 2) // 2),
-                                    True, True, True, 1e-12, depth)
+        rand = rng.integers(0, 2**62, size=(300, 4), dtype=np.int64)
+        pos = np.argsort(t).astype(np.int64)
+        change, accepted = L._kicks(DD, PP, cand, t, pos, rand, min(20, (m - 2) // 2), 0.0,
+                                    True, True, True, 1e-12, depth, t.copy(), np.zeros(1),
+                                    np.ones(1, np.int64), np.empty((4 * m + 4096, 2), np.int64))
         check_tour(L.rotate_to_zero(t), m)
         assert tour_cost(None, pts, np.append(t, t[0])) - mid == pytest.approx(change, abs=1e-7)
         assert change <= 1e-9 and 0 <= accepted <= 300

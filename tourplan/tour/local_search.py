@@ -651,8 +651,8 @@ def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use
     moves cost, never ``O(m)``).  The best tour is tracked across calls:
     ``fst[0]`` is the current length minus the best, ``ist[0]`` is 1 while the
     current tour is the best one (``best`` is then stale and is only written,
-    ``O(m)``, when a longer tour is accepted from the best).  Returns the
-    number of accepted kicks.
+    ``O(m)``, when a longer tour is accepted from the best).  Returns ``(total
+    change of the current tour's length, accepted kicks)``.
     """
     m = tour.shape[0]
     queue = np.empty(m, np.int64)
@@ -660,6 +660,7 @@ def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use
     state = np.zeros(2, np.int64)
     lst = np.zeros(3, np.int64)
     accepted = 0
+    total = 0.0
     for t in range(rand.shape[0]):
         l1 = 1 + rand[t, 1] % max_segment
         l2 = 1 + rand[t, 2] % max_segment
@@ -694,6 +695,7 @@ def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use
         if lst[2] == 1:
             # an overflowing log cannot be undone: kept (and taken as the best when it was)
             accepted += 1
+            total += change
             if ist[0] == 0:
                 fst[0] += change
             continue
@@ -712,6 +714,7 @@ def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use
                 fst[0] = 0.0
         if accept:
             accepted += 1
+            total += change
             fst[0] += change
             if fst[0] < 0.0:
                 fst[0] = 0.0
@@ -719,7 +722,7 @@ def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use
         else:
             for r in range(lst[0] - 1, -1, -1):
                 _flip(tour, pos, log[r, 0], log[r, 1])
-    return accepted
+    return total, accepted
 
 
 @numba.njit(cache=True)
