@@ -565,7 +565,9 @@ def _lp_tour(D: np.ndarray, lp: _SubtourLP, first: np.ndarray, seed, *, integral
     a = np.concatenate([o[:-1] for o in tours])
     b = np.concatenate([o[1:] for o in tours])
     key = np.unique(np.minimum(a, b) * m + np.maximum(a, b))
-    merged, cost, _, _ = _branch_and_cut(D, key // m, key % m, [], [], best,
+    # the root LP's rows hold for every tour: they tighten the merge's LP as well
+    merged, cost, _, _ = _branch_and_cut(D, key // m, key % m, lp.cuts,
+                                         list(zip(lp.rows, lp.rhs, strict=True)), best,
                                          tour_length(D, best), -np.inf, integral=integral,
                                          deadline=deadline, log=log)
     log(f"tour merging: {len(tours)} tours, best {tour_length(D, best):.6g}, {len(key)} edges, "
@@ -679,6 +681,11 @@ class _Subtours:
             if key in outer.known:
                 return False
             outer.known.add(key)
+            # the cut form x(delta(S)) >= 2: with the degree equations the same constraint
+            # as x(E(S)) <= |S| - 1, and far sparser (tens of edges cross a large S)
+            # x(E(S)) <= |S| - 1 rather than the sparser x(delta(S)) >= 2: SCIP's zero-half
+            # cuts combine these rows (odd right-hand sides) into combs; on two paper
+            # n = 1000 instances the cut form left SCIP's root bound 0.06-0.09 % lower
             cols = np.flatnonzero(side[ei] & side[ej])
             model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1),
                           name=f"sub{len(outer.known)}", removable=False)
@@ -779,6 +786,13 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     # include the combs' blossoms) and the subtour cuts do the work
     for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
         model.setParam(f"separating/{sepa}/freq", -1)
+    # more zero-half rounds at the root, and on denser rows (the subtour rows of large sets):
+    # on a paper n = 1000 instance (616 locations) this closed a quarter of the gap between
+    # SCIP's root bound and the optimum, for 6 s of separation
+    model.setParam("separating/zerohalf/maxroundsroot", 100)
+    model.setParam("separating/zerohalf/maxsepacutsroot", 500)
+    model.setParam("separating/zerohalf/maxrowdensity", 0.3)
+    model.setParam("separating/maxstallroundsroot", 30)
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
