@@ -2,7 +2,7 @@
 
 :func:`solve` proves optimal tours by branch and cut:
 
-1. An upper bound from tourplan's local search (greedy start, iterated kicks).
+1. A first upper bound from tourplan's local search (greedy start, iterated kicks).
 2. The root LP on HiGHS (the Held-Karp bound, strengthened): degree
    constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
    ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
@@ -12,8 +12,11 @@
    its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
    starts on the 8-nearest-neighbour edges plus the tour's edges and prices
    the rest from the duals, so its value is a bound over all edges.
-3. Reduced-cost fixing: an edge whose LP reduced cost lifts the bound above
-   the upper bound is in no better tour and is dropped.
+3. The LP-guided incumbent: local searches from the greedy tour on the LP
+   solution's edges, merged by solving the TSP on the union of their edges
+   (tour merging).  Then reduced-cost fixing: an edge whose LP reduced cost
+   lifts the bound above the upper bound is in no better tour and is dropped;
+   the better the incumbent, the fewer edges remain.
 4. One SCIP search (pyscipopt) over the remaining edges with every root-LP
    row, the heuristic tour as incumbent, and a constraint handler that adds
    subtour cuts lazily: for integral solutions (components) and for
@@ -967,6 +970,8 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
         f"converged={converged}")
     if not converged:
         return result(order, upper, lp.bound, False)
+    if _round_bound(lp.bound, integral, scale) >= upper - 1e-9 * max(1.0, upper):
+        return result(order, upper, lp.bound, True)
     guided = _lp_tour(D, lp, order, seed, integral=integral, deadline=_share(deadline, 0.25),
                       log=log)
     if tour_length(D, guided) < upper:

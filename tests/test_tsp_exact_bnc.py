@@ -1,4 +1,4 @@
-"""Branch and cut internals of formulations.tsp: the LP-guided incumbent and the cut form."""
+"""Branch and cut internals of formulations.tsp: the root rows in SCIP, the LP-guided tour."""
 
 from __future__ import annotations
 
@@ -26,9 +26,9 @@ def _root(D):
     return lp, order
 
 
-def test_lp_rows_in_cut_form_keep_the_optimum():
-    # every root row (subtours and blossoms) goes into SCIP as sum_S x(delta(S)) >= ...;
-    # a wrong right-hand side cuts off the optimal tour of eil51 (426) or weakens nothing
+def test_root_rows_in_the_search_keep_the_optimum():
+    # every root row (subtours and blossoms) starts in SCIP's model, after reduced-cost
+    # fixing: a wrong row or a wrongly fixed edge would cut off eil51's optimal tour (426)
     points, _, _ = read_tsplib(DATA / "eil51.tsp")
     D, _ = distances(points, "tsplib")
     lp, _ = _root(D)
