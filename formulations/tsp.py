@@ -2,7 +2,7 @@
 
 :func:`solve` proves optimal tours by branch and cut:
 
-1. An upper bound from tourplan's local search (greedy start, iterated kicks).
+1. A first upper bound from tourplan's local search (greedy start, iterated kicks).
 2. The root LP on HiGHS (the Held-Karp bound, strengthened): degree
    constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
    ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
@@ -12,8 +12,11 @@
    its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
    starts on the 8-nearest-neighbour edges plus the tour's edges and prices
    the rest from the duals, so its value is a bound over all edges.
-3. Reduced-cost fixing: an edge whose LP reduced cost lifts the bound above
-   the upper bound is in no better tour and is dropped.
+3. The LP-guided incumbent: local searches from the greedy tour on the LP
+   solution's edges, merged by solving the TSP on the union of their edges
+   (tour merging).  Then reduced-cost fixing: an edge whose LP reduced cost
+   lifts the bound above the upper bound is in no better tour and is dropped;
+   the better the incumbent, the fewer edges remain.
 4. One SCIP search (pyscipopt) over the remaining edges with every root-LP
    row, the heuristic tour as incumbent, and a constraint handler that adds
    subtour cuts lazily: for integral solutions (components) and for
@@ -65,7 +68,7 @@ from tourplan.deadline import Deadline
 from tourplan.distances import cycle_from_edges, distances, tour_length
 from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
-from tourplan.tour.local_search import improve, neighbour_lists
+from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
 from ._highs import new_highs
 
@@ -515,10 +518,64 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
 # public API
 
 
+_MOVES = "2-opt+or-3opt"
+
+
 def _heuristic(D: np.ndarray, seed, initial, time_limit: Deadline | None) -> np.ndarray:
+    """The first tour: greedy (or ``initial``) and iterated local search.
+
+    Only a start: it gives the LP its first columns; the LP-guided tour
+    (:func:`_lp_tour`) is the incumbent that matters.
+    """
     start = "greedy" if initial is None else initial
     m = len(D)
-    return improve(D, start, kicks=min(500 * m, 500000), seed=seed, time_limit=time_limit)
+    return improve(D, start, moves=_MOVES, kicks=min(50 * m, 50000), seed=seed,
+                   time_limit=time_limit)
+
+
+def _lp_tour(D: np.ndarray, lp: _SubtourLP, first: np.ndarray, seed, *, integral: bool,
+             deadline: Deadline, log, restarts: int = 6) -> np.ndarray:
+    """A tour guided by the root LP solution: the best of ``restarts`` local searches, merged.
+
+    Each start is greedy edge selection on the lengths ``D_e (1 - 0.95 x_e)``
+    (the LP's edges first, the shorter first among equal ``x``), followed by
+    iterated local search on ``D`` with its own seed; then the tours (and
+    ``first``) are merged: the exact TSP on the union of their edges, a
+    sparse graph that branch and cut solves in a fraction of a second (tour
+    merging, Applegate et al. 2006, ch. 15).  On the paper's n = 1000
+    instances (about 600 locations) the local search from a greedy start
+    stalls about 0.3 % above the optimum; these tours reach it or come within
+    0.1 %, which is what lets reduced-cost fixing drop all but 2-3 % of the
+    edges.  ``deadline`` bounds the whole; every restart that starts finishes
+    its descent.
+    """
+    m = len(D)
+    M = D.copy()
+    M[lp.ei, lp.ej] *= 1.0 - 0.95 * lp.x
+    M[lp.ej, lp.ei] = M[lp.ei, lp.ej]
+    cycle = start_tour(M, "greedy")
+    start = np.append(cycle, cycle[0])
+    rng = np.random.default_rng(seed)
+    tours = [first]
+    for _ in range(restarts):
+        if deadline.expired():
+            break
+        tours.append(improve(D, start, moves=_MOVES, kicks=min(50 * m, 30000),
+                             seed=int(rng.integers(2**31)), time_limit=deadline))
+    best = min(tours, key=lambda o: tour_length(D, o))
+    if len(tours) < 2 or deadline.expired():
+        return best
+    a = np.concatenate([o[:-1] for o in tours])
+    b = np.concatenate([o[1:] for o in tours])
+    key = np.unique(np.minimum(a, b) * m + np.maximum(a, b))
+    # the root LP's rows hold for every tour: they tighten the merge's LP as well
+    merged, cost, _, _ = _branch_and_cut(D, key // m, key % m, lp.cuts,
+                                         list(zip(lp.rows, lp.rhs, strict=True)), best,
+                                         tour_length(D, best), -np.inf, integral=integral,
+                                         deadline=deadline, log=log)
+    log(f"tour merging: {len(tours)} tours, best {tour_length(D, best):.6g}, {len(key)} edges, "
+        f"merged {cost:.6g}")
+    return merged
 
 
 def lower_bound(X, method: str = "held-karp", *, metric: str | None = None,
@@ -627,6 +684,11 @@ class _Subtours:
             if key in outer.known:
                 return False
             outer.known.add(key)
+            # the cut form x(delta(S)) >= 2: with the degree equations the same constraint
+            # as x(E(S)) <= |S| - 1, and far sparser (tens of edges cross a large S)
+            # x(E(S)) <= |S| - 1 rather than the sparser x(delta(S)) >= 2: SCIP's zero-half
+            # cuts combine these rows (odd right-hand sides) into combs; on two paper
+            # n = 1000 instances the cut form left SCIP's root bound 0.06-0.09 % lower
             cols = np.flatnonzero(side[ei] & side[ej])
             model.addCons(quicksum(xs[k] for k in cols.tolist()) <= float(side.sum() - 1),
                           name=f"sub{len(outer.known)}", removable=False)
@@ -727,6 +789,13 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     # include the combs' blossoms) and the subtour cuts do the work
     for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
         model.setParam(f"separating/{sepa}/freq", -1)
+    # more zero-half rounds at the root, and on denser rows (the subtour rows of large sets):
+    # on a paper n = 1000 instance (616 locations) this closed a quarter of the gap between
+    # SCIP's root bound and the optimum, for 6 s of separation
+    model.setParam("separating/zerohalf/maxroundsroot", 100)
+    model.setParam("separating/zerohalf/maxsepacutsroot", 500)
+    model.setParam("separating/zerohalf/maxrowdensity", 0.3)
+    model.setParam("separating/maxstallroundsroot", 30)
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
@@ -901,6 +970,13 @@ def _solve(D, deadline, seed, initial, log) -> TourResult:
         f"converged={converged}")
     if not converged:
         return result(order, upper, lp.bound, False)
+    if _round_bound(lp.bound, integral, scale) >= upper - 1e-9 * max(1.0, upper):
+        return result(order, upper, lp.bound, True)
+    guided = _lp_tour(D, lp, order, seed, integral=integral, deadline=_share(deadline, 0.25),
+                      log=log)
+    if tour_length(D, guided) < upper:
+        order, upper = guided, tour_length(D, guided)
+    log(f"upper bound {upper:.6g} after the LP-guided local search")
     if _round_bound(lp.bound, integral, scale) >= upper - 1e-9 * max(1.0, upper):
         return result(order, upper, lp.bound, True)
     best_order, best, bound, proven = _mip(D, lp, order, upper, integral=integral,
