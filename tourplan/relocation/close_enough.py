@@ -182,6 +182,23 @@ def _seg_dist(ax, ay, bx, by, cx, cy):
 
 
 @numba.njit(cache=True)
+def _insert_lb(ax, ay, bx, by, cx, cy, r):
+    """A lower bound on min over q in disk(c, r) of |a q| + |q b| - |a b| (cheap).
+
+    A point at distance h from the line through a and b has |a q| + |q b| >=
+    sqrt(|a b|^2 + 4 h^2), and every point of the disk is at least (distance of c
+    from the line) - r from it."""
+    dx, dy = bx - ax, by - ay
+    L = math.hypot(dx, dy)
+    if L <= 0.0:
+        return 2.0 * max(0.0, math.hypot(cx - ax, cy - ay) - r)
+    h = abs(dx * (cy - ay) - dy * (cx - ax)) / L - r
+    if h <= 0.0:
+        return 0.0
+    return 4.0 * h * h / (math.sqrt(L * L + 4.0 * h * h) + L)
+
+
+@numba.njit(cache=True)
 def _px(P, k, i, dep):
     if i < 0 or i >= k:
         return dep[0], dep[1]
@@ -262,6 +279,8 @@ def _cheapest(P, k, C, R, dep, d):
     for j in range(k + 1):
         ax, ay = _px(P, k, j - 1, dep)
         bx, by = _px(P, k, j, dep)
+        if _insert_lb(ax, ay, bx, by, C[d, 0], C[d, 1], R[d]) >= best:
+            continue
         val, qx, qy = _best_point(ax, ay, bx, by, C[d, 0], C[d, 1], R[d])
         c = val - math.hypot(bx - ax, by - ay)
         if c < best:
@@ -310,13 +329,17 @@ def _met_any(P, k, C, R, dep, d):
 
 
 @numba.njit(cache=True)
-def _drop(seq, k, P, C, R, active, dep):
+def _drop(seq, k, P, C, R, active, dep, keep):
     """Drop active disks met by the segment between their neighbours, unless a passive
-    disk that only their two segments meet would be left unmet."""
+    disk that only their two segments meet would be left unmet, or ``keep[d]`` (a disk
+    this repair inserted: dropping it again would cycle)."""
     n = len(C)
     i = 0
     while i < k and k > 1:
         d = seq[i]
+        if keep[d]:
+            i += 1
+            continue
         ax, ay = _px(P, k, i - 1, dep)
         bx, by = _px(P, k, i + 1, dep)
         if _seg_dist(ax, ay, bx, by, C[d, 0], C[d, 1]) > R[d]:
@@ -354,11 +377,16 @@ def _drop(seq, k, P, C, R, active, dep):
 
 @numba.njit(cache=True)
 def _repair(seq, k, P, C, R, active, dep, hint, rounds):
-    """BCD, drops and insertions of unmet disks until stable; ends with every disk met."""
+    """BCD, drops and insertions of unmet disks until stable; ends with every disk met.
+
+    A disk inserted here is not dropped again in the same call: where the best tour
+    touches a disk's boundary, dropping it, straightening its neighbours and inserting
+    it again would otherwise repeat until ``rounds`` ran out."""
+    keep = np.zeros(len(C), dtype=np.bool_)
     for _ in range(rounds):
         _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
         k0 = k
-        k = _drop(seq, k, P, C, R, active, dep)
+        k = _drop(seq, k, P, C, R, active, dep, keep)
         dropped = k != k0
         un = _unmet(seq, k, P, C, R, active, dep, hint)
         for d in un:
@@ -369,6 +397,7 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
                 _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
                 k = _insert_at(seq, k, P, j, d, qx, qy)
             active[d] = True
+            keep[d] = True
         if not dropped and len(un) == 0:
             return k
     _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
@@ -454,15 +483,21 @@ def _two_opt_nb(seq, k, P, dep, neigh):
 
 
 @numba.njit(cache=True)
-def _disk_or_opt(seq, k, P, C, R, active, dep, neigh):
-    """Move single active disks to cheaper positions (exact disk insertion cost)."""
+def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
+    """Move single active disks to cheaper positions (exact disk insertion cost).
+
+    A move is kept only when every passive disk is still met afterwards: moving a
+    turn point away can leave disks its old segments crossed unmet, and inserting
+    them again costs more than the move gained."""
     n = len(C)
     pos = np.full(n, -1, dtype=np.int64)
+    for t in range(k):
+        pos[seq[t]] = t
+    seq0 = seq.copy()
+    P0 = P.copy()
     moved = False
     i = 0
     while i < k:
-        for t in range(k):
-            pos[seq[t]] = t
         d = seq[i]
         ax, ay = _px(P, k, i - 1, dep)
         bx, by = _px(P, k, i + 1, dep)
@@ -482,6 +517,8 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh):
                     continue
                 sx, sy = _px(P, k, j - 1, dep)
                 tx, ty = _px(P, k, j, dep)
+                if _insert_lb(sx, sy, tx, ty, C[d, 0], C[d, 1], R[d]) >= best:
+                    continue
                 val, qx, qy = _best_point(sx, sy, tx, ty, C[d, 0], C[d, 1], R[d])
                 c = val - math.hypot(tx - sx, ty - sy)
                 if c < best:
@@ -489,11 +526,12 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh):
         if bj < 0:
             i += 1
             continue
+        seq0[:k] = seq[:k]
+        P0[:k] = P[:k]
         k = _remove_at(seq, k, P, i)
         if bj > i:
             bj -= 1
         k = _insert_at(seq, k, P, bj, d, bqx, bqy)
-        moved = True
         # fix the two neighbours of the removed and of the inserted point
         for t in (i - 1, i, bj - 1, bj + 1):
             if 0 <= t < k:
@@ -502,6 +540,14 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh):
                 tx, ty = _px(P, k, t + 1, dep)
                 val, qx, qy = _best_point(sx, sy, tx, ty, C[e, 0], C[e, 1], R[e])
                 P[t, 0], P[t, 1] = qx, qy
+        if len(_unmet(seq, k, P, C, R, active, dep, hint)) > 0:
+            seq[:k] = seq0[:k]  # a passive disk lost its segment: undo
+            P[:k] = P0[:k]
+            i += 1
+            continue
+        moved = True
+        for t in range(k):
+            pos[seq[t]] = t
         if bj >= i:
             i += 1
     return k, moved
@@ -620,7 +666,7 @@ def _local(st, C, R, dep, neigh, rounds=30):
     best = st.copy()
     for _ in range(rounds):
         a = _two_opt_nb(st.seq, st.k, st.P, dep, neigh)
-        st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh)
+        st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh, st.hint)
         st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
         st.length = _length(st.P, st.k, dep)
         if st.length < best.length - 1e-10 * best.length:
