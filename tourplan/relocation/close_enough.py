@@ -100,6 +100,7 @@ __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
+COVER_SLACK = 1e-9  # relative: a cover location this far outside a POI's radius still covers it
 _EPS = 1e-12
 _NEIGH = 12
 BCD_RTOL = 1e-7  # the descent stops when a sweep gains less (the final SOCP is exact)
@@ -110,6 +111,8 @@ TSP_EVERY = 25  # the order is re-optimised as a TSP every so many iterations (a
 RUIN_MAX = 8  # most neighbours of the random disk that lose their turn points
 INITIAL_SHARE = 0.3  # of the time left, at most, for the centres' tour
 REPAIR_ROUNDS = 4  # descent, drop and insert rounds per repair before insertions only
+DOUBLE_BRIDGE = 0.3  # share of the perturbations that are double bridges
+DB_WINDOW = 0  # a double bridge's three cuts within this many positions (0: anywhere)
 BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 
@@ -679,9 +682,13 @@ def _local(st, C, R, dep, neigh, rounds=30):
 def _perturb(st, C, R, dep, neigh, rng):
     st = st.copy()
     k = st.k
-    if k >= 8 and rng.random() < 0.3:
+    if k >= 8 and rng.random() < DOUBLE_BRIDGE:
         # double bridge on the sequence: A B C D -> A C B D
-        i, j, l = np.sort(rng.choice(np.arange(1, k), size=3, replace=False))
+        if DB_WINDOW and k > DB_WINDOW + 2:
+            o = int(rng.integers(1, k - DB_WINDOW))
+            i, j, l = o + np.sort(rng.choice(np.arange(0, DB_WINDOW), size=3, replace=False))
+        else:
+            i, j, l = np.sort(rng.choice(np.arange(1, k), size=3, replace=False))
         idx = np.concatenate([np.arange(0, i), np.arange(j, l), np.arange(i, j), np.arange(l, k)])
         st.seq[:k] = st.seq[idx]
         st.P[:k] = st.P[idx]
@@ -1073,15 +1080,19 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def _cover_start(inst, locations, assignment):
-    """The input cover as a start: each location with the POI it serves farthest away (a
-    location within the radius of all its POIs); none when it is not within them."""
+    """The input cover as a start: each location with the POI it serves farthest away,
+    pulled into that POI's (shrunk) disk; none when a POI is not within its location's
+    radius.  (A cover's locations often sit on a disk's boundary to the last bit, just
+    outside the shrunk radius the search works with; the POIs that pulling leaves
+    uncovered are met or inserted by the repair.)"""
     X = np.asarray(locations, dtype=float).reshape(-1, 2)
     a = np.asarray(assignment, dtype=np.intp)
-    R = _radii(inst.radius, inst.n) * (1.0 - RADIUS_SHRINK)
+    R = _radii(inst.radius, inst.n)
     if len(a) != inst.n or len(X) == 0:
         return None
-    d = np.hypot(*(X[a] - inst.pois).T)
-    if (d > R).any():
+    pois = np.asarray(inst.pois, dtype=float)
+    d = np.hypot(*(X[a] - pois).T)
+    if (d > R * (1.0 + COVER_SLACK)).any():
         return None
     reps = np.full(len(X), -1, dtype=np.int64)
     far = np.full(len(X), -1.0)
@@ -1089,7 +1100,13 @@ def _cover_start(inst, locations, assignment):
         if d[i] > far[a[i]]:
             far[a[i]], reps[a[i]] = d[i], i
     used = reps >= 0
-    return [(X[used], reps[used])]
+    X, reps = X[used].copy(), reps[used]
+    Rs = R[reps] * (1.0 - 2.0 * RADIUS_SHRINK)
+    off = X - pois[reps]
+    norm = np.hypot(*off.T)
+    out = norm > Rs
+    X[out] = pois[reps][out] + off[out] * (Rs[out] / norm[out])[:, None]
+    return [(X, reps)]
 
 
 def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
