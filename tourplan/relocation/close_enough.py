@@ -108,11 +108,15 @@ RESTARTS = 2  # searches from different starts under a clock, the best then cont
 RESTART_MAX_N = 600  # above this many POIs one search gets all the time (depth over breadth)
 TSP_MIN_SHARE = 0.2  # the TSP re-orders only while this share of the disks is active
 TSP_EVERY = 25  # the order is re-optimised as a TSP every so many iterations (at first)
+TSP_BACKOFF = 2  # ... and that many times less often after each that gains nothing
+REORDER_KICKS = 5  # kicks per turn point of the TSP re-order
 RUIN_MAX = 8  # most neighbours of the random disk that lose their turn points
 INITIAL_SHARE = 0.3  # of the time left, at most, for the centres' tour
 REPAIR_ROUNDS = 4  # descent, drop and insert rounds per repair before insertions only
+ACCEPT = 0.0  # a perturbed tour within this relative margin of the best is accepted
 DOUBLE_BRIDGE = 0.3  # share of the perturbations that are double bridges
 DB_WINDOW = 0  # a double bridge's three cuts within this many positions (0: anywhere)
+BCD_MOVE = 1e-6  # a turn point that moves more than this (times its radius) re-tries its neighbours
 BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 
@@ -220,12 +224,17 @@ def _length(P, k, dep):
 
 
 @numba.njit(cache=True)
-def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, move_tol=1e-6):
-    """Block coordinate descent on the turn points of seq[:k]; returns the length."""
+def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, mark, move_tol=BCD_MOVE):
+    """Block coordinate descent on the turn points of seq[:k]; returns the length.
+
+    Only the points of marked disks (``mark[d]``: its neighbours changed) are moved at
+    first; a point that moves marks its own disk and its two neighbours."""
     cur = _length(P, k, dep)
     if k == 0:
         return cur
-    dirty = np.ones(k, dtype=np.bool_)
+    dirty = np.empty(k, dtype=np.bool_)
+    for i in range(k):
+        dirty[i] = mark[seq[i]]
     for sweep in range(max_sweeps):
         gain = 0.0
         for jj in range(k):
@@ -243,10 +252,13 @@ def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, move_tol=1e-6):
                 moved = math.hypot(qx - P[i, 0], qy - P[i, 1])
                 P[i, 0], P[i, 1] = qx, qy
                 if moved > move_tol * R[d]:
+                    mark[d] = True
                     if i > 0:
                         dirty[i - 1] = True
+                        mark[seq[i - 1]] = True
                     if i < k - 1:
                         dirty[i + 1] = True
+                        mark[seq[i + 1]] = True
         cur -= gain
         if gain <= rtol * cur:
             break
@@ -258,20 +270,29 @@ def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, move_tol=1e-6):
 
 
 @numba.njit(cache=True)
-def _insert_at(seq, k, P, j, d, qx, qy):
+def _mark_around(seq, k, mark, lo, hi):
+    """Mark the disks at positions lo - 1 .. hi + 1 (those in range)."""
+    for t in range(max(lo - 1, 0), min(hi + 2, k)):
+        mark[seq[t]] = True
+
+
+@numba.njit(cache=True)
+def _insert_at(seq, k, P, j, d, qx, qy, mark):
     for t in range(k, j, -1):
         seq[t] = seq[t - 1]
         P[t, 0], P[t, 1] = P[t - 1, 0], P[t - 1, 1]
     seq[j] = d
     P[j, 0], P[j, 1] = qx, qy
+    _mark_around(seq, k + 1, mark, j, j)
     return k + 1
 
 
 @numba.njit(cache=True)
-def _remove_at(seq, k, P, i):
+def _remove_at(seq, k, P, i, mark):
     for t in range(i, k - 1):
         seq[t] = seq[t + 1]
         P[t, 0], P[t, 1] = P[t + 1, 0], P[t + 1, 1]
+    _mark_around(seq, k - 1, mark, i, i - 1)
     return k - 1
 
 
@@ -293,26 +314,42 @@ def _cheapest(P, k, C, R, dep, d):
 
 @numba.njit(cache=True)
 def _unmet(seq, k, P, C, R, active, dep, hint):
-    """Passive disks not met by the tour (hint[d]: a segment that met d last time)."""
+    """Passive disks not met by the tour.
+
+    ``hint[d]``: the disk whose turn point ends a segment that met d last time (``n``:
+    the segment back to the start), so that insertions and removals elsewhere in the
+    sequence leave it valid; the segments next to it are tried first."""
     n = len(C)
     out = np.empty(n, dtype=np.int64)
+    pos = np.full(n + 1, -1, dtype=np.int64)
+    for t in range(k):
+        pos[seq[t]] = t
+    pos[n] = k
     m = 0
     for d in range(n):
         if active[d]:
             continue
         cx, cy, r = C[d, 0], C[d, 1], R[d]
-        j = hint[d]
-        if 0 <= j <= k:
-            ax, ay = _px(P, k, j - 1, dep)
-            bx, by = _px(P, k, j, dep)
-            if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
+        h = hint[d]
+        if h >= 0 and pos[h] >= 0:
+            found = False
+            j0 = pos[h]
+            for j in (j0, j0 - 1, j0 + 1):
+                if 0 <= j <= k:
+                    ax, ay = _px(P, k, j - 1, dep)
+                    bx, by = _px(P, k, j, dep)
+                    if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
+                        hint[d] = seq[j] if j < k else n
+                        found = True
+                        break
+            if found:
                 continue
         met = False
         for j in range(k + 1):
             ax, ay = _px(P, k, j - 1, dep)
             bx, by = _px(P, k, j, dep)
             if _seg_dist(ax, ay, bx, by, cx, cy) <= r:
-                hint[d] = j
+                hint[d] = seq[j] if j < k else n
                 met = True
                 break
         if not met:
@@ -332,7 +369,7 @@ def _met_any(P, k, C, R, dep, d):
 
 
 @numba.njit(cache=True)
-def _drop(seq, k, P, C, R, active, dep, keep):
+def _drop(seq, k, P, C, R, active, dep, keep, mark):
     """Drop active disks met by the segment between their neighbours, unless a passive
     disk that only their two segments meet would be left unmet, or ``keep[d]`` (a disk
     this repair inserted: dropping it again would cycle)."""
@@ -372,14 +409,14 @@ def _drop(seq, k, P, C, R, active, dep, keep):
                 break
         if ok:
             active[d] = False
-            k = _remove_at(seq, k, P, i)
+            k = _remove_at(seq, k, P, i, mark)
         else:
             i += 1
     return k
 
 
 @numba.njit(cache=True)
-def _repair(seq, k, P, C, R, active, dep, hint, rounds):
+def _repair(seq, k, P, C, R, active, dep, hint, rounds, mark):
     """BCD, drops and insertions of unmet disks until stable; ends with every disk met.
 
     A disk inserted here is not dropped again in the same call: where the best tour
@@ -387,23 +424,23 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
     it again would otherwise repeat until ``rounds`` ran out."""
     keep = np.zeros(len(C), dtype=np.bool_)
     for _ in range(rounds):
-        _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
+        _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL, mark)
         k0 = k
-        k = _drop(seq, k, P, C, R, active, dep, keep)
+        k = _drop(seq, k, P, C, R, active, dep, keep, mark)
         dropped = k != k0
         un = _unmet(seq, k, P, C, R, active, dep, hint)
         for d in un:
             if k == 0:
                 q = C[d]
-                k = _insert_at(seq, k, P, 0, d, q[0], q[1])
+                k = _insert_at(seq, k, P, 0, d, q[0], q[1], mark)
             else:
                 _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
-                k = _insert_at(seq, k, P, j, d, qx, qy)
+                k = _insert_at(seq, k, P, j, d, qx, qy, mark)
             active[d] = True
             keep[d] = True
         if not dropped and len(un) == 0:
             return k
-    _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL)
+    _bcd(seq, k, P, C, R, dep, BCD_SWEEPS, BCD_RTOL, mark)
     while True:  # insertions only, until every disk is met (at most n of them)
         un = _unmet(seq, k, P, C, R, active, dep, hint)
         if len(un) == 0:
@@ -412,7 +449,7 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
             if _met_any(P, k, C, R, dep, d):
                 continue
             _, j, qx, qy = _cheapest(P, k, C, R, dep, d)
-            k = _insert_at(seq, k, P, j, d, qx, qy)
+            k = _insert_at(seq, k, P, j, d, qx, qy, mark)
             active[d] = True
 
 
@@ -421,7 +458,9 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds):
 
 
 @numba.njit(cache=True)
-def _reverse(seq, P, pos, lo, hi):
+def _reverse(seq, P, pos, lo, hi, k, mark):
+    _mark_around(seq, k, mark, lo, lo)
+    _mark_around(seq, k, mark, hi, hi)
     while lo < hi:
         a, b = seq[lo], seq[hi]
         seq[lo], seq[hi] = b, a
@@ -434,7 +473,7 @@ def _reverse(seq, P, pos, lo, hi):
 
 
 @numba.njit(cache=True)
-def _two_opt_nb(seq, k, P, dep, neigh):
+def _two_opt_nb(seq, k, P, dep, neigh, mark):
     """2-opt on the turn points with the disks' neighbour lists; True if it moved."""
     n = len(neigh)
     pos = np.full(n, -1, dtype=np.int64)
@@ -447,6 +486,8 @@ def _two_opt_nb(seq, k, P, dep, neigh):
         improved = False
         rounds += 1
         for i in range(k):
+            if not mark[seq[i]]:  # don't-look bit: nothing changed next to it
+                continue
             ax, ay = P[i, 0], P[i, 1]
             for side in range(2):
                 o = i + 1 if side == 0 else i - 1  # the successor, then the predecessor
@@ -469,14 +510,14 @@ def _two_opt_nb(seq, k, P, dep, neigh):
                         continue
                     if side == 0:
                         if c > i:
-                            _reverse(seq, P, pos, i + 1, c)
+                            _reverse(seq, P, pos, i + 1, c, k, mark)
                         else:
-                            _reverse(seq, P, pos, c + 1, i)
+                            _reverse(seq, P, pos, c + 1, i, k, mark)
                     else:
                         if c < i:
-                            _reverse(seq, P, pos, c, i - 1)
+                            _reverse(seq, P, pos, c, i - 1, k, mark)
                         else:
-                            _reverse(seq, P, pos, i, c - 1)
+                            _reverse(seq, P, pos, i, c - 1, k, mark)
                     improved = True
                     moved = True
                     break
@@ -486,7 +527,7 @@ def _two_opt_nb(seq, k, P, dep, neigh):
 
 
 @numba.njit(cache=True)
-def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
+def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
     """Move single active disks to cheaper positions (exact disk insertion cost).
 
     A move is kept only when every passive disk is still met afterwards: moving a
@@ -500,14 +541,19 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
     P0 = P.copy()
     moved = False
     i = 0
+    mark0 = mark.copy()
     while i < k:
         d = seq[i]
+        if not mark[d]:  # its neighbours have not changed since it was last tried
+            i += 1
+            continue
         ax, ay = _px(P, k, i - 1, dep)
         bx, by = _px(P, k, i + 1, dep)
         qx0, qy0 = P[i, 0], P[i, 1]
         gain = (math.hypot(qx0 - ax, qy0 - ay) + math.hypot(bx - qx0, by - qy0)
                 - math.hypot(bx - ax, by - ay))
         if gain <= 1e-10:
+            mark[d] = False
             i += 1
             continue
         best, bj, bqx, bqy = gain - 1e-10 * (1.0 + gain), -1, 0.0, 0.0
@@ -527,14 +573,16 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
                 if c < best:
                     best, bj, bqx, bqy = c, j, qx, qy
         if bj < 0:
+            mark[d] = False
             i += 1
             continue
         seq0[:k] = seq[:k]
         P0[:k] = P[:k]
-        k = _remove_at(seq, k, P, i)
+        mark0[:] = mark
+        k = _remove_at(seq, k, P, i, mark)
         if bj > i:
             bj -= 1
-        k = _insert_at(seq, k, P, bj, d, bqx, bqy)
+        k = _insert_at(seq, k, P, bj, d, bqx, bqy, mark)
         # fix the two neighbours of the removed and of the inserted point
         for t in (i - 1, i, bj - 1, bj + 1):
             if 0 <= t < k:
@@ -546,6 +594,8 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
         if len(_unmet(seq, k, P, C, R, active, dep, hint)) > 0:
             seq[:k] = seq0[:k]  # a passive disk lost its segment: undo
             P[:k] = P0[:k]
+            mark[:] = mark0
+            mark[d] = False
             i += 1
             continue
         moved = True
@@ -561,15 +611,17 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint):
 
 
 class _State:
-    __slots__ = ("seq", "k", "P", "active", "hint", "length")
+    __slots__ = ("seq", "k", "P", "active", "hint", "length", "mark")
 
-    def __init__(self, seq, k, P, active, hint, length):
+    def __init__(self, seq, k, P, active, hint, length, mark=None):
         self.seq, self.k, self.P, self.active, self.hint = seq, k, P, active, hint
         self.length = length
+        # mark[d]: disk d's neighbours changed since its last local moves (don't-look bits)
+        self.mark = np.ones(len(active), dtype=np.bool_) if mark is None else mark
 
     def copy(self):
         return _State(self.seq.copy(), self.k, self.P.copy(), self.active.copy(),
-                      self.hint.copy(), self.length)
+                      self.hint.copy(), self.length, self.mark.copy())
 
 
 class CetspTour:
@@ -635,7 +687,7 @@ def _initial(C, R, dep, seed, deadline, share=None):
     P[:n] = C[seq0]
     active = np.ones(n, dtype=np.bool_)
     hint = np.full(n, -1, dtype=np.int64)
-    k = _repair(seq, n, P, C, R, active, dep, hint, 50)
+    k = _repair(seq, n, P, C, R, active, dep, hint, 50, np.ones(n, dtype=np.bool_))
     return _State(seq, k, P, active, hint, _length(P, k, dep))
 
 
@@ -660,7 +712,7 @@ def _from_stops(C, R, dep, X, reps, seed, deadline, share):
     active = np.zeros(n, dtype=np.bool_)
     active[seq[:m]] = True
     hint = np.full(n, -1, dtype=np.int64)
-    k = _repair(seq, m, P, C, R, active, dep, hint, 50)
+    k = _repair(seq, m, P, C, R, active, dep, hint, 50, np.ones(n, dtype=np.bool_))
     return _State(seq, k, P, active, hint, _length(P, k, dep))
 
 
@@ -668,14 +720,17 @@ def _local(st, C, R, dep, neigh, rounds=30):
     """Order moves and repairs until the tour stops getting shorter; returns the best state."""
     best = st.copy()
     for _ in range(rounds):
-        a = _two_opt_nb(st.seq, st.k, st.P, dep, neigh)
-        st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh, st.hint)
-        st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
+        a = _two_opt_nb(st.seq, st.k, st.P, dep, neigh, st.mark)
+        st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh, st.hint,
+                               st.mark)
+        st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS,
+                       st.mark)
         st.length = _length(st.P, st.k, dep)
         if st.length < best.length - 1e-10 * best.length:
             best = st.copy()
         elif not (a or b) or st.length >= best.length:
             break
+    best.mark[:] = False  # a local optimum: the next perturbation marks what it changes
     return best
 
 
@@ -692,6 +747,8 @@ def _perturb(st, C, R, dep, neigh, rng):
         idx = np.concatenate([np.arange(0, i), np.arange(j, l), np.arange(i, j), np.arange(l, k)])
         st.seq[:k] = st.seq[idx]
         st.P[:k] = st.P[idx]
+        for t in (0, i - 1, i, j - 1, j, l - 1, l, k - 1):  # the new neighbours
+            st.mark[st.seq[t]] = True
     else:
         # ruin: a random disk and its nearest active ones lose their turn points
         d = int(rng.integers(len(C)))
@@ -699,6 +756,12 @@ def _perturb(st, C, R, dep, neigh, rng):
         gone = {d, *[int(e) for e in neigh[d][:size] if st.active[e]]}
         keep = [t for t in range(k) if int(st.seq[t]) not in gone]
         idx = np.asarray(keep, dtype=np.int64)
+        # the disks next to a ruined one get new neighbours
+        cut = np.flatnonzero(np.diff(np.concatenate([[-1], idx, [k]])) > 1)
+        for c in cut:
+            for t in (c - 1, c):
+                if 0 <= t < len(idx):
+                    st.mark[st.seq[idx[t]]] = True
         nk = len(idx)
         st.seq[:nk] = st.seq[idx]
         st.P[:nk] = st.P[idx]
@@ -709,12 +772,12 @@ def _perturb(st, C, R, dep, neigh, rng):
         for e in order:
             if not _met(st, C, R, dep, e):
                 if st.k == 0:
-                    st.k = _insert_at(st.seq, 0, st.P, 0, e, C[e, 0], C[e, 1])
+                    st.k = _insert_at(st.seq, 0, st.P, 0, e, C[e, 0], C[e, 1], st.mark)
                 else:
                     _, j, qx, qy = _cheapest(st.P, st.k, C, R, dep, e)
-                    st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy)
+                    st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy, st.mark)
                 st.active[e] = True
-    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
+    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS, st.mark)
     st.length = _length(st.P, st.k, dep)
     return st
 
@@ -730,12 +793,13 @@ def _reorder(st, C, R, dep, seed, deadline):
         return st.copy()
     st = st.copy()
     pts = np.vstack([dep, st.P[:k]])
-    order = improve(distance_matrix(pts), np.arange(k + 1), kicks=min(5 * k, 5000),
+    order = improve(distance_matrix(pts), np.arange(k + 1), kicks=min(REORDER_KICKS * k, 20000),
                     seed=seed, time_limit=_part(deadline, 0.02))
     idx = np.asarray(order[1:-1], dtype=np.int64) - 1
     st.seq[:k] = st.seq[idx]
     st.P[:k] = st.P[idx]
-    st.k = _repair(st.seq, k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS)
+    st.mark[:] = True
+    st.k = _repair(st.seq, k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS, st.mark)
     st.length = _length(st.P, st.k, dep)
     return st
 
@@ -865,13 +929,16 @@ def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
             cand = _local(_perturb(cur, C, R, dep, neigh, rng), C, R, dep, neigh)
         if it == next_tsp:
             if tsp and not cand.length < cur.length - 1e-10 * cur.length:
-                every *= 2
+                every *= TSP_BACKOFF
             next_tsp = it + every
-        if cand.length < cur.length - 1e-10 * cur.length:
+        if cand.length < best.length - 1e-10 * best.length:
+            cur, best, fails = cand, cand.copy(), 0
+        elif (cand.length < cur.length - 1e-10 * cur.length
+              or (ACCEPT and cand.length < best.length * (1.0 + ACCEPT)
+                  and cand.length != cur.length)):
+            # record-to-record: a tour a little longer than the best is searched from too
             cur = cand
-            if cand.length < best.length - 1e-10 * best.length:
-                best = cand.copy()
-                fails = 0
+            fails += 1
         else:
             fails += 1
             if fails >= patience:
@@ -889,7 +956,9 @@ def _polish(st, C, R, dep, neigh):
         return st
     new = st.copy()
     new.P[:new.k] = Q
-    new.k = _repair(new.seq, new.k, new.P, C, R, new.active, dep, new.hint, REPAIR_ROUNDS)
+    new.mark[:] = True
+    new.k = _repair(new.seq, new.k, new.P, C, R, new.active, dep, new.hint, REPAIR_ROUNDS,
+                    new.mark)
     new.length = _length(new.P, new.k, dep)
     new = _local(new, C, R, dep, neigh)
     return new if new.length < st.length else st
@@ -920,7 +989,7 @@ def bcd(centres, radius, start, sequence, points=None, *, max_sweeps: int = 1000
     seq = np.asarray(sequence, dtype=np.int64)
     P = np.ascontiguousarray(C[seq] if points is None else np.asarray(points, dtype=float))
     dep = np.asarray(start, dtype=float).reshape(2)
-    length = _bcd(seq, len(seq), P, C, R, dep, max_sweeps, tol)
+    length = _bcd(seq, len(seq), P, C, R, dep, max_sweeps, tol, np.ones(len(C), dtype=np.bool_))
     return P, float(length)
 
 
