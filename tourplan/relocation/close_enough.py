@@ -28,14 +28,19 @@ order moves
     nearest disks), and a disk Or-opt: an active disk is
     removed (gaining ``|a q| + |q b| - |a b|``) and re-inserted at its cheapest
     position among the segments next to its 12 nearest disks, with the exact
-    disk insertion cost; each round of moves is followed by the BCD and the
-    repair of unmet disks.
+    disk insertion cost (kept only when every passive disk stays met); each round
+    of moves is followed by the BCD and the repair of unmet disks.  Don't-look
+    bits: a disk is marked when its neighbours in the sequence change, the BCD,
+    2-opt and Or-opt start from marked disks only, and a local optimum clears
+    the marks, so the local search after a perturbation costs in proportion to
+    what it changed.
 starts
     The disks in the order of an iterated 2-opt + Or-opt tour over their
     centres (:func:`tourplan.tour.local_search.improve`, 30 % of the time at
     most), and, as the relocation method, the input cover's locations as turn
     points (each inside the disk of the POI it serves farthest away), ordered
-    the same way; the search continues from the shorter.
+    the same way (a location on its disk's boundary, as an ILP cover's are, is
+    pulled into the shrunk disk); the search continues from the shorter.
 iterated local search
     Until the time limit (or ``iterations``): a perturbation (ruin and
     recreate: a random disk and its nearest active disks are made passive and
