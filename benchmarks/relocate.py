@@ -203,6 +203,8 @@ def main():
     # compile the numba kernels and warm cvxpy up outside the timings
     p = tp.plan(tp.Instance.paper(60, 10, 7, 0), preset="paper", cover="ilp", tour="local-search")
     relocate(p.instance, p, model="leg")
+    if "0" in args.parts:  # and the close-enough heuristic's (the default preset's relocation)
+        tp.plan(tp.Instance.paper(60, 10, 7, 0), model="leg", seed=0)
     if "0" in args.parts:
         base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
         part0(base, args.seeds, args.big_seeds)
