@@ -15,7 +15,7 @@ from .instance import Instance
 from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .presets import DEFAULT_PRESET, PRESETS, Preset, get_preset
-from .progress import step
+from .progress import note, step
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
@@ -26,6 +26,11 @@ __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 PLAN_FORMAT = "tourplan.plan"
 DEFAULT_RELOCATE = "socp"
 MODES = ("heuristic", "exact")
+RELOCATE_LIMIT = 5000
+"""Most POIs for which a preset's own relocation stage runs (the default preset's
+``"cetsp"`` tours the POIs' disks on a dense ``n x n`` matrix: 0.2 GB here, 80 GB at
+10^5).  Beyond it that stage is skipped, the cover's locations are kept, and a progress
+line says so (``docs/scale.md``); an explicit ``relocate=`` runs at any size."""
 _RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
                  "energy": EnergyResult}
 
@@ -528,7 +533,10 @@ def _calls(inst, preset: Preset, *, cover, tour, energy, energy_model, relocate,
         takes = STAGES["energy"].registry.options(STAGES["energy"].registry.resolve(method)[1])
         if takes is not None and "model" in takes:
             chosen["energy"] = (method, {"model": energy_model, **options})
-    if relocate is None and preset.relocate is not None:
+    if relocate is None and preset.relocate is not None and inst.n > RELOCATE_LIMIT:
+        note(f"relocate: the preset's {preset.relocate!r} skipped at {inst.n} POIs (more than "
+             f"RELOCATE_LIMIT = {RELOCATE_LIMIT}); the cover's locations are kept")
+    elif relocate is None and preset.relocate is not None:
         chosen["relocate"] = (preset.relocate, _with(own.get("relocate"), relocate_options))
     elif relocate not in (None, False):
         method = DEFAULT_RELOCATE if relocate is True else relocate
