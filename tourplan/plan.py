@@ -609,10 +609,17 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
     locations (relocation method ``"sorties"``), the tour reordered and the energy
     stage run again; if that still finds no plan, every POI gets its sortie
     location in the proof's order, which the energy method starts from.  None when
-    neither flies (``B < B*``, or no sortie plan exists).
+    neither flies (``B < B*``, or no sortie plan exists), and at once on a large site (more
+    than :data:`~tourplan.energy.base.DENSE_STATIONS` POIs or stations, no no-fly zones:
+    the sorties' proof is dense in the POIs).
     """
+    from .energy.budget import _large
     from .energy.free_budget import MinBudgetUnproven
 
+    if _large(inst, inst.n):
+        note(f"no per-POI sorties at {inst.n} POIs and {inst.k} stations (their proof is "
+             f"dense in the POIs: the large-site threshold, docs/scale.md)")
+        return None
     energy = next((c for c in calls if c[0] == "energy"), None)
     tour = next((c for c in calls if c[0] == "tour"), None)
     if energy is None or state.locations is None or state.order is None:

@@ -43,6 +43,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ..errors import InfeasibleError
 from ..geometry import distance_matrix
@@ -55,12 +57,14 @@ from .base import (
     ENERGY_METHODS,
     SparseStationGraph,
     StationGraph,
+    _astar_many,
     dense_stations,
     sparse_station_graph,
     station_graph,
 )
 
-__all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL"]
+__all__ = ["BatteryContext", "battery_cost", "battery_plan", "route_battery", "TOL",
+           "chain_length", "CHAIN_RADIUS"]
 
 TOL = 1e-11
 """Relative tolerance (of ``U``) on every energy comparison; far inside the
@@ -118,7 +122,7 @@ class BatteryContext:
         # a duration's stop price lives in the dense chain lengths: priced searches stay dense
         # and no-fly zones' travel distances too
         self.dense = dense_stations(K) or self.stop > 0 or getattr(inst, "zones", None) is not None
-        self._sp = self._to_nodes = None
+        self._sp = self._to_nodes = self._chains = None
         # the travel matrix between the points around no-fly zones (None without zones:
         # legs are straight and computed from the points)
         self.travel = None if getattr(inst, "zones", None) is None else travel(inst, points)
@@ -175,6 +179,30 @@ class BatteryContext:
         if self._to_nodes is None:
             self._to_nodes = distance_matrix(self.points, self.nodes)
         return self._to_nodes
+
+    def chains(self):
+        """The chain lengths ``SP(a, b)`` between charge nodes as the order searches read
+        them (:func:`chain_length`): the ``(K, K)`` matrix :attr:`sp` on the dense path;
+        beyond :data:`~tourplan.energy.base.DENSE_STATIONS`, per node ``a`` the lengths to
+        every node within :data:`CHAIN_RADIUS` ``x U`` along the graph (Dijkstra from
+        ``a`` stopped there), any other pair searched when asked (A*, kept in a cache),
+        and nodes of two components never searched.  Built once per context."""
+        if self._chains is None:
+            if self.dense:
+                none = np.empty(0, np.int64)
+                self._chains = (self.sp, none, none, np.empty(0), none, none, none,
+                                np.empty(0), np.empty((0, 2)), none, np.empty(0))
+            else:
+                g = self.graph
+                tptr, tb, td = _ball(g.indptr, g.indices, g.weights, g.k,
+                                     CHAIN_RADIUS * (self.usable + self.tol))
+                ncomp, comp = connected_components(
+                    csr_matrix((g.weights, g.indices, g.indptr), shape=(g.k, g.k)),
+                    directed=False)
+                self._chains = (np.zeros((0, 0)), tptr, tb, td, comp.astype(np.int64),
+                                g.indptr, g.indices, g.weights, g.xy,
+                                np.full(CHAIN_CACHE, -1, np.int64), np.empty(CHAIN_CACHE))
+        return self._chains
 
     def _run(self, order, reconstruct: bool):
         order = np.asarray(order, dtype=np.int64)
@@ -349,6 +377,150 @@ def _settle(indptr, indices, weights, k, nidx, ncnt):
                 done[y] = False
         tptr[a + 1] = tptr[a] + nb
     return tptr, tb[:tptr[k]].copy(), td[:tptr[k]].copy()
+
+
+CHAIN_RADIUS = 3.0
+"""Beyond :data:`~tourplan.energy.base.DENSE_STATIONS` the order searches
+(``battery-search``) keep, per charge node, its chain lengths to the nodes within this
+many ``U`` along the station graph (about 100 nodes each at the paper's density); a
+longer chain is searched when first asked (:func:`chain_length`)."""
+
+CHAIN_CACHE = 1 << 18
+"""Slots of the cache of chain lengths searched beyond :data:`CHAIN_RADIUS` (direct
+mapped: a new pair replaces the one in its slot)."""
+
+
+@numba.njit(cache=True)
+def _ball(indptr, indices, weights, k, radius):
+    """Per node ``a``, ``SP(a, b)`` for every ``b`` with ``SP(a, b) <= radius`` (one
+    Dijkstra from ``a``, stopped past ``radius``; lengths summed from ``a`` as scipy's
+    Dijkstra sums them), as a CSR table ``(tptr, tb, td)`` sorted by ``b``."""
+    tptr = np.zeros(k + 1, np.int64)
+    cap = 16 * k + 16
+    tb = np.empty(cap, np.int64)
+    td = np.empty(cap)
+    g = np.full(k, np.inf)
+    done = np.zeros(k, np.bool_)
+    touched = np.empty(k, np.int64)
+    got = np.empty(k, np.int64)
+    hf = np.empty(len(indices) + 16)
+    hn = np.empty(len(indices) + 16, np.int64)
+    for a in range(k):
+        nt = 1
+        touched[0] = a
+        g[a] = 0.0
+        size = 1
+        hf[0] = 0.0
+        hn[0] = a
+        ng = 0
+        while size > 0:
+            x = hn[0]
+            fx = hf[0]
+            size -= 1
+            lf = hf[size]
+            ln = hn[size]
+            q = 0
+            while True:
+                c = 2 * q + 1
+                if c >= size:
+                    break
+                if c + 1 < size and hf[c + 1] < hf[c]:
+                    c += 1
+                if hf[c] >= lf:
+                    break
+                hf[q] = hf[c]
+                hn[q] = hn[c]
+                q = c
+            if size > 0:
+                hf[q] = lf
+                hn[q] = ln
+            if fx > radius:
+                break
+            if done[x]:
+                continue
+            done[x] = True
+            got[ng] = x
+            ng += 1
+            gx = g[x]
+            for e in range(indptr[x], indptr[x + 1]):
+                y = indices[e]
+                if done[y]:
+                    continue
+                val = gx + weights[e]
+                if val < g[y] and val <= radius:
+                    if g[y] == np.inf:
+                        touched[nt] = y
+                        nt += 1
+                    g[y] = val
+                    if size >= len(hf):
+                        hf2 = np.empty(2 * len(hf))
+                        hn2 = np.empty(2 * len(hf), np.int64)
+                        hf2[:size] = hf[:size]
+                        hn2[:size] = hn[:size]
+                        hf = hf2
+                        hn = hn2
+                    q = size
+                    size += 1
+                    while q > 0 and hf[(q - 1) // 2] > val:
+                        hf[q] = hf[(q - 1) // 2]
+                        hn[q] = hn[(q - 1) // 2]
+                        q = (q - 1) // 2
+                    hf[q] = val
+                    hn[q] = y
+        at = tptr[a]
+        if at + ng > len(tb):
+            grow = max(2 * len(tb), at + ng)
+            tb2 = np.empty(grow, np.int64)
+            td2 = np.empty(grow)
+            tb2[:at] = tb[:at]
+            td2[:at] = td[:at]
+            tb = tb2
+            td = td2
+        srt = np.sort(got[:ng])
+        for t in range(ng):
+            tb[at + t] = srt[t]
+            td[at + t] = g[srt[t]]
+        tptr[a + 1] = at + ng
+        for t in range(nt):
+            y = touched[t]
+            g[y] = np.inf
+            done[y] = False
+    return tptr, tb[:tptr[k]].copy(), td[:tptr[k]].copy()
+
+
+@numba.njit(cache=True)
+def chain_length(ch, a, b):
+    """``SP(a, b)`` from :meth:`BatteryContext.chains`: the matrix entry on the dense path;
+    else the ball table of ``a``, ``inf`` across components, or the cache, or one A*
+    search (stored in the cache).  Every value equals the dense path's (both sum the
+    hops from ``a``, as scipy's Dijkstra does)."""
+    sp, tptr, tb, td, comp, gptr, gidx, gw, xy, ckey, cval = ch
+    if len(tptr) == 0:
+        return sp[a, b]
+    if comp[a] != comp[b]:
+        return np.inf
+    lo = tptr[a]
+    hi = tptr[a + 1]
+    end = hi
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if tb[mid] < b:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < end and tb[lo] == b:
+        return td[lo]
+    key = a * len(comp) + b
+    slot = ((key * 0x5851F42D4C957F2D) >> 20) & (len(ckey) - 1)
+    if ckey[slot] == key:
+        return cval[slot]
+    one = np.array([0, 1], np.int64)
+    zero = np.zeros(1)
+    _, length, _ = _astar_many(gptr, gidx, gw, xy, one, np.array([a], np.int64), zero, one,
+                               np.array([b], np.int64), zero, xy[b:b + 1])
+    ckey[slot] = key
+    cval[slot] = length[0]
+    return length[0]
 
 
 @numba.njit(cache=True)

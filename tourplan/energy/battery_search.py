@@ -62,13 +62,14 @@ import time
 
 import numba
 import numpy as np
+from scipy.spatial import cKDTree
 
 from ..deadline import Deadline
 from ..errors import InfeasibleError
 from ..models import BATTERY, planned_model
 from ..results import EnergyResult, Status
 from .base import ENERGY_METHODS
-from .battery import BatteryContext, battery_plan
+from .battery import BatteryContext, battery_plan, chain_length
 
 __all__ = ["battery_search", "BatterySearch"]
 
@@ -76,6 +77,13 @@ DEFAULT_NEIGHBOURS = 10
 STATION_NEIGHBOURS = 3   # locations per charge node added to a location's candidates
 MAX_SEGMENT = 3          # Or-opt moves segments of 1..3 locations
 EVAL_BATCH = 5000        # checks + DP steps per compiled call between time checks
+DENSE_POINTS = 3000
+"""Up to this many points (and on the dense station path) the move candidates come from
+the ``(n, n)`` distance matrix; beyond, from KD-trees (the same lists but for ties)."""
+WINDOW = 1000
+"""Beyond ``2 WINDOW`` locations the descent runs in windows of this many positions
+(overlapping by half, left to right), so that an applied move refreshes the fronts and
+the cost-to-go of its window, not of the whole order: O(WINDOW) per move, not O(L)."""
 
 # return codes of _descend
 _DONE, _BUDGET, _GROW = 0, 1, 2
@@ -119,7 +127,7 @@ def _pareto(cc, ee, k):
 
 
 @numba.njit(cache=True)
-def _fstep(pc, pe, n, d, iu, du, nu, iv, dv, nv, sp, U, tol, W):
+def _fstep(pc, pe, n, d, iu, du, nu, iv, dv, nv, ch, U, tol, W):
     """Labels on arriving at v from the front (pc, pe)[:n] at u, leg length d.
 
     W < inf also allows flying straight short of charge, paying W per unit
@@ -154,7 +162,7 @@ def _fstep(pc, pe, n, d, iu, du, nu, iv, dv, nv, sp, U, tol, W):
                 a = iu[p]
                 da = du[p]
                 for j in range(nv):
-                    val = da + sp[a, iv[j]]
+                    val = da + chain_length(ch, a, iv[j])
                     if val < M[j]:
                         M[j] = val
                 p += 1
@@ -194,7 +202,7 @@ def _lookup(gt, gv, n, e, tol):
 
 
 @numba.njit(cache=True)
-def _bstep(gt, gv, n, d, iu, du, nu, iv, dv, nv, sp, U, tol):
+def _bstep(gt, gv, n, d, iu, du, nu, iv, dv, nv, ch, U, tol):
     """Cost-to-go at u from the cost-to-go (gt, gv)[:n] at v, leg length d."""
     ct = np.empty(n + nu)
     cv = np.empty(n + nu)
@@ -213,7 +221,7 @@ def _bstep(gt, gv, n, d, iu, du, nu, iv, dv, nv, sp, U, tol):
             a = iu[p]
             h = np.inf
             for j in range(nv):
-                val = sp[a, iv[j]] + w[j]
+                val = chain_length(ch, a, iv[j]) + w[j]
                 if val < h:
                     h = val
             if h < np.inf:
@@ -254,11 +262,12 @@ def _combine(pc, pe, n, gt, gv, ng, tol):
 
 
 @numba.njit(cache=True)
-def _stops(sp, dist, charge, U, tol):
+def _stops(ch, dist, charge, U, tol):
     """A lower bound on the price of the stops a flight of ``dist`` needs from ``charge``:
-    each stop gives at most ``U`` (``+ tol``) more range, and costs ``sp[0, 0]`` (a chain
+    each stop gives at most ``U`` (``+ tol``) more range, and costs ``SP(0, 0)`` (a chain
     a ~> a is one stop: 0 when the search prices length, a TimeModel's stop price for
     duration)."""
+    sp = ch[0]  # the dense matrix; the sparse path prices no stop (its sp is empty)
     if sp.shape[0] == 0 or sp[0, 0] == 0.0 or dist <= charge + tol:
         return 0.0
     return sp[0, 0] * np.ceil((dist - charge - tol) / (U + tol) - 1e-9)
@@ -274,19 +283,20 @@ def _dist(P, u, v):
 
 
 @numba.njit(cache=True)
-def _forward(tour, t0, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, FN):
-    """Recompute the fronts F_t for t > t0.  False when a front outgrows the storage."""
+def _forward(tour, t0, P, nidx, ndist, ncnt, ch, U, tol, W, FC, FE, FN, t1=-1):
+    """Recompute the fronts F_t for t0 < t <= t1 (default: to the end).  False when a front
+    outgrows the storage."""
     L = len(tour) - 1
     S = FC.shape[1]
     if t0 == 0:
         FC[0, 0] = 0.0
         FE[0, 0] = U
         FN[0] = 1
-    for t in range(t0, L):
+    for t in range(t0, L if t1 < 0 else t1):
         u = tour[t]
         v = tour[t + 1]
         c, e = _fstep(FC[t], FE[t], FN[t], _dist(P, u, v), nidx[u], ndist[u], ncnt[u],
-                      nidx[v], ndist[v], ncnt[v], sp, U, tol, W)
+                      nidx[v], ndist[v], ncnt[v], ch, U, tol, W)
         k = len(c)
         if k > S:
             return False
@@ -297,19 +307,20 @@ def _forward(tour, t0, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, FN):
 
 
 @numba.njit(cache=True)
-def _backward(tour, t0, P, nidx, ndist, ncnt, sp, U, tol, GT, GV, GN):
-    """Recompute the cost-to-go G_t for t < t0.  False when one outgrows the storage."""
+def _backward(tour, t0, P, nidx, ndist, ncnt, ch, U, tol, GT, GV, GN, t1=0):
+    """Recompute the cost-to-go G_t for t1 <= t < t0.  False when one outgrows the
+    storage."""
     L = len(tour) - 1
     S = GT.shape[1]
     if t0 == L:
         GT[L, 0] = 0.0
         GV[L, 0] = 0.0
         GN[L] = 1
-    for t in range(t0 - 1, -1, -1):
+    for t in range(t0 - 1, t1 - 1, -1):
         u = tour[t]
         v = tour[t + 1]
         gt, gv = _bstep(GT[t + 1], GV[t + 1], GN[t + 1], _dist(P, u, v), nidx[u], ndist[u],
-                        ncnt[u], nidx[v], ndist[v], ncnt[v], sp, U, tol)
+                        ncnt[u], nidx[v], ndist[v], ncnt[v], ch, U, tol)
         k = len(gt)
         if k > S:
             return False
@@ -320,8 +331,10 @@ def _backward(tour, t0, P, nidx, ndist, ncnt, sp, U, tol, GT, GV, GN):
 
 
 @numba.njit(cache=True)
-def _prefix(tour, P, E):
-    for t in range(len(tour) - 1):
+def _prefix(tour, P, E, t0=0, t1=-1):
+    """E[t] = Euclidean length of the order up to position t, for t0 < t <= t1 (default
+    all)."""
+    for t in range(t0, len(tour) - 1 if t1 < 0 else t1):
         E[t + 1] = E[t] + _dist(P, tour[t], tour[t + 1])
 
 
@@ -340,7 +353,7 @@ def _shifted(pc, pe, FC, FE, FN, t):
 
 
 @numba.njit(cache=True)
-def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, FN,
+def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, ch, U, tol, W, FC, FE, FN,
               GT, GV, GN, E, win, best, i0=0, i1=0, o0=0):
     """Exact cost of the order that replaces positions a+1..b-1 by seq[:ns] (inf when
     it cannot beat ``best``).  ``win`` is the Euclidean length of the new window
@@ -360,7 +373,7 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
         tail = GV[b, GN[b] - 1] if GN[b] > 0 else np.inf
     if FN[a] == 0 or FC[a, 0] + win + tail >= best:
         return np.inf
-    if not relaxed and FC[a, 0] + win + _stops(sp, win, FE[a, FN[a] - 1], U, tol) + tail >= best:
+    if not relaxed and FC[a, 0] + win + _stops(ch, win, FE[a, FN[a] - 1], U, tol) + tail >= best:
         return np.inf
     pc = FC[a, :FN[a]].copy()
     pe = FE[a, :FN[a]].copy()
@@ -371,7 +384,7 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
         v = seq[t] if t < ns else tour[b]
         d = _dist(P, u, v)
         pc, pe = _fstep(pc, pe, len(pc), d, nidx[u], ndist[u], ncnt[u], nidx[v], ndist[v],
-                        ncnt[v], sp, U, tol, W)
+                        ncnt[v], ch, U, tol, W)
         if len(pc) == 0:
             return np.inf
         rest -= d
@@ -386,7 +399,7 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
                 v = seq[t]
         if pc[0] + max(rest, 0.0) + tail >= best:
             return np.inf
-        if not relaxed and pc[0] + rest + _stops(sp, rest, pe[-1], U, tol) + tail >= best:
+        if not relaxed and pc[0] + rest + _stops(ch, rest, pe[-1], U, tol) + tail >= best:
             return np.inf
         u = v
         t += 1
@@ -396,7 +409,7 @@ def _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, 
         v = tour[t + 1]
         d = _dist(P, u, v)
         pc, pe = _fstep(pc, pe, len(pc), d, nidx[u], ndist[u], ncnt[u], nidx[v], ndist[v],
-                        ncnt[v], sp, U, tol, W)
+                        ncnt[v], ch, U, tol, W)
         if len(pc) == 0:
             return np.inf
         if pc[0] + E[L] - E[t + 1] >= best:
@@ -448,14 +461,21 @@ def _oropt_seq(tour, p, s, q, rev, seq):
 
 
 @numba.njit(cache=True)
-def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, GT, GV, GN,
-             E, queue, inq, qs, cur, budget):
+def _descend(tour, pos, P, nidx, ndist, ncnt, ch, U, tol, W, neigh, FC, FE, FN, GT, GV, GN,
+             E, queue, inq, qs, cur, budget, c0=0, c1=-1):
     """First-improvement descent over 2-opt and Or-opt moves from the active locations.
 
-    ``cur[0]`` is the current cost (updated in place).  Returns _DONE when the queue
-    empties, _BUDGET after ``budget`` candidate checks, _GROW when a front outgrows
-    the storage (the caller enlarges it and calls again)."""
+    ``cur[0]`` is the current cost (updated in place), ``cur[1]`` counts the moves
+    applied.  Returns _DONE when the queue empties, _BUDGET after ``budget`` candidate
+    checks, _GROW when a front outgrows the storage (the caller enlarges it and calls
+    again).  With a window ``c0 < c1 < L`` only moves that rewrite positions inside
+    ``(c0, c1)`` are tried, and a move refreshes the fronts, the cost-to-go and E inside
+    the window only (so it costs O(c1 - c0), not O(L)): F_t for t <= c1 and G_t for
+    t >= c0 stay exact, the others are stale until the caller refreshes them."""
     L = len(tour) - 1
+    whole = c0 <= 0 and (c1 < 0 or c1 >= L)
+    if c1 < 0:
+        c1 = L
     relaxed = W < np.inf
     seq = np.empty(L + 1, np.int64)
     bseq = np.empty(L + 1, np.int64)
@@ -485,7 +505,7 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                     lo, hi = (pv + 1, pw) if pw > pv else (pw + 1, pv)
                 else:
                     lo, hi = (pv, pw - 1) if pw > pv else (pw, pv - 1)
-                if lo < 1 or hi > L - 1 or lo >= hi:
+                if lo < 1 or hi > L - 1 or lo >= hi or lo - 1 < c0 or hi + 1 > c1:
                     continue
                 checks += 1
                 x, y = tour[lo - 1], tour[hi + 1]
@@ -494,12 +514,12 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                 tailb = (E[L] - E[b]) if relaxed else (GV[b, GN[b] - 1] if GN[b] else np.inf)
                 if FN[a] == 0 or FC[a, 0] + win + tailb >= best:
                     continue
-                if not relaxed and FC[a, 0] + win + _stops(sp, win, FE[a, FN[a] - 1], U,
+                if not relaxed and FC[a, 0] + win + _stops(ch, win, FE[a, FN[a] - 1], U,
                                                            tol) + tailb >= best:
                     continue
                 ns = _reverse_seq(tour, lo, hi, seq)
                 checks += ns
-                val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U, tol, W,
+                val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, ch, U, tol, W,
                                 FC, FE, FN, GT, GV, GN, E, win, best)
                 if val < best:
                     best = val
@@ -523,6 +543,8 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                             q = pos[w] if side == 0 else pos[w] - 1
                         if q >= p - 1 and q <= p + s - 1:
                             continue
+                        if min(p - 1, q) < c0 or max(q + 1, p + s) > c1:
+                            continue
                         for rev in range(2):
                             f, g = (last, first) if rev else (first, last)
                             ins = _dist(P, tour[q], f) + seglen + _dist(P, g, tour[q + 1])
@@ -540,7 +562,7 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                             if FN[a] == 0 or FC[a, 0] + win + tailb >= best:
                                 continue
                             if not relaxed and FC[a, 0] + win + _stops(
-                                    sp, win, FE[a, FN[a] - 1], U, tol) + tailb >= best:
+                                    ch, win, FE[a, FN[a] - 1], U, tol) + tailb >= best:
                                 continue
                             a, b, ns = _oropt_seq(tour, p, s, q, rev == 1, seq)
                             checks += ns
@@ -548,7 +570,7 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
                                 i0, i1, o0 = 0, q - p - s + 1, p + s
                             else:
                                 i0, i1, o0 = s, s + p - 1 - q, q + 1
-                            val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, sp, U,
+                            val = _evaluate(tour, a, seq, ns, b, P, nidx, ndist, ncnt, ch, U,
                                             tol, W, FC, FE, FN, GT, GV, GN, E, win, best,
                                             i0, i1, o0)
                             if val < best:
@@ -568,15 +590,24 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
         for t in range(bns):
             tour[ba + 1 + t] = bseq[t]
             pos[bseq[t]] = ba + 1 + t
-        _prefix(tour, P, E)
-        if not _forward(tour, ba, P, nidx, ndist, ncnt, sp, U, tol, W, FC, FE, FN):
+        cur[1] += 1
+        if whole:
+            _prefix(tour, P, E)
+        else:
+            _prefix(tour, P, E, ba, c1)
+        if not _forward(tour, ba, P, nidx, ndist, ncnt, ch, U, tol, W, FC, FE, FN,
+                        -1 if whole else c1):
             cur[0] = best
             return _GROW
         if not relaxed:
-            if not _backward(tour, bb, P, nidx, ndist, ncnt, sp, U, tol, GT, GV, GN):
+            if not _backward(tour, bb, P, nidx, ndist, ncnt, ch, U, tol, GT, GV, GN,
+                             0 if whole else c0):
                 cur[0] = best
                 return _GROW
-        cur[0] = FC[L, 0] if FN[L] > 0 else np.inf
+        if whole:
+            cur[0] = FC[L, 0] if FN[L] > 0 else np.inf
+        else:
+            cur[0] = best  # the exact cost of the new order (_evaluate's merge with G_b)
         _push(queue, inq, qs, v)
         for t in (ba, ba + 1, bb - 1, bb):
             _push(queue, inq, qs, tour[t])
@@ -592,9 +623,15 @@ def _descend(tour, pos, P, nidx, ndist, ncnt, sp, U, tol, W, neigh, FC, FE, FN, 
 
 def _neighbours(ctx: BatteryContext, k: int) -> np.ndarray:
     """Per point: its k nearest points, then the points nearest to its nearest charge
-    nodes (candidates for joining a leg that charges there); padded with -1."""
+    nodes (candidates for joining a leg that charges there); padded with -1.
+
+    From the ``(n, n)`` and ``(n, K)`` distance matrices up to :data:`DENSE_POINTS`
+    points on the dense station path; beyond, from KD-trees (the same lists but for
+    ties between equal distances)."""
     P = ctx.points
     n = len(P)
+    if ctx.travel is None and (n > DENSE_POINTS or not ctx.dense):
+        return _neighbours_kd(ctx, k)
     D = (np.hypot(*(P[:, None, :] - P[None, :, :]).transpose(2, 0, 1)) if ctx.travel is None
          else ctx.travel.copy())
     np.fill_diagonal(D, np.inf)
@@ -617,6 +654,54 @@ def _neighbours(ctx: BatteryContext, k: int) -> np.ndarray:
     return out
 
 
+def _kd_nearest(tree: cKDTree, X: np.ndarray, k: int, skip_self: bool) -> np.ndarray:
+    """The ``k`` points of ``tree`` nearest to each row of ``X``, nearest first (ties by
+    index), without the row's own index when ``skip_self``; padded with -1."""
+    q = min(k + (1 if skip_self else 0) + 2, tree.n)
+    dist, idx = tree.query(X, q)
+    dist, idx = dist.reshape(len(X), q), idx.reshape(len(X), q)
+    if skip_self:
+        dist = np.where(idx == np.arange(len(X))[:, None], np.inf, dist)
+    # exact distances, as the dense matrices compute them; nearest first, ties by index
+    # (sort by index, then a stable sort by distance)
+    exact = np.where(np.isfinite(dist), np.hypot(*(tree.data[idx] - X[:, None, :]).transpose(
+        2, 0, 1)), np.inf)
+    by_idx = np.argsort(idx, axis=1, kind="stable")
+    idx, exact = np.take_along_axis(idx, by_idx, 1), np.take_along_axis(exact, by_idx, 1)
+    srt = np.argsort(exact, axis=1, kind="stable")[:, :k]
+    return np.where(np.isfinite(np.take_along_axis(exact, srt, 1)),
+                    np.take_along_axis(idx, srt, 1), -1)
+
+
+def _neighbours_kd(ctx: BatteryContext, k: int) -> np.ndarray:
+    """:func:`_neighbours` from KD-trees: no ``(n, n)`` or ``(n, K)`` matrix."""
+    P = ctx.points
+    n = len(P)
+    kk = min(k, n - 1)
+    near = _kd_nearest(cKDTree(P), P, kk, True)
+    extra = np.empty((n, 0), np.int64)
+    K = len(ctx.nodes)
+    if K and n > 2:
+        by_node = _kd_nearest(cKDTree(P), ctx.nodes, STATION_NEIGHBOURS + 1, False)  # (K, .)
+        own = _kd_nearest(cKDTree(ctx.nodes), P, min(2, K), False)  # each point's 2 nodes
+        extra = by_node[own].reshape(n, -1)
+    cand = np.hstack([near, extra]).astype(np.int64)
+    cand[cand == np.arange(n)[:, None]] = -1
+    # keep the first occurrence of each candidate, in order (the dense rule): a candidate
+    # is a repeat when an equal one sits before it (stable sort by value, then compare)
+    by = np.argsort(cand, axis=1, kind="stable")
+    val = np.take_along_axis(cand, by, 1)
+    again = np.zeros(cand.shape, bool)
+    again[:, 1:] = val[:, 1:] == val[:, :-1]
+    repeat = np.zeros(cand.shape, bool)
+    np.put_along_axis(repeat, by, again, 1)
+    keep = (cand >= 0) & ~repeat
+    out = np.full(cand.shape, -1, np.int64)
+    rows, cols = np.nonzero(keep)
+    out[rows, (np.cumsum(keep, axis=1) - 1)[rows, cols]] = cand[rows, cols]
+    return np.ascontiguousarray(out)
+
+
 class BatterySearch:
     """The state of a battery-cost local search over orders (fronts, cost-to-go, queue).
 
@@ -633,7 +718,7 @@ class BatterySearch:
         self.P = np.ascontiguousarray(ctx.points if ctx.travel is None else
                                       np.hstack([ctx.travel, np.zeros((len(ctx.travel), 1))]))
         self.neigh = _neighbours(ctx, neighbours)
-        self.args = (ctx.near_idx, ctx.near_dist, ctx.near_cnt, ctx.sp, ctx.usable, ctx.tol)
+        self.args = (ctx.near_idx, ctx.near_dist, ctx.near_cnt, ctx.chains(), ctx.usable, ctx.tol)
         self.S = 2 * ctx.near_idx.shape[1] + 8
 
     def load(self, order, W: float = np.inf) -> float:
@@ -644,12 +729,13 @@ class BatterySearch:
         self.pos[self.tour[:-1]] = np.arange(L)
         self.W = float(W)
         self.E = np.zeros(L + 1)
-        _prefix(self.tour, self.P, self.E)
         self._fronts()
         return self.cost
 
     def _fronts(self):
+        """Every front, cost-to-go and prefix length of the current order, and its cost."""
         L = len(self.tour) - 1
+        _prefix(self.tour, self.P, self.E)
         while True:
             self.FC = np.empty((L + 1, self.S))
             self.FE = np.empty((L + 1, self.S))
@@ -663,14 +749,59 @@ class BatterySearch:
             if ok:
                 break
             self.S *= 2
-        self.cur = np.array([self.FC[L, 0] if self.FN[L] else np.inf])
+        self.cur = np.array([self.FC[L, 0] if self.FN[L] else np.inf, 0.0])
 
     @property
     def cost(self) -> float:
         return float(self.cur[0])
 
     def descend(self, active, deadline: Deadline | None) -> bool:
-        """Descent from the ``active`` locations; False when the deadline stopped it."""
+        """Descent from the ``active`` locations; False when the deadline stopped it.
+
+        Beyond ``2 WINDOW`` locations (and not in the relaxed phase) the descent runs in
+        windows of :data:`WINDOW` positions, overlapping by half, left to right: each takes
+        the active locations of its first half (the last one all of its own), and its
+        moves stay inside it, so a move costs O(WINDOW).  Between windows the fronts are
+        carried forward over the new part only; at the end every front is recomputed."""
+        L = len(self.tour) - 1
+        if L <= 2 * WINDOW or self.W < np.inf:
+            return self._window(active, 0, -1, deadline)
+        pending = np.zeros(L, bool)
+        pending[np.asarray(active, dtype=np.int64)] = True
+        half = WINDOW // 2
+        valid = L  # F_t (and E) exact for t <= valid
+        running = True
+        c0 = 0
+        while running:
+            c1 = min(c0 + WINDOW, L)
+            if valid < c1:
+                _prefix(self.tour, self.P, self.E, valid, c1)
+                if _forward(self.tour, valid, self.P, *self.args, self.W, self.FC, self.FE,
+                            self.FN, c1):
+                    valid = c1
+                else:
+                    self.S *= 2
+                    self._fronts()
+                    valid = L
+            at = self.tour[c0 + 1:c1 if c1 == L else c0 + half + 1]
+            mine = at[pending[at]]
+            pending[mine] = False
+            if len(mine):
+                moves = self.cur[1]
+                running = self._window(mine, c0, c1, deadline)
+                if self.cur[1] != moves:
+                    valid = min(valid, c1)
+            if c1 == L:
+                break
+            c0 += half
+        moves = self.cur[1]
+        self._fronts()
+        self.cur[1] = moves
+        return running
+
+    def _window(self, active, c0: int, c1: int, deadline: Deadline | None) -> bool:
+        """The compiled descent from ``active`` with its moves inside positions ``(c0, c1)``
+        (``c1 = -1``: the whole order); False when the deadline stopped it."""
         L = len(self.tour) - 1
         queue = np.zeros(max(L, 1), np.int64)
         inq = np.zeros(L, np.bool_)
@@ -680,12 +811,14 @@ class BatterySearch:
         while True:
             code = _descend(self.tour, self.pos, self.P, *self.args, self.W, self.neigh,
                             self.FC, self.FE, self.FN, self.GT, self.GV, self.GN, self.E,
-                            queue, inq, qs, self.cur, EVAL_BATCH)
+                            queue, inq, qs, self.cur, EVAL_BATCH, c0, c1)
             if code == _DONE:
                 return True
             if code == _GROW:
                 self.S *= 2
+                moves = self.cur[1]
                 self._fronts()
+                self.cur[1] = moves
             if deadline is not None and deadline.expired():
                 return False
 

@@ -66,6 +66,40 @@ def _check_model(model) -> EnergyModel:
 
 
 # ------------------------------------------------------------------ diagnose
+def _large(inst, m: int) -> bool:
+    """Whether :func:`diagnose` and :func:`explain` take the large-site path: no no-fly zones
+    and more than :data:`~tourplan.energy.base.DENSE_STATIONS` locations or stations (then
+    no ``m x k`` or ``m x m`` matrix: KD-trees for the nearest distances, and
+    :func:`explain` leaves :func:`min_budget` out)."""
+    from . import base
+
+    return inst.zones is None and max(m, inst.k) > base.DENSE_STATIONS
+
+
+def _dense_limit() -> int:
+    from . import base
+
+    return base.DENSE_STATIONS
+
+
+def _nearest(X: np.ndarray, Y: np.ndarray, j: int, skip_self: bool) -> np.ndarray:
+    """``(len(Y), j)``: the distances from each row of ``Y`` to its ``j`` nearest rows of ``X``
+    (``inf`` where there are fewer), smallest first, computed as ``cdist`` computes them;
+    ``skip_self``: ``X`` is ``Y`` and a row is not its own neighbour."""
+    from scipy.spatial import cKDTree
+
+    from .base import euclid
+
+    q = min(j + 2 + (1 if skip_self else 0), len(X))  # a few more: rounding may reorder
+    _, idx = cKDTree(X).query(Y, q)
+    idx = idx.reshape(len(Y), q)
+    d = euclid(X[idx], Y[:, None, :])
+    if skip_self:
+        d[idx == np.arange(len(Y))[:, None]] = np.inf
+    d = np.sort(d, axis=1)[:, :j]
+    return np.hstack([d, np.full((len(Y), j - d.shape[1]), np.inf)]) if d.shape[1] < j else d
+
+
 def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list[dict]:
     """The service locations that no plan can serve, whatever the order.
 
@@ -109,7 +143,13 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
         return []
     s = inst.start
     dS = inst.travel_pairs(L, np.broadcast_to(s, L.shape))
-    dC = inst.travel(L, inst.stations).min(axis=1) if inst.k else np.full(m, np.inf)
+    sparse = _large(inst, m)
+    if not inst.k:
+        dC = np.full(m, np.inf)
+    elif sparse:
+        dC = _nearest(inst.stations, L, 1, False)[:, 0]
+    else:
+        dC = inst.travel(L, inst.stations).min(axis=1)
     if not model.per_segment:
         # nearest charge point on each side; s both ways only when allowed
         both_s = inst.depot_charges or m == 1
@@ -121,7 +161,9 @@ def diagnose(inst, locations=None, model: str | EnergyModel = "battery") -> list
     else:
         B = inst.budget
         nbr = np.column_stack([dS, dC[:, None].repeat(2, axis=1)])  # a station serves in and out
-        if m > 1:
+        if m > 1 and sparse:
+            nbr = np.column_stack([nbr, _nearest(L, L, 2, True)])  # the two nearest suffice
+        elif m > 1:
             DL = inst.travel(L)
             np.fill_diagonal(DL, np.inf)
             nbr = np.column_stack([nbr, DL])
@@ -174,7 +216,16 @@ def budgets(inst, locations=None, model: str | EnergyModel = "battery", *,
 def free_budget_note(inst, model: str | EnergyModel = "battery", *,
                      time_limit: float | Deadline | None = None) -> str:
     """What an :class:`InfeasibleError` for a budget adds: the smallest budget over all plans
-    (any locations, rounded up) and that ``preset="paper"`` is the paper's pipeline."""
+    (any locations, rounded up) and that ``preset="paper"`` is the paper's pipeline.
+
+    On a large site (more than :data:`~tourplan.energy.base.DENSE_STATIONS` POIs or
+    stations, no no-fly zones) that budget is not computed (its proof is dense in the
+    POIs) and the note says so."""
+    if _large(inst, inst.n):
+        return (f"; the smallest budget over all plans is not computed for {inst.n} POIs and "
+                f"{inst.k} stations (more than {_dense_limit()}; tp.min_budget(inst, "
+                f"locations='free') computes it; preset='paper', --preset paper, is the "
+                f"paper's pipeline over fixed cover locations)")
     try:
         v = min_budget(inst, "free", model, time_limit=time_limit)
         what = f"the smallest budget over all plans (any locations) is {round_up(v):.6g}"
@@ -194,10 +245,19 @@ def explain(inst, locations, model: str | EnergyModel = "battery", *,
             time_limit: float | Deadline | None = None) -> tuple[list[dict], float | None]:
     """Why no plan exists: :func:`diagnose`'s unservable locations and :func:`min_budget`
     (None where it cannot be proven, or not within ``time_limit``), as an
-    :class:`InfeasibleError` carries them."""
-    bad = diagnose(inst, locations, model)
+    :class:`InfeasibleError` carries them.
+
+    On a large site (more than :data:`~tourplan.energy.base.DENSE_STATIONS` locations or
+    stations, no no-fly zones) :func:`min_budget` is left out (None): its exact tests need
+    the ``m x k``, ``k x k`` and ``m x m`` distances (27 GiB at 60,000 locations and
+    17,500 stations); :func:`diagnose` runs on KD-trees.  ``tp.min_budget`` itself still
+    runs when called."""
+    L = _locations(inst, locations)
+    bad = diagnose(inst, L, model)
+    if _large(inst, len(L)):
+        return bad, None
     try:
-        need = min_budget(inst, locations, model, time_limit=time_limit)
+        need = min_budget(inst, L, model, time_limit=time_limit)
     except MinBudgetUnproven:
         need = None
     return bad, need
