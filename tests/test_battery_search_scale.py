@@ -112,3 +112,15 @@ def test_explain_leaves_min_budget_out_on_a_large_site(monkeypatch):
     monkeypatch.setattr(base, "DENSE_STATIONS", -1)
     monkeypatch.setattr(budget, "min_budget", _no_matrix)
     assert budget.explain(inst, locs, "battery") == (bad, None)
+
+
+def test_free_budget_note_on_a_large_site_gives_a_sound_floor(monkeypatch):
+    """Not computed beyond the threshold; the floor it gives is below the true B* (free)."""
+    inst = tp.Instance.paper(n=60, seed=8, budget_pct=6, stations_pct=2)
+    exact = budget.min_budget(inst, "free", "battery")
+    monkeypatch.setattr(base, "DENSE_STATIONS", -1)
+    monkeypatch.setattr(budget, "min_budget", _no_matrix)
+    lower, poi, dist = budget._sortie_lower(inst, "battery")
+    assert 0 < lower <= exact * (1 + 1e-12)
+    note = budget.free_budget_note(inst.replace(budget=lower / 2), "battery")
+    assert "not computed for 60 POIs" in note and f"no plan exists below B = {lower:.6g}" in note

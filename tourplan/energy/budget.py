@@ -76,6 +76,24 @@ def _large(inst, m: int) -> bool:
     return inst.zones is None and max(m, inst.k) > base.DENSE_STATIONS
 
 
+def _sortie_lower(inst, model) -> tuple[float, int, float] | None:
+    """A lower bound on the budget of any plan (any locations), from the POI farthest from
+    every charge point: a flight serving POI ``p`` from a point ``x`` within ``r_p`` of it
+    leaves a charge point and lands at one (a station, or ``s``), so it is at least
+    ``2 (d(p) - r_p)`` long, ``d(p)`` the distance from ``p`` to the nearest of them.
+    ``(budget, POI, d(p))``, or None for a per-segment model (the leg model)."""
+    model = _check_model(model)
+    if model.per_segment:
+        return None
+    dist = model.distance_instance(inst)
+    nodes = np.vstack([dist.stations.reshape(-1, 2), dist.start[None, :]])
+    d = _nearest(nodes, np.asarray(dist.pois, dtype=float), 1, False)[:, 0]
+    need = 2 * np.maximum(d - dist.radii, 0.0)
+    p = int(np.argmax(need))
+    per_metre = float(model.energy(inst, np.ones(1))[0])
+    return per_metre * float(need[p]) / (1.0 - inst.reserve), p, float(d[p])
+
+
 def _dense_limit() -> int:
     from . import base
 
@@ -222,10 +240,14 @@ def free_budget_note(inst, model: str | EnergyModel = "battery", *,
     stations, no no-fly zones) that budget is not computed (its proof is dense in the
     POIs) and the note says so."""
     if _large(inst, inst.n):
+        lower = _sortie_lower(inst, model)
+        floor = (f"; no plan exists below B = {lower[0]:.6g}: POI {lower[1]} is "
+                 f"{lower[2]:.6g} from its nearest charge point"
+                 if lower is not None and lower[0] > inst.budget else "")
         return (f"; the smallest budget over all plans is not computed for {inst.n} POIs and "
-                f"{inst.k} stations (more than {_dense_limit()}; tp.min_budget(inst, "
-                f"locations='free') computes it; preset='paper', --preset paper, is the "
-                f"paper's pipeline over fixed cover locations)")
+                f"{inst.k} stations (more than {_dense_limit()}: its proof is dense in the "
+                f"POIs){floor} (preset='paper', --preset paper, is the paper's pipeline over "
+                f"fixed cover locations)")
     try:
         v = min_budget(inst, "free", model, time_limit=time_limit)
         what = f"the smallest budget over all plans (any locations) is {round_up(v):.6g}"
