@@ -9,15 +9,17 @@ stations 7 % of the area, ``B = 5 sqrt(2) = 7.07``, ``r = 1``), for each ``n``:
    peak; tracemalloc is too slow at this size): cover (fastcover+), tour
    (local-search), energy (leg), save and load of the plan.  A stage that fails
    is reported with its error and the later stages are skipped, except the tour
-   (today it fails at 10^5 locations: every tour method starts from a dense
-   matrix, issue 19 item 1): then a stand-in order (boustrophedon strips, printed
-   as such, not a tour method) lets the energy, save and load stages be measured;
+   (it failed at 10^5 locations before the tours on coordinates, issue 19 item 1):
+   then a stand-in order (boustrophedon strips, printed as such, not a tour
+   method) lets the energy, save and load stages be measured;
 2. **the CLI** as the issue writes it, ``tourplan plan FILE --cover fastcover+
    --tour local-search --energy leg --out plan.json``, the instance file read
    and the plan file written included: wall time and peak memory of the child
    (targets: n = 10^5 <= 30 s and <= 4 GB, n = 10^6 <= 300 s and <= 16 GB);
    then the same with the default methods (``tourplan plan FILE --out ...``),
-   reported.
+   reported (at the paper's density the battery model has no plan over the cover's
+   locations: it ends with the infeasibility message, exit code 3; see
+   ``docs/scale.md`` for the thresholds that apply at this size).
 
 3. **a plan file of 10^6 POIs** (uniform in the paper's square of side 50, so few
    locations: the file is the POIs and their assignment) saved and loaded, each in

@@ -62,6 +62,12 @@ def test_chain_lengths_beyond_the_ball_are_searched_exactly(monkeypatch):
     for _ in range(2):  # the second time from the cache
         got = np.array([[bt.chain_length(ch, a, b) for b in range(K)] for a in range(K)])
         assert np.array_equal(got, dense.sp)
+    # below a cap at most the ball's radius, a pair outside the ball is not searched: inf,
+    # and its true length is at least the cap
+    cap = ch[-1][0]
+    capped = np.array([[bt.chain_length(ch, a, b, cap) for b in range(K)] for a in range(K)])
+    assert np.array_equal(capped[dense.sp <= cap], dense.sp[dense.sp <= cap])
+    assert np.isinf(capped[dense.sp > cap]).all() and (dense.sp > cap).any()
 
 
 def test_kd_neighbours_equal_the_dense_ones():

@@ -191,17 +191,19 @@ class BatteryContext:
             if self.dense:
                 none = np.empty(0, np.int64)
                 self._chains = (self.sp, none, none, np.empty(0), none, none, none,
-                                np.empty(0), np.empty((0, 2)), none, np.empty(0))
+                                np.empty(0), np.empty((0, 2)), none, np.empty(0),
+                                np.zeros(1))
             else:
                 g = self.graph
-                tptr, tb, td = _ball(g.indptr, g.indices, g.weights, g.k,
-                                     CHAIN_RADIUS * (self.usable + self.tol))
+                radius = CHAIN_RADIUS * (self.usable + self.tol)
+                tptr, tb, td = _ball(g.indptr, g.indices, g.weights, g.k, radius)
                 ncomp, comp = connected_components(
                     csr_matrix((g.weights, g.indices, g.indptr), shape=(g.k, g.k)),
                     directed=False)
                 self._chains = (np.zeros((0, 0)), tptr, tb, td, comp.astype(np.int64),
                                 g.indptr, g.indices, g.weights, g.xy,
-                                np.full(CHAIN_CACHE, -1, np.int64), np.empty(CHAIN_CACHE))
+                                np.full(CHAIN_CACHE, -1, np.int64), np.empty(CHAIN_CACHE),
+                                np.array([radius]))
         return self._chains
 
     def _run(self, order, reconstruct: bool):
@@ -379,11 +381,11 @@ def _settle(indptr, indices, weights, k, nidx, ncnt):
     return tptr, tb[:tptr[k]].copy(), td[:tptr[k]].copy()
 
 
-CHAIN_RADIUS = 3.0
+CHAIN_RADIUS = 2.0
 """Beyond :data:`~tourplan.energy.base.DENSE_STATIONS` the order searches
 (``battery-search``) keep, per charge node, its chain lengths to the nodes within this
-many ``U`` along the station graph (about 100 nodes each at the paper's density); a
-longer chain is searched when first asked (:func:`chain_length`)."""
+many ``U`` along the station graph (about 45 nodes each at the paper's density); a
+longer chain is searched only when it may still be the shortest (:func:`chain_length`)."""
 
 CHAIN_CACHE = 1 << 18
 """Slots of the cache of chain lengths searched beyond :data:`CHAIN_RADIUS` (direct
@@ -489,12 +491,14 @@ def _ball(indptr, indices, weights, k, radius):
 
 
 @numba.njit(cache=True)
-def chain_length(ch, a, b):
-    """``SP(a, b)`` from :meth:`BatteryContext.chains`: the matrix entry on the dense path;
-    else the ball table of ``a``, ``inf`` across components, or the cache, or one A*
-    search (stored in the cache).  Every value equals the dense path's (both sum the
-    hops from ``a``, as scipy's Dijkstra does)."""
-    sp, tptr, tb, td, comp, gptr, gidx, gw, xy, ckey, cval = ch
+def chain_length(ch, a, b, cap=np.inf):
+    """``SP(a, b)`` from :meth:`BatteryContext.chains` where it is below ``cap`` (a value
+    ``>= cap`` otherwise): the matrix entry on the dense path; else the ball table of
+    ``a``, ``inf`` across components, ``inf`` when the ball's radius is already ``>= cap``
+    (the chain is longer), or the cache, or one A* search (stored in the cache).  Every
+    value below ``cap`` equals the dense path's (both sum the hops from ``a``, as scipy's
+    Dijkstra does), so a minimum over chains is the dense path's."""
+    sp, tptr, tb, td, comp, gptr, gidx, gw, xy, ckey, cval, radius = ch
     if len(tptr) == 0:
         return sp[a, b]
     if comp[a] != comp[b]:
@@ -510,6 +514,8 @@ def chain_length(ch, a, b):
             hi = mid
     if lo < end and tb[lo] == b:
         return td[lo]
+    if cap <= radius[0]:
+        return np.inf  # SP(a, b) > radius >= cap
     key = a * len(comp) + b
     slot = ((key * 0x5851F42D4C957F2D) >> 20) & (len(ckey) - 1)
     if ckey[slot] == key:

@@ -162,7 +162,7 @@ def _fstep(pc, pe, n, d, iu, du, nu, iv, dv, nv, ch, U, tol, W):
                 a = iu[p]
                 da = du[p]
                 for j in range(nv):
-                    val = da + chain_length(ch, a, iv[j])
+                    val = da + chain_length(ch, a, iv[j], M[j] - da)
                     if val < M[j]:
                         M[j] = val
                 p += 1
@@ -221,7 +221,9 @@ def _bstep(gt, gv, n, d, iu, du, nu, iv, dv, nv, ch, U, tol):
             a = iu[p]
             h = np.inf
             for j in range(nv):
-                val = chain_length(ch, a, iv[j]) + w[j]
+                if w[j] == np.inf:
+                    continue
+                val = chain_length(ch, a, iv[j], h - w[j]) + w[j]
                 if val < h:
                     h = val
             if h < np.inf:
