@@ -15,7 +15,7 @@ from .instance import Instance
 from .models import BATTERY, LEG, MODELS, EnergyModel
 from .pipeline import PIPELINE, STAGES, State, run_stage
 from .presets import DEFAULT_PRESET, PRESETS, Preset, get_preset
-from .progress import step
+from .progress import note, step
 from .results import CoverResult, EnergyResult, RelocateResult, Result, Stopwatch, TourResult
 from .route import Kind, Route
 from .serial import FORMAT_VERSION, check_header, decode_array, number, to_jsonable
@@ -26,6 +26,11 @@ __all__ = ["Plan", "plan", "PLAN_FORMAT", "MODES"]
 PLAN_FORMAT = "tourplan.plan"
 DEFAULT_RELOCATE = "socp"
 MODES = ("heuristic", "exact")
+RELOCATE_LIMIT = 5000
+"""Most POIs for which a preset's own relocation stage runs (the default preset's
+``"cetsp"`` tours the POIs' disks on a dense ``n x n`` matrix: 0.2 GB here, 80 GB at
+10^5).  Beyond it that stage is skipped, the cover's locations are kept, and a progress
+line says so (``docs/scale.md``); an explicit ``relocate=`` runs at any size."""
 _RESULT_TYPES = {"cover": CoverResult, "tour": TourResult, "relocate": RelocateResult,
                  "energy": EnergyResult}
 
@@ -528,7 +533,10 @@ def _calls(inst, preset: Preset, *, cover, tour, energy, energy_model, relocate,
         takes = STAGES["energy"].registry.options(STAGES["energy"].registry.resolve(method)[1])
         if takes is not None and "model" in takes:
             chosen["energy"] = (method, {"model": energy_model, **options})
-    if relocate is None and preset.relocate is not None:
+    if relocate is None and preset.relocate is not None and inst.n > RELOCATE_LIMIT:
+        note(f"relocate: the preset's {preset.relocate!r} skipped at {inst.n} POIs (more than "
+             f"RELOCATE_LIMIT = {RELOCATE_LIMIT}); the cover's locations are kept")
+    elif relocate is None and preset.relocate is not None:
         chosen["relocate"] = (preset.relocate, _with(own.get("relocate"), relocate_options))
     elif relocate not in (None, False):
         method = DEFAULT_RELOCATE if relocate is True else relocate
@@ -604,10 +612,17 @@ def _fly_anyway(inst, calls, state: State, results: dict, deadline) -> Plan | No
     ``B``), which the energy method starts from and which fly whenever ``B >= B*``;
     then the tour stage's order over those locations replaces the proof's where it
     flies and is shorter.  None when neither flies (``B < B*``, or no plan of the
-    proof exists).
+    proof exists), and at once on a large site (more than
+    :data:`~tourplan.energy.base.DENSE_STATIONS` POIs or stations, no no-fly zones: the
+    proof is dense in the POIs).
     """
+    from .energy.budget import _large
     from .energy.free_budget import MinBudgetUnproven
 
+    if _large(inst, inst.n):
+        note(f"no per-POI sorties at {inst.n} POIs and {inst.k} stations (their proof is "
+             f"dense in the POIs: the large-site threshold, docs/scale.md)")
+        return None
     energy = next((c for c in calls if c[0] == "energy"), None)
     tour = next((c for c in calls if c[0] == "tour"), None)
     if energy is None or state.locations is None or state.order is None:
