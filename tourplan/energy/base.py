@@ -272,6 +272,54 @@ _H_SHRINK = 1.0 - 1e-9
 overestimate, so every search is exact."""
 
 
+@numba.njit(cache=True, inline="always")
+def heap_push(hf, hn, size, f, x):
+    """Push ``(f, x)`` on the binary min-heap ``hf[:size]`` (keys), ``hn[:size]`` (items),
+    doubling both arrays when full; returns ``(hf, hn, size)``.  The one heap of the
+    station-graph kernels (A* here, the Dijkstra balls and chain tables of the battery
+    model)."""
+    if size >= len(hf):
+        hf2 = np.empty(2 * len(hf))
+        hn2 = np.empty(2 * len(hf), np.int64)
+        hf2[:size] = hf[:size]
+        hn2[:size] = hn[:size]
+        hf = hf2
+        hn = hn2
+    pos = size
+    size += 1
+    while pos > 0 and hf[(pos - 1) // 2] > f:
+        hf[pos] = hf[(pos - 1) // 2]
+        hn[pos] = hn[(pos - 1) // 2]
+        pos = (pos - 1) // 2
+    hf[pos] = f
+    hn[pos] = x
+    return hf, hn, size
+
+
+@numba.njit(cache=True, inline="always")
+def heap_pop(hf, hn, size):
+    """Remove the heap's root (read ``hf[0]`` and ``hn[0]`` first); returns the new size."""
+    size -= 1
+    lf = hf[size]
+    ln = hn[size]
+    pos = 0
+    while True:
+        c = 2 * pos + 1
+        if c >= size:
+            break
+        if c + 1 < size and hf[c + 1] < hf[c]:
+            c += 1
+        if hf[c] >= lf:
+            break
+        hf[pos] = hf[c]
+        hn[pos] = hn[c]
+        pos = c
+    if size > 0:
+        hf[pos] = lf
+        hn[pos] = ln
+    return size
+
+
 @numba.njit(cache=True)
 def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w, goals):
     """One A* per query ``q``: from the stations ``src[sptr[q]:sptr[q+1]]`` (entered at cost
@@ -310,40 +358,14 @@ def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w
                 pred[a] = -1
                 dx = xy[a, 0] - gx
                 dy = xy[a, 1] - gy
-                # push (f, a)
                 f = src_g[i] + np.sqrt(dx * dx + dy * dy) * 0.999999999
-                pos = size
-                size += 1
-                while pos > 0 and hf[(pos - 1) // 2] > f:
-                    hf[pos] = hf[(pos - 1) // 2]
-                    hn[pos] = hn[(pos - 1) // 2]
-                    pos = (pos - 1) // 2
-                hf[pos] = f
-                hn[pos] = a
+                hf, hn, size = heap_push(hf, hn, size, f, a)
         best = np.inf
         best_end = -1
         while size > 0:
             f = hf[0]
             x = hn[0]
-            # pop
-            size -= 1
-            lf = hf[size]
-            ln = hn[size]
-            pos = 0
-            while True:
-                c = 2 * pos + 1
-                if c >= size:
-                    break
-                if c + 1 < size and hf[c + 1] < hf[c]:
-                    c += 1
-                if hf[c] >= lf:
-                    break
-                hf[pos] = hf[c]
-                hn[pos] = hn[c]
-                pos = c
-            if size > 0:
-                hf[pos] = lf
-                hn[pos] = ln
+            size = heap_pop(hf, hn, size)
             if f >= best:
                 break
             if x < 0:
@@ -371,21 +393,7 @@ def _astar_many(indptr, indices, weights, xy, sptr, src, src_g, tptr, tgt, tgt_w
                     dx = xy[y, 0] - gx
                     dy = xy[y, 1] - gy
                     f2 = val + np.sqrt(dx * dx + dy * dy) * 0.999999999
-                    if size >= len(hf):
-                        hf2 = np.empty(2 * len(hf))
-                        hn2 = np.empty(2 * len(hf), np.int64)
-                        hf2[:size] = hf[:size]
-                        hn2[:size] = hn[:size]
-                        hf = hf2
-                        hn = hn2
-                    pos = size
-                    size += 1
-                    while pos > 0 and hf[(pos - 1) // 2] > f2:
-                        hf[pos] = hf[(pos - 1) // 2]
-                        hn[pos] = hn[(pos - 1) // 2]
-                        pos = (pos - 1) // 2
-                    hf[pos] = f2
-                    hn[pos] = y
+                    hf, hn, size = heap_push(hf, hn, size, f2, y)
         cnt = 0
         x = best_end
         while x >= 0:

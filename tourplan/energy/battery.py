@@ -59,6 +59,8 @@ from .base import (
     StationGraph,
     _astar_many,
     dense_stations,
+    heap_pop,
+    heap_push,
     sparse_station_graph,
     station_graph,
 )
@@ -309,24 +311,7 @@ def _settle(indptr, indices, weights, k, nidx, ncnt):
             hn[0] = a
             while size > 0 and need > 0:
                 x = hn[0]
-                size -= 1
-                lf = hf[size]
-                ln = hn[size]
-                q = 0
-                while True:
-                    c = 2 * q + 1
-                    if c >= size:
-                        break
-                    if c + 1 < size and hf[c + 1] < hf[c]:
-                        c += 1
-                    if hf[c] >= lf:
-                        break
-                    hf[q] = hf[c]
-                    hn[q] = hn[c]
-                    q = c
-                if size > 0:
-                    hf[q] = lf
-                    hn[q] = ln
+                size = heap_pop(hf, hn, size)
                 if done[x]:
                     continue
                 done[x] = True
@@ -343,21 +328,7 @@ def _settle(indptr, indices, weights, k, nidx, ncnt):
                             touched[nt] = y
                             nt += 1
                         g[y] = val
-                        if size >= len(hf):
-                            hf2 = np.empty(2 * len(hf))
-                            hn2 = np.empty(2 * len(hf), np.int64)
-                            hf2[:size] = hf[:size]
-                            hn2[:size] = hn[:size]
-                            hf = hf2
-                            hn = hn2
-                        q = size
-                        size += 1
-                        while q > 0 and hf[(q - 1) // 2] > val:
-                            hf[q] = hf[(q - 1) // 2]
-                            hn[q] = hn[(q - 1) // 2]
-                            q = (q - 1) // 2
-                        hf[q] = val
-                        hn[q] = y
+                        hf, hn, size = heap_push(hf, hn, size, val, y)
             srt = np.sort(tl[:nb])
             at = tptr[a]
             if at + nb > len(tb):
@@ -418,24 +389,7 @@ def _ball(indptr, indices, weights, k, radius):
         while size > 0:
             x = hn[0]
             fx = hf[0]
-            size -= 1
-            lf = hf[size]
-            ln = hn[size]
-            q = 0
-            while True:
-                c = 2 * q + 1
-                if c >= size:
-                    break
-                if c + 1 < size and hf[c + 1] < hf[c]:
-                    c += 1
-                if hf[c] >= lf:
-                    break
-                hf[q] = hf[c]
-                hn[q] = hn[c]
-                q = c
-            if size > 0:
-                hf[q] = lf
-                hn[q] = ln
+            size = heap_pop(hf, hn, size)
             if fx > radius:
                 break
             if done[x]:
@@ -454,21 +408,7 @@ def _ball(indptr, indices, weights, k, radius):
                         touched[nt] = y
                         nt += 1
                     g[y] = val
-                    if size >= len(hf):
-                        hf2 = np.empty(2 * len(hf))
-                        hn2 = np.empty(2 * len(hf), np.int64)
-                        hf2[:size] = hf[:size]
-                        hn2[:size] = hn[:size]
-                        hf = hf2
-                        hn = hn2
-                    q = size
-                    size += 1
-                    while q > 0 and hf[(q - 1) // 2] > val:
-                        hf[q] = hf[(q - 1) // 2]
-                        hn[q] = hn[(q - 1) // 2]
-                        q = (q - 1) // 2
-                    hf[q] = val
-                    hn[q] = y
+                    hf, hn, size = heap_push(hf, hn, size, val, y)
         at = tptr[a]
         if at + ng > len(tb):
             grow = max(2 * len(tb), at + ng)
