@@ -314,24 +314,7 @@ def _bottleneck_from(D: np.ndarray, root: int) -> np.ndarray:
     W = np.where(D > 0, D, np.finfo(float).tiny)
     np.fill_diagonal(W, 0)
     T = minimum_spanning_tree(csr_matrix(W)).tocoo()
-    adj = [[] for _ in range(K)]
-    for a, b, w in zip(T.row.tolist(), T.col.tolist(), T.data.tolist(), strict=True):
-        w = float(D[a, b])
-        adj[a].append((b, w))
-        adj[b].append((a, w))
-    beta = np.full(K, np.inf)
-    beta[root] = 0.0
-    stack = [root]
-    while stack:
-        a = stack.pop()
-        for b, w in adj[a]:
-            if beta[b] == np.inf:
-                beta[b] = max(beta[a], w)
-                stack.append(b)
-    return beta
-
-
-_bottleneck = _bottleneck_from
+    return _tree_minimax(K, T.row, T.col, D[T.row, T.col], root)  # D's weights: zeros stay 0
 
 
 def _radii(inst) -> np.ndarray:
@@ -442,7 +425,7 @@ def _battery_depot(inst, model) -> Sorties:
     P, r = inst.pois, _radii(inst)
     n = len(P)
     X = _nodes(inst)  # s first: a charge node here
-    beta = _bottleneck(distance_matrix(X), 0)
+    beta = _bottleneck_from(distance_matrix(X), 0)
     single = np.maximum(beta[:, None], 2 * _dist_disk(X, P, r)).min(axis=0)  # x = y sorties
     ep, ea, eb, ev = _pair_entries(P, X, r, single * (1 + 1e-12) + 1e-300, False)
     val = np.maximum(np.maximum(beta[ea], beta[eb]), ev)
