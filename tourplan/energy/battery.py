@@ -265,6 +265,20 @@ def _chain_tables(graph: SparseStationGraph, nidx: np.ndarray, ncnt: np.ndarray)
     return _settle(graph.indptr, graph.indices, graph.weights, graph.k, nidx, ncnt)
 
 
+@numba.njit(cache=True, inline="always")
+def _room(tb, td, at, more):
+    """The chain table's arrays ``tb`` (nodes), ``td`` (lengths) with room for ``more`` rows
+    after the first ``at`` (doubled, keeping those rows, when they are too short)."""
+    if at + more <= len(tb):
+        return tb, td
+    grow = max(2 * len(tb), at + more)
+    tb2 = np.empty(grow, np.int64)
+    td2 = np.empty(grow)
+    tb2[:at] = tb[:at]
+    td2[:at] = td[:at]
+    return tb2, td2
+
+
 @numba.njit(cache=True)
 def _settle(indptr, indices, weights, k, nidx, ncnt):
     L = len(ncnt) - 1
@@ -331,14 +345,7 @@ def _settle(indptr, indices, weights, k, nidx, ncnt):
                         hf, hn, size = heap_push(hf, hn, size, val, y)
             srt = np.sort(tl[:nb])
             at = tptr[a]
-            if at + nb > len(tb):
-                grow = max(2 * len(tb), at + nb)
-                tb2 = np.empty(grow, np.int64)
-                td2 = np.empty(grow)
-                tb2[:at] = tb[:at]
-                td2[:at] = td[:at]
-                tb = tb2
-                td = td2
+            tb, td = _room(tb, td, at, nb)
             for t in range(nb):
                 b = srt[t]
                 tb[at + t] = b
@@ -410,14 +417,7 @@ def _ball(indptr, indices, weights, k, radius):
                     g[y] = val
                     hf, hn, size = heap_push(hf, hn, size, val, y)
         at = tptr[a]
-        if at + ng > len(tb):
-            grow = max(2 * len(tb), at + ng)
-            tb2 = np.empty(grow, np.int64)
-            td2 = np.empty(grow)
-            tb2[:at] = tb[:at]
-            td2[:at] = td[:at]
-            tb = tb2
-            td = td2
+        tb, td = _room(tb, td, at, ng)
         srt = np.sort(got[:ng])
         for t in range(ng):
             tb[at + t] = srt[t]
