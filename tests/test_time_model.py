@@ -139,6 +139,7 @@ def test_the_duration_dp_is_at_most_every_single_station_plan(seed, rate, swap):
     except InfeasibleError:
         assert best == np.inf
         return
+    # simulated mission seconds of the time model (computed from the route, not a wall clock)
     assert model.timing(inst, res.route).duration <= best + 1e-9
 
 
@@ -161,6 +162,7 @@ def test_battery_search_for_duration_is_never_slower_than_for_length(seed, rate,
         assume(False)
     fast = ENERGY_METHODS.call("battery-search", inst, pts, order, **kw)  # the model's objective
     assert fast.model == model.spec
+    # simulated mission seconds of the time model (computed from the routes, not a wall clock)
     t_short = model.timing(inst, short.route).duration
     t_fast = model.timing(inst, fast.route).duration
     assert t_fast <= t_short * (1 + 1e-9)
@@ -178,7 +180,7 @@ def test_swaps_make_battery_search_trade_length_for_fewer_stops():
                     energy_options={"model": model, "objective": "length"})
     assert fast.energy.method == "battery-search"
     # (measured: 19 stops and 11462 s against 22 stops and 13258 s)
-    assert fast.duration < short.duration
+    assert fast.duration < short.duration  # simulated mission seconds, not a wall clock
     assert fast.n_charges < short.n_charges and fast.length >= short.length - 1e-9
 
 
