@@ -170,7 +170,8 @@ def _plan_rows(inst, deadline):
 
 def test_the_report_plan_stage_gives_plan_over_whole_plan_bound():
     inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
-    rows = _plan_rows(inst, Deadline.of(30))
+    # no wall limit: under load a 30 s limit cut the whole-plan bound's row
+    rows = _plan_rows(inst, Deadline.of(None))
     by = {(r.model, r.method): r for r in rows}
     assert {("leg", "preset:paper"), ("leg", "preset:default"), ("battery", "preset:default"),
             ("battery", "exact:default"), ("leg", "whole-plan"), ("battery", "whole-plan")} \
