@@ -526,10 +526,10 @@ class _Flight:
     proven: bool         # the search finished (not stopped by the deadline)
 
 
-def _tour_points(P, R, s, Q):
-    """One location per POI on (or, by rounding, within 1e-9 of) the closed tour through
-    the turn points ``Q``, and the order in which the tour meets them."""
-    pts = np.vstack([s, Q, s])
+def _path_points(P, R, pts):
+    """One location per POI on (or, by rounding, within 1e-9 of) the polyline ``pts`` (the
+    start, the turn points, the end), and the order (``0..n-1``) in which the polyline meets
+    them."""
     a, ab = pts[:-1], np.diff(pts, axis=0)
     L2 = np.einsum("ij,ij->i", ab, ab)
     out, key = np.empty((len(P), 2)), np.empty(len(P))
@@ -541,73 +541,129 @@ def _tour_points(P, R, s, Q):
         d = float(np.hypot(*(q - c)))
         out[i] = q if d <= R[i] else c + (q - c) * (R[i] / d)  # into the disk
         key[i] = j + t[j]
-    order = np.r_[0, np.argsort(key, kind="stable") + 1, 0].astype(np.intp)
-    return out, order
+    return out, np.argsort(key, kind="stable")
 
 
-def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
-    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``:
-    the branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over disk
-    sequences, each node's certified SOCP bound
-    (:func:`tourplan.relocation.close_enough.sequence_socp`) holding for every tour whose
-    disk order contains the node's sequence, with the incumbent ``min(cap, heuristic
-    tour)``: nodes whose bound reaches it within :data:`ONE_FLIGHT_RTOL` are pruned.  A
-    finished search proves ``length`` within that tolerance of the optimum, or (``length``
-    inf) that no tour is below ``cap (1 - ONE_FLIGHT_RTOL)``.  ``search`` False: the
-    heuristic tour only (``bound`` 0, not proven)."""
+def _polyline(pts) -> float:
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+
+
+def _unmet(P, R, pts, members):
+    """The disks the polyline ``pts`` misses by more than ``1e-9 max(1, r)`` (``members``
+    excepted), the farthest first."""
+    a, ab = pts[:-1], np.diff(pts, axis=0)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
+                / np.where(L2 > 0, L2, 1.0), 0, 1)
+    gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
+    gap = gap.min(axis=1) - R
+    gap[list(members)] = -np.inf
+    far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
+    return far[np.argsort(-gap[far], kind="stable")]
+
+
+@dataclass(frozen=True)
+class _Path:
+    length: float        # the shortest path found through every disk (inf: none below cap)
+    bound: float         # a proven lower bound on the shortest one (within the cap)
+    turns: np.ndarray    # its turn points (in the disks of its sequence), in order
+    end: int             # the index of its end point
+    proven: bool         # the search finished (not stopped by the deadline or `enough`)
+
+
+def _disk_path(P, R, s, ends, cap: float, deadline: Deadline, *, closed: bool = False,
+               incumbent: tuple[float, np.ndarray] | None = None, enough: float = -np.inf,
+               root_lb=None) -> _Path:
+    """The shortest path from ``s`` through every disk ``(P, R)`` to one of the points
+    ``ends`` (``closed``: the closed tour, ``ends = [s]``), where it is below ``cap``.
+
+    The branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over
+    (end, disk sequence) nodes: a node's certified SOCP bound
+    (:func:`tourplan.relocation.close_enough.sequence_socp`, the shortest path from ``s``
+    through the sequence's disks in that order to the end) holds for every path to that
+    end whose disk order contains the sequence, since the path meets those disks in some
+    order; a node whose optimal path misses a disk ``d`` branches on every position of
+    ``d`` in the sequence (every completion puts it somewhere; for a closed tour the two
+    positions around a single disk are one tour reversed).  Best first, from each end's
+    root (the disk its straight segment from ``s`` misses most, at the bound
+    ``root_lb[e]``); nodes whose bound reaches ``min(cap, incumbent)`` within
+    :data:`ONE_FLIGHT_RTOL` are pruned.  A finished search (``proven``) proves ``length``
+    within that tolerance of the optimum, or (``length`` inf) that no path is below
+    ``cap (1 - ONE_FLIGHT_RTOL)``.  It stops early (``proven`` False, ``bound`` the least
+    open node's) when a path ``<= enough`` is found or the deadline passes."""
     import heapq
     import itertools
 
-    from ..relocation.close_enough import sequence_length, sequence_socp, solve_cetsp
+    from ..relocation.close_enough import sequence_socp
 
-    n = len(P)
-    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
-    best, best_q = sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2)
-    if best >= cap:
-        best, best_q = np.inf, None
+    ends = np.asarray(ends, float).reshape(-1, 2)
+    best, best_q, best_e = np.inf, None, -1
+    if incumbent is not None and incumbent[0] < cap:
+        best, best_q, best_e = float(incumbent[0]), incumbent[1], 0
     cut = lambda: min(best, cap) * (1 - ONE_FLIGHT_RTOL)  # noqa: E731
-
-    def unmet(Q, members):
-        pts = np.vstack([s, Q, s])
-        a, ab = pts[:-1], np.diff(pts, axis=0)
-        L2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
-                    / np.where(L2 > 0, L2, 1.0), 0, 1)
-        gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
-        gap = gap.min(axis=1) - R
-        gap[list(members)] = -np.inf
-        far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
-        return far[np.argsort(-gap[far], kind="stable")]
-
-    first = unmet(np.empty((0, 2)), ())
-    if not len(first):  # s is in every disk
-        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
     count = itertools.count()
-    heap = [(0.0, next(count), (int(first[0]),))]
-    proven = search
-    while search and heap and heap[0][0] < cut():
-        if deadline.expired():
+    heap = []
+    for e, z in enumerate(ends):
+        lb0 = 0.0 if root_lb is None else float(root_lb[e])
+        if lb0 >= cut():
+            continue
+        first = _unmet(P, R, np.vstack([s, z]), ())
+        if not len(first):  # the straight segment meets every disk
+            d = float(np.hypot(*(z - s)))
+            if d < min(best, cap):
+                best, best_q, best_e = d, np.empty((0, 2)), e
+            continue
+        heap.append((lb0, next(count), e, (int(first[0]),)))
+    heapq.heapify(heap)
+    proven = True
+    while heap and heap[0][0] < cut():
+        if best <= enough or deadline.expired():
             proven = False
             break
-        lb_parent, _, seq = heapq.heappop(heap)
-        lb, length, Q = sequence_socp(P, R, s, seq)
+        lb_parent, _, e, seq = heapq.heappop(heap)
+        end = None if closed else ends[e]
+        lb, length, Q = sequence_socp(P, R, s, seq, end=end)
         lb = max(lb, lb_parent)
         if lb >= cut():
             continue
-        missing = unmet(Q, seq)
+        missing = _unmet(P, R, np.vstack([s, Q, ends[e]]), seq)
         if not len(missing):
             if length < min(best, cap):
-                best, best_q = length, Q
+                best, best_q, best_e = length, Q, e
             continue
         d = int(missing[0])
-        for p in range(1) if len(seq) == 1 else range(len(seq) + 1):
-            heapq.heappush(heap, (lb, next(count), seq[:p] + (d,) + seq[p:]))
-    # finished: every tour is >= cut (pruned or closed); stopped: >= the least open bound
+        for p in range(1) if closed and len(seq) == 1 else range(len(seq) + 1):
+            heapq.heappush(heap, (lb, next(count), e, seq[:p] + (d,) + seq[p:]))
+    # finished: every path is >= cut (pruned or closed); stopped: >= the least open bound
     bound = cut() if proven else min(cut(), heap[0][0] if heap else np.inf)
     if best_q is None:
+        return _Path(np.inf, bound, np.empty((0, 2)), -1, proven)
+    return _Path(best, min(bound, best), np.asarray(best_q, float).reshape(-1, 2), best_e,
+                 proven)
+
+
+def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
+    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``
+    (:func:`_disk_path` with ``closed``, the close-enough heuristic's tour the incumbent).
+    ``search`` False: the heuristic tour only (``bound`` 0, not proven)."""
+    from ..relocation.close_enough import sequence_length, solve_cetsp
+
+    n = len(P)
+    if not len(_unmet(P, R, np.vstack([s, s]), ())):  # s is in every disk
+        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
+    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
+    heur = (sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2))
+    if search:
+        res = _disk_path(P, R, s, s[None], cap, deadline, closed=True, incumbent=heur)
+        bound, best, best_q, proven = res.bound, res.length, res.turns, res.proven
+    else:
+        best, best_q = heur if heur[0] < cap else (np.inf, None)
+        bound, proven = 0.0, False
+    if not np.isfinite(best):
         return _Flight(np.inf, bound, np.empty((0, 2)), np.zeros(0, np.intp), proven)
-    pts, order = _tour_points(P, R, s, best_q)
-    length = sequence_length(pts[order[1:-1] - 1], s)  # the tour through the locations
+    pts, by = _path_points(P, R, np.vstack([s, best_q, s]))
+    order = np.r_[0, by + 1, 0].astype(np.intp)
+    length = sequence_length(pts[by], s)  # the tour through the locations
     return _Flight(length, min(bound, length), pts, order, proven)
 
 

@@ -998,13 +998,14 @@ def bcd(centres, radius, start, sequence, points=None, *, max_sweeps: int = 1000
     return P, float(length)
 
 
-def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.ndarray]:
+def sequence_socp(centres, radius, start, sequence, end=None) -> tuple[float, float, np.ndarray]:
     """The SOCP of a disk sequence: (certified lower bound, length of its tour, turn points).
 
     Solved with Clarabel directly (variables: the ``2 k`` coordinates and the
     ``k + 1`` segment lengths; one 3-dimensional second-order cone per segment and
     per disk).  The lower bound is the dual objective less a relative ``1e-9``;
-    the length is that of the closed tour through the returned points.
+    the length is that of the closed tour through the returned points.  With
+    ``end`` (a point), the open path ``start -> disks -> end`` instead.
     """
     import clarabel
     import scipy.sparse as sp
@@ -1012,10 +1013,12 @@ def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.nd
     C = np.asarray(centres, dtype=float).reshape(-1, 2)
     R = _radii(radius, len(C))
     s = np.asarray(start, dtype=float).reshape(2)
+    e = s if end is None else np.asarray(end, dtype=float).reshape(2)
     seq = np.asarray(sequence, dtype=np.intp)
     k = len(seq)
     if k == 0:
-        return 0.0, 0.0, np.empty((0, 2))
+        d = float(np.hypot(*(e - s)))
+        return d, d, np.empty((0, 2))
     nv = 3 * k + 1  # q (2k), t (k + 1)
     rows, cols, vals = [], [], []
     b = np.zeros(3 * (k + 1) + 3 * k)
@@ -1030,7 +1033,7 @@ def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.nd
                 cols.append(2 * j + c)
                 vals.append(-1.0)
             else:
-                b[r0 + 1 + c] += s[c]
+                b[r0 + 1 + c] += e[c]
             if j > 0:
                 rows.append(r0 + 1 + c)
                 cols.append(2 * (j - 1) + c)
@@ -1062,7 +1065,7 @@ def sequence_socp(centres, radius, start, sequence) -> tuple[float, float, np.nd
     norm = np.hypot(*off.T)
     over = norm > R[seq]
     Q[over] = C[seq][over] + off[over] * (R[seq][over] / norm[over])[:, None]
-    pts = np.vstack([s, Q, s])
+    pts = np.vstack([s, Q, e])
     length = float(np.hypot(*np.diff(pts, axis=0).T).sum())
     status = str(sol.status)
     if "Solved" not in status:
