@@ -459,10 +459,9 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     s = np.asarray(inst.start, float)
     keep = model.usable(inst.replace(budget=1.0))
     ds_disk = np.maximum(np.hypot(*(P - s).T) - R, 0.0)
-    best = (np.inf, None)
-    hard = np.inf
+    best, hard, searched, why = (np.inf,), np.inf, False, ""
     if inst.k:
-        best, hard = _charging(inst, P, R, s, deadline)
+        best, hard, searched, why = _charging(inst, P, R, s, deadline)
     U_ch = best[0]
     # one flight (no charge): a closed curve from s through every disk
     D = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
@@ -481,7 +480,8 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     one_up = np.inf if flight is None else flight.length
     if flight is not None:
         one_lo = max(one_lo, flight.bound)
-    ch_lo = min(hard, U_ch)
+    # an open-path search proves U_ch within its tolerance
+    ch_lo = min(hard, U_ch * (1 - ONE_FLIGHT_RTOL) if searched else U_ch)
     upper = min(one_up, U_ch)
     lower = min(one_lo, ch_lo, upper)
     def below(lo):  # lo leaves room under upper beyond the one-flight search's tolerance
@@ -489,7 +489,7 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
 
     reason = ("" if not below(lower) else
               "one flight through every disk" if below(one_lo) else
-              "first and last flights through three or more disks")
+              f"first and last flights through three or more disks ({why})")
     X = _nodes(inst)
     if np.isfinite(one_up) and one_up <= U_ch:  # one flight is the plan
         pairs = np.zeros((n, 2), np.intp)
@@ -503,9 +503,9 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
                        need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
                        lower=lower / keep, reason=f"{reason}; a tour through the POIs flies "
                        f"at {round_up(upper / keep):.6g}")
-    U, X, pairs, first, last, need = best
-    return _result(inst, U / keep, _points(inst, X, None, pairs), pairs, need / keep,
-                   first, last, lower=lower / keep, reason=reason)
+    U, pts, pairs, first, last, need = best
+    return _result(inst, U / keep, pts, pairs, need / keep, first, last, lower=lower / keep,
+                   reason=reason)
 
 
 ONE_FLIGHT_LIMIT = 12
@@ -709,12 +709,99 @@ def _dendrogram(DS, upto):
     return comps, np.array(birth), np.array(death)
 
 
-def _charging(inst, P, r, s, deadline: Deadline):
-    """The charging case over the components of the station graph (see min_budget's Notes).
+FORCED_LIMIT = 8
+"""Most POIs forced onto the first and last flights (those whose middle sortie would need
+more than the budget) for which :func:`_charging` decides their split exactly: each of the
+``2^(j - 1)`` splits of ``j`` such POIs into the two flights, each flight an open
+close-enough path decided by :func:`_disk_path`.  Beyond it that case is bounded below
+only."""
 
-    Returns ``((U, nodes, pairs, first, last, need), hard)``: the least usable budget of a
-    plan of sorties (``inf`` if none) and the least lower bound of the plans putting three
-    or more POIs on the first and last flights (not solved; ``inf`` if none can beat U).
+
+def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
+                 deadline: Deadline):
+    """The least ``max(L(A), L(B))`` over the splits ``A + B = F``, where it is below ``cap``.
+
+    ``L(A)`` is the shortest path from ``s`` through the disks of ``A`` to a point of ``Z``
+    (the first flight ``s -> A -> z1``; the last flight ``z2 -> B -> s`` reversed is the same
+    kind of path), decided by :func:`_disk_path`.  ``G[p, z]`` is a lower bound on
+    ``g_p(s, Z[z])``, so ``L(A) >= min_z max(|s Z[z]|, max_{p in A} G[p, z])``, and ``L`` only
+    grows with ``A``, so a searched subset's bound holds for its supersets.  Splits are tried
+    in the order of those bounds (``F[0]`` on the first flight: the two flights are one
+    kind), a side whose bound reaches the best split so far is not searched, and the search
+    stops at the first split ``<= floor`` (a smaller one changes nothing).  ``memo`` maps
+    frozensets of POIs to their searched paths (one component's ``Z``; the caps given never
+    increase).
+
+    Returns ``(value, split, lower)``: ``value`` the least split found (inf when none is
+    below ``cap (1 - ONE_FLIGHT_RTOL)``), ``split`` its two ``(POIs, _Path)`` sides, first
+    flight first; ``lower`` None when decided, else (the deadline passed) a lower bound on
+    the least split.
+    """
+    dz = np.hypot(*(Z - s).T)
+    e0 = int(np.argmin(dz))
+    empty = _Path(float(dz[e0]), float(dz[e0]), np.empty((0, 2)), e0, True)
+
+    def lb(S):
+        v = float(np.maximum(dz, G[sorted(S)].max(axis=0)).min()) if S else empty.length
+        for T, res in memo.items():
+            if res.bound > v and T <= S:
+                v = res.bound
+        return v
+
+    def path(S, c):
+        if not S:
+            return empty
+        res = memo.get(S)
+        if res is not None and (res.proven or res.length <= floor):
+            return res
+        idx = np.array(sorted(S), np.intp)
+        root = np.maximum(dz, G[idx].max(axis=0))
+        res = _disk_path(P[idx], R[idx], s, Z, c, deadline, enough=floor, root_lb=root)
+        memo[S] = res
+        return res
+
+    F = [int(p) for p in F]
+    splits = []
+    for mask in range(1 << (len(F) - 1)):
+        A = frozenset([F[0]] + [p for i, p in enumerate(F[1:]) if mask >> i & 1])
+        B = frozenset(F) - A
+        splits.append((max(lb(A), lb(B)), mask, A, B))
+    splits.sort(key=lambda x: x[:2])
+    value, split = np.inf, None
+    for lo, _, A, B in splits:
+        c = min(cap, value)
+        if lo >= c * (1 - ONE_FLIGHT_RTOL):
+            break  # and every split after it
+        sides = sorted((A, B), key=lb, reverse=True)   # the likelier to fail first
+        if lb(sides[0]) >= c * (1 - ONE_FLIGHT_RTOL):
+            continue
+        got = {}
+        for S in sides:
+            res = path(S, c)
+            if not res.proven and not res.length <= floor:  # the deadline passed
+                return value, split, min(lo, value * (1 - ONE_FLIGHT_RTOL))
+            if not res.length < c:
+                break
+            got[S] = res
+        else:
+            v = max(got[A].length, got[B].length)
+            if v < value:
+                value, split = v, ((A, got[A]), (B, got[B]))
+            if value <= floor:
+                break
+    return value, split, None
+
+
+def _charging(inst, P, r, s, deadline: Deadline):
+    """The charging case over the components of the station graph (see
+    :func:`_battery_no_depot`).
+
+    Returns ``(plan, hard, searched, why)``: ``plan = (U, points, pairs, first, last, need)``
+    the least usable budget of a plan that charges (``inf``: none) and that plan (POI ``i``
+    served from ``points[i]``; ``first`` and ``last`` the POIs of the first and last flights
+    in flight order); ``hard`` the least lower bound of the cases left undecided (``inf``:
+    none, ``U`` is exact, within :data:`ONE_FLIGHT_RTOL` when ``searched``, i.e. an open-path
+    search ran) and ``why`` what they are.
     """
     S = np.asarray(inst.stations, float)
     k, n = len(S), len(P)
@@ -723,18 +810,27 @@ def _charging(inst, P, r, s, deadline: Deadline):
     # F[p, z] = g_p(s, z): POI p alone on the first (or, reversed, the last) flight, ending at z
     # a cheap upper bound first: every station one component, every POI on a single sortie
     # (x = y) from its nearest station, the first flight to the station nearest s
-    iu = np.triu_indices(k, 1)
     t_all = 0.0 if k == 1 else float(
         minimum_spanning_tree(csr_matrix(np.where(DS > 0, DS, 1e-300))).max())
     ub0 = max(t_all, float(dsS.min()), 2 * float(_dist_disk(S, P, r).min(axis=0).max()))
-    del iu
     F, ok = _from_point(P, s, S, r, ub0 * (1 + 1e-12))
     fp, fz = (a.ravel() for a in np.indices((n, k)))
     fv = np.where(ok.ravel(), F.ravel(), np.inf)
+    # G: g_p(s, z) where computed, else its lower bound (then above ub0): the paths' roots
+    ds_disk = np.maximum(np.hypot(*(P - s).T) - r, 0.0)
+    G = np.where(ok, F, np.maximum(dsS[None, :], ds_disk[:, None] + _dist_disk(S, P, r).T))
+
+    def sizes(ep, ea, eb, ev, inK):
+        m = _best_in(ep, ea, eb, ev, inK, n)          # best middle sortie in K
+        f = _best_in(fp, fz, fz, fv, inK, n)          # best first/last flight into K
+        by = np.argsort(-m, kind="stable")
+        return m, f, by, np.r_[m[by], 0.0], float(dsS[inK].min())
 
     def solve(ep, ea, eb, ev, upto):
+        """The plans forcing at most two POIs onto the first and last flights (exact),
+        and the components where forcing three or more might beat them."""
         comps, birth, death = _dendrogram(DS, upto)
-        best, hard = (np.inf, None), np.inf
+        best, later = (np.inf,), []
         for c in np.argsort(birth, kind="stable"):
             t, nxt = float(birth[c]), float(death[c])
             if t >= nxt or t >= best[0]:
@@ -742,37 +838,86 @@ def _charging(inst, P, r, s, deadline: Deadline):
             if deadline.expired():
                 raise _Unproven("min_budget (free locations): the time limit passed",
                                 0.0, best[0], "time limit")
-            inK = comps[c]
-            K = np.flatnonzero(inK)
-            m = _best_in(ep, ea, eb, ev, inK, n)          # best middle sortie in K
-            f = _best_in(fp, fz, fz, fv, inK, n)          # best first/last flight into K
-            dsK = float(dsS[K].min())
-            by = np.argsort(-m, kind="stable")
-            ms = np.r_[m[by], 0.0]
+            m, f, by, ms, dsK = sizes(ep, ea, eb, ev, comps[c])
             cand = [(max(ms[0], dsK), 0), (max(ms[1], dsK, f[by[0]]), 1)]
             if n >= 2:
                 cand.append((max(ms[2], dsK, f[by[0]], f[by[1]]), 2))
             val, i_star = min(cand)
             v = max(t, val)
-            if n >= 3:  # three or more POIs on the first and last flights: bounded only
-                pref = np.maximum.accumulate(f[by])
-                lbs = np.maximum(np.maximum(ms[3:n + 1], dsK), pref[2:n])
-                lb = max(t, float(lbs.min()))
+            if n >= 3:  # three or more POIs on the first and last flights: searched later
+                lb = max(t, float(_forced_bounds(ms, f, by, dsK).min()))
                 if lb < min(v, nxt):
-                    hard = min(hard, lb)
+                    later.append((lb, int(c)))
             if v < nxt and v < best[0]:
-                best = (v, K, by[:i_star].tolist(), m)
-        return best, hard
+                best = (v, t, comps[c], by[:i_star].tolist(), None)
+        return best, later, (comps, birth, death)
 
     diag = _pair_entries(P, S, r, np.full(n, ub0 * (1 + 1e-12)), True)
-    (ub, *_), _ = solve(*diag, np.inf)
+    (ub, *_), _, _ = solve(*diag, np.inf)
     if not np.isfinite(ub):
-        return (np.inf, None), np.inf
+        return (np.inf, None, None, [], [], None), np.inf, False, ""
     ent = _pair_entries(P, S, r, np.full(n, ub * (1 + 1e-12)), False)
-    (U, K, off, m), hard = solve(*ent, ub * (1 + 1e-12))
+    best, later, (comps, birth, death) = solve(*ent, ub * (1 + 1e-12))
+    # three or more POIs forced onto the first and last flights: every split of them
+    hard, searched, why = np.inf, False, ""
+    for lb_c, c in sorted(later):
+        if lb_c >= best[0]:
+            break
+        t, nxt, inK = float(birth[c]), float(death[c]), comps[c]
+        K = np.flatnonzero(inK)
+        m, f, by, ms, dsK = sizes(*ent, inK)
+        lbs = np.maximum(t, _forced_bounds(ms, f, by, dsK))   # j = 3..n
+        memo: dict = {}
+        for j in range(3, n + 1):
+            lim = min(best[0], nxt)  # at nxt or above, K's parent does at least as well
+            if lbs[j - 3] >= lim:
+                if max(t, dsK, np.max(f[by[:j]])) >= lim:
+                    break  # it only grows with j
+                continue
+            rest = lbs[j - 3:]
+            rest = rest[rest < lim]  # the cases left if this one is not decided
+            if j > FORCED_LIMIT or deadline.expired():
+                hard = min(hard, float(rest.min()))
+                why = (f"more than {FORCED_LIMIT} POIs on them" if j > FORCED_LIMIT else
+                       "the time limit passed")
+                break
+            floor = max(t, float(ms[j]))
+            V, split, stopped = _two_flights(P, r, s, S[K], G[:, K], by[:j],
+                                             min(best[0], nxt / (1 - ONE_FLIGHT_RTOL)),
+                                             floor, memo, deadline)
+            searched = True
+            if stopped is not None:
+                hard = min(hard, max(floor, stopped), float(rest.min()))
+                why = "the time limit passed"
+                break
+            if not np.isfinite(V):
+                break  # every larger set of forced POIs needs at least as much
+            if max(floor, V) < best[0]:
+                best = (max(floor, V), t, inK, None, split)
+            if V >= ms[j]:
+                break  # forcing more only lengthens the flights
+        if why == "the time limit passed":
+            hard = min([hard, *(lb for lb, _ in later if lb < best[0])])
+            break
+    return _charging_plan(inst, P, r, s, best, ent, fp, fz, fv), hard, searched, why
+
+
+def _forced_bounds(ms, f, by, dsK):
+    """For ``j = 3..n`` POIs forced onto the first and last flights (the ``j`` whose middle
+    sorties are longest): ``max(ms[j], d(s, K), max of their f)``, a lower bound on that
+    case (the other POIs' sorties, the flights' ends, each forced POI on one of them)."""
+    n = len(by)
+    pref = np.maximum.accumulate(f[by])
+    return np.maximum(np.maximum(ms[3:n + 1], dsK), pref[2:n])
+
+
+def _charging_plan(inst, P, r, s, best, ent, fp, fz, fv):
+    """The plan of :func:`_charging`'s best case: ``(U, points, pairs, first, last, need)``."""
+    S = np.asarray(inst.stations, float)
+    n = len(P)
+    _, t, inK, off, split = best
     ep, ea, eb, ev = ent
-    inK = np.zeros(k, bool)
-    inK[K] = True
+    m = _best_in(ep, ea, eb, ev, inK, n)
     sel = inK[ea] & inK[eb]
     ep, ea, eb, ev = ep[sel], ea[sel], eb[sel], ev[sel]
     by = np.lexsort((ev, ep))
@@ -781,13 +926,38 @@ def _charging(inst, P, r, s, deadline: Deadline):
     pairs[ep[firsts]] = np.column_stack([ea[firsts], eb[firsts]]) + 1
     need = m.copy()
     first, last = [], []
-    for e, p in enumerate(off):
-        cand = np.flatnonzero((fp == p) & inK[fz])
-        z = int(fz[cand[np.argmin(fv[cand])]]) + 1
-        need[p] = float(fv[cand].min())
-        pairs[p] = (0, z) if e == 0 else (z, 0)
-        (first if e == 0 else last).append(p)
-    return (U, _nodes(inst), pairs, first, last, need), hard
+    dsK = float(np.hypot(*(S[inK] - s).T).min())
+    flights = [dsK, dsK]  # an empty first or last flight: to or from K's nearest station
+    if split is None:  # at most one POI on each of the first and last flights
+        for e, p in enumerate(off):
+            cand = np.flatnonzero((fp == p) & inK[fz])
+            z = int(fz[cand[np.argmin(fv[cand])]]) + 1
+            need[p] = float(fv[cand].min())
+            pairs[p] = (0, z) if e == 0 else (z, 0)
+            (first if e == 0 else last).append(p)
+            flights[e] = need[p]
+    pts = _points(inst, _nodes(inst), None, pairs)
+    if split is not None:  # the searched paths: their POIs' locations along them
+        K = np.flatnonzero(inK)
+        for e, (A, res) in enumerate(split):
+            z = int(K[res.end])
+            if not A:
+                continue
+            idx = np.array(sorted(A), np.intp)
+            loc, seq = _path_points(P[idx], r[idx], np.vstack([s, res.turns, S[z]]))
+            pts[idx] = loc
+            along = idx[seq]
+            length = _polyline(np.vstack([s, loc[seq], S[z]]))
+            need[idx] = length
+            flights[e] = length
+            pairs[idx] = (0, z + 1) if e == 0 else (z + 1, 0)
+            if e == 0:
+                first = along.tolist()
+            else:
+                last = along[::-1].tolist()
+    mid = np.setdiff1d(np.arange(n), first + last)
+    U = max([t, *flights, *(m[mid].tolist())])
+    return U, pts, pairs, first, last, need
 
 
 def _leg_graph(inst):
