@@ -422,9 +422,10 @@ def _free(inst, model, deadline: Deadline) -> float:
     if fixed <= res.lower * (1 + 1e-12):
         return float(fixed)
     upper = min(float(fixed), res.budget)
+    what = ("the time limit passed before B* was proven" if res.reason == "time limit" else
+            f"{res.reason} may beat the per-POI sorties")
     raise MinBudgetUnproven(
-        f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
-        f"({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
+        f"min_budget (free locations): {what} ({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
         lower=res.lower, upper=upper, reason=res.reason)
 
 

@@ -489,6 +489,7 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
 
     reason = ("" if not below(lower) else
               "one flight through every disk" if below(one_lo) else
+              "time limit" if why == "time limit" else
               f"first and last flights through three or more disks ({why})")
     X = _nodes(inst)
     if np.isfinite(one_up) and one_up <= U_ch:  # one flight is the plan
@@ -879,7 +880,7 @@ def _charging(inst, P, r, s, deadline: Deadline):
             if j > FORCED_LIMIT or deadline.expired():
                 hard = min(hard, float(rest.min()))
                 why = (f"more than {FORCED_LIMIT} POIs on them" if j > FORCED_LIMIT else
-                       "the time limit passed")
+                       "time limit")
                 break
             floor = max(t, float(ms[j]))
             V, split, stopped = _two_flights(P, r, s, S[K], G[:, K], by[:j],
@@ -888,7 +889,7 @@ def _charging(inst, P, r, s, deadline: Deadline):
             searched = True
             if stopped is not None:
                 hard = min(hard, max(floor, stopped), float(rest.min()))
-                why = "the time limit passed"
+                why = "time limit"
                 break
             if not np.isfinite(V):
                 break  # every larger set of forced POIs needs at least as much
@@ -896,7 +897,7 @@ def _charging(inst, P, r, s, deadline: Deadline):
                 best = (max(floor, V), t, inK, None, split)
             if V >= ms[j]:
                 break  # forcing more only lengthens the flights
-        if why == "the time limit passed":
+        if why == "time limit":
             hard = min([hard, *(lb for lb, _ in later if lb < best[0])])
             break
     return _charging_plan(inst, P, r, s, best, ent, fp, fz, fv), hard, searched, why
