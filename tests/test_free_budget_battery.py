@@ -222,21 +222,21 @@ def test_the_default_pipeline_flies_case_b():
 
 
 def test_beyond_the_limit_it_stays_unproven(monkeypatch):
-    """Nine disks tangent to the segment from s to the station: nine POIs forced onto the
-    flights, more than FORCED_LIMIT, so only bounded (lower <= 20 <= upper, and the plan at
-    upper flies); with the limit raised, exact."""
+    """Eleven disks tangent to the segment from s to the station: eleven POIs forced onto
+    the flights, more than FORCED_LIMIT, so only bounded (lower <= 20 <= upper, and the plan
+    at upper flies); with the limit raised, exact."""
     from tourplan.energy import free_budget
 
-    assert FORCED_LIMIT == 8
-    pois = [[1 + 0.875 * i, (-1) ** i] for i in range(9)] + [[20, 3]]  # x < 9: forced
+    assert FORCED_LIMIT == 10
+    pois = [[1 + 0.75 * i, (-1) ** i] for i in range(11)] + [[20, 3]]  # x < 9: forced
     inst = tp.Instance(pois=pois, radius=1, budget=10, stations=[[20, 0]], start=[0, 0])
     with pytest.raises(tp.MinBudgetUnproven) as err:
         tp.min_budget(inst, model="battery", locations="free")
     assert err.value.lower <= 20 <= err.value.upper
     so = sortie_locations(inst, "battery")
-    assert not so.exact and "more than 8" in so.reason
+    assert not so.exact and "more than 10" in so.reason
     assert _fly(inst, so, "battery", so.budget * (1 + 1e-9)).feasible
-    monkeypatch.setattr(free_budget, "FORCED_LIMIT", 9)
+    monkeypatch.setattr(free_budget, "FORCED_LIMIT", 11)
     assert tp.min_budget(inst, model="battery", locations="free") == pytest.approx(20, 1e-12)
 
 

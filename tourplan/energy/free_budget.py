@@ -710,7 +710,7 @@ def _dendrogram(DS, upto):
     return comps, np.array(birth), np.array(death)
 
 
-FORCED_LIMIT = 8
+FORCED_LIMIT = 10
 """Most POIs forced onto the first and last flights (those whose middle sortie would need
 more than the budget) for which :func:`_charging` decides their split exactly: each of the
 ``2^(j - 1)`` splits of ``j`` such POIs into the two flights, each flight an open
