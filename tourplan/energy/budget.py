@@ -290,9 +290,10 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
     With ``locations="free"`` the locations are free too: ``B*`` is the least
-    budget at which *some* choice of service locations has a plan (see
-    :func:`~tourplan.energy.free_budget.free_min_budget`'s argument below,
-    under **Free locations**).  The visiting order is free; the stations, ``s``, ``reserve`` and
+    budget at which *some* choice of service locations has a plan (summarised
+    below under **Free locations**; the argument in full is in
+    :mod:`tourplan.energy.free_budget` and docs/bounds.md, "The smallest budget
+    over all plans").  The visiting order is free; the stations, ``s``, ``reserve`` and
     ``depot_charges`` are the instance's.  The result is exact (no bound):
     when a sub-problem is too large to solve exactly,
     :class:`MinBudgetUnproven` is raised with the bounds found.
@@ -380,6 +381,21 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     for at most ``EXACT_LIMIT`` locations, an exact Hamiltonian-cycle DP
     decides each threshold.  ``reserve`` does not apply to the leg model
     (its segments are compared with ``B``, as in the paper and ``simulate``).
+
+    **Free locations** (:func:`tourplan.energy.free_budget.free_sorties`).
+    Every plan serves each POI ``p`` from a point ``q`` of its disk on a
+    flight ``x -> ... -> q -> ... -> y`` between charges, so ``g_p(x, y) = min
+    over q in the disk of |xq| + |qy| <= U``; conversely each POI on its own
+    sortie between stations the route reaches is a plan.  With depot charging
+    ``U* = max_p min_{x, y} max(beta(x), beta(y), g_p(x, y))``.  Without, one
+    flight through every disk (the close-enough TSP, certified for at most
+    ``ONE_FLIGHT_LIMIT`` POIs), or a component ``K`` of ``G_U`` whose POIs
+    without a middle sortie ``<= U`` split between a first flight ``s -> ...
+    -> K`` and a last ``K -> ... -> s``, each an open close-enough path
+    ``<= U`` (every split tried, each path certified, for at most
+    ``FORCED_LIMIT`` such POIs).  Leg model: the bottleneck of the stations
+    and the disks, ``s`` relaying nothing (exact).  Beyond those limits, or
+    past the time limit, :class:`MinBudgetUnproven` gives the bounds.
 
     **When it raises.**  Battery without ``depot_charges``: when the
     one-flight case matters (its lower bound, the larger of ``2 max d(s, v)``

@@ -8,8 +8,9 @@ budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are i
 - battery model with depot charging: :func:`_battery_depot` (per-POI sorties, exact);
 - battery model without: :func:`_battery_no_depot` (one flight through every disk,
   the close-enough TSP decided by the certified search :func:`_one_flight` for at
-  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, exact
-  unless three or more POIs need the first and last flights);
+  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, whose
+  first and last flights are open close-enough paths decided by the same search,
+  :func:`_disk_path`, for at most :data:`FORCED_LIMIT` POIs on them);
 - leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
   relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
 
@@ -224,8 +225,10 @@ def _best_in(ep, ea, eb, ev, inK, n):
 class Sorties:
     """Service locations and a visiting order that have a plan at every ``B >= budget``.
 
-    Battery model: one location per POI, each on its own sortie between charge
-    points (``points[i]`` serves POI ``i``).  Leg model: the chain plan of
+    Battery model: one location per POI (``points[i]`` serves POI ``i``), each on its own
+    sortie between charge points, but those on the first and last flights (through
+    several disks, when more than one POI needs them) and those of the one-flight plan (a
+    closed tour through every disk).  Leg model: the chain plan of
     :func:`_leg_chain` (locations along a bottleneck spanning tree of the stations and
     the disks, several per disk where the walk passes a disk more than once).
 
@@ -239,17 +242,20 @@ class Sorties:
         ``points[i]``).
     pairs
         ``(m, 2)`` int, battery model: the charge points the sortie of location ``j``
-        leaves from and returns to, as indices into ``nodes``; ``-1`` in the leg model.
+        leaves from and returns to, as indices into ``nodes`` (``(0, z)``: on the first
+        flight, which ends at station ``z``; ``(z, 0)``: on the last; all ``0`` for the
+        one-flight plan); ``-1`` in the leg model.
     nodes
         ``(k + 1, 2)``: ``nodes[0]`` is ``s``, ``nodes[1:]`` the stations.
     need
         ``(m,)``: the budget each location needs on its own (battery: its sortie's
-        flight length over ``1 - reserve``; leg: the longer of the straight segments
+        flight length over ``1 - reserve``, for the first and last flights the whole
+        flight's; leg: the longer of the straight segments
         into and out of it on the chain's walk), without the trips between charge points.
     order
         A closed visiting order over ``s`` (0) and the locations (``1..m``) that
-        flies at ``budget`` (battery: sorties leaving from ``s`` without depot
-        charging first, those returning to it last; leg: the chain's walk).
+        flies at ``budget`` (battery: the first flight's locations first, in its order,
+        the last flight's last; leg: the chain's walk).
     lower
         A proven lower bound on ``B*``; ``lower == budget`` when the locations are
         optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
@@ -344,8 +350,9 @@ def sortie_locations(inst, model="battery", *, budget: float | None = None,
     minimiser of its sortie ``pairs[i]`` in the proof of
     :func:`~tourplan.energy.budget.min_budget` (``locations="free"``): a pipeline
     may fall back to these for the POIs its cover cannot serve at ``B``.  Any
-    visiting order that keeps ``order``'s first and last location where they are
-    flies at ``B*`` (the router picks the charge points between sorties).
+    visiting order that keeps the first flight's locations (``pairs[:, 0] == 0``) first
+    and the last flight's (``pairs[:, 1] == 0``) last, each in ``order``'s order, flies at
+    ``B*`` (the router picks the charge points between sorties).
 
     Leg model: the chain plan of the proof (:func:`_leg`): locations along a
     bottleneck spanning tree of the stations and the disks, several in a disk the
@@ -356,8 +363,9 @@ def sortie_locations(inst, model="battery", *, budget: float | None = None,
     flies at ``budget`` only), else for ``B*``.
 
     When ``B*`` cannot be proven (``result.exact`` False: in the battery model a
-    one-flight tour or first and last flights through three or more disks
-    beyond the certified search), the sorties are still a plan at
+    one-flight tour beyond :data:`ONE_FLIGHT_LIMIT` POIs, more than :data:`FORCED_LIMIT`
+    POIs needing the first and last flights, or the time limit), the sorties are still a
+    plan at
     ``result.budget``, an upper bound on ``B*``, and ``result.lower`` a lower one.
 
     Raises
@@ -453,7 +461,46 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     disk and ``U_ch`` the charging case (:func:`_charging`).  ``T*`` is decided by the
     certified search :func:`_one_flight` (for at most :data:`ONE_FLIGHT_LIMIT` POIs, before
     the deadline) wherever its lower bound is below ``U_ch``; else it is bounded below by
-    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``."""
+    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``.
+
+    **The charging case.**  Write ``L_K(A)`` for the shortest path from ``s`` through the
+    disks of the POIs ``A`` (any order) to a station of ``K`` (``L_K(empty) = d(s, K)``),
+    ``m_K(p) = min over x, y in K of g_p(x, y)`` (``p``'s best middle sortie) and ``F_K(U) =
+    {p : m_K(p) > U}``.  A plan that charges at usable budget ``U`` exists iff some component
+    ``K`` of the station graph ``G_U`` (edges ``<= U``) has a split ``A + B = F_K(U)`` with
+    ``L_K(A) <= U`` and ``L_K(B) <= U``.
+
+    - *Necessary.*  The route's charge points are stations, consecutive ones within ``U``
+      (a flight is no shorter than its chord), so all lie in one component ``K`` of
+      ``G_U``.  A POI served on a middle flight ``x -> ... -> y`` (``x, y`` charge points)
+      has ``m_K(p) <= g_p(x, y) <= U`` (shortcutting), so the POIs of ``F_K(U)`` are served
+      on the first flight ``s -> ... -> z1`` or the last ``z2 -> ... -> s`` (``z1, z2`` in
+      ``K``); let ``A`` be those on the first and ``B`` the rest.  The first flight meets
+      the disks of ``A`` on its way to ``z1``, so ``L_K(A) <= U``; the last, reversed, is a
+      path from ``s`` through the disks of ``B`` to ``z2``, so ``L_K(B) <= U``.
+    - *Sufficient.*  Fly the path of ``L_K(A)`` to its station (serving ``A`` where it meets
+      their disks), then every other POI on its own best sortie ``x -> q -> y`` between
+      stations of ``K`` (the legs between them hop along ``G_U``, charging at every
+      station), then from the last path's station the path of ``L_K(B)`` reversed to ``s``.
+      Every flight is ``<= U``.
+
+    Adding POIs to a flight never shortens it, so the POIs not in ``F_K(U)`` are best on
+    middle sorties and ``F_K(U)`` is exactly the set split.  Over ``U`` the components are
+    those of the single-linkage dendrogram of the stations (each alive on ``[t, t')``);
+    within one, with the POIs sorted by ``m_K`` descending (``ms[j]`` the ``(j + 1)``-th
+    value, ``F_j`` the first ``j``) and ``V_j`` the least ``max(L_K(A), L_K(B))`` over the
+    splits of ``F_j``, the least feasible ``U`` is ``max(t, min_j max(ms[j], V_j))`` (a
+    feasible ``U`` forces ``F_j`` with ``ms[j] <= U`` and ``V_j <= U``; conversely at
+    ``U = max(t, ms[j], V_j)`` at most ``F_j`` is forced and ``V`` grows with ``j``), where
+    that is below ``t'`` (at ``t'`` and above the parent component does at least as well).
+    ``V_0 = d(s, K)``, ``V_1 = L_K({p})`` and ``V_2 = max(L_K({p}), L_K({q}))`` (one on each
+    flight: both on one is never shorter) are closed forms over ``g_p(s, z)``; for ``j >=
+    3`` every split is tried (:func:`_two_flights`, each ``L_K`` by the certified search
+    :func:`_disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing until ``V_j`` reaches
+    ``ms[j]`` (then larger ``j`` only cost more) or a lower bound rules it out.  Beyond
+    ``FORCED_LIMIT`` (or past the deadline) that case keeps its lower bound
+    ``max(t, ms[j], d(s, K), max_{p in F_j} L_K({p}))`` and the result is unproven unless
+    the bound cannot beat the plan found."""
     P, R = inst.pois, _radii(inst)
     n = len(P)
     s = np.asarray(inst.start, float)
