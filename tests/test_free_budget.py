@@ -103,7 +103,9 @@ def test_sorties_fly_at_the_budget(seed):
 
 
 def _battery_condition(inst, B) -> bool:
-    """The proof's necessary condition at B, re-derived by brute force over charge points."""
+    """The proof's necessary condition at B, re-derived by brute force over charge points
+    (without depot charging, at most two POIs on the first and last flights, one on each:
+    enough for these instances; tests/test_free_budget_battery.py checks every split)."""
     U = (1 - inst.reserve) * B
     P, r, s, S = inst.pois, inst.radius, inst.start, inst.stations
     g = lambda x, y, p: sortie_point(x, y, p, r)[0]  # noqa: E731

@@ -258,7 +258,8 @@ class Sorties:
         the last flight's last; leg: the chain's walk).
     lower
         A proven lower bound on ``B*``; ``lower == budget`` when the locations are
-        optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
+        optimal (``budget`` is then ``B*``; within :data:`ONE_FLIGHT_RTOL` where a
+        certified path search decided it), else ``budget`` is only an upper
         bound on it and ``reason`` says which case was not solved.
     reason
         ``""`` when exact, else the unsolved case (as in :class:`MinBudgetUnproven`).
