@@ -77,11 +77,11 @@ def test_closed_forms(make, want, reserve):
 
 
 def test_the_split_uses_both_flights():
+    """One pair of disks on the first flight, the other on the last, in the order."""
     so = sortie_locations(split(), "battery")
-    first = so.order[1:3] - 1
-    last = so.order[-3:-1] - 1
-    assert sorted(first.tolist()) in ([0, 1], [2, 3]) and sorted(first.tolist() + last.tolist()
-                                                                 ) == [0, 1, 2, 3]
+    first, last = sorted(so.order[1:3] - 1), sorted(so.order[-3:-1] - 1)
+    assert sorted([first, last]) == [[0, 1], [2, 3]]
+    assert (so.pairs[first, 0] == 0).all() and (so.pairs[last, 1] == 0).all()
 
 
 def field(seed: int) -> tp.Instance:
