@@ -290,9 +290,10 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     """The smallest budget ``B*`` for which a plan over ``locations`` exists.
 
     With ``locations="free"`` the locations are free too: ``B*`` is the least
-    budget at which *some* choice of service locations has a plan (see
-    :func:`~tourplan.energy.free_budget.free_min_budget`'s argument below,
-    under **Free locations**).  The visiting order is free; the stations, ``s``, ``reserve`` and
+    budget at which *some* choice of service locations has a plan (summarised
+    below under **Free locations**; the argument in full is in
+    :mod:`tourplan.energy.free_budget` and docs/bounds.md, "The smallest budget
+    over all plans").  The visiting order is free; the stations, ``s``, ``reserve`` and
     ``depot_charges`` are the instance's.  The result is exact (no bound):
     when a sub-problem is too large to solve exactly,
     :class:`MinBudgetUnproven` is raised with the bounds found.
@@ -381,6 +382,21 @@ def min_budget(inst, locations=None, model: str | EnergyModel = "battery", *,
     decides each threshold.  ``reserve`` does not apply to the leg model
     (its segments are compared with ``B``, as in the paper and ``simulate``).
 
+    **Free locations** (:func:`tourplan.energy.free_budget.free_sorties`).
+    Every plan serves each POI ``p`` from a point ``q`` of its disk on a
+    flight ``x -> ... -> q -> ... -> y`` between charges, so ``g_p(x, y) = min
+    over q in the disk of |xq| + |qy| <= U``; conversely each POI on its own
+    sortie between stations the route reaches is a plan.  With depot charging
+    ``U* = max_p min_{x, y} max(beta(x), beta(y), g_p(x, y))``.  Without, one
+    flight through every disk (the close-enough TSP, certified for at most
+    ``ONE_FLIGHT_LIMIT`` POIs), or a component ``K`` of ``G_U`` whose POIs
+    without a middle sortie ``<= U`` split between a first flight ``s -> ...
+    -> K`` and a last ``K -> ... -> s``, each an open close-enough path
+    ``<= U`` (every split tried, each path certified, for at most
+    ``FORCED_LIMIT`` such POIs).  Leg model: the bottleneck of the stations
+    and the disks, ``s`` relaying nothing (exact).  Beyond those limits, or
+    past the time limit, :class:`MinBudgetUnproven` gives the bounds.
+
     **When it raises.**  Battery without ``depot_charges``: when the
     one-flight case matters (its lower bound, the larger of ``2 max d(s, v)``
     and the minimum spanning tree of ``s + L``, is below the charging
@@ -422,9 +438,10 @@ def _free(inst, model, deadline: Deadline) -> float:
     if fixed <= res.lower * (1 + 1e-12):
         return float(fixed)
     upper = min(float(fixed), res.budget)
+    what = ("the time limit passed before B* was proven" if res.reason == "time limit" else
+            f"{res.reason} may beat the per-POI sorties")
     raise MinBudgetUnproven(
-        f"min_budget (free locations): {res.reason} may beat the per-POI sorties "
-        f"({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
+        f"min_budget (free locations): {what} ({res.lower:.6g} <= B* <= {round_up(upper):.6g})",
         lower=res.lower, upper=upper, reason=res.reason)
 
 

@@ -8,8 +8,9 @@ budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are i
 - battery model with depot charging: :func:`_battery_depot` (per-POI sorties, exact);
 - battery model without: :func:`_battery_no_depot` (one flight through every disk,
   the close-enough TSP decided by the certified search :func:`_one_flight` for at
-  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, exact
-  unless three or more POIs need the first and last flights);
+  most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, whose
+  first and last flights are open close-enough paths decided by the same search,
+  :func:`_disk_path`, for at most :data:`FORCED_LIMIT` POIs on them);
 - leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
   relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
 
@@ -224,8 +225,10 @@ def _best_in(ep, ea, eb, ev, inK, n):
 class Sorties:
     """Service locations and a visiting order that have a plan at every ``B >= budget``.
 
-    Battery model: one location per POI, each on its own sortie between charge
-    points (``points[i]`` serves POI ``i``).  Leg model: the chain plan of
+    Battery model: one location per POI (``points[i]`` serves POI ``i``), each on its own
+    sortie between charge points, but those on the first and last flights (through
+    several disks, when more than one POI needs them) and those of the one-flight plan (a
+    closed tour through every disk).  Leg model: the chain plan of
     :func:`_leg_chain` (locations along a bottleneck spanning tree of the stations and
     the disks, several per disk where the walk passes a disk more than once).
 
@@ -239,20 +242,24 @@ class Sorties:
         ``points[i]``).
     pairs
         ``(m, 2)`` int, battery model: the charge points the sortie of location ``j``
-        leaves from and returns to, as indices into ``nodes``; ``-1`` in the leg model.
+        leaves from and returns to, as indices into ``nodes`` (``(0, z)``: on the first
+        flight, which ends at station ``z``; ``(z, 0)``: on the last; all ``0`` for the
+        one-flight plan); ``-1`` in the leg model.
     nodes
         ``(k + 1, 2)``: ``nodes[0]`` is ``s``, ``nodes[1:]`` the stations.
     need
         ``(m,)``: the budget each location needs on its own (battery: its sortie's
-        flight length over ``1 - reserve``; leg: the longer of the straight segments
+        flight length over ``1 - reserve``, for the first and last flights the whole
+        flight's; leg: the longer of the straight segments
         into and out of it on the chain's walk), without the trips between charge points.
     order
         A closed visiting order over ``s`` (0) and the locations (``1..m``) that
-        flies at ``budget`` (battery: sorties leaving from ``s`` without depot
-        charging first, those returning to it last; leg: the chain's walk).
+        flies at ``budget`` (battery: the first flight's locations first, in its order,
+        the last flight's last; leg: the chain's walk).
     lower
         A proven lower bound on ``B*``; ``lower == budget`` when the locations are
-        optimal (``budget`` is then ``B*``), else ``budget`` is only an upper
+        optimal (``budget`` is then ``B*``; within :data:`ONE_FLIGHT_RTOL` where a
+        certified path search decided it), else ``budget`` is only an upper
         bound on it and ``reason`` says which case was not solved.
     reason
         ``""`` when exact, else the unsolved case (as in :class:`MinBudgetUnproven`).
@@ -344,8 +351,9 @@ def sortie_locations(inst, model="battery", *, budget: float | None = None,
     minimiser of its sortie ``pairs[i]`` in the proof of
     :func:`~tourplan.energy.budget.min_budget` (``locations="free"``): a pipeline
     may fall back to these for the POIs its cover cannot serve at ``B``.  Any
-    visiting order that keeps ``order``'s first and last location where they are
-    flies at ``B*`` (the router picks the charge points between sorties).
+    visiting order that keeps the first flight's locations (``pairs[:, 0] == 0``) first
+    and the last flight's (``pairs[:, 1] == 0``) last, each in ``order``'s order, flies at
+    ``B*`` (the router picks the charge points between sorties).
 
     Leg model: the chain plan of the proof (:func:`_leg`): locations along a
     bottleneck spanning tree of the stations and the disks, several in a disk the
@@ -356,8 +364,9 @@ def sortie_locations(inst, model="battery", *, budget: float | None = None,
     flies at ``budget`` only), else for ``B*``.
 
     When ``B*`` cannot be proven (``result.exact`` False: in the battery model a
-    one-flight tour or first and last flights through three or more disks
-    beyond the certified search), the sorties are still a plan at
+    one-flight tour beyond :data:`ONE_FLIGHT_LIMIT` POIs, more than :data:`FORCED_LIMIT`
+    POIs needing the first and last flights, or the time limit), the sorties are still a
+    plan at
     ``result.budget``, an upper bound on ``B*``, and ``result.lower`` a lower one.
 
     Raises
@@ -453,16 +462,54 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     disk and ``U_ch`` the charging case (:func:`_charging`).  ``T*`` is decided by the
     certified search :func:`_one_flight` (for at most :data:`ONE_FLIGHT_LIMIT` POIs, before
     the deadline) wherever its lower bound is below ``U_ch``; else it is bounded below by
-    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``."""
+    ``max(2 max_p d(s, D_p), max_{p, q} d(s, D_p) + gap(p, q) + d(D_q, s))``.
+
+    **The charging case.**  Write ``L_K(A)`` for the shortest path from ``s`` through the
+    disks of the POIs ``A`` (any order) to a station of ``K`` (``L_K(empty) = d(s, K)``),
+    ``m_K(p) = min over x, y in K of g_p(x, y)`` (``p``'s best middle sortie) and ``F_K(U) =
+    {p : m_K(p) > U}``.  A plan that charges at usable budget ``U`` exists iff some component
+    ``K`` of the station graph ``G_U`` (edges ``<= U``) has a split ``A + B = F_K(U)`` with
+    ``L_K(A) <= U`` and ``L_K(B) <= U``.
+
+    - *Necessary.*  The route's charge points are stations, consecutive ones within ``U``
+      (a flight is no shorter than its chord), so all lie in one component ``K`` of
+      ``G_U``.  A POI served on a middle flight ``x -> ... -> y`` (``x, y`` charge points)
+      has ``m_K(p) <= g_p(x, y) <= U`` (shortcutting), so the POIs of ``F_K(U)`` are served
+      on the first flight ``s -> ... -> z1`` or the last ``z2 -> ... -> s`` (``z1, z2`` in
+      ``K``); let ``A`` be those on the first and ``B`` the rest.  The first flight meets
+      the disks of ``A`` on its way to ``z1``, so ``L_K(A) <= U``; the last, reversed, is a
+      path from ``s`` through the disks of ``B`` to ``z2``, so ``L_K(B) <= U``.
+    - *Sufficient.*  Fly the path of ``L_K(A)`` to its station (serving ``A`` where it meets
+      their disks), then every other POI on its own best sortie ``x -> q -> y`` between
+      stations of ``K`` (the legs between them hop along ``G_U``, charging at every
+      station), then from the last path's station the path of ``L_K(B)`` reversed to ``s``.
+      Every flight is ``<= U``.
+
+    Adding POIs to a flight never shortens it, so the POIs not in ``F_K(U)`` are best on
+    middle sorties and ``F_K(U)`` is exactly the set split.  Over ``U`` the components are
+    those of the single-linkage dendrogram of the stations (each alive on ``[t, t')``);
+    within one, with the POIs sorted by ``m_K`` descending (``ms[j]`` the ``(j + 1)``-th
+    value, ``F_j`` the first ``j``) and ``V_j`` the least ``max(L_K(A), L_K(B))`` over the
+    splits of ``F_j``, the least feasible ``U`` is ``max(t, min_j max(ms[j], V_j))`` (a
+    feasible ``U`` forces ``F_j`` with ``ms[j] <= U`` and ``V_j <= U``; conversely at
+    ``U = max(t, ms[j], V_j)`` at most ``F_j`` is forced and ``V`` grows with ``j``), where
+    that is below ``t'`` (at ``t'`` and above the parent component does at least as well).
+    ``V_0 = d(s, K)``, ``V_1 = L_K({p})`` and ``V_2 = max(L_K({p}), L_K({q}))`` (one on each
+    flight: both on one is never shorter) are closed forms over ``g_p(s, z)``; for ``j >=
+    3`` every split is tried (:func:`_two_flights`, each ``L_K`` by the certified search
+    :func:`_disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing until ``V_j`` reaches
+    ``ms[j]`` (then larger ``j`` only cost more) or a lower bound rules it out.  Beyond
+    ``FORCED_LIMIT`` (or past the deadline) that case keeps its lower bound
+    ``max(t, ms[j], d(s, K), max_{p in F_j} L_K({p}))`` and the result is unproven unless
+    the bound cannot beat the plan found."""
     P, R = inst.pois, _radii(inst)
     n = len(P)
     s = np.asarray(inst.start, float)
     keep = model.usable(inst.replace(budget=1.0))
     ds_disk = np.maximum(np.hypot(*(P - s).T) - R, 0.0)
-    best = (np.inf, None)
-    hard = np.inf
+    best, hard, searched, why = (np.inf,), np.inf, False, ""
     if inst.k:
-        best, hard = _charging(inst, P, R, s, deadline)
+        best, hard, searched, why = _charging(inst, P, R, s, deadline)
     U_ch = best[0]
     # one flight (no charge): a closed curve from s through every disk
     D = np.maximum(distance_matrix(P) - R[:, None] - R[None, :], 0.0)
@@ -481,7 +528,8 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     one_up = np.inf if flight is None else flight.length
     if flight is not None:
         one_lo = max(one_lo, flight.bound)
-    ch_lo = min(hard, U_ch)
+    # an open-path search proves U_ch within its tolerance
+    ch_lo = min(hard, U_ch * (1 - ONE_FLIGHT_RTOL) if searched else U_ch)
     upper = min(one_up, U_ch)
     lower = min(one_lo, ch_lo, upper)
     def below(lo):  # lo leaves room under upper beyond the one-flight search's tolerance
@@ -489,7 +537,8 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
 
     reason = ("" if not below(lower) else
               "one flight through every disk" if below(one_lo) else
-              "first and last flights through three or more disks")
+              "time limit" if why == "time limit" else
+              f"first and last flights through three or more disks ({why})")
     X = _nodes(inst)
     if np.isfinite(one_up) and one_up <= U_ch:  # one flight is the plan
         pairs = np.zeros((n, 2), np.intp)
@@ -503,9 +552,9 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
                        need=np.full(n, np.inf), order=np.arange(n + 2) % (n + 1),
                        lower=lower / keep, reason=f"{reason}; a tour through the POIs flies "
                        f"at {round_up(upper / keep):.6g}")
-    U, X, pairs, first, last, need = best
-    return _result(inst, U / keep, _points(inst, X, None, pairs), pairs, need / keep,
-                   first, last, lower=lower / keep, reason=reason)
+    U, pts, pairs, first, last, need = best
+    return _result(inst, U / keep, pts, pairs, need / keep, first, last, lower=lower / keep,
+                   reason=reason)
 
 
 ONE_FLIGHT_LIMIT = 12
@@ -526,10 +575,10 @@ class _Flight:
     proven: bool         # the search finished (not stopped by the deadline)
 
 
-def _tour_points(P, R, s, Q):
-    """One location per POI on (or, by rounding, within 1e-9 of) the closed tour through
-    the turn points ``Q``, and the order in which the tour meets them."""
-    pts = np.vstack([s, Q, s])
+def _path_points(P, R, pts):
+    """One location per POI on (or, by rounding, within 1e-9 of) the polyline ``pts`` (the
+    start, the turn points, the end), and the order (``0..n-1``) in which the polyline meets
+    them."""
     a, ab = pts[:-1], np.diff(pts, axis=0)
     L2 = np.einsum("ij,ij->i", ab, ab)
     out, key = np.empty((len(P), 2)), np.empty(len(P))
@@ -541,73 +590,129 @@ def _tour_points(P, R, s, Q):
         d = float(np.hypot(*(q - c)))
         out[i] = q if d <= R[i] else c + (q - c) * (R[i] / d)  # into the disk
         key[i] = j + t[j]
-    order = np.r_[0, np.argsort(key, kind="stable") + 1, 0].astype(np.intp)
-    return out, order
+    return out, np.argsort(key, kind="stable")
 
 
-def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
-    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``:
-    the branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over disk
-    sequences, each node's certified SOCP bound
-    (:func:`tourplan.relocation.close_enough.sequence_socp`) holding for every tour whose
-    disk order contains the node's sequence, with the incumbent ``min(cap, heuristic
-    tour)``: nodes whose bound reaches it within :data:`ONE_FLIGHT_RTOL` are pruned.  A
-    finished search proves ``length`` within that tolerance of the optimum, or (``length``
-    inf) that no tour is below ``cap (1 - ONE_FLIGHT_RTOL)``.  ``search`` False: the
-    heuristic tour only (``bound`` 0, not proven)."""
+def _polyline(pts) -> float:
+    return float(np.hypot(*np.diff(pts, axis=0).T).sum())
+
+
+def _unmet(P, R, pts, members):
+    """The disks the polyline ``pts`` misses by more than ``1e-9 max(1, r)`` (``members``
+    excepted), the farthest first."""
+    a, ab = pts[:-1], np.diff(pts, axis=0)
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
+                / np.where(L2 > 0, L2, 1.0), 0, 1)
+    gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
+    gap = gap.min(axis=1) - R
+    gap[list(members)] = -np.inf
+    far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
+    return far[np.argsort(-gap[far], kind="stable")]
+
+
+@dataclass(frozen=True)
+class _Path:
+    length: float        # the shortest path found through every disk (inf: none below cap)
+    bound: float         # a proven lower bound on the shortest one (within the cap)
+    turns: np.ndarray    # its turn points (in the disks of its sequence), in order
+    end: int             # the index of its end point
+    proven: bool         # the search finished (not stopped by the deadline or `enough`)
+
+
+def _disk_path(P, R, s, ends, cap: float, deadline: Deadline, *, closed: bool = False,
+               incumbent: tuple[float, np.ndarray] | None = None, enough: float = -np.inf,
+               root_lb=None) -> _Path:
+    """The shortest path from ``s`` through every disk ``(P, R)`` to one of the points
+    ``ends`` (``closed``: the closed tour, ``ends = [s]``), where it is below ``cap``.
+
+    The branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over
+    (end, disk sequence) nodes: a node's certified SOCP bound
+    (:func:`tourplan.relocation.close_enough.sequence_socp`, the shortest path from ``s``
+    through the sequence's disks in that order to the end) holds for every path to that
+    end whose disk order contains the sequence, since the path meets those disks in some
+    order; a node whose optimal path misses a disk ``d`` branches on every position of
+    ``d`` in the sequence (every completion puts it somewhere; for a closed tour the two
+    positions around a single disk are one tour reversed).  Best first, from each end's
+    root (the disk its straight segment from ``s`` misses most, at the bound
+    ``root_lb[e]``); nodes whose bound reaches ``min(cap, incumbent)`` within
+    :data:`ONE_FLIGHT_RTOL` are pruned.  A finished search (``proven``) proves ``length``
+    within that tolerance of the optimum, or (``length`` inf) that no path is below
+    ``cap (1 - ONE_FLIGHT_RTOL)``.  It stops early (``proven`` False, ``bound`` the least
+    open node's) when a path ``<= enough`` is found or the deadline passes."""
     import heapq
     import itertools
 
-    from ..relocation.close_enough import sequence_length, sequence_socp, solve_cetsp
+    from ..relocation.close_enough import sequence_socp
 
-    n = len(P)
-    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
-    best, best_q = sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2)
-    if best >= cap:
-        best, best_q = np.inf, None
+    ends = np.asarray(ends, float).reshape(-1, 2)
+    best, best_q, best_e = np.inf, None, -1
+    if incumbent is not None and incumbent[0] < cap:
+        best, best_q, best_e = float(incumbent[0]), incumbent[1], 0
     cut = lambda: min(best, cap) * (1 - ONE_FLIGHT_RTOL)  # noqa: E731
-
-    def unmet(Q, members):
-        pts = np.vstack([s, Q, s])
-        a, ab = pts[:-1], np.diff(pts, axis=0)
-        L2 = np.einsum("ij,ij->i", ab, ab)
-        t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
-                    / np.where(L2 > 0, L2, 1.0), 0, 1)
-        gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
-        gap = gap.min(axis=1) - R
-        gap[list(members)] = -np.inf
-        far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
-        return far[np.argsort(-gap[far], kind="stable")]
-
-    first = unmet(np.empty((0, 2)), ())
-    if not len(first):  # s is in every disk
-        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
     count = itertools.count()
-    heap = [(0.0, next(count), (int(first[0]),))]
-    proven = search
-    while search and heap and heap[0][0] < cut():
-        if deadline.expired():
+    heap = []
+    for e, z in enumerate(ends):
+        lb0 = 0.0 if root_lb is None else float(root_lb[e])
+        if lb0 >= cut():
+            continue
+        first = _unmet(P, R, np.vstack([s, z]), ())
+        if not len(first):  # the straight segment meets every disk
+            d = float(np.hypot(*(z - s)))
+            if d < min(best, cap):
+                best, best_q, best_e = d, np.empty((0, 2)), e
+            continue
+        heap.append((lb0, next(count), e, (int(first[0]),)))
+    heapq.heapify(heap)
+    proven = True
+    while heap and heap[0][0] < cut():
+        if best <= enough or deadline.expired():
             proven = False
             break
-        lb_parent, _, seq = heapq.heappop(heap)
-        lb, length, Q = sequence_socp(P, R, s, seq)
+        lb_parent, _, e, seq = heapq.heappop(heap)
+        end = None if closed else ends[e]
+        lb, length, Q = sequence_socp(P, R, s, seq, end=end)
         lb = max(lb, lb_parent)
         if lb >= cut():
             continue
-        missing = unmet(Q, seq)
+        missing = _unmet(P, R, np.vstack([s, Q, ends[e]]), seq)
         if not len(missing):
             if length < min(best, cap):
-                best, best_q = length, Q
+                best, best_q, best_e = length, Q, e
             continue
         d = int(missing[0])
-        for p in range(1) if len(seq) == 1 else range(len(seq) + 1):
-            heapq.heappush(heap, (lb, next(count), seq[:p] + (d,) + seq[p:]))
-    # finished: every tour is >= cut (pruned or closed); stopped: >= the least open bound
+        for p in range(1) if closed and len(seq) == 1 else range(len(seq) + 1):
+            heapq.heappush(heap, (lb, next(count), e, seq[:p] + (d,) + seq[p:]))
+    # finished: every path is >= cut (pruned or closed); stopped: >= the least open bound
     bound = cut() if proven else min(cut(), heap[0][0] if heap else np.inf)
     if best_q is None:
+        return _Path(np.inf, bound, np.empty((0, 2)), -1, proven)
+    return _Path(best, min(bound, best), np.asarray(best_q, float).reshape(-1, 2), best_e,
+                 proven)
+
+
+def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
+    """The shortest closed tour from ``s`` through every disk, where it is below ``cap``
+    (:func:`_disk_path` with ``closed``, the close-enough heuristic's tour the incumbent).
+    ``search`` False: the heuristic tour only (``bound`` 0, not proven)."""
+    from ..relocation.close_enough import sequence_length, solve_cetsp
+
+    n = len(P)
+    if not len(_unmet(P, R, np.vstack([s, s]), ())):  # s is in every disk
+        return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
+    h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
+    heur = (sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2))
+    if search:
+        res = _disk_path(P, R, s, s[None], cap, deadline, closed=True, incumbent=heur)
+        bound, best, best_q, proven = res.bound, res.length, res.turns, res.proven
+    else:
+        best, best_q = heur if heur[0] < cap else (np.inf, None)
+        bound, proven = 0.0, False
+    if not np.isfinite(best):
         return _Flight(np.inf, bound, np.empty((0, 2)), np.zeros(0, np.intp), proven)
-    pts, order = _tour_points(P, R, s, best_q)
-    length = sequence_length(pts[order[1:-1] - 1], s)  # the tour through the locations
+    pts, by = _path_points(P, R, np.vstack([s, best_q, s]))
+    order = np.r_[0, by + 1, 0].astype(np.intp)
+    length = sequence_length(pts[by], s)  # the tour through the locations
     return _Flight(length, min(bound, length), pts, order, proven)
 
 
@@ -653,12 +758,99 @@ def _dendrogram(DS, upto):
     return comps, np.array(birth), np.array(death)
 
 
-def _charging(inst, P, r, s, deadline: Deadline):
-    """The charging case over the components of the station graph (see min_budget's Notes).
+FORCED_LIMIT = 10
+"""Most POIs forced onto the first and last flights (those whose middle sortie would need
+more than the budget) for which :func:`_charging` decides their split exactly: each of the
+``2^(j - 1)`` splits of ``j`` such POIs into the two flights, each flight an open
+close-enough path decided by :func:`_disk_path`.  Beyond it that case is bounded below
+only."""
 
-    Returns ``((U, nodes, pairs, first, last, need), hard)``: the least usable budget of a
-    plan of sorties (``inf`` if none) and the least lower bound of the plans putting three
-    or more POIs on the first and last flights (not solved; ``inf`` if none can beat U).
+
+def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
+                 deadline: Deadline):
+    """The least ``max(L(A), L(B))`` over the splits ``A + B = F``, where it is below ``cap``.
+
+    ``L(A)`` is the shortest path from ``s`` through the disks of ``A`` to a point of ``Z``
+    (the first flight ``s -> A -> z1``; the last flight ``z2 -> B -> s`` reversed is the same
+    kind of path), decided by :func:`_disk_path`.  ``G[p, z]`` is a lower bound on
+    ``g_p(s, Z[z])``, so ``L(A) >= min_z max(|s Z[z]|, max_{p in A} G[p, z])``, and ``L`` only
+    grows with ``A``, so a searched subset's bound holds for its supersets.  Splits are tried
+    in the order of those bounds (``F[0]`` on the first flight: the two flights are one
+    kind), a side whose bound reaches the best split so far is not searched, and the search
+    stops at the first split ``<= floor`` (a smaller one changes nothing).  ``memo`` maps
+    frozensets of POIs to their searched paths (one component's ``Z``; the caps given never
+    increase).
+
+    Returns ``(value, split, lower)``: ``value`` the least split found (inf when none is
+    below ``cap (1 - ONE_FLIGHT_RTOL)``), ``split`` its two ``(POIs, _Path)`` sides, first
+    flight first; ``lower`` None when decided, else (the deadline passed) a lower bound on
+    the least split.
+    """
+    dz = np.hypot(*(Z - s).T)
+    e0 = int(np.argmin(dz))
+    empty = _Path(float(dz[e0]), float(dz[e0]), np.empty((0, 2)), e0, True)
+
+    def lb(S):
+        v = float(np.maximum(dz, G[sorted(S)].max(axis=0)).min()) if S else empty.length
+        for T, res in memo.items():
+            if res.bound > v and T <= S:
+                v = res.bound
+        return v
+
+    def path(S, c):
+        if not S:
+            return empty
+        res = memo.get(S)
+        if res is not None and (res.proven or res.length <= floor):
+            return res
+        idx = np.array(sorted(S), np.intp)
+        root = np.maximum(dz, G[idx].max(axis=0))
+        res = _disk_path(P[idx], R[idx], s, Z, c, deadline, enough=floor, root_lb=root)
+        memo[S] = res
+        return res
+
+    F = [int(p) for p in F]
+    splits = []
+    for mask in range(1 << (len(F) - 1)):
+        A = frozenset([F[0]] + [p for i, p in enumerate(F[1:]) if mask >> i & 1])
+        B = frozenset(F) - A
+        splits.append((max(lb(A), lb(B)), mask, A, B))
+    splits.sort(key=lambda x: x[:2])
+    value, split = np.inf, None
+    for lo, _, A, B in splits:
+        c = min(cap, value)
+        if lo >= c * (1 - ONE_FLIGHT_RTOL):
+            break  # and every split after it
+        sides = sorted((A, B), key=lb, reverse=True)   # the likelier to fail first
+        if lb(sides[0]) >= c * (1 - ONE_FLIGHT_RTOL):
+            continue
+        got = {}
+        for S in sides:
+            res = path(S, c)
+            if not res.proven and not res.length <= floor:  # the deadline passed
+                return value, split, min(lo, value * (1 - ONE_FLIGHT_RTOL))
+            if not res.length < c:
+                break
+            got[S] = res
+        else:
+            v = max(got[A].length, got[B].length)
+            if v < value:
+                value, split = v, ((A, got[A]), (B, got[B]))
+            if value <= floor:
+                break
+    return value, split, None
+
+
+def _charging(inst, P, r, s, deadline: Deadline):
+    """The charging case over the components of the station graph (see
+    :func:`_battery_no_depot`).
+
+    Returns ``(plan, hard, searched, why)``: ``plan = (U, points, pairs, first, last, need)``
+    the least usable budget of a plan that charges (``inf``: none) and that plan (POI ``i``
+    served from ``points[i]``; ``first`` and ``last`` the POIs of the first and last flights
+    in flight order); ``hard`` the least lower bound of the cases left undecided (``inf``:
+    none, ``U`` is exact, within :data:`ONE_FLIGHT_RTOL` when ``searched``, i.e. an open-path
+    search ran) and ``why`` what they are.
     """
     S = np.asarray(inst.stations, float)
     k, n = len(S), len(P)
@@ -667,18 +859,27 @@ def _charging(inst, P, r, s, deadline: Deadline):
     # F[p, z] = g_p(s, z): POI p alone on the first (or, reversed, the last) flight, ending at z
     # a cheap upper bound first: every station one component, every POI on a single sortie
     # (x = y) from its nearest station, the first flight to the station nearest s
-    iu = np.triu_indices(k, 1)
     t_all = 0.0 if k == 1 else float(
         minimum_spanning_tree(csr_matrix(np.where(DS > 0, DS, 1e-300))).max())
     ub0 = max(t_all, float(dsS.min()), 2 * float(_dist_disk(S, P, r).min(axis=0).max()))
-    del iu
     F, ok = _from_point(P, s, S, r, ub0 * (1 + 1e-12))
     fp, fz = (a.ravel() for a in np.indices((n, k)))
     fv = np.where(ok.ravel(), F.ravel(), np.inf)
+    # G: g_p(s, z) where computed, else its lower bound (then above ub0): the paths' roots
+    ds_disk = np.maximum(np.hypot(*(P - s).T) - r, 0.0)
+    G = np.where(ok, F, np.maximum(dsS[None, :], ds_disk[:, None] + _dist_disk(S, P, r).T))
+
+    def sizes(ep, ea, eb, ev, inK):
+        m = _best_in(ep, ea, eb, ev, inK, n)          # best middle sortie in K
+        f = _best_in(fp, fz, fz, fv, inK, n)          # best first/last flight into K
+        by = np.argsort(-m, kind="stable")
+        return m, f, by, np.r_[m[by], 0.0], float(dsS[inK].min())
 
     def solve(ep, ea, eb, ev, upto):
+        """The plans forcing at most two POIs onto the first and last flights (exact),
+        and the components where forcing three or more might beat them."""
         comps, birth, death = _dendrogram(DS, upto)
-        best, hard = (np.inf, None), np.inf
+        best, later = (np.inf,), []
         for c in np.argsort(birth, kind="stable"):
             t, nxt = float(birth[c]), float(death[c])
             if t >= nxt or t >= best[0]:
@@ -686,37 +887,86 @@ def _charging(inst, P, r, s, deadline: Deadline):
             if deadline.expired():
                 raise _Unproven("min_budget (free locations): the time limit passed",
                                 0.0, best[0], "time limit")
-            inK = comps[c]
-            K = np.flatnonzero(inK)
-            m = _best_in(ep, ea, eb, ev, inK, n)          # best middle sortie in K
-            f = _best_in(fp, fz, fz, fv, inK, n)          # best first/last flight into K
-            dsK = float(dsS[K].min())
-            by = np.argsort(-m, kind="stable")
-            ms = np.r_[m[by], 0.0]
+            m, f, by, ms, dsK = sizes(ep, ea, eb, ev, comps[c])
             cand = [(max(ms[0], dsK), 0), (max(ms[1], dsK, f[by[0]]), 1)]
             if n >= 2:
                 cand.append((max(ms[2], dsK, f[by[0]], f[by[1]]), 2))
             val, i_star = min(cand)
             v = max(t, val)
-            if n >= 3:  # three or more POIs on the first and last flights: bounded only
-                pref = np.maximum.accumulate(f[by])
-                lbs = np.maximum(np.maximum(ms[3:n + 1], dsK), pref[2:n])
-                lb = max(t, float(lbs.min()))
+            if n >= 3:  # three or more POIs on the first and last flights: searched later
+                lb = max(t, float(_forced_bounds(ms, f, by, dsK).min()))
                 if lb < min(v, nxt):
-                    hard = min(hard, lb)
+                    later.append((lb, int(c)))
             if v < nxt and v < best[0]:
-                best = (v, K, by[:i_star].tolist(), m)
-        return best, hard
+                best = (v, t, comps[c], by[:i_star].tolist(), None)
+        return best, later, (comps, birth, death)
 
     diag = _pair_entries(P, S, r, np.full(n, ub0 * (1 + 1e-12)), True)
-    (ub, *_), _ = solve(*diag, np.inf)
+    (ub, *_), _, _ = solve(*diag, np.inf)
     if not np.isfinite(ub):
-        return (np.inf, None), np.inf
+        return (np.inf, None, None, [], [], None), np.inf, False, ""
     ent = _pair_entries(P, S, r, np.full(n, ub * (1 + 1e-12)), False)
-    (U, K, off, m), hard = solve(*ent, ub * (1 + 1e-12))
+    best, later, (comps, birth, death) = solve(*ent, ub * (1 + 1e-12))
+    # three or more POIs forced onto the first and last flights: every split of them
+    hard, searched, why = np.inf, False, ""
+    for lb_c, c in sorted(later):
+        if lb_c >= best[0]:
+            break
+        t, nxt, inK = float(birth[c]), float(death[c]), comps[c]
+        K = np.flatnonzero(inK)
+        m, f, by, ms, dsK = sizes(*ent, inK)
+        lbs = np.maximum(t, _forced_bounds(ms, f, by, dsK))   # j = 3..n
+        memo: dict = {}
+        for j in range(3, n + 1):
+            lim = min(best[0], nxt)  # at nxt or above, K's parent does at least as well
+            if lbs[j - 3] >= lim:
+                if max(t, dsK, np.max(f[by[:j]])) >= lim:
+                    break  # it only grows with j
+                continue
+            rest = lbs[j - 3:]
+            rest = rest[rest < lim]  # the cases left if this one is not decided
+            if j > FORCED_LIMIT or deadline.expired():
+                hard = min(hard, float(rest.min()))
+                why = (f"more than {FORCED_LIMIT} POIs on them" if j > FORCED_LIMIT else
+                       "time limit")
+                break
+            floor = max(t, float(ms[j]))
+            V, split, stopped = _two_flights(P, r, s, S[K], G[:, K], by[:j],
+                                             min(best[0], nxt / (1 - ONE_FLIGHT_RTOL)),
+                                             floor, memo, deadline)
+            searched = True
+            if stopped is not None:
+                hard = min(hard, max(floor, stopped), float(rest.min()))
+                why = "time limit"
+                break
+            if not np.isfinite(V):
+                break  # every larger set of forced POIs needs at least as much
+            if max(floor, V) < best[0]:
+                best = (max(floor, V), t, inK, None, split)
+            if V >= ms[j]:
+                break  # forcing more only lengthens the flights
+        if why == "time limit":
+            hard = min([hard, *(lb for lb, _ in later if lb < best[0])])
+            break
+    return _charging_plan(inst, P, r, s, best, ent, fp, fz, fv), hard, searched, why
+
+
+def _forced_bounds(ms, f, by, dsK):
+    """For ``j = 3..n`` POIs forced onto the first and last flights (the ``j`` whose middle
+    sorties are longest): ``max(ms[j], d(s, K), max of their f)``, a lower bound on that
+    case (the other POIs' sorties, the flights' ends, each forced POI on one of them)."""
+    n = len(by)
+    pref = np.maximum.accumulate(f[by])
+    return np.maximum(np.maximum(ms[3:n + 1], dsK), pref[2:n])
+
+
+def _charging_plan(inst, P, r, s, best, ent, fp, fz, fv):
+    """The plan of :func:`_charging`'s best case: ``(U, points, pairs, first, last, need)``."""
+    S = np.asarray(inst.stations, float)
+    n = len(P)
+    _, t, inK, off, split = best
     ep, ea, eb, ev = ent
-    inK = np.zeros(k, bool)
-    inK[K] = True
+    m = _best_in(ep, ea, eb, ev, inK, n)
     sel = inK[ea] & inK[eb]
     ep, ea, eb, ev = ep[sel], ea[sel], eb[sel], ev[sel]
     by = np.lexsort((ev, ep))
@@ -725,13 +975,38 @@ def _charging(inst, P, r, s, deadline: Deadline):
     pairs[ep[firsts]] = np.column_stack([ea[firsts], eb[firsts]]) + 1
     need = m.copy()
     first, last = [], []
-    for e, p in enumerate(off):
-        cand = np.flatnonzero((fp == p) & inK[fz])
-        z = int(fz[cand[np.argmin(fv[cand])]]) + 1
-        need[p] = float(fv[cand].min())
-        pairs[p] = (0, z) if e == 0 else (z, 0)
-        (first if e == 0 else last).append(p)
-    return (U, _nodes(inst), pairs, first, last, need), hard
+    dsK = float(np.hypot(*(S[inK] - s).T).min())
+    flights = [dsK, dsK]  # an empty first or last flight: to or from K's nearest station
+    if split is None:  # at most one POI on each of the first and last flights
+        for e, p in enumerate(off):
+            cand = np.flatnonzero((fp == p) & inK[fz])
+            z = int(fz[cand[np.argmin(fv[cand])]]) + 1
+            need[p] = float(fv[cand].min())
+            pairs[p] = (0, z) if e == 0 else (z, 0)
+            (first if e == 0 else last).append(p)
+            flights[e] = need[p]
+    pts = _points(inst, _nodes(inst), None, pairs)
+    if split is not None:  # the searched paths: their POIs' locations along them
+        K = np.flatnonzero(inK)
+        for e, (A, res) in enumerate(split):
+            z = int(K[res.end])
+            if not A:
+                continue
+            idx = np.array(sorted(A), np.intp)
+            loc, seq = _path_points(P[idx], r[idx], np.vstack([s, res.turns, S[z]]))
+            pts[idx] = loc
+            along = idx[seq]
+            length = _polyline(np.vstack([s, loc[seq], S[z]]))
+            need[idx] = length
+            flights[e] = length
+            pairs[idx] = (0, z + 1) if e == 0 else (z + 1, 0)
+            if e == 0:
+                first = along.tolist()
+            else:
+                last = along[::-1].tolist()
+    mid = np.setdiff1d(np.arange(n), first + last)
+    U = max([t, *flights, *(m[mid].tolist())])
+    return U, pts, pairs, first, last, need
 
 
 def _leg_graph(inst):
