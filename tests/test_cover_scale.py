@@ -66,14 +66,18 @@ def test_one_pass_equals_previous_paths(seed, radius):
 
 def test_layout_follows_the_box(monkeypatch):
     seen = []
-    original = grid._grid_pass
+    bitmap, table = grid._decide_bitmap, grid._decide_table
 
-    def spy(*args):
-        bits, table = args[8], args[10]
-        seen.append("bitmap" if bits.size else "wide" if table.shape[1] == 3 else "table")
-        return original(*args)
+    def spy_bitmap(*args):
+        seen.append("bitmap")
+        return bitmap(*args)
 
-    monkeypatch.setattr(grid, "_grid_pass", spy)
+    def spy_table(*args):
+        seen.append("wide" if args[7].shape[1] == 2 else "table")
+        return table(*args)
+
+    monkeypatch.setattr(grid, "_decide_bitmap", spy_bitmap)
+    monkeypatch.setattr(grid, "_decide_table", spy_table)
     rng = np.random.default_rng(5)
     fastcover_plus(boxes(rng, 2000, 1.0)["dense"], 1.0)
     fastcover(boxes(rng, 2000, 1.0)["sparse"], 1.0)

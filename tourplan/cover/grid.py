@@ -16,6 +16,7 @@ Planning for a Mobile Robot", Algorithm 1 (COVER-POIs).
 
 from __future__ import annotations
 
+import contextlib
 import math
 
 import numba
@@ -197,56 +198,205 @@ def _home(ri, rj, mask):
     return np.int64(((h << np.uint64(4)) | np.uint64((ri & 3) * 4 + (rj & 3))) & np.uint64(mask))
 
 
+# Points per chunk of the parallel phases.  The sequential decision records the number of
+# disks placed before each chunk, so each chunk numbers its disks and writes their centres
+# on its own.
+_CHUNK = 1 << 15
+
+
 @numba.njit(cache=True, inline="always")
-def _find(ri, rj, bits, table, wide, w, wt, mask):
-    """``(slot, placed)`` of cell ``(ri, rj)``: in a small box its index in the id array,
-    else its row in the hash table (the row it holds or would take); and whether it holds a
-    disk."""
-    if bits.size:  # small box: the bitmap
-        tid = (ri >> 3) * wt + (rj >> 3)
-        b = (ri & 7) * 8 + (rj & 7)
-        return tid * 64 + b, ((bits[tid] >> np.uint64(b)) & np.uint64(1)) != 0
+def _next(k, pmask):
+    """The slot probed after slot ``k``: linear probing, wrapping within ``k``'s partition
+    of ``pmask + 1`` slots."""
+    return (k & ~pmask) | ((k + 1) & pmask)
+
+
+@numba.njit(cache=True, inline="always")
+def _find(ri, rj, table, wide, w, mask, pmask):
+    """``(slot, present)`` of cell ``(ri, rj)`` in the hash table: the row it holds, or the
+    empty row ending its probe sequence."""
     key = ri + 1 if wide else ri * w + rj + 1
     k = _home(ri, rj, mask)
     while True:
         e = table[k, 0]
         if e == 0:
             return k, False
-        if e == key and (not wide or table[k, 2] == rj):
+        if e == key and (not wide or table[k, 1] == rj):
             return k, True
-        k = (k + 1) & mask
+        k = _next(k, pmask)
+
+
+@numba.njit(cache=True, inline="always")
+def _placed(bits, k):
+    return ((bits[k >> 6] >> np.uint64(k & 63)) & np.uint64(1)) != 0
+
+
+@numba.njit(cache=True, inline="always")
+def _place(bits, k):
+    bits[k >> 6] |= np.uint64(1) << np.uint64(k & 63)
+
+
+@numba.njit(cache=True, parallel=True)
+def _insert_cells(points, s, ilo, jlo, w, table, cell, parts, ahead):
+    """Phase 1 of the table layout: insert every point's cell into the hash table and write
+    its slot to ``cell[t]``.  The table is cut into ``parts`` partitions of consecutive slots
+    (a cell's partition: that of its home slot, its probes wrap within it), one thread each:
+    every thread reads all the points and inserts those of its partition, in input order.
+    Returns False when a partition filled up (only under a hash that sends most cells to one
+    partition: the caller then retries with one)."""
+    n = points.shape[0]
+    size = table.shape[0]
+    mask = size - 1
+    wide = table.shape[1] == 2
+    psize = size // parts
+    pmask = psize - 1
+    full = np.zeros(parts, np.bool_)
+    for p in numba.prange(parts):
+        base = p * psize
+        count = 0
+        for t in range(n):
+            if ahead and t + ahead < n:  # a later point's home slot (random: a cache miss)
+                fi = np.int64(np.floor(points[t + ahead, 0] / s)) - ilo
+                fj = np.int64(np.floor(points[t + ahead, 1] / s)) - jlo
+                h = _home(fi, fj, mask)
+                if (h & ~pmask) == base:
+                    _prefetch(table, h)
+            ri = np.int64(np.floor(points[t, 0] / s)) - ilo
+            rj = np.int64(np.floor(points[t, 1] / s)) - jlo
+            k = _home(ri, rj, mask)
+            if (k & ~pmask) != base:
+                continue
+            key = ri + 1 if wide else ri * w + rj + 1
+            while True:
+                e = table[k, 0]
+                if e == 0:
+                    table[k, 0] = key
+                    if wide:
+                        table[k, 1] = rj
+                    count += 1
+                    break
+                if e == key and (not wide or table[k, 1] == rj):
+                    break
+                k = _next(k, pmask)
+            cell[t] = k
+            if count >= psize - 1:  # keep one empty slot: every probe sequence ends
+                full[p] = True
+                break
+    return not full.any()
+
+
+@numba.njit(cache=True, parallel=True)
+def _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask):
+    """Phase 2 of FastCover+ in the table layout: for each point, the first of its 4 edge
+    neighbours (left, right, below, above) whose centre covers it and whose cell is occupied
+    (only those can hold a disk): ``codes[t] = q + 1`` and its slot in the high 32 bits of
+    ``cell[t]``, plus 8 when a later neighbour's centre covers it too (0: none)."""
+    n = points.shape[0]
+    mask = table.shape[0] - 1
+    wide = table.shape[1] == 2
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            px = points[t, 0]
+            py = points[t, 1]
+            i = np.int64(np.floor(px / s))
+            j = np.int64(np.floor(py / s))
+            code = 0
+            nb = np.int64(0)
+            for q in range(4):
+                ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+                nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (nj + 0.5) * s
+                if dx * dx + dy * dy <= lim2:
+                    if code:
+                        code |= 8
+                        break
+                    k, present = _find(ni - ilo, nj - jlo, table, wide, w, mask, pmask)
+                    if present:
+                        code = q + 1
+                        nb = k
+            codes[t] = code
+            if code:
+                cell[t] |= nb << 32
 
 
 @numba.njit(cache=True)
-def _grid_pass(points, s, lim2, plus, ilo, jlo, w, wt, bits, ids, table, centres, assignment,
-               ahead=_AHEAD):
-    """One pass of FastCover+ (``plus``) or FastCover over the points in input order, filling
-    ``centres`` (placement order) and ``assignment``; returns the number of disks.  With a
-    non-empty ``bits`` (tiles of 8 x 8 cells, ``wt`` tiles per tile row) the bitmap and the id
-    array ``ids`` over the box, else the hash table ``table``: a power of two at least twice
-    the number of points of rows ``[key + 1 (0: empty), disk id]``, or ``[ri + 1, disk id,
-    rj]`` for wide keys (the key and the id in one cache line)."""
-    wide = table.shape[1] == 3
-    mask = table.shape[0] - 1
-    m = 0
+def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, mstart, pmask,
+                  ahead):
+    """The sequential decision in the table layout, over the slots found by the earlier
+    phases (``cell[t]``: the point's slot, and the slot of its first covering occupied
+    neighbour in the high bits): ``cell[t]`` becomes the slot of the disk serving point
+    ``t``, or ``-1 - slot`` when the point places its own cell's disk; ``bits`` marks the
+    slots holding a disk.  Returns the number of disks."""
     n = points.shape[0]
+    mask = table.shape[0] - 1
+    wide = table.shape[1] == 2
+    low = np.int64(0xFFFFFFFF)
+    m = 0
     for t in range(n):
-        if ahead and t + ahead < n:  # memory a later point will need (random: cache misses)
-            fi = np.int64(np.floor(points[t + ahead, 0] / s)) - ilo
-            fj = np.int64(np.floor(points[t + ahead, 1] / s)) - jlo
-            if bits.size:
-                _prefetch(ids, ((fi >> 3) * wt + (fj >> 3)) * 64 + (fi & 7) * 8 + (fj & 7))
-            else:
-                _prefetch(table, _home(fi, fj, mask))
+        if t % _CHUNK == 0:
+            mstart[t // _CHUNK] = m
+        if ahead and t + ahead < n:  # the bits a later point will test (the bitmap is MBs)
+            v = cell[t + ahead]
+            _prefetch(bits, (v & low) >> 6)
+            if plus and codes[t + ahead]:
+                _prefetch(bits, v >> 38)
+        v = cell[t]
+        k = v & low
+        if _placed(bits, k):
+            cell[t] = k
+            continue
+        if plus and codes[t]:
+            code = codes[t]
+            nb = v >> 32
+            if _placed(bits, nb):
+                cell[t] = nb
+                continue
+            if code & 8:  # a later covering neighbour (rare): look it up
+                px = points[t, 0]
+                py = points[t, 1]
+                i = np.int64(np.floor(px / s))
+                j = np.int64(np.floor(py / s))
+                d = -1
+                for q in range(code & 7, 4):
+                    ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+                    nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+                    dx = px - (ni + 0.5) * s
+                    dy = py - (nj + 0.5) * s
+                    if dx * dx + dy * dy <= lim2:
+                        slot, present = _find(ni - ilo, nj - jlo, table, wide, w, mask, pmask)
+                        if present and _placed(bits, slot):
+                            d = slot
+                            break
+                if d >= 0:
+                    cell[t] = d
+                    continue
+        _place(bits, k)
+        cell[t] = -1 - k
+        m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart):
+    """The sequential decision in the bitmap layout (tiles of 8 x 8 cells, ``wt`` tiles per
+    tile row; a cell's index: its tile's times 64 plus its place in the tile): ``cell[t]``
+    is the index of the cell whose disk serves point ``t``, or ``-1 - index`` when the point
+    places its own cell's disk.  Returns the number of disks."""
+    n = points.shape[0]
+    m = 0
+    for t in range(n):
+        if t % _CHUNK == 0:
+            mstart[t // _CHUNK] = m
         px = points[t, 0]
         py = points[t, 1]
         i = np.int64(np.floor(px / s))
         j = np.int64(np.floor(py / s))
         ri = i - ilo
         rj = j - jlo
-        slot, placed = _find(ri, rj, bits, table, wide, w, wt, mask)
-        if placed:
-            assignment[t] = ids[slot] if bits.size else table[slot, 1]
+        k = ((ri >> 3) * wt + (rj >> 3)) * 64 + (ri & 7) * 8 + (rj & 7)
+        if _placed(bits, k):
+            cell[t] = k
             continue
         if plus:  # the neighbours left, right, below, above
             d = -1
@@ -256,79 +406,159 @@ def _grid_pass(points, s, lim2, plus, ilo, jlo, w, wt, bits, ids, table, centres
                 dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
                 dy = py - (nj + 0.5) * s
                 if dx * dx + dy * dy <= lim2:
-                    nslot, nplaced = _find(ni - ilo, nj - jlo, bits, table, wide, w, wt, mask)
-                    if nplaced:
-                        d = ids[nslot] if bits.size else table[nslot, 1]
+                    fi = ni - ilo
+                    fj = nj - jlo
+                    nk = ((fi >> 3) * wt + (fj >> 3)) * 64 + (fi & 7) * 8 + (fj & 7)
+                    if _placed(bits, nk):
+                        d = nk
                         break
             if d >= 0:
-                assignment[t] = d
+                cell[t] = d
                 continue
-        if bits.size:
-            bits[slot >> 6] |= np.uint64(1) << np.uint64(slot & 63)
-            ids[slot] = m
-        else:
-            table[slot, 0] = ri + 1 if wide else ri * w + rj + 1
-            table[slot, 1] = m
-            if wide:
-                table[slot, 2] = rj
-        centres[m, 0] = (i + 0.5) * s
-        centres[m, 1] = (j + 0.5) * s
-        assignment[t] = m
+        _place(bits, k)
+        cell[t] = -1 - k
         m += 1
     return m
 
 
-@numba.njit(cache=True)
-def _scan(points, s):
-    """Largest absolute coordinate (NaN if any is NaN) and the cell-index bounds."""
+@numba.njit(cache=True, parallel=True)
+def _number(points, s, cell, ids, mstart, centres):
+    """Phase 4: number the disks in placement order (``ids[cell] = disk id``) and write
+    their centres, each chunk of points from the count of disks placed before it."""
     n = points.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        m = mstart[c]
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            v = cell[t]
+            if v < 0:
+                ids[-1 - v] = m
+                centres[m, 0] = (np.int64(np.floor(points[t, 0] / s)) + 0.5) * s
+                centres[m, 1] = (np.int64(np.floor(points[t, 1] / s)) + 0.5) * s
+                m += 1
+
+
+@numba.njit(cache=True, parallel=True)
+def _assign(cell, ids):
+    """Phase 5: the disk id of the cell serving each point (``cell`` becomes the
+    assignment)."""
+    n = cell.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            v = cell[t]
+            cell[t] = ids[v if v >= 0 else -1 - v]
+
+
+@numba.njit(cache=True, parallel=True)
+def _scan(points, s):
+    """Largest absolute coordinate (NaN if any is NaN) and the cell-index bounds, chunk by
+    chunk in parallel."""
+    n = points.shape[0]
+    nc = (n + _CHUNK - 1) // _CHUNK
+    scales = np.zeros(nc)
+    bounds = np.zeros((nc, 4), np.int64)
+    for c in numba.prange(nc):
+        scale = 0.0
+        ilo = jlo = np.int64(0)
+        ihi = jhi = np.int64(-1)
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            x = points[t, 0]
+            y = points[t, 1]
+            ax = abs(x)
+            ay = abs(y)
+            if ax != ax or ay != ay:
+                scale = np.nan
+            elif scale == scale:
+                if ax > scale:
+                    scale = ax
+                if ay > scale:
+                    scale = ay
+            i = np.int64(np.floor(x / s))
+            j = np.int64(np.floor(y / s))
+            if t == c * _CHUNK:
+                ilo = ihi = i
+                jlo = jhi = j
+            else:
+                ilo = min(ilo, i)
+                ihi = max(ihi, i)
+                jlo = min(jlo, j)
+                jhi = max(jhi, j)
+        scales[c] = scale
+        bounds[c, 0] = ilo
+        bounds[c, 1] = ihi
+        bounds[c, 2] = jlo
+        bounds[c, 3] = jhi
+    if nc == 0:
+        return 0.0, np.int64(0), np.int64(-1), np.int64(0), np.int64(-1)
     scale = 0.0
-    ilo = jlo = np.int64(0)
-    ihi = jhi = np.int64(-1)
-    for t in range(n):
-        x = points[t, 0]
-        y = points[t, 1]
-        ax = abs(x)
-        ay = abs(y)
-        if ax != ax or ay != ay:
+    for c in range(nc):
+        if scales[c] != scales[c]:
             scale = np.nan
-        elif scale == scale:
-            if ax > scale:
-                scale = ax
-            if ay > scale:
-                scale = ay
-        i = np.int64(np.floor(x / s))
-        j = np.int64(np.floor(y / s))
-        if t == 0:
-            ilo = ihi = i
-            jlo = jhi = j
-        else:
-            ilo = min(ilo, i)
-            ihi = max(ihi, i)
-            jlo = min(jlo, j)
-            jhi = max(jhi, j)
-    return scale, ilo, ihi, jlo, jhi
+            break
+        scale = max(scale, scales[c])
+    return (scale, bounds[:, 0].min(), bounds[:, 1].max(), bounds[:, 2].min(),
+            bounds[:, 3].max())
 
 
 # Boxes of at most this many cells per point (or 2^16 cells) take the bitmap and id array.
 DENSE_CELLS_PER_POINT = 8
 
 
+def _parts(size: int, parts: int | None) -> int:
+    """Partitions of the hash table in phase 1: the largest power of two at most the number
+    of numba threads (the slots a cell takes depend on it, the cover does not)."""
+    if parts is None:
+        parts = 1 << (max(1, numba.get_num_threads()).bit_length() - 1)
+    return max(1, min(parts, size))
+
+
+# Below this many points the pass runs on one thread: starting the parallel phases' threads
+# costs more than they save (milliseconds on a loaded machine, for a 50-point cover).
+PARALLEL_POINTS = 1 << 17
+
+
+@contextlib.contextmanager
+def _threads(n: int):
+    """One numba thread (in this thread, restored after) for fewer than
+    :data:`PARALLEL_POINTS` points."""
+    before = numba.get_num_threads()
+    if n < PARALLEL_POINTS and before > 1:
+        numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        if numba.get_num_threads() != before:
+            numba.set_num_threads(before)
+
+
 def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AHEAD,
-                 mode: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(centres, assignment)`` of FastCover+ (``plus``) or FastCover: one scan for the
-    coordinate scale and the cell bounds, then :func:`_grid_pass` (``ahead``: points ahead
-    prefetched; ``mode``: ``"bitmap"``, ``"table"`` or ``"wide"`` forces that layout, for
-    the tests; default the bitmap in a box of at most ``max(8 n, 2^16)`` cells, the hash
-    table else, wide keys where ``ri * W + rj`` would not fit in int64)."""
+                 mode: str | None = None,
+                 parts: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(centres, assignment)`` of FastCover+ (``plus``) or FastCover (see "FastCover+ at
+    scale" in docs/cover.md): a parallel scan for the coordinate scale and the cell bounds;
+    in the table layout, the cells' slots (phase 1, ``parts`` partitions: default one per
+    thread) and for FastCover+ each point's first covering occupied neighbour (phase 2), in
+    parallel; the sequential decision in input order (phase 3, on a bitmap of cells or of
+    slots: a few MB); the disks numbered and their centres written, then every point's disk
+    looked up, in parallel (phases 4 and 5).  ``ahead``: points ahead prefetched;
+    ``mode``: ``"bitmap"``, ``"table"`` or ``"wide"`` forces that layout, for the tests;
+    default the bitmap in a box of at most ``max(8 n, 2^16)`` cells, the hash table else,
+    wide keys where ``ri * W + rj`` would not fit in int64."""
     n = len(points)
     if n == 0:
         return np.empty((0, 2)), np.empty(0, np.int64)
-    if n >= 2**31 - 1:  # disk ids are int32
+    if n >= 2**30:  # slots and disk ids are int32
         return (_fastcover_plus_arrays if plus else _fastcover_arrays)(points, radius)
+    with _threads(n):
+        return _grid_layout(points, radius, plus, ahead, mode, parts)
+
+
+def _grid_layout(points, radius, plus, ahead, mode, parts):
+    """:func:`_grid_points` for ``n >= 1`` points, on the threads it was given."""
+    n = len(points)
     s = cell_size(radius)
     scale, ilo, ihi, jlo, jhi = _scan(points, s)
     lim = radius + coverage_tolerance(radius, float(scale))
+    lim2 = lim * lim
     ilo, jlo = int(ilo) - 1, int(jlo) - 1  # one empty cell of padding on each side
     h, w = int(ihi) - ilo + 2, int(jhi) - jlo + 2  # padded box, in cells
     ntiles, wt = ((h + 7) >> 3) * ((w + 7) >> 3), (w + 7) >> 3
@@ -336,23 +566,38 @@ def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AH
         mode = "bitmap" if 64 * ntiles <= max(DENSE_CELLS_PER_POINT * n, 1 << 16) else "table"
         if mode == "table" and h * w >= 2**62:
             mode = "wide"
-    if mode != "bitmap":
-        ntiles = 0
     # every array in numpy (so large ones are backed by huge pages: page faults cost as
-    # much as the pass), the table sized once for n disks (no growth in the pass)
-    assignment = np.empty(n, np.int64)
+    # much as the pass), sized once (no growth)
+    cell = np.empty(n, np.int64)  # slots, then the assignment
     centres = np.empty((n, 2), np.float64)
-    if ntiles:
-        bits, ids = np.zeros(ntiles, np.uint64), np.empty(64 * ntiles, np.int32)
-        table = np.zeros((1, 2), np.int64)
+    mstart = np.empty((n + _CHUNK - 1) // _CHUNK, np.int64)
+    if mode == "bitmap":
+        bits = np.zeros(ntiles, np.uint64)
+        m = _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart)
+        del bits
+        ids = np.empty(64 * ntiles, np.int32)
     else:
         size = 1 << max(12, (2 * n - 1).bit_length())
-        bits, ids = np.zeros(0, np.uint64), np.zeros(0, np.int32)
-        table = np.zeros((size, 3 if mode == "wide" else 2), np.int64)
-    m = _grid_pass(points, s, lim * lim, plus, ilo, jlo, w, wt, bits, ids, table, centres,
-                   assignment, ahead)
+        table = np.zeros((size, 2 if mode == "wide" else 1), np.int64)
+        p = _parts(size, parts)
+        if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
+            table[:] = 0
+            p = 1
+            _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead)
+        pmask = size // p - 1
+        codes = np.zeros(n if plus else 0, np.uint8)
+        if plus:
+            _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask)
+        bits = np.zeros(size >> 6, np.uint64)
+        m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, mstart,
+                          pmask, ahead)
+        del bits, codes
+        ids = table[:, 0]  # the keys are no longer needed: the slots' disk ids
+    _number(points, s, cell, ids, mstart, centres)
+    _assign(cell, ids)
+    del ids
     centres.resize((m, 2), refcheck=False)  # in place (the buffer is ours alone)
-    return centres, assignment
+    return centres, cell
 
 
 def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
