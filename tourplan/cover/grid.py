@@ -286,7 +286,7 @@ def _insert_cells(points, s, ilo, jlo, w, table, cell, parts, ahead):
 
 
 @numba.njit(cache=True, parallel=True)
-def _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask):
+def _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead):
     """Phase 2 of FastCover+ in the table layout: for each point, the first of its 4 edge
     neighbours (left, right, below, above) whose centre covers it and whose cell is occupied
     (only those can hold a disk): ``codes[t] = q + 1`` and its slot in the high 32 bits of
@@ -295,7 +295,20 @@ def _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask):
     mask = table.shape[0] - 1
     wide = table.shape[1] == 2
     for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
-        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+        end = min(n, (c + 1) * _CHUNK)
+        for t in range(c * _CHUNK, end):
+            if ahead and t + ahead < end:  # the home slots a later point will look up
+                fx = points[t + ahead, 0]
+                fy = points[t + ahead, 1]
+                fi = np.int64(np.floor(fx / s))
+                fj = np.int64(np.floor(fy / s))
+                for q in range(4):
+                    ni = fi - 1 if q == 0 else fi + 1 if q == 1 else fi
+                    nj = fj - 1 if q == 2 else fj + 1 if q == 3 else fj
+                    dx = fx - (ni + 0.5) * s
+                    dy = fy - (nj + 0.5) * s
+                    if dx * dx + dy * dy <= lim2:
+                        _prefetch(table, _home(ni - ilo, nj - jlo, mask))
             px = points[t, 0]
             py = points[t, 1]
             i = np.int64(np.floor(px / s))
@@ -321,13 +334,14 @@ def _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask):
 
 
 @numba.njit(cache=True)
-def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, mstart, pmask,
-                  ahead):
+def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need, mstart,
+                  pmask, ahead):
     """The sequential decision in the table layout, over the slots found by the earlier
     phases (``cell[t]``: the point's slot, and the slot of its first covering occupied
     neighbour in the high bits): ``cell[t]`` becomes the slot of the disk serving point
     ``t``, or ``-1 - slot`` when the point places its own cell's disk; ``bits`` marks the
-    slots holding a disk.  Returns the number of disks."""
+    slots holding a disk, ``need`` those serving a point beside the one that placed it (only
+    their disk ids are looked up).  Returns the number of disks."""
     n = points.shape[0]
     mask = table.shape[0] - 1
     wide = table.shape[1] == 2
@@ -344,12 +358,14 @@ def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, 
         v = cell[t]
         k = v & low
         if _placed(bits, k):
+            _place(need, k)
             cell[t] = k
             continue
         if plus and codes[t]:
             code = codes[t]
             nb = v >> 32
             if _placed(bits, nb):
+                _place(need, nb)
                 cell[t] = nb
                 continue
             if code & 8:  # a later covering neighbour (rare): look it up
@@ -369,6 +385,7 @@ def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, 
                             d = slot
                             break
                 if d >= 0:
+                    _place(need, d)
                     cell[t] = d
                     continue
         _place(bits, k)
@@ -378,11 +395,12 @@ def _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, 
 
 
 @numba.njit(cache=True)
-def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart):
+def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, need, cell, mstart):
     """The sequential decision in the bitmap layout (tiles of 8 x 8 cells, ``wt`` tiles per
     tile row; a cell's index: its tile's times 64 plus its place in the tile): ``cell[t]``
     is the index of the cell whose disk serves point ``t``, or ``-1 - index`` when the point
-    places its own cell's disk.  Returns the number of disks."""
+    places its own cell's disk (``bits`` and ``need`` as in :func:`_decide_table`).  Returns
+    the number of disks."""
     n = points.shape[0]
     m = 0
     for t in range(n):
@@ -396,6 +414,7 @@ def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart):
         rj = j - jlo
         k = ((ri >> 3) * wt + (rj >> 3)) * 64 + (ri & 7) * 8 + (rj & 7)
         if _placed(bits, k):
+            _place(need, k)
             cell[t] = k
             continue
         if plus:  # the neighbours left, right, below, above
@@ -413,6 +432,7 @@ def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart):
                         d = nk
                         break
             if d >= 0:
+                _place(need, d)
                 cell[t] = d
                 continue
         _place(bits, k)
@@ -422,16 +442,19 @@ def _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart):
 
 
 @numba.njit(cache=True, parallel=True)
-def _number(points, s, cell, ids, mstart, centres):
-    """Phase 4: number the disks in placement order (``ids[cell] = disk id``) and write
-    their centres, each chunk of points from the count of disks placed before it."""
+def _number(points, s, cell, ids, need, mstart, centres):
+    """Phase 4: number the disks in placement order and write their centres, each chunk of
+    points from the count of disks placed before it: a placing point's ``cell[t]`` becomes
+    ``-1 - disk id``, and ``ids[cell] = disk id`` where another point needs it."""
     n = points.shape[0]
     for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
         m = mstart[c]
         for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
             v = cell[t]
             if v < 0:
-                ids[-1 - v] = m
+                if _placed(need, -1 - v):
+                    ids[-1 - v] = m
+                cell[t] = -1 - m
                 centres[m, 0] = (np.int64(np.floor(points[t, 0] / s)) + 0.5) * s
                 centres[m, 1] = (np.int64(np.floor(points[t, 1] / s)) + 0.5) * s
                 m += 1
@@ -439,13 +462,13 @@ def _number(points, s, cell, ids, mstart, centres):
 
 @numba.njit(cache=True, parallel=True)
 def _assign(cell, ids):
-    """Phase 5: the disk id of the cell serving each point (``cell`` becomes the
-    assignment)."""
+    """Phase 5: the disk id serving each point (``cell`` becomes the assignment): looked up
+    for the points another point's disk serves."""
     n = cell.shape[0]
     for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
         for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
             v = cell[t]
-            cell[t] = ids[v if v >= 0 else -1 - v]
+            cell[t] = ids[v] if v >= 0 else -1 - v
 
 
 @numba.njit(cache=True, parallel=True)
@@ -501,6 +524,8 @@ def _scan(points, s):
 
 # Boxes of at most this many cells per point (or 2^16 cells) take the bitmap and id array.
 DENSE_CELLS_PER_POINT = 8
+# The hash table has the first power of two of at least 3 n / 2 slots (load at most 2/3:
+# linear probing stays short; rows of 8 bytes, 8 to a cache line).
 
 
 def _parts(size: int, parts: int | None) -> int:
@@ -572,12 +597,12 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
     centres = np.empty((n, 2), np.float64)
     mstart = np.empty((n + _CHUNK - 1) // _CHUNK, np.int64)
     if mode == "bitmap":
-        bits = np.zeros(ntiles, np.uint64)
-        m = _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, cell, mstart)
+        bits, need = np.zeros(ntiles, np.uint64), np.zeros(ntiles, np.uint64)
+        m = _decide_bitmap(points, s, lim2, plus, ilo, jlo, wt, bits, need, cell, mstart)
         del bits
         ids = np.empty(64 * ntiles, np.int32)
     else:
-        size = 1 << max(12, (2 * n - 1).bit_length())
+        size = 1 << max(12, ((3 * n + 1) // 2 - 1).bit_length())
         table = np.zeros((size, 2 if mode == "wide" else 1), np.int64)
         p = _parts(size, parts)
         if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
@@ -587,15 +612,15 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
         pmask = size // p - 1
         codes = np.zeros(n if plus else 0, np.uint8)
         if plus:
-            _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask)
-        bits = np.zeros(size >> 6, np.uint64)
-        m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, mstart,
-                          pmask, ahead)
+            _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead)
+        bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
+        m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need,
+                          mstart, pmask, ahead)
         del bits, codes
         ids = table[:, 0]  # the keys are no longer needed: the slots' disk ids
-    _number(points, s, cell, ids, mstart, centres)
+    _number(points, s, cell, ids, need, mstart, centres)
     _assign(cell, ids)
-    del ids
+    del ids, need
     centres.resize((m, 2), refcheck=False)  # in place (the buffer is ours alone)
     return centres, cell
 
