@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -114,10 +115,44 @@ def uncovered(points, centres, radius: float, *, scale: float,
             dist = np.full(len(pts), np.inf)
         else:
             dist, _ = cKDTree(c).query(pts)
+        lim = radius + coverage_tolerance(radius, scale)
     else:
-        dist = np.hypot(*(pts - c[np.asarray(assignment)]).T)
-    lim = radius + coverage_tolerance(radius, scale)
+        a = np.asarray(assignment)
+        lim = radius + coverage_tolerance(radius, scale)
+        if (len(pts) >= LARGE_CHECK and np.ndim(lim) == 0 and a.dtype.kind in "iu"
+                and a.shape == (len(pts),)):
+            dist = np.empty(len(pts))  # compiled, in parallel, without temporaries
+            count = _assigned_distances(pts, c, a.astype(np.int64, copy=False), lim, dist)
+            if count >= 0:
+                return (np.flatnonzero(~(dist <= lim)) if count else np.empty(0, np.intp)), dist
+        dist = np.hypot(*(pts - c[a]).T)  # (an index out of range: numpy's error)
     return np.flatnonzero(~(dist <= lim)), dist
+
+
+# Points from which :func:`uncovered` measures assigned distances in a compiled, parallel
+# loop (below, numpy's temporaries cost less than starting the threads).
+LARGE_CHECK = 1 << 17
+
+
+@numba.njit(cache=True, parallel=True)
+def _assigned_distances(pts, c, a, lim, dist):
+    """``dist[i] = hypot(pts[i] - c[a[i]])`` (numpy's formula); returns how many are not
+    ``<= lim``, or -1 (``dist`` unfinished) when an index is out of ``0..len(c)-1``."""
+    n = pts.shape[0]
+    m = c.shape[0]
+    nc = (n + 65535) >> 16
+    bad = np.zeros(nc, np.int64)
+    for k in numba.prange(nc):
+        for i in range(k << 16, min(n, (k + 1) << 16)):
+            j = a[i]
+            if j < 0 or j >= m:
+                bad[k] = -1
+                break
+            d = np.hypot(pts[i, 0] - c[j, 0], pts[i, 1] - c[j, 1])
+            dist[i] = d
+            if not d <= lim:
+                bad[k] += 1
+    return -1 if (bad < 0).any() else bad.sum()
 
 
 # --------------------------------------------------------------------------- numbers

@@ -31,6 +31,7 @@ way: beyond that one of the two is below the rounding of the other.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.spatial.distance import cdist
 
@@ -63,8 +64,10 @@ MIN_LENGTH = 1e-150  # squared lengths stay > 0
 MAX_LENGTH_RATIO = 1e12  # budget / radius (and radius / budget) that is resolved
 
 
-def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
-    """Validate ``value`` as an ``(n, 2)`` finite float array and return a read-only copy.
+def as_points(value, name: str, *, min_rows: int = 0, copy: bool = True) -> np.ndarray:
+    """Validate ``value`` as an ``(n, 2)`` finite float array and return a read-only copy
+    (with ``copy=False``, a read-only view of a float64 ``(n, 2)`` ndarray that passes: the
+    caller's array is not copied, and cannot be written through the view).
 
     Raises
     ------
@@ -72,6 +75,12 @@ def as_points(value, name: str, *, min_rows: int = 0) -> np.ndarray:
         Naming ``name`` and the offending value: wrong shape, too few rows,
         non-numeric or non-finite entries.
     """
+    if (not copy and type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 2
+            and value.shape[1] == 2 and value.shape[0] >= max(min_rows, 1)
+            and coordinate_scale(value) <= MAX_COORD):  # finite and in range (NaN fails)
+        view = value.view()
+        view.setflags(write=False)
+        return view
     _refuse_text(value, name, "an array of (x, y) numbers")
     _refuse_text(value, name, "an (x, y) pair of numbers")
     try:
@@ -244,7 +253,38 @@ def check_scale(points: np.ndarray, radius: float, name: str = "points") -> floa
 def coordinate_scale(*arrays: np.ndarray) -> float:
     """Largest absolute coordinate over ``arrays`` (0 for none): the ``scale`` of
     :func:`coverage_tolerance`."""
-    return max((float(np.abs(a).max()) for a in arrays if np.size(a)), default=0.0)
+    return max((_abs_max(a) for a in arrays if np.size(a)), default=0.0)
+
+
+# Float arrays of at least this many numbers take the compiled, parallel reduction (numpy's
+# ``np.abs(a).max()`` first writes a temporary as large as the array).
+LARGE_ARRAY = 1 << 18
+
+
+def _abs_max(a) -> float:
+    """``float(np.abs(a).max())`` (NaN if any entry is NaN)."""
+    if (type(a) is np.ndarray and a.dtype == np.float64 and a.size >= LARGE_ARRAY
+            and a.flags.c_contiguous):
+        return float(_abs_max_kernel(a.reshape(-1)))
+    return float(np.abs(a).max())
+
+
+@numba.njit(cache=True, parallel=True)
+def _abs_max_kernel(flat):
+    n = flat.size
+    nc = (n + 65535) >> 16
+    top = np.zeros(nc)
+    nan = np.zeros(nc, np.bool_)
+    for c in numba.prange(nc):
+        mx = 0.0
+        for t in range(c << 16, min(n, (c + 1) << 16)):
+            v = abs(flat[t])
+            if v > mx:
+                mx = v
+            elif v != v:
+                nan[c] = True
+        top[c] = mx
+    return np.nan if nan.any() else top.max()
 
 
 def instance_scale(inst) -> float:

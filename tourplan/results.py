@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import enum
 import time
+import weakref
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -234,10 +235,27 @@ def _fmt(x: float | None) -> str:
 
 
 def _readonly(a, dtype, shape_tail: tuple[int, ...] = ()) -> np.ndarray:
+    ref = _OWN.get(id(a))
+    if ref is not None and ref() is a and a.dtype == dtype:
+        return a  # a read-only array no one else holds (a result's, given to another)
     arr = np.array(a, dtype=dtype, copy=True)
     if arr.size == 0:
         arr = arr.reshape((0, *shape_tail))
+    return _own(arr)
+
+
+# The arrays results hold without a copy: those _readonly copied, and those a method gave
+# with :func:`_own`.  A result made from another's arrays (``dataclasses.replace``, as the
+# registry stamps a method's result) takes them as they are.
+_OWN: dict[int, weakref.ref] = {}
+
+
+def _own(arr: np.ndarray) -> np.ndarray:
+    """Make ``arr`` read-only and let results take it without a copy; only for a new array
+    that no one else holds (no view of it exists)."""
     arr.setflags(write=False)
+    key = id(arr)
+    _OWN[key] = weakref.ref(arr, lambda _, key=key: _OWN.pop(key, None))
     return arr
 
 

@@ -61,7 +61,7 @@ def cover(points, radius: float, method: str | Callable = DEFAULT_COVER, **optio
     MethodError
         When the method's result fails those checks.
     """
-    pts = as_points(points, "points", min_rows=1)
+    pts = as_points(points, "points", min_rows=1, copy=False)  # a read-only view
     r = check_radius(radius, len(pts), "radius")
     check_scale(pts, float(np.min(r)))
     return COVER_METHODS.call(method, pts, r, **options)

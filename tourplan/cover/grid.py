@@ -26,7 +26,7 @@ from numba.core import cgutils, types
 from numba.extending import intrinsic
 
 from ..geometry import coordinate_scale, coverage_tolerance
-from ..results import CoverResult, Status
+from ..results import CoverResult, Status, _own
 from .base import COVER_METHODS, one_radius
 
 __all__ = ["fastcover", "fastcover_plus", "fastcover_plus_reference", "cell_size"]
@@ -671,7 +671,7 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     radius = one_radius(radius, "fastcover+")
     points = np.ascontiguousarray(points, dtype=np.float64)
     centres, assignment = _fastcover_plus_points(points, radius)
-    return CoverResult(cost=len(centres), centres=centres, assignment=assignment,
+    return CoverResult(cost=len(centres), centres=_own(centres), assignment=_own(assignment),
                        radius=radius, method="fastcover+", status=Status.FEASIBLE)
 
 
@@ -690,7 +690,7 @@ def fastcover(points: np.ndarray, radius: float) -> CoverResult:
     radius = one_radius(radius, "fastcover")
     points = np.ascontiguousarray(points, dtype=np.float64)
     centres, assignment = _grid_points(points, radius, False)
-    return CoverResult(cost=len(centres), centres=centres, assignment=assignment,
+    return CoverResult(cost=len(centres), centres=_own(centres), assignment=_own(assignment),
                        radius=radius, method="fastcover", status=Status.FEASIBLE)
 
 
