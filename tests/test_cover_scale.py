@@ -4,11 +4,15 @@ a small box, a hash table of occupied cells in a large one, wide keys in a box o
 ``np.unique``) and the plain-Python reference give: the same centres in the same order and
 the same assignment, for FastCover+ and FastCover."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import tourplan as tp
+from tourplan.checks import LARGE_CHECK, uncovered
 from tourplan.cover import grid
 from tourplan.cover.grid import (
     _fastcover_arrays,
@@ -19,6 +23,7 @@ from tourplan.cover.grid import (
     fastcover_plus,
     fastcover_plus_reference,
 )
+from tourplan.geometry import LARGE_ARRAY, coordinate_scale, coverage_tolerance
 
 MODES = ["bitmap", "table", "wide"]
 
@@ -145,3 +150,170 @@ def test_matches_reference_on_any_box(raw, radius, spread):
     got = fastcover(pts, radius)
     assert got.assignment.tolist() == [order.index(c) for c in cells]
     assert np.array_equal(got.centres, (np.array(order, dtype=float) + 0.5) * s)
+
+
+# --------------------------------------------------------------------------- the phases
+@pytest.mark.parametrize("parts", [1, 2, 8, 1024])
+def test_table_partitions_give_the_same_cover(parts, monkeypatch):
+    # phase 1 cuts the hash table into `parts` partitions (one per thread; probes wrap
+    # within a partition); 1024 partitions of the smallest table have 4 slots each, which
+    # fill up: the pass then retries with one partition
+    calls = []
+    insert = grid._insert_cells
+
+    def spy(*args):
+        calls.append(args[7])
+        return insert(*args)
+
+    monkeypatch.setattr(grid, "_insert_cells", spy)
+    rng = np.random.default_rng(parts % 97)
+    b = boxes(rng, 3000, 1.0)
+    for pts in (b["sparse"], b["dense"], b["mixed"], b["negative"]):
+        for plus in (True, False):
+            want = yardstick(pts, 1.0, plus)
+            for mode in ("table", "wide"):
+                calls.clear()
+                assert_same(_grid_points(pts, 1.0, plus, 16, mode, parts), want)
+                assert calls == ([parts] if parts < 1024 else [parts, 1])
+
+
+def clustered(rng, n, radius, spread):
+    """Clusters of about 50 points in 8 r x 8 r squares over a square of side ``spread``."""
+    hubs = rng.uniform(-spread, spread, (max(1, n // 50), 2))
+    return hubs[rng.integers(0, len(hubs), n)] + rng.uniform(0, 8 * radius, (n, 2))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(1, 400), st.sampled_from([0.5, 1.0, 7.0]),
+       st.sampled_from([10.0, 1e4, 1e7, 3e12]), st.sampled_from([1, 2, 4]))
+def test_clustered_and_huge_boxes_match_numpy(seed, n, radius, spread, parts):
+    # clusters in boxes of ~10^2 to ~10^25 cells (bitmap, table, wide keys), in any layout
+    # and partitioning: the centres, their order and the assignment of the numpy path
+    pts = clustered(np.random.default_rng(seed), n, radius, spread * radius)
+    for plus in (True, False):
+        want = yardstick(pts, radius, plus)
+        res = (fastcover_plus if plus else fastcover)(pts, radius)
+        assert_same((res.centres, res.assignment), want)
+        for mode in ("table", "wide"):
+            assert_same(_grid_points(pts, radius, plus, 16, mode, parts), want)
+
+
+def test_same_cover_on_one_thread_and_two():
+    # enough points for the parallel phases (PARALLEL_POINTS): the table's slots depend on
+    # the partitions (one per thread), the cover does not
+    numba = pytest.importorskip("numba")
+    rng = np.random.default_rng(11)
+    n = grid.PARALLEL_POINTS + 5000
+    sets = {"dense": rng.uniform(0, np.sqrt(n / 0.4), (n, 2)),
+            "sparse": rng.uniform(0, 1e5, (n, 2)), "clustered": clustered(rng, n, 1.0, 1e6)}
+    before = numba.get_num_threads()
+    try:
+        for pts in sets.values():
+            want = yardstick(pts, 1.0, True)
+            for threads in sorted({1, min(2, numba.config.NUMBA_NUM_THREADS)}):
+                numba.set_num_threads(threads)
+                res = fastcover_plus(pts, 1.0)
+                assert_same((res.centres, res.assignment), want)
+    finally:
+        numba.set_num_threads(before)
+
+
+# --------------------------------------------------------------------------- tp.cover's checks
+def test_cover_takes_a_float_array_as_a_read_only_view():
+    pts = np.random.default_rng(3).uniform(0, 50, (1000, 2))
+    seen = []
+
+    def spy(points, radius):
+        seen.append(points)
+        return fastcover_plus(points, radius)
+
+    res = tp.cover(pts, 1.0, method=spy)
+    assert np.shares_memory(seen[0], pts) and not seen[0].flags.writeable
+    assert pts.flags.writeable  # the caller's array is untouched
+    with pytest.raises(ValueError):
+        seen[0][0, 0] = 1.0
+    assert_same((res.centres, res.assignment), yardstick(pts, 1.0, True))
+    # anything else is validated and copied as before
+    res2 = tp.cover(pts.tolist(), 1.0, method=spy)
+    assert not np.shares_memory(seen[1], pts)
+    assert np.array_equal(res2.centres, res.centres)
+
+
+@pytest.mark.parametrize("n", [10, grid.PARALLEL_POINTS + 10])
+@pytest.mark.parametrize("bad, words", [
+    (np.nan, r"points\[{i}\] is not finite: \(.*nan.*, .*1\.0.*\)"),
+    (np.inf, r"points\[{i}\] is not finite: \(.*inf.*, .*1\.0.*\)"),
+    (-np.inf, r"points\[{i}\] is not finite: \(.*-inf.*, .*1\.0.*\)"),
+    (3e150, r"points\[{i}\] = \(3e\+150, 1\.0\) is out of range"),
+    (1e9, r"points has coordinates up to 1e\+09, more than 7\.0\de\+07 x the radius 1\.0"),
+])
+def test_cover_still_refuses_bad_points(n, bad, words):
+    # the read-only view path (a float64 array; the compiled max-abs for large ones) raises
+    # the messages of the copying path, naming the field, the row and the value
+    pts = np.random.default_rng(4).uniform(0, 50, (n, 2))
+    i = n - 3
+    pts[i] = (bad, 1.0)
+    with pytest.raises(ValueError, match=words.format(i=i)):
+        tp.cover(pts, 1.0, method="fastcover+")
+    if n < 100:
+        with pytest.raises(ValueError, match=words.format(i=i)):
+            tp.cover(pts.tolist(), 1.0)
+
+
+def test_coordinate_scale_of_large_arrays():
+    rng = np.random.default_rng(5)
+    a = rng.normal(0, 1e3, (LARGE_ARRAY, 2))
+    assert coordinate_scale(a) == float(np.abs(a).max())
+    a[77, 1] = -np.inf
+    assert coordinate_scale(a) == np.inf
+    a[99, 0] = np.nan
+    assert np.isnan(coordinate_scale(a)) and np.isnan(float(np.abs(a).max()))
+
+
+def test_uncovered_compiled_equals_numpy():
+    rng = np.random.default_rng(6)
+    n = LARGE_CHECK + 123
+    pts = rng.uniform(-1e4, 1e4, (n, 2))
+    c = pts[rng.integers(0, n, n // 3)] + rng.normal(0, 1, (n // 3, 2))
+    a = rng.integers(0, len(c), n)
+    for radius in (0.5, 1e3, 3e4):
+        bad, dist = uncovered(pts, c, radius, scale=1e4, assignment=a)
+        want = np.hypot(*(pts - c[a]).T)
+        assert np.array_equal(dist, want)
+        lim = radius + coverage_tolerance(radius, 1e4)
+        assert np.array_equal(bad, np.flatnonzero(~(want <= lim)))
+    a[-1] = len(c)  # out of range: numpy's IndexError, as before
+    with pytest.raises(IndexError):
+        uncovered(pts, c, 1.0, scale=1e4, assignment=a)
+
+
+def test_check_still_catches_one_uncovered_point_in_many():
+    pts = np.random.default_rng(7).uniform(0, 500, (LARGE_CHECK + 7, 2))
+
+    def off_by_one(points, radius):
+        res = fastcover_plus(points, radius)
+        a = res.assignment.copy()
+        far = int(np.argmax(np.hypot(*(res.centres[a[5]] - res.centres).T)))
+        a[5] = far  # a centre across the box
+        return tp.CoverResult(cost=res.cost, centres=res.centres, assignment=a)
+
+    with pytest.raises(tp.MethodError, match=r"left point 5 \(.*\) uncovered"):
+        tp.cover(pts, 1.0, method=off_by_one)
+
+
+def test_results_keep_their_own_arrays_without_copies():
+    pts = np.random.default_rng(8).uniform(0, 50, (500, 2))
+    direct = fastcover_plus(pts, 1.0)
+    res = tp.cover(pts, 1.0, method="fastcover+")
+    assert not res.centres.flags.writeable and not res.assignment.flags.writeable
+    # the registry's stamped copy of a method's result shares its arrays
+    again = dataclasses.replace(direct, runtime=1.0)
+    assert again.centres is direct.centres and again.assignment is direct.assignment
+    # a caller's arrays are still copied (writing them later changes nothing)
+    mine = np.array(direct.centres)
+    frozen = np.array(direct.assignment)
+    frozen.setflags(write=False)
+    other = tp.CoverResult(cost=direct.cost, centres=mine, assignment=frozen)
+    assert other.centres is not mine and other.assignment is not frozen
+    mine[0] = (1e9, 1e9)
+    assert np.array_equal(other.centres, direct.centres)
