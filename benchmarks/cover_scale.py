@@ -14,13 +14,15 @@ For each size ``n`` it draws three point sets, ``r = 1`` (a fresh seed each run,
   uniform over a square of side ``10^4 sqrt(n)`` (most of the box empty, dense inside).
 
 For each it times ``tourplan.cover.grid.fastcover_plus`` (best of ``--repeat``, after a
-warm-up that compiles or loads the kernels) split into its phases (the scan for the
-coordinate scale and cell bounds, then the pass), ``fastcover`` (one disk per occupied
-cell) and ``tp.cover`` with ``fastcover+`` (which adds the input validation and the
-coverage check of the result), and the peak resident memory each adds (``VmHWM`` after
-``/proc/self/clear_refs``: numba's allocations included).  In the same process it runs,
-as yardsticks, the plain-numpy path (``_fastcover_plus_arrays``: cells sorted with
-``np.unique``, ``(n, 4)`` neighbour ids, then a compiled pass; skip with ``--no-numpy``)
+warm-up that compiles or loads the kernels) split into the scan for the coordinate scale
+and cell bounds and the other phases ("pass"), ``fastcover`` (one disk per occupied cell)
+and ``tp.cover`` with ``fastcover+`` (which adds the input validation and the coverage
+check of the result: what a user pays), wall and CPU seconds (CPU sums numba's threads:
+``NUMBA_NUM_THREADS=1`` for single-threaded CPU figures), and the peak resident memory
+each adds (``VmHWM`` after ``/proc/self/clear_refs``: numba's allocations included).  In
+the same process it runs, as yardsticks, the plain-numpy path (``_fastcover_plus_arrays``:
+cells sorted with ``np.unique``, ``(n, 4)`` neighbour ids, then a compiled pass; skip with
+``--no-numpy``)
 and, with ``--previous REV``, ``fastcover_plus`` as it was at git revision ``REV``
 (``tourplan/cover/grid.py`` loaded from ``git show``); it checks that every one gives the
 same centres in the same order and the same assignment, and prints the CPU-time ratios
@@ -138,7 +140,7 @@ def main(argv=None) -> None:
     print(f"seed {seed}")
     rng = np.random.default_rng(seed)
     prev = previous(args.previous) if args.previous else None
-    warm = rng.uniform(0, 10, (100, 2))
+    warm = rng.uniform(0, 10, (300_000, 2))  # past PARALLEL_POINTS: the parallel kernels
     for w in (warm, warm * 1e6, warm * 1e12):  # compile or load every kernel
         fastcover_plus(w, 1.0)
         fastcover(w, 1.0)
@@ -147,7 +149,7 @@ def main(argv=None) -> None:
             prev(w, 1.0)
     tp.cover(warm, 1.0, method="fastcover+")
     cols = ["n", "box", "disks", "scan (s)", "pass (s)", "fastcover+ (s)", "CPU (s)", "MiB",
-            "fastcover (s)", "tp.cover (s)", "tp.cover MiB"]
+            "fastcover (s)", "tp.cover (s)", "CPU (s)", "tp.cover MiB"]
     if not args.no_numpy:
         cols += ["numpy path (s)", "CPU (s)", "MiB", "CPU ratio"]
     if prev is not None:
@@ -162,10 +164,11 @@ def main(argv=None) -> None:
             t_new, mem_new, res, c_new = run(lambda p=pts: fastcover_plus(p, 1.0), args.repeat)
             new = (res.centres, res.assignment)
             t_fc, *_ = run(lambda p=pts: fastcover(p, 1.0), args.repeat)
-            t_cover, mem_cover, *_ = run(lambda p=pts: tp.cover(p, 1.0, method="fastcover+"))
+            t_cover, mem_cover, _, c_cover = run(
+                lambda p=pts: tp.cover(p, 1.0, method="fastcover+"))
             row = [str(n), name, str(res.cost), f"{t_scan:.3f}", f"{t_new - t_scan:.3f}",
                    f"{t_new:.3f}", f"{c_new:.3f}", f"{mem_new:.0f}", f"{t_fc:.3f}",
-                   f"{t_cover:.3f}", f"{mem_cover:.0f}"]
+                   f"{t_cover:.3f}", f"{c_cover:.3f}", f"{mem_cover:.0f}"]
             ok = True
             peers = [] if args.no_numpy else [_fastcover_plus_arrays]
             peers += [] if prev is None else [prev]
