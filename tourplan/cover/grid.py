@@ -148,17 +148,18 @@ def _fastcover_arrays(points: np.ndarray, radius: float) -> tuple[np.ndarray, np
     return (ij[order] + 0.5) * s, rank[inverse]
 
 
-# One compiled pass serves every box.  A cell (i, j) is addressed by (ri, rj) = (i - ilo,
-# j - jlo) >= 0 over the cell box padded by one cell on each side.  In a small box (at most
-# max(8 n, 2^16) cells) a bitmap of placed cells in tiles of 8 x 8 cells (one uint64 per
-# tile: a cell and its edge neighbours are mostly in one word, and the bitmap is n / 8 bytes
-# or less, so it stays in cache) says which cells hold a disk, and an int32 array over the
-# box holds their disk ids (read only to fill in the assignment: no branch waits for it).
-# In a larger box an open-addressing hash table of the occupied cells (linear probing,
-# load <= 1/2) replaces both; its hash keeps the 16 cells of a 4 x 4 tile in 16 consecutive
-# slots, so a cell's neighbours are mostly in the same cache lines.  A neighbour's table is
-# looked up only when its cell's centre covers the point.  Keys are ri * W + rj (W the
-# padded box's height in cells) when that fits in int64, else (ri, rj) in two arrays.
+# One compiled pass, in phases, serves every box (docs/cover.md, "FastCover+ at scale").  A
+# cell (i, j) is addressed by (ri, rj) = (i - ilo, j - jlo) >= 0 over the cell box padded by
+# one cell on each side.  In a small box (at most max(8 n, 2^16) cells) a bitmap of placed
+# cells in tiles of 8 x 8 cells (one uint64 per tile: a cell and its edge neighbours are
+# mostly in one word, and the bitmap is n / 8 bytes or less, so it stays in cache) says
+# which cells hold a disk, and an int32 array over the box holds the disk ids other points
+# need.  In a larger box an open-addressing hash table of the occupied cells (linear
+# probing, load <= 2/3) gives each point's cell a slot first, in parallel, and the decision
+# runs on a bitmap of slots; the hash keeps the 16 cells of a 4 x 4 tile in 16 consecutive
+# slots.  A neighbour is looked up only when its cell's centre covers the point.  Keys are
+# ri * W + rj + 1 (W the padded box's height in cells) when that fits in int64, else
+# (ri + 1, rj) in two columns.
 @intrinsic
 def _prefetch(typingctx, arr, row):
     """Hint the CPU to fetch ``arr[row]`` into the caches (``llvm.prefetch``; no effect on
@@ -642,14 +643,16 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     assigned to its own cell's disk if placed, else to the first covering
     neighbour in the order left, right, below, above.
 
-    Runs in expected O(n) time and O(n) memory whatever the bounding box: one
-    compiled scan for the coordinate scale and the cell bounds, then one
-    compiled pass over the points (no sorting, no per-point neighbour arrays).
-    In a box of at most ``max(8 n, 2^16)`` cells the placed cells are a bitmap
-    of 8 x 8-cell tiles (one uint64 each) beside an int32 disk-id array over
-    the box; in a larger box, an open-addressing hash table of the occupied
-    cells (at least 2 n rows of key and id, the 16 cells of a 4 x 4 tile in
-    consecutive rows).  See docs/cover.md, "FastCover+ at scale".
+    Runs in expected O(n) time and O(n) memory whatever the bounding box, in
+    compiled phases (no sorting), all but the point-by-point decision in
+    parallel on numba's threads from :data:`PARALLEL_POINTS` points: a scan for
+    the coordinate scale and the cell bounds; in a box of more than
+    ``max(8 n, 2^16)`` cells, every point's slot in an open-addressing hash
+    table of the occupied cells (at least 3n/2 slots of 8 bytes) and its first
+    covering occupied neighbour's; the decision, on a bitmap of the placed
+    cells (8 x 8-cell tiles, one uint64 each) or of the placed slots; then the
+    disks numbered and the assignment filled in.  The result does not depend
+    on the number of threads.  See docs/cover.md, "FastCover+ at scale".
 
     Parameters
     ----------
@@ -681,7 +684,7 @@ def fastcover(points: np.ndarray, radius: float) -> CoverResult:
 
     Every point is assigned to its own cell's disk.  Never fewer disks than
     :func:`fastcover_plus`, which places a subset of these.  The same compiled
-    pass as :func:`fastcover_plus` without the neighbour test: O(n) whatever the box.
+    phases as :func:`fastcover_plus` without the neighbour test: O(n) whatever the box.
 
     References
     ----------
