@@ -1,8 +1,10 @@
-"""The grid covers at scale (issue 19, item 4): one compiled pass (a bitmap and an id array in
-a small box, a hash table of occupied cells in a large one, wide keys in a box of more than
-2^62 cells, prefetching or not) gives exactly what the previous paths (cells sorted with
-``np.unique``) and the plain-Python reference give: the same centres in the same order and
-the same assignment, for FastCover+ and FastCover."""
+"""The grid covers at scale (issue 19, item 4): the compiled phases (a bitmap and an id array
+in a small box, a hash table of occupied cells in a large one, wide keys in a box of more than
+2^62 cells; any number of table partitions, one thread or two, prefetching or not) give
+exactly what the previous paths (cells sorted with ``np.unique``) and the plain-Python
+reference give: the same centres in the same order and the same assignment, for FastCover+
+and FastCover; and ``tp.cover``'s validation and coverage check at scale (a read-only view,
+compiled reductions) refuse and catch what they did."""
 
 import dataclasses
 
