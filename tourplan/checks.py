@@ -122,7 +122,10 @@ def uncovered(points, centres, radius: float, *, scale: float,
         if (len(pts) >= LARGE_CHECK and np.ndim(lim) == 0 and a.dtype.kind in "iu"
                 and a.shape == (len(pts),)):
             dist = np.empty(len(pts))  # compiled, in parallel, without temporaries
-            count = _assigned_distances(pts, c, a.astype(np.int64, copy=False), lim, dist)
+            args = [x.view() for x in (pts, c, a.astype(np.int64, copy=False))]
+            for x in args:
+                x.setflags(write=False)  # compiled for read-only arrays only
+            count = _assigned_distances(*args, lim, dist)
             if count >= 0:
                 return (np.flatnonzero(~(dist <= lim)) if count else np.empty(0, np.intp)), dist
         dist = np.hypot(*(pts - c[a]).T)  # (an index out of range: numpy's error)

@@ -265,7 +265,9 @@ def _abs_max(a) -> float:
     """``float(np.abs(a).max())`` (NaN if any entry is NaN)."""
     if (type(a) is np.ndarray and a.dtype == np.float64 and a.size >= LARGE_ARRAY
             and a.flags.c_contiguous):
-        return float(_abs_max_kernel(a.reshape(-1)))
+        flat = a.reshape(-1)
+        flat.setflags(write=False)  # compiled for read-only arrays only
+        return float(_abs_max_kernel(flat))
     return float(np.abs(a).max())
 
 

@@ -580,6 +580,8 @@ def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AH
 
 def _grid_layout(points, radius, plus, ahead, mode, parts):
     """:func:`_grid_points` for ``n >= 1`` points, on the threads it was given."""
+    points = points.view()
+    points.setflags(write=False)  # the kernels are compiled for read-only points only
     n = len(points)
     s = cell_size(radius)
     scale, ilo, ihi, jlo, jhi = _scan(points, s)
