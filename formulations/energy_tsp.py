@@ -144,6 +144,7 @@ from tourplan.zones import expand_route
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP, scip_search
+from ._energy_dp import DP_MAX_POINTS, solve_dp
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
@@ -151,6 +152,7 @@ _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
 _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
+_DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -421,7 +423,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         return None, None, None, Status.INFEASIBLE
     # the leg bound first (its share of the limit): it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
-    if not deadline.expired():
+    use_dp = _DP and p <= DP_MAX_POINTS
+    if not use_dp and not deadline.expired():
         _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
     leg_bound = lbound if lbound is not None else -np.inf
@@ -480,6 +483,20 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
         return done(best, leg_bound)
+    if use_dp:
+        dp = solve_dp(arcs, p, np.inf if best is None else best[0], deadline, opt_tol=_OPT_TOL,
+                      log=log)
+        log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
+        if dp.chosen is not None:
+            order = np.array([0, *arcs.head[dp.chosen].tolist()], dtype=np.intp)
+            best = (dp.cost, order, [int(a) for a in dp.chosen])
+        leg_bound = max(leg_bound, dp.bound)
+        if dp.finished:
+            if best is None:
+                return None, None, None, Status.INFEASIBLE
+            return done(best, leg_bound, Status.OPTIMAL)
+        if dp.reason == "time" or deadline.expired():
+            return done(best, leg_bound)
     try:
         milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY, deadline=deadline)
     except DeadlineExpired:

@@ -473,14 +473,15 @@ def _one_tree(D, pi):
 
 
 def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = None,
-                    patience: int = 30, deadline: Deadline | None = None) -> float:
+                    patience: int = 30, deadline: Deadline | None = None,
+                    with_pi: bool = False) -> float | tuple[float, np.ndarray]:
     """Held-Karp's Lagrangian bound ``max_pi L(pi)`` by subgradient steps.
 
     Polyak steps ``t = lam (U - L) / |d|^2`` towards the upper bound ``U``
     along ``d = 0.7 g + 0.3 g_prev`` (Crowder 1976); when ``L`` has not
     improved for ``patience`` steps, ``lam`` is halved and the multipliers go
     back to the best ones (Held, Wolfe and Crowder 1974).  Every ``L(pi)`` is a
-    valid bound; the best is returned.
+    valid bound; the best is returned (with ``with_pi``, and its multipliers).
     """
     m = len(D)
     iterations = iterations or max(3000, 5 * m)
@@ -493,8 +494,8 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
     for _ in range(iterations):
         value, deg = _one_tree(D, pi)
         g = (deg - 2).astype(float)
-        if not g.any():
-            return float(value)  # the 1-tree is a tour, hence optimal
+        if not g.any():  # the 1-tree is a tour, hence optimal
+            return (float(value), pi) if with_pi else float(value)
         if value > best + 1e-12 * max(1.0, abs(value)):
             best, best_pi, stall = value, pi, 0
         else:
@@ -511,7 +512,7 @@ def _one_tree_bound(D: np.ndarray, upper: float, *, iterations: int | None = Non
         g_prev = g
         step = lam * max(upper - value, 1e-9 * max(1.0, upper)) / float(direction @ direction)
         pi = pi + step * direction
-    return float(best)
+    return (float(best), best_pi) if with_pi else float(best)
 
 
 # ---------------------------------------------------------------------------
