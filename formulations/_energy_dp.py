@@ -65,8 +65,9 @@ from .tsp import _one_tree_bound
 
 __all__ = ["DPResult", "solve_dp", "DP_MAX_POINTS", "DP_MAX_LABELS"]
 
-DP_MAX_POINTS = 40
-"""Most tour points (``s`` included) the label setting is tried on: states are bit sets."""
+DP_MAX_POINTS = 56
+"""Most tour points (``s`` included) the label setting is tried on: a state is one int64,
+``set * p + last``."""
 DP_MAX_LABELS = 40_000_000
 """Most labels one layer may hold (about 1.3 GB with the candidates); beyond it the DP
 stops and reports its bound, and the caller goes on with the MILP."""
@@ -173,29 +174,29 @@ def _rest(mask, p, c, pi, cache):
 
 
 @numba.njit(cache=True)
-def _completion(v, e, unvisited, p, ptr, perm, a_len, a_need, c, pi, Q, tol, cache):
-    """Least length from ``v`` (energy ``e`` spent) through ``unvisited`` to ``s``."""
-    if unvisited == 0:
-        best = np.inf
-        base = v * p
-        for t in range(ptr[base], ptr[base + 1]):
-            a = perm[t]
-            if e + a_need[a] <= Q + tol and a_len[a] < best:
-                best = a_len[a]
-        return best
-    first = np.inf
-    for w in range(1, p):
-        if (unvisited >> (w - 1)) & 1:
-            base = v * p + w
-            for t in range(ptr[base], ptr[base + 1]):
-                a = perm[t]
-                if e + a_need[a] <= Q + tol:
-                    val = a_len[a] + pi[w]
-                    if val < first:
-                        first = val
-    if first == np.inf:
-        return np.inf
-    return first + _rest(unvisited, p, c, pi, cache)
+def _first(v, e, unvisited, optr, oarc, a_head, a_need, a_val, Q, tol):
+    """Least ``length + pi_w`` of an arc from ``v``, open from energy ``e``, to ``w`` unvisited.
+
+    ``oarc[optr[v]:optr[v + 1]]`` are the arcs out of ``v`` to locations, by that value.
+    """
+    for t in range(optr[v], optr[v + 1]):
+        a = oarc[t]
+        w = a_head[a]
+        if (unvisited >> (w - 1)) & 1 and e + a_need[a] <= Q + tol:
+            return a_val[a]
+    return np.inf
+
+
+@numba.njit(cache=True)
+def _home(v, e, p, ptr, perm, a_len, a_need, Q, tol):
+    """The shortest arc from ``v`` back to ``s`` open from energy ``e``."""
+    best = np.inf
+    base = v * p
+    for t in range(ptr[base], ptr[base + 1]):
+        a = perm[t]
+        if e + a_need[a] <= Q + tol and a_len[a] < best:
+            best = a_len[a]
+    return best
 
 
 @numba.njit(cache=True)
@@ -206,8 +207,8 @@ def _grow(arr, n):
 
 
 @numba.njit(cache=True)
-def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, a_len, a_need, a_st, a_arr, Q, tol,
-            c, pi, cut, cache):
+def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len, a_need, a_st,
+            a_arr, a_val, Q, tol, c, pi, cut, cache):
     """Children of the labels ``lo..hi`` that the bound keeps, and the least value pruned.
 
     Returns ``(key, length, energy, parent, arc, length + bound, count, min pruned)``.
@@ -217,7 +218,7 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, a_len, a_need, a_st, a_arr
     oL = np.empty(cap)
     oe = np.empty(cap)
     opar = np.empty(cap, np.int64)
-    oarc = np.empty(cap, np.int64)
+    oarc_ = np.empty(cap, np.int64)
     olb = np.empty(cap)
     n = 0
     pruned = np.inf
@@ -234,14 +235,22 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, a_len, a_need, a_st, a_arr
             nmask = mask | bit
             unv = full & ~nmask
             base = u * p + v
+            if ptr[base] == ptr[base + 1]:
+                continue
+            rest = 0.0 if unv == 0 else _rest(unv, p, c, pi, cache)
             for t in range(ptr[base], ptr[base + 1]):
                 a = perm[t]
                 if e + a_need[a] > Q + tol:
                     continue
                 ne = a_arr[a] if a_st[a] else e + a_len[a]
                 nL = L + a_len[a]
-                val = nL + _completion(v, ne, unv, p, ptr, perm, a_len, a_need, c, pi, Q, tol,
-                                       cache)
+                if nL + rest >= cut:
+                    val = nL + rest
+                elif unv == 0:
+                    val = nL + _home(v, ne, p, ptr, perm, a_len, a_need, Q, tol)
+                else:
+                    val = nL + rest + _first(v, ne, unv, optr, oarc, a_head, a_need, a_val, Q,
+                                             tol)
                 if val >= cut:
                     if val < pruned:
                         pruned = val
@@ -251,16 +260,16 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, a_len, a_need, a_st, a_arr
                     oL = _grow(oL, n + 1)
                     oe = _grow(oe, n + 1)
                     opar = _grow(opar, n + 1)
-                    oarc = _grow(oarc, n + 1)
+                    oarc_ = _grow(oarc_, n + 1)
                     olb = _grow(olb, n + 1)
                 okey[n] = nmask * p + v
                 oL[n] = nL
                 oe[n] = ne
                 opar[n] = i
-                oarc[n] = a
+                oarc_[n] = a
                 olb[n] = val
                 n += 1
-    return okey[:n], oL[:n], oe[:n], opar[:n], oarc[:n], olb[:n], n, pruned
+    return okey[:n], oL[:n], oe[:n], opar[:n], oarc_[:n], olb[:n], n, pruned
 
 
 @numba.njit(cache=True)
@@ -329,14 +338,20 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
     a_arr = np.where(a_st, arcs.arr, 0.0).astype(float)
     c = _shortest(arcs, p)
     pi, root = penalties(c, upper, deadline)
+    a_head = np.ascontiguousarray(arcs.head, dtype=np.int64)
+    a_val = a_len + pi[a_head]
+    # the arcs out of each point to locations, by length + pi of their head
+    to_loc = np.flatnonzero(a_head != 0)
+    oarc = to_loc[np.lexsort((a_val[to_loc], arcs.tail[to_loc]))].astype(np.int64)
+    optr = np.searchsorted(arcs.tail[oarc], np.arange(p + 1)).astype(np.int64)
     cut = upper - 0.5 * opt_tol * max(1.0, abs(upper)) if np.isfinite(upper) else np.inf
     full = (1 << (p - 1)) - 1
     cache = Dict.empty(types.int64, types.float64)
     keys = np.zeros(1, np.int64)
     Ls = np.zeros(1)
     es = np.zeros(1)
-    lbs = np.array([_completion(0, 0.0, full, p, ptr, perm, a_len, a_need, c, pi, Q, tol,
-                                cache)])
+    lbs = np.array([_rest(full, p, c, pi, cache)
+                    + _first(0, 0.0, full, optr, oarc, a_head, a_need, a_val, Q, tol)])
     log(f"DP: 1-tree {root:.6g}, completion bound at s {lbs[0]:.6g}, incumbent {upper:.6g}")
     pruned = np.inf
     history = []  # per layer: (parent, arc) of the labels kept
@@ -353,8 +368,8 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
             if deadline.expired():
                 return stop("time", lbs)
             hi = min(lo + _CHUNK, len(keys))
-            got = _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, a_len, a_need, a_st, a_arr,
-                          Q, tol, c, pi, cut, cache)
+            got = _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
+                          a_need, a_st, a_arr, a_val, Q, tol, c, pi, cut, cache)
             pruned = min(pruned, got[7])
             parts.append(got[:6])
             lo = hi
