@@ -71,7 +71,7 @@ DP_MAX_POINTS = 56
 DP_MAX_LABELS = 40_000_000
 """Most labels one layer may hold (about 1.3 GB with the candidates); beyond it the DP
 stops and reports its bound, and the caller goes on with the MILP."""
-_CHUNK = 100_000  # parent labels expanded per numba call (the deadline is asked between)
+_CHUNK = 4_000  # parent labels expanded per numba call (the deadline is asked between)
 
 
 @dataclass(frozen=True)

@@ -153,6 +153,8 @@ _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
 _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
 _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
+_DP_FULL = 31  # up to this many tour points the DP has the whole limit
+_DP_SHARE = 0.5  # beyond, its share of the limit (the MILP goes on with its bound)
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -484,8 +486,10 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if deadline.expired():
         return done(best, leg_bound)
     if use_dp:
-        dp = solve_dp(arcs, p, np.inf if best is None else best[0], deadline, opt_tol=_OPT_TOL,
-                      log=log)
+        # beyond _DP_FULL points the DP gets a share of the time, the MILP the rest
+        dp = solve_dp(arcs, p, np.inf if best is None else best[0],
+                      deadline if p <= _DP_FULL else _part(deadline, _DP_SHARE),
+                      opt_tol=_OPT_TOL, log=log)
         log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
         if dp.chosen is not None:
             order = np.array([0, *arcs.head[dp.chosen].tolist()], dtype=np.intp)
@@ -495,7 +499,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             if best is None:
                 return None, None, None, Status.INFEASIBLE
             return done(best, leg_bound, Status.OPTIMAL)
-        if dp.reason == "time" or deadline.expired():
+        if deadline.expired():
             return done(best, leg_bound)
     try:
         milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY, deadline=deadline)
