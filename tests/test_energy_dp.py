@@ -93,18 +93,17 @@ def test_dp_stops_when_a_layer_outgrows_its_label_limit():
     assert res.bound <= ref * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("seed", [3, 7, 11])
+@pytest.mark.parametrize("seed", [1, 2, 5])
 def test_dp_agrees_with_the_milp(monkeypatch, seed):
-    """On 8 locations and 4 stations both finish: the same optimum (the MILP without the DP)."""
-    inst, locs = tiny(seed, 8, 4, budget=6.0)
+    """On 8 locations and 4 stations (4-5 charges) both finish: the same optimum (the MILP
+    without the DP)."""
+    inst, locs = tiny(seed, 8, 4, budget=6.5)
     with_dp = energy_tsp.solve(inst, locs, "battery", 60)
     monkeypatch.setattr(energy_tsp, "_DP", False)
     milp = energy_tsp.solve(inst, locs, "battery", 60)
-    assert with_dp.status is milp.status
-    if milp.status is tp.Status.OPTIMAL:
-        assert with_dp.cost == pytest.approx(milp.cost, rel=1e-7)
-        assert tp.simulate_route(inst, locs, None, with_dp.route, with_dp.cost,
-                                 "battery").feasible
+    assert milp.status is tp.Status.OPTIMAL and with_dp.status is tp.Status.OPTIMAL
+    assert with_dp.cost == pytest.approx(milp.cost, rel=1e-7)
+    assert tp.simulate_route(inst, locs, None, with_dp.route, with_dp.cost, "battery").feasible
 
 
 def test_exact_battery_through_the_dp_stops_at_its_deadline():
