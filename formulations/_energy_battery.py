@@ -99,16 +99,31 @@ class BatteryMILP:
                     idx = arcs.by_pair.get((u, v), []) + arcs.by_pair.get((v, u), [])
                     if idx:
                         rows.append((-_INF, 1.0, np.array(idx), None))
+        self.symmetric = False
         if symmetry and p >= 3:
-            # a route flown backwards is as feasible and as long (the multigraph is
-            # mirror-symmetric): keep the direction whose first location has the smaller index
-            out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
-            rows.append((-_INF, -1.0, np.concatenate([out0, in0]),
-                         np.concatenate([head[out0], -tail[in0]]).astype(float)))
+            rows.append(self._symmetry_row())
+            self.symmetric = True
         check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
         self.first_lp_seconds = 0.0  # the first LP solve from scratch (lp_rounds)
+        # (bound, reduced costs of x) of the last LP solved to optimality (lp_rounds): every
+        # route z satisfying the rows then has length >= bound + sum of d_a > 0 over its arcs
+        self.lp_reduced: tuple[float, np.ndarray] | None = None
+
+    def _symmetry_row(self):
+        """A route flown backwards is as feasible and as long (the multigraph is
+        mirror-symmetric): keep the direction whose first location has the smaller index."""
+        tail, head = self.arcs.tail, self.arcs.head
+        out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
+        return (-_INF, -1.0, np.concatenate([out0, in0]),
+                np.concatenate([head[out0], -tail[in0]]).astype(float))
+
+    def add_symmetry(self) -> None:
+        """Add the symmetry row now (after an LP whose bound must hold both ways)."""
+        if not self.symmetric and self.p >= 3:
+            self._add_rows([self._symmetry_row()])
+            self.symmetric = True
 
     @staticmethod
     def _energy_bounds(arcs: Arcs, p: int):
@@ -228,7 +243,9 @@ class BatteryMILP:
                         return np.inf
                     break
                 bound = float(h.getInfo().objective_function_value)
-                x = np.asarray(h.getSolution().col_value)[:n]
+                sol = h.getSolution()
+                self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
+                x = np.asarray(sol.col_value)[:n]
                 sides = self._violated_lp(x)
                 added = sum(self.add_cut(s) for s in sides)
                 self.log(f"LP round {rnd}: bound {bound:.6g}, {added} cut(s)")

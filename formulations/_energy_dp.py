@@ -68,9 +68,11 @@ __all__ = ["DPResult", "solve_dp", "DP_MAX_POINTS", "DP_MAX_LABELS"]
 DP_MAX_POINTS = 56
 """Most tour points (``s`` included) the label setting is tried on: a state is one int64,
 ``set * p + last``."""
-DP_MAX_LABELS = 40_000_000
-"""Most labels one layer may hold (about 1.3 GB with the candidates); beyond it the DP
-stops and reports its bound, and the caller goes on with the MILP."""
+DP_MAX_LABELS = 4_000_000
+"""Most labels one layer may hold (about 0.5 GB with twice as many candidates of 48
+bytes); beyond it the DP stops and reports its bound, and the caller goes on with the
+MILP."""
+_LP_SLACK = 1e-6  # relative slack on an LP bound handed in (HiGHS's tolerances)
 _CHUNK = 4_000  # parent labels expanded per numba call (the deadline is asked between)
 
 
@@ -90,7 +92,8 @@ class DPResult:
         True when every layer was expanded (so ``min(cost, incumbent)`` is optimal
         within the tolerance).
     reason
-        ``"done"``, ``"time"`` or ``"labels"`` (a layer outgrew :data:`DP_MAX_LABELS`).
+        ``"done"``, ``"time"``, ``"labels"`` (a layer outgrew :data:`DP_MAX_LABELS`) or
+        ``"beam"`` (a beam search ran to its end).
     labels
         Labels kept over all layers.
     """
@@ -207,11 +210,13 @@ def _grow(arr, n):
 
 
 @numba.njit(cache=True)
-def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len, a_need, a_st,
-            a_arr, a_val, Q, tol, c, pi, cut, cache):
+def _expand(keys, Ls, es, Rs, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len, a_need,
+            a_st, a_arr, a_val, a_rc, min_in, Q, tol, c, pi, cut, cache):
     """Children of the labels ``lo..hi`` that the bound keeps, and the least value pruned.
 
-    Returns ``(key, length, energy, parent, arc, length + bound, count, min pruned)``.
+    ``Rs`` is each label's LP bound (reduced costs); a child's is its parent's plus the
+    arc's reduced cost less the least reduced cost into its head (``min_in``).
+    Returns ``(key, length, energy, parent, arc, bound, LP bound, count, min pruned)``.
     """
     cap = max(1024, 4 * (hi - lo))
     okey = np.empty(cap, np.int64)
@@ -220,6 +225,7 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
     opar = np.empty(cap, np.int64)
     oarc_ = np.empty(cap, np.int64)
     olb = np.empty(cap)
+    orc = np.empty(cap)
     n = 0
     pruned = np.inf
     for i in range(lo, hi):
@@ -228,6 +234,7 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
         mask = key // p
         L = Ls[i]
         e = es[i]
+        R = Rs[i]
         for v in range(1, p):
             bit = np.int64(1) << (v - 1)
             if mask & bit:
@@ -244,13 +251,18 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
                     continue
                 ne = a_arr[a] if a_st[a] else e + a_len[a]
                 nL = L + a_len[a]
-                if nL + rest >= cut:
+                nR = R + a_rc[a] - min_in[v]
+                if nR >= cut:
+                    val = nR
+                elif nL + rest >= cut:
                     val = nL + rest
                 elif unv == 0:
                     val = nL + _home(v, ne, p, ptr, perm, a_len, a_need, Q, tol)
                 else:
                     val = nL + rest + _first(v, ne, unv, optr, oarc, a_head, a_need, a_val, Q,
                                              tol)
+                if nR > val:
+                    val = nR
                 if val >= cut:
                     if val < pruned:
                         pruned = val
@@ -262,14 +274,16 @@ def _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
                     opar = _grow(opar, n + 1)
                     oarc_ = _grow(oarc_, n + 1)
                     olb = _grow(olb, n + 1)
+                    orc = _grow(orc, n + 1)
                 okey[n] = nmask * p + v
+                orc[n] = nR
                 oL[n] = nL
                 oe[n] = ne
                 opar[n] = i
                 oarc_[n] = a
                 olb[n] = val
                 n += 1
-    return okey[:n], oL[:n], oe[:n], opar[:n], oarc_[:n], olb[:n], n, pruned
+    return okey[:n], oL[:n], oe[:n], opar[:n], oarc_[:n], olb[:n], orc[:n], n, pruned
 
 
 @numba.njit(cache=True)
@@ -303,7 +317,8 @@ def penalties(c: np.ndarray, upper: float, deadline: Deadline | None = None):
 
 
 def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: float = 1e-7,
-             max_labels: int = DP_MAX_LABELS, log=None) -> DPResult:
+             max_labels: int = DP_MAX_LABELS, beam: int | None = None, reduced=None,
+             log=None) -> DPResult:
     """The shortest route over the multigraph ``arcs`` shorter than ``upper``, or a bound.
 
     Parameters
@@ -320,6 +335,16 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
         Asked between chunks of labels; past it the search stops with its bound.
     max_labels
         Largest layer kept (labels); beyond it the search stops with its bound.
+    reduced
+        Optional ``(bound, d)``: an LP bound on every route over ``arcs`` and the reduced
+        costs ``d`` of its arc columns (:attr:`BatteryMILP.lp_reduced
+        <formulations._energy_battery.BatteryMILP.lp_reduced>`, an LP without the
+        symmetry row), so that a route through the arcs ``P`` is at least ``bound +
+        sum(max(d, 0) over P)``; labels are pruned by that too.
+    beam
+        A heuristic instead (beam search): keep only the ``beam`` labels of each layer
+        with the least ``length + bound``.  The route found, if any, is returned with
+        ``bound = -inf`` and ``finished`` False: it proves nothing.
 
     Returns
     -------
@@ -344,21 +369,35 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
     to_loc = np.flatnonzero(a_head != 0)
     oarc = to_loc[np.lexsort((a_val[to_loc], arcs.tail[to_loc]))].astype(np.int64)
     optr = np.searchsorted(arcs.tail[oarc], np.arange(p + 1)).astype(np.int64)
+    a_rc = np.zeros(len(a_len))
+    lp = -np.inf
+    if reduced is not None:
+        lp, d = reduced
+        a_rc = np.maximum(np.asarray(d, dtype=float), 0.0)
+        lp -= _LP_SLACK * max(1.0, abs(lp))  # the LP's own tolerances
+    # every route enters each point once: the least reduced cost into each, summed
+    min_in = np.full(p, np.inf)
+    np.minimum.at(min_in, arcs.head, a_rc)
+    min_in[~np.isfinite(min_in)] = 0.0
+    rc0 = lp + min_in.sum()
     cut = upper - 0.5 * opt_tol * max(1.0, abs(upper)) if np.isfinite(upper) else np.inf
     full = (1 << (p - 1)) - 1
     cache = Dict.empty(types.int64, types.float64)
     keys = np.zeros(1, np.int64)
     Ls = np.zeros(1)
     es = np.zeros(1)
-    lbs = np.array([_rest(full, p, c, pi, cache)
-                    + _first(0, 0.0, full, optr, oarc, a_head, a_need, a_val, Q, tol)])
-    log(f"DP: 1-tree {root:.6g}, completion bound at s {lbs[0]:.6g}, incumbent {upper:.6g}")
+    Rs = np.array([rc0])
+    lbs = np.array([max(rc0, _rest(full, p, c, pi, cache)
+                        + _first(0, 0.0, full, optr, oarc, a_head, a_need, a_val, Q, tol))])
+    log(f"DP: 1-tree {root:.6g}, LP {lp:.6g}, bound at s {lbs[0]:.6g}, incumbent {upper:.6g}")
     pruned = np.inf
     history = []  # per layer: (parent, arc) of the labels kept
     total = 0
 
     def stop(reason, layer_lbs):
         bound = min(pruned, float(layer_lbs.min()) if len(layer_lbs) else np.inf, upper)
+        if beam is not None:
+            bound = -np.inf  # the beam dropped labels: no bound
         return DPResult(None, None, bound, False, reason, total)
 
     for layer in range(1, p):
@@ -368,19 +407,22 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
             if deadline.expired():
                 return stop("time", lbs)
             hi = min(lo + _CHUNK, len(keys))
-            got = _expand(keys, Ls, es, lo, hi, p, full, ptr, perm, optr, oarc, a_head, a_len,
-                          a_need, a_st, a_arr, a_val, Q, tol, c, pi, cut, cache)
-            pruned = min(pruned, got[7])
-            parts.append(got[:6])
+            got = _expand(keys, Ls, es, Rs, lo, hi, p, full, ptr, perm, optr, oarc, a_head,
+                          a_len, a_need, a_st, a_arr, a_val, a_rc, min_in, Q, tol, c, pi, cut,
+                          cache)
+            pruned = min(pruned, got[8])
+            parts.append(got[:7])
             lo = hi
             if sum(len(g[0]) for g in parts) > 2 * max_labels:
                 return stop("labels", lbs)
-        cand = [np.concatenate([g[j] for g in parts]) for j in range(6)]
+        cand = [np.concatenate([g[j] for g in parts]) for j in range(7)]
         if len(cand[0]) == 0:
             break
         order = np.lexsort((cand[1], cand[2], cand[0]))
         keep = _pareto(cand[0], cand[1], cand[2], order)
-        keys, Ls, es = cand[0][keep], cand[1][keep], cand[2][keep]
+        if beam is not None and len(keep) > beam:
+            keep = keep[np.argpartition(cand[5][keep], beam - 1)[:beam]]
+        keys, Ls, es, Rs = cand[0][keep], cand[1][keep], cand[2][keep], cand[6][keep]
         history.append((cand[3][keep], cand[4][keep]))
         lbs = cand[5][keep]
         total += len(keep)
@@ -405,6 +447,10 @@ def solve_dp(arcs: Arcs, p: int, upper: float, deadline: Deadline, *, opt_tol: f
                 chosen.append(int(arc[i]))
                 i = int(par[i])
             chosen = np.array(chosen[::-1], dtype=np.intp)
+            if beam is not None:
+                return DPResult(float(best), chosen, -np.inf, False, "beam", total)
             return DPResult(float(best), chosen, min(float(best), pruned), True, "done", total)
+    if beam is not None:
+        return DPResult(None, None, -np.inf, False, "beam", total)
     # nothing shorter than the incumbent: it is optimal up to the pruning's tolerance
     return DPResult(None, None, min(pruned, upper), True, "done", total)

@@ -78,6 +78,23 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     route (its true energies are at least these bounds) and keep the LP from
     pouring the charge a route arrives with into the station arcs.
 
+    *Label setting first.*  Up to :data:`formulations._energy_dp.DP_MAX_POINTS`
+    tour points the optimum is searched by a dynamic programme over (set of
+    locations visited, last location) with Pareto labels (length, energy
+    spent since the last charge) over the same multigraph, pruned by the
+    warm start's length against a Held-Karp path bound on the rest
+    (:mod:`formulations._energy_dp`); when it finishes the result is proven.
+    The MILP's LP relaxation (below, without the symmetry row, which would
+    cut off one direction of the routes the DP builds) is solved first: its
+    bound and the reduced costs of its arcs prune the DP's labels too (a
+    route through arcs ``P`` is at least the LP bound plus their positive
+    reduced costs), and beam searches of the DP (a few widths, each order
+    polished by the descent below) improve the warm start.  The leg-model
+    TSP below is then not solved.  Up to ``_DP_FULL`` points the DP has the
+    whole limit, beyond a share (``_DP_SHARE``); when it has not finished
+    (time, or a layer beyond ``_DP_LABELS`` labels) the symmetry row is
+    added and the MILP goes on with the time left, the DP's bound kept.
+
     *Search.*  A warm start from a fixed-order charging DP (label setting on
     (energy spent, length), exact for a fixed order) over the leg-model
     optimum's order, the caller's order and their local-search neighbours,
@@ -155,6 +172,8 @@ _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rou
 _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
 _DP_FULL = 31  # up to this many tour points the DP has the whole limit
 _DP_SHARE = 0.5  # beyond, its share of the limit (the MILP goes on with its bound)
+_DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MILP
+_BEAMS = (100, 1000, 10000)  # beam widths of the label setting's heuristic runs
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -386,6 +405,27 @@ def _battery_search_start(inst, points, arcs, best, deadline: Deadline, seed):
     return best
 
 
+def _beam_start(arcs, p: int, best, deadline: Deadline, reduced, log):
+    """``best`` or a shorter ``(cost, order, arcs)`` from beam searches of the label setting.
+
+    Widths ``_BEAMS`` in turn (each pruned by the best so far), the order of each route
+    found polished by the descent of :func:`_local_search`.
+    """
+    for width in _BEAMS:
+        if deadline.expired():
+            break
+        got = solve_dp(arcs, p, best[0], deadline, beam=width, reduced=reduced)
+        if got.chosen is None:
+            continue
+        order = np.array([0, *arcs.head[got.chosen].tolist()], dtype=np.intp)
+        order, cost, chosen = _local_search(arcs, order, got.cost,
+                                            [int(a) for a in got.chosen], deadline)
+        log(f"beam {width}: {got.cost:.6g}, polished {cost:.6g}")
+        if cost < best[0]:
+            best = (cost, order, chosen)
+    return best
+
+
 def _part(deadline: Deadline, share: float, cap: float | None = None) -> Deadline:
     """A child of ``deadline`` with ``share`` of its limit (at most ``cap`` seconds)."""
     if not deadline.limited:
@@ -485,36 +525,45 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
         return done(best, leg_bound)
-    if use_dp:
-        # beyond _DP_FULL points the DP gets a share of the time, the MILP the rest
-        dp = solve_dp(arcs, p, np.inf if best is None else best[0],
-                      deadline if p <= _DP_FULL else _part(deadline, _DP_SHARE),
-                      opt_tol=_OPT_TOL, log=log)
-        log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
-        if dp.chosen is not None:
-            order = np.array([0, *arcs.head[dp.chosen].tolist()], dtype=np.intp)
-            best = (dp.cost, order, [int(a) for a in dp.chosen])
-        leg_bound = max(leg_bound, dp.bound)
-        if dp.finished:
-            if best is None:
-                return None, None, None, Status.INFEASIBLE
-            return done(best, leg_bound, Status.OPTIMAL)
-        if deadline.expired():
-            return done(best, leg_bound)
+    # the DP's LP bound must hold for both directions: the symmetry row comes after it
     try:
-        milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY, deadline=deadline)
+        milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY and not use_dp,
+                           deadline=deadline)
     except DeadlineExpired:
         return done(best, leg_bound)
-    if _SYMMETRY and best is not None and best[1][1] > best[1][-2]:
-        back = best[1][::-1].copy()
-        got = charge_order(arcs, back)
-        if got is not None:
-            best = (got[0], back, got[1])
     bound = leg_bound
     lp = milp.lp_rounds(deadline)
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
+    if best is not None and best[0] - bound <= _OPT_TOL * max(1.0, best[0]):
+        return done(best, bound, Status.OPTIMAL)
+    if use_dp:
+        reduced = milp.lp_reduced
+        if best is not None:
+            best = _beam_start(arcs, p, best, _part(deadline, 0.1), reduced, log)
+        # beyond _DP_FULL points the DP gets a share of the time, the MILP the rest
+        dp = solve_dp(arcs, p, np.inf if best is None else best[0],
+                      deadline if p <= _DP_FULL else _part(deadline, _DP_SHARE),
+                      opt_tol=_OPT_TOL, reduced=reduced, max_labels=_DP_LABELS, log=log)
+        log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
+        if dp.chosen is not None:
+            order = np.array([0, *arcs.head[dp.chosen].tolist()], dtype=np.intp)
+            best = (dp.cost, order, [int(a) for a in dp.chosen])
+        bound = max(bound, dp.bound)
+        if dp.finished:
+            if best is None:
+                return None, None, None, Status.INFEASIBLE
+            return done(best, bound, Status.OPTIMAL)
+        if deadline.expired():
+            return done(best, bound)
+        if _SYMMETRY:
+            milp.add_symmetry()
+    if milp.symmetric and best is not None and best[1][1] > best[1][-2]:
+        back = best[1][::-1].copy()
+        got = charge_order(arcs, back)
+        if got is not None:
+            best = (got[0], back, got[1])
     if deadline.remaining() < milp.first_lp_seconds:
         # the MIP solves the root LP from scratch first: it would end past the deadline
         # (HiGHS's presolve checks its limit seldom) without raising the bound
