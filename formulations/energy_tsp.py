@@ -173,7 +173,7 @@ _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, 
 _DP_FULL = 31  # up to this many tour points the DP has the whole limit
 _DP_SHARE = 0.5  # beyond, its share of the limit (the MILP goes on with its bound)
 _DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MILP
-_BEAMS = (100, 1000, 10000)  # beam widths of the label setting's heuristic runs
+_BEAMS = (200, 2000)  # beam widths of the label setting's heuristic runs
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 

@@ -117,3 +117,47 @@ def test_exact_battery_through_the_dp_stops_at_its_deadline():
             assert res.bound <= ref * (1 + 1e-9)
         if res.cost is not None:
             assert res.cost >= ref * (1 - 1e-9)
+
+
+def test_dp_with_the_lp_reduced_costs_equals_brute_force():
+    """The LP bound (no symmetry row) and its reduced costs prune: the optimum stays."""
+    from formulations._energy_battery import BatteryMILP
+
+    checked = 0
+    for (inst, locs), ref in zip(CASES, REF, strict=True):
+        if np.isinf(ref):
+            continue
+        arcs, p = arcs_of(inst, locs)
+        milp = BatteryMILP(arcs, p, symmetry=False)
+        lp = milp.lp_rounds(Deadline.of(30))
+        assert lp <= ref * (1 + 1e-9) and milp.lp_reduced is not None
+        free = solve_dp(arcs, p, 1.05 * ref, Deadline.of(30))
+        res = solve_dp(arcs, p, 1.05 * ref, Deadline.of(30), reduced=milp.lp_reduced)
+        assert res.finished and res.cost == pytest.approx(ref, rel=1e-9)
+        assert res.labels <= free.labels
+        checked += 1
+    assert checked >= 5
+
+
+def test_beam_search_finds_feasible_routes_and_proves_nothing():
+    for (inst, locs), ref in zip(CASES, REF, strict=True):
+        arcs, p = arcs_of(inst, locs)
+        res = solve_dp(arcs, p, np.inf, Deadline.of(30), beam=3)
+        assert not res.finished and res.reason == "beam" and res.bound == -np.inf
+        if res.chosen is not None:
+            assert res.cost >= ref * (1 - 1e-9)
+            order = [0, *arcs.head[res.chosen].tolist()]
+            assert charge_order(arcs, order)[0] <= res.cost * (1 + 1e-12)
+
+
+def test_dp_handing_over_to_the_milp_keeps_the_optimum(monkeypatch):
+    """A DP stopped by its label limit: the MILP (symmetry row added then) finishes."""
+    monkeypatch.setattr(energy_tsp, "_DP_LABELS", 1)
+    monkeypatch.setattr(energy_tsp, "_BEAMS", ())
+    for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 8):
+        res = energy_tsp.solve(inst, locs, "battery", 30)
+        if np.isinf(ref):
+            assert res.status is tp.Status.INFEASIBLE
+        else:
+            assert res.status is tp.Status.OPTIMAL
+            assert res.cost == pytest.approx(ref, rel=1e-9)
