@@ -91,7 +91,7 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     reduced costs), and beam searches of the DP (a few widths, each order
     polished by the descent below) improve the warm start.  The leg-model
     TSP below is then not solved.  Up to ``_DP_FULL`` points the DP has the
-    whole limit, beyond a share (``_DP_SHARE``); when it has not finished
+    whole limit, beyond a share of the time left (``_DP_SHARE``); when it has not finished
     (time, or a layer beyond ``_DP_LABELS`` labels) the symmetry row is
     added and the MILP goes on with the time left, the DP's bound kept.
 
@@ -171,7 +171,7 @@ _SYMMETRY = True  # fly each route in one direction only
 _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
 _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
 _DP_FULL = 31  # up to this many tour points the DP has the whole limit
-_DP_SHARE = 0.5  # beyond, its share of the limit (the MILP goes on with its bound)
+_DP_SHARE = 0.25  # beyond, its share of the time left (the MILP goes on with its bound)
 _DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MILP
 _BEAMS = (200, 2000)  # beam widths of the label setting's heuristic runs
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
@@ -544,7 +544,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             best = _beam_start(arcs, p, best, _part(deadline, 0.1), reduced, log)
         # beyond _DP_FULL points the DP gets a share of the time, the MILP the rest
         dp = solve_dp(arcs, p, np.inf if best is None else best[0],
-                      deadline if p <= _DP_FULL else _part(deadline, _DP_SHARE),
+                      deadline if p <= _DP_FULL or not deadline.limited
+                      else deadline.child(max(_DP_SHARE * deadline.remaining(), 1e-3)),
                       opt_tol=_OPT_TOL, reduced=reduced, max_labels=_DP_LABELS, log=log)
         log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
         if dp.chosen is not None:
