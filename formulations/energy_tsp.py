@@ -90,8 +90,9 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     route through arcs ``P`` is at least the LP bound plus their positive
     reduced costs), and beam searches of the DP (a few widths, each order
     polished by the descent below) improve the warm start.  The leg-model
-    TSP below is then not solved.  Up to ``_DP_FULL`` points the DP has the
-    whole limit, beyond a share of the time left (``_DP_SHARE``); when it has not finished
+    TSP below is then not solved (the 1-tree bound on its legs instead).
+    Up to ``_DP_FULL`` points the DP has the whole limit, beyond a share of
+    the time left (``_DP_SHARE``); when it has not finished
     (time, or a layer beyond ``_DP_LABELS`` labels) the symmetry row is
     added and the MILP goes on with the time left, the DP's bound kept.
 
@@ -161,7 +162,7 @@ from tourplan.zones import expand_route
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP, scip_search
-from ._energy_dp import DP_MAX_POINTS, solve_dp
+from ._energy_dp import DP_MAX_POINTS, penalties, solve_dp
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
@@ -469,6 +470,11 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if not use_dp and not deadline.expired():
         _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
+    elif use_dp and p > 2 and not deadline.expired():
+        # the DP's path: Held-Karp's 1-tree on the relaxed legs instead (milliseconds)
+        nn = _nearest_neighbour(Lq.dist)
+        lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
+        lstatus = Status.TIME_LIMIT
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:

@@ -107,8 +107,10 @@ def test_exact_battery_stops_in_arc_building_and_search(battery, k):
     sound(res)
     assert res.status.has_solution  # the fixed-order DP of the warm start always charges here
     stopped(d, k)
-    if k <= 1:  # expired before (k = 0) or in (k = 1) the leg bound: fixed-order DP, no bound
+    if k == 0:  # expired before the leg bound: fixed-order DP, no bound
         assert res.status is Status.TIME_LIMIT and res.bound is None
+    if k == 1:  # expired in the leg bound (the DP's 1-tree on the legs needs no check)
+        assert res.status is Status.TIME_LIMIT
     if 2 <= k <= 3:  # expired while building the arcs: the fixed-order DP and the leg bound
         assert res.status is Status.TIME_LIMIT and res.bound is not None
 
