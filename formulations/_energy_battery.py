@@ -295,7 +295,7 @@ class BatteryMILP:
         left = deadline.limit()
         h.setOptionValue("time_limit", float("inf") if left is None else float(left))
         seen: list[np.ndarray] = []
-        state = {"stop": False}
+        state = {"stop": False, "late": False}
 
         def on_solution(e):
             x = np.asarray(e.data_out.mip_solution)[: self.n]
@@ -308,8 +308,11 @@ class BatteryMILP:
                 state["stop"] = interrupt
 
         def on_interrupt(e):
-            # HiGHS keeps the flag between solves: set it every time
-            e.interrupt(state["stop"])
+            # HiGHS keeps the flag between solves: set it every time.  The deadline too:
+            # HiGHS's own time limit is checked seldom under load (60 s over, measured)
+            if not state["late"] and deadline.expired():  # one check past the deadline
+                state["late"] = True
+            e.interrupt(state["stop"] or state["late"])
 
         h.cbMipImprovingSolution.subscribe(on_solution)
         h.cbMipInterrupt.subscribe(on_interrupt)
@@ -331,7 +334,7 @@ class BatteryMILP:
                 chosen = None
         if st == highspy.HighsModelStatus.kOptimal:
             return "optimal", chosen, bound, seen
-        if state["stop"]:
+        if state["stop"] and not state["late"]:
             return "interrupted", chosen, bound, seen
         return "time", chosen, bound, seen
 
