@@ -30,7 +30,12 @@ w_k, s`` costs at least
 of ``U`` under ``c_ij + pi_i + pi_j`` (the path minus its two end edges is a
 spanning tree of ``U``).  The ``U``-part is cached per set.  The first term
 reads the label's energy, so the bound is monotone in it and pruning
-commutes with dominance.
+commutes with dominance.  With ``reduced`` (an LP bound of the MILP and the
+reduced costs ``d`` of its arc columns) a label also carries ``LP + sum of
+max(d, 0) over its arcs + the least such reduced cost into every point not
+yet entered``, a bound on every route through it by LP duality; the larger
+of the two prunes.  A ``beam`` turns the search into a heuristic (the
+``beam`` labels of least bound kept per layer).
 
 Layers.  States are expanded by the number of locations visited, one layer
 at a time in chunks (the deadline is asked between chunks); each layer's
