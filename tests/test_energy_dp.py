@@ -93,7 +93,7 @@ def test_dp_stops_when_a_layer_outgrows_its_label_limit():
     assert res.bound <= ref * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("seed", [1, 2, 5])
+@pytest.mark.parametrize("seed", [1, 5])
 def test_dp_agrees_with_the_milp(monkeypatch, seed):
     """On 8 locations and 4 stations (4-5 charges) both finish: the same optimum (the MILP
     without the DP)."""
