@@ -68,7 +68,7 @@ from tourplan.deadline import Deadline
 from ._energy_arcs import ENERGY_TOL, Arcs
 from .tsp import _one_tree_bound
 
-__all__ = ["DPResult", "solve_dp", "DP_MAX_POINTS", "DP_MAX_LABELS"]
+__all__ = ["DPResult", "solve_dp", "penalties", "DP_MAX_POINTS", "DP_MAX_LABELS"]
 
 DP_MAX_POINTS = 56
 """Most tour points (``s`` included) the label setting is tried on: a state is one int64,
