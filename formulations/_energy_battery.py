@@ -99,16 +99,31 @@ class BatteryMILP:
                     idx = arcs.by_pair.get((u, v), []) + arcs.by_pair.get((v, u), [])
                     if idx:
                         rows.append((-_INF, 1.0, np.array(idx), None))
+        self.symmetric = False
         if symmetry and p >= 3:
-            # a route flown backwards is as feasible and as long (the multigraph is
-            # mirror-symmetric): keep the direction whose first location has the smaller index
-            out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
-            rows.append((-_INF, -1.0, np.concatenate([out0, in0]),
-                         np.concatenate([head[out0], -tail[in0]]).astype(float)))
+            rows.append(self._symmetry_row())
+            self.symmetric = True
         check()
         self._add_rows(rows)
         self.cuts: set[bytes] = set()
         self.first_lp_seconds = 0.0  # the first LP solve from scratch (lp_rounds)
+        # (bound, reduced costs of x) of the last LP solved to optimality (lp_rounds): every
+        # route z satisfying the rows then has length >= bound + sum of d_a > 0 over its arcs
+        self.lp_reduced: tuple[float, np.ndarray] | None = None
+
+    def _symmetry_row(self):
+        """A route flown backwards is as feasible and as long (the multigraph is
+        mirror-symmetric): keep the direction whose first location has the smaller index."""
+        tail, head = self.arcs.tail, self.arcs.head
+        out0, in0 = np.flatnonzero(tail == 0), np.flatnonzero(head == 0)
+        return (-_INF, -1.0, np.concatenate([out0, in0]),
+                np.concatenate([head[out0], -tail[in0]]).astype(float))
+
+    def add_symmetry(self) -> None:
+        """Add the symmetry row now (after an LP whose bound must hold both ways)."""
+        if not self.symmetric and self.p >= 3:
+            self._add_rows([self._symmetry_row()])
+            self.symmetric = True
 
     @staticmethod
     def _energy_bounds(arcs: Arcs, p: int):
@@ -228,7 +243,9 @@ class BatteryMILP:
                         return np.inf
                     break
                 bound = float(h.getInfo().objective_function_value)
-                x = np.asarray(h.getSolution().col_value)[:n]
+                sol = h.getSolution()
+                self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
+                x = np.asarray(sol.col_value)[:n]
                 sides = self._violated_lp(x)
                 added = sum(self.add_cut(s) for s in sides)
                 self.log(f"LP round {rnd}: bound {bound:.6g}, {added} cut(s)")
@@ -278,7 +295,7 @@ class BatteryMILP:
         left = deadline.limit()
         h.setOptionValue("time_limit", float("inf") if left is None else float(left))
         seen: list[np.ndarray] = []
-        state = {"stop": False}
+        state = {"stop": False, "late": False}
 
         def on_solution(e):
             x = np.asarray(e.data_out.mip_solution)[: self.n]
@@ -291,8 +308,11 @@ class BatteryMILP:
                 state["stop"] = interrupt
 
         def on_interrupt(e):
-            # HiGHS keeps the flag between solves: set it every time
-            e.interrupt(state["stop"])
+            # HiGHS keeps the flag between solves: set it every time.  The deadline too:
+            # HiGHS's own time limit is checked seldom under load (60 s over, measured)
+            if not state["late"] and deadline.expired():  # one check past the deadline
+                state["late"] = True
+            e.interrupt(state["stop"] or state["late"])
 
         h.cbMipImprovingSolution.subscribe(on_solution)
         h.cbMipInterrupt.subscribe(on_interrupt)
@@ -314,7 +334,7 @@ class BatteryMILP:
                 chosen = None
         if st == highspy.HighsModelStatus.kOptimal:
             return "optimal", chosen, bound, seen
-        if state["stop"]:
+        if state["stop"] and not state["late"]:
             return "interrupted", chosen, bound, seen
         return "time", chosen, bound, seen
 

@@ -78,6 +78,24 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     route (its true energies are at least these bounds) and keep the LP from
     pouring the charge a route arrives with into the station arcs.
 
+    *Label setting first.*  Up to :data:`formulations._energy_dp.DP_MAX_POINTS`
+    tour points the optimum is searched by a dynamic programme over (set of
+    locations visited, last location) with Pareto labels (length, energy
+    spent since the last charge) over the same multigraph, pruned by the
+    warm start's length against a Held-Karp path bound on the rest
+    (:mod:`formulations._energy_dp`); when it finishes the result is proven.
+    The MILP's LP relaxation (below, without the symmetry row, which would
+    cut off one direction of the routes the DP builds) is solved first: its
+    bound and the reduced costs of its arcs prune the DP's labels too (a
+    route through arcs ``P`` is at least the LP bound plus their positive
+    reduced costs), and beam searches of the DP (a few widths, each order
+    polished by the descent below) improve the warm start.  The leg-model
+    TSP below is then not solved (the 1-tree bound on its legs instead).
+    Up to ``_DP_FULL`` points the DP has the whole limit, beyond a share of
+    the time left (``_DP_SHARE``); when it has not finished
+    (time, or a layer beyond ``_DP_LABELS`` labels) the symmetry row is
+    added and the MILP goes on with the time left, the DP's bound kept.
+
     *Search.*  A warm start from a fixed-order charging DP (label setting on
     (energy spent, length), exact for a fixed order) over the leg-model
     optimum's order, the caller's order and their local-search neighbours,
@@ -144,6 +162,7 @@ from tourplan.zones import expand_route
 from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP, scip_search
+from ._energy_dp import DP_MAX_POINTS, penalties, solve_dp
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
@@ -151,6 +170,11 @@ _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
 _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
+_DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
+_DP_FULL = 31  # up to this many tour points the DP has the whole limit
+_DP_SHARE = 0.25  # beyond, its share of the time left (the MILP goes on with its bound)
+_DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MILP
+_BEAMS = (200, 2000)  # beam widths of the label setting's heuristic runs
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
 
@@ -382,6 +406,27 @@ def _battery_search_start(inst, points, arcs, best, deadline: Deadline, seed):
     return best
 
 
+def _beam_start(arcs, p: int, best, deadline: Deadline, reduced, log):
+    """``best`` or a shorter ``(cost, order, arcs)`` from beam searches of the label setting.
+
+    Widths ``_BEAMS`` in turn (each pruned by the best so far), the order of each route
+    found polished by the descent of :func:`_local_search`.
+    """
+    for width in _BEAMS:
+        if deadline.expired():
+            break
+        got = solve_dp(arcs, p, best[0], deadline, beam=width, reduced=reduced)
+        if got.chosen is None:
+            continue
+        order = np.array([0, *arcs.head[got.chosen].tolist()], dtype=np.intp)
+        order, cost, chosen = _local_search(arcs, order, got.cost,
+                                            [int(a) for a in got.chosen], deadline)
+        log(f"beam {width}: {got.cost:.6g}, polished {cost:.6g}")
+        if cost < best[0]:
+            best = (cost, order, chosen)
+    return best
+
+
 def _part(deadline: Deadline, share: float, cap: float | None = None) -> Deadline:
     """A child of ``deadline`` with ``share`` of its limit (at most ``cap`` seconds)."""
     if not deadline.limited:
@@ -421,9 +466,15 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         return None, None, None, Status.INFEASIBLE
     # the leg bound first (its share of the limit): it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
-    if not deadline.expired():
+    use_dp = _DP and p <= DP_MAX_POINTS
+    if not use_dp and not deadline.expired():
         _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
+    elif use_dp and p > 2 and not deadline.expired():
+        # the DP's path: Held-Karp's 1-tree on the relaxed legs instead (milliseconds)
+        nn = _nearest_neighbour(Lq.dist)
+        lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
+        lstatus = Status.TIME_LIMIT
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
@@ -480,20 +531,46 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
         return done(best, leg_bound)
+    # the DP's LP bound must hold for both directions: the symmetry row comes after it
     try:
-        milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY, deadline=deadline)
+        milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY and not use_dp,
+                           deadline=deadline)
     except DeadlineExpired:
         return done(best, leg_bound)
-    if _SYMMETRY and best is not None and best[1][1] > best[1][-2]:
-        back = best[1][::-1].copy()
-        got = charge_order(arcs, back)
-        if got is not None:
-            best = (got[0], back, got[1])
     bound = leg_bound
     lp = milp.lp_rounds(deadline)
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
+    if best is not None and best[0] - bound <= _OPT_TOL * max(1.0, best[0]):
+        return done(best, bound, Status.OPTIMAL)
+    if use_dp:
+        reduced = milp.lp_reduced
+        if best is not None:
+            best = _beam_start(arcs, p, best, _part(deadline, 0.1), reduced, log)
+        # beyond _DP_FULL points the DP gets a share of the time, the MILP the rest
+        dp = solve_dp(arcs, p, np.inf if best is None else best[0],
+                      deadline if p <= _DP_FULL or not deadline.limited
+                      else deadline.child(max(_DP_SHARE * deadline.remaining(), 1e-3)),
+                      opt_tol=_OPT_TOL, reduced=reduced, max_labels=_DP_LABELS, log=log)
+        log(f"DP {dp.reason}: bound {dp.bound:.6g}, {dp.labels} labels")
+        if dp.chosen is not None:
+            order = np.array([0, *arcs.head[dp.chosen].tolist()], dtype=np.intp)
+            best = (dp.cost, order, [int(a) for a in dp.chosen])
+        bound = max(bound, dp.bound)
+        if dp.finished:
+            if best is None:
+                return None, None, None, Status.INFEASIBLE
+            return done(best, bound, Status.OPTIMAL)
+        if deadline.expired():
+            return done(best, bound)
+        if _SYMMETRY:
+            milp.add_symmetry()
+    if milp.symmetric and best is not None and best[1][1] > best[1][-2]:
+        back = best[1][::-1].copy()
+        got = charge_order(arcs, back)
+        if got is not None:
+            best = (got[0], back, got[1])
     if deadline.remaining() < milp.first_lp_seconds:
         # the MIP solves the root LP from scratch first: it would end past the deadline
         # (HiGHS's presolve checks its limit seldom) without raising the bound
