@@ -62,7 +62,7 @@ import highspy
 import numba
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
+from scipy.sparse.csgraph import connected_components
 
 from tourplan.deadline import Deadline
 from tourplan.distances import cycle_from_edges, distances, tour_length
@@ -78,8 +78,9 @@ LOWER_BOUNDS = ("held-karp", "one-tree")
 
 _CUT_TOL = 1e-6  # a subtour cut is added when x(delta(S)) < 2 - _CUT_TOL
 _SUPPORT_TOL = 1e-9
-_FLOW_SCALE = 1 << 20  # max-flow capacities are integers: x scaled by this
 _INIT_NEIGHBOURS = 8
+_SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
+_SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
 # ---------------------------------------------------------------------------
@@ -125,49 +126,89 @@ def _components(m: int, ei, ej, x) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
+@numba.njit(cache=True)
+def _phase_cuts(W, limit):
+    """Stoer and Wagner's minimum cut algorithm on the dense weights ``W`` (modified).
+
+    Each phase orders the active vertices by maximum adjacency; the last one,
+    ``t``, with everything merged into it so far, is the cut of the phase, of
+    value ``w(t)``; then ``t`` is merged into the one before it.  Some cut of a
+    phase is a global minimum cut (Stoer and Wagner 1997).  Returns the cuts of
+    the phases whose value is below ``limit`` as rows of a boolean matrix (one
+    column per vertex) and their values.
+    """
+    n = W.shape[0]
+    rep = np.arange(n)
+    active = np.ones(n, np.bool_)
+    sides = np.zeros((n, n), np.bool_)
+    values = np.zeros(n)
+    found = 0
+    w = np.zeros(n)
+    added = np.zeros(n, np.bool_)
+    for left in range(n, 1, -1):
+        first = -1
+        for v in range(n):
+            if active[v]:
+                first = v
+                break
+        for v in range(n):
+            added[v] = False
+            w[v] = W[first, v]
+        added[first] = True
+        s = first
+        t = first
+        for _ in range(left - 1):
+            best = -1
+            bw = -1.0
+            for v in range(n):
+                if active[v] and not added[v] and w[v] > bw:
+                    bw = w[v]
+                    best = v
+            added[best] = True
+            s = t
+            t = best
+            for v in range(n):
+                if active[v] and not added[v]:
+                    w[v] += W[best, v]
+        if w[t] < limit:
+            for v in range(n):
+                sides[found, v] = rep[v] == t
+            values[found] = w[t]
+            found += 1
+        # merge t into s
+        for v in range(n):
+            W[s, v] += W[t, v]
+            W[v, s] = W[s, v]
+            if rep[v] == t:
+                rep[v] = s
+        W[s, s] = 0.0
+        active[t] = False
+    return sides[:found], values[:found]
+
+
 def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
               shrink: bool = True) -> list[np.ndarray]:
-    """Source sides of the m - 1 minimum cuts of Gusfield's flow-equivalent tree.
+    """Sides of cuts with ``x(delta(S)) < 2`` among the cuts of Stoer and Wagner's phases.
 
-    Capacities are ``x`` scaled to integers (scipy's max-flow needs them); the
-    caller re-evaluates every cut with the exact ``x``.  Some minimum cut of
-    the tree is a global minimum cut, so a violated subtour constraint is
-    found whenever one exists (up to the scaling).  Past ``deadline`` the cuts
-    found so far are returned.
+    Finds a violated subtour constraint whenever one exists (a global minimum
+    cut is among the phases' cuts); the caller re-evaluates every cut.  The
+    edges at 1 are contracted first (Padberg and Rinaldi's safe shrinking: with
+    degrees 2, a cut of value < 2 between the ends of such an edge stays below
+    2 when one end moves to the other side).  ``deadline`` is accepted for the
+    callers' signature; one pass is a compiled O(k^3) on the k shrunken
+    vertices (milliseconds at k = 600).
     """
-    # contract the edges at 1 first (Padberg and Rinaldi's safe shrinking: with degrees 2,
-    # a cut of value < 2 between the ends of such an edge stays below 2 when one end
-    # moves to the other side), then the tree on the shrunken graph
     one = (x >= 1 - _SUPPORT_TOL) & shrink
     shrunk, label = connected_components(
         csr_matrix((np.ones(int(one.sum())), (ei[one], ej[one])), shape=(m, m)), directed=False)
-    if shrunk < m:
-        keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
-        return [side[label] for side in _min_cuts(shrunk, label[ei[keep]], label[ej[keep]],
-                                                   x[keep], deadline, shrink=False)]
-    keep = x > _SUPPORT_TOL
-    a, b = ei[keep], ej[keep]
-    cap = np.maximum(np.rint(x[keep] * _FLOW_SCALE), 1).astype(np.int32)
-    g = csr_matrix((np.concatenate([cap, cap]), (np.concatenate([a, b]), np.concatenate([b, a]))),
-                   shape=(m, m))
-    parent = np.zeros(m, dtype=np.intp)
-    sides = []
-    for s in range(1, m):
-        if deadline is not None and deadline.expired():
-            break
-        t = int(parent[s])
-        res = maximum_flow(g, s, t, method="dinic")
-        residual = (g - res.flow).tocsr()
-        residual.data[residual.data < 0] = 0
-        residual.eliminate_zeros()
-        reach = breadth_first_order(residual, s, directed=True, return_predecessors=False)
-        side = np.zeros(m, dtype=bool)
-        side[reach] = True
-        if res.flow_value < 2 * _FLOW_SCALE:
-            sides.append(side)
-        later = np.arange(s + 1, m)
-        parent[later[side[later] & (parent[later] == t)]] = s
-    return sides
+    keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
+    if shrunk < 2:
+        return []
+    W = np.zeros((shrunk, shrunk))
+    np.add.at(W, (label[ei[keep]], label[ej[keep]]), x[keep])
+    W = W + W.T
+    sides, _ = _phase_cuts(W, 2.0 - _CUT_TOL)
+    return [side[label] for side in sides]
 
 
 class _SubtourLP:
@@ -823,6 +864,15 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     for a, b in zip(upper_order[:-1].tolist(), upper_order[1:].tolist(), strict=True):
         model.setSolVal(sol, xs[pos[(min(a, b), max(a, b))]], 1.0)
     model.addSol(sol, free=True)
+    for key, value in _SCIP_PARAMS.items():
+        if key == "heuristics":
+            from pyscipopt import SCIP_PARAMSETTING
+            model.setHeuristics(getattr(SCIP_PARAMSETTING, value))
+        elif key == "separating":
+            from pyscipopt import SCIP_PARAMSETTING
+            model.setSeparating(getattr(SCIP_PARAMSETTING, value))
+        else:
+            model.setParam(key, value)
     interrupted = False
     try:
         model.optimize()
@@ -833,6 +883,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         raise KeyboardInterrupt
     if interrupted:
         raise KeyboardInterrupt
+    if _SCIP_STATS is not None and len(ei) > 4 * m:
+        model.writeStatistics(_SCIP_STATS)
     best_order, best = upper_order, upper
     if model.getNSols() > 0:
         s = model.getBestSol()
@@ -923,9 +975,10 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
 
     def log(msg):
         if verbose:
-            print(f"[tsp.solve {sw.now:7.2f}s] {msg}")
+            print(f"[tsp.solve {sw.now:7.2f}s, cpu {time.process_time() - cpu0:7.2f}s] {msg}")
 
     deadline = Deadline.of(time_limit)
+    cpu0 = time.process_time()
     with Stopwatch() as sw:
         D = _matrix(X, metric)
         small = trivial_tour(D)
