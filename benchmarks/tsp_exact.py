@@ -50,8 +50,10 @@ else:
     X, _, _ = read_tsplib(d["path"])
     metric = "tsplib"
 t = time.perf_counter()
+c = time.process_time()
 r = tsp.solve(X, metric=metric, time_limit=d["time"], seed=d["seed"])
-print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cost": float(r.cost),
+print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cpu": time.process_time() - c,
+                  "cost": float(r.cost),
                   "bound": None if r.bound is None else float(r.bound),
                   "status": r.status.name}))
 """
@@ -73,11 +75,12 @@ def gap(r: dict) -> float:
 
 
 def line(label: str, r: dict, old: dict | None) -> str:
-    s = (f"{label:>14} m={r['m']:4d} {r['status']:>10} {r['time']:7.1f} s gap {gap(r):7.3%} "
-         f"cost {r['cost']:.6g}")
+    s = (f"{label:>14} m={r['m']:4d} {r['status']:>10} {r['time']:7.1f} s (cpu {r['cpu']:6.1f}) "
+         f"gap {gap(r):7.3%} cost {r['cost']:.6g}")
     if old is not None:
-        s += (f" | old {old['status']:>10} {old['time']:7.1f} s gap {gap(old):7.3%} "
-              f"ratio {old['time'] / r['time']:5.2f}x")
+        s += (f" | old {old['status']:>10} {old['time']:7.1f} s (cpu {old['cpu']:6.1f}) gap "
+              f"{gap(old):7.3%} ratio {old['time'] / r['time']:5.2f}x, cpu "
+              f"{old['cpu'] / r['cpu']:5.2f}x")
     return s
 
 
@@ -118,7 +121,11 @@ def main(argv=None) -> int:
         if args.quick:
             names = [k for k in names if int("".join(c for c in k if c.isdigit())) <= 130]
         print(f"TSPLIB from {root}, time limit {args.time:g} s")
-        tot_new = tot_old = 0.0
+        # one untimed solve per tree first: numba compiles (or loads its cache) on first use
+        warm = {"kind": "tsplib", "path": str(root / f"{names[0]}.tsp"), "seed": 0, "time": 60}
+        for tree in [HERE] + ([args.old_tree] if args.old_tree else []):
+            run(tree, warm)
+        tot_new = tot_old = cpu_new = cpu_old = 0.0
         for name in names:
             job = {"kind": "tsplib", "path": str(root / f"{name}.tsp"), "seed": 0,
                    "time": args.time}
@@ -128,11 +135,14 @@ def main(argv=None) -> int:
             ok &= right
             tot_new += r["time"]
             tot_old += old["time"] if old else 0.0
+            cpu_new += r["cpu"]
+            cpu_old += old["cpu"] if old else 0.0
             print(line(name, r, old) + ("" if right else f"  WRONG (optimum {optima[name]})"),
                   flush=True)
         if args.old_tree:
             print(f"TSPLIB total: new {tot_new:.1f} s, old {tot_old:.1f} s, "
-                  f"ratio {tot_old / tot_new:.2f}x")
+                  f"ratio {tot_old / tot_new:.2f}x; cpu new {cpu_new:.1f} s, old {cpu_old:.1f} s, "
+                  f"ratio {cpu_old / cpu_new:.2f}x")
     return 0 if ok else 1
 
 

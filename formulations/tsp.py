@@ -80,6 +80,7 @@ _CUT_TOL = 1e-6  # a subtour cut is added when x(delta(S)) < 2 - _CUT_TOL
 _SUPPORT_TOL = 1e-9
 _INIT_NEIGHBOURS = 8
 _SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
+_HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15, ...
 _SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
@@ -806,8 +807,81 @@ class _Subtours:
         self.handler = Handler()
 
 
+def _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, *, integral, deadline, log, seed=0):
+    """A SCIP primal heuristic: :func:`_lp_tour`'s idea on the node's LP solution.
+
+    After a node's LP (the root first), a greedy tour on ``D_e (1 - 0.95 x_e)``
+    and an iterated local search on the model's edges (the others cost
+    ``D + 10 max(D)``, so a tour that uses one is dropped); the result is
+    merged with the incumbent (the exact TSP on the union of their edges) and
+    offered to SCIP.  The root LP of the search, with SCIP's zero-half cuts, is
+    far tighter than the HiGHS root, and its greedy tour leads the local search
+    out of the local optimum the first tours share.
+    """
+    from pyscipopt import SCIP_RESULT, Heur
+
+    m = len(D)
+    penal = D + 10.0 * float(D.max()) + 1.0
+    penal[ei, ej] = D[ei, ej]
+    penal[ej, ei] = D[ej, ei]
+    in_model = np.zeros((m, m), dtype=bool)
+    in_model[ei, ej] = in_model[ej, ei] = True
+    pos = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(ei, ej, strict=True))}
+    rng = np.random.default_rng(seed)
+
+    class LPTours(Heur):
+        calls = 0
+        found = 0
+        seconds = 0.0
+
+        def heurexec(self, heurtiming, nodeinfeasible):
+            model = self.model
+            if deadline.expired() or model.getNSols() == 0:
+                return {"result": SCIP_RESULT.DIDNOTRUN}
+            t0 = time.process_time()
+            LPTours.calls += 1
+            x = np.fromiter((model.getSolVal(None, v) for v in xs), float, len(xs))
+            best = model.getBestSol()
+            xb = np.fromiter((model.getSolVal(best, v) for v in xs), float, len(xs))
+            sel = xb > 0.5
+            inc = cycle_from_edges(m, ei[sel], ej[sel])
+            inc_cost = tour_length(D, inc)
+            M = penal.copy()
+            M[ei, ej] *= 1.0 - 0.95 * x
+            M[ej, ei] = M[ei, ej]
+            cycle = start_tour(M, "greedy")
+            order = improve(penal, np.append(cycle, cycle[0]), moves=_MOVES,
+                            kicks=min(20 * m, 10000), seed=int(rng.integers(2**31)),
+                            time_limit=deadline)
+            result = SCIP_RESULT.DIDNOTFIND
+            a, b = order[:-1], order[1:]
+            if in_model[a, b].all():
+                ua = np.concatenate([a, inc[:-1]])
+                ub = np.concatenate([b, inc[1:]])
+                key = np.unique(np.minimum(ua, ub) * m + np.maximum(ua, ub))
+                if len(key) > m and not deadline.expired():
+                    if tour_length(D, order) >= inc_cost:
+                        order = inc
+                    order, _, _, _ = _branch_and_cut(
+                        D, key // m, key % m, cuts, rows, order, tour_length(D, order), -np.inf,
+                        integral=integral, deadline=deadline, log=lambda _msg: None)
+                cost = tour_length(D, order)
+                if cost < inc_cost - 1e-9 * max(1.0, inc_cost):
+                    sol = model.createSol(self)
+                    for u, v in zip(order[:-1].tolist(), order[1:].tolist(), strict=True):
+                        model.setSolVal(sol, xs[pos[(min(u, v), max(u, v))]], 1.0)
+                    if model.trySol(sol):
+                        LPTours.found += 1
+                        result = SCIP_RESULT.FOUNDSOL
+                        log(f"LP-tour heuristic: tour {cost:.6g} (incumbent was {inc_cost:.6g})")
+            LPTours.seconds += time.process_time() - t0
+            return {"result": result}
+
+    return LPTours()
+
+
 def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integral, deadline,
-                    log):
+                    log, lp_tours: bool = False):
     """The TSP on the edges ``(ei, ej)`` by branch and cut on SCIP.
 
     ``rows`` (pairs of a list of sets and a right-hand side: ``sum_S x(E(S)) <=
@@ -816,7 +890,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     proven)``: the bound covers
     every tour on these edges.
     """
-    from pyscipopt import Model, quicksum
+    from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
 
     m = len(D)
     model = Model("tsp")
@@ -837,6 +911,18 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("separating/zerohalf/maxsepacutsroot", 500)
     model.setParam("separating/zerohalf/maxrowdensity", 0.3)
     model.setParam("separating/maxstallroundsroot", 30)
+    # the linear handler's knapsack-cover cuts on the subtour rows found nothing useful and
+    # took 21 s of 155 on a paper n = 1000 instance; SCIP's own primal heuristics found no
+    # tour there (the incumbent comes from the local search and the LP-tour heuristic)
+    model.setParam("constraints/linear/sepafreq", -1)
+    model.setHeuristics(SCIP_PARAMSETTING.OFF)
+    # strong branching took 45-190 s of 155-255 s on that instance (relpscost's default:
+    # 100 candidates, lookahead 9, half the LP iterations); 10 candidates, lookahead 4 and
+    # a tenth of the iterations gave a higher bound in the same CPU time (1037.41 against
+    # 1037.33 after 80 CPU s, optimum 1037.89) and pr76 in 107 nodes against 39, same time
+    model.setParam("branching/relpscost/initcand", 10)
+    model.setParam("branching/relpscost/maxlookahead", 4)
+    model.setParam("branching/relpscost/sbiterquot", 0.1)
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
@@ -865,14 +951,15 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         model.setSolVal(sol, xs[pos[(min(a, b), max(a, b))]], 1.0)
     model.addSol(sol, free=True)
     for key, value in _SCIP_PARAMS.items():
-        if key == "heuristics":
-            from pyscipopt import SCIP_PARAMSETTING
-            model.setHeuristics(getattr(SCIP_PARAMSETTING, value))
-        elif key == "separating":
-            from pyscipopt import SCIP_PARAMSETTING
-            model.setSeparating(getattr(SCIP_PARAMSETTING, value))
-        else:
-            model.setParam(key, value)
+        model.setParam(key, value)
+    heur = None
+    if lp_tours:
+        from pyscipopt import SCIP_HEURTIMING
+        heur = _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, integral=integral,
+                                  deadline=deadline, log=log)
+        model.includeHeur(heur, "lptours", "LP-guided local search and merge", "L",
+                          priority=-1000, freq=_HEUR_FREQ, freqofs=0, maxdepth=-1,
+                          timingmask=SCIP_HEURTIMING.AFTERLPNODE, usessubscip=True)
     interrupted = False
     try:
         model.optimize()
@@ -924,7 +1011,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     ei, ej = iu[0][keep], iu[1][keep]
     log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
     return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
-                           integral=integral, deadline=deadline, log=log)
+                           integral=integral, deadline=deadline, log=log, lp_tours=True)
 
 
 def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

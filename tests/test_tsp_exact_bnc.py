@@ -85,3 +85,85 @@ def test_lp_tour_deadline_returns_a_tour(k):
     check_tour(got, len(D))
     assert tour_length(D, got) <= tour_length(D, order) + 1e-9
 
+
+
+def _brute_min_cut(W):
+    n = len(W)
+    best = np.inf
+    for mask in range(1, 1 << (n - 1)):  # vertex n - 1 always outside: each cut once
+        S = np.array([(mask >> i) & 1 for i in range(n)], dtype=bool)
+        best = min(best, W[S][:, ~S].sum())
+    return best
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(2, 9), st.integers(0, 2**32 - 1), st.floats(0.1, 1.0))
+def test_phase_cuts_find_the_minimum_cut(n, seed, density):
+    # Stoer-Wagner: the smallest cut of a phase is a global minimum cut, and every cut
+    # returned has the value reported (the separation then finds a violated subtour
+    # constraint whenever one exists)
+    rng = np.random.default_rng(seed)
+    W = np.triu(rng.uniform(0, 1, (n, n)) * (rng.uniform(0, 1, (n, n)) < density), 1)
+    W = W + W.T
+    sides, values = tsp._phase_cuts(W.copy(), np.inf)
+    assert len(sides) == n - 1
+    for S, v in zip(sides, values, strict=True):
+        assert 0 < S.sum() < n
+        assert W[S][:, ~S].sum() == pytest.approx(v, abs=1e-9)
+    assert values.min() == pytest.approx(_brute_min_cut(W), abs=1e-9)
+    below = tsp._phase_cuts(W.copy(), float(np.median(values)))[1]
+    assert (below < np.median(values)).all()
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(5, 30), st.integers(0, 2**32 - 1))
+def test_min_cuts_violated_exactly_when_some_subtour_is(m, seed):
+    # on the LP solution (and a damaged copy of it), _min_cuts returns only violated
+    # subtour sets, and returns one whenever the global minimum cut is below 2
+    rng = np.random.default_rng(seed)
+    D, _ = distances(rng.uniform(0, 100, size=(m, 2)), "euclidean")
+    lp = tsp._SubtourLP(D, np.append(np.arange(m), 0))
+    assert lp.solve_lp(Deadline.of(None))
+    x = lp.x * rng.uniform(0.6, 1.0, len(lp.x)) if seed % 2 else lp.x
+    W = np.zeros((m, m))
+    np.add.at(W, (lp.ei, lp.ej), x)
+    W = W + W.T
+    sides = tsp._min_cuts(m, lp.ei, lp.ej, x)
+    for S in sides:
+        assert x[S[lp.ei] != S[lp.ej]].sum() < 2
+    if m <= 12:
+        assert bool(sides) == (_brute_min_cut(W) < 2 - tsp._CUT_TOL)
+    else:  # brute force too slow: compare with the phase cuts on the unshrunk graph
+        assert bool(sides) == (tsp._phase_cuts(W, np.inf)[1].min() < 2 - tsp._CUT_TOL)
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(8, 11), st.integers(0, 2**32 - 1))
+def test_lp_tour_heuristic_keeps_to_the_model_edges(m, seed):
+    # a sparse edge set (4 nearest neighbours and the identity cycle), the identity cycle
+    # as a poor incumbent, the LP-tour heuristic at every depth: the search must still
+    # return the optimum over these edges (the heuristic's local search sees all of D,
+    # so a tour through a dropped edge must never be offered)
+    rng = np.random.default_rng(seed)
+    D, _ = distances(rng.uniform(0, 100, size=(m, 2)), "euclidean")
+    near = np.argsort(D, axis=1)[:, 1:5]
+    a = np.concatenate([np.repeat(np.arange(m), 4), np.arange(m)])
+    b = np.concatenate([near.ravel(), (np.arange(m) + 1) % m])
+    key = np.unique(np.minimum(a, b) * m + np.maximum(a, b))
+    ei, ej = key // m, key % m
+    sparse = np.full_like(D, np.inf)
+    sparse[ei, ej] = sparse[ej, ei] = D[ei, ej]
+    np.fill_diagonal(sparse, 0)
+    best = held_karp_dp(sparse)
+    order = np.append(np.arange(m), 0)
+    old = tsp._HEUR_FREQ
+    tsp._HEUR_FREQ = 1
+    try:
+        got, cost, bound, proven = tsp._branch_and_cut(
+            D, ei, ej, [], [], order, tour_length(D, order), -np.inf, integral=False,
+            deadline=Deadline.of(None), log=_quiet, lp_tours=True)
+    finally:
+        tsp._HEUR_FREQ = old
+    check_tour(got, m)
+    assert proven and cost == pytest.approx(best, rel=1e-9)
+    assert np.isfinite(tour_length(sparse, got))
