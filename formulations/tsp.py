@@ -7,9 +7,9 @@
    constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
    ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
    components of the support graph, the fast blossom heuristic (Padberg and
-   Hong), and only when both find nothing the ``m - 1`` minimum cuts of
-   Gusfield's flow-equivalent tree (scipy max-flow) on the support graph with
-   its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
+   Hong), and only when both find nothing the cuts of the phases of Stoer
+   and Wagner's minimum-cut algorithm on the support graph with its edges at
+   1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
    starts on the 8-nearest-neighbour edges plus the tour's edges and prices
    the rest from the duals, so its value is a bound over all edges.
 3. The LP-guided incumbent: local searches from the greedy tour on the LP
@@ -21,7 +21,9 @@
    row, the heuristic tour as incumbent, and a constraint handler that adds
    subtour cuts lazily: for integral solutions (components) and for
    fractional LP solutions (components, shrunken min cuts at the root and at
-   every 32nd node), at the root and in the tree, never restarting.
+   every 32nd node), at the root and in the tree, never restarting; and a
+   primal heuristic that repeats step 3 on the node LP's solution (SCIP's
+   root LP, with its zero-half cuts, guides the local search far better).
 
 Every bound reported is a proven one: the LP bound is computed from dual
 values by weak duality (valid even before the LP has converged), the
@@ -45,8 +47,7 @@ M. Held, P. Wolfe, H. P. Crowder, "Validation of subgradient optimization",
 Math. Program. 6, 1974.
 M. Padberg, G. Rinaldi, "A branch-and-cut algorithm for the resolution of
 large-scale symmetric traveling salesman problems", SIAM Rev. 33(1), 1991.
-D. Gusfield, "Very simple methods for all pairs network flow analysis",
-SIAM J. Comput. 19(1), 1990.
+M. Stoer, F. Wagner, "A simple min-cut algorithm", J. ACM 44(4), 1997.
 M. W. Padberg, S. Hong, "On the symmetric travelling salesman problem: a
 computational study", Math. Program. Study 12, 1980.
 D. L. Applegate, R. E. Bixby, V. Chvatal, W. J. Cook, The Traveling Salesman
@@ -404,7 +405,7 @@ class _SubtourLP:
         """Add violated subtour cuts for the current LP solution; return how many.
 
         The components of the support graph first; when it is connected and
-        ``min_cut``, the minimum cuts of Gusfield's tree.
+        ``min_cut``, the cuts of Stoer and Wagner's phases (:func:`_min_cuts`).
         """
         m, x = self.m, self.x
         ncomp, labels = _components(m, self.ei, self.ej, x)
@@ -437,7 +438,7 @@ class _SubtourLP:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
-            # the cheap separators first: Gusfield's m - 1 max-flows only when they find nothing
+            # the cheap separators first: the phase cuts only when they find nothing
             if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
                 continue
             if self.separate(deadline):
@@ -694,7 +695,7 @@ class _Subtours:
     A pyscipopt constraint handler without constraints of its own: it checks
     and enforces integral solutions (connected components of the chosen
     edges) and separates fractional LP solutions (components of the support
-    graph, then the minimum cuts of Gusfield's tree at the root and every
+    graph, then the phase cuts of Stoer and Wagner at the root and every
     ``tree_every``-th node below it).  Every cut found is added as a global
     linear constraint, so it holds in the whole tree.  ``deadline`` is asked
     in every callback; when it has passed the search is interrupted.
