@@ -7,9 +7,9 @@
    constraints ``x(delta(v)) = 2``, ``0 <= x_e <= 1``, subtour constraints
    ``x(E(S)) <= |S| - 1`` and blossoms, separated cheapest first: connected
    components of the support graph, the fast blossom heuristic (Padberg and
-   Hong), and only when both find nothing the ``m - 1`` minimum cuts of
-   Gusfield's flow-equivalent tree (scipy max-flow) on the support graph with
-   its edges at 1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
+   Hong), and only when both find nothing the cuts of the phases of Stoer
+   and Wagner's minimum-cut algorithm on the support graph with its edges at
+   1 contracted (Padberg and Rinaldi's safe shrinking).  The LP
    starts on the 8-nearest-neighbour edges plus the tour's edges and prices
    the rest from the duals, so its value is a bound over all edges.
 3. The LP-guided incumbent: local searches from the greedy tour on the LP
@@ -21,7 +21,9 @@
    row, the heuristic tour as incumbent, and a constraint handler that adds
    subtour cuts lazily: for integral solutions (components) and for
    fractional LP solutions (components, shrunken min cuts at the root and at
-   every 32nd node), at the root and in the tree, never restarting.
+   every 32nd node), at the root and in the tree, never restarting; and a
+   primal heuristic that repeats step 3 on the node LP's solution (SCIP's
+   root LP, with its zero-half cuts, guides the local search far better).
 
 Every bound reported is a proven one: the LP bound is computed from dual
 values by weak duality (valid even before the LP has converged), the
@@ -45,8 +47,7 @@ M. Held, P. Wolfe, H. P. Crowder, "Validation of subgradient optimization",
 Math. Program. 6, 1974.
 M. Padberg, G. Rinaldi, "A branch-and-cut algorithm for the resolution of
 large-scale symmetric traveling salesman problems", SIAM Rev. 33(1), 1991.
-D. Gusfield, "Very simple methods for all pairs network flow analysis",
-SIAM J. Comput. 19(1), 1990.
+M. Stoer, F. Wagner, "A simple min-cut algorithm", J. ACM 44(4), 1997.
 M. W. Padberg, S. Hong, "On the symmetric travelling salesman problem: a
 computational study", Math. Program. Study 12, 1980.
 D. L. Applegate, R. E. Bixby, V. Chvatal, W. J. Cook, The Traveling Salesman
@@ -62,7 +63,7 @@ import highspy
 import numba
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order, connected_components, maximum_flow
+from scipy.sparse.csgraph import connected_components
 
 from tourplan.deadline import Deadline
 from tourplan.distances import cycle_from_edges, distances, tour_length
@@ -78,8 +79,10 @@ LOWER_BOUNDS = ("held-karp", "one-tree")
 
 _CUT_TOL = 1e-6  # a subtour cut is added when x(delta(S)) < 2 - _CUT_TOL
 _SUPPORT_TOL = 1e-9
-_FLOW_SCALE = 1 << 20  # max-flow capacities are integers: x scaled by this
 _INIT_NEIGHBOURS = 8
+_SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
+_HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15, ...
+_SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
 # ---------------------------------------------------------------------------
@@ -125,49 +128,89 @@ def _components(m: int, ei, ej, x) -> tuple[int, np.ndarray]:
     return connected_components(g, directed=False)
 
 
+@numba.njit(cache=True)
+def _phase_cuts(W, limit):
+    """Stoer and Wagner's minimum cut algorithm on the dense weights ``W`` (modified).
+
+    Each phase orders the active vertices by maximum adjacency; the last one,
+    ``t``, with everything merged into it so far, is the cut of the phase, of
+    value ``w(t)``; then ``t`` is merged into the one before it.  Some cut of a
+    phase is a global minimum cut (Stoer and Wagner 1997).  Returns the cuts of
+    the phases whose value is below ``limit`` as rows of a boolean matrix (one
+    column per vertex) and their values.
+    """
+    n = W.shape[0]
+    rep = np.arange(n)
+    active = np.ones(n, np.bool_)
+    sides = np.zeros((n, n), np.bool_)
+    values = np.zeros(n)
+    found = 0
+    w = np.zeros(n)
+    added = np.zeros(n, np.bool_)
+    for left in range(n, 1, -1):
+        first = -1
+        for v in range(n):
+            if active[v]:
+                first = v
+                break
+        for v in range(n):
+            added[v] = False
+            w[v] = W[first, v]
+        added[first] = True
+        s = first
+        t = first
+        for _ in range(left - 1):
+            best = -1
+            bw = -1.0
+            for v in range(n):
+                if active[v] and not added[v] and w[v] > bw:
+                    bw = w[v]
+                    best = v
+            added[best] = True
+            s = t
+            t = best
+            for v in range(n):
+                if active[v] and not added[v]:
+                    w[v] += W[best, v]
+        if w[t] < limit:
+            for v in range(n):
+                sides[found, v] = rep[v] == t
+            values[found] = w[t]
+            found += 1
+        # merge t into s
+        for v in range(n):
+            W[s, v] += W[t, v]
+            W[v, s] = W[s, v]
+            if rep[v] == t:
+                rep[v] = s
+        W[s, s] = 0.0
+        active[t] = False
+    return sides[:found], values[:found]
+
+
 def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
               shrink: bool = True) -> list[np.ndarray]:
-    """Source sides of the m - 1 minimum cuts of Gusfield's flow-equivalent tree.
+    """Sides of cuts with ``x(delta(S)) < 2`` among the cuts of Stoer and Wagner's phases.
 
-    Capacities are ``x`` scaled to integers (scipy's max-flow needs them); the
-    caller re-evaluates every cut with the exact ``x``.  Some minimum cut of
-    the tree is a global minimum cut, so a violated subtour constraint is
-    found whenever one exists (up to the scaling).  Past ``deadline`` the cuts
-    found so far are returned.
+    Finds a violated subtour constraint whenever one exists (a global minimum
+    cut is among the phases' cuts); the caller re-evaluates every cut.  The
+    edges at 1 are contracted first (Padberg and Rinaldi's safe shrinking: with
+    degrees 2, a cut of value < 2 between the ends of such an edge stays below
+    2 when one end moves to the other side).  ``deadline`` is accepted for the
+    callers' signature; one pass is a compiled O(k^3) on the k shrunken
+    vertices (milliseconds at k = 600).
     """
-    # contract the edges at 1 first (Padberg and Rinaldi's safe shrinking: with degrees 2,
-    # a cut of value < 2 between the ends of such an edge stays below 2 when one end
-    # moves to the other side), then the tree on the shrunken graph
     one = (x >= 1 - _SUPPORT_TOL) & shrink
     shrunk, label = connected_components(
         csr_matrix((np.ones(int(one.sum())), (ei[one], ej[one])), shape=(m, m)), directed=False)
-    if shrunk < m:
-        keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
-        return [side[label] for side in _min_cuts(shrunk, label[ei[keep]], label[ej[keep]],
-                                                   x[keep], deadline, shrink=False)]
-    keep = x > _SUPPORT_TOL
-    a, b = ei[keep], ej[keep]
-    cap = np.maximum(np.rint(x[keep] * _FLOW_SCALE), 1).astype(np.int32)
-    g = csr_matrix((np.concatenate([cap, cap]), (np.concatenate([a, b]), np.concatenate([b, a]))),
-                   shape=(m, m))
-    parent = np.zeros(m, dtype=np.intp)
-    sides = []
-    for s in range(1, m):
-        if deadline is not None and deadline.expired():
-            break
-        t = int(parent[s])
-        res = maximum_flow(g, s, t, method="dinic")
-        residual = (g - res.flow).tocsr()
-        residual.data[residual.data < 0] = 0
-        residual.eliminate_zeros()
-        reach = breadth_first_order(residual, s, directed=True, return_predecessors=False)
-        side = np.zeros(m, dtype=bool)
-        side[reach] = True
-        if res.flow_value < 2 * _FLOW_SCALE:
-            sides.append(side)
-        later = np.arange(s + 1, m)
-        parent[later[side[later] & (parent[later] == t)]] = s
-    return sides
+    keep = (x > _SUPPORT_TOL) & (label[ei] != label[ej])
+    if shrunk < 2:
+        return []
+    W = np.zeros((shrunk, shrunk))
+    np.add.at(W, (label[ei[keep]], label[ej[keep]]), x[keep])
+    W = W + W.T
+    sides, _ = _phase_cuts(W, 2.0 - _CUT_TOL)
+    return [side[label] for side in sides]
 
 
 class _SubtourLP:
@@ -362,7 +405,7 @@ class _SubtourLP:
         """Add violated subtour cuts for the current LP solution; return how many.
 
         The components of the support graph first; when it is connected and
-        ``min_cut``, the minimum cuts of Gusfield's tree.
+        ``min_cut``, the cuts of Stoer and Wagner's phases (:func:`_min_cuts`).
         """
         m, x = self.m, self.x
         ncomp, labels = _components(m, self.ei, self.ej, x)
@@ -395,7 +438,7 @@ class _SubtourLP:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
-            # the cheap separators first: Gusfield's m - 1 max-flows only when they find nothing
+            # the cheap separators first: the phase cuts only when they find nothing
             if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
                 continue
             if self.separate(deadline):
@@ -653,7 +696,7 @@ class _Subtours:
     A pyscipopt constraint handler without constraints of its own: it checks
     and enforces integral solutions (connected components of the chosen
     edges) and separates fractional LP solutions (components of the support
-    graph, then the minimum cuts of Gusfield's tree at the root and every
+    graph, then the phase cuts of Stoer and Wagner at the root and every
     ``tree_every``-th node below it).  Every cut found is added as a global
     linear constraint, so it holds in the whole tree.  ``deadline`` is asked
     in every callback; when it has passed the search is interrupted.
@@ -766,8 +809,81 @@ class _Subtours:
         self.handler = Handler()
 
 
+def _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, *, integral, deadline, log, seed=0):
+    """A SCIP primal heuristic: :func:`_lp_tour`'s idea on the node's LP solution.
+
+    After a node's LP (the root first), a greedy tour on ``D_e (1 - 0.95 x_e)``
+    and an iterated local search on the model's edges (the others cost
+    ``D + 10 max(D)``, so a tour that uses one is dropped); the result is
+    merged with the incumbent (the exact TSP on the union of their edges) and
+    offered to SCIP.  The root LP of the search, with SCIP's zero-half cuts, is
+    far tighter than the HiGHS root, and its greedy tour leads the local search
+    out of the local optimum the first tours share.
+    """
+    from pyscipopt import SCIP_RESULT, Heur
+
+    m = len(D)
+    penal = D + 10.0 * float(D.max()) + 1.0
+    penal[ei, ej] = D[ei, ej]
+    penal[ej, ei] = D[ej, ei]
+    in_model = np.zeros((m, m), dtype=bool)
+    in_model[ei, ej] = in_model[ej, ei] = True
+    pos = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(ei, ej, strict=True))}
+    rng = np.random.default_rng(seed)
+
+    class LPTours(Heur):
+        calls = 0
+        found = 0
+        seconds = 0.0
+
+        def heurexec(self, heurtiming, nodeinfeasible):
+            model = self.model
+            if deadline.expired() or model.getNSols() == 0:
+                return {"result": SCIP_RESULT.DIDNOTRUN}
+            t0 = time.process_time()
+            LPTours.calls += 1
+            x = np.fromiter((model.getSolVal(None, v) for v in xs), float, len(xs))
+            best = model.getBestSol()
+            xb = np.fromiter((model.getSolVal(best, v) for v in xs), float, len(xs))
+            sel = xb > 0.5
+            inc = cycle_from_edges(m, ei[sel], ej[sel])
+            inc_cost = tour_length(D, inc)
+            M = penal.copy()
+            M[ei, ej] *= 1.0 - 0.95 * x
+            M[ej, ei] = M[ei, ej]
+            cycle = start_tour(M, "greedy")
+            order = improve(penal, np.append(cycle, cycle[0]), moves=_MOVES,
+                            kicks=min(20 * m, 10000), seed=int(rng.integers(2**31)),
+                            time_limit=deadline)
+            result = SCIP_RESULT.DIDNOTFIND
+            a, b = order[:-1], order[1:]
+            if in_model[a, b].all():
+                ua = np.concatenate([a, inc[:-1]])
+                ub = np.concatenate([b, inc[1:]])
+                key = np.unique(np.minimum(ua, ub) * m + np.maximum(ua, ub))
+                if len(key) > m and not deadline.expired():
+                    if tour_length(D, order) >= inc_cost:
+                        order = inc
+                    order, _, _, _ = _branch_and_cut(
+                        D, key // m, key % m, cuts, rows, order, tour_length(D, order), -np.inf,
+                        integral=integral, deadline=deadline, log=lambda _msg: None)
+                cost = tour_length(D, order)
+                if cost < inc_cost - 1e-9 * max(1.0, inc_cost):
+                    sol = model.createSol(self)
+                    for u, v in zip(order[:-1].tolist(), order[1:].tolist(), strict=True):
+                        model.setSolVal(sol, xs[pos[(min(u, v), max(u, v))]], 1.0)
+                    if model.trySol(sol):
+                        LPTours.found += 1
+                        result = SCIP_RESULT.FOUNDSOL
+                        log(f"LP-tour heuristic: tour {cost:.6g} (incumbent was {inc_cost:.6g})")
+            LPTours.seconds += time.process_time() - t0
+            return {"result": result}
+
+    return LPTours()
+
+
 def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integral, deadline,
-                    log):
+                    log, lp_tours: bool = False):
     """The TSP on the edges ``(ei, ej)`` by branch and cut on SCIP.
 
     ``rows`` (pairs of a list of sets and a right-hand side: ``sum_S x(E(S)) <=
@@ -776,7 +892,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     proven)``: the bound covers
     every tour on these edges.
     """
-    from pyscipopt import Model, quicksum
+    from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
 
     m = len(D)
     model = Model("tsp")
@@ -797,6 +913,18 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("separating/zerohalf/maxsepacutsroot", 500)
     model.setParam("separating/zerohalf/maxrowdensity", 0.3)
     model.setParam("separating/maxstallroundsroot", 30)
+    # the linear handler's knapsack-cover cuts on the subtour rows found nothing useful and
+    # took 21 s of 155 on a paper n = 1000 instance; SCIP's own primal heuristics found no
+    # tour there (the incumbent comes from the local search and the LP-tour heuristic)
+    model.setParam("constraints/linear/sepafreq", -1)
+    model.setHeuristics(SCIP_PARAMSETTING.OFF)
+    # strong branching took 45-190 s of 155-255 s on that instance (relpscost's default:
+    # 100 candidates, lookahead 9, half the LP iterations); 10 candidates, lookahead 4 and
+    # a tenth of the iterations gave a higher bound in the same CPU time (1037.41 against
+    # 1037.33 after 80 CPU s, optimum 1037.89) and pr76 in 107 nodes against 39, same time
+    model.setParam("branching/relpscost/initcand", 10)
+    model.setParam("branching/relpscost/maxlookahead", 4)
+    model.setParam("branching/relpscost/sbiterquot", 0.1)
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
@@ -824,6 +952,16 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     for a, b in zip(upper_order[:-1].tolist(), upper_order[1:].tolist(), strict=True):
         model.setSolVal(sol, xs[pos[(min(a, b), max(a, b))]], 1.0)
     model.addSol(sol, free=True)
+    for key, value in _SCIP_PARAMS.items():
+        model.setParam(key, value)
+    heur = None
+    if lp_tours:
+        from pyscipopt import SCIP_HEURTIMING
+        heur = _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, integral=integral,
+                                  deadline=deadline, log=log)
+        model.includeHeur(heur, "lptours", "LP-guided local search and merge", "L",
+                          priority=-1000, freq=_HEUR_FREQ, freqofs=0, maxdepth=-1,
+                          timingmask=SCIP_HEURTIMING.AFTERLPNODE, usessubscip=True)
     interrupted = False
     try:
         model.optimize()
@@ -834,6 +972,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         raise KeyboardInterrupt
     if interrupted:
         raise KeyboardInterrupt
+    if _SCIP_STATS is not None and len(ei) > 4 * m:
+        model.writeStatistics(_SCIP_STATS)
     best_order, best = upper_order, upper
     if model.getNSols() > 0:
         s = model.getBestSol()
@@ -873,7 +1013,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     ei, ej = iu[0][keep], iu[1][keep]
     log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
     return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
-                           integral=integral, deadline=deadline, log=log)
+                           integral=integral, deadline=deadline, log=log, lp_tours=True)
 
 
 def _cycle_order(m: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -924,9 +1064,10 @@ def solve(X, *, time_limit: float | Deadline | None = None, metric: str | None =
 
     def log(msg):
         if verbose:
-            print(f"[tsp.solve {sw.now:7.2f}s] {msg}")
+            print(f"[tsp.solve {sw.now:7.2f}s, cpu {time.process_time() - cpu0:7.2f}s] {msg}")
 
     deadline = Deadline.of(time_limit)
+    cpu0 = time.process_time()
     with Stopwatch() as sw:
         D = _matrix(X, metric)
         small = trivial_tour(D)
