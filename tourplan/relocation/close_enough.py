@@ -109,8 +109,13 @@ COVER_SLACK = 1e-9  # relative: a cover location this far outside a POI's radius
 _EPS = 1e-12
 _NEIGH = 12
 BCD_RTOL = 1e-7  # the descent stops when a sweep gains less (the final SOCP is exact)
-RESTARTS = 2  # searches from different starts under a clock, the best then continued
-RESTART_MAX_N = 600  # above this many POIs one search gets all the time (depth over breadth)
+STALL = 150  # a search whose best has not improved for this many perturbations restarts
+RESTART_SHARE = 0.1  # of the time left, at most, for a restart's centres' tour
+RESTART_KICKS = 20  # kicks per disk of a restart's centres' tour
+BIG_RUIN = 0.2  # a restart ruins the disks in this share of all nearest a random one
+FRESH_EVERY = 0  # ... except every so many, which start from a new centres' tour (0: never)
+ALTERNATIVES = 4  # other searches' tours the relocation routes when stations add detours
+ALTERNATIVE_SLACK = 0.01  # ... those at most this much (relative) longer than the best
 TSP_MIN_SHARE = 0.2  # the TSP re-orders only while this share of the disks is active
 TSP_EVERY = 25  # the order is re-optimised as a TSP every so many iterations (at first)
 TSP_BACKOFF = 2  # ... and that many times less often after each that gains nothing
@@ -640,12 +645,16 @@ class CetspTour:
         ``(k, 2)`` turn points, ``points[t]`` inside the disk ``sequence[t]``.
     length
         The closed tour's length from the start.
+    alternatives
+        Other searches' best tours, each a little longer (``solve_cetsp(...,
+        alternatives=k)``; empty by default).
     """
 
     def __init__(self, sequence, points, length):
         self.sequence = np.asarray(sequence, dtype=np.intp)
         self.points = np.asarray(points, dtype=float)
         self.length = float(length)
+        self.alternatives: list[CetspTour] = []
 
 
 def _part(deadline, share):
@@ -672,8 +681,9 @@ def _neighbours(C, K):
     return np.ascontiguousarray(idx[:, 1:], dtype=np.int64)
 
 
-def _initial(C, R, dep, seed, deadline, share=None):
-    """All disks in the order of a local-search tour over the centres, then repaired."""
+def _initial(C, R, dep, seed, deadline, share=None, kicks=None):
+    """All disks in the order of a local-search tour over the centres (``kicks``: its most
+    kicks, default 200 n up to 100000), then repaired."""
     from ..geometry import distance_matrix
     from ..tour.local_search import improve
 
@@ -681,7 +691,8 @@ def _initial(C, R, dep, seed, deadline, share=None):
     pts = np.vstack([dep, C])
     if n >= 3:
         # the centres' tour (iterated 2-opt + Or-opt): at small radii most of the answer
-        order = improve(distance_matrix(pts), "greedy", kicks=min(200 * n, 100000), seed=seed,
+        kicks = min(200 * n, 100000) if kicks is None else kicks
+        order = improve(distance_matrix(pts), "greedy", kicks=kicks, seed=seed,
                         time_limit=_part(deadline, INITIAL_SHARE if share is None else share))
         seq0 = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
@@ -758,30 +769,50 @@ def _perturb(st, C, R, dep, neigh, rng):
         # ruin: a random disk and its nearest active ones lose their turn points
         d = int(rng.integers(len(C)))
         size = int(rng.integers(2, RUIN_MAX + 1))
-        gone = {d, *[int(e) for e in neigh[d][:size] if st.active[e]]}
-        keep = [t for t in range(k) if int(st.seq[t]) not in gone]
-        idx = np.asarray(keep, dtype=np.int64)
-        # the disks next to a ruined one get new neighbours
-        cut = np.flatnonzero(np.diff(np.concatenate([[-1], idx, [k]])) > 1)
-        for c in cut:
-            for t in (c - 1, c):
-                if 0 <= t < len(idx):
-                    st.mark[st.seq[idx[t]]] = True
-        nk = len(idx)
-        st.seq[:nk] = st.seq[idx]
-        st.P[:nk] = st.P[idx]
-        st.active[list(gone)] = False
-        st.k = nk
-        # the ruined disks come back (cheapest insertion) in a random order
-        order = rng.permutation(sorted(gone))
-        for e in order:
-            if not _met(st, C, R, dep, e):
-                if st.k == 0:
-                    st.k = _insert_at(st.seq, 0, st.P, 0, e, C[e, 0], C[e, 1], st.mark)
-                else:
-                    _, j, qx, qy = _cheapest(st.P, st.k, C, R, dep, e)
-                    st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy, st.mark)
-                st.active[e] = True
+        _ruin(st, C, R, dep, {d, *[int(e) for e in neigh[d][:size] if st.active[e]]}, rng)
+    st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS, st.mark)
+    st.length = _length(st.P, st.k, dep)
+    return st
+
+
+def _ruin(st, C, R, dep, gone, rng):
+    """Ruin and recreate in place: the disks ``gone`` lose their turn points and come back
+    (those the rest of the tour no longer meets) at their cheapest positions, in a random
+    order."""
+    k = st.k
+    keep = [t for t in range(k) if int(st.seq[t]) not in gone]
+    idx = np.asarray(keep, dtype=np.int64)
+    # the disks next to a ruined one get new neighbours
+    cut = np.flatnonzero(np.diff(np.concatenate([[-1], idx, [k]])) > 1)
+    for c in cut:
+        for t in (c - 1, c):
+            if 0 <= t < len(idx):
+                st.mark[st.seq[idx[t]]] = True
+    nk = len(idx)
+    st.seq[:nk] = st.seq[idx]
+    st.P[:nk] = st.P[idx]
+    st.active[list(gone)] = False
+    st.k = nk
+    for e in rng.permutation(sorted(gone)):
+        if not _met(st, C, R, dep, e):
+            if st.k == 0:
+                st.k = _insert_at(st.seq, 0, st.P, 0, e, C[e, 0], C[e, 1], st.mark)
+            else:
+                _, j, qx, qy = _cheapest(st.P, st.k, C, R, dep, e)
+                st.k = _insert_at(st.seq, st.k, st.P, j, e, qx, qy, st.mark)
+            st.active[e] = True
+
+
+def _big_ruin(st, C, R, dep, rng, share):
+    """A restart from ``st``: the active disks among the ``share`` of all disks nearest a
+    random one are ruined and recreated (a far larger move than a perturbation's), then
+    repaired."""
+    st = st.copy()
+    n = len(C)
+    d = int(rng.integers(n))
+    m = max(2, int(round(share * n)))
+    near = np.argsort(np.hypot(*(C - C[d]).T), kind="stable")[:m]
+    _ruin(st, C, R, dep, {int(e) for e in near if st.active[e]} | {d}, rng)
     st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS, st.mark)
     st.length = _length(st.P, st.k, dep)
     return st
@@ -832,7 +863,8 @@ and the stages after it)."""
 
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
-                polish: bool = True, stops=None, restarts: int | None = None) -> CetspTour:
+                polish: bool = True, stops=None, restarts: int | None = None,
+                alternatives: int = 0) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -889,38 +921,61 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     cap = ITERATIONS_PER_DISK * n if iterations is None else iterations
     neigh = _neighbours(C, _NEIGH)
     rng = np.random.default_rng(seed)
-    # under a clock, RESTARTS searches from different starts share the first part of the
-    # time, and the best of them continues for the rest
-    if restarts is None:
-        restarts = RESTARTS if n <= RESTART_MAX_N else 1
-    runs = int(restarts) if iterations is None and deadline.limited else 1
-    best = None
-    for run in range(runs):
-        part = _part(deadline, 1.0 / (runs + 1 - run)) if runs > 1 else deadline
-        part = deadline if part is None else part
+    # searches from new starts while the time (or the perturbations) last: a search ends
+    # once its best has not improved for STALL perturbations (diversification, see the
+    # module docstring), the last one runs to the end; the best of them is kept
+    runs = math.inf if restarts is None else max(1, int(restarts))
+    left, best, run, found_all = cap, None, 0, []
+    while True:
         s = seed + run
-        share = INITIAL_SHARE / (1 + len(stops or ()))
-        cur = _local(_initial(C, R, dep, s, part, share), C, R, dep, neigh)
-        for X, reps in (stops or ()) if run == 0 else ():
-            other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
-                                       reps, s, part, share), C, R, dep, neigh)
-            if other.length < cur.length:
-                cur = other
-        found = _ils(cur, C, R, dep, neigh, rng, part, cap, patience, s)
+        if run == 0:
+            share = INITIAL_SHARE / (1 + len(stops or ()))
+            cur = _local(_initial(C, R, dep, s, deadline, share), C, R, dep, neigh)
+            for X, reps in stops or ():
+                other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
+                                           reps, s, deadline, share), C, R, dep, neigh)
+                if other.length < cur.length:
+                    cur = other
+        elif not BIG_RUIN or (FRESH_EVERY and run % FRESH_EVERY == 0):
+            cur = _local(_initial(C, R, dep, s, deadline, RESTART_SHARE, RESTART_KICKS * n),
+                         C, R, dep, neigh)
+        else:
+            cur = _local(_big_ruin(best, C, R, dep, rng, BIG_RUIN), C, R, dep, neigh)
+        found, used = _ils(cur, C, R, dep, neigh, rng, deadline, left, patience, s,
+                           stall=STALL if run + 1 < runs else None)
+        left -= used
+        found_all.append(found)
         if best is None or found.length < best.length:
             best = found
-    if runs > 1:
-        best = _ils(best, C, R, dep, neigh, rng, deadline, cap, patience, seed + runs)
+        run += 1
+        if run >= runs or left <= 0 or deadline.expired():
+            break
+    raw = best
     if polish:
         best = _polish(best, C, R, dep, neigh)
     k = best.k
-    return CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+    tour = CetspTour(best.seq[:k].copy(), best.P[:k].copy(), _length(best.P, k, dep))
+    # the next-best searches' tours (distinct lengths, within ALTERNATIVE_SLACK of the best):
+    # an energy model that adds detours may route one of them shorter
+    seen = {round(tour.length, 9)}
+    for other in sorted(found_all, key=lambda x: x.length):
+        if len(tour.alternatives) >= alternatives:
+            break
+        if other.length > tour.length * (1.0 + ALTERNATIVE_SLACK):
+            break
+        if other is raw or round(other.length, 9) in seen:
+            continue
+        seen.add(round(other.length, 9))
+        tour.alternatives.append(CetspTour(other.seq[:other.k].copy(),
+                                           other.P[:other.k].copy(), other.length))
+    return tour
 
 
-def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
-    """The iterated local search from ``cur`` (see the module docstring); the best state."""
+def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed, stall=None):
+    """The iterated local search from ``cur`` (see the module docstring): the best state and
+    the perturbations made.  ``stall``: stop once the best has not improved for that many."""
     best = cur.copy()
-    fails = it = 0
+    fails = it = since = 0
     every, next_tsp = TSP_EVERY, 1
     while (iterations is None or it < iterations) and not deadline.expired():
         it += 1
@@ -936,8 +991,9 @@ def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
             if tsp and not cand.length < cur.length - 1e-10 * cur.length:
                 every *= TSP_BACKOFF
             next_tsp = it + every
+        since += 1
         if cand.length < best.length - 1e-10 * best.length:
-            cur, best, fails = cand, cand.copy(), 0
+            cur, best, fails, since = cand, cand.copy(), 0, 0
         elif (cand.length < cur.length - 1e-10 * cur.length
               or (ACCEPT and cand.length < best.length * (1.0 + ACCEPT)
                   and cand.length != cur.length)):
@@ -948,7 +1004,9 @@ def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed):
             fails += 1
             if fails >= patience:
                 cur, fails = best.copy(), 0
-    return best
+        if stall is not None and since >= stall:
+            break
+    return best, it
 
 
 def _polish(st, C, R, dep, neigh):
@@ -1183,6 +1241,14 @@ def _cover_start(inst, locations, assignment):
     return [(X, reps)]
 
 
+def _routed(inst, X, order) -> float:
+    """The leg model's routed length through the locations ``X`` (inf when it cannot route)."""
+    try:
+        return float(route_legs(inst, np.vstack([inst.start, X]), order).cost)
+    except InfeasibleError:
+        return np.inf
+
+
 def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
           iterations: int | None = None, patience: int = 200, fallback: bool = True,
           time_limit: float | Deadline | None = None) -> RelocateResult:
@@ -1207,19 +1273,28 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
                     time_limit=deadline)
     with Stopwatch():
         stops = _cover_start(inst, locations, assignment)
+        em = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
+        routed = em is not None and em.per_segment
         tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
-                           iterations=iterations, patience=patience, stops=stops)
+                           iterations=iterations, patience=patience, stops=stops,
+                           alternatives=ALTERNATIVES if routed and len(inst.stations) else 0)
         X, a, o = locations_of(inst, tour)
-    cost = tour.length
-    em = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
-    routed = em is not None and em.per_segment
+        cost = tour.length
+        if tour.alternatives:
+            # the tour that routes shortest: detours to stations are not in the tour length
+            cost = _routed(inst, X, o)
+            for other in tour.alternatives:
+                if other.length >= cost:
+                    continue  # routing only adds length
+                Y, b, p = locations_of(inst, other)
+                c = _routed(inst, Y, p)
+                if c < cost:
+                    X, a, o, cost = Y, b, p, c
     status = Status.TIME_LIMIT if deadline.limited and deadline.remaining() <= 0 \
         else Status.FEASIBLE
     if routed:
-        try:
-            cost = float(route_legs(inst, np.vstack([inst.start, X]), o).cost)
-        except InfeasibleError:
-            cost = np.inf
+        if not tour.alternatives:
+            cost = _routed(inst, X, o)
         if fallback and (not np.isfinite(cost) or len(inst.stations)):
             other = socp(inst, locations, assignment, order, model=model, seed=seed,
                          time_limit=None if not np.isfinite(cost) else deadline.child(5.0))
