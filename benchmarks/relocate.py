@@ -9,7 +9,9 @@ local-search plan of issue 11 (``preset="paper", cover="ilp",
 tour="local-search", relocate=True``), mean routed length over the first
 ``--seeds`` seeds at n = 200 (``--big-seeds`` at n = 1000) from a fresh random
 base seed (printed; ``--base`` repeats a run) where both route.  Targets:
-<= 400 at n = 200, <= 680 at n = 1000.
+<= 400 at n = 200, <= 680 at n = 1000.  The default's seconds are wall-clock
+(its stages' time limits are), "cpu s" its mean process CPU time (under load
+from other jobs the wall-clock limits leave it less CPU, and shorter searches).
 
 Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
 the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
@@ -56,17 +58,18 @@ def part0(base, seeds, big_seeds):
     print(f"Part 0: the default preset in the leg model, (B, C) = (10, 7) %, seeds from "
           f"{base} (--base {base} repeats this run)")
     print(f"{'n':>5} {'seeds':>6} {'ILP+LS reloc.':>14} {'default':>8} {'ratio':>6} "
-          f"{'target':>7} {'default s':>10} {'max s':>6} {'seeds used'}")
+          f"{'target':>7} {'default s':>10} {'max s':>6} {'cpu s':>6} {'seeds used'}")
     for n, k, target in ((200, seeds, 400.0), (1000, big_seeds, 680.0)):
-        peer, ours, secs, used = [], [], [], []
+        peer, ours, secs, cpu, used = [], [], [], [], []
         for seed in count(base):
             inst = tp.Instance.paper(n, 10, 7, seed)
             try:
                 q = tp.plan(inst, preset="paper", cover="ilp", tour="local-search",
                             relocate=True)
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 p = tp.plan(inst, model="leg", seed=0)
                 secs.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
             except tp.InfeasibleError:
                 continue
             assert tp.simulate(p, "leg").feasible
@@ -77,7 +80,8 @@ def part0(base, seeds, big_seeds):
                 break
         mp, mo = statistics.mean(peer), statistics.mean(ours)
         print(f"{n:>5} {len(used):>6} {mp:>14.1f} {mo:>8.1f} {mo / mp:>6.3f} {target:>7.0f} "
-              f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {used}", flush=True)
+              f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {statistics.mean(cpu):>6.2f} "
+              f"{used}", flush=True)
 
 
 def valid_plans(n, b, c, k, cover="ilp"):

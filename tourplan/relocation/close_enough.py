@@ -50,10 +50,18 @@ iterated local search
     of the disks are active (small radii: the order is nearly a TSP's), every
     25th iteration re-orders the turn points by the tour method's iterated
     local search instead (half as often after each such step that gains
-    nothing).  Under a clock, on up to 600 POIs, two searches from different
-    seeds share two thirds of the time and the better continues.
-    Deterministic for a given ``seed`` when ``iterations`` bounds it rather
-    than the clock.
+    nothing).
+restarts (diversification)
+    The search sticks in deep local optima (on the paper's n = 200 more time
+    alone gains nothing), so a search whose best has not improved for
+    :data:`STALL` perturbations ends and a new one starts from the best tour so
+    far with a spatial cluster ruined: the active disks among the
+    :data:`BIG_RUIN` share of all disks nearest a random one lose their turn
+    points and are re-inserted (far larger than a perturbation's ruin; fresh
+    tours of the centres, tried too, mostly fell back into the same optima).
+    The searches share the time and ``iterations``; the best tour is kept.
+    Deterministic for a given ``seed`` when ``iterations`` bounds the search
+    rather than the clock.
 polish
     The descent can stall where consecutive turn points meet (it moves one at
     a time); at the end the SOCP of the best sequence is solved with Clarabel
@@ -67,7 +75,10 @@ add no length): every POI is assigned a location within its radius.  Radii may
 be one per POI (``inst.radius`` broadcast to ``(n,)``).
 
 Under an energy model the result goes to the energy stage as usual (the leg
-model routes detours to stations on the chosen locations and order).  When a
+model routes detours to stations on the chosen locations and order); with
+stations, the best tours of up to :data:`ALTERNATIVES` other searches (within
+:data:`ALTERNATIVE_SLACK` of the shortest) are routed too and the tour that
+routes shortest is kept (a detour is not in the tour length).  When a
 per-segment model cannot route the tour, or routes the input's relocation
 shorter, the SOCP relocation of the input (``"socp"``) is returned instead.
 
@@ -891,10 +902,13 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         locations, each with one of the POIs it serves); the search continues from
         the shortest start.
     restarts
-        Under a clock (no ``iterations``), searches from this many starts (seeds
-        ``seed``, ``seed + 1``, ...) share the first ``restarts / (restarts + 1)`` of
-        the time and the best continues; default :data:`RESTARTS` up to
-        :data:`RESTART_MAX_N` POIs, else 1.
+        Most searches (None: as many as the time or ``iterations`` allow; 1: one
+        search, no restarts).  Every search but the last ends once its best has not
+        improved for :data:`STALL` perturbations; the next starts from the best tour
+        with a cluster of :data:`BIG_RUIN` of the disks ruined.
+    alternatives
+        Keep up to this many other searches' best tours (distinct, at most
+        :data:`ALTERNATIVE_SLACK` longer) in the result's ``alternatives``.
     polish
         Solve the SOCP of the best sequence at the end (Clarabel) and search again
         from its turn points when it is shorter (default True).
@@ -1295,6 +1309,13 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
     if routed:
         if not tour.alternatives:
             cost = _routed(inst, X, o)
+        if np.isfinite(cost) and cost > tour.length * (1.0 + 1e-9):
+            # detours to stations: the SOCP relocation of these locations moves them inside
+            # their regions with the detours' stations fixed and every segment capped at B
+            # (never longer than its input)
+            moved = socp(inst, X, a, o, model=model, seed=seed, time_limit=deadline.child(5.0))
+            if moved.cost < cost:
+                X, a, o, cost = moved.locations, moved.assignment, moved.order, moved.cost
         if fallback and (not np.isfinite(cost) or len(inst.stations)):
             other = socp(inst, locations, assignment, order, model=model, seed=seed,
                          time_limit=None if not np.isfinite(cost) else deadline.child(5.0))
