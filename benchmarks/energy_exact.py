@@ -81,6 +81,11 @@ def small(sizes, seeds, time_limit, first=0, stations=None, bstar=None, models=(
     print("| model | m | k | proven | optimal | infeasible | mean s | worst s | worst cpu s | "
           "x TSP time | charges | paper above opt | paper battery-ok | chr+dp above opt |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    # warm-up, untimed: the first call after an edit compiles the numba kernels (the DP's took
+    # 6-7 s, which the first timed instance would otherwise carry)
+    warm, warm_locs = instance(10, 5, first - 1)
+    for model in models:
+        energy_tsp.solve(warm, warm_locs, model, 30.0, seed=0)
     for m in sizes:
         k = stations if stations is not None else (5 if m == 10 else 10)
         rows = {model: [] for model in models}
