@@ -16,8 +16,8 @@ library dependency) in the same run, on
 
 - ``--lkh-instances`` (10) paper instances with n = 1000 POIs (600-630 FastCover+
   locations plus the start), fresh seeds each run (printed; ``--first-seed`` repeats
-  a run): local-search's length / LKH's and its time per instance, and the mean
-  (target: <= LKH + 0.2 % in <= 1 s);
+  a run): local-search's length / LKH's and its time per instance (wall and CPU), and
+  the mean (target: <= LKH + 0.2 % in <= 1 s CPU per tour, judged by CPU time);
 - 5,000 and 50,000 uniform random locations: local-search's length against LKH
   where LKH finishes within ``--lkh-timeout`` seconds (one run, a few trials), else
   against the Beardwood-Halton-Hammersley estimate ``0.7124 sqrt(m A)``; time and
@@ -132,9 +132,9 @@ def run_instance(name, X, metric, optimum, cfg, bar):
         ("greedy", {}, "greedy"),
         ("2-opt", {}, "2-opt (greedy start)"),
         ("or-opt", {}, "or-opt (greedy start)"),
-        ("local-search", {"kicks": 0}, "2-opt+or-opt descent"),
+        ("local-search", {"kicks": 0}, "local-search descent (kicks=0)"),
         ("local-search", {"kicks": 0, "start": "christofides"},
-         "2-opt+or-opt descent (christofides start)"),
+         "local-search descent (kicks=0, christofides start)"),
         ("local-search", {}, "local-search (default)"),
     ]:
         bar.set_postfix_str(f"{name}: {label}")
@@ -242,7 +242,8 @@ def print_targets(summary):
         by = {r["method"]: r for r in rows}
         ls = by["local-search (default)"]
         print(f"- {name}: local-search {100 * (ls['cost'] / hk - 1):.2f} % above HK "
-              f"in {ls['time']:.3f} s (target <= 3 % in <= 0.5 s)")
+              f"in {ls['time']:.3f} s (issue 19's target is beside LKH: mean <= LKH + 0.2 % "
+              f"in <= 1 s CPU per tour, `--lkh`)")
         for key in by:
             if key.startswith("ortools"):
                 o = by[key]
@@ -266,6 +267,9 @@ def print_targets(summary):
 
 LS_OPTIONS: dict = {}
 """local-search's options in the comparison beside LKH (its defaults)."""
+#: Issue 19's target beside LKH: mean length ratio and CPU seconds per tour (the slowest).
+TARGET_RATIO = 1.002
+TARGET_CPU = 1.0
 
 
 def lkh_tour(points: np.ndarray, *, runs: int = 1, max_trials: int | None = None,
@@ -365,11 +369,13 @@ def lkh_main(cfg):
         print(f"| {seed} | {len(X)} | {lk:.4f} | {lk_s:.1f} | {r.cost:.4f} | "
               f"{r.cost / lk:.5f} | {r.runtime:.3f} | {cpu:.3f} |", flush=True)
     mean_r, mean_t = float(np.mean(ratios)), float(np.mean(times))
-    ok = mean_r <= 1.002 and max(times) <= 1.0
-    print(f"\nmean ratio {mean_r:.5f} (+{100 * (mean_r - 1):.3f} % over LKH), mean time "
-          f"{mean_t:.3f} s, slowest {max(times):.3f} s (CPU mean {np.mean(cpus):.3f} s, "
-          f"slowest {max(cpus):.3f} s): target <= 1.002 in <= 1 s per "
-          f"instance: {'met' if ok else 'NOT met'}\n")
+    # judged by CPU time: the tour is single-threaded, and wall time on a shared machine
+    # measures the other processes as well
+    ok = mean_r <= TARGET_RATIO and max(cpus) <= TARGET_CPU
+    print(f"\nmean ratio {mean_r:.5f} (+{100 * (mean_r - 1):.3f} % over LKH), CPU mean "
+          f"{np.mean(cpus):.3f} s, slowest {max(cpus):.3f} s (wall mean {mean_t:.3f} s, "
+          f"slowest {max(times):.3f} s): target mean <= LKH + {100 * (TARGET_RATIO - 1):.1f} % "
+          f"in <= {TARGET_CPU:g} s CPU per tour: {'met' if ok else 'NOT met'}\n")
 
     print("| m | local-search length | time (s) | peak RSS (MB) | tracemalloc peak (MB) | "
           "reference | reference length | ratio |")

@@ -682,7 +682,8 @@ def _initial(C, R, dep, seed, deadline, share=None):
     if n >= 3:
         # the centres' tour (iterated 2-opt + Or-opt): at small radii most of the answer
         order = improve(distance_matrix(pts), "greedy", kicks=min(200 * n, 100000), seed=seed,
-                        time_limit=_part(deadline, INITIAL_SHARE if share is None else share))
+                        time_limit=_part(deadline, INITIAL_SHARE if share is None else share),
+                        moves="2-opt+or-opt")
         seq0 = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
         seq0 = np.arange(n, dtype=np.int64)
@@ -706,7 +707,7 @@ def _from_stops(C, R, dep, X, reps, seed, deadline, share):
     pts = np.vstack([dep, X])
     if m >= 3:
         order = improve(distance_matrix(pts), "greedy", kicks=min(200 * m, 100000), seed=seed,
-                        time_limit=_part(deadline, share))
+                        time_limit=_part(deadline, share), moves="2-opt+or-opt")
         idx = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
         idx = np.arange(m, dtype=np.int64)
@@ -799,7 +800,7 @@ def _reorder(st, C, R, dep, seed, deadline):
     st = st.copy()
     pts = np.vstack([dep, st.P[:k]])
     order = improve(distance_matrix(pts), np.arange(k + 1), kicks=min(REORDER_KICKS * k, 20000),
-                    seed=seed, time_limit=_part(deadline, 0.02))
+                    seed=seed, time_limit=_part(deadline, 0.02), moves="2-opt+or-opt")
     idx = np.asarray(order[1:-1], dtype=np.int64) - 1
     st.seq[:k] = st.seq[idx]
     st.P[:k] = st.P[idx]

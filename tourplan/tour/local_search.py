@@ -82,8 +82,10 @@ LS_NEIGHBOURS = 8
 LS_SEGMENT = 200
 #: "local-search"'s Metropolis acceptance after a kick (fraction of the mean edge length).
 LS_TEMPERATURE = 0.03
-#: Levels of the Lin-Kernighan-style or-3opt move (3: plain sequential 3-opt; at most 8).
-DEFAULT_DEPTH = 5
+#: Levels of the Lin-Kernighan-style or-3opt move (3: plain sequential 3-opt; at most
+#: MAX_DEPTH).  Deeper moves are the lever on tour quality (beside LKH: docs/tsp.md).
+DEFAULT_DEPTH = 24
+MAX_DEPTH = 64
 #: Default kicks of "local-search": this many per location, at most MAX_KICKS.
 KICKS_PER_LOCATION = 50
 MAX_KICKS = 40000
@@ -948,7 +950,7 @@ def _moves(moves: str) -> tuple[bool, bool, bool]:
     return "2-opt" in parts, "or-opt" in parts, "or-3opt" in parts
 
 
-def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-opt",
+def improve(D: np.ndarray | None, start, *, points=None, moves: str = DEFAULT_MOVES,
             neighbours: int = DEFAULT_NEIGHBOURS, kicks: int = 0,
             segment: int = DEFAULT_SEGMENT, seed=None,
             time_limit: float | Deadline | None = None,
@@ -970,7 +972,8 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
         Where both are given, distances are read from ``D``.
     moves
         ``"+"``-joined names from ``"2-opt"``, ``"or-opt"`` and ``"or-3opt"``
-        (the sequential 3-opt move of :func:`_try_or3`).
+        (the sequential 3-opt move of :func:`_try_or3`, deepened Lin-Kernighan style
+        up to ``depth`` levels); default :data:`DEFAULT_MOVES`.
     neighbours
         Length ``K`` of the neighbour lists (nearest neighbours).
     kicks
@@ -988,8 +991,9 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
         Quadrant neighbours per quadrant added to the lists (coordinates only;
         default :data:`DEFAULT_QUADRANT`).
     depth
-        Levels of the or-3opt move (3 to 8; :data:`DEFAULT_DEPTH`): beyond 3, a
-        non-improving 3-opt move is continued Lin-Kernighan style (:func:`_deepen`).
+        Levels of the or-3opt move (3 to :data:`MAX_DEPTH`; default
+        :data:`DEFAULT_DEPTH`): beyond 3, a non-improving 3-opt move is continued
+        Lin-Kernighan style (:func:`_deepen`), one flip per level.
     temperature
         Acceptance of longer tours after a kick, as a fraction of the mean edge
         length of the descended tour: a kick that lengthens the tour by ``x`` is
@@ -1013,8 +1017,8 @@ def improve(D: np.ndarray | None, start, *, points=None, moves: str = "2-opt+or-
     use_two, use_or, use_or3 = _moves(moves)
     if not (np.isfinite(temperature) and temperature >= 0):
         raise ValueError(f"temperature must be a finite number >= 0, got {temperature!r}")
-    if not 3 <= depth <= 8:
-        raise ValueError(f"depth must be 3..8, got {depth!r}")
+    if not (isinstance(depth, (int, np.integer)) and 3 <= depth <= MAX_DEPTH):
+        raise ValueError(f"depth must be an integer 3..{MAX_DEPTH}, got {depth!r}")
     depth = int(depth)
     cand = None
     if points is not None and m > 3:
