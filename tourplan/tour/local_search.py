@@ -86,6 +86,9 @@ LS_TEMPERATURE = 0.03
 #: MAX_DEPTH).  Deeper moves are the lever on tour quality (beside LKH: docs/tsp.md).
 DEFAULT_DEPTH = 24
 MAX_DEPTH = 64
+#: Beyond level 3 a level whose flip would reverse more than this many positions ends the
+#: move (a flip costs min(L, m - L) swaps; no effect below 2 * DEEP_FLIP locations).
+DEEP_FLIP = 1000
 #: Default kicks of "local-search": this many per location, at most MAX_KICKS.
 KICKS_PER_LOCATION = 50
 MAX_KICKS = 40000
@@ -489,8 +492,11 @@ def _deepen(D, P, neigh, tour, pos, t1, t2, t3, t4, t5, t6, g3, depth, eps, queu
     t (one more flip; an edge added in this move is never removed again) and
     closes with (t', t1).  The tour at the level with the best closed gain is
     kept if that gain is positive; otherwise every flip is undone.  Tentative
-    flips are kept out of the kick log; only the kept ones are written to it.
+    flips are kept out of the kick log; only the kept ones are written to it.  A
+    level whose flip would reverse more than :data:`DEEP_FLIP` positions ends the move,
+    so the deep levels cost no ``O(m)`` flips on large tours.
     """
+    m = tour.shape[0]
     MAXF = 2 * depth
     fi = np.empty(MAXF, np.int64)
     fl = np.empty(MAXF, np.int64)
@@ -554,6 +560,14 @@ def _deepen(D, P, neigh, tour, pos, t1, t2, t3, t4, t5, t6, g3, depth, eps, queu
                 b7 = t7
                 b8 = t8
         if b7 < 0:
+            break
+        # the level's flip reverses the path last .. b8 (or t1 .. b7) or its complement:
+        # longer than DEEP_FLIP positions ends the move (arrays make long flips cost O(m))
+        span = pos[b8] - pos[last] if fwd else pos[b7] - pos[t1]
+        if span < 0:
+            span += m
+        span += 1
+        if min(span, m - span) > DEEP_FLIP:
             break
         i, ln = _exchange(tour, pos, t1, last, b8, b7, log, lst)
         fi[nf] = i
