@@ -131,3 +131,17 @@ def test_beside_lkh_on_600_locations():
         check_tour(res.order, 600)
         ratios.append(res.cost / lkh)
     assert np.mean(ratios) <= 1.002 and max(ratios) <= 1.004
+
+
+def test_long_flips_end_the_deep_move_and_the_gains_stay_exact():
+    """Beyond 2 * DEEP_FLIP locations deep levels stop at long flips (a random start has
+    many): the tour is still a Hamiltonian cycle and the claimed gain the real one."""
+    m = 2 * L.DEEP_FLIP + 500
+    pts = uniform(m, 7, side=100.0)
+    t = np.random.default_rng(7).permutation(m).astype(np.int64)
+    DD, PP = L._dist_args(None, pts)
+    before = tour_cost(None, pts, np.append(t, t[0]))
+    gain = L._improve(DD, PP, L.candidate_lists(pts, 8), t, True, False, True, 1e-12,
+                      L.DEFAULT_DEPTH)
+    check_tour(L.rotate_to_zero(t), m)
+    assert before - tour_cost(None, pts, np.append(t, t[0])) == pytest.approx(gain, rel=1e-9)
