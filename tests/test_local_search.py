@@ -14,7 +14,7 @@ from tourplan.deadline import Deadline
 from tourplan.results import Status
 from tourplan.tour import TOUR_METHODS, distances, tour, tour_length
 from tourplan.tour.base import check_tour
-from tourplan.tour.local_search import improve, neighbour_lists
+from tourplan.tour.local_search import greedy_cycle, improve, neighbour_lists
 from tourplan.tsplib import read_tsplib
 
 DATA = Path(__file__).parent / "data" / "tsplib"
@@ -116,8 +116,10 @@ def test_never_longer_than_start(m, seed, method):
     res = tour(pts, method, start=start, seed=seed)
     check_tour(res.order, m, method)
     assert res.cost <= tour_length(D, np.append(start, 0)) + 1e-9
-    greedy = tour(pts, "greedy")
-    assert tour(pts, method).cost <= greedy.cost + 1e-9
+    # the default start: with points, "greedy" is greedy_cycle (greedy on candidate edges),
+    # which can be longer than the "greedy" method's tour on all m^2 edges (m=57, seed=494)
+    gc = greedy_cycle(pts)
+    assert tour(pts, method).cost <= tour_length(D, np.append(gc, gc[0])) + 1e-9
 
 
 @settings(max_examples=25, deadline=None)
