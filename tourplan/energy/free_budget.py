@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+from scipy.sparse.csgraph import minimum_spanning_tree
 
 from ..deadline import Deadline
 from ..errors import TourplanError
@@ -445,13 +445,6 @@ def _battery_depot(inst, model) -> Sorties:
     keep = model.usable(inst.replace(budget=1.0))
     return _result(inst, val[first].max() / keep, _points(inst, X, None, pairs), pairs,
                    ev[first] / keep)
-
-
-def _components(DS, t):
-    k = len(DS)
-    i, j = np.nonzero(np.triu(DS <= t, 1))
-    return connected_components(csr_matrix((np.ones(len(i)), (i, j)), shape=(k, k)),
-                                directed=False)
 
 
 def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
