@@ -221,10 +221,9 @@ def whole_plan_bound(inst, model=None, deadline=None) -> tuple[float, str]:
             left = deadline.remaining()
             opt = cetsp_bnb.solve(inst.pois, inst.radius, inst.start, rtol=CETSP_BNB_RTOL,
                                   time_limit=left if np.isfinite(left) else CETSP_BNB_SECONDS)
-            # it prunes within rtol of its incumbent: the optimum is >= bound (1 - rtol)
-            certified = float(opt.bound) * (1.0 - CETSP_BNB_RTOL)
-            if certified > best:
-                best, name = certified, "close-enough TSP branch and bound"
+            # its bound is certified (a finished search: the tour's length (1 - rtol))
+            if float(opt.bound) > best:
+                best, name = float(opt.bound), "close-enough TSP branch and bound"
         return best, name
     far = float(np.max(np.hypot(*(inst.pois - inst.start).T)) - inst.radii)
     return 2.0 * max(0.0, far), name
@@ -236,7 +235,8 @@ bound (:mod:`formulations.cetsp_bnb`), whose bound holds for every plan."""
 CETSP_BNB_SECONDS = 10.0
 """Its time limit when the caller gives none."""
 CETSP_BNB_RTOL = 1e-6
-"""Its relative pruning tolerance (the bound it certifies is its value times ``1 - rtol``)."""
+"""Its relative pruning tolerance (a finished search certifies its tour's length times
+``1 - rtol``)."""
 
 
 def _cover(inst):

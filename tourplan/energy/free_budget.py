@@ -10,7 +10,8 @@ budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are i
   the close-enough TSP decided by the certified search :func:`_one_flight` for at
   most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, whose
   first and last flights are open close-enough paths decided by the same search,
-  :func:`_disk_path`, for at most :data:`FORCED_LIMIT` POIs on them);
+  :func:`formulations.cetsp_bnb.disk_path`, for at most :data:`FORCED_LIMIT` POIs on
+  them);
 - leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
   relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
 
@@ -490,8 +491,9 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     ``V_0 = d(s, K)``, ``V_1 = L_K({p})`` and ``V_2 = max(L_K({p}), L_K({q}))`` (one on each
     flight: both on one is never shorter) are closed forms over ``g_p(s, z)``; for ``j >=
     3`` every split is tried (:func:`_two_flights`, each ``L_K`` by the certified search
-    :func:`_disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing until ``V_j`` reaches
-    ``ms[j]`` (then larger ``j`` only cost more) or a lower bound rules it out.  Beyond
+    :func:`formulations.cetsp_bnb.disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing
+    until ``V_j`` reaches ``ms[j]`` (then larger ``j`` only cost more) or a lower bound rules
+    it out.  Beyond
     ``FORCED_LIMIT`` (or past the deadline) that case keeps its lower bound
     ``max(t, ms[j], d(s, K), max_{p in F_j} L_K({p}))`` and the result is unproven unless
     the bound cannot beat the plan found."""
@@ -590,113 +592,23 @@ def _polyline(pts) -> float:
     return float(np.hypot(*np.diff(pts, axis=0).T).sum())
 
 
-def _unmet(P, R, pts, members):
-    """The disks the polyline ``pts`` misses by more than ``1e-9 max(1, r)`` (``members``
-    excepted), the farthest first."""
-    a, ab = pts[:-1], np.diff(pts, axis=0)
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("dij,ij->di", P[:, None, :] - a[None], ab)
-                / np.where(L2 > 0, L2, 1.0), 0, 1)
-    gap = np.hypot(*(a[None] + t[..., None] * ab[None] - P[:, None, :]).transpose(2, 0, 1))
-    gap = gap.min(axis=1) - R
-    gap[list(members)] = -np.inf
-    far = np.flatnonzero(gap > 1e-9 * np.maximum(1.0, R))
-    return far[np.argsort(-gap[far], kind="stable")]
-
-
-@dataclass(frozen=True)
-class _Path:
-    length: float        # the shortest path found through every disk (inf: none below cap)
-    bound: float         # a proven lower bound on the shortest one (within the cap)
-    turns: np.ndarray    # its turn points (in the disks of its sequence), in order
-    end: int             # the index of its end point
-    proven: bool         # the search finished (not stopped by the deadline or `enough`)
-
-
-def _disk_path(P, R, s, ends, cap: float, deadline: Deadline, *, closed: bool = False,
-               incumbent: tuple[float, np.ndarray] | None = None, enough: float = -np.inf,
-               root_lb=None) -> _Path:
-    """The shortest path from ``s`` through every disk ``(P, R)`` to one of the points
-    ``ends`` (``closed``: the closed tour, ``ends = [s]``), where it is below ``cap``.
-
-    The branch and bound of :mod:`formulations.cetsp_bnb` (Coutinho et al. 2016) over
-    (end, disk sequence) nodes: a node's certified SOCP bound
-    (:func:`tourplan.relocation.close_enough.sequence_socp`, the shortest path from ``s``
-    through the sequence's disks in that order to the end) holds for every path to that
-    end whose disk order contains the sequence, since the path meets those disks in some
-    order; a node whose optimal path misses a disk ``d`` branches on every position of
-    ``d`` in the sequence (every completion puts it somewhere; for a closed tour the two
-    positions around a single disk are one tour reversed).  Best first, from each end's
-    root (the disk its straight segment from ``s`` misses most, at the bound
-    ``root_lb[e]``); nodes whose bound reaches ``min(cap, incumbent)`` within
-    :data:`ONE_FLIGHT_RTOL` are pruned.  A finished search (``proven``) proves ``length``
-    within that tolerance of the optimum, or (``length`` inf) that no path is below
-    ``cap (1 - ONE_FLIGHT_RTOL)``.  It stops early (``proven`` False, ``bound`` the least
-    open node's) when a path ``<= enough`` is found or the deadline passes."""
-    import heapq
-    import itertools
-
-    from ..relocation.close_enough import sequence_socp
-
-    ends = np.asarray(ends, float).reshape(-1, 2)
-    best, best_q, best_e = np.inf, None, -1
-    if incumbent is not None and incumbent[0] < cap:
-        best, best_q, best_e = float(incumbent[0]), incumbent[1], 0
-    cut = lambda: min(best, cap) * (1 - ONE_FLIGHT_RTOL)  # noqa: E731
-    count = itertools.count()
-    heap = []
-    for e, z in enumerate(ends):
-        lb0 = 0.0 if root_lb is None else float(root_lb[e])
-        if lb0 >= cut():
-            continue
-        first = _unmet(P, R, np.vstack([s, z]), ())
-        if not len(first):  # the straight segment meets every disk
-            d = float(np.hypot(*(z - s)))
-            if d < min(best, cap):
-                best, best_q, best_e = d, np.empty((0, 2)), e
-            continue
-        heap.append((lb0, next(count), e, (int(first[0]),)))
-    heapq.heapify(heap)
-    proven = True
-    while heap and heap[0][0] < cut():
-        if best <= enough or deadline.expired():
-            proven = False
-            break
-        lb_parent, _, e, seq = heapq.heappop(heap)
-        end = None if closed else ends[e]
-        lb, length, Q = sequence_socp(P, R, s, seq, end=end)
-        lb = max(lb, lb_parent)
-        if lb >= cut():
-            continue
-        missing = _unmet(P, R, np.vstack([s, Q, ends[e]]), seq)
-        if not len(missing):
-            if length < min(best, cap):
-                best, best_q, best_e = length, Q, e
-            continue
-        d = int(missing[0])
-        for p in range(1) if closed and len(seq) == 1 else range(len(seq) + 1):
-            heapq.heappush(heap, (lb, next(count), e, seq[:p] + (d,) + seq[p:]))
-    # finished: every path is >= cut (pruned or closed); stopped: >= the least open bound
-    bound = cut() if proven else min(cut(), heap[0][0] if heap else np.inf)
-    if best_q is None:
-        return _Path(np.inf, bound, np.empty((0, 2)), -1, proven)
-    return _Path(best, min(bound, best), np.asarray(best_q, float).reshape(-1, 2), best_e,
-                 proven)
-
-
 def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
     """The shortest closed tour from ``s`` through every disk, where it is below ``cap``
-    (:func:`_disk_path` with ``closed``, the close-enough heuristic's tour the incumbent).
-    ``search`` False: the heuristic tour only (``bound`` 0, not proven)."""
+    (:func:`formulations.cetsp_bnb.disk_path` with ``closed``, the close-enough heuristic's
+    tour the incumbent).  ``search`` False: the heuristic tour only (``bound`` 0, not
+    proven)."""
+    from formulations.cetsp_bnb import disk_path, unmet_disks
+
     from ..relocation.close_enough import sequence_length, solve_cetsp
 
     n = len(P)
-    if not len(_unmet(P, R, np.vstack([s, s]), ())):  # s is in every disk
+    if not len(unmet_disks(P, R, np.vstack([s, s]))):  # s is in every disk
         return _Flight(0.0, 0.0, np.tile(s, (n, 1)), np.r_[0, np.arange(1, n + 1), 0], True)
     h = solve_cetsp(P, R, s, seed=0, iterations=min(30 * n, 600))
     heur = (sequence_length(h.points, s), np.asarray(h.points, float).reshape(-1, 2))
     if search:
-        res = _disk_path(P, R, s, s[None], cap, deadline, closed=True, incumbent=heur)
+        res = disk_path(P, R, s, s[None], cap, deadline, closed=True, rtol=ONE_FLIGHT_RTOL,
+                        incumbent=heur)
         bound, best, best_q, proven = res.bound, res.length, res.turns, res.proven
     else:
         best, best_q = heur if heur[0] < cap else (np.inf, None)
@@ -755,8 +667,8 @@ FORCED_LIMIT = 10
 """Most POIs forced onto the first and last flights (those whose middle sortie would need
 more than the budget) for which :func:`_charging` decides their split exactly: each of the
 ``2^(j - 1)`` splits of ``j`` such POIs into the two flights, each flight an open
-close-enough path decided by :func:`_disk_path`.  Beyond it that case is bounded below
-only."""
+close-enough path decided by :func:`formulations.cetsp_bnb.disk_path`.  Beyond it that
+case is bounded below only."""
 
 
 def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
@@ -765,8 +677,9 @@ def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
 
     ``L(A)`` is the shortest path from ``s`` through the disks of ``A`` to a point of ``Z``
     (the first flight ``s -> A -> z1``; the last flight ``z2 -> B -> s`` reversed is the same
-    kind of path), decided by :func:`_disk_path`.  ``G[p, z]`` is a lower bound on
-    ``g_p(s, Z[z])``, so ``L(A) >= min_z max(|s Z[z]|, max_{p in A} G[p, z])``, and ``L`` only
+    kind of path), decided by :func:`formulations.cetsp_bnb.disk_path`.  ``G[p, z]`` is a
+    lower bound on ``g_p(s, Z[z])``, so ``L(A) >= min_z max(|s Z[z]|, max_{p in A} G[p,
+    z])``, and ``L`` only
     grows with ``A``, so a searched subset's bound holds for its supersets.  Splits are tried
     in the order of those bounds (``F[0]`` on the first flight: the two flights are one
     kind), a side whose bound reaches the best split so far is not searched, and the search
@@ -775,13 +688,16 @@ def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
     increase).
 
     Returns ``(value, split, lower)``: ``value`` the least split found (inf when none is
-    below ``cap (1 - ONE_FLIGHT_RTOL)``), ``split`` its two ``(POIs, _Path)`` sides, first
+    below ``cap (1 - ONE_FLIGHT_RTOL)``), ``split`` its two ``(POIs, DiskPath)`` sides, first
     flight first; ``lower`` None when decided, else (the deadline passed) a lower bound on
     the least split.
     """
+    from formulations.cetsp_bnb import DiskPath, disk_path
+
     dz = np.hypot(*(Z - s).T)
     e0 = int(np.argmin(dz))
-    empty = _Path(float(dz[e0]), float(dz[e0]), np.empty((0, 2)), e0, True)
+    empty = DiskPath(float(dz[e0]), float(dz[e0]), np.empty((0, 2)), np.empty(0, np.intp), e0,
+                     True, 0)
 
     def lb(S):
         v = float(np.maximum(dz, G[sorted(S)].max(axis=0)).min()) if S else empty.length
@@ -798,7 +714,8 @@ def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
             return res
         idx = np.array(sorted(S), np.intp)
         root = np.maximum(dz, G[idx].max(axis=0))
-        res = _disk_path(P[idx], R[idx], s, Z, c, deadline, enough=floor, root_lb=root)
+        res = disk_path(P[idx], R[idx], s, Z, c, deadline, rtol=ONE_FLIGHT_RTOL, enough=floor,
+                        root_lb=root)
         memo[S] = res
         return res
 
