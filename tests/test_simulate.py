@@ -234,20 +234,23 @@ def test_verified_names_every_claim_checked(paper_plan):
 
 def test_the_far_waypoint_attack_end_to_end(tmp_path, capsys):
     """The attack of issue 16: a consistent plan file with an extra location at 9e11 (the
-    budget is large enough to fly there) hides a POI 1.01 r from its location; the old
-    ``tourplan check plan.json --instance inst.json`` exited 0."""
+    budget is large enough to fly there) hides a POI 0.01 beyond r from its location, where
+    the far waypoint would widen a tolerance taken from the plan's coordinates by 0.013; the
+    old ``tourplan check plan.json --instance inst.json`` exited 0.  Checked in the battery
+    model (r = 2 so that the budget can fly there and back): the leg model now rejects any
+    stop that serves no POI."""
     from tourplan.cli import main
     from tourplan.energy.leg import route_legs
     from tourplan.pipeline import State
 
-    inst = tp.Instance(pois=[[3.0, 0.0], [0.0, 3.0]], radius=1.0, budget=1e12)
+    inst = tp.Instance(pois=[[3.0, 0.0], [0.0, 3.0]], radius=2.0, budget=2e12)
 
     def forged(x):
         locs = np.array([[3.0 + x, 0.0], [0.0, 3.0], [9e11, 0.0]])
         pts = np.vstack([inst.start, locs])
         order = np.array([0, 3, 1, 2, 0])
         energy = route_legs(inst, pts, order)
-        cover = tp.CoverResult(cost=3, centres=locs, assignment=np.array([0, 1]), radius=1.0,
+        cover = tp.CoverResult(cost=3, centres=locs, assignment=np.array([0, 1]), radius=2.0,
                                method="forged")
         tour = tp.TourResult(cost=float(np.hypot(*np.diff(pts[order], axis=0).T).sum()),
                              order=order, method="forged")
@@ -257,10 +260,10 @@ def test_the_far_waypoint_attack_end_to_end(tmp_path, capsys):
                        results={"cover": cover, "tour": tour, "energy": energy})
 
     tp.save(inst, tmp_path / "inst.json")
-    for x, code in ((0.0, 0), (1.01, 3)):
+    for x, code in ((0.0, 0), (2.01, 3)):
         tp.save(forged(x), tmp_path / "plan.json")
         assert main(["check", str(tmp_path / "plan.json"), "--instance",
-                     str(tmp_path / "inst.json"), "--model", "leg"]) == code, x
+                     str(tmp_path / "inst.json"), "--model", "battery"]) == code, x
         out = capsys.readouterr().out
         assert ("not within r" in out) == (code == 3)
 
@@ -277,3 +280,25 @@ def test_any_other_split_of_the_legs_is_flagged(paper_plan, data):
     sim = tp.simulate(dataclasses.replace(paper_plan,
                                           results={**paper_plan.results, "energy": energy}))
     assert sim.verified["legs"] is False and not sim.feasible
+
+
+@pytest.mark.parametrize("assigned", [False, True])
+def test_leg_model_rejects_a_stop_that_serves_no_poi(assigned):
+    # a service stop away from every POI splits the 20-long flight into segments <= 12: the
+    # per-segment rule alone would accept it, a recharge for nothing
+    inst = tp.Instance(pois=np.array([[0.0, 0.0], [20.0, 0.0]]), radius=1.0, budget=12.0,
+                       start=np.array([10.0, 0.0]))
+    locs = np.array([[1.0, 0.0], [19.0, 0.0], [10.0, -5.0]])
+    route = Route.from_waypoints([(Kind.START, 0, 10, 0), (Kind.SERVICE, 0, 1, 0),
+                                  (Kind.SERVICE, 2, 10, -5), (Kind.SERVICE, 1, 19, 0),
+                                  (Kind.START, 0, 10, 0)])
+    a = np.array([0, 1]) if assigned else None
+    sim = tp.simulate_route(inst, locs, np.array([0, 1, 3, 2, 0]), route, model="leg",
+                            assignment=a)
+    assert not sim.feasible and sim.max_segment <= inst.budget
+    assert any("serve no POI" in p and "location 2" in p for p in sim.problems)
+    # inside a POI's disk (per-POI radii: 11.5 around (20, 0)) the same stop is allowed
+    wide = inst.replace(radius=np.array([1.0, 11.5]))
+    sim = tp.simulate_route(wide, locs, np.array([0, 1, 3, 2, 0]), route, model="leg",
+                            assignment=a)
+    assert sim.feasible, sim.problems

@@ -26,7 +26,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .checks import is_closed_order, is_finite_number, length_tolerance, uncovered
-from .geometry import MAX_COORD, instance_scale, position_tolerance, radius_text
+from .geometry import (
+    MAX_COORD,
+    coverage_tolerance,
+    instance_scale,
+    position_tolerance,
+    radius_text,
+)
 from .models import MODELS, EnergyModel
 from .route import Kind, Route
 
@@ -228,6 +234,8 @@ def _replay(inst, locations, order, route, length, energy_model: EnergyModel, as
     flown = float(seg.sum())
     checks["route"] = _structure(inst, route, locs, order)
     checks["coverage"] = _coverage(inst, route, locs, assignment)
+    if energy_model.per_segment:
+        checks["coverage"] += _idle(inst, route, assignment)
     lengths = []
     if claimed and abs(flown - length) > length_tolerance(inst.budget, flown):
         lengths.append(f"the plan claims length {length:.9g} but its route is {flown:.9g} long")
@@ -407,6 +415,39 @@ def _order_problems(order, route: Route, m: int) -> list[str]:
 def _wp(route: Route, t: int) -> str:
     w = route[t]
     return f"{w.kind.value} {w.index} ({w.x:.6g}, {w.y:.6g})"
+
+
+def _idle(inst, route: Route, assignment) -> list[str]:
+    """In a per-segment model every waypoint recharges, so a service stop that serves no POI
+    would split a long segment for free: every visited service location must lie within
+    ``r_i`` of some POI ``i`` (with the coverage tolerance).  Locations the assignment gives a
+    POI pass by the assignment's own check; the others are tested against every POI."""
+    svc = route.mask(Kind.SERVICE) if len(route) else np.zeros(0, dtype=bool)
+    idx, pts = route.indices[svc], route.points[svc]
+    if assignment is not None:
+        a = np.asarray(assignment)
+        if a.shape == (inst.n,) and a.dtype.kind in "iu" and len(a):
+            served = np.zeros(max(int(a.max()), int(idx.max(initial=0))) + 1, dtype=bool)
+            served[a[a >= 0]] = True
+            keep = ~served[np.clip(idx, 0, len(served) - 1)] | (idx < 0)
+            idx, pts = idx[keep], pts[keep]
+    if not len(pts):
+        return []
+    from scipy.spatial import cKDTree
+
+    R = inst.radii
+    lim = R + coverage_tolerance(R, instance_scale(inst))
+    near = cKDTree(inst.pois).query_ball_point(pts, float(lim.max()))
+    idle = [t for t, (q, c) in enumerate(zip(pts, near, strict=True))
+            if not (np.hypot(*(inst.pois[np.asarray(c, dtype=np.intp)] - q).T)
+                    <= lim[np.asarray(c, dtype=np.intp)]).any()]
+    if not idle:
+        return []
+    t = idle[0]
+    return [f"{len(idle)} visited service location(s) serve no POI (farther than r from every "
+            f"POI), first: location {int(idx[t])} at {tuple(np.round(pts[t], 6).tolist())}; "
+            f"the per-segment model recharges at every waypoint, so such a stop would split a "
+            f"segment for free"]
 
 
 def _structure(inst, route: Route, locs: np.ndarray, order) -> list[str]:
