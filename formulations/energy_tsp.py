@@ -163,6 +163,8 @@ from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP, scip_search
 from ._energy_dp import DP_MAX_POINTS, penalties, solve_dp
+from ._energy_flights import FlightMILP, enumerate_flights
+from ._energy_flights import scip_search as flight_search
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
 
@@ -170,6 +172,9 @@ _OPT_TOL = 1e-7  # relative gap under which a solution counts as proven optimal
 _INTERRUPT = True  # stop a MIP solve at its first subtour incumbent
 _SYMMETRY = True  # fly each route in one direction only
 _SCIP = False  # branch and cut on SCIP (lazy connectivity cuts), else HiGHS rounds
+_FLIGHTS = True  # set partitioning over flights (SCIP) when they are few, before the DP
+_MAX_FLIGHTS = 50_000  # beyond this many flights the DP / MILP path instead
+_FLIGHT_SEARCH_SECONDS_PER_POINT2 = 0.001  # warm-start search time on the flights' path
 _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
 _DP_FULL = 31  # up to this many tour points the DP has the whole limit
 _DP_SHARE = 0.25  # beyond, its share of the time left (the MILP goes on with its bound)
@@ -464,13 +469,22 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     Lq = leg_matrix(relaxed, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
         return None, None, None, Status.INFEASIBLE
+    # flights between charges (few at tight budgets): the set partitioning search below
+    flights = None
+    if _FLIGHTS:
+        try:
+            flights = enumerate_flights(inst, points, deadline=deadline,
+                                        max_flights=_MAX_FLIGHTS)
+        except DeadlineExpired:
+            flights = None
+        log("no flight search" if flights is None else f"{len(flights)} flights")
     # the leg bound first (its share of the limit): it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
     use_dp = _DP and p <= DP_MAX_POINTS
-    if not use_dp and not deadline.expired():
+    if not use_dp and flights is None and not deadline.expired():
         _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
-    elif use_dp and p > 2 and not deadline.expired():
+    elif p > 2 and not deadline.expired():
         # the DP's path: Held-Karp's 1-tree on the relaxed legs instead (milliseconds)
         nn = _nearest_neighbour(Lq.dist)
         lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
@@ -517,20 +531,21 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         if ins is not None:
             best = (ins[1], ins[0], ins[2])
     if best is not None:
+        per = _SEARCH_SECONDS_PER_POINT2 if flights is None else _FLIGHT_SEARCH_SECONDS_PER_POINT2
         order, cost, chosen = _iterated_search(
-            arcs, best[1], best[0], best[2],
-            _part(deadline, 0.1, _SEARCH_SECONDS_PER_POINT2 * p * p),
+            arcs, best[1], best[0], best[2], _part(deadline, 0.1, per * p * p),
             kicks=_KICKS_PER_POINT * p, seed=seed)
         best = (cost, order, chosen)
         log(f"heuristic {cost:.6g}")
         best = _battery_search_start(inst, points, arcs, best,
-                                     _part(deadline, 0.1, _SEARCH_SECONDS_PER_POINT2 * p * p),
-                                     seed)
+                                     _part(deadline, 0.1, per * p * p), seed)
         log(f"battery-search {best[0]:.6g}")
     if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
         return done(best, leg_bound)
+    if flights is not None:
+        return _solve_flights(arcs, flights, best, leg_bound, deadline, log, done)
     # the DP's LP bound must hold for both directions: the symmetry row comes after it
     try:
         milp = BatteryMILP(arcs, p, log=log, symmetry=_SYMMETRY and not use_dp,
@@ -617,6 +632,30 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         if kind in ("optimal", "interrupted") and added and not deadline.expired():
             continue
         break
+    return done(best, bound)
+
+
+def _solve_flights(arcs, flights, best, bound, deadline, log, done):
+    """The set partitioning over ``flights`` (:mod:`formulations._energy_flights`): its LP
+    rounds, then SCIP from ``best``; the order found is charged again on ``arcs``."""
+    fm = FlightMILP(flights, log=log)
+    lp = fm.lp_rounds(deadline)
+    if lp == np.inf:
+        return None, None, None, Status.INFEASIBLE
+    bound = max(bound, lp)
+    if best is not None and best[0] - bound <= _OPT_TOL * max(1.0, best[0]):
+        return done(best, bound, Status.OPTIMAL)
+    start = None if best is None else fm.columns_of(arcs, best[2])
+    kind, x, sbound = flight_search(fm, deadline, start, log)
+    if kind == "infeasible":
+        # with an incumbent (which satisfies every row) this would be solver trouble
+        return (None, None, None, Status.INFEASIBLE) if best is None else done(best, bound)
+    bound = max(bound, sbound)
+    if x is not None:
+        order = fm.order_of(x)
+        got = None if order is None else charge_order(arcs, order)
+        if got is not None and (best is None or got[0] < best[0]):
+            best = (got[0], order, got[1])
     return done(best, bound)
 
 

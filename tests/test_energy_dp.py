@@ -98,6 +98,7 @@ def test_dp_agrees_with_the_milp(monkeypatch, seed):
     """On 8 locations and 4 stations (4-5 charges) both finish: the same optimum (the MILP
     without the DP)."""
     inst, locs = tiny(seed, 8, 4, budget=6.5)
+    monkeypatch.setattr(energy_tsp, "_FLIGHTS", False)  # the DP, not the flights' search
     with_dp = energy_tsp.solve(inst, locs, "battery", 60)
     monkeypatch.setattr(energy_tsp, "_DP", False)
     milp = energy_tsp.solve(inst, locs, "battery", 60)
@@ -152,6 +153,7 @@ def test_beam_search_finds_feasible_routes_and_proves_nothing():
 
 def test_dp_handing_over_to_the_milp_keeps_the_optimum(monkeypatch):
     """A DP stopped by its label limit: the MILP (symmetry row added then) finishes."""
+    monkeypatch.setattr(energy_tsp, "_FLIGHTS", False)
     monkeypatch.setattr(energy_tsp, "_DP_LABELS", 1)
     monkeypatch.setattr(energy_tsp, "_BEAMS", ())
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 8):
