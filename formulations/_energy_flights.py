@@ -566,7 +566,6 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
     from pyscipopt import Conshdlr, Model, quicksum
 
     log = log or (lambda msg: None)
-    fl = fm.fl
     if deadline.expired():
         return "time", None, -np.inf
     model = Model("flights")
