@@ -26,7 +26,7 @@ from tourplan.deadline import Deadline
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
-__all__ = ["BatteryMILP", "scip_search"]
+__all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides"]
 
 _CUT_TOL = 1e-4
 _FLOW_SCALE = 1 << 20
@@ -40,6 +40,57 @@ def _pick_row(a: int, others: np.ndarray, ok: np.ndarray):
         got = others[ok]
         return (-_INF, 0.0, np.concatenate([[a], got]), np.concatenate([[1.0], -np.ones(len(got))]))
     return (-_INF, 1.0, np.concatenate([[a], others[~ok]]), None)
+
+
+def add_rows(h, rows) -> None:
+    """Add ``rows`` (``(lo, hi, indices, values or None for ones)``) to the HiGHS model ``h``
+    in one call; a row HiGHS refuses (e.g. an index twice) is a RuntimeError."""
+    if not rows:
+        return
+    lo = np.array([r[0] for r in rows], dtype=float)
+    hi = np.array([r[1] for r in rows], dtype=float)
+    idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
+    val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
+           for r, i in zip(rows, idx, strict=True)]
+    starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
+    st = h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
+                   np.concatenate(idx), np.concatenate(val))
+    if st != highspy.HighsStatus.kOk:
+        raise RuntimeError(f"HiGHS refused {len(rows)} rows ({st})")
+
+
+def sink_sides(y: np.ndarray, targets, need: float) -> list[np.ndarray]:
+    """Node sets ``S`` not holding node 0 with capacity into ``S`` below ``need``.
+
+    ``y`` is the dense capacity matrix (``y[i, j]`` from ``i`` to ``j``); for each
+    target ``v`` not yet inside a set found, a maximum flow from 0 to ``v`` below
+    ``need (1 - 1e-4)`` gives the sink side of its minimum cut (the nodes that can
+    still reach ``v`` in the residual graph).
+    """
+    g = csr_matrix(np.rint(y * _FLOW_SCALE).astype(np.int32))
+    p = len(y)
+    sides = []
+    covered = np.zeros(p, dtype=bool)
+    for v in targets:
+        if covered[v]:
+            continue
+        res = maximum_flow(g, 0, v, method="dinic")
+        if res.flow_value >= need * (1 - _CUT_TOL) * _FLOW_SCALE:
+            continue
+        residual = (g - res.flow).toarray()
+        side = np.zeros(p, dtype=bool)
+        side[v] = True
+        stack = [v]
+        while stack:
+            w = stack.pop()
+            for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
+                side[z] = True
+                stack.append(z)
+        if side[0]:
+            continue
+        covered |= side
+        sides.append(side)
+    return sides
 
 
 class BatteryMILP:
@@ -167,16 +218,7 @@ class BatteryMILP:
         return rows
 
     def _add_rows(self, rows):
-        if not rows:
-            return
-        lo = np.array([r[0] for r in rows], dtype=float)
-        hi = np.array([r[1] for r in rows], dtype=float)
-        idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
-        val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
-               for r, i in zip(rows, idx, strict=True)]
-        starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
-        self.h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
-                       np.concatenate(idx), np.concatenate(val))
+        add_rows(self.h, rows)
 
     def add_cut(self, side: np.ndarray) -> bool:
         """``x(delta^-(S)) >= 1`` for the set ``side`` (not holding 0); False if known."""
@@ -194,31 +236,7 @@ class BatteryMILP:
         p, a = self.p, self.arcs
         y = np.zeros((p, p))
         np.add.at(y, (a.tail, a.head), x)
-        cap = np.rint(y * _FLOW_SCALE).astype(np.int32)
-        g = csr_matrix(cap)
-        sides = []
-        covered = np.zeros(p, dtype=bool)
-        for v in range(1, p):
-            if covered[v]:
-                continue
-            res = maximum_flow(g, 0, v, method="dinic")
-            if res.flow_value >= (1 - _CUT_TOL) * _FLOW_SCALE:
-                continue
-            residual = (g - res.flow).toarray()
-            # sink side: the points that can still reach v in the residual graph
-            side = np.zeros(p, dtype=bool)
-            side[v] = True
-            stack = [v]
-            while stack:
-                w = stack.pop()
-                for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
-                    side[z] = True
-                    stack.append(z)
-            if side[0]:
-                continue
-            covered |= side
-            sides.append(side)
-        return sides
+        return sink_sides(y, range(1, p), 1.0)
 
     def lp_rounds(self, deadline: Deadline, max_rounds: int = 200) -> float:
         """Cut the LP relaxation until no connectivity cut is violated; its bound."""

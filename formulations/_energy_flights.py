@@ -52,13 +52,14 @@ from dataclasses import dataclass
 import highspy
 import numpy as np
 from scipy.sparse import csc_matrix, csr_matrix
-from scipy.sparse.csgraph import connected_components, maximum_flow
+from scipy.sparse.csgraph import connected_components
 
 from tourplan.deadline import Deadline
 from tourplan.models import BATTERY
 from tourplan.zones import travel
 
 from ._energy_arcs import ENERGY_TOL, Arcs
+from ._energy_battery import add_rows, sink_sides
 from ._highs import new_highs
 
 __all__ = ["Flights", "enumerate_flights", "FlightMILP", "scip_search", "MAX_FLIGHTS",
@@ -69,7 +70,6 @@ MAX_FLIGHTS = 50_000
 MAX_LOCATIONS = 62
 """Most locations (a flight's set is one int64 bit mask)."""
 _CUT_TOL = 1e-4
-_FLOW_SCALE = 1 << 20
 _INF = highspy.kHighsInf
 
 
@@ -144,11 +144,12 @@ def enumerate_flights(inst, points: np.ndarray, deadline: Deadline | None = None
     DE = travel(inst, pts[1:], ends)  # (m, ne)
     rho = DE.min(axis=1)
     bit = np.int64(1) << np.arange(m, dtype=np.int64)
-    # flights found: dict (a, b, mask) -> (length, chain id)
+    # the flights found: ends, set, length, and (layer, index) of the chain until rebuilt
     fa, fb, fmask, flen, fchain = [], [], [], [], []
     total = 0
     for e in range(ne):
         check()
+        first_of_start = len(fchain)
         # layer 1: chains e -> v
         v = np.flatnonzero(DE[:, e] + rho <= Q + tol)
         masks = bit[v]
@@ -198,23 +199,21 @@ def enumerate_flights(inst, points: np.ndarray, deadline: Deadline | None = None
                 ii[first]
             if len(masks) > 4 * max_flights:
                 return None
-        # rebuild the chains of this start's flights
-        for t in range(len(fchain)):
-            ref = fchain[t]
-            if isinstance(ref, tuple):
-                depth, i = ref
-                seq = []
-                while depth >= 0:
-                    _, lst, _, par = layers[depth]
-                    seq.append(int(lst[i]) + 1)  # tour point
-                    i = par[i]
-                    depth -= 1
-                fchain[t] = seq[::-1]
+        # the chains of this start's flights, from the layers' parent pointers
+        for t in range(first_of_start, len(fchain)):
+            depth, i = fchain[t]
+            seq = []
+            while depth >= 0:
+                _, lst, _, par = layers[depth]
+                seq.append(int(lst[i]) + 1)  # tour point
+                i = par[i]
+                depth -= 1
+            fchain[t] = seq[::-1]
     a = np.array(fa, dtype=np.intp)
     b = np.array(fb, dtype=np.intp)
     mask = np.array(fmask, dtype=np.int64)
     length = np.array(flen, dtype=float)
-    # undirected: (a, b, mask) found from a and, when a != b... only closed at b >= a, so once
+    # undirected: each (a <= b, mask) was closed from a only; sort, keep the shortest
     order = np.lexsort((length, mask, b, a))
     a, b, mask, length = a[order], b[order], mask[order], length[order]
     fchain = [fchain[i] for i in order.tolist()]
@@ -305,18 +304,7 @@ class FlightMILP:
                                      np.full(n, kind, dtype=np.uint8))
 
     def _add_rows(self, rows):
-        if not rows:
-            return
-        lo = np.array([r[0] for r in rows], dtype=float)
-        hi = np.array([r[1] for r in rows], dtype=float)
-        idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
-        val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
-               for r, i in zip(rows, idx, strict=True)]
-        starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
-        st = self.h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
-                            np.concatenate(idx), np.concatenate(val))
-        if st != highspy.HighsStatus.kOk:
-            raise RuntimeError(f"HiGHS refused {len(rows)} rows ({st})")
+        add_rows(self.h, rows)
 
     def add_cut(self, side: np.ndarray) -> bool:
         """``sum cross(S) >= 2`` for the node set ``side`` (not holding s, holding a location)."""
@@ -336,31 +324,8 @@ class FlightMILP:
         return g + g.T
 
     def _violated_lp(self, x: np.ndarray) -> list[np.ndarray]:
-        g = self._capacity(x)
-        cap = csr_matrix(np.rint(g * _FLOW_SCALE).astype(np.int32))
-        ne = len(self.fl.charging)
-        covered = np.zeros(self.nn, dtype=bool)
-        sides = []
-        for v in range(ne, self.nn):
-            if covered[v]:
-                continue
-            res = maximum_flow(cap, 0, v, method="dinic")
-            if res.flow_value >= (2 - _CUT_TOL) * _FLOW_SCALE:
-                continue
-            residual = (cap - res.flow).toarray()
-            side = np.zeros(self.nn, dtype=bool)
-            side[v] = True
-            stack = [v]
-            while stack:
-                w = stack.pop()
-                for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
-                    side[z] = True
-                    stack.append(z)
-            if side[0]:
-                continue
-            covered |= side
-            sides.append(side)
-        return sides
+        """Node sets holding a location that the LP solution ``x`` crosses less than twice."""
+        return sink_sides(self._capacity(x), range(len(self.fl.charging), self.nn), 2.0)
 
     def components(self, x: np.ndarray) -> list[np.ndarray]:
         """Node sets of the used multigraph's components not holding s (with a location)."""
@@ -403,54 +368,6 @@ class FlightMILP:
         finally:
             self._integer(True)
         return bound
-
-    # ----------------------------------------------------------------- MIP rounds
-    def mip(self, deadline: Deadline):
-        """One MIP solve: ``(status, x or None, dual bound, disconnected sides seen)``.
-
-        The solve stops at the first improving solution that is not connected;
-        its components come back as cuts for the next round.
-        """
-        h = self.h
-        if deadline.expired():
-            return "time", None, -np.inf, []
-        left = deadline.limit()
-        h.setOptionValue("time_limit", float("inf") if left is None else float(left))
-        seen: list[np.ndarray] = []
-        state = {"stop": False, "late": False}
-
-        def on_solution(e):
-            x = np.asarray(e.data_out.mip_solution)[: self.ncol]
-            comps = self.components(x)
-            if comps:
-                seen.extend(comps)
-                state["stop"] = True
-
-        def on_interrupt(e):
-            if not state["late"] and deadline.expired():
-                state["late"] = True
-            e.interrupt(state["stop"] or state["late"])
-
-        h.cbMipImprovingSolution.subscribe(on_solution)
-        h.cbMipInterrupt.subscribe(on_interrupt)
-        try:
-            h.run()
-        finally:
-            h.cbMipImprovingSolution.unsubscribe(on_solution)
-            h.cbMipInterrupt.unsubscribe(on_interrupt)
-        st = h.getModelStatus()
-        info = h.getInfo()
-        bound = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -np.inf
-        if st == highspy.HighsModelStatus.kInfeasible:
-            return "infeasible", None, np.inf, seen
-        x = None
-        if info.primal_solution_status == 2:  # kSolutionStatusFeasible
-            x = np.asarray(h.getSolution().col_value)[: self.ncol].copy()
-        if st == highspy.HighsModelStatus.kOptimal:
-            return "optimal", x, bound, seen
-        if state["stop"] and not state["late"]:
-            return "interrupted", x, bound, seen
-        return "time", x, bound, seen
 
     def order_of(self, x: np.ndarray) -> np.ndarray | None:
         """The closed order of tour points of an Euler walk from s over a connected integer
@@ -613,14 +530,11 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
 
     def add(mdl, side, sepa=None) -> bool:
         key = np.packbits(side).tobytes()
-        if side[0]:
+        if side[0] or key in fm.cuts:
             return False
         cross = side[fm.ea] != side[fm.eb]
         cols, cnt = np.unique(fm.ecol[cross], return_counts=True)
-        if sepa is not None:
-            if float(cnt @ sepa[cols]) >= 2 - _CUT_TOL:
-                return False
-        elif key in fm.cuts:
+        if sepa is not None and float(cnt @ sepa[cols]) >= 2 - _CUT_TOL:
             return False
         fm.cuts.add(key)
         mdl.addCons(quicksum(float(c) * xs[j] for j, c in zip(cols.tolist(), cnt.tolist(),

@@ -53,7 +53,8 @@ def brute_flights(inst, points):
     best = {}
     for size in range(1, m + 1):
         for perm in itertools.permutations(range(1, m + 1), size):
-            inner = sum(np.hypot(*(points[u] - points[v])) for u, v in zip(perm, perm[1:]))
+            inner = sum(np.hypot(*(points[u] - points[v]))
+                        for u, v in zip(perm[:-1], perm[1:], strict=True))
             mask = sum(1 << (v - 1) for v in perm)
             L = (np.hypot(*(ends - points[perm[0]]).T)[:, None] + inner
                  + np.hypot(*(ends - points[perm[-1]]).T)[None, :])
