@@ -78,7 +78,17 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     route (its true energies are at least these bounds) and keep the LP from
     pouring the charge a route arrives with into the station arcs.
 
-    *Label setting first.*  Up to :data:`formulations._energy_dp.DP_MAX_POINTS`
+    *Flights first.*  When the flights between consecutive charges are few
+    (at most ``_MAX_FLIGHTS``, up to 62 locations; at budgets near the least
+    one they hold a few locations each), the optimum is searched as a set
+    partitioning over them (:mod:`formulations._energy_flights`): each
+    location in one flight, flights and hops between charging points forming
+    a connected Eulerian multigraph through ``s``, connectivity cut lazily in
+    one SCIP search from the warm start; the order found is charged again on
+    the multigraph.  Its LP bound is far tighter than the arc model's.  When
+    the flights are too many, the label setting and the MILP below.
+
+    *Label setting.*  Up to :data:`formulations._energy_dp.DP_MAX_POINTS`
     tour points the optimum is searched by a dynamic programme over (set of
     locations visited, last location) with Pareto labels (length, energy
     spent since the last charge) over the same multigraph, pruned by the
@@ -163,7 +173,7 @@ from . import tsp
 from ._energy_arcs import build_arcs, charge_order, route_of, tighten
 from ._energy_battery import BatteryMILP, scip_search
 from ._energy_dp import DP_MAX_POINTS, penalties, solve_dp
-from ._energy_flights import FlightMILP, enumerate_flights
+from ._energy_flights import MAX_LOCATIONS, FlightMILP, enumerate_flights
 from ._energy_flights import scip_search as flight_search
 
 __all__ = ["solve", "exact_leg", "exact_battery", "MODELS"]
@@ -469,26 +479,30 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     Lq = leg_matrix(relaxed, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
         return None, None, None, Status.INFEASIBLE
+    # the leg bound first: it holds even when the arcs take too long
+    lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
+    use_dp = _DP and p <= DP_MAX_POINTS
+    try_flights = _FLIGHTS and p - 1 <= MAX_LOCATIONS
+    if (use_dp or try_flights) and p > 2 and not deadline.expired():
+        # Held-Karp's 1-tree on the relaxed legs (milliseconds)
+        nn = _nearest_neighbour(Lq.dist)
+        lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
+        lstatus = Status.TIME_LIMIT
     # flights between charges (few at tight budgets): the set partitioning search below
     flights = None
-    if _FLIGHTS:
+    if try_flights:
         try:
             flights = enumerate_flights(inst, points, deadline=deadline,
                                         max_flights=_MAX_FLIGHTS)
         except DeadlineExpired:
             flights = None
         log("no flight search" if flights is None else f"{len(flights)} flights")
-    # the leg bound first (its share of the limit): it holds even when the arcs take too long
-    lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
-    use_dp = _DP and p <= DP_MAX_POINTS
     if not use_dp and flights is None and not deadline.expired():
-        _, lorder, _, lbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
+        # the MILP's path: the relaxed legs' exact TSP (its share of the limit)
+        _, lorder, _, tbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
-    elif p > 2 and not deadline.expired():
-        # the DP's path: Held-Karp's 1-tree on the relaxed legs instead (milliseconds)
-        nn = _nearest_neighbour(Lq.dist)
-        lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
-        lstatus = Status.TIME_LIMIT
+        if tbound is not None:
+            lbound = tbound if lbound is None else max(lbound, tbound)
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
