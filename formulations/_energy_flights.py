@@ -476,9 +476,15 @@ class FlightMILP:
         return x
 
 
-def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = None, log=None):
+def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = None, log=None,
+                params: dict | None = None):
     """Branch and cut on SCIP: connectivity separated lazily (max flow on every LP solution,
-    components on integral ones) in one search.  ``(status, x or None, dual bound)``."""
+    components on integral ones) in one search.  ``(status, x or None, dual bound)``.
+
+    The model is :class:`FlightMILP`'s (its LP rounds' cuts included); ``start`` a
+    solution of it (:meth:`FlightMILP.columns_of`) to start from; ``params`` more SCIP
+    parameters (``{"name": value}``).  ``deadline`` is asked in every callback.
+    """
     from pyscipopt import SCIP_RESULT as R
     from pyscipopt import Conshdlr, Model, quicksum
 
@@ -492,6 +498,9 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
     model.setParam("randomization/randomseedshift", 0)
     model.setParam("misc/allowstrongdualreds", False)
     model.setParam("misc/allowweakdualreds", False)
+    # probing took 2/3 of the search (23 of 35 s on a 25 + 10 instance), for nothing
+    model.setParam("propagating/probing/maxprerounds", 0)
+    model.setParams(params or {})
     left = deadline.limit()
     if left is not None:
         model.setParam("limits/time", max(float(left), 1e-3))
