@@ -26,7 +26,7 @@ from tourplan.deadline import Deadline
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
-__all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides"]
+__all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides", "cut_rounds"]
 
 _CUT_TOL = 1e-4
 _FLOW_SCALE = 1 << 20
@@ -91,6 +91,39 @@ def sink_sides(y: np.ndarray, targets, need: float) -> list[np.ndarray]:
         covered |= side
         sides.append(side)
     return sides
+
+
+def cut_rounds(h, deadline: Deadline, separate, log, name: str, max_rounds: int = 200,
+               on_optimum=None) -> tuple[float, float]:
+    """Solve the LP of ``h``, add the cuts ``separate(x)`` finds (it returns how many), again
+    until it finds none: ``(bound, seconds of the first solve)``, the bound ``inf`` when the
+    LP is infeasible, ``-inf`` when no solve finished.  ``on_optimum(bound, solution)`` sees
+    every optimal LP solution."""
+    bound, first = -np.inf, 0.0
+    for rnd in range(max_rounds):
+        if deadline.expired():
+            break
+        left = deadline.limit()
+        if left is not None:
+            h.setOptionValue("time_limit", float(left))
+        t0 = time.perf_counter()
+        h.run()
+        if rnd == 0:
+            first = time.perf_counter() - t0
+        st = h.getModelStatus()
+        if st != highspy.HighsModelStatus.kOptimal:
+            if st == highspy.HighsModelStatus.kInfeasible:
+                return np.inf, first
+            break
+        bound = float(h.getInfo().objective_function_value)
+        sol = h.getSolution()
+        if on_optimum is not None:
+            on_optimum(bound, sol)
+        added = separate(np.asarray(sol.col_value))
+        log(f"{name} round {rnd}: bound {bound:.6g}, {added} cut(s)")
+        if not added:
+            break
+    return bound, first
 
 
 class BatteryMILP:
@@ -244,31 +277,14 @@ class BatteryMILP:
         n = self.n
         h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
                                 np.full(n, highspy.HighsVarType.kContinuous, dtype=np.uint8))
-        bound = -np.inf
+
+        def keep(bound, sol):
+            self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
+
         try:
-            for rnd in range(max_rounds):
-                if deadline.expired():
-                    break
-                left = deadline.limit()
-                if left is not None:
-                    h.setOptionValue("time_limit", float(left))
-                t0 = time.perf_counter()
-                h.run()
-                if rnd == 0:
-                    self.first_lp_seconds = time.perf_counter() - t0
-                if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-                    if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
-                        return np.inf
-                    break
-                bound = float(h.getInfo().objective_function_value)
-                sol = h.getSolution()
-                self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
-                x = np.asarray(sol.col_value)[:n]
-                sides = self._violated_lp(x)
-                added = sum(self.add_cut(s) for s in sides)
-                self.log(f"LP round {rnd}: bound {bound:.6g}, {added} cut(s)")
-                if not added:
-                    break
+            bound, self.first_lp_seconds = cut_rounds(
+                h, deadline, lambda x: sum(self.add_cut(s) for s in self._violated_lp(x[:n])),
+                self.log, "LP", max_rounds, on_optimum=keep)
         finally:
             h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
                                     np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))

@@ -46,7 +46,6 @@ flights (each stretch is one of the multigraph's arcs or dominated by one).
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import highspy
@@ -59,7 +58,7 @@ from tourplan.models import BATTERY
 from tourplan.zones import travel
 
 from ._energy_arcs import ENERGY_TOL, Arcs
-from ._energy_battery import add_rows, sink_sides
+from ._energy_battery import add_rows, cut_rounds, sink_sides
 from ._highs import new_highs
 
 __all__ = ["Flights", "enumerate_flights", "FlightMILP", "scip_search", "MAX_FLIGHTS",
@@ -340,31 +339,11 @@ class FlightMILP:
 
     def lp_rounds(self, deadline: Deadline, max_rounds: int = 200) -> float:
         """Cut the LP relaxation until no connectivity cut is violated; its bound."""
-        h = self.h
         self._integer(False)
-        bound = -np.inf
         try:
-            for rnd in range(max_rounds):
-                if deadline.expired():
-                    break
-                left = deadline.limit()
-                if left is not None:
-                    h.setOptionValue("time_limit", float(left))
-                t0 = time.perf_counter()
-                h.run()
-                if rnd == 0:
-                    self.first_lp_seconds = time.perf_counter() - t0
-                st = h.getModelStatus()
-                if st != highspy.HighsModelStatus.kOptimal:
-                    if st == highspy.HighsModelStatus.kInfeasible:
-                        return np.inf
-                    break
-                bound = float(h.getInfo().objective_function_value)
-                x = np.asarray(h.getSolution().col_value)
-                added = sum(self.add_cut(s) for s in self._violated_lp(x))
-                self.log(f"flight LP round {rnd}: bound {bound:.6g}, {added} cut(s)")
-                if not added:
-                    break
+            bound, self.first_lp_seconds = cut_rounds(
+                self.h, deadline, lambda x: sum(self.add_cut(s) for s in self._violated_lp(x)),
+                self.log, "flight LP", max_rounds)
         finally:
             self._integer(True)
         return bound
