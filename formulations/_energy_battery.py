@@ -55,7 +55,7 @@ def add_rows(h, rows) -> None:
     starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
     st = h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
                    np.concatenate(idx), np.concatenate(val))
-    if st != highspy.HighsStatus.kOk:
+    if st == highspy.HighsStatus.kError:  # a warning (tiny values dropped) is no error
         raise RuntimeError(f"HiGHS refused {len(rows)} rows ({st})")
 
 
