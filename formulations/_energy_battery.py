@@ -26,7 +26,7 @@ from tourplan.deadline import Deadline
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
 
-__all__ = ["BatteryMILP", "scip_search"]
+__all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides", "cut_rounds"]
 
 _CUT_TOL = 1e-4
 _FLOW_SCALE = 1 << 20
@@ -40,6 +40,90 @@ def _pick_row(a: int, others: np.ndarray, ok: np.ndarray):
         got = others[ok]
         return (-_INF, 0.0, np.concatenate([[a], got]), np.concatenate([[1.0], -np.ones(len(got))]))
     return (-_INF, 1.0, np.concatenate([[a], others[~ok]]), None)
+
+
+def add_rows(h, rows) -> None:
+    """Add ``rows`` (``(lo, hi, indices, values or None for ones)``) to the HiGHS model ``h``
+    in one call; a row HiGHS refuses (e.g. an index twice) is a RuntimeError."""
+    if not rows:
+        return
+    lo = np.array([r[0] for r in rows], dtype=float)
+    hi = np.array([r[1] for r in rows], dtype=float)
+    idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
+    val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
+           for r, i in zip(rows, idx, strict=True)]
+    starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
+    st = h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
+                   np.concatenate(idx), np.concatenate(val))
+    if st == highspy.HighsStatus.kError:  # a warning (tiny values dropped) is no error
+        raise RuntimeError(f"HiGHS refused {len(rows)} rows ({st})")
+
+
+def sink_sides(y: np.ndarray, targets, need: float) -> list[np.ndarray]:
+    """Node sets ``S`` not holding node 0 with capacity into ``S`` below ``need``.
+
+    ``y`` is the dense capacity matrix (``y[i, j]`` from ``i`` to ``j``); for each
+    target ``v`` not yet inside a set found, a maximum flow from 0 to ``v`` below
+    ``need (1 - 1e-4)`` gives the sink side of its minimum cut (the nodes that can
+    still reach ``v`` in the residual graph).
+    """
+    g = csr_matrix(np.rint(y * _FLOW_SCALE).astype(np.int32))
+    p = len(y)
+    sides = []
+    covered = np.zeros(p, dtype=bool)
+    for v in targets:
+        if covered[v]:
+            continue
+        res = maximum_flow(g, 0, v, method="dinic")
+        if res.flow_value >= need * (1 - _CUT_TOL) * _FLOW_SCALE:
+            continue
+        residual = (g - res.flow).toarray()
+        side = np.zeros(p, dtype=bool)
+        side[v] = True
+        stack = [v]
+        while stack:
+            w = stack.pop()
+            for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
+                side[z] = True
+                stack.append(z)
+        if side[0]:
+            continue
+        covered |= side
+        sides.append(side)
+    return sides
+
+
+def cut_rounds(h, deadline: Deadline, separate, log, name: str, max_rounds: int = 200,
+               on_optimum=None) -> tuple[float, float]:
+    """Solve the LP of ``h``, add the cuts ``separate(x)`` finds (it returns how many), again
+    until it finds none: ``(bound, seconds of the first solve)``, the bound ``inf`` when the
+    LP is infeasible, ``-inf`` when no solve finished.  ``on_optimum(bound, solution)`` sees
+    every optimal LP solution."""
+    bound, first = -np.inf, 0.0
+    for rnd in range(max_rounds):
+        if deadline.expired():
+            break
+        left = deadline.limit()
+        if left is not None:
+            h.setOptionValue("time_limit", float(left))
+        t0 = time.perf_counter()
+        h.run()
+        if rnd == 0:
+            first = time.perf_counter() - t0
+        st = h.getModelStatus()
+        if st != highspy.HighsModelStatus.kOptimal:
+            if st == highspy.HighsModelStatus.kInfeasible:
+                return np.inf, first
+            break
+        bound = float(h.getInfo().objective_function_value)
+        sol = h.getSolution()
+        if on_optimum is not None:
+            on_optimum(bound, sol)
+        added = separate(np.asarray(sol.col_value))
+        log(f"{name} round {rnd}: bound {bound:.6g}, {added} cut(s)")
+        if not added:
+            break
+    return bound, first
 
 
 class BatteryMILP:
@@ -167,16 +251,7 @@ class BatteryMILP:
         return rows
 
     def _add_rows(self, rows):
-        if not rows:
-            return
-        lo = np.array([r[0] for r in rows], dtype=float)
-        hi = np.array([r[1] for r in rows], dtype=float)
-        idx = [np.asarray(r[2], dtype=np.int32) for r in rows]
-        val = [np.ones(len(i)) if r[3] is None else np.asarray(r[3], float)
-               for r, i in zip(rows, idx, strict=True)]
-        starts = np.cumsum([0] + [len(i) for i in idx])[:-1].astype(np.int32)
-        self.h.addRows(len(rows), lo, hi, int(sum(len(i) for i in idx)), starts,
-                       np.concatenate(idx), np.concatenate(val))
+        add_rows(self.h, rows)
 
     def add_cut(self, side: np.ndarray) -> bool:
         """``x(delta^-(S)) >= 1`` for the set ``side`` (not holding 0); False if known."""
@@ -194,31 +269,7 @@ class BatteryMILP:
         p, a = self.p, self.arcs
         y = np.zeros((p, p))
         np.add.at(y, (a.tail, a.head), x)
-        cap = np.rint(y * _FLOW_SCALE).astype(np.int32)
-        g = csr_matrix(cap)
-        sides = []
-        covered = np.zeros(p, dtype=bool)
-        for v in range(1, p):
-            if covered[v]:
-                continue
-            res = maximum_flow(g, 0, v, method="dinic")
-            if res.flow_value >= (1 - _CUT_TOL) * _FLOW_SCALE:
-                continue
-            residual = (g - res.flow).toarray()
-            # sink side: the points that can still reach v in the residual graph
-            side = np.zeros(p, dtype=bool)
-            side[v] = True
-            stack = [v]
-            while stack:
-                w = stack.pop()
-                for z in np.flatnonzero((residual[:, w] > 0) & ~side).tolist():
-                    side[z] = True
-                    stack.append(z)
-            if side[0]:
-                continue
-            covered |= side
-            sides.append(side)
-        return sides
+        return sink_sides(y, range(1, p), 1.0)
 
     def lp_rounds(self, deadline: Deadline, max_rounds: int = 200) -> float:
         """Cut the LP relaxation until no connectivity cut is violated; its bound."""
@@ -226,31 +277,14 @@ class BatteryMILP:
         n = self.n
         h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
                                 np.full(n, highspy.HighsVarType.kContinuous, dtype=np.uint8))
-        bound = -np.inf
+
+        def keep(bound, sol):
+            self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
+
         try:
-            for rnd in range(max_rounds):
-                if deadline.expired():
-                    break
-                left = deadline.limit()
-                if left is not None:
-                    h.setOptionValue("time_limit", float(left))
-                t0 = time.perf_counter()
-                h.run()
-                if rnd == 0:
-                    self.first_lp_seconds = time.perf_counter() - t0
-                if h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
-                    if h.getModelStatus() == highspy.HighsModelStatus.kInfeasible:
-                        return np.inf
-                    break
-                bound = float(h.getInfo().objective_function_value)
-                sol = h.getSolution()
-                self.lp_reduced = (bound, np.asarray(sol.col_dual, dtype=float)[:n].copy())
-                x = np.asarray(sol.col_value)[:n]
-                sides = self._violated_lp(x)
-                added = sum(self.add_cut(s) for s in sides)
-                self.log(f"LP round {rnd}: bound {bound:.6g}, {added} cut(s)")
-                if not added:
-                    break
+            bound, self.first_lp_seconds = cut_rounds(
+                h, deadline, lambda x: sum(self.add_cut(s) for s in self._violated_lp(x[:n])),
+                self.log, "LP", max_rounds, on_optimum=keep)
         finally:
             h.changeColsIntegrality(n, np.arange(n, dtype=np.int32),
                                     np.full(n, highspy.HighsVarType.kInteger, dtype=np.uint8))
