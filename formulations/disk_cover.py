@@ -692,6 +692,12 @@ fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps
 optimum on all five, 100,000 on four (1-4 s each under load)."""
 SEARCH_PATIENCE = 150_000
 """The local search stops after this many steps without a smaller cover."""
+SEARCH_ROUNDS = 4
+"""At most this many local-search rounds per component: the first from the greedy cover, each
+further one (a fresh seed, so fresh row weights and choices) from the best cover so far, while
+the previous round found a smaller cover or for one restart at least.  A restart found the
+optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first round had stopped
+at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 
@@ -704,15 +710,21 @@ def _search_steps(n: int, left: float | None) -> int:
 
 
 def _improve(k, ptr, ind, n, best, bounds, deadline) -> None:
-    """``best[k]`` improved by the local search (a step budget, no clock), stopping early at
-    the bound ``bounds[k]``."""
+    """``best[k]`` improved by rounds of local search (a step budget each, no clock), stopping
+    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`)."""
     from .cover_search import improve
 
-    steps = _search_steps(n, deadline.limit())
-    if steps:
-        found = improve(ptr, ind, n, best[k], steps=steps, target=int(bounds[k]),
+    improved = True
+    for seed in range(SEARCH_ROUNDS):
+        if len(best[k]) <= bounds[k] or (seed >= 2 and not improved) or deadline.expired():
+            break
+        steps = _search_steps(n, deadline.limit())
+        if not steps:
+            break
+        found = improve(ptr, ind, n, best[k], steps=steps, seed=seed, target=int(bounds[k]),
                         patience=SEARCH_PATIENCE)
-        if len(found) < len(best[k]) and _covers(ptr, ind, n, found):
+        improved = len(found) < len(best[k]) and _covers(ptr, ind, n, found)
+        if improved:
             best[k] = found
 
 

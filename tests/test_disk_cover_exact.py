@@ -186,3 +186,18 @@ def test_a_scip_optimum_that_is_no_cover_proves_nothing(monkeypatch):
     res = disk_cover.solve(pts, 1.0)
     assert res.bound == 55 < res.cost
     assert res.status is tp.Status.TIME_LIMIT
+
+
+def test_local_search_restarts_from_its_best_cover():
+    # 500 POIs in 15 x 15 (seed 1014): the first round stops at 58 disks, a restart with a
+    # fresh seed from that cover finds 57, the optimum (proven by SCIP)
+    from tourplan.cover.candidates import build
+
+    pts = tp.Instance.paper(n=500, seed=1014, side=15.0).pois
+    cs = build(pts, 1.0)
+    (g,) = cs.comp_points()
+    ptr, ind = cs.submatrix(0, g)
+    best = [np.sort(greedy_cover(ptr, ind, len(g)))]
+    disk_cover._improve(0, ptr, ind, len(g), best, np.array([56]), Deadline.of(None))
+    assert _is_cover(ptr, ind, len(g), best[0])
+    assert len(best[0]) == 57
