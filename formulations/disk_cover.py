@@ -322,13 +322,33 @@ def fix_by_reduced_cost(d: np.ndarray, lb: float, ub: int) -> np.ndarray:
     return np.asarray(d) <= (ub - 1) - lb + 1e-9
 
 
-# SCIP settings for the dense set covers: its aggregation (c-MIR) separator found no cut on
-# them and took 40 % of the root time (measured on 500 POIs in 15 x 15, pyscipopt 6.3)
+# SCIP settings for the dense set covers (pyscipopt 6.3): its aggregation (c-MIR) separator
+# found no cut on them and took 40 % of the root time (500 POIs in 15 x 15)
 _SCIP_PARAMS = {"separating/aggregation/freq": -1}
+# ... and, where SCIP is to prove the incumbent optimal (a proof of infeasibility below the
+# objective limit, the gap small: see _PROOF_GAP), no cuts at all, branching on pseudo costs
+# without strong branching, depth first: on six hard dense 500-POI instances (seeds 1001,
+# 1002, 1005, 1014, 1016, 1018; incumbent 56-57, LP bound 53.9-55.5) SCIP's CPU time fell
+# from 44.3 s in all (worst 13.5 s) to 8.0 s (worst 3.9 s).  Gomory cuts alone took 7 of the
+# 21 s on another; the root's cuts raised the bound by under half a disk there.
+_SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
+                      "nodeselection/dfs/stdpriority": 1_000_000}
+_PROOF_GAP = 3.0
+"""With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
+``ub - lb <= _PROOF_GAP`` (the search for a cover smaller by one then has a small gap to
+close), else with its cuts and best-first search, which raise the bound faster (dense 2,000
+POIs in 30 x 30, gap about 8 disks: 209.97 after 56 s of CPU against 208.29 from the LP)."""
 
 
-def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
+def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
+              proof: bool = False) -> dict:
     """Solve one set-cover ILP with SCIP (pyscipopt), looking for a cover smaller than ``start``.
+
+    ``proof`` selects the settings for proving (no cuts, depth first, see
+    :data:`_SCIP_PROOF_PARAMS`).  ``time_limit`` (seconds) is SCIP's own limit, on its CPU
+    clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked after
+    every LP SCIP solves and interrupts it once expired, whatever the deadline's clock: a
+    wall-clock deadline under load (where SCIP's CPU time lags) as well as a CPU-time one.
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
@@ -339,7 +359,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
     start, ``bound`` is ``len(start)`` when SCIP proves that no smaller cover
     exists.
     """
-    from pyscipopt import Model, quicksum
+    from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
 
     ptr = np.asarray(indptr, dtype=np.int64)
     ind = np.asarray(indices, dtype=np.int64)
@@ -349,8 +369,17 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
     mdl.setParam("randomization/randomseedshift", 0)
     for key, value in _SCIP_PARAMS.items():
         mdl.setParam(key, value)
+    if proof:
+        mdl.setSeparating(SCIP_PARAMSETTING.OFF)
+        for key, value in _SCIP_PROOF_PARAMS.items():
+            mdl.setParam(key, value)
+    mdl.setParam("timing/clocktype", 1)  # CPU seconds, see above
     if time_limit is not None:
         mdl.setParam("limits/time", max(float(time_limit), 1e-3))
+    stopper = None
+    if deadline is not None:
+        stopper = _ScipStop(deadline)
+        mdl.includeEventhdlr(stopper, "deadline", "stops SCIP at the deadline")
     x = [mdl.addVar(vtype="B", obj=1.0) for _ in range(m)]
     order = np.argsort(ind, kind="stable")
     col_of = np.repeat(np.arange(m), np.diff(ptr))[order]
@@ -364,7 +393,8 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
     mdl.optimize()
     status = mdl.getStatus()
-    if status == "userinterrupt":  # SCIP caught Ctrl-C and stopped: pass it on
+    if status == "userinterrupt" and not (stopper and stopper.fired):
+        # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
         raise KeyboardInterrupt
     best = None
     if mdl.getNSols() > 0:
@@ -382,6 +412,40 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
             bound = min(bound, float(ub))
     return {"sol": best, "bound": bound, "optimal": status == "optimal" or infeasible,
             "infeasible": infeasible}
+
+
+def _scip_stop_class():
+    from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
+
+    class ScipStop(Eventhdlr):
+        """Interrupts SCIP once ``deadline`` has expired (checked after every LP solve)."""
+
+        def __init__(self, deadline):
+            self.deadline = deadline
+            self.fired = False
+
+        def eventinit(self):
+            self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexit(self):
+            self.model.dropEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexec(self, event):
+            if self.deadline.expired():
+                self.fired = True
+                self.model.interruptSolve()
+
+    return ScipStop
+
+
+def _ScipStop(deadline):  # noqa: N802 (a class made on first use: pyscipopt is imported lazily)
+    global _SCIP_STOP
+    if _SCIP_STOP is None:
+        _SCIP_STOP = _scip_stop_class()
+    return _SCIP_STOP(deadline)
+
+
+_SCIP_STOP = None
 
 
 def _worker() -> None:
@@ -758,7 +822,8 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
         log(f"component {k}: reduced-cost fixing proves {ub}")
         return
     log(f"component {k}: reduced-cost fixing keeps {len(cols)} of {len(ptr) - 1} candidates")
-    res = _run_scip(sub_ptr, sub_ind, n, deadline.limit(), start=best[k])
+    res = _run_scip(sub_ptr, sub_ind, n, deadline.limit(), start=best[k], deadline=deadline,
+                    proof=ub - lb <= _PROOF_GAP)
     sol = res["sol"]
     if sol is not None:
         sol = np.sort(cols[np.asarray(sol, dtype=np.int64)])

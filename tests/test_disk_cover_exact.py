@@ -201,3 +201,18 @@ def test_local_search_restarts_from_its_best_cover():
     disk_cover._improve(0, ptr, ind, len(g), best, np.array([56]), Deadline.of(None))
     assert _is_cover(ptr, ind, len(g), best[0])
     assert len(best[0]) == 57
+
+
+def test_scip_stops_at_a_deadline_on_any_clock():
+    # SCIP's own limit counts CPU seconds; the deadline (here one that expires after a few
+    # checks, whatever the clock) is checked after every LP and stops SCIP without raising
+    from tourplan.cover.candidates import build
+
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # SCIP needs many LPs here
+    cs = build(pts, 1.0)
+    (g,) = cs.comp_points()
+    ptr, ind = cs.submatrix(0, g)
+    deadline = Deadline.after_checks(3)
+    res = disk_cover._run_scip(ptr, ind, len(g), None, deadline=deadline, proof=True)
+    assert not res["optimal"] and deadline.checks == 4
+    assert res["bound"] is None or res["bound"] <= 56  # the optimum
