@@ -1,7 +1,8 @@
 """How far each cover heuristic is from the minimum number of disks (the exact ILP).
 
 Run:  python benchmarks/cover_gap.py [--quick] [--seeds 10] [--first-seed S] [--time-limit T]
-      [--setups paper,dense500,dense2000] [--solver scip|highs] [--ilp-only] [--out FILE]
+      [--setups paper,dense500,dense2000] [--solver scip|highs] [--ilp-only] [--cpu]
+      [--out FILE]
 
 Setups (r = 1, the paper's): ``paper`` -- POIs uniform in a 50 x 50 square for
 n in {100, 200, 500, 1000}; ``dense500`` -- n = 500 in a 15 x 15 square;
@@ -22,7 +23,10 @@ then the targets of the issue: paper n = 1000 and dense 500 in 15 x 15 proven
 optimal in <= 10 s (their time limit), dense 2000 in 30 x 30 within 1 % (the
 proven gap ``(cost - bound) / cost``) in 60 s.  ``--time-limit`` overrides the
 setups' limits.  ``--quick`` is a smoke run (paper n = 100 and 200, dense 500,
-2 seeds).
+2 seeds).  The ILP's time is reported both as wall-clock and as CPU time of this process
+(``time.process_time``; the ILP is single-threaded, so on a loaded machine the CPU time is the
+fairer figure); ``--cpu`` gives the ILP a CPU-time deadline
+(``Deadline(limit, clock=time.process_time)``) and judges the targets by CPU time.
 """
 
 from __future__ import annotations
@@ -37,6 +41,7 @@ from tqdm import tqdm
 
 import tourplan as tp
 from formulations import disk_cover
+from tourplan.deadline import Deadline
 
 HEURISTICS = ["fastcover", "fastcover+", "fastcover++", "liu-lu", "greedy"]
 BOUNDS = ["lp", "packing"]
@@ -58,15 +63,19 @@ def setups(quick: bool, names: list[str]) -> list[tuple[str, int, float, float, 
     return [s for name in names for s in SETUPS[name]]
 
 
-def run_instance(pts: np.ndarray, time_limit: float, solver: str, ilp_only: bool) -> dict:
+def run_instance(pts: np.ndarray, time_limit: float, solver: str, ilp_only: bool,
+                 cpu: bool = False) -> dict:
     out = {}
     for m in [] if ilp_only else HEURISTICS:
         res = tp.cover(pts, 1.0, method=m)
         out[m] = (res.cost, res.runtime)
-    t0 = time.perf_counter()
+    limit = Deadline(time_limit, clock=time.process_time) if cpu else time_limit
+    t0, c0 = time.perf_counter(), time.process_time()
     # = disk_cover.solve; timed here too: the limit counts the whole call
-    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=time_limit, solver=solver)
-    out["ilp"] = (ilp.cost, time.perf_counter() - t0)
+    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=limit, solver=solver)
+    wall, secs = time.perf_counter() - t0, time.process_time() - c0
+    out["ilp"] = (ilp.cost, secs if cpu else wall)
+    out["_wall"], out["_cpu"] = wall, secs
     bounds = {}
     for b in [] if ilp_only else BOUNDS:
         t0 = time.perf_counter()
@@ -91,7 +100,9 @@ def warm_up() -> None:
         disk_cover.lower_bound(pts, 1.0, method=b)
 
 
-def table(results: dict, targets: dict, ilp_only: bool) -> tuple[str, list[str]]:
+def table(results: dict, targets: dict, ilp_only: bool,
+          cpu: bool = False) -> tuple[str, list[str]]:
+    clock = "CPU" if cpu else "wall clock"
     lines = ["| setup | n | optimum proven | reference (mean) | method | mean ratio | worst ratio "
              "| mean time (ms) | worst time (ms) |",
              "|---|---|---|---|---|---|---|---|---|"]
@@ -112,18 +123,23 @@ def table(results: dict, targets: dict, ilp_only: bool) -> tuple[str, list[str]]
                          f"| {1e3 * secs.mean():.1f} | {1e3 * secs.max():.1f} |")
             first = False
         ilp_t = np.array([r["ilp"][1] for r in runs])
+        walls = np.array([r["_wall"] for r in runs])
+        cpus = np.array([r["_cpu"] for r in runs])
         gaps = np.array([r["_gap"] for r in runs])
         seeds = ", ".join(str(r["_seed"]) for r in runs)
         line = (f"{name}, n = {n} (seeds {seeds}): ILP proven optimal on {proven}/{len(runs)}; "
-                f"ILP time mean {ilp_t.mean():.2f} s, max {ilp_t.max():.2f} s; proven gaps "
+                f"ILP wall time mean {walls.mean():.2f} s, max {walls.max():.2f} s; CPU time mean "
+                f"{cpus.mean():.2f} s, max {cpus.max():.2f} s "
+                f"(per seed {', '.join(f'{c:.2f}' for c in cpus)}); proven gaps "
                 f"{', '.join(f'{100 * g:.2f}' for g in gaps)} % (worst {100 * gaps.max():.2f} %)")
         target, limit = targets[(name, n)]
         if target == "proven":
             ok = proven == len(runs) and ilp_t.max() <= limit
-            line += f"; target proven <= {limit:g} s: {'met' if ok else 'NOT met'}"
+            line += (f"; target proven <= {limit:g} s ({clock}): "
+                     f"{'met' if ok else 'NOT met'}")
         elif target is not None:
             ok = gaps.max() <= target and ilp_t.max() <= limit + 1.0
-            line += (f"; target gap <= {100 * target:g} % in {limit:g} s: "
+            line += (f"; target gap <= {100 * target:g} % in {limit:g} s ({clock}): "
                      f"{'met' if ok else 'NOT met'}")
         notes.append(line)
     return "\n".join(lines), notes
@@ -141,6 +157,8 @@ def main(argv=None) -> None:
                     help=f"comma-separated, of: {', '.join(SETUPS)}")
     ap.add_argument("--solver", default="scip", choices=disk_cover.SOLVERS)
     ap.add_argument("--ilp-only", action="store_true", help="skip the heuristics and bounds")
+    ap.add_argument("--cpu", action="store_true",
+                    help="a CPU-time deadline for the ILP; targets judged by CPU time")
     ap.add_argument("--out", default=None, help="also write the table to this file")
     args = ap.parse_args(argv)
     names = [x for x in args.setups.split(",") if x]
@@ -162,13 +180,14 @@ def main(argv=None) -> None:
         for seed in tqdm(range(first, first + seeds), desc=f"{name} n={n}", leave=False,
                          file=sys.stderr):
             pts = tp.Instance.paper(n=n, seed=seed, side=side).pois
-            run = run_instance(pts, limit, args.solver, args.ilp_only)
+            run = run_instance(pts, limit, args.solver, args.ilp_only, args.cpu)
             run["_seed"] = seed
             results[(name, n)].append(run)
-    md, notes = table(results, targets, args.ilp_only)
+    md, notes = table(results, targets, args.ilp_only, args.cpu)
     limits = ", ".join(f"{name} n={n}: {lim:g} s" for (name, n), (_, lim) in targets.items())
     header = (f"r = 1; {seeds} seeds per setup from {first} (tp.Instance.paper POIs); ILP solver "
-              f"{args.solver}, time limits {limits}; ratio = disks / optimum (or / best bound "
+              f"{args.solver}, time limits {limits} ({'CPU' if args.cpu else 'wall clock'}); "
+              f"ratio = disks / optimum (or / best bound "
               f"when not proven; for bounds, bound / reference and 'worst' is the smallest)")
     print(header)
     print()
