@@ -81,24 +81,26 @@ def test_lp_dual_is_a_bound_and_fixing_keeps_every_smaller_cover(seed):
 
 
 # ----------------------------------------------------------------------------- SCIP
+@pytest.mark.parametrize("proof", [False, True])
 @pytest.mark.parametrize("seed", range(8))
-def test_scip_finds_a_cover_smaller_than_its_start(seed):
+def test_scip_finds_a_cover_smaller_than_its_start(seed, proof):
     # a start one or two above the optimum: SCIP must find the optimum and prove it (an
-    # objective limit one too tight would report "infeasible" and prove the start instead)
+    # objective limit one too tight would report "infeasible" and prove the start instead);
+    # with either settings (proof: no cuts, depth first)
     ptr, ind, n = _random_cover_instance(seed, n_rows=10, n_cols=16)
     opt = _brute_min(ptr, ind, n)
     start = list(range(len(ptr) - 1))  # every column: a cover
     for size in (opt + 1, opt + 2):
         some = next(c for k in [size] for c in itertools.combinations(range(len(ptr) - 1), k)
                     if _is_cover(ptr, ind, n, c))
-        res = disk_cover._run_scip(ptr, ind, n, None, start=list(some))
+        res = disk_cover._run_scip(ptr, ind, n, None, start=list(some), proof=proof)
         assert res["optimal"] and not res["infeasible"]
         assert len(res["sol"]) == opt and _is_cover(ptr, ind, n, res["sol"])
         assert res["bound"] == pytest.approx(opt)
     # an optimal start: "infeasible" (nothing smaller), which proves it
     best = next(c for c in itertools.combinations(range(len(start)), opt)
                 if _is_cover(ptr, ind, n, c))
-    res = disk_cover._run_scip(ptr, ind, n, None, start=list(best))
+    res = disk_cover._run_scip(ptr, ind, n, None, start=list(best), proof=proof)
     assert res["infeasible"] and res["optimal"] and res["sol"] is None
     assert res["bound"] == opt
 
@@ -216,3 +218,25 @@ def test_scip_stops_at_a_deadline_on_any_clock():
     res = disk_cover._run_scip(ptr, ind, len(g), None, deadline=deadline, proof=True)
     assert not res["optimal"] and deadline.checks == 4
     assert res["bound"] is None or res["bound"] <= 56  # the optimum
+
+
+def test_scip_settings_follow_the_gap(monkeypatch):
+    # the proof settings where the incumbent is within _PROOF_GAP of the LP bound, SCIP's
+    # cuts and best-first search where the gap is larger
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # LP 54.5, optimum 56
+    seen = []
+    real = disk_cover._run_scip
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["proof"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(disk_cover, "_run_scip", spy)
+    res = disk_cover.solve(pts, 1.0)
+    assert seen == [True] and res.status is tp.Status.OPTIMAL and res.cost == 56
+    monkeypatch.setattr(disk_cover, "_PROOF_GAP", 1.0)
+    seen.clear()
+    real = lambda *args, **kwargs: {"sol": None, "bound": None, "optimal": False,  # noqa: E731
+                                    "infeasible": False}
+    res = disk_cover.solve(pts, 1.0)
+    assert seen == [False] and res.bound == 55 < res.cost == 56
