@@ -41,6 +41,7 @@ programs with quadratic objectives", arXiv:2405.12762, 2024.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -333,6 +334,7 @@ _SCIP_PARAMS = {"separating/aggregation/freq": -1}
 # 21 s on another; the root's cuts raised the bound by under half a disk there.
 _SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
                       "nodeselection/dfs/stdpriority": 1_000_000}
+_SCIP_SLICE = 0.5  # CPU seconds of SCIP between two checks of the caller's deadline
 _PROOF_GAP = 3.0
 """With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
 ``ub - lb <= _PROOF_GAP`` (the search for a cover smaller by one then has a small gap to
@@ -346,9 +348,12 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
 
     ``proof`` selects the settings for proving (no cuts, depth first, see
     :data:`_SCIP_PROOF_PARAMS`).  ``time_limit`` (seconds) is SCIP's own limit, on its CPU
-    clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked after
-    every LP SCIP solves and interrupts it once expired, whatever the deadline's clock: a
-    wall-clock deadline under load (where SCIP's CPU time lags) as well as a CPU-time one.
+    clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked
+    after every LP SCIP solves (interrupting it once expired) and, with a limited
+    deadline, SCIP runs in slices of :data:`_SCIP_SLICE` CPU seconds with a check between
+    them (some root phases, such as strong branching and cut separation, solve no LP that
+    SCIP reports for a long time).  So the deadline is kept on any clock: a wall clock
+    under load, where SCIP's CPU time lags, as well as a CPU-time one.
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
@@ -378,7 +383,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
         mdl.setParam("limits/time", max(float(time_limit), 1e-3))
     stopper = None
     if deadline is not None:
-        stopper = _ScipStop(deadline)
+        stopper = _scip_stop_class()(deadline)
         mdl.includeEventhdlr(stopper, "deadline", "stops SCIP at the deadline")
     x = [mdl.addVar(vtype="B", obj=1.0) for _ in range(m)]
     order = np.argsort(ind, kind="stable")
@@ -391,7 +396,21 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     if start is not None and len(start):
         ub = len(start)
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
-    mdl.optimize()
+    if deadline is None or deadline.limit() is None:
+        mdl.optimize()
+    else:
+        # SCIP in slices of _SCIP_SLICE CPU seconds, the deadline checked between them (and
+        # after every LP): SCIP's own limit runs on one clock, the deadline on any
+        while True:
+            left = deadline.limit()
+            if time_limit is not None:
+                left = min(left, time_limit - mdl.getSolvingTime())
+            mdl.setParam("limits/time",
+                         mdl.getSolvingTime() + max(min(_SCIP_SLICE, left), 1e-3))
+            mdl.optimize()
+            if mdl.getStatus() != "timelimit" or deadline.expired() or (
+                    time_limit is not None and mdl.getSolvingTime() >= time_limit):
+                break
     status = mdl.getStatus()
     if status == "userinterrupt" and not (stopper and stopper.fired):
         # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
@@ -414,7 +433,10 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
             "infeasible": infeasible}
 
 
+@functools.cache
 def _scip_stop_class():
+    """The SCIP event handler class that stops SCIP at a deadline (made on first use: pyscipopt
+    is imported lazily)."""
     from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
 
     class ScipStop(Eventhdlr):
@@ -436,16 +458,6 @@ def _scip_stop_class():
                 self.model.interruptSolve()
 
     return ScipStop
-
-
-def _ScipStop(deadline):  # noqa: N802 (a class made on first use: pyscipopt is imported lazily)
-    global _SCIP_STOP
-    if _SCIP_STOP is None:
-        _SCIP_STOP = _scip_stop_class()
-    return _SCIP_STOP(deadline)
-
-
-_SCIP_STOP = None
 
 
 def _worker() -> None:
@@ -590,8 +602,9 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         Disk radius ``r > 0``.
     time_limit
         Wall-clock seconds for the whole call (None: no limit), or a
-        :class:`~tourplan.deadline.Deadline` shared with the caller (checked
-        between the phases of the candidate build and before HiGHS; a string, NaN or ``<= 0`` is a
+        :class:`~tourplan.deadline.Deadline` shared with the caller, on any clock
+        (checked between the phases of the candidate build, between local-search rounds,
+        before HiGHS and after every LP SCIP solves; a string, NaN or ``<= 0`` is a
         ValueError).  When it runs
         out, every component not yet proven keeps its best cover (at worst the
         greedy one) and its best bound (at worst the packing), and the result
@@ -617,7 +630,7 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     solver
         ``"scip"`` (default: it proved the dense covers faster) or ``"highs"``
         (:data:`SOLVERS`).  Under a time limit SCIP runs in this process
-        (its own time checks are frequent), HiGHS in a child process (below).
+        (stopped by the deadline, see :func:`_run_scip`), HiGHS in a child process.
     verbose
         Print progress on stderr: candidate counts, components, every
         improving cover and bound HiGHS reports.
