@@ -622,9 +622,10 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         packing bound (when the packing's pairs fit) and status TIME_LIMIT.
         Documented slack: the call returns within ``time_limit + 0.5 s`` plus
         the time of one greedy cover per component (measured: ``+0.3 s`` on a
-        dense 3000-point instance, HiGHS).  With SCIP, measured under a load
-        average of 12-18 on 2 cores: up to ``+0.6 s`` on a 10 s limit (dense
-        500 POIs) and ``+1.5 s`` on a 60 s limit (dense 2000 POIs).
+        dense 3000-point instance, HiGHS).  With SCIP (in slices of
+        :data:`_SCIP_SLICE` CPU seconds, see :func:`_run_scip`), measured under a
+        load average of 9-17 on 2 cores: up to ``+2.8 s`` on a 60 s wall limit
+        (dense 2000 POIs) and ``+0.6 s`` on a 20 s one.
     threads
         HiGHS threads (None: HiGHS default); SCIP runs on one thread.
     solver
