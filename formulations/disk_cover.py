@@ -41,6 +41,7 @@ programs with quadratic objectives", arXiv:2405.12762, 2024.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import time
@@ -322,13 +323,37 @@ def fix_by_reduced_cost(d: np.ndarray, lb: float, ub: int) -> np.ndarray:
     return np.asarray(d) <= (ub - 1) - lb + 1e-9
 
 
-# SCIP settings for the dense set covers: its aggregation (c-MIR) separator found no cut on
-# them and took 40 % of the root time (measured on 500 POIs in 15 x 15, pyscipopt 6.3)
+# SCIP settings for the dense set covers (pyscipopt 6.3): its aggregation (c-MIR) separator
+# found no cut on them and took 40 % of the root time (500 POIs in 15 x 15)
 _SCIP_PARAMS = {"separating/aggregation/freq": -1}
+# ... and, where SCIP is to prove the incumbent optimal (a proof of infeasibility below the
+# objective limit, the gap small: see _PROOF_GAP), no cuts at all, branching on pseudo costs
+# without strong branching, depth first: on six hard dense 500-POI instances (seeds 1001,
+# 1002, 1005, 1014, 1016, 1018; incumbent 56-57, LP bound 53.9-55.5) SCIP's CPU time fell
+# from 44.3 s in all (worst 13.5 s) to 8.0 s (worst 3.9 s).  Gomory cuts alone took 7 of the
+# 21 s on another; the root's cuts raised the bound by under half a disk there.
+_SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
+                      "nodeselection/dfs/stdpriority": 1_000_000}
+_SCIP_SLICE = 0.5  # CPU seconds of SCIP between two checks of the caller's deadline
+_PROOF_GAP = 3.0
+"""With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
+``ub - lb <= _PROOF_GAP`` (the search for a cover smaller by one then has a small gap to
+close), else with its cuts and best-first search, which raise the bound faster (dense 2,000
+POIs in 30 x 30, gap about 8 disks: 209.97 after 56 s of CPU against 208.29 from the LP)."""
 
 
-def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
+def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
+              proof: bool = False) -> dict:
     """Solve one set-cover ILP with SCIP (pyscipopt), looking for a cover smaller than ``start``.
+
+    ``proof`` selects the settings for proving (no cuts, depth first, see
+    :data:`_SCIP_PROOF_PARAMS`).  ``time_limit`` (seconds) is SCIP's own limit, on its CPU
+    clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked
+    after every LP SCIP solves (interrupting it once expired) and, with a limited
+    deadline, SCIP runs in slices of :data:`_SCIP_SLICE` CPU seconds with a check between
+    them (some root phases, such as strong branching and cut separation, solve no LP that
+    SCIP reports for a long time).  So the deadline is kept on any clock: a wall clock
+    under load, where SCIP's CPU time lags, as well as a CPU-time one.
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
@@ -339,7 +364,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
     start, ``bound`` is ``len(start)`` when SCIP proves that no smaller cover
     exists.
     """
-    from pyscipopt import Model, quicksum
+    from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
 
     ptr = np.asarray(indptr, dtype=np.int64)
     ind = np.asarray(indices, dtype=np.int64)
@@ -349,8 +374,17 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
     mdl.setParam("randomization/randomseedshift", 0)
     for key, value in _SCIP_PARAMS.items():
         mdl.setParam(key, value)
+    if proof:
+        mdl.setSeparating(SCIP_PARAMSETTING.OFF)
+        for key, value in _SCIP_PROOF_PARAMS.items():
+            mdl.setParam(key, value)
+    mdl.setParam("timing/clocktype", 1)  # CPU seconds, see above
     if time_limit is not None:
         mdl.setParam("limits/time", max(float(time_limit), 1e-3))
+    stopper = None
+    if deadline is not None:
+        stopper = _scip_stop_class()(deadline)
+        mdl.includeEventhdlr(stopper, "deadline", "stops SCIP at the deadline")
     x = [mdl.addVar(vtype="B", obj=1.0) for _ in range(m)]
     order = np.argsort(ind, kind="stable")
     col_of = np.repeat(np.arange(m), np.diff(ptr))[order]
@@ -362,9 +396,24 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
     if start is not None and len(start):
         ub = len(start)
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
-    mdl.optimize()
+    if deadline is None or deadline.limit() is None:
+        mdl.optimize()
+    else:
+        # SCIP in slices of _SCIP_SLICE CPU seconds, the deadline checked between them (and
+        # after every LP): SCIP's own limit runs on one clock, the deadline on any
+        while True:
+            left = deadline.limit()
+            if time_limit is not None:
+                left = min(left, time_limit - mdl.getSolvingTime())
+            mdl.setParam("limits/time",
+                         mdl.getSolvingTime() + max(min(_SCIP_SLICE, left), 1e-3))
+            mdl.optimize()
+            if mdl.getStatus() != "timelimit" or deadline.expired() or (
+                    time_limit is not None and mdl.getSolvingTime() >= time_limit):
+                break
     status = mdl.getStatus()
-    if status == "userinterrupt":  # SCIP caught Ctrl-C and stopped: pass it on
+    if status == "userinterrupt" and not (stopper and stopper.fired):
+        # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
         raise KeyboardInterrupt
     best = None
     if mdl.getNSols() > 0:
@@ -382,6 +431,33 @@ def _run_scip(indptr, indices, n, time_limit, start=None) -> dict:
             bound = min(bound, float(ub))
     return {"sol": best, "bound": bound, "optimal": status == "optimal" or infeasible,
             "infeasible": infeasible}
+
+
+@functools.cache
+def _scip_stop_class():
+    """The SCIP event handler class that stops SCIP at a deadline (made on first use: pyscipopt
+    is imported lazily)."""
+    from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
+
+    class ScipStop(Eventhdlr):
+        """Interrupts SCIP once ``deadline`` has expired (checked after every LP solve)."""
+
+        def __init__(self, deadline):
+            self.deadline = deadline
+            self.fired = False
+
+        def eventinit(self):
+            self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexit(self):
+            self.model.dropEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexec(self, event):
+            if self.deadline.expired():
+                self.fired = True
+                self.model.interruptSolve()
+
+    return ScipStop
 
 
 def _worker() -> None:
@@ -526,8 +602,9 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         Disk radius ``r > 0``.
     time_limit
         Wall-clock seconds for the whole call (None: no limit), or a
-        :class:`~tourplan.deadline.Deadline` shared with the caller (checked
-        between the phases of the candidate build and before HiGHS; a string, NaN or ``<= 0`` is a
+        :class:`~tourplan.deadline.Deadline` shared with the caller, on any clock
+        (checked between the phases of the candidate build, between local-search rounds,
+        before HiGHS and after every LP SCIP solves; a string, NaN or ``<= 0`` is a
         ValueError).  When it runs
         out, every component not yet proven keeps its best cover (at worst the
         greedy one) and its best bound (at worst the packing), and the result
@@ -545,15 +622,16 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         packing bound (when the packing's pairs fit) and status TIME_LIMIT.
         Documented slack: the call returns within ``time_limit + 0.5 s`` plus
         the time of one greedy cover per component (measured: ``+0.3 s`` on a
-        dense 3000-point instance, HiGHS).  With SCIP, measured under a load
-        average of 12-18 on 2 cores: up to ``+0.6 s`` on a 10 s limit (dense
-        500 POIs) and ``+1.5 s`` on a 60 s limit (dense 2000 POIs).
+        dense 3000-point instance, HiGHS).  With SCIP (in slices of
+        :data:`_SCIP_SLICE` CPU seconds, see :func:`_run_scip`), measured under a
+        load average of 9-17 on 2 cores: up to ``+2.8 s`` on a 60 s wall limit
+        (dense 2000 POIs) and ``+0.6 s`` on a 20 s one.
     threads
         HiGHS threads (None: HiGHS default); SCIP runs on one thread.
     solver
         ``"scip"`` (default: it proved the dense covers faster) or ``"highs"``
         (:data:`SOLVERS`).  Under a time limit SCIP runs in this process
-        (its own time checks are frequent), HiGHS in a child process (below).
+        (stopped by the deadline, see :func:`_run_scip`), HiGHS in a child process.
     verbose
         Print progress on stderr: candidate counts, components, every
         improving cover and bound HiGHS reports.
@@ -692,6 +770,12 @@ fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps
 optimum on all five, 100,000 on four (1-4 s each under load)."""
 SEARCH_PATIENCE = 150_000
 """The local search stops after this many steps without a smaller cover."""
+SEARCH_ROUNDS = 4
+"""At most this many local-search rounds per component: the first from the greedy cover, each
+further one (a fresh seed, so fresh row weights and choices) from the best cover so far, while
+the previous round found a smaller cover or for one restart at least.  A restart found the
+optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first round had stopped
+at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 
@@ -704,15 +788,21 @@ def _search_steps(n: int, left: float | None) -> int:
 
 
 def _improve(k, ptr, ind, n, best, bounds, deadline) -> None:
-    """``best[k]`` improved by the local search (a step budget, no clock), stopping early at
-    the bound ``bounds[k]``."""
+    """``best[k]`` improved by rounds of local search (a step budget each, no clock), stopping
+    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`)."""
     from .cover_search import improve
 
-    steps = _search_steps(n, deadline.limit())
-    if steps:
-        found = improve(ptr, ind, n, best[k], steps=steps, target=int(bounds[k]),
+    improved = True
+    for seed in range(SEARCH_ROUNDS):
+        if len(best[k]) <= bounds[k] or (seed >= 2 and not improved) or deadline.expired():
+            break
+        steps = _search_steps(n, deadline.limit())
+        if not steps:
+            break
+        found = improve(ptr, ind, n, best[k], steps=steps, seed=seed, target=int(bounds[k]),
                         patience=SEARCH_PATIENCE)
-        if len(found) < len(best[k]) and _covers(ptr, ind, n, found):
+        improved = len(found) < len(best[k]) and _covers(ptr, ind, n, found)
+        if improved:
             best[k] = found
 
 
@@ -746,7 +836,8 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
         log(f"component {k}: reduced-cost fixing proves {ub}")
         return
     log(f"component {k}: reduced-cost fixing keeps {len(cols)} of {len(ptr) - 1} candidates")
-    res = _run_scip(sub_ptr, sub_ind, n, deadline.limit(), start=best[k])
+    res = _run_scip(sub_ptr, sub_ind, n, deadline.limit(), start=best[k], deadline=deadline,
+                    proof=ub - lb <= _PROOF_GAP)
     sol = res["sol"]
     if sol is not None:
         sol = np.sort(cols[np.asarray(sol, dtype=np.int64)])
