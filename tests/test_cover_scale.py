@@ -319,3 +319,43 @@ def test_results_keep_their_own_arrays_without_copies():
     assert other.centres is not mine and other.assignment is not frozen
     mine[0] = (1e9, 1e9)
     assert np.array_equal(other.centres, direct.centres)
+
+
+def test_uncovered_without_distances_decides_as_hypot_at_the_limit():
+    # points on the limit circle of their centre and an ulp or two either side of it (decided
+    # by hypot, numpy's formula), at their centre and far from it (by the squared distance)
+    rng = np.random.default_rng(9)
+    n = LARGE_CHECK + 77
+    for radius, scale in ((1.0, 1e4), (3e-140, 1e-137), (1e140, 1e145)):
+        lim = radius + coverage_tolerance(radius, scale)
+        c = rng.uniform(-scale, scale, (n // 5, 2))
+        a = rng.integers(0, len(c), n)
+        angle = rng.uniform(0, 2 * np.pi, n)
+        step = rng.integers(-2, 3, n)[:, None]
+        pts = c[a] + lim * np.c_[np.cos(angle), np.sin(angle)]
+        pts = np.nextafter(pts, pts + step * np.abs(pts))
+        pts[step[:, 0] == 0] = c[a[step[:, 0] == 0]]
+        c[0] = 0.0  # a third exactly on or an ulp or two off the limit, around the origin
+        edge = rng.random(n) < 1 / 3
+        a[edge] = 0
+        on = lim * np.c_[np.cos(angle[edge]), np.sin(angle[edge])]
+        pts[edge] = np.nextafter(on, on + step[edge] * np.abs(on))
+        far = rng.random(n) < 0.1
+        a[far] = rng.integers(0, len(c), far.sum())
+        dist = np.hypot(*(pts - c[a]).T)
+        want = np.flatnonzero(~(dist <= lim))
+        assert 0 < len(want) < n
+        bad, got = uncovered(pts, c, radius, scale=scale, assignment=a, distances=False)
+        assert np.array_equal(bad, want) and np.array_equal(got, dist)  # all measured then
+        ok = np.resize(np.flatnonzero(dist <= lim), n)  # the covered ones, n of them
+        bad, got = uncovered(pts[ok], c, radius, scale=scale, assignment=a[ok],
+                             distances=False)
+        assert len(bad) == 0 and got is None  # every point covered: no distances written
+        # one point among them just beyond the limit, by hypot but not by its rounded square
+        q = ((pts - c[a]) ** 2).sum(axis=1)
+        tricky = want[q[want] <= lim * lim]
+        for w in (tricky if len(tricky) else want)[:3]:
+            ok[5] = w
+            bad, got = uncovered(pts[ok], c, radius, scale=scale, assignment=a[ok],
+                                 distances=False)
+            assert bad.tolist() == [5] and got[5] == dist[w]

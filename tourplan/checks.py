@@ -23,6 +23,9 @@ import math
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 from scipy.spatial import cKDTree
 
 from .geometry import _short, coverage_tolerance
@@ -80,7 +83,7 @@ def is_closed_order(order, n: int, *, integer: bool = False) -> bool:
 
 # --------------------------------------------------------------------------- coverage
 def uncovered(points, centres, radius: float, *, scale: float,
-              assignment=None) -> tuple[np.ndarray, np.ndarray]:
+              assignment=None, distances: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
     """The points not within ``radius`` of the centre serving them.
 
     A point ``p`` is covered by a centre ``c`` when ``|p - c| <= radius +
@@ -101,6 +104,11 @@ def uncovered(points, centres, radius: float, *, scale: float,
         Largest absolute trusted coordinate (see :func:`~tourplan.geometry.coordinate_scale`).
     assignment
         ``(n,)`` index of the centre serving each point; None: the nearest centre.
+    distances
+        False: ``dist`` may be None when every point is covered (from
+        :data:`LARGE_CHECK` points with an assignment, the compiled check then
+        writes no distances: what a caller that only wants the uncovered points
+        pays).
 
     Returns
     -------
@@ -121,13 +129,21 @@ def uncovered(points, centres, radius: float, *, scale: float,
         lim = radius + coverage_tolerance(radius, scale)
         if (len(pts) >= LARGE_CHECK and np.ndim(lim) == 0 and a.dtype.kind in "iu"
                 and a.shape == (len(pts),)):
-            dist = np.empty(len(pts))  # compiled, in parallel, without temporaries
             args = [x.view() for x in (pts, c, a.astype(np.int64, copy=False))]
             for x in args:
                 x.setflags(write=False)  # compiled for read-only arrays only
-            count = _assigned_distances(*args, lim, dist)
+            # compiled, in parallel, without temporaries
+            lim2 = float(lim) * float(lim)
+            band = (lim2 * (1 - _BAND), lim2 * (1 + _BAND))
+            dist = np.empty(len(pts) if distances else 0)
+            count = _assigned_distances(*args, lim, *band, dist)
+            if count > 0 and not distances:  # (rare) measure them all
+                dist = np.empty(len(pts))
+                count = _assigned_distances(*args, lim, *band, dist)
             if count >= 0:
-                return (np.flatnonzero(~(dist <= lim)) if count else np.empty(0, np.intp)), dist
+                if count == 0:
+                    return np.empty(0, np.intp), dist if distances else None
+                return np.flatnonzero(~(dist <= lim)), dist
         dist = np.hypot(*(pts - c[a]).T)  # (an index out of range: numpy's error)
     return np.flatnonzero(~(dist <= lim)), dist
 
@@ -137,23 +153,72 @@ def uncovered(points, centres, radius: float, *, scale: float,
 LARGE_CHECK = 1 << 17
 
 
+# Points ahead whose assigned centre :func:`_assigned_distances` prefetches (a centre is a
+# random read: a cache miss per point in a large cover).
+_AHEAD = 32
+# Squared distances within this relative band of the squared limit are decided by ``hypot``
+# (numpy's formula); outside it the squared distance (within a few eps of the exact one,
+# and coordinates at most MAX_COORD: no overflow of a trusted point's square) decides the
+# same, without the call.
+_BAND = 1e-12
+
+
+@intrinsic
+def prefetch(typingctx, arr, row):
+    """Hint the CPU to fetch ``arr[row]`` into the caches (``llvm.prefetch``; no effect on
+    the result)."""
+    sig = types.void(arr, row)
+
+    def codegen(context, builder, signature, args):
+        aryty = signature.args[0]
+        ary = context.make_array(aryty)(context, builder, args[0])
+        index = [args[1]] + [context.get_constant(types.intp, 0)] * (aryty.ndim - 1)
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, index, wraparound=False)
+        i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
+        i32 = ir.IntType(32)
+        fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
+        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @numba.njit(cache=True, parallel=True)
-def _assigned_distances(pts, c, a, lim, dist):
-    """``dist[i] = hypot(pts[i] - c[a[i]])`` (numpy's formula); returns how many are not
-    ``<= lim``, or -1 (``dist`` unfinished) when an index is out of ``0..len(c)-1``."""
+def _assigned_distances(pts, c, a, lim, lo, hi, dist):
+    """How many points are not within ``lim`` of their centre: ``hypot(pts[i] - c[a[i]])
+    <= lim`` (numpy's formula) decided by the squared distance ``q`` where ``q <= lo`` or
+    ``q > hi`` (``lim^2`` times ``1 -+ _BAND``), by ``hypot`` in between; with ``n``
+    entries, ``dist[i] = hypot(...)`` for every point (else ``dist`` is empty and left
+    alone).  Returns -1 (``dist`` unfinished) when an index is out of ``0..len(c)-1``."""
     n = pts.shape[0]
     m = c.shape[0]
+    store = dist.shape[0] == n
     nc = (n + 65535) >> 16
     bad = np.zeros(nc, np.int64)
     for k in numba.prange(nc):
-        for i in range(k << 16, min(n, (k + 1) << 16)):
+        end = min(n, (k + 1) << 16)
+        for i in range(k << 16, end):
+            if i + _AHEAD < end:
+                f = a[i + _AHEAD]
+                if f >= 0 and f < m:
+                    prefetch(c, f)
             j = a[i]
             if j < 0 or j >= m:
                 bad[k] = -1
                 break
-            d = np.hypot(pts[i, 0] - c[j, 0], pts[i, 1] - c[j, 1])
-            dist[i] = d
-            if not d <= lim:
+            dx = pts[i, 0] - c[j, 0]
+            dy = pts[i, 1] - c[j, 1]
+            if store:
+                d = np.hypot(dx, dy)
+                dist[i] = d
+                if not d <= lim:
+                    bad[k] += 1
+                continue
+            q = dx * dx + dy * dy
+            if q <= lo:
+                continue
+            if q > hi or not np.hypot(dx, dy) <= lim:
                 bad[k] += 1
     return -1 if (bad < 0).any() else bad.sum()
 

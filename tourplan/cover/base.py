@@ -43,7 +43,8 @@ def check_cover(result: CoverResult, points: np.ndarray, radius: float | np.ndar
     if result.cost != len(c):
         raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
     # the tolerance at the points' scale (trusted), not at the centres' (the method's output)
-    bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a)
+    bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a,
+                          distances=False)
     if len(bad):
         i = int(bad[0])
         raise MethodError(

@@ -21,10 +21,8 @@ import math
 
 import numba
 import numpy as np
-from llvmlite import ir
-from numba.core import cgutils, types
-from numba.extending import intrinsic
 
+from ..checks import prefetch as _prefetch
 from ..geometry import coordinate_scale, coverage_tolerance
 from ..results import CoverResult, Status, _own
 from .base import COVER_METHODS, one_radius
@@ -160,27 +158,6 @@ def _fastcover_arrays(points: np.ndarray, radius: float) -> tuple[np.ndarray, np
 # slots.  A neighbour is looked up only when its cell's centre covers the point.  Keys are
 # ri * W + rj + 1 (W the padded box's height in cells) when that fits in int64, else
 # (ri + 1, rj) in two columns.
-@intrinsic
-def _prefetch(typingctx, arr, row):
-    """Hint the CPU to fetch ``arr[row]`` into the caches (``llvm.prefetch``; no effect on
-    the result)."""
-    sig = types.void(arr, row)
-
-    def codegen(context, builder, signature, args):
-        aryty = signature.args[0]
-        ary = context.make_array(aryty)(context, builder, args[0])
-        index = [args[1]] + [context.get_constant(types.intp, 0)] * (aryty.ndim - 1)
-        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, index, wraparound=False)
-        i8p = builder.bitcast(ptr, ir.IntType(8).as_pointer())
-        i32 = ir.IntType(32)
-        fnty = ir.FunctionType(ir.VoidType(), [i8p.type, i32, i32, i32])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0")
-        builder.call(fn, [i8p, ir.Constant(i32, 0), ir.Constant(i32, 3), ir.Constant(i32, 1)])
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
 # Points ahead whose own cell's slot is prefetched.
 _AHEAD = 16
 
