@@ -359,3 +359,24 @@ def test_uncovered_without_distances_decides_as_hypot_at_the_limit():
             bad, got = uncovered(pts[ok], c, radius, scale=scale, assignment=a[ok],
                                  distances=False)
             assert bad.tolist() == [5] and got[5] == dist[w]
+
+
+def test_check_takes_the_points_scale_where_the_smallest_tolerance_fails():
+    # check_cover first checks at scale 0 (the smallest tolerance) and sweeps the points for
+    # their scale only when a point fails: a point beyond r but within the tolerance at the
+    # points' scale is covered; one beyond that is not
+    rng = np.random.default_rng(10)
+    pts = rng.uniform(0, 500, (LARGE_CHECK + 9, 2)) + 1e6
+    tol = coverage_tolerance(1.0, coordinate_scale(pts))
+    assert tol > 10 * coverage_tolerance(1.0, 0.0)
+
+    def one_off(beyond):
+        def method(points, radius):
+            c = np.array(points, dtype=float)  # a centre on every point ...
+            c[5, 0] -= 1.0 + beyond  # ... point 5's at r + beyond from it
+            return tp.CoverResult(cost=len(c), centres=c, assignment=np.arange(len(c)))
+        return method
+
+    assert tp.cover(pts, 1.0, method=one_off(tol / 2)).cost == len(pts)
+    with pytest.raises(tp.MethodError, match=r"left point 5 \(.*\) uncovered"):
+        tp.cover(pts, 1.0, method=one_off(2 * tol))

@@ -42,9 +42,12 @@ def check_cover(result: CoverResult, points: np.ndarray, radius: float | np.ndar
         raise MethodError(f"{who} returned an invalid assignment")
     if result.cost != len(c):
         raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
-    # the tolerance at the points' scale (trusted), not at the centres' (the method's output)
-    bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a,
-                          distances=False)
+    # the tolerance at the points' scale (trusted), not at the centres' (the method's output);
+    # a point within the tolerance at scale 0 (the smallest) is within it at any scale, so
+    # the points' scale (a sweep of them) is taken only when some point is not
+    bad, dist = uncovered(points, c, radius, scale=0.0, assignment=a, distances=False)
+    if len(bad):
+        bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a)
     if len(bad):
         i = int(bad[0])
         raise MethodError(
