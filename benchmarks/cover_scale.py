@@ -16,17 +16,17 @@ For each size ``n`` it draws three point sets, ``r = 1`` (a fresh seed each run,
 For each it times ``tourplan.cover.grid.fastcover_plus`` (best of ``--repeat``, after a
 warm-up that compiles or loads the kernels) split into the scan for the coordinate scale
 and cell bounds and the other phases ("pass"), ``fastcover`` (one disk per occupied cell)
-and ``tp.cover`` with ``fastcover+`` (which adds the input validation and the coverage
-check of the result: what a user pays), wall and CPU seconds (CPU sums numba's threads:
-``NUMBA_NUM_THREADS=1`` for single-threaded CPU figures), and the peak resident memory
-each adds (``VmHWM`` after ``/proc/self/clear_refs``: numba's allocations included).  In
-the same process it runs, as yardsticks, the plain-numpy path (``_fastcover_plus_arrays``:
-cells sorted with ``np.unique``, ``(n, 4)`` neighbour ids, then a compiled pass; skip with
-``--no-numpy``)
-and, with ``--previous REV``, ``fastcover_plus`` as it was at git revision ``REV``
-(``tourplan/cover/grid.py`` loaded from ``git show``); it checks that every one gives the
-same centres in the same order and the same assignment, and prints the CPU-time ratios
-(CPU time beside wall time: on a shared machine the wall time mostly measures the load).
+and ``tp.cover`` with ``fastcover+`` and with ``fastcover`` (which adds the input
+validation and the coverage check of the result: what a user pays), wall and CPU seconds
+(CPU sums numba's threads: ``NUMBA_NUM_THREADS=1`` for single-threaded CPU figures), and
+the peak resident memory each adds (``VmHWM`` after ``/proc/self/clear_refs``: numba's
+allocations included). In the same process it runs, as yardsticks, the plain-numpy path
+(``_fastcover_plus_arrays``: cells sorted with ``np.unique``, ``(n, 4)`` neighbour ids,
+then a compiled pass; skip with ``--no-numpy``) and, with ``--previous REV``,
+``fastcover_plus`` as it was at git revision ``REV`` (``tourplan/cover/grid.py`` loaded
+from ``git show``); it checks that every one gives the same centres in the same order and
+the same assignment, and prints the CPU-time ratios (CPU time beside wall time: on a
+shared machine the wall time mostly measures the load).
 Target (issue 19, item 4): 10^7 points in <= 1 s in any box.
 """
 
@@ -147,9 +147,12 @@ def main(argv=None) -> None:
         _fastcover_plus_arrays(w, 1.0)
         if prev is not None:
             prev(w, 1.0)
-    tp.cover(warm, 1.0, method="fastcover+")
+    for w in (warm, warm * 1e6):
+        tp.cover(w, 1.0, method="fastcover+")
+        tp.cover(w, 1.0, method="fastcover")
     cols = ["n", "box", "disks", "scan (s)", "pass (s)", "fastcover+ (s)", "CPU (s)", "MiB",
-            "fastcover (s)", "tp.cover (s)", "CPU (s)", "tp.cover MiB"]
+            "fastcover (s)", "tp.cover (s)", "CPU (s)", "tp.cover MiB", "tp.cover fastcover (s)",
+            "CPU (s)"]
     if not args.no_numpy:
         cols += ["numpy path (s)", "CPU (s)", "MiB", "CPU ratio"]
     if prev is not None:
@@ -160,15 +163,20 @@ def main(argv=None) -> None:
     failed = False
     for n in args.sizes:
         for name, pts in boxes(n, rng, args.boxes).items():
-            t_scan, *_ = run(lambda p=pts: grid._scan(p, cell_size(1.0)), args.repeat)
+            ro = pts.view()
+            ro.setflags(write=False)  # as the pass gives it (the kernels' one signature)
+            t_scan, *_ = run(lambda p=ro: grid._scan(p, cell_size(1.0)), args.repeat)
             t_new, mem_new, res, c_new = run(lambda p=pts: fastcover_plus(p, 1.0), args.repeat)
             new = (res.centres, res.assignment)
             t_fc, *_ = run(lambda p=pts: fastcover(p, 1.0), args.repeat)
             t_cover, mem_cover, _, c_cover = run(
-                lambda p=pts: tp.cover(p, 1.0, method="fastcover+"))
+                lambda p=pts: tp.cover(p, 1.0, method="fastcover+"), args.repeat)
+            t_cover_fc, _, _, c_cover_fc = run(
+                lambda p=pts: tp.cover(p, 1.0, method="fastcover"), args.repeat)
             row = [str(n), name, str(res.cost), f"{t_scan:.3f}", f"{t_new - t_scan:.3f}",
                    f"{t_new:.3f}", f"{c_new:.3f}", f"{mem_new:.0f}", f"{t_fc:.3f}",
-                   f"{t_cover:.3f}", f"{c_cover:.3f}", f"{mem_cover:.0f}"]
+                   f"{t_cover:.3f}", f"{c_cover:.3f}", f"{mem_cover:.0f}",
+                   f"{t_cover_fc:.3f}", f"{c_cover_fc:.3f}"]
             ok = True
             peers = [] if args.no_numpy else [_fastcover_plus_arrays]
             peers += [] if prev is None else [prev]
