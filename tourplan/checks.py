@@ -157,9 +157,9 @@ LARGE_CHECK = 1 << 17
 # random read: a cache miss per point in a large cover).
 _AHEAD = 32
 # Squared distances within this relative band of the squared limit are decided by ``hypot``
-# (numpy's formula); outside it the squared distance (within a few eps of the exact one,
-# and coordinates at most MAX_COORD: no overflow of a trusted point's square) decides the
-# same, without the call.
+# (numpy's formula); outside it the squared distance (within a few eps of the exact one; an
+# overflow to inf, from a far-away centre, lies beyond the band as hypot lies beyond the
+# limit; NaN falls in neither side and goes to hypot) decides the same, without the call.
 _BAND = 1e-12
 
 
