@@ -100,6 +100,7 @@ CETSP (ILS-BCD, MA-CETSP-BCD), 2026.
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
@@ -140,13 +141,18 @@ DB_WINDOW = 0  # a double bridge's three cuts within this many positions (0: any
 BCD_MOVE = 1e-6  # a turn point that moves more than this (times its radius) re-tries its neighbours
 BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
+WORKERS = 2  # independent searches run at once under a time limit (threads; at most the cores)
+WORKER_SEED_STRIDE = 7919  # search w > 0 runs on seed + w * this
+PARALLEL_MIN_N = 30  # below this many disks one search (the perturbation cap ends it early)
+CHAINS = 2  # under a time limit, each worker runs this many independent chains in turn
+CHAINS_MAX_N = 400  # ... up to this many disks (above, one search rarely stalls in seconds)
 
 
 # ---------------------------------------------------------------------------
 # numba kernels: points in disks
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _best_point(ax, ay, bx, by, cx, cy, r):
     """min over q in disk(c, r) of |a q| + |q b|: (value, qx, qy)."""
     dx, dy = bx - ax, by - ay
@@ -198,7 +204,7 @@ def _best_point(ax, ay, bx, by, cx, cy, r):
     return math.hypot(qx - ax, qy - ay) + math.hypot(bx - qx, by - qy), qx, qy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _seg_dist(ax, ay, bx, by, cx, cy):
     dx, dy = bx - ax, by - ay
     L2 = dx * dx + dy * dy
@@ -209,7 +215,7 @@ def _seg_dist(ax, ay, bx, by, cx, cy):
     return math.hypot(ax + t * dx - cx, ay + t * dy - cy)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert_lb(ax, ay, bx, by, cx, cy, r):
     """A lower bound on min over q in disk(c, r) of |a q| + |q b| - |a b| (cheap).
 
@@ -226,14 +232,14 @@ def _insert_lb(ax, ay, bx, by, cx, cy, r):
     return 4.0 * h * h / (math.sqrt(L * L + 4.0 * h * h) + L)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _px(P, k, i, dep):
     if i < 0 or i >= k:
         return dep[0], dep[1]
     return P[i, 0], P[i, 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _length(P, k, dep):
     if k == 0:
         return 0.0
@@ -244,7 +250,7 @@ def _length(P, k, dep):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, mark, move_tol=BCD_MOVE):
     """Block coordinate descent on the turn points of seq[:k]; returns the length.
 
@@ -290,14 +296,14 @@ def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, mark, move_tol=BCD_MOVE):
 # numba kernels: the sequence (insert, drop, repair)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _mark_around(seq, k, mark, lo, hi):
     """Mark the disks at positions lo - 1 .. hi + 1 (those in range)."""
     for t in range(max(lo - 1, 0), min(hi + 2, k)):
         mark[seq[t]] = True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert_at(seq, k, P, j, d, qx, qy, mark):
     for t in range(k, j, -1):
         seq[t] = seq[t - 1]
@@ -308,7 +314,7 @@ def _insert_at(seq, k, P, j, d, qx, qy, mark):
     return k + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _remove_at(seq, k, P, i, mark):
     for t in range(i, k - 1):
         seq[t] = seq[t + 1]
@@ -317,7 +323,7 @@ def _remove_at(seq, k, P, i, mark):
     return k - 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cheapest(P, k, C, R, dep, d):
     """Cheapest segment j (between points j-1 and j) to insert disk d: (cost, j, qx, qy)."""
     best, bj, bx_, by_ = np.inf, 0, 0.0, 0.0
@@ -333,7 +339,7 @@ def _cheapest(P, k, C, R, dep, d):
     return best, bj, bx_, by_
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _unmet(seq, k, P, C, R, active, dep, hint):
     """Passive disks not met by the tour.
 
@@ -379,7 +385,7 @@ def _unmet(seq, k, P, C, R, active, dep, hint):
     return out[:m]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _met_any(P, k, C, R, dep, d):
     for j in range(k + 1):
         ax, ay = _px(P, k, j - 1, dep)
@@ -389,7 +395,7 @@ def _met_any(P, k, C, R, dep, d):
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _drop(seq, k, P, C, R, active, dep, keep, mark):
     """Drop active disks met by the segment between their neighbours, unless a passive
     disk that only their two segments meet would be left unmet, or ``keep[d]`` (a disk
@@ -436,7 +442,7 @@ def _drop(seq, k, P, C, R, active, dep, keep, mark):
     return k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _repair(seq, k, P, C, R, active, dep, hint, rounds, mark):
     """BCD, drops and insertions of unmet disks until stable; ends with every disk met.
 
@@ -478,7 +484,7 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds, mark):
 # numba kernels: order moves
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _reverse(seq, P, pos, lo, hi, k, mark):
     _mark_around(seq, k, mark, lo, lo)
     _mark_around(seq, k, mark, hi, hi)
@@ -493,7 +499,7 @@ def _reverse(seq, P, pos, lo, hi, k, mark):
         hi -= 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _two_opt_nb(seq, k, P, dep, neigh, mark):
     """2-opt on the turn points with the disks' neighbour lists; True if it moved."""
     n = len(neigh)
@@ -547,7 +553,7 @@ def _two_opt_nb(seq, k, P, dep, neigh, mark):
     return moved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
     """Move single active disks to cheaper positions (exact disk insertion cost).
 
@@ -876,7 +882,8 @@ and the stages after it)."""
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
                 polish: bool = True, stops=None, restarts: int | None = None,
-                alternatives: int = 0) -> CetspTour:
+                alternatives: int = 0, workers: int | None = None,
+                chains: int | None = None) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -913,6 +920,25 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     polish
         Solve the SOCP of the best sequence at the end (Clarabel) and search again
         from its turn points when it is shorter (default True).
+    workers
+        Independent chains of searches run at once, in threads (the numba kernels
+        release the GIL), chain ``w`` on the seed ``seed + w *``
+        :data:`WORKER_SEED_STRIDE` (chain 0 is the single search's); the shortest
+        tour of all is kept, the others' tours are alternatives.  None (default):
+        :data:`WORKERS` under a finite time limit (every chain runs until it, so
+        on free cores the others cost no wall time; a CPU-time clock counts them
+        all) with at least :data:`PARALLEL_MIN_N` disks and as many cores, else 1.
+        Each worker makes up to ``iterations`` perturbations, so without a time
+        limit the result depends only on ``seed``.
+    chains
+        Independent chains of searches each worker runs one after the other, each
+        with an equal share of the time left and of ``iterations`` (chain ``j`` of
+        worker ``w`` on the seed ``seed + (w + j * workers) *``
+        :data:`WORKER_SEED_STRIDE`).  A chain's first tour decides much of where it
+        ends (on the paper's n = 200 two seeds' tours differ by up to 10 in 400), so
+        on the paper's instances two chains of half the time beat one of the whole.
+        None (default): :data:`CHAINS` under a finite time limit with at most
+        :data:`CHAINS_MAX_N` disks, else 1.
 
     Returns
     -------
@@ -935,36 +961,28 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     # under a clock too, a small instance need not spend it all: at most 100 n perturbations
     cap = ITERATIONS_PER_DISK * n if iterations is None else iterations
     neigh = _neighbours(C, _NEIGH)
-    rng = np.random.default_rng(seed)
-    # searches from new starts while the time (or the perturbations) last: a search ends
-    # once its best has not improved for STALL perturbations (diversification, see the
-    # module docstring), the last one runs to the end; the best of them is kept
     runs = math.inf if restarts is None else max(1, int(restarts))
-    left, best, run, found_all = cap, None, 0, []
-    while True:
-        s = seed + run
-        if run == 0:
-            share = INITIAL_SHARE / (1 + len(stops or ()))
-            cur = _local(_initial(C, R, dep, s, deadline, share), C, R, dep, neigh)
-            for X, reps in stops or ():
-                other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
-                                           reps, s, deadline, share), C, R, dep, neigh)
-                if other.length < cur.length:
-                    cur = other
-        elif not BIG_RUIN or (FRESH_EVERY and run % FRESH_EVERY == 0):
-            cur = _local(_initial(C, R, dep, s, deadline, RESTART_SHARE, RESTART_KICKS * n),
-                         C, R, dep, neigh)
-        else:
-            cur = _local(_big_ruin(best, C, R, dep, rng, BIG_RUIN), C, R, dep, neigh)
-        found, used = _ils(cur, C, R, dep, neigh, rng, deadline, left, patience, s,
-                           stall=STALL if run + 1 < runs else None)
-        left -= used
-        found_all.append(found)
-        if best is None or found.length < best.length:
-            best = found
-        run += 1
-        if run >= runs or left <= 0 or deadline.expired():
-            break
+    workers = _workers(workers, deadline, n)
+    chains = _chains(chains, deadline, n)
+    if workers == 1:
+        done = [_chained(C, R, dep, neigh, seed, 1, chains, deadline, cap, patience, stops, runs)]
+    else:
+        # independent searches (other seeds) in threads: the kernels release the GIL, so on
+        # free cores they run beside this one within the same time; the best is kept
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers - 1) as pool:
+            futures = [pool.submit(_chained, C, R, dep, neigh, seed + WORKER_SEED_STRIDE * w,
+                                   workers, chains, deadline, cap, patience, stops, runs)
+                       for w in range(1, workers)]
+            done = [_chained(C, R, dep, neigh, seed, workers, chains, deadline, cap, patience,
+                             stops, runs)]
+            done += [f.result() for f in futures]
+    best, found_all = done[0][0], []
+    for b, found in done:  # the first shortest (worker order: deterministic without a clock)
+        if b.length < best.length:
+            best = b
+        found_all += found
     raw = best
     if polish:
         best = _polish(best, C, R, dep, neigh)
@@ -984,6 +1002,84 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         tour.alternatives.append(CetspTour(other.seq[:other.k].copy(),
                                            other.P[:other.k].copy(), other.length))
     return tour
+
+
+def _workers(workers, deadline, n) -> int:
+    """How many independent searches run at once: ``workers``, or by default
+    :data:`WORKERS` under a time limit (the searches run until it, so on free cores
+    another search costs no wall time) when the machine has as many cores, else 1."""
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        return int(workers)
+    if not (deadline.limited and np.isfinite(deadline.remaining())) or n < PARALLEL_MIN_N:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(WORKERS, cores))
+
+
+def _chains(chains, deadline, n) -> int:
+    """Independent chains of searches each worker runs one after the other: ``chains``, or by
+    default :data:`CHAINS` under a finite time limit up to :data:`CHAINS_MAX_N` disks, else 1."""
+    if chains is not None:
+        if isinstance(chains, bool) or not isinstance(chains, int | np.integer) or chains < 1:
+            raise ValueError(f"chains must be an integer >= 1, got {chains!r}")
+        return int(chains)
+    if not (deadline.limited and np.isfinite(deadline.remaining())) or n > CHAINS_MAX_N:
+        return 1
+    return CHAINS
+
+
+def _chained(C, R, dep, neigh, seed, stride, chains, deadline, cap, patience, stops, runs):
+    """``chains`` independent chains of searches one after the other, chain ``j`` on the seed
+    ``seed + j * stride *`` :data:`WORKER_SEED_STRIDE` with an equal share of the time left
+    (and of ``cap``): (the best state, every search's best)."""
+    best, found_all = None, []
+    for j in range(chains):
+        part = deadline if j == chains - 1 else _part(deadline, 1.0 / (chains - j))
+        b, found = _searches(C, R, dep, neigh, seed + j * stride * WORKER_SEED_STRIDE,
+                             Deadline.of(part), max(1, cap // chains), patience, stops, runs)
+        if best is None or b.length < best.length:
+            best = b
+        found_all += found
+        if deadline.expired():
+            break
+    return best, found_all
+
+
+def _searches(C, R, dep, neigh, seed, deadline, cap, patience, stops, runs):
+    """One chain of searches (the first from the starts, each next one from the best with a
+    cluster ruined, see :data:`STALL`) on its own random generator: (best state, every
+    search's best)."""
+    rng = np.random.default_rng(seed)
+    left, best, run, found_all = cap, None, 0, []
+    while True:
+        s = seed + run
+        if run == 0:
+            share = INITIAL_SHARE / (1 + len(stops or ()))
+            cur = _local(_initial(C, R, dep, s, deadline, share), C, R, dep, neigh)
+            for X, reps in stops or ():
+                other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
+                                           reps, s, deadline, share), C, R, dep, neigh)
+                if other.length < cur.length:
+                    cur = other
+        elif not BIG_RUIN or (FRESH_EVERY and run % FRESH_EVERY == 0):
+            cur = _local(_initial(C, R, dep, s, deadline, RESTART_SHARE, RESTART_KICKS * len(C)),
+                         C, R, dep, neigh)
+        else:
+            cur = _local(_big_ruin(best, C, R, dep, rng, BIG_RUIN), C, R, dep, neigh)
+        found, used = _ils(cur, C, R, dep, neigh, rng, deadline, left, patience, s,
+                           stall=STALL if run + 1 < runs else None)
+        left -= used
+        found_all.append(found)
+        if best is None or found.length < best.length:
+            best = found
+        run += 1
+        if run >= runs or left <= 0 or deadline.expired():
+            return best, found_all
 
 
 def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed, stall=None):
@@ -1269,6 +1365,7 @@ def _routed(inst, X, order) -> float:
 
 def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
           iterations: int | None = None, patience: int = 200, fallback: bool = True,
+          workers: int | None = None, chains: int | None = None,
           time_limit: float | Deadline | None = None) -> RelocateResult:
     """Relocation method ``"cetsp"``: the close-enough TSP heuristic of this module.
 
@@ -1280,6 +1377,9 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
     returned; so is it, at once, for an instance with no-fly zones (``inst.zones``:
     travel is then not the Euclidean length this heuristic minimises).  Without
     ``time_limit``, ``iterations`` defaults to ``50 n`` (at most 5000) perturbations.
+    ``workers``, ``chains``: independent searches run at once, and one after the other
+    in each (:func:`solve_cetsp`; by default two and two under a time limit, on a
+    machine with two cores or more).
     """
     from . import socp  # the registered "socp" method (module-level import would be circular)
 
@@ -1295,7 +1395,8 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
         routed = em is not None and em.per_segment
         tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
                            iterations=iterations, patience=patience, stops=stops,
-                           alternatives=ALTERNATIVES if routed and len(inst.stations) else 0)
+                           alternatives=ALTERNATIVES if routed and len(inst.stations) else 0,
+                           workers=workers, chains=chains)
         X, a, o = locations_of(inst, tour)
         cost = tour.length
         if tour.alternatives:

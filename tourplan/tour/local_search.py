@@ -624,7 +624,7 @@ def _descend(D, P, neigh, tour, pos, queue, inq, state, use_two, use_or, use_or3
     return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # the CETSP's parallel searches
 def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps, depth):
     """Local optimum from ``tour`` (modified in place); return the gain.
 
@@ -653,7 +653,7 @@ def _improve(D, P, neigh, tour, use_two, use_or, use_or3, eps, depth):
             return total
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # the CETSP's parallel searches
 def _kicks(D, P, neigh, tour, pos, rand, max_segment, temp, use_two, use_or, use_or3, eps,
            depth, best, fst, ist, log):
     """Iterated local search: one double-bridge kick per row of ``rand``.
