@@ -11,7 +11,9 @@ tour="local-search", relocate=True``), mean routed length over the first
 base seed (printed; ``--base`` repeats a run) where both route.  Targets:
 <= 400 at n = 200, <= 680 at n = 1000.  The default's seconds are wall-clock
 (its stages' time limits are), "cpu s" its mean process CPU time (under load
-from other jobs the wall-clock limits leave it less CPU, and shorter searches).
+from other jobs the wall-clock limits leave it less CPU, and shorter searches;
+on two free cores the relocation's two search threads make it about twice the
+wall time), and "stage s" the mean seconds of each stage.
 
 Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
 the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
@@ -58,9 +60,10 @@ def part0(base, seeds, big_seeds):
     print(f"Part 0: the default preset in the leg model, (B, C) = (10, 7) %, seeds from "
           f"{base} (--base {base} repeats this run)")
     print(f"{'n':>5} {'seeds':>6} {'ILP+LS reloc.':>14} {'default':>8} {'ratio':>6} "
-          f"{'target':>7} {'default s':>10} {'max s':>6} {'cpu s':>6} {'seeds used'}")
+          f"{'target':>7} {'default s':>10} {'max s':>6} {'cpu s':>6} "
+          f"{'stage s (cover/tour/reloc/energy)':>34} {'seeds used'}")
     for n, k, target in ((200, seeds, 400.0), (1000, big_seeds, 680.0)):
-        peer, ours, secs, cpu, used = [], [], [], [], []
+        peer, ours, secs, cpu, used, stages = [], [], [], [], [], []
         for seed in count(base):
             inst = tp.Instance.paper(n, 10, 7, seed)
             try:
@@ -73,6 +76,7 @@ def part0(base, seeds, big_seeds):
             except tp.InfeasibleError:
                 continue
             assert tp.simulate(p, "leg").feasible
+            stages.append([p.runtimes.get(k, 0.0) for k in ("cover", "tour", "relocate", "energy")])
             peer.append(q.length)
             ours.append(p.length)
             used.append(seed)
@@ -81,7 +85,7 @@ def part0(base, seeds, big_seeds):
         mp, mo = statistics.mean(peer), statistics.mean(ours)
         print(f"{n:>5} {len(used):>6} {mp:>14.1f} {mo:>8.1f} {mo / mp:>6.3f} {target:>7.0f} "
               f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {statistics.mean(cpu):>6.2f} "
-              f"{used}", flush=True)
+              f"{'/'.join(f'{x:.2f}' for x in np.mean(stages, axis=0)):>34} {used}", flush=True)
 
 
 def valid_plans(n, b, c, k, cover="ilp"):

@@ -144,8 +144,9 @@ _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 WORKERS = 2  # independent searches run at once under a time limit (threads; at most the cores)
 WORKER_SEED_STRIDE = 7919  # search w > 0 runs on seed + w * this
 PARALLEL_MIN_N = 30  # below this many disks one search (the perturbation cap ends it early)
-CHAINS = 2  # under a time limit, each worker runs this many independent chains in turn
+CHAINS = 2  # under a short time limit, each worker runs this many independent chains in turn
 CHAINS_MAX_N = 400  # ... up to this many disks (above, one search rarely stalls in seconds)
+CHAINS_MAX_SECONDS = 10.0  # ... and this many seconds (a longer search restarts often enough)
 
 
 # ---------------------------------------------------------------------------
@@ -937,8 +938,9 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         :data:`WORKER_SEED_STRIDE`).  A chain's first tour decides much of where it
         ends (on the paper's n = 200 two seeds' tours differ by up to 10 in 400), so
         on the paper's instances two chains of half the time beat one of the whole.
-        None (default): :data:`CHAINS` under a finite time limit with at most
-        :data:`CHAINS_MAX_N` disks, else 1.
+        None (default): :data:`CHAINS` under a time limit of at most
+        :data:`CHAINS_MAX_SECONDS` (a longer search restarts often enough) with at
+        most :data:`CHAINS_MAX_N` disks, else 1.
 
     Returns
     -------
@@ -1023,13 +1025,14 @@ def _workers(workers, deadline, n) -> int:
 
 def _chains(chains, deadline, n) -> int:
     """Independent chains of searches each worker runs one after the other: ``chains``, or by
-    default :data:`CHAINS` under a finite time limit up to :data:`CHAINS_MAX_N` disks, else 1."""
+    default :data:`CHAINS` under a time limit of at most :data:`CHAINS_MAX_SECONDS` with at
+    most :data:`CHAINS_MAX_N` disks, else 1."""
     if chains is not None:
         if isinstance(chains, bool) or not isinstance(chains, int | np.integer) or chains < 1:
             raise ValueError(f"chains must be an integer >= 1, got {chains!r}")
         return int(chains)
-    if not (deadline.limited and np.isfinite(deadline.remaining())) or n > CHAINS_MAX_N:
-        return 1
+    if not deadline.remaining() <= CHAINS_MAX_SECONDS or n > CHAINS_MAX_N:
+        return 1  # no limit, a long one, or many disks
     return CHAINS
 
 
