@@ -106,14 +106,14 @@ import numba
 import numpy as np
 
 from ..deadline import Deadline
-from ..energy.leg import route_legs
+from ..energy.leg import hop_limit, route_legs
 from ..errors import InfeasibleError
 from ..models import MODELS as ENERGY_MODELS
 from ..results import RelocateResult, Status, Stopwatch
 from .socp import EUCLIDEAN
 
 __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
-           "locations_of", "RADIUS_SHRINK"]
+           "locations_of", "split_long_legs", "RADIUS_SHRINK"]
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
@@ -1328,6 +1328,77 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
     return X, assign.astype(np.intp), order
 
 
+def split_long_legs(inst, locations, assignment, order, hop: float):
+    """Service stops that split the tour's legs longer than ``hop`` (the leg model's limit).
+
+    A leg ``u v`` longer than ``hop`` crosses the disks of other POIs on its way; a
+    stop on the segment inside such a disk serves that POI instead of its location
+    and adds no length.  Per leg, the stops are chosen greedily (each the farthest
+    point within ``hop`` of the last that a usable disk contains); a leg is split
+    only when its stops bring every part within ``hop``.  A POI is usable when no
+    other stop serves it and its location serves another POI too, so every location
+    keeps a POI to serve.  ``locations`` are in tour order (``order`` is
+    ``0, 1, ..., m, 0``, as :func:`locations_of` returns).  Returns the new
+    ``(locations, assignment, order)`` (the input unchanged when no leg splits).
+    """
+    pois = np.asarray(inst.pois, dtype=float)
+    R = _radii(inst.radius, len(pois)) * (1.0 - 0.5 * RADIUS_SHRINK)
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    assign = np.asarray(assignment, dtype=np.intp)
+    order = np.asarray(order, dtype=np.intp)
+    pts = np.vstack([np.asarray(inst.start, dtype=float), X])[order]
+    limit = hop * (1.0 - 1e-9)
+    count = np.bincount(assign, minlength=len(X))  # POIs each location serves
+    taken = np.zeros(len(pois), dtype=bool)  # POIs a stop serves
+    out = []  # per leg: [(point, poi), ...] to insert after its first end
+    for j in range(len(pts) - 1):
+        a, b = pts[j], pts[j + 1]
+        ab = b - a
+        L = float(math.hypot(*ab))
+        stops: list[tuple[np.ndarray, int]] = []
+        if L > limit:
+            u = ab / L
+            t = (pois - a) @ u  # along the leg
+            h2 = np.einsum("ij,ij->i", pois - a, pois - a) - t * t
+            half = np.sqrt(np.maximum(R * R - h2, 0.0))
+            ids = np.flatnonzero((h2 <= R * R) & (t + half > 0) & (t - half < L) & ~taken)
+            lo, hi = np.maximum(t[ids] - half[ids], 0.0), np.minimum(t[ids] + half[ids], L)
+            pos, free = 0.0, np.ones(len(ids), dtype=bool)
+            while L - pos > limit:
+                usable = free & (lo <= pos + limit) & (count[assign[ids]] >= 2)
+                reach = np.where(usable, np.minimum(hi, pos + limit), -np.inf)
+                i = int(np.argmax(reach)) if len(ids) else 0
+                if not len(ids) or reach[i] <= pos + 1e-12 * L:
+                    break
+                pos = float(reach[i])
+                poi = int(ids[i])
+                stops.append((a + pos * u, poi))
+                free[i] = False
+                count[assign[poi]] -= 1
+            if L - pos > limit:  # no split brings every part within hop: stations route it
+                for _, poi in stops:
+                    count[assign[poi]] += 1
+                stops = []
+            for _, poi in stops:
+                taken[poi] = True
+        out.append(stops)
+    if not any(out):
+        return X, assign, order
+    seq = order[1:-1]
+    new_pts, owner, new_of_old = [], [], np.empty(len(X), dtype=np.intp)
+    for j, stops in enumerate(out):
+        for q, poi in stops:
+            owner.append((len(new_pts), poi))
+            new_pts.append(q)
+        if j < len(seq):
+            new_of_old[seq[j] - 1] = len(new_pts)
+            new_pts.append(X[seq[j] - 1])
+    Y = np.array(new_pts, dtype=float)
+    assign = new_of_old[assign]
+    for idx, poi in owner:
+        assign[poi] = idx
+    return Y, assign, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
+
 def _cover_start(inst, locations, assignment):
     """The input cover as a start: each location with the POI it serves farthest away,
     pulled into that POI's (shrunk) disk; none when a POI is not within its location's
@@ -1400,7 +1471,15 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
                            iterations=iterations, patience=patience, stops=stops,
                            alternatives=ALTERNATIVES if routed and len(inst.stations) else 0,
                            workers=workers, chains=chains)
-        X, a, o = locations_of(inst, tour)
+        hop = hop_limit(inst) if routed else None
+
+        def located(t):
+            # in the leg model a leg longer than B is routed through stations (a detour, or
+            # none at all): stops on it inside POIs' disks it crosses split it at no length
+            X, a, o = locations_of(inst, t)
+            return (X, a, o) if hop is None else split_long_legs(inst, X, a, o, hop)
+
+        X, a, o = located(tour)
         cost = tour.length
         if tour.alternatives:
             # the tour that routes shortest: detours to stations are not in the tour length
@@ -1408,7 +1487,7 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
             for other in tour.alternatives:
                 if other.length >= cost:
                     continue  # routing only adds length
-                Y, b, p = locations_of(inst, other)
+                Y, b, p = located(other)
                 c = _routed(inst, Y, p)
                 if c < cost:
                     X, a, o, cost = Y, b, p, c
