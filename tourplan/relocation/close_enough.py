@@ -144,9 +144,7 @@ _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
 WORKERS = 2  # independent searches run at once under a time limit (threads; at most the cores)
 WORKER_SEED_STRIDE = 7919  # search w > 0 runs on seed + w * this
 PARALLEL_MIN_N = 30  # below this many disks one search (the perturbation cap ends it early)
-CHAINS = 2  # under a short time limit, each worker runs this many independent chains in turn
-CHAINS_MAX_N = 400  # ... up to this many disks (above, one search rarely stalls in seconds)
-CHAINS_MAX_SECONDS = 10.0  # ... and this many seconds (a longer search restarts often enough)
+CHAINS = 1  # independent chains of searches each worker runs in turn (default)
 
 
 # ---------------------------------------------------------------------------
@@ -936,11 +934,9 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         with an equal share of the time left and of ``iterations`` (chain ``j`` of
         worker ``w`` on the seed ``seed + (w + j * workers) *``
         :data:`WORKER_SEED_STRIDE`).  A chain's first tour decides much of where it
-        ends (on the paper's n = 200 two seeds' tours differ by up to 10 in 400), so
-        on the paper's instances two chains of half the time beat one of the whole.
-        None (default): :data:`CHAINS` under a time limit of at most
-        :data:`CHAINS_MAX_SECONDS` (a longer search restarts often enough) with at
-        most :data:`CHAINS_MAX_N` disks, else 1.
+        ends (on the paper's n = 200 two seeds' tours can differ by 10 in 400), but
+        two chains of half the time were no better on average than one (docs/cetsp.md).
+        None (default): :data:`CHAINS`.
 
     Returns
     -------
@@ -965,7 +961,7 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     neigh = _neighbours(C, _NEIGH)
     runs = math.inf if restarts is None else max(1, int(restarts))
     workers = _workers(workers, deadline, n)
-    chains = _chains(chains, deadline, n)
+    chains = _chains(chains)
     if workers == 1:
         done = [_chained(C, R, dep, neigh, seed, 1, chains, deadline, cap, patience, stops, runs)]
     else:
@@ -1023,17 +1019,14 @@ def _workers(workers, deadline, n) -> int:
     return max(1, min(WORKERS, cores))
 
 
-def _chains(chains, deadline, n) -> int:
-    """Independent chains of searches each worker runs one after the other: ``chains``, or by
-    default :data:`CHAINS` under a time limit of at most :data:`CHAINS_MAX_SECONDS` with at
-    most :data:`CHAINS_MAX_N` disks, else 1."""
-    if chains is not None:
-        if isinstance(chains, bool) or not isinstance(chains, int | np.integer) or chains < 1:
-            raise ValueError(f"chains must be an integer >= 1, got {chains!r}")
-        return int(chains)
-    if not deadline.remaining() <= CHAINS_MAX_SECONDS or n > CHAINS_MAX_N:
-        return 1  # no limit, a long one, or many disks
-    return CHAINS
+def _chains(chains) -> int:
+    """Independent chains of searches each worker runs one after the other (default
+    :data:`CHAINS`)."""
+    if chains is None:
+        return CHAINS
+    if isinstance(chains, bool) or not isinstance(chains, int | np.integer) or chains < 1:
+        raise ValueError(f"chains must be an integer >= 1, got {chains!r}")
+    return int(chains)
 
 
 def _chained(C, R, dep, neigh, seed, stride, chains, deadline, cap, patience, stops, runs):
@@ -1452,8 +1445,8 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
     travel is then not the Euclidean length this heuristic minimises).  Without
     ``time_limit``, ``iterations`` defaults to ``50 n`` (at most 5000) perturbations.
     ``workers``, ``chains``: independent searches run at once, and one after the other
-    in each (:func:`solve_cetsp`; by default two and two under a time limit, on a
-    machine with two cores or more).
+    in each (:func:`solve_cetsp`; by default two at once under a time limit on a
+    machine with two cores or more, one after the other: one).
     """
     from . import socp  # the registered "socp" method (module-level import would be circular)
 
