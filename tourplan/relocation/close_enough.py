@@ -113,7 +113,7 @@ from ..results import RelocateResult, Status, Stopwatch
 from .socp import EUCLIDEAN
 
 __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
-           "locations_of", "split_long_legs", "RADIUS_SHRINK"]
+           "locations_of", "split_long_legs", "bridge_remote_legs", "RADIUS_SHRINK"]
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
@@ -1392,6 +1392,79 @@ def split_long_legs(inst, locations, assignment, order, hop: float):
         assign[poi] = idx
     return Y, assign, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
 
+def bridge_remote_legs(inst, locations, assignment, order, hop: float):
+    """Service stops that let the leg model route the legs of remote locations.
+
+    The leg model routes a leg longer than ``hop`` through stations, which needs a
+    station within ``hop`` of both its ends: a leg with a *remote* end (no station
+    that near) cannot be routed.  For each such leg a stop is inserted on it, at the
+    point of a usable POI's disk (as in :func:`split_long_legs`: no other stop serves
+    the POI and its location serves another POI too) within ``hop`` of the remote end
+    that adds the least length among those with a station (or the other end) within
+    ``hop``; the leg from the stop on is checked again.  ``locations`` in tour order
+    (``order`` is ``0, 1, ..., m, 0``).  Returns ``(locations, assignment, order)``,
+    the input when no leg has a remote end or no stop helps; the result may still be
+    unroutable.
+    """
+    S = np.asarray(inst.stations, dtype=float).reshape(-1, 2)
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    assign = np.asarray(assignment, dtype=np.intp)
+    order = np.asarray(order, dtype=np.intp)
+    if not len(S):
+        return X, assign, order
+    pois = np.asarray(inst.pois, dtype=float)
+    R = _radii(inst.radius, len(pois)) * (1.0 - 0.5 * RADIUS_SHRINK)
+    start = np.asarray(inst.start, dtype=float)
+    limit = hop * (1.0 - 1e-9)
+    seq = [int(i) - 1 for i in order[1:-1]]
+    pts = [start] + [X[i] for i in seq] + [start]
+    items: list[tuple[int, int]] = [(i, -1) for i in seq]  # (location, -1) or (-1, stop's POI)
+    count = np.bincount(assign, minlength=len(X))
+    taken = np.zeros(len(pois), dtype=bool)
+
+    def anchored(q):
+        return float(np.hypot(*(S - q).T).min()) <= limit
+
+    j = 0
+    while j < len(pts) - 1:
+        u, v = pts[j], pts[j + 1]
+        au, av = anchored(u), anchored(v)
+        if math.hypot(*(v - u)) <= limit or (au and av):
+            j += 1
+            continue
+        a, b = (u, v) if not au else (v, u)  # a: a remote end
+        near = np.hypot(*(pois - a).T) <= limit + R
+        best, bq, bp = np.inf, None, -1
+        for p in np.flatnonzero(near & ~taken & (count[assign] >= 2)):
+            val, qx, qy = _best_point(float(a[0]), float(a[1]), float(b[0]), float(b[1]),
+                                      float(pois[p, 0]), float(pois[p, 1]), float(R[p]))
+            if val >= best:
+                continue
+            q = np.array([qx, qy])
+            if math.hypot(*(q - a)) <= limit and (math.hypot(*(q - b)) <= limit or anchored(q)):
+                best, bq, bp = val, q, int(p)
+        if bq is None:
+            j += 1
+            continue
+        pts.insert(j + 1, bq)
+        items.insert(j, (-1, bp))
+        taken[bp] = True
+        count[assign[bp]] -= 1  # and the legs from u on are checked again
+    if not taken.any():
+        return X, assign, order
+    Y = np.array(pts[1:-1], dtype=float)
+    where = np.empty(len(X), dtype=np.intp)
+    out = np.empty(len(pois), dtype=np.intp)
+    for t, (i, _) in enumerate(items):
+        if i >= 0:
+            where[i] = t
+    out[:] = where[assign]
+    for t, (_, p) in enumerate(items):
+        if p >= 0:
+            out[p] = t
+    return Y, out, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
+
+
 def _cover_start(inst, locations, assignment):
     """The input cover as a start: each location with the POI it serves farthest away,
     pulled into that POI's (shrunk) disk; none when a POI is not within its location's
@@ -1470,7 +1543,10 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
             # in the leg model a leg longer than B is routed through stations (a detour, or
             # none at all): stops on it inside POIs' disks it crosses split it at no length
             X, a, o = locations_of(inst, t)
-            return (X, a, o) if hop is None else split_long_legs(inst, X, a, o, hop)
+            if hop is None:
+                return X, a, o
+            # and a leg from a location with no station within B gets a stop that has one
+            return bridge_remote_legs(inst, *split_long_legs(inst, X, a, o, hop), hop)
 
         X, a, o = located(tour)
         cost = tour.length
