@@ -62,6 +62,12 @@ restarts (diversification)
     The searches share the time and ``iterations``; the best tour is kept.
     Deterministic for a given ``seed`` when ``iterations`` bounds the search
     rather than the clock.
+workers (both cores)
+    Under a time limit, :data:`WORKERS` such chains of searches run at once in
+    threads, each on its own seed (the numba kernels release the GIL); the
+    shortest tour is kept and the others' are alternatives (below).  Without a
+    time limit one chain runs (``workers=`` asks for more: each then makes up to
+    ``iterations`` perturbations, still deterministic).
 polish
     The descent can stall where consecutive turn points meet (it moves one at
     a time); at the end the SOCP of the best sequence is solved with Clarabel
@@ -73,6 +79,13 @@ point is within ``r_i`` of, a few points on the segments that cross them (the
 fewest points stabbing their intervals on the segment, which are collinear and
 add no length): every POI is assigned a location within its radius.  Radii may
 be one per POI (``inst.radius`` broadcast to ``(n,)``).
+
+In the leg model (a leg longer than ``B`` is routed through stations, and cannot
+be when an end has no station within ``B``), a long leg gets service stops on it
+inside the disks of POIs it crosses, so that every part is within ``B`` at no
+added length (:func:`split_long_legs`), and a leg from a location with no station
+within ``B`` gets a stop off it, in a POI's disk with a station near
+(:func:`bridge_remote_legs`); each stop serves a POI another location served too.
 
 Under an energy model the result goes to the energy stage as usual (the leg
 model routes detours to stations on the chosen locations and order); with
