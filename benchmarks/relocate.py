@@ -37,6 +37,12 @@ servable, the mean change of the Euclidean tour length, and (POI-bound) the
 instances where some POI is farther than ``B / 2 + r`` from every station and
 the start, which no cover and no relocation can serve.  Part 4: the same at
 B = 12 and 14 % (C = 7 %, FastCover+), beyond the paper's budgets.
+
+Part 5 (``--parts 5``, not run by default).  The ``cetsp`` relocation stage
+alone on part 0's inputs (the auto cover and local-search tour), with 3 s of
+CPU per search thread (``Deadline(3, clock=time.thread_time)`` in a fresh
+thread, so other jobs' load does not shorten a search): one search
+(``workers=1``) beside the default (two threads); mean routed length.
 """
 
 from __future__ import annotations
@@ -86,6 +92,46 @@ def part0(base, seeds, big_seeds):
         print(f"{n:>5} {len(used):>6} {mp:>14.1f} {mo:>8.1f} {mo / mp:>6.3f} {target:>7.0f} "
               f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {statistics.mean(cpu):>6.2f} "
               f"{'/'.join(f'{x:.2f}' for x in np.mean(stages, axis=0)):>34} {used}", flush=True)
+
+
+def part5(base, seeds, seconds=3.0):
+    """The relocation stage alone (``cetsp``, leg model) with ``seconds`` of CPU per search
+    thread, one search (``workers=1``) beside the default (two), on the auto cover and
+    local-search tour of the first ``seeds`` routable seeds from ``base``."""
+    import threading
+
+    from tourplan.deadline import Deadline
+    from tourplan.relocation.close_enough import cetsp
+
+    print(f"\nPart 5: the cetsp relocation alone, {seconds:g} s of CPU per search thread, "
+          f"n = 200, seeds from {base}")
+    print(f"{'seed':>7} {'one search':>11} {'default':>8}")
+    one, two = [], []
+    for seed in count(base):
+        inst = tp.Instance.paper(200, 10, 7, seed)
+        try:
+            tp.plan(inst, preset="paper", cover="ilp", tour="local-search", relocate=True)
+            p = tp.plan(inst, preset="paper", cover="auto", tour="local-search")
+        except tp.InfeasibleError:
+            continue
+        row = []
+        for workers in (1, None):
+            box = []
+
+            def call(inst, p, w, out):  # a fresh thread: its CPU clock starts at 0
+                out.append(cetsp(inst, p.locations, p.cover.assignment, p.order, model="leg",
+                                 workers=w, time_limit=Deadline(seconds, clock=time.thread_time)))
+
+            t = threading.Thread(target=call, args=(inst, p, workers, box))
+            t.start()
+            t.join()
+            row.append(box[0].cost)
+        one.append(row[0])
+        two.append(row[1])
+        print(f"{seed:>7} {row[0]:>11.2f} {row[1]:>8.2f}", flush=True)
+        if len(one) == seeds:
+            break
+    print(f"{'mean':>7} {statistics.mean(one):>11.2f} {statistics.mean(two):>8.2f}")
 
 
 def valid_plans(n, b, c, k, cover="ilp"):
@@ -224,6 +270,9 @@ def main():
         part3(args.seeds)
     if "4" in args.parts:  # budgets above the paper's, where part of the instances can be fixed
         part3(args.seeds, configs=[(12, 7), (14, 7)], covers=("fastcover+",), label="4")
+    if "5" in args.parts:  # the relocation stage alone on a CPU clock (not in the default parts)
+        base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
+        part5(base, args.seeds)
 
 
 if __name__ == "__main__":
