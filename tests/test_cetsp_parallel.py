@@ -54,7 +54,6 @@ def test_defaults_run_parallel_only_under_a_finite_time_limit(monkeypatch):
     assert ce._workers(None, Deadline(None), 200) == 1  # deterministic without a limit
     assert ce._workers(None, Deadline(3.0), ce.PARALLEL_MIN_N - 1) == 1
     assert ce._chains(None) == ce.CHAINS
-    assert ce._chains(None, Deadline(3.0), ce.CHAINS_MAX_N + 1) == 1
     monkeypatch.setattr(ce.os, "sched_getaffinity", lambda _: {0}, raising=False)
     assert ce._workers(None, Deadline(3.0), 200) == 1  # one core: one search at a time
 

@@ -948,7 +948,7 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         worker ``w`` on the seed ``seed + (w + j * workers) *``
         :data:`WORKER_SEED_STRIDE`).  A chain's first tour decides much of where it
         ends (on the paper's n = 200 two seeds' tours can differ by 10 in 400), but
-        two chains of half the time were no better on average than one (docs/cetsp.md).
+        two chains of half the time were no better on average than one (docs/relocate.md).
         None (default): :data:`CHAINS`.
 
     Returns
