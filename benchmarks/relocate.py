@@ -12,8 +12,8 @@ base seed (printed; ``--base`` repeats a run) where both route.  Targets:
 <= 400 at n = 200, <= 680 at n = 1000.  The default's seconds are wall-clock
 (its stages' time limits are), "cpu s" its mean process CPU time (under load
 from other jobs the wall-clock limits leave it less CPU, and shorter searches;
-on two free cores the relocation's two search threads make it about twice the
-wall time), and "stage s" the mean seconds of each stage.
+on two free cores the relocation's two search threads make it up to twice the
+relocation's wall time), and "stage s" the mean wall seconds of each stage.
 
 Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
 the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
