@@ -11,7 +11,9 @@ tour="local-search", relocate=True``), mean routed length over the first
 base seed (printed; ``--base`` repeats a run) where both route.  Targets:
 <= 400 at n = 200, <= 680 at n = 1000.  The default's seconds are wall-clock
 (its stages' time limits are), "cpu s" its mean process CPU time (under load
-from other jobs the wall-clock limits leave it less CPU, and shorter searches).
+from other jobs the wall-clock limits leave it less CPU, and shorter searches;
+on two free cores the relocation's two search threads make it up to twice the
+relocation's wall time), and "stage s" the mean wall seconds of each stage.
 
 Part 1 (leg model, quality).  For n = 200 and (B, C) in {8, 10} % x {5, 7} %,
 the first ``--seeds`` valid seeds (the ILP cover + local-search tour can be
@@ -35,6 +37,12 @@ servable, the mean change of the Euclidean tour length, and (POI-bound) the
 instances where some POI is farther than ``B / 2 + r`` from every station and
 the start, which no cover and no relocation can serve.  Part 4: the same at
 B = 12 and 14 % (C = 7 %, FastCover+), beyond the paper's budgets.
+
+Part 5 (``--parts 5``, not run by default).  The ``cetsp`` relocation stage
+alone on part 0's inputs (the auto cover and local-search tour), with 3 s of
+CPU per search thread (``Deadline(3, clock=time.thread_time)`` in a fresh
+thread, so other jobs' load does not shorten a search): one search
+(``workers=1``) beside the default (two threads); mean routed length.
 """
 
 from __future__ import annotations
@@ -58,9 +66,10 @@ def part0(base, seeds, big_seeds):
     print(f"Part 0: the default preset in the leg model, (B, C) = (10, 7) %, seeds from "
           f"{base} (--base {base} repeats this run)")
     print(f"{'n':>5} {'seeds':>6} {'ILP+LS reloc.':>14} {'default':>8} {'ratio':>6} "
-          f"{'target':>7} {'default s':>10} {'max s':>6} {'cpu s':>6} {'seeds used'}")
+          f"{'target':>7} {'default s':>10} {'max s':>6} {'cpu s':>6} "
+          f"{'stage s (cover/tour/reloc/energy)':>34} {'seeds used'}")
     for n, k, target in ((200, seeds, 400.0), (1000, big_seeds, 680.0)):
-        peer, ours, secs, cpu, used = [], [], [], [], []
+        peer, ours, secs, cpu, used, stages = [], [], [], [], [], []
         for seed in count(base):
             inst = tp.Instance.paper(n, 10, 7, seed)
             try:
@@ -73,6 +82,7 @@ def part0(base, seeds, big_seeds):
             except tp.InfeasibleError:
                 continue
             assert tp.simulate(p, "leg").feasible
+            stages.append([p.runtimes.get(k, 0.0) for k in ("cover", "tour", "relocate", "energy")])
             peer.append(q.length)
             ours.append(p.length)
             used.append(seed)
@@ -81,7 +91,47 @@ def part0(base, seeds, big_seeds):
         mp, mo = statistics.mean(peer), statistics.mean(ours)
         print(f"{n:>5} {len(used):>6} {mp:>14.1f} {mo:>8.1f} {mo / mp:>6.3f} {target:>7.0f} "
               f"{statistics.mean(secs):>10.2f} {max(secs):>6.2f} {statistics.mean(cpu):>6.2f} "
-              f"{used}", flush=True)
+              f"{'/'.join(f'{x:.2f}' for x in np.mean(stages, axis=0)):>34} {used}", flush=True)
+
+
+def part5(base, seeds, seconds=3.0):
+    """The relocation stage alone (``cetsp``, leg model) with ``seconds`` of CPU per search
+    thread, one search (``workers=1``) beside the default (two), on the auto cover and
+    local-search tour of the first ``seeds`` routable seeds from ``base``."""
+    import threading
+
+    from tourplan.deadline import Deadline
+    from tourplan.relocation.close_enough import cetsp
+
+    print(f"\nPart 5: the cetsp relocation alone, {seconds:g} s of CPU per search thread, "
+          f"n = 200, seeds from {base}")
+    print(f"{'seed':>7} {'one search':>11} {'default':>8}")
+    one, two = [], []
+    for seed in count(base):
+        inst = tp.Instance.paper(200, 10, 7, seed)
+        try:
+            tp.plan(inst, preset="paper", cover="ilp", tour="local-search", relocate=True)
+            p = tp.plan(inst, preset="paper", cover="auto", tour="local-search")
+        except tp.InfeasibleError:
+            continue
+        row = []
+        for workers in (1, None):
+            box = []
+
+            def call(inst, p, w, out):  # a fresh thread: its CPU clock starts at 0
+                out.append(cetsp(inst, p.locations, p.cover.assignment, p.order, model="leg",
+                                 workers=w, time_limit=Deadline(seconds, clock=time.thread_time)))
+
+            t = threading.Thread(target=call, args=(inst, p, workers, box))
+            t.start()
+            t.join()
+            row.append(box[0].cost)
+        one.append(row[0])
+        two.append(row[1])
+        print(f"{seed:>7} {row[0]:>11.2f} {row[1]:>8.2f}", flush=True)
+        if len(one) == seeds:
+            break
+    print(f"{'mean':>7} {statistics.mean(one):>11.2f} {statistics.mean(two):>8.2f}")
 
 
 def valid_plans(n, b, c, k, cover="ilp"):
@@ -220,6 +270,9 @@ def main():
         part3(args.seeds)
     if "4" in args.parts:  # budgets above the paper's, where part of the instances can be fixed
         part3(args.seeds, configs=[(12, 7), (14, 7)], covers=("fastcover+",), label="4")
+    if "5" in args.parts:  # the relocation stage alone on a CPU clock (not in the default parts)
+        base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
+        part5(base, args.seeds)
 
 
 if __name__ == "__main__":

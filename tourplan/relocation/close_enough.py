@@ -62,6 +62,12 @@ restarts (diversification)
     The searches share the time and ``iterations``; the best tour is kept.
     Deterministic for a given ``seed`` when ``iterations`` bounds the search
     rather than the clock.
+workers (both cores)
+    Under a time limit, :data:`WORKERS` such chains of searches run at once in
+    threads, each on its own seed (the numba kernels release the GIL); the
+    shortest tour is kept and the others' are alternatives (below).  Without a
+    time limit one chain runs (``workers=`` asks for more: each then makes up to
+    ``iterations`` perturbations, still deterministic).
 polish
     The descent can stall where consecutive turn points meet (it moves one at
     a time); at the end the SOCP of the best sequence is solved with Clarabel
@@ -73,6 +79,13 @@ point is within ``r_i`` of, a few points on the segments that cross them (the
 fewest points stabbing their intervals on the segment, which are collinear and
 add no length): every POI is assigned a location within its radius.  Radii may
 be one per POI (``inst.radius`` broadcast to ``(n,)``).
+
+In the leg model (a leg longer than ``B`` is routed through stations, and cannot
+be when an end has no station within ``B``), a long leg gets service stops on it
+inside the disks of POIs it crosses, so that every part is within ``B`` at no
+added length (:func:`split_long_legs`), and a leg from a location with no station
+within ``B`` gets a stop off it, in a POI's disk with a station near
+(:func:`bridge_remote_legs`); each stop serves a POI another location served too.
 
 Under an energy model the result goes to the energy stage as usual (the leg
 model routes detours to stations on the chosen locations and order); with
@@ -100,19 +113,20 @@ CETSP (ILS-BCD, MA-CETSP-BCD), 2026.
 from __future__ import annotations
 
 import math
+import os
 
 import numba
 import numpy as np
 
 from ..deadline import Deadline
-from ..energy.leg import route_legs
+from ..energy.leg import hop_limit, route_legs
 from ..errors import InfeasibleError
 from ..models import MODELS as ENERGY_MODELS
 from ..results import RelocateResult, Status, Stopwatch
 from .socp import EUCLIDEAN
 
 __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
-           "locations_of", "RADIUS_SHRINK"]
+           "locations_of", "split_long_legs", "bridge_remote_legs", "RADIUS_SHRINK"]
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
@@ -140,13 +154,17 @@ DB_WINDOW = 0  # a double bridge's three cuts within this many positions (0: any
 BCD_MOVE = 1e-6  # a turn point that moves more than this (times its radius) re-tries its neighbours
 BCD_SWEEPS = 30  # most sweeps per descent in the search (the final SOCP is exact)
 _SOCP_TOL = 1e-9  # relative tolerance of the SOCP bound
+WORKERS = 2  # independent searches run at once under a time limit (threads; at most the cores)
+WORKER_SEED_STRIDE = 7919  # search w > 0 runs on seed + w * this
+PARALLEL_MIN_N = 30  # below this many disks one search (the perturbation cap ends it early)
+CHAINS = 1  # independent chains of searches each worker runs in turn (default)
 
 
 # ---------------------------------------------------------------------------
 # numba kernels: points in disks
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _best_point(ax, ay, bx, by, cx, cy, r):
     """min over q in disk(c, r) of |a q| + |q b|: (value, qx, qy)."""
     dx, dy = bx - ax, by - ay
@@ -198,7 +216,7 @@ def _best_point(ax, ay, bx, by, cx, cy, r):
     return math.hypot(qx - ax, qy - ay) + math.hypot(bx - qx, by - qy), qx, qy
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _seg_dist(ax, ay, bx, by, cx, cy):
     dx, dy = bx - ax, by - ay
     L2 = dx * dx + dy * dy
@@ -209,7 +227,7 @@ def _seg_dist(ax, ay, bx, by, cx, cy):
     return math.hypot(ax + t * dx - cx, ay + t * dy - cy)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert_lb(ax, ay, bx, by, cx, cy, r):
     """A lower bound on min over q in disk(c, r) of |a q| + |q b| - |a b| (cheap).
 
@@ -226,14 +244,14 @@ def _insert_lb(ax, ay, bx, by, cx, cy, r):
     return 4.0 * h * h / (math.sqrt(L * L + 4.0 * h * h) + L)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _px(P, k, i, dep):
     if i < 0 or i >= k:
         return dep[0], dep[1]
     return P[i, 0], P[i, 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _length(P, k, dep):
     if k == 0:
         return 0.0
@@ -244,7 +262,7 @@ def _length(P, k, dep):
     return s
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, mark, move_tol=BCD_MOVE):
     """Block coordinate descent on the turn points of seq[:k]; returns the length.
 
@@ -290,14 +308,14 @@ def _bcd(seq, k, P, C, R, dep, max_sweeps, rtol, mark, move_tol=BCD_MOVE):
 # numba kernels: the sequence (insert, drop, repair)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _mark_around(seq, k, mark, lo, hi):
     """Mark the disks at positions lo - 1 .. hi + 1 (those in range)."""
     for t in range(max(lo - 1, 0), min(hi + 2, k)):
         mark[seq[t]] = True
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _insert_at(seq, k, P, j, d, qx, qy, mark):
     for t in range(k, j, -1):
         seq[t] = seq[t - 1]
@@ -308,7 +326,7 @@ def _insert_at(seq, k, P, j, d, qx, qy, mark):
     return k + 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _remove_at(seq, k, P, i, mark):
     for t in range(i, k - 1):
         seq[t] = seq[t + 1]
@@ -317,7 +335,7 @@ def _remove_at(seq, k, P, i, mark):
     return k - 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _cheapest(P, k, C, R, dep, d):
     """Cheapest segment j (between points j-1 and j) to insert disk d: (cost, j, qx, qy)."""
     best, bj, bx_, by_ = np.inf, 0, 0.0, 0.0
@@ -333,7 +351,7 @@ def _cheapest(P, k, C, R, dep, d):
     return best, bj, bx_, by_
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _unmet(seq, k, P, C, R, active, dep, hint):
     """Passive disks not met by the tour.
 
@@ -379,7 +397,7 @@ def _unmet(seq, k, P, C, R, active, dep, hint):
     return out[:m]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _met_any(P, k, C, R, dep, d):
     for j in range(k + 1):
         ax, ay = _px(P, k, j - 1, dep)
@@ -389,7 +407,7 @@ def _met_any(P, k, C, R, dep, d):
     return False
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _drop(seq, k, P, C, R, active, dep, keep, mark):
     """Drop active disks met by the segment between their neighbours, unless a passive
     disk that only their two segments meet would be left unmet, or ``keep[d]`` (a disk
@@ -436,7 +454,7 @@ def _drop(seq, k, P, C, R, active, dep, keep, mark):
     return k
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _repair(seq, k, P, C, R, active, dep, hint, rounds, mark):
     """BCD, drops and insertions of unmet disks until stable; ends with every disk met.
 
@@ -478,7 +496,7 @@ def _repair(seq, k, P, C, R, active, dep, hint, rounds, mark):
 # numba kernels: order moves
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _reverse(seq, P, pos, lo, hi, k, mark):
     _mark_around(seq, k, mark, lo, lo)
     _mark_around(seq, k, mark, hi, hi)
@@ -493,7 +511,7 @@ def _reverse(seq, P, pos, lo, hi, k, mark):
         hi -= 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _two_opt_nb(seq, k, P, dep, neigh, mark):
     """2-opt on the turn points with the disks' neighbour lists; True if it moved."""
     n = len(neigh)
@@ -547,7 +565,7 @@ def _two_opt_nb(seq, k, P, dep, neigh, mark):
     return moved
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
     """Move single active disks to cheaper positions (exact disk insertion cost).
 
@@ -876,7 +894,8 @@ and the stages after it)."""
 def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline | None = None,
                 iterations: int | None = None, patience: int = 200,
                 polish: bool = True, stops=None, restarts: int | None = None,
-                alternatives: int = 0) -> CetspTour:
+                alternatives: int = 0, workers: int | None = None,
+                chains: int | None = None) -> CetspTour:
     """A short closed tour from ``start`` meeting every disk (the module's heuristic).
 
     Parameters
@@ -913,6 +932,24 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     polish
         Solve the SOCP of the best sequence at the end (Clarabel) and search again
         from its turn points when it is shorter (default True).
+    workers
+        Independent chains of searches run at once, in threads (the numba kernels
+        release the GIL), chain ``w`` on the seed ``seed + w *``
+        :data:`WORKER_SEED_STRIDE` (chain 0 is the single search's); the shortest
+        tour of all is kept, the others' tours are alternatives.  None (default):
+        :data:`WORKERS` under a finite time limit (every chain runs until it, so
+        on free cores the others cost no wall time; a CPU-time clock counts them
+        all) with at least :data:`PARALLEL_MIN_N` disks and as many cores, else 1.
+        Each worker makes up to ``iterations`` perturbations, so without a time
+        limit the result depends only on ``seed``.
+    chains
+        Independent chains of searches each worker runs one after the other, each
+        with an equal share of the time left and of ``iterations`` (chain ``j`` of
+        worker ``w`` on the seed ``seed + (w + j * workers) *``
+        :data:`WORKER_SEED_STRIDE`).  A chain's first tour decides much of where it
+        ends (on the paper's n = 200 two seeds' tours can differ by 10 in 400), but
+        two chains of half the time were no better on average than one (docs/relocate.md).
+        None (default): :data:`CHAINS`.
 
     Returns
     -------
@@ -935,36 +972,28 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
     # under a clock too, a small instance need not spend it all: at most 100 n perturbations
     cap = ITERATIONS_PER_DISK * n if iterations is None else iterations
     neigh = _neighbours(C, _NEIGH)
-    rng = np.random.default_rng(seed)
-    # searches from new starts while the time (or the perturbations) last: a search ends
-    # once its best has not improved for STALL perturbations (diversification, see the
-    # module docstring), the last one runs to the end; the best of them is kept
     runs = math.inf if restarts is None else max(1, int(restarts))
-    left, best, run, found_all = cap, None, 0, []
-    while True:
-        s = seed + run
-        if run == 0:
-            share = INITIAL_SHARE / (1 + len(stops or ()))
-            cur = _local(_initial(C, R, dep, s, deadline, share), C, R, dep, neigh)
-            for X, reps in stops or ():
-                other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
-                                           reps, s, deadline, share), C, R, dep, neigh)
-                if other.length < cur.length:
-                    cur = other
-        elif not BIG_RUIN or (FRESH_EVERY and run % FRESH_EVERY == 0):
-            cur = _local(_initial(C, R, dep, s, deadline, RESTART_SHARE, RESTART_KICKS * n),
-                         C, R, dep, neigh)
-        else:
-            cur = _local(_big_ruin(best, C, R, dep, rng, BIG_RUIN), C, R, dep, neigh)
-        found, used = _ils(cur, C, R, dep, neigh, rng, deadline, left, patience, s,
-                           stall=STALL if run + 1 < runs else None)
-        left -= used
-        found_all.append(found)
-        if best is None or found.length < best.length:
-            best = found
-        run += 1
-        if run >= runs or left <= 0 or deadline.expired():
-            break
+    workers = _workers(workers, deadline, n)
+    chains = _chains(chains)
+    if workers == 1:
+        done = [_chained(C, R, dep, neigh, seed, 1, chains, deadline, cap, patience, stops, runs)]
+    else:
+        # independent searches (other seeds) in threads: the kernels release the GIL, so on
+        # free cores they run beside this one within the same time; the best is kept
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(workers - 1) as pool:
+            futures = [pool.submit(_chained, C, R, dep, neigh, seed + WORKER_SEED_STRIDE * w,
+                                   workers, chains, deadline, cap, patience, stops, runs)
+                       for w in range(1, workers)]
+            done = [_chained(C, R, dep, neigh, seed, workers, chains, deadline, cap, patience,
+                             stops, runs)]
+            done += [f.result() for f in futures]
+    best, found_all = done[0][0], []
+    for b, found in done:  # the first shortest (worker order: deterministic without a clock)
+        if b.length < best.length:
+            best = b
+        found_all += found
     raw = best
     if polish:
         best = _polish(best, C, R, dep, neigh)
@@ -984,6 +1013,82 @@ def solve_cetsp(centres, radius, start, *, seed=0, time_limit: float | Deadline 
         tour.alternatives.append(CetspTour(other.seq[:other.k].copy(),
                                            other.P[:other.k].copy(), other.length))
     return tour
+
+
+def _workers(workers, deadline, n) -> int:
+    """How many independent searches run at once: ``workers``, or by default
+    :data:`WORKERS` under a time limit (the searches run until it, so on free cores
+    another search costs no wall time) when the machine has as many cores, else 1."""
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+        return int(workers)
+    if not (deadline.limited and np.isfinite(deadline.remaining())) or n < PARALLEL_MIN_N:
+        return 1
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(WORKERS, cores))
+
+
+def _chains(chains) -> int:
+    """Independent chains of searches each worker runs one after the other (default
+    :data:`CHAINS`)."""
+    if chains is None:
+        return CHAINS
+    if isinstance(chains, bool) or not isinstance(chains, int | np.integer) or chains < 1:
+        raise ValueError(f"chains must be an integer >= 1, got {chains!r}")
+    return int(chains)
+
+
+def _chained(C, R, dep, neigh, seed, stride, chains, deadline, cap, patience, stops, runs):
+    """``chains`` independent chains of searches one after the other, chain ``j`` on the seed
+    ``seed + j * stride *`` :data:`WORKER_SEED_STRIDE` with an equal share of the time left
+    (and of ``cap``): (the best state, every search's best)."""
+    best, found_all = None, []
+    for j in range(chains):
+        part = deadline if j == chains - 1 else _part(deadline, 1.0 / (chains - j))
+        b, found = _searches(C, R, dep, neigh, seed + j * stride * WORKER_SEED_STRIDE,
+                             Deadline.of(part), max(1, cap // chains), patience, stops, runs)
+        if best is None or b.length < best.length:
+            best = b
+        found_all += found
+        if deadline.expired():
+            break
+    return best, found_all
+
+
+def _searches(C, R, dep, neigh, seed, deadline, cap, patience, stops, runs):
+    """One chain of searches (the first from the starts, each next one from the best with a
+    cluster ruined, see :data:`STALL`) on its own random generator: (best state, every
+    search's best)."""
+    rng = np.random.default_rng(seed)
+    left, best, run, found_all = cap, None, 0, []
+    while True:
+        s = seed + run
+        if run == 0:
+            share = INITIAL_SHARE / (1 + len(stops or ()))
+            cur = _local(_initial(C, R, dep, s, deadline, share), C, R, dep, neigh)
+            for X, reps in stops or ():
+                other = _local(_from_stops(C, R, dep, np.asarray(X, dtype=float).reshape(-1, 2),
+                                           reps, s, deadline, share), C, R, dep, neigh)
+                if other.length < cur.length:
+                    cur = other
+        elif not BIG_RUIN or (FRESH_EVERY and run % FRESH_EVERY == 0):
+            cur = _local(_initial(C, R, dep, s, deadline, RESTART_SHARE, RESTART_KICKS * len(C)),
+                         C, R, dep, neigh)
+        else:
+            cur = _local(_big_ruin(best, C, R, dep, rng, BIG_RUIN), C, R, dep, neigh)
+        found, used = _ils(cur, C, R, dep, neigh, rng, deadline, left, patience, s,
+                           stall=STALL if run + 1 < runs else None)
+        left -= used
+        found_all.append(found)
+        if best is None or found.length < best.length:
+            best = found
+        run += 1
+        if run >= runs or left <= 0 or deadline.expired():
+            return best, found_all
 
 
 def _ils(cur, C, R, dep, neigh, rng, deadline, iterations, patience, seed, stall=None):
@@ -1229,6 +1334,150 @@ def locations_of(inst, tour: CetspTour) -> tuple[np.ndarray, np.ndarray, np.ndar
     return X, assign.astype(np.intp), order
 
 
+def split_long_legs(inst, locations, assignment, order, hop: float):
+    """Service stops that split the tour's legs longer than ``hop`` (the leg model's limit).
+
+    A leg ``u v`` longer than ``hop`` crosses the disks of other POIs on its way; a
+    stop on the segment inside such a disk serves that POI instead of its location
+    and adds no length.  Per leg, the stops are chosen greedily (each the farthest
+    point within ``hop`` of the last that a usable disk contains); a leg is split
+    only when its stops bring every part within ``hop``.  A POI is usable when no
+    other stop serves it and its location serves another POI too, so every location
+    keeps a POI to serve.  ``locations`` are in tour order (``order`` is
+    ``0, 1, ..., m, 0``, as :func:`locations_of` returns).  Returns the new
+    ``(locations, assignment, order)`` (the input unchanged when no leg splits).
+    """
+    pois = np.asarray(inst.pois, dtype=float)
+    R = _radii(inst.radius, len(pois)) * (1.0 - 0.5 * RADIUS_SHRINK)
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    assign = np.asarray(assignment, dtype=np.intp)
+    order = np.asarray(order, dtype=np.intp)
+    pts = np.vstack([np.asarray(inst.start, dtype=float), X])[order]
+    limit = hop * (1.0 - 1e-9)
+    count = np.bincount(assign, minlength=len(X))  # POIs each location serves
+    taken = np.zeros(len(pois), dtype=bool)  # POIs a stop serves
+    out = []  # per leg: [(point, poi), ...] to insert after its first end
+    for j in range(len(pts) - 1):
+        a, b = pts[j], pts[j + 1]
+        ab = b - a
+        L = float(math.hypot(*ab))
+        stops: list[tuple[np.ndarray, int]] = []
+        if L > limit:
+            u = ab / L
+            t = (pois - a) @ u  # along the leg
+            h2 = np.einsum("ij,ij->i", pois - a, pois - a) - t * t
+            half = np.sqrt(np.maximum(R * R - h2, 0.0))
+            ids = np.flatnonzero((h2 <= R * R) & (t + half > 0) & (t - half < L) & ~taken)
+            lo, hi = np.maximum(t[ids] - half[ids], 0.0), np.minimum(t[ids] + half[ids], L)
+            pos, free = 0.0, np.ones(len(ids), dtype=bool)
+            while L - pos > limit:
+                usable = free & (lo <= pos + limit) & (count[assign[ids]] >= 2)
+                reach = np.where(usable, np.minimum(hi, pos + limit), -np.inf)
+                i = int(np.argmax(reach)) if len(ids) else 0
+                if not len(ids) or reach[i] <= pos + 1e-12 * L:
+                    break
+                pos = float(reach[i])
+                poi = int(ids[i])
+                stops.append((a + pos * u, poi))
+                free[i] = False
+                count[assign[poi]] -= 1
+            if L - pos > limit:  # no split brings every part within hop: stations route it
+                for _, poi in stops:
+                    count[assign[poi]] += 1
+                stops = []
+            for _, poi in stops:
+                taken[poi] = True
+        out.append(stops)
+    if not any(out):
+        return X, assign, order
+    seq = order[1:-1]
+    new_pts, owner, new_of_old = [], [], np.empty(len(X), dtype=np.intp)
+    for j, stops in enumerate(out):
+        for q, poi in stops:
+            owner.append((len(new_pts), poi))
+            new_pts.append(q)
+        if j < len(seq):
+            new_of_old[seq[j] - 1] = len(new_pts)
+            new_pts.append(X[seq[j] - 1])
+    Y = np.array(new_pts, dtype=float)
+    assign = new_of_old[assign]
+    for idx, poi in owner:
+        assign[poi] = idx
+    return Y, assign, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
+
+def bridge_remote_legs(inst, locations, assignment, order, hop: float):
+    """Service stops that let the leg model route the legs of remote locations.
+
+    The leg model routes a leg longer than ``hop`` through stations, which needs a
+    station within ``hop`` of both its ends: a leg with a *remote* end (no station
+    that near) cannot be routed.  For each such leg a stop is inserted on it, at the
+    point of a usable POI's disk (as in :func:`split_long_legs`: no other stop serves
+    the POI and its location serves another POI too) within ``hop`` of the remote end
+    that adds the least length among those with a station (or the other end) within
+    ``hop``; the leg from the stop on is checked again.  ``locations`` in tour order
+    (``order`` is ``0, 1, ..., m, 0``).  Returns ``(locations, assignment, order)``,
+    the input when no leg has a remote end or no stop helps; the result may still be
+    unroutable.
+    """
+    S = np.asarray(inst.stations, dtype=float).reshape(-1, 2)
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    assign = np.asarray(assignment, dtype=np.intp)
+    order = np.asarray(order, dtype=np.intp)
+    if not len(S):
+        return X, assign, order
+    pois = np.asarray(inst.pois, dtype=float)
+    R = _radii(inst.radius, len(pois)) * (1.0 - 0.5 * RADIUS_SHRINK)
+    start = np.asarray(inst.start, dtype=float)
+    limit = hop * (1.0 - 1e-9)
+    seq = [int(i) - 1 for i in order[1:-1]]
+    pts = [start] + [X[i] for i in seq] + [start]
+    items: list[tuple[int, int]] = [(i, -1) for i in seq]  # (location, -1) or (-1, stop's POI)
+    count = np.bincount(assign, minlength=len(X))
+    taken = np.zeros(len(pois), dtype=bool)
+
+    def anchored(q):
+        return float(np.hypot(*(S - q).T).min()) <= limit
+
+    j = 0
+    while j < len(pts) - 1:
+        u, v = pts[j], pts[j + 1]
+        au, av = anchored(u), anchored(v)
+        if math.hypot(*(v - u)) <= limit or (au and av):
+            j += 1
+            continue
+        a, b = (u, v) if not au else (v, u)  # a: a remote end
+        near = np.hypot(*(pois - a).T) <= limit + R
+        best, bq, bp = np.inf, None, -1
+        for p in np.flatnonzero(near & ~taken & (count[assign] >= 2)):
+            val, qx, qy = _best_point(float(a[0]), float(a[1]), float(b[0]), float(b[1]),
+                                      float(pois[p, 0]), float(pois[p, 1]), float(R[p]))
+            if val >= best:
+                continue
+            q = np.array([qx, qy])
+            if math.hypot(*(q - a)) <= limit and (math.hypot(*(q - b)) <= limit or anchored(q)):
+                best, bq, bp = val, q, int(p)
+        if bq is None:
+            j += 1
+            continue
+        pts.insert(j + 1, bq)
+        items.insert(j, (-1, bp))
+        taken[bp] = True
+        count[assign[bp]] -= 1  # and the legs from u on are checked again
+    if not taken.any():
+        return X, assign, order
+    Y = np.array(pts[1:-1], dtype=float)
+    where = np.empty(len(X), dtype=np.intp)
+    out = np.empty(len(pois), dtype=np.intp)
+    for t, (i, _) in enumerate(items):
+        if i >= 0:
+            where[i] = t
+    out[:] = where[assign]
+    for t, (_, p) in enumerate(items):
+        if p >= 0:
+            out[p] = t
+    return Y, out, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
+
+
 def _cover_start(inst, locations, assignment):
     """The input cover as a start: each location with the POI it serves farthest away,
     pulled into that POI's (shrunk) disk; none when a POI is not within its location's
@@ -1269,6 +1518,7 @@ def _routed(inst, X, order) -> float:
 
 def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
           iterations: int | None = None, patience: int = 200, fallback: bool = True,
+          workers: int | None = None, chains: int | None = None,
           time_limit: float | Deadline | None = None) -> RelocateResult:
     """Relocation method ``"cetsp"``: the close-enough TSP heuristic of this module.
 
@@ -1280,6 +1530,9 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
     returned; so is it, at once, for an instance with no-fly zones (``inst.zones``:
     travel is then not the Euclidean length this heuristic minimises).  Without
     ``time_limit``, ``iterations`` defaults to ``50 n`` (at most 5000) perturbations.
+    ``workers``, ``chains``: independent searches run at once, and one after the other
+    in each (:func:`solve_cetsp`; by default two at once under a time limit on a
+    machine with two cores or more, one after the other: one).
     """
     from . import socp  # the registered "socp" method (module-level import would be circular)
 
@@ -1295,8 +1548,20 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
         routed = em is not None and em.per_segment
         tour = solve_cetsp(inst.pois, inst.radius, inst.start, seed=seed, time_limit=deadline,
                            iterations=iterations, patience=patience, stops=stops,
-                           alternatives=ALTERNATIVES if routed and len(inst.stations) else 0)
-        X, a, o = locations_of(inst, tour)
+                           alternatives=ALTERNATIVES if routed and len(inst.stations) else 0,
+                           workers=workers, chains=chains)
+        hop = hop_limit(inst) if routed else None
+
+        def located(t):
+            # in the leg model a leg longer than B is routed through stations (a detour, or
+            # none at all): stops on it inside POIs' disks it crosses split it at no length
+            X, a, o = locations_of(inst, t)
+            if hop is None:
+                return X, a, o
+            # and a leg from a location with no station within B gets a stop that has one
+            return bridge_remote_legs(inst, *split_long_legs(inst, X, a, o, hop), hop)
+
+        X, a, o = located(tour)
         cost = tour.length
         if tour.alternatives:
             # the tour that routes shortest: detours to stations are not in the tour length
@@ -1304,7 +1569,7 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
             for other in tour.alternatives:
                 if other.length >= cost:
                     continue  # routing only adds length
-                Y, b, p = locations_of(inst, other)
+                Y, b, p = located(other)
                 c = _routed(inst, Y, p)
                 if c < cost:
                     X, a, o, cost = Y, b, p, c
