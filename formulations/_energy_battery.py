@@ -25,6 +25,7 @@ from tourplan.deadline import Deadline
 
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs
+from ._scip import DeadlineStop
 
 __all__ = ["BatteryMILP", "scip_search"]
 
@@ -354,7 +355,6 @@ class _Connectivity:
         from pyscipopt import Conshdlr, quicksum
 
         outer = self
-        self.expired = False
         self.ncuts = 0
         arcs, p = milp.arcs, milp.p
         known = milp.cuts
@@ -389,12 +389,7 @@ class _Connectivity:
             # a known cut violated means SCIP dropped it from the LP: still infeasible
             return {"result": R.CONSADDED if added else R.INFEASIBLE}
 
-        def stop(model):
-            if deadline.expired():
-                outer.expired = True
-                model.interruptSolve()
-                return True
-            return False
+        stop = self.stop = DeadlineStop(deadline)
 
         class Handler(Conshdlr):
             def conscheck(self, constraints, solution, checkintegrality, checklprows,

@@ -72,6 +72,7 @@ from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
 from ._highs import new_highs
+from ._scip import DeadlineStop
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -188,17 +189,15 @@ def _phase_cuts(W, limit):
     return sides[:found], values[:found]
 
 
-def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
-              shrink: bool = True) -> list[np.ndarray]:
+def _min_cuts(m: int, ei, ej, x, *, shrink: bool = True) -> list[np.ndarray]:
     """Sides of cuts with ``x(delta(S)) < 2`` among the cuts of Stoer and Wagner's phases.
 
     Finds a violated subtour constraint whenever one exists (a global minimum
     cut is among the phases' cuts); the caller re-evaluates every cut.  The
     edges at 1 are contracted first (Padberg and Rinaldi's safe shrinking: with
     degrees 2, a cut of value < 2 between the ends of such an edge stays below
-    2 when one end moves to the other side).  ``deadline`` is accepted for the
-    callers' signature; one pass is a compiled O(k^3) on the k shrunken
-    vertices (milliseconds at k = 600).
+    2 when one end moves to the other side).  One pass is a compiled O(k^3) on
+    the k shrunken vertices (milliseconds at k = 600), so it takes no deadline.
     """
     one = (x >= 1 - _SUPPORT_TOL) & shrink
     shrunk, label = connected_components(
@@ -401,7 +400,7 @@ class _SubtourLP:
         bound = 2.0 * u.sum() + cut_term + float(neg)
         return R, bound
 
-    def separate(self, deadline: Deadline | None = None, *, min_cut: bool = True) -> int:
+    def separate(self, *, min_cut: bool = True) -> int:
         """Add violated subtour cuts for the current LP solution; return how many.
 
         The components of the support graph first; when it is connected and
@@ -416,7 +415,7 @@ class _SubtourLP:
             return added
         if not min_cut:
             return 0
-        for side in _min_cuts(m, self.ei, self.ej, x, deadline):
+        for side in _min_cuts(m, self.ei, self.ej, x):
             cross = side[self.ei] != side[self.ej]
             if x[cross].sum() < 2.0 - _CUT_TOL:
                 added += self.add_cut(side)
@@ -441,7 +440,7 @@ class _SubtourLP:
             # the cheap separators first: the phase cuts only when they find nothing
             if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
                 continue
-            if self.separate(deadline):
+            if self.separate():
                 continue
             if deadline.expired():
                 self.bound = max(self.bound, self.reduced_costs()[1])
@@ -710,7 +709,6 @@ class _Subtours:
         self.m, self.ei, self.ej, self.xs = m, ei, ej, xs
         self.deadline = deadline
         self.known = known
-        self.expired = False
         self.ncuts = 0
         self.rounds = 0
         self.t_values = self.t_flow = 0.0
@@ -746,12 +744,7 @@ class _Subtours:
                 return 0
             return sum(add(model, labels == c) for c in range(ncomp)) or -1
 
-        def stop(model):
-            if outer.deadline.expired():
-                outer.expired = True
-                model.interruptSolve()
-                return True
-            return False
+        stop = self.stop = DeadlineStop(deadline)
 
         class Handler(Conshdlr):
             def conscheck(self, constraints, solution, checkintegrality, checklprows,
@@ -795,7 +788,7 @@ class _Subtours:
                     if depth == 0 or number % tree_every == 0:
                         t0 = time.perf_counter()
                         outer.nflow += 1
-                        sides = _min_cuts(m, ei, ej, x, outer.deadline)
+                        sides = _min_cuts(m, ei, ej, x)
                         outer.t_flow += time.perf_counter() - t0
                         for side in sides:
                             cross = side[ei] != side[ej]
@@ -968,7 +961,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     except KeyboardInterrupt:
         interrupted = True
     status = model.getStatus()
-    if status == "userinterrupt" and not sub.expired:
+    if status == "userinterrupt" and not sub.stop.expired:
         raise KeyboardInterrupt
     if interrupted:
         raise KeyboardInterrupt
