@@ -71,6 +71,7 @@ from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
+from . import _tsp_combs
 from ._highs import new_highs
 from ._scip import DeadlineStop
 
@@ -83,6 +84,9 @@ _SUPPORT_TOL = 1e-9
 _INIT_NEIGHBOURS = 8
 _SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
 _HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15, ...
+_BLOSSOM_HANDLES = True  # blossoms from many candidate handles (_tsp_combs), else Padberg-Hong
+_SCIP_BLOSSOM_ROUNDS = 50  # separation rounds of SCIP's LP that may add blossoms
+_SCIP_BLOSSOM_TREE = False  # blossoms below the root too (at the nodes with phase cuts)
 _SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
@@ -324,6 +328,16 @@ class _SubtourLP:
         Hong 1980) and is added when violated.
         """
         m, x, ei, ej = self.m, self.x, self.ei, self.ej
+        if _BLOSSOM_HANDLES:
+            added = 0
+            for H, F, _ in _tsp_combs.blossoms(m, ei, ej, x, tol=_CUT_TOL):
+                key = b"B" + np.packbits(H).tobytes() + _edge_keys(m, ei[F], ej[F])
+                if key in self._cut_keys:
+                    continue
+                self._cut_keys.add(key)
+                self._add_row([H, *_teeth(m, ei[F], ej[F])], float(H.sum() + (len(F) - 1) // 2))
+                added += 1
+            return added
         frac = (x > _CUT_TOL) & (x < 1 - _CUT_TOL)
         if not frac.any():
             return 0
@@ -685,6 +699,21 @@ def _lower_bound(X, method, metric, deadline: Deadline) -> tuple[float, bool]:
 # branch and cut on SCIP
 
 
+def _edge_keys(m: int, a, b) -> bytes:
+    """The edges ``{a_k, b_k}`` as a key (sorted ``min * m + max``)."""
+    return np.sort(np.minimum(a, b) * m + np.maximum(a, b)).tobytes()
+
+
+def _teeth(m: int, a, b) -> list[np.ndarray]:
+    """The two-location sets ``{a_k, b_k}`` (the teeth of a blossom) as boolean masks."""
+    teeth = []
+    for u, v in zip(np.asarray(a).tolist(), np.asarray(b).tolist(), strict=True):
+        T = np.zeros(m, dtype=bool)
+        T[u] = T[v] = True
+        teeth.append(T)
+    return teeth
+
+
 def _sides_key(side: np.ndarray) -> bytes:
     return np.packbits(side).tobytes()
 
@@ -701,7 +730,8 @@ class _Subtours:
     in every callback; when it has passed the search is interrupted.
     """
 
-    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32):
+    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32,
+                 blossom_rounds: int = 0, blossom_tree: bool = False):
         from pyscipopt import SCIP_RESULT as R
         from pyscipopt import Conshdlr, quicksum
 
@@ -711,7 +741,9 @@ class _Subtours:
         self.known = known
         self.ncuts = 0
         self.rounds = 0
-        self.t_values = self.t_flow = 0.0
+        self.t_values = self.t_flow = self.t_blossom = 0.0
+        self.nblossoms = 0
+        self.blossom_rounds = blossom_rounds
         self.nflow = 0
 
         def values(model, sol):
@@ -736,6 +768,23 @@ class _Subtours:
                           name=f"sub{len(outer.known)}", removable=False)
             outer.ncuts += 1
             return True
+
+        def add_blossoms(model, x) -> int:
+            # blossoms from candidate handles (_tsp_combs), when no subtour cut is violated
+            added = 0
+            for H, F, _ in _tsp_combs.blossoms(m, ei, ej, x, tol=_CUT_TOL, limit=100):
+                key = b"B" + _sides_key(H) + _edge_keys(m, ei[F], ej[F])
+                if key in outer.known:
+                    continue
+                outer.known.add(key)
+                cols = np.union1d(np.flatnonzero(H[ei] & H[ej]), F)
+                model.addCons(quicksum(xs[k] for k in cols.tolist())
+                              <= float(H.sum() + (len(F) - 1) // 2),
+                              name=f"blossom{len(outer.known)}", removable=True)
+                added += 1
+            outer.nblossoms += added
+            outer.blossom_rounds -= 1
+            return added
 
         def integral_cuts(model, x) -> int:
             sel = x > 0.5
@@ -794,6 +843,10 @@ class _Subtours:
                             cross = side[ei] != side[ej]
                             if x[cross].sum() < 2.0 - _CUT_TOL:
                                 added += add(model, side)
+                        if not added and outer.blossom_rounds and (depth == 0 or blossom_tree):
+                            t0 = time.perf_counter()
+                            added += add_blossoms(model, x)
+                            outer.t_blossom += time.perf_counter() - t0
                 return {"result": R.CONSADDED if added else R.DIDNOTFIND}
 
             def conslock(self, constraint, locktype, nlockspos, nlocksneg):
@@ -936,7 +989,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
             coef += S[ei] & S[ej]
         cols = np.flatnonzero(coef)
         model.addCons(quicksum(float(coef[k]) * xs[k] for k in cols.tolist()) <= rhs)
-    sub = _Subtours(m, ei, ej, xs, deadline, known)
+    sub = _Subtours(m, ei, ej, xs, deadline, known, blossom_rounds=_SCIP_BLOSSOM_ROUNDS,
+                    blossom_tree=_SCIP_BLOSSOM_TREE)
     model.includeConshdlr(sub.handler, "subtour", "subtour elimination", sepapriority=1000,
                           enfopriority=-1, chckpriority=-1, sepafreq=1, propfreq=-1,
                           eagerfreq=-1, maxprerounds=0, delaysepa=False, needscons=False)
@@ -981,7 +1035,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         bound = max(bound, min(float(dual), best))
     log(f"branch and cut: {status}, {model.getNNodes()} nodes, {sub.ncuts} lazy cuts in "
         f"{sub.rounds} separation rounds ({sub.t_values:.1f} s reading x, {sub.nflow} min-cut "
-        f"passes {sub.t_flow:.1f} s), bound {bound:.6g}, tour {best:.6g}")
+        f"passes {sub.t_flow:.1f} s), {sub.nblossoms} blossoms ({sub.t_blossom:.1f} s), "
+        f"bound {bound:.6g}, tour {best:.6g}")
     return best_order, best, bound, status == "optimal"
 
 
