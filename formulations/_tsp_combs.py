@@ -42,6 +42,7 @@ b-matchings revisited", SIAM J. Discrete Math. 22(4), 2008.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
@@ -73,24 +74,65 @@ def blossom_violation(H: np.ndarray, ei, ej, x) -> tuple[float, np.ndarray]:
     return 0.5 * float(1.0 - cost.sum()), cross[big]
 
 
-def _grow(H: np.ndarray, ei, ej, x, best: float, rounds: int = 8):
-    """Move single locations across the border of ``H`` while the violation increases."""
+@numba.njit(cache=True)
+def _value(H, ei, ej, x):
+    """:func:`blossom_violation`'s value, compiled (no edge set)."""
+    total = 0.0
+    nbig = 0
+    nearest = np.inf
+    crossing = False
+    for k in range(len(ei)):
+        if H[ei[k]] != H[ej[k]]:
+            crossing = True
+            xk = x[k]
+            if xk > 0.5:
+                total += 1.0 - xk
+                nbig += 1
+            else:
+                total += xk
+            d = abs(1.0 - 2.0 * xk)
+            if d < nearest:
+                nearest = d
+    if not crossing:
+        return -np.inf
+    if nbig % 2 == 0:  # flip the edge nearest to 1/2: its cost rises by |1 - 2 x_e|
+        total += nearest
+    return 0.5 * (1.0 - total)
+
+
+@numba.njit(cache=True)
+def _grow(H, ei, ej, x, best, rounds):
+    """Move single locations across the border of ``H`` (in place) while the violation
+    increases; returns the violation reached."""
+    m = len(H)
+    size = 0
+    for v in range(m):
+        size += H[v]
+    border = np.zeros(m, np.bool_)
     for _ in range(rounds):
-        border = np.flatnonzero(H[ei] != H[ej])
-        cand = np.unique(np.concatenate([ei[border], ej[border]]))
+        border[:] = False
+        for k in range(len(ei)):
+            if H[ei[k]] != H[ej[k]]:
+                border[ei[k]] = True
+                border[ej[k]] = True
         improved = False
-        for v in cand.tolist():
-            H[v] = ~H[v]
-            size = int(H.sum())
-            if 3 <= size <= len(H) - 3:
-                value, _ = blossom_violation(H, ei, ej, x)
-                if value > best + 1e-9:
-                    best, improved = value, True
-                    continue
-            H[v] = ~H[v]
+        for v in range(m):
+            if not border[v]:
+                continue
+            new = size - 1 if H[v] else size + 1
+            if new < 3 or new > m - 3:
+                continue
+            H[v] = not H[v]
+            value = _value(H, ei, ej, x)
+            if value > best + 1e-9:
+                best = value
+                size = new
+                improved = True
+            else:
+                H[v] = not H[v]
         if not improved:
             break
-    return H, best
+    return best
 
 
 def blossoms(m: int, ei, ej, x, *, tol: float = 1e-6,
@@ -128,9 +170,10 @@ def blossoms(m: int, ei, ej, x, *, tol: float = 1e-6,
         if key in seen:
             continue
         seen.add(key)
-        value, _ = blossom_violation(H, ei, ej, x)
+        value = _value(H, ei, ej, x)
         if value > -0.25:  # a handle far from violated is not worth the greedy moves
-            H, value = _grow(H.copy(), ei, ej, x, value)
+            H = H.copy()
+            value = _grow(H, ei, ej, x, value, 8)
         if value <= tol:
             continue
         if H.sum() * 2 > m:  # the same inequality on the smaller side (same crossing edges)

@@ -380,7 +380,8 @@ class _SubtourLP:
             return False
         left = deadline.limit()
         if left is not None:
-            self.h.setOptionValue("time_limit", float(left))
+            # HiGHS's time limit is on the run time summed over every run() of this instance
+            self.h.setOptionValue("time_limit", self.h.getRunTime() + float(left))
         self.h.run()
         if self.h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return False

@@ -128,3 +128,19 @@ def test_deadline_stop_interrupts_once_the_deadline_has_passed(k):
     assert not stop.expired and model.interrupts == 0
     assert stop(model)
     assert stop.expired and model.interrupts == 1
+
+
+def test_root_lp_time_limit_is_the_time_left_not_highs_total():
+    # HiGHS's time_limit counts the run time summed over every run() of one instance: set to
+    # the time left, the root LP stopped once its LPs had taken that long in all, long
+    # before the deadline.  A deadline whose clock stands still (5 s always left): the
+    # limit must be the run time so far plus those 5 s
+    points, _, _ = read_tsplib(DATA / "kroA100.tsp")
+    D, _ = distances(points, "tsplib")
+    lp = tsp._SubtourLP(D, np.arange(len(D) + 1) % len(D), blossoms=True)
+    deadline = Deadline(5.0, clock=lambda: 0.0)
+    assert lp.run(deadline)
+    before = lp.h.getRunTime()
+    assert before > 0
+    assert lp.solve_lp(deadline)
+    assert lp.h.getOptionValue("time_limit")[1] == pytest.approx(before + 5.0)
