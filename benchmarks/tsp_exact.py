@@ -20,7 +20,10 @@ the same instances on that tree and prints the time ratio old / new.
 Usage::
 
     python benchmarks/tsp_exact.py [--quick] [--seeds 10] [--time 300]
-        [--old-tree /work/main] [--skip-paper] [--skip-tsplib]
+        [--old-tree /work/main] [--skip-paper] [--skip-tsplib] [--cpu]
+
+``--cpu`` puts the time limit on each solve's CPU time (and SCIP's clock on
+CPU time), for runs on a loaded machine; the status line still shows both.
 """
 
 from __future__ import annotations
@@ -49,9 +52,14 @@ else:
     from tourplan.tsplib import read_tsplib
     X, _, _ = read_tsplib(d["path"])
     metric = "tsplib"
+limit = d["time"]
+if d.get("cpu"):  # the deadline on this process's CPU time, SCIP's clock too
+    from tourplan.deadline import Deadline
+    limit = Deadline(limit, clock=time.process_time)
+    tsp._SCIP_PARAMS["timing/clocktype"] = 1
 t = time.perf_counter()
 c = time.process_time()
-r = tsp.solve(X, metric=metric, time_limit=d["time"], seed=d["seed"])
+r = tsp.solve(X, metric=metric, time_limit=limit, seed=d["seed"])
 print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cpu": time.process_time() - c,
                   "cost": float(r.cost),
                   "bound": None if r.bound is None else float(r.bound),
@@ -95,16 +103,20 @@ def main(argv=None) -> int:
     ap.add_argument("--old-tree", type=Path, default=None)
     ap.add_argument("--skip-paper", action="store_true")
     ap.add_argument("--skip-tsplib", action="store_true")
+    ap.add_argument("--cpu", action="store_true",
+                    help="--time is CPU seconds of the solve (for a loaded machine), not wall")
     args = ap.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
     ok = True
     if not args.skip_paper:
-        print(f"paper n = {args.n}, FastCover+ cover, time limit {args.time:g} s, seeds "
+        clock = "CPU" if args.cpu else "wall"
+        print(f"paper n = {args.n}, FastCover+ cover, time limit {args.time:g} {clock} s, seeds "
               f"{first}..{first + seeds - 1} (--first-seed {first} repeats this run)")
         proven = 0
         for seed in range(first, first + seeds):
-            job = {"kind": "paper", "n": args.n, "seed": seed, "time": args.time}
+            job = {"kind": "paper", "n": args.n, "seed": seed, "time": args.time,
+                   "cpu": args.cpu}
             r = run(HERE, job)
             old = run(args.old_tree, job) if args.old_tree else None
             proven += r["status"] == "OPTIMAL"
@@ -128,7 +140,7 @@ def main(argv=None) -> int:
         tot_new = tot_old = cpu_new = cpu_old = 0.0
         for name in names:
             job = {"kind": "tsplib", "path": str(root / f"{name}.tsp"), "seed": 0,
-                   "time": args.time}
+                   "time": args.time, "cpu": args.cpu}
             r = run(HERE, job)
             old = run(args.old_tree, job) if args.old_tree else None
             right = r["status"] == "OPTIMAL" and r["cost"] == optima[name]

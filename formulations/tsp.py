@@ -87,6 +87,7 @@ _HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15
 _BLOSSOM_HANDLES = True  # blossoms from many candidate handles (_tsp_combs), else Padberg-Hong
 _SCIP_BLOSSOM_ROUNDS = 50  # separation rounds of SCIP's LP that may add blossoms
 _SCIP_BLOSSOM_TREE = False  # blossoms below the root too (at the nodes with phase cuts)
+_TIGHT_ROWS = True  # only the root rows tight at the HiGHS optimum start in SCIP
 _SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
@@ -389,6 +390,15 @@ class _SubtourLP:
         self.x = np.asarray(sol.col_value)
         self.y = np.asarray(sol.row_dual)
         return True
+
+    def slacks(self) -> np.ndarray:
+        """``rhs - sum_S x(E(S))`` of every row at the last LP solution (one per row)."""
+        sets, row_of = self._sets()
+        if not len(sets):
+            return np.zeros(0)
+        inside = sets[:, self.ei] & sets[:, self.ej]
+        activity = np.bincount(row_of, inside.astype(float) @ self.x, minlength=len(self.rows))
+        return np.asarray(self.rhs) - activity
 
     def reduced_costs(self) -> tuple[np.ndarray, float]:
         """Reduced costs of all edges (m x m) and the weak-duality bound they prove.
@@ -1049,6 +1059,13 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     m = len(D)
     iu = np.triu_indices(m, 1)
     rows = list(zip(lp.rows, lp.rhs, strict=True))
+    cuts = lp.cuts
+    if _TIGHT_ROWS:
+        # only the rows tight at the root LP's optimum start in SCIP's model; the others are
+        # valid but slow every LP down (a slack subtour set is separated again if violated)
+        rows = [rows[k] for k in np.flatnonzero(lp.slacks() <= 1e-6).tolist()]
+        cuts = [sets[0] for sets, _ in rows if len(sets) == 1]
+        log(f"branch and cut: {len(rows)} of {len(lp.rows)} root rows tight")
 
     def kept(order, upper):
         # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
@@ -1061,7 +1078,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     keep, _ = kept(upper_order, upper)
     ei, ej = iu[0][keep], iu[1][keep]
     log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
-    return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
+    return _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, lp.bound,
                            integral=integral, deadline=deadline, log=log, lp_tours=True)
 
 
