@@ -88,6 +88,7 @@ _BLOSSOM_HANDLES = True  # blossoms from many candidate handles (_tsp_combs), el
 _SCIP_BLOSSOM_ROUNDS = 50  # separation rounds of SCIP's LP that may add blossoms
 _SCIP_BLOSSOM_TREE = False  # blossoms below the root too (at the nodes with phase cuts)
 _TIGHT_ROWS = True  # only the root rows tight at the HiGHS optimum start in SCIP
+_TAIL_ROUNDS, _TAIL_RISE = 10, 1e-5  # root blossoms stop when 10 rounds raise the LP < 1e-5
 _SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
@@ -456,14 +457,20 @@ class _SubtourLP:
         max_price = max_price or 5 * m
         iu = np.triu_indices(m, 1)
         deadline = Deadline.of(deadline)
+        history: list[float] = []  # LP values since the last pricing
+        blossoms = self.use_blossoms
         while True:
             if not self.solve_lp(deadline):
                 if self.x is not None:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
+            history.append(self.h.getInfo().objective_function_value)
+            if len(history) > _TAIL_ROUNDS and (history[-1] - history[-1 - _TAIL_ROUNDS]
+                                                < _TAIL_RISE * abs(history[-1])):
+                blossoms = False  # tailing off: the last rounds of blossoms did little
             # the cheap separators first: the phase cuts only when they find nothing
-            if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
+            if blossoms and (self.separate(min_cut=False) or self.blossoms()):
                 continue
             if self.separate():
                 continue
@@ -479,6 +486,7 @@ class _SubtourLP:
                 return True
             cand = cand[np.argsort(r[cand], kind="stable")[:max_price]]
             self.add_edges(iu[0][cand], iu[1][cand])
+            history.clear()
 
 
 # ---------------------------------------------------------------------------
