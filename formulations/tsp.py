@@ -84,6 +84,7 @@ _SUPPORT_TOL = 1e-9
 _INIT_NEIGHBOURS = 8
 _SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
 _HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15, ...
+_HEUR_SHARE = 0.1  # ... while it has taken at most this share of SCIP's solving time
 _BLOSSOM_HANDLES = True  # blossoms from many candidate handles (_tsp_combs), else Padberg-Hong
 _SCIP_BLOSSOM_ROUNDS = 50  # separation rounds of SCIP's LP that may add blossoms
 _SCIP_BLOSSOM_TREE = False  # blossoms below the root too (at the nodes with phase cuts)
@@ -768,6 +769,11 @@ class _Subtours:
         def values(model, sol):
             return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
 
+        def lp_values():
+            # the node LP's values straight from the columns: reading them through
+            # getSolVal took 39.5 s of a 300 s search (2775 separation rounds, 9000 edges)
+            return np.fromiter((v.getLPSol() for v in xs), float, len(xs))
+
         def add(model, side) -> bool:
             if side.sum() * 2 > m:
                 side = ~side
@@ -843,7 +849,7 @@ class _Subtours:
                     return {"result": R.DIDNOTRUN}
                 outer.rounds += 1
                 t0 = time.perf_counter()
-                x = values(model, None)
+                x = lp_values()
                 outer.t_values += time.perf_counter() - t0
                 ncomp, labels = _components(m, ei, ej, x)
                 added = 0
@@ -905,9 +911,13 @@ def _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, *, integral, deadline, log, se
             model = self.model
             if deadline.expired() or model.getNSols() == 0:
                 return {"result": SCIP_RESULT.DIDNOTRUN}
+            # at most a tenth of the search (after the root): on seed 34930 it took 88 s of
+            # 288 in 267 calls and found nothing
+            if LPTours.calls and LPTours.seconds > _HEUR_SHARE * model.getSolvingTime():
+                return {"result": SCIP_RESULT.DIDNOTRUN}
             t0 = time.process_time()
             LPTours.calls += 1
-            x = np.fromiter((model.getSolVal(None, v) for v in xs), float, len(xs))
+            x = np.fromiter((v.getLPSol() for v in xs), float, len(xs))
             best = model.getBestSol()
             xb = np.fromiter((model.getSolVal(best, v) for v in xs), float, len(xs))
             sel = xb > 0.5
@@ -967,6 +977,11 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
     model.setParam("randomization/randomseedshift", 0)
     model.setParam("presolving/maxrounds", 0)  # nothing to presolve; probing 42k binaries is slow
+    # no restarts: on paper n = 1000 seed 34930 SCIP restarted 3 times (root reduced-cost
+    # fixing, then its in-tree restart policy) and threw away 1071 of the 1303 nodes it
+    # had processed in 300 s
+    model.setParam("presolving/maxrestarts", 0)
+    model.setParam("estimation/restarts/restartpolicy", "n")
     # the dense general-purpose cuts slow every LP down on TSPs; zero-half cuts (which
     # include the combs' blossoms) and the subtour cuts do the work
     for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
