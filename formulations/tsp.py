@@ -321,9 +321,12 @@ class _SubtourLP:
         self.rhs.append(rhs)
 
     def blossoms(self) -> int:
-        """Add violated blossom inequalities found by the fast heuristic; return how many.
+        """Add violated blossom inequalities; return how many.
 
-        Handles are the connected components of the fractional edges
+        With ``_BLOSSOM_HANDLES`` (the default), those of
+        :func:`formulations._tsp_combs.blossoms` (many candidate handles, any odd
+        edge set).  Otherwise the fast heuristic of Padberg and Hong:
+        handles are the connected components of the fractional edges
         (``0 < x_e < 1``); the teeth of a handle ``H`` are the edges with
         ``x_e = 1`` and one end in ``H``.  With an odd number ``k >= 3`` of
         pairwise disjoint teeth, ``x(E(H)) + sum_teeth x_e <= |H| + (k - 1) / 2``
