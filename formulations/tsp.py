@@ -71,7 +71,9 @@ from tourplan.results import BoundResult, Status, Stopwatch, TourResult
 from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
+from . import _tsp_combs
 from ._highs import new_highs
+from ._scip import DeadlineStop
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -82,6 +84,12 @@ _SUPPORT_TOL = 1e-9
 _INIT_NEIGHBOURS = 8
 _SCIP_PARAMS: dict = {}  # extra SCIP parameters for experiments (benchmarks may set them)
 _HEUR_FREQ = 5  # the LP-tour heuristic runs at the root and at depths 5, 10, 15, ...
+_HEUR_SHARE = 0.1  # ... while it has taken at most this share of SCIP's solving time
+_BLOSSOM_HANDLES = True  # blossoms from many candidate handles (_tsp_combs), else Padberg-Hong
+_SCIP_BLOSSOM_ROUNDS = 50  # separation rounds of SCIP's LP that may add blossoms
+_SCIP_BLOSSOM_TREE = False  # blossoms below the root too (at the nodes with phase cuts)
+_TIGHT_ROWS = True  # only the root rows tight at the HiGHS optimum start in SCIP
+_TAIL_ROUNDS, _TAIL_RISE = 10, 1e-5  # root blossoms stop when 10 rounds raise the LP < 1e-5
 _SCIP_STATS: str | None = None  # a file path: SCIP's statistics of the main search go there
 
 
@@ -188,17 +196,15 @@ def _phase_cuts(W, limit):
     return sides[:found], values[:found]
 
 
-def _min_cuts(m: int, ei, ej, x, deadline: Deadline | None = None, *,
-              shrink: bool = True) -> list[np.ndarray]:
+def _min_cuts(m: int, ei, ej, x, *, shrink: bool = True) -> list[np.ndarray]:
     """Sides of cuts with ``x(delta(S)) < 2`` among the cuts of Stoer and Wagner's phases.
 
     Finds a violated subtour constraint whenever one exists (a global minimum
     cut is among the phases' cuts); the caller re-evaluates every cut.  The
     edges at 1 are contracted first (Padberg and Rinaldi's safe shrinking: with
     degrees 2, a cut of value < 2 between the ends of such an edge stays below
-    2 when one end moves to the other side).  ``deadline`` is accepted for the
-    callers' signature; one pass is a compiled O(k^3) on the k shrunken
-    vertices (milliseconds at k = 600).
+    2 when one end moves to the other side).  One pass is a compiled O(k^3) on
+    the k shrunken vertices (milliseconds at k = 600), so it takes no deadline.
     """
     one = (x >= 1 - _SUPPORT_TOL) & shrink
     shrunk, label = connected_components(
@@ -315,9 +321,12 @@ class _SubtourLP:
         self.rhs.append(rhs)
 
     def blossoms(self) -> int:
-        """Add violated blossom inequalities found by the fast heuristic; return how many.
+        """Add violated blossom inequalities; return how many.
 
-        Handles are the connected components of the fractional edges
+        With ``_BLOSSOM_HANDLES`` (the default), those of
+        :func:`formulations._tsp_combs.blossoms` (many candidate handles, any odd
+        edge set).  Otherwise the fast heuristic of Padberg and Hong:
+        handles are the connected components of the fractional edges
         (``0 < x_e < 1``); the teeth of a handle ``H`` are the edges with
         ``x_e = 1`` and one end in ``H``.  With an odd number ``k >= 3`` of
         pairwise disjoint teeth, ``x(E(H)) + sum_teeth x_e <= |H| + (k - 1) / 2``
@@ -325,6 +334,16 @@ class _SubtourLP:
         Hong 1980) and is added when violated.
         """
         m, x, ei, ej = self.m, self.x, self.ei, self.ej
+        if _BLOSSOM_HANDLES:
+            added = 0
+            for H, F, _ in _tsp_combs.blossoms(m, ei, ej, x, tol=_CUT_TOL):
+                key = b"B" + np.packbits(H).tobytes() + _edge_keys(m, ei[F], ej[F])
+                if key in self._cut_keys:
+                    continue
+                self._cut_keys.add(key)
+                self._add_row([H, *_teeth(m, ei[F], ej[F])], float(H.sum() + (len(F) - 1) // 2))
+                added += 1
+            return added
         frac = (x > _CUT_TOL) & (x < 1 - _CUT_TOL)
         if not frac.any():
             return 0
@@ -367,7 +386,8 @@ class _SubtourLP:
             return False
         left = deadline.limit()
         if left is not None:
-            self.h.setOptionValue("time_limit", float(left))
+            # HiGHS's time limit is on the run time summed over every run() of this instance
+            self.h.setOptionValue("time_limit", self.h.getRunTime() + float(left))
         self.h.run()
         if self.h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return False
@@ -375,6 +395,15 @@ class _SubtourLP:
         self.x = np.asarray(sol.col_value)
         self.y = np.asarray(sol.row_dual)
         return True
+
+    def slacks(self) -> np.ndarray:
+        """``rhs - sum_S x(E(S))`` of every row at the last LP solution (one per row)."""
+        sets, row_of = self._sets()
+        if not len(sets):
+            return np.zeros(0)
+        inside = sets[:, self.ei] & sets[:, self.ej]
+        activity = np.bincount(row_of, inside.astype(float) @ self.x, minlength=len(self.rows))
+        return np.asarray(self.rhs) - activity
 
     def reduced_costs(self) -> tuple[np.ndarray, float]:
         """Reduced costs of all edges (m x m) and the weak-duality bound they prove.
@@ -401,7 +430,7 @@ class _SubtourLP:
         bound = 2.0 * u.sum() + cut_term + float(neg)
         return R, bound
 
-    def separate(self, deadline: Deadline | None = None, *, min_cut: bool = True) -> int:
+    def separate(self, *, min_cut: bool = True) -> int:
         """Add violated subtour cuts for the current LP solution; return how many.
 
         The components of the support graph first; when it is connected and
@@ -416,7 +445,7 @@ class _SubtourLP:
             return added
         if not min_cut:
             return 0
-        for side in _min_cuts(m, self.ei, self.ej, x, deadline):
+        for side in _min_cuts(m, self.ei, self.ej, x):
             cross = side[self.ei] != side[self.ej]
             if x[cross].sum() < 2.0 - _CUT_TOL:
                 added += self.add_cut(side)
@@ -432,16 +461,22 @@ class _SubtourLP:
         max_price = max_price or 5 * m
         iu = np.triu_indices(m, 1)
         deadline = Deadline.of(deadline)
+        history: list[float] = []  # LP values since the last pricing
+        blossoms = self.use_blossoms
         while True:
             if not self.solve_lp(deadline):
                 if self.x is not None:
                     # the last duals still prove a bound by weak duality
                     self.bound = max(self.bound, self.reduced_costs()[1])
                 return False
+            history.append(self.h.getInfo().objective_function_value)
+            if len(history) > _TAIL_ROUNDS and (history[-1] - history[-1 - _TAIL_ROUNDS]
+                                                < _TAIL_RISE * abs(history[-1])):
+                blossoms = False  # tailing off: the last rounds of blossoms did little
             # the cheap separators first: the phase cuts only when they find nothing
-            if self.use_blossoms and (self.separate(min_cut=False) or self.blossoms()):
+            if blossoms and (self.separate(min_cut=False) or self.blossoms()):
                 continue
-            if self.separate(deadline):
+            if self.separate():
                 continue
             if deadline.expired():
                 self.bound = max(self.bound, self.reduced_costs()[1])
@@ -455,6 +490,7 @@ class _SubtourLP:
                 return True
             cand = cand[np.argsort(r[cand], kind="stable")[:max_price]]
             self.add_edges(iu[0][cand], iu[1][cand])
+            history.clear()
 
 
 # ---------------------------------------------------------------------------
@@ -686,6 +722,21 @@ def _lower_bound(X, method, metric, deadline: Deadline) -> tuple[float, bool]:
 # branch and cut on SCIP
 
 
+def _edge_keys(m: int, a, b) -> bytes:
+    """The edges ``{a_k, b_k}`` as a key (sorted ``min * m + max``)."""
+    return np.sort(np.minimum(a, b) * m + np.maximum(a, b)).tobytes()
+
+
+def _teeth(m: int, a, b) -> list[np.ndarray]:
+    """The two-location sets ``{a_k, b_k}`` (the teeth of a blossom) as boolean masks."""
+    teeth = []
+    for u, v in zip(np.asarray(a).tolist(), np.asarray(b).tolist(), strict=True):
+        T = np.zeros(m, dtype=bool)
+        T[u] = T[v] = True
+        teeth.append(T)
+    return teeth
+
+
 def _sides_key(side: np.ndarray) -> bytes:
     return np.packbits(side).tobytes()
 
@@ -702,7 +753,8 @@ class _Subtours:
     in every callback; when it has passed the search is interrupted.
     """
 
-    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32):
+    def __init__(self, m, ei, ej, xs, deadline, known, tree_every: int = 32,
+                 blossom_rounds: int = 0, blossom_tree: bool = False):
         from pyscipopt import SCIP_RESULT as R
         from pyscipopt import Conshdlr, quicksum
 
@@ -710,14 +762,20 @@ class _Subtours:
         self.m, self.ei, self.ej, self.xs = m, ei, ej, xs
         self.deadline = deadline
         self.known = known
-        self.expired = False
         self.ncuts = 0
         self.rounds = 0
-        self.t_values = self.t_flow = 0.0
+        self.t_values = self.t_flow = self.t_blossom = 0.0
+        self.nblossoms = 0
+        self.blossom_rounds = blossom_rounds
         self.nflow = 0
 
         def values(model, sol):
             return np.fromiter((model.getSolVal(sol, v) for v in xs), float, len(xs))
+
+        def lp_values():
+            # the node LP's values straight from the columns: reading them through
+            # getSolVal took 39.5 s of a 300 s search (2775 separation rounds, 9000 edges)
+            return np.fromiter((v.getLPSol() for v in xs), float, len(xs))
 
         def add(model, side) -> bool:
             if side.sum() * 2 > m:
@@ -739,6 +797,23 @@ class _Subtours:
             outer.ncuts += 1
             return True
 
+        def add_blossoms(model, x) -> int:
+            # blossoms from candidate handles (_tsp_combs), when no subtour cut is violated
+            added = 0
+            for H, F, _ in _tsp_combs.blossoms(m, ei, ej, x, tol=_CUT_TOL, limit=100):
+                key = b"B" + _sides_key(H) + _edge_keys(m, ei[F], ej[F])
+                if key in outer.known:
+                    continue
+                outer.known.add(key)
+                cols = np.union1d(np.flatnonzero(H[ei] & H[ej]), F)
+                model.addCons(quicksum(xs[k] for k in cols.tolist())
+                              <= float(H.sum() + (len(F) - 1) // 2),
+                              name=f"blossom{len(outer.known)}", removable=True)
+                added += 1
+            outer.nblossoms += added
+            outer.blossom_rounds -= 1
+            return added
+
         def integral_cuts(model, x) -> int:
             sel = x > 0.5
             ncomp, labels = _components(m, ei[sel], ej[sel], np.ones(int(sel.sum())))
@@ -746,12 +821,7 @@ class _Subtours:
                 return 0
             return sum(add(model, labels == c) for c in range(ncomp)) or -1
 
-        def stop(model):
-            if outer.deadline.expired():
-                outer.expired = True
-                model.interruptSolve()
-                return True
-            return False
+        stop = self.stop = DeadlineStop(deadline)
 
         class Handler(Conshdlr):
             def conscheck(self, constraints, solution, checkintegrality, checklprows,
@@ -782,7 +852,7 @@ class _Subtours:
                     return {"result": R.DIDNOTRUN}
                 outer.rounds += 1
                 t0 = time.perf_counter()
-                x = values(model, None)
+                x = lp_values()
                 outer.t_values += time.perf_counter() - t0
                 ncomp, labels = _components(m, ei, ej, x)
                 added = 0
@@ -795,12 +865,16 @@ class _Subtours:
                     if depth == 0 or number % tree_every == 0:
                         t0 = time.perf_counter()
                         outer.nflow += 1
-                        sides = _min_cuts(m, ei, ej, x, outer.deadline)
+                        sides = _min_cuts(m, ei, ej, x)
                         outer.t_flow += time.perf_counter() - t0
                         for side in sides:
                             cross = side[ei] != side[ej]
                             if x[cross].sum() < 2.0 - _CUT_TOL:
                                 added += add(model, side)
+                        if not added and outer.blossom_rounds and (depth == 0 or blossom_tree):
+                            t0 = time.perf_counter()
+                            added += add_blossoms(model, x)
+                            outer.t_blossom += time.perf_counter() - t0
                 return {"result": R.CONSADDED if added else R.DIDNOTFIND}
 
             def conslock(self, constraint, locktype, nlockspos, nlocksneg):
@@ -840,9 +914,13 @@ def _lp_tour_heuristic(D, ei, ej, xs, rows, cuts, *, integral, deadline, log, se
             model = self.model
             if deadline.expired() or model.getNSols() == 0:
                 return {"result": SCIP_RESULT.DIDNOTRUN}
+            # at most a tenth of the search (after the root): on seed 34930 it took 88 s of
+            # 288 in 267 calls and found nothing
+            if LPTours.calls and LPTours.seconds > _HEUR_SHARE * model.getSolvingTime():
+                return {"result": SCIP_RESULT.DIDNOTRUN}
             t0 = time.process_time()
             LPTours.calls += 1
-            x = np.fromiter((model.getSolVal(None, v) for v in xs), float, len(xs))
+            x = np.fromiter((v.getLPSol() for v in xs), float, len(xs))
             best = model.getBestSol()
             xb = np.fromiter((model.getSolVal(best, v) for v in xs), float, len(xs))
             sel = xb > 0.5
@@ -902,6 +980,11 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("limits/absgap", 1.0 - 1e-6 if integral else 1e-10 * max(1.0, upper))
     model.setParam("randomization/randomseedshift", 0)
     model.setParam("presolving/maxrounds", 0)  # nothing to presolve; probing 42k binaries is slow
+    # no restarts: on paper n = 1000 seed 34930 SCIP restarted 3 times (root reduced-cost
+    # fixing, then its in-tree restart policy) and threw away 1071 of the 1303 nodes it
+    # had processed in 300 s
+    model.setParam("presolving/maxrestarts", 0)
+    model.setParam("estimation/restarts/restartpolicy", "n")
     # the dense general-purpose cuts slow every LP down on TSPs; zero-half cuts (which
     # include the combs' blossoms) and the subtour cuts do the work
     for sepa in ("gomory", "gomorymi", "strongcg", "aggregation", "lagromory", "mcf"):
@@ -943,7 +1026,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
             coef += S[ei] & S[ej]
         cols = np.flatnonzero(coef)
         model.addCons(quicksum(float(coef[k]) * xs[k] for k in cols.tolist()) <= rhs)
-    sub = _Subtours(m, ei, ej, xs, deadline, known)
+    sub = _Subtours(m, ei, ej, xs, deadline, known, blossom_rounds=_SCIP_BLOSSOM_ROUNDS,
+                    blossom_tree=_SCIP_BLOSSOM_TREE)
     model.includeConshdlr(sub.handler, "subtour", "subtour elimination", sepapriority=1000,
                           enfopriority=-1, chckpriority=-1, sepafreq=1, propfreq=-1,
                           eagerfreq=-1, maxprerounds=0, delaysepa=False, needscons=False)
@@ -968,7 +1052,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     except KeyboardInterrupt:
         interrupted = True
     status = model.getStatus()
-    if status == "userinterrupt" and not sub.expired:
+    if status == "userinterrupt" and not sub.stop.expired:
         raise KeyboardInterrupt
     if interrupted:
         raise KeyboardInterrupt
@@ -988,7 +1072,8 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         bound = max(bound, min(float(dual), best))
     log(f"branch and cut: {status}, {model.getNNodes()} nodes, {sub.ncuts} lazy cuts in "
         f"{sub.rounds} separation rounds ({sub.t_values:.1f} s reading x, {sub.nflow} min-cut "
-        f"passes {sub.t_flow:.1f} s), bound {bound:.6g}, tour {best:.6g}")
+        f"passes {sub.t_flow:.1f} s), {sub.nblossoms} blossoms ({sub.t_blossom:.1f} s), "
+        f"bound {bound:.6g}, tour {best:.6g}")
     return best_order, best, bound, status == "optimal"
 
 
@@ -1000,6 +1085,13 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     m = len(D)
     iu = np.triu_indices(m, 1)
     rows = list(zip(lp.rows, lp.rhs, strict=True))
+    cuts = lp.cuts
+    if _TIGHT_ROWS:
+        # only the rows tight at the root LP's optimum start in SCIP's model; the others are
+        # valid but slow every LP down (a slack subtour set is separated again if violated)
+        rows = [rows[k] for k in np.flatnonzero(lp.slacks() <= 1e-6).tolist()]
+        cuts = [sets[0] for sets, _ in rows if len(sets) == 1]
+        log(f"branch and cut: {len(rows)} of {len(lp.rows)} root rows tight")
 
     def kept(order, upper):
         # a tour using edge e costs at least R_bound + R[e] (weak duality, same duals)
@@ -1012,7 +1104,7 @@ def _mip(D, lp: _SubtourLP, upper_order, upper, *, integral, deadline, log):
     keep, _ = kept(upper_order, upper)
     ei, ej = iu[0][keep], iu[1][keep]
     log(f"branch and cut: {len(ei)} of {len(iu[0])} edges after reduced-cost fixing")
-    return _branch_and_cut(D, ei, ej, lp.cuts, rows, upper_order, upper, lp.bound,
+    return _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, lp.bound,
                            integral=integral, deadline=deadline, log=log, lp_tours=True)
 
 
