@@ -24,7 +24,7 @@ from scipy.sparse.csgraph import maximum_flow
 from tourplan.deadline import Deadline
 
 from ._energy_arcs import Arcs, compatible
-from ._highs import new_highs
+from ._highs import new_highs, set_time_left
 from ._scip import DeadlineStop
 
 __all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides", "cut_rounds"]
@@ -104,9 +104,7 @@ def cut_rounds(h, deadline: Deadline, separate, log, name: str, max_rounds: int 
     for rnd in range(max_rounds):
         if deadline.expired():
             break
-        left = deadline.limit()
-        if left is not None:
-            h.setOptionValue("time_limit", float(left))
+        set_time_left(h, deadline.limit())
         t0 = time.perf_counter()
         h.run()
         if rnd == 0:
@@ -327,8 +325,7 @@ class BatteryMILP:
         h = self.h
         if deadline.expired():
             return "time", None, -np.inf, []
-        left = deadline.limit()
-        h.setOptionValue("time_limit", float("inf") if left is None else float(left))
+        set_time_left(h, deadline.limit())
         seen: list[np.ndarray] = []
         state = {"stop": False, "late": False}
 

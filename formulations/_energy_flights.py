@@ -60,6 +60,7 @@ from tourplan.zones import travel
 from ._energy_arcs import ENERGY_TOL, Arcs
 from ._energy_battery import add_rows, cut_rounds, sink_sides
 from ._highs import new_highs
+from ._scip import DeadlineStop
 
 __all__ = ["Flights", "enumerate_flights", "FlightMILP", "scip_search", "MAX_FLIGHTS",
            "MAX_LOCATIONS"]
@@ -511,7 +512,8 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
             model.addCons(expr >= lo_)
         else:
             model.addCons(expr <= hi_)
-    stats = {"cuts": 0, "expired": False}
+    stats = {"cuts": 0}
+    stop = DeadlineStop(deadline)
 
     def values(mdl, sol):
         return np.fromiter((mdl.getSolVal(sol, v) for v in xs), float, ncol)
@@ -530,11 +532,6 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
                     removable=False)
         stats["cuts"] += 1
         return True
-
-    def stop(mdl):
-        if deadline.expired():
-            stats["expired"] = True
-            mdl.interruptSolve()
 
     def enforce(mdl):
         stop(mdl)
@@ -578,6 +575,8 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
         model.addSol(sol, free=True)
     model.optimize()
     status = model.getStatus()
+    if status == "userinterrupt" and not stop.expired:
+        raise KeyboardInterrupt  # SCIP caught Ctrl-C (not the deadline): pass it on
     dual = model.getDualbound()
     best = None
     if model.getNSols() > 0:

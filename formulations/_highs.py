@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import sys
 
-__all__ = ["new_highs", "run_highs"]
+__all__ = ["new_highs", "run_highs", "set_time_left"]
 
 
 def new_highs():
@@ -31,6 +31,17 @@ def new_highs():
         os.close(devnull)
     h.setOptionValue("output_flag", False)
     return h
+
+
+def set_time_left(h, left: float | None) -> None:
+    """Let the next ``h.run()`` take at most ``left`` more seconds (None: no limit).
+
+    HiGHS's ``time_limit`` is on the instance's run time summed over every ``run()``
+    (``getRunTime()``), so an instance solved again (cut rounds, MIP restarts) must get its
+    run time so far plus what is left; the plain ``left`` stopped the exact TSP's root LP at
+    44 of 300 seconds."""
+    h.setOptionValue("time_limit", float("inf") if left is None else
+                     h.getRunTime() + float(left))
 
 
 def run_highs(h, *, grace: float = 2.0):

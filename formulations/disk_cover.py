@@ -412,7 +412,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
                     time_limit is not None and mdl.getSolvingTime() >= time_limit):
                 break
     status = mdl.getStatus()
-    if status == "userinterrupt" and not (stopper and stopper.fired):
+    if status == "userinterrupt" and not (stopper and stopper.stop.expired):
         # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
         raise KeyboardInterrupt
     best = None
@@ -439,12 +439,13 @@ def _scip_stop_class():
     is imported lazily)."""
     from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
 
+    from ._scip import DeadlineStop
+
     class ScipStop(Eventhdlr):
         """Interrupts SCIP once ``deadline`` has expired (checked after every LP solve)."""
 
         def __init__(self, deadline):
-            self.deadline = deadline
-            self.fired = False
+            self.stop = DeadlineStop(deadline)
 
         def eventinit(self):
             self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
@@ -453,9 +454,7 @@ def _scip_stop_class():
             self.model.dropEvent(SCIP_EVENTTYPE.LPSOLVED, self)
 
         def eventexec(self, event):
-            if self.deadline.expired():
-                self.fired = True
-                self.model.interruptSolve()
+            self.stop(self.model)
 
     return ScipStop
 

@@ -72,7 +72,7 @@ from tourplan.tour.base import make_result, trivial_tour
 from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
 from . import _tsp_combs
-from ._highs import new_highs
+from ._highs import new_highs, set_time_left
 from ._scip import DeadlineStop
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
@@ -384,10 +384,7 @@ class _SubtourLP:
     def solve_lp(self, deadline: Deadline) -> bool:
         if deadline.expired():
             return False
-        left = deadline.limit()
-        if left is not None:
-            # HiGHS's time limit is on the run time summed over every run() of this instance
-            self.h.setOptionValue("time_limit", self.h.getRunTime() + float(left))
+        set_time_left(self.h, deadline.limit())
         self.h.run()
         if self.h.getModelStatus() != highspy.HighsModelStatus.kOptimal:
             return False
