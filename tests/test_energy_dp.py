@@ -13,7 +13,7 @@ import tourplan as tp
 from formulations import energy_tsp
 from formulations._energy_arcs import build_arcs, charge_order, tighten
 from formulations._energy_dp import DP_MAX_POINTS, solve_dp
-from tests.test_energy_exact_battery import brute_orders, instances, tiny
+from tests.test_energy_exact_battery import brute_orders, check_stopped, instances, tiny
 from tourplan.deadline import Deadline
 
 CASES = list(instances())
@@ -107,17 +107,12 @@ def test_dp_agrees_with_the_milp(monkeypatch, seed):
     assert tp.simulate_route(inst, locs, None, with_dp.route, with_dp.cost, "battery").feasible
 
 
-def test_exact_battery_through_the_dp_stops_at_its_deadline():
+def test_exact_battery_through_the_dp_stops_at_its_deadline(monkeypatch):
     """The whole solve cut off by checks: a route (the warm start's) and a bound below it."""
+    monkeypatch.setattr(energy_tsp, "_FLIGHTS", False)  # the DP, not the flights' search
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 6):
-        res = energy_tsp.solve(inst, locs, "battery", Deadline.after_checks(40))
-        if res.status is tp.Status.INFEASIBLE:
-            assert np.isinf(ref)
-            continue
-        if res.bound is not None:
-            assert res.bound <= ref * (1 + 1e-9)
-        if res.cost is not None:
-            assert res.cost >= ref * (1 - 1e-9)
+        check_stopped(energy_tsp.solve(inst, locs, "battery", Deadline.after_checks(40)), ref,
+                      inst, locs)
 
 
 def test_dp_with_the_lp_reduced_costs_equals_brute_force():

@@ -35,6 +35,19 @@ def tiny(seed, m, k, side=10.0, budget=6.0, **kw):
     return inst, locs
 
 
+def check_stopped(res, ref, inst, locs) -> None:
+    """A solve cut off by its deadline: any route flies and is no shorter than the optimum
+    ``ref`` (inf: infeasible), any bound no higher."""
+    if res.status is tp.Status.INFEASIBLE:
+        assert np.isinf(ref)
+        return
+    if res.bound is not None:
+        assert res.bound <= ref * (1 + 1e-9)
+    if res.cost is not None:
+        assert res.cost >= ref * (1 - 1e-9)
+        assert tp.simulate_route(inst, locs, None, res.route, res.cost, "battery").feasible
+
+
 def brute_orders(inst, locs):
     """The shortest battery route over all orders, each charged by the battery DP."""
     points = np.vstack([inst.start, locs])

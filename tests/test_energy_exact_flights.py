@@ -15,7 +15,7 @@ from formulations import energy_tsp
 from formulations._energy_arcs import ENERGY_TOL, build_arcs, charge_order, tighten
 from formulations._energy_dp import solve_dp
 from formulations._energy_flights import FlightMILP, enumerate_flights, scip_search
-from tests.test_energy_exact_battery import brute_orders, instances, tiny
+from tests.test_energy_exact_battery import brute_orders, check_stopped, instances, tiny
 from tourplan.deadline import Deadline
 from tourplan.models import BATTERY
 
@@ -172,15 +172,8 @@ def test_flights_path_stopped_by_its_deadline_keeps_valid_numbers(k):
     """Cut off after ``k`` checks: any route is no shorter than the optimum, any bound no
     higher."""
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 6):
-        res = energy_tsp.solve(inst, locs, "battery", Deadline.after_checks(k))
-        if res.status is tp.Status.INFEASIBLE:
-            assert np.isinf(ref)
-            continue
-        if res.bound is not None:
-            assert res.bound <= ref * (1 + 1e-9)
-        if res.cost is not None:
-            assert res.cost >= ref * (1 - 1e-9)
-            assert tp.simulate_route(inst, locs, None, res.route, res.cost, "battery").feasible
+        check_stopped(energy_tsp.solve(inst, locs, "battery", Deadline.after_checks(k)), ref,
+                      inst, locs)
 
 
 def test_flight_search_with_a_spent_deadline_reports_time():
