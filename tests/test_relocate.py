@@ -291,3 +291,14 @@ def test_relocation_stage_in_the_battery_model_makes_plans_flyable():
     moved = tp.plan(inst, tour="local-search", energy="battery-search", relocate=True,
                     preset="paper")
     assert tp.simulate(moved, "battery").feasible and moved.length < plain.length
+
+
+def test_a_location_that_serves_no_poi_keeps_its_place():
+    """The SOCP has no disk for a location without POIs: moved freely, the relay at (10, -5)
+    went to (10, 0), 10 from every POI, a stop the leg model would recharge at for nothing."""
+    inst = tp.Instance(pois=np.array([[0.0, 0.0], [20.0, 0.0]]), radius=1.0, budget=12.0,
+                       start=np.array([10.0, 0.0]))
+    locs = np.array([[0.5, 0.0], [10.0, -5.0], [19.5, 0.0]])
+    res = tp.relocate(inst, locs, np.array([0, 2]), np.array([0, 1, 2, 3, 0]), model="leg")
+    assert np.array_equal(res.locations[1], locs[1])
+    assert np.hypot(*(res.locations[[0, 2]] - inst.pois).T).max() <= 1.0

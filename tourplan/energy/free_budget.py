@@ -10,7 +10,7 @@ budget (a fall-back for a pipeline whose cover cannot fly).  The arguments are i
   the close-enough TSP decided by the certified search :func:`_one_flight` for at
   most :data:`ONE_FLIGHT_LIMIT` POIs, or the charging case :func:`_charging`, whose
   first and last flights are open close-enough paths decided by the same search,
-  :func:`formulations.cetsp_bnb.disk_path`, for at most :data:`FORCED_LIMIT` POIs on
+  :func:`~tourplan.relocation.disk_paths.disk_path`, for at most :data:`FORCED_LIMIT` POIs on
   them);
 - leg model: :func:`_leg` (the bottleneck of the stations and the disks, ``s``
   relaying nothing; exact, with the chain plan of :func:`_leg_chain`).
@@ -491,7 +491,7 @@ def _battery_no_depot(inst, model, deadline: Deadline) -> Sorties:
     ``V_0 = d(s, K)``, ``V_1 = L_K({p})`` and ``V_2 = max(L_K({p}), L_K({q}))`` (one on each
     flight: both on one is never shorter) are closed forms over ``g_p(s, z)``; for ``j >=
     3`` every split is tried (:func:`_two_flights`, each ``L_K`` by the certified search
-    :func:`formulations.cetsp_bnb.disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing
+    :func:`~tourplan.relocation.disk_paths.disk_path`) while ``j <= FORCED_LIMIT``, ``j`` increasing
     until ``V_j`` reaches ``ms[j]`` (then larger ``j`` only cost more) or a lower bound rules
     it out.  Beyond
     ``FORCED_LIMIT`` (or past the deadline) that case keeps its lower bound
@@ -594,12 +594,11 @@ def _polyline(pts) -> float:
 
 def _one_flight(P, R, s, cap: float, deadline: Deadline, search: bool = True) -> _Flight:
     """The shortest closed tour from ``s`` through every disk, where it is below ``cap``
-    (:func:`formulations.cetsp_bnb.disk_path` with ``closed``, the close-enough heuristic's
+    (:func:`~tourplan.relocation.disk_paths.disk_path` with ``closed``, the close-enough heuristic's
     tour the incumbent).  ``search`` False: the heuristic tour only (``bound`` 0, not
     proven)."""
-    from formulations.cetsp_bnb import disk_path, unmet_disks
-
     from ..relocation.close_enough import sequence_length, solve_cetsp
+    from ..relocation.disk_paths import disk_path, unmet_disks
 
     n = len(P)
     if not len(unmet_disks(P, R, np.vstack([s, s]))):  # s is in every disk
@@ -667,7 +666,7 @@ FORCED_LIMIT = 10
 """Most POIs forced onto the first and last flights (those whose middle sortie would need
 more than the budget) for which :func:`_charging` decides their split exactly: each of the
 ``2^(j - 1)`` splits of ``j`` such POIs into the two flights, each flight an open
-close-enough path decided by :func:`formulations.cetsp_bnb.disk_path`.  Beyond it that
+close-enough path decided by :func:`~tourplan.relocation.disk_paths.disk_path`.  Beyond it that
 case is bounded below only."""
 
 
@@ -677,7 +676,7 @@ def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
 
     ``L(A)`` is the shortest path from ``s`` through the disks of ``A`` to a point of ``Z``
     (the first flight ``s -> A -> z1``; the last flight ``z2 -> B -> s`` reversed is the same
-    kind of path), decided by :func:`formulations.cetsp_bnb.disk_path`.  ``G[p, z]`` is a
+    kind of path), decided by :func:`~tourplan.relocation.disk_paths.disk_path`.  ``G[p, z]`` is a
     lower bound on ``g_p(s, Z[z])``, so ``L(A) >= min_z max(|s Z[z]|, max_{p in A} G[p,
     z])``, and ``L`` only
     grows with ``A``, so a searched subset's bound holds for its supersets.  Splits are tried
@@ -692,7 +691,7 @@ def _two_flights(P, R, s, Z, G, F, cap: float, floor: float, memo: dict,
     flight first; ``lower`` None when decided, else (the deadline passed) a lower bound on
     the least split.
     """
-    from formulations.cetsp_bnb import DiskPath, disk_path
+    from ..relocation.disk_paths import DiskPath, disk_path
 
     dz = np.hypot(*(Z - s).T)
     e0 = int(np.argmin(dz))

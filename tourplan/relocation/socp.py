@@ -290,6 +290,10 @@ def _place(inst, X, assign, segs, cap, anchors, deadline=None):
     if X_new is None:
         return None
     X_new = _step_back(inst, X, X_new, assign, _limits(inst, X, assign))
+    # a location that serves no POI has no disk to stay in: it keeps its place (moved freely it
+    # would be a relay stop, which the leg model would recharge at for nothing)
+    idle = np.bincount(assign, minlength=len(X)) == 0
+    X_new[idle] = X[idle]
     if inst.zones is not None:  # a location moved into a no-fly zone keeps its place
         inside = inst.zones.inside(X_new)
         X_new[inside] = X[inside]
