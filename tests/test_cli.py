@@ -289,6 +289,16 @@ def _read_until(proc, text: str, guard: float = 300.0) -> str:
     raise AssertionError(f"no {text!r} line within {guard} s: {''.join(seen)}")
 
 
+def _kill_group(proc) -> None:
+    """Kill the child's whole process group: the launcher forks, and killing the launcher
+    alone left its child solving on (an orphan that loaded the machine for 40 minutes)."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.wait()
+
+
 def _dense(tmp_path):
     pts = np.random.default_rng(0).uniform(0, 20, (3000, 2))  # minutes of exact cover
     np.savetxt(tmp_path / "dense.csv", pts, delimiter=",")
@@ -301,13 +311,13 @@ def test_ctrl_c_on_a_long_exact_solve_exits_130(tmp_path, module):
     # Ctrl-C is sent then, whatever the load, instead of after a guessed sleep
     proc = subprocess.Popen([sys.executable, "-m", module, *_dense(tmp_path),
                              "--verbose"], cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         _read_until(proc, "candidate-cover entries to build")
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=120)  # a hang guard: uninterrupted, it runs on
     finally:
-        proc.kill()
+        _kill_group(proc)
     assert proc.returncode == 130, err
     assert err.endswith("tourplan: interrupted\n") and err.count("interrupted") == 1, err
     assert out == "" and "Traceback" not in err  # killed: no cover was printed
@@ -324,13 +334,14 @@ def test_ctrl_c_during_start_up_exits_130_with_one_line(tmp_path, launcher):
         argv = [sys.executable, "-m", "tourplan_launcher"]
     env = {**_env(), "TOURPLAN_STARTUP_LINE": "1"}
     proc = subprocess.Popen([*argv, *_dense(tmp_path)], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
     try:
         assert _read_until(proc, "tourplan: starting") == "tourplan: starting\n"
         proc.send_signal(signal.SIGINT)  # at once: the heavy imports are still ahead
         out, err = proc.communicate(timeout=120)
     finally:
-        proc.kill()
+        _kill_group(proc)
     assert proc.returncode == 130, err
     assert err == "tourplan: interrupted\n" and out == ""
 
