@@ -204,12 +204,15 @@ def _check_order(order, p: int, name: str = "warm_start") -> np.ndarray | None:
     return o
 
 
+def _proven(cost, bound) -> bool:
+    """``bound`` proves ``cost`` optimal (within the relative :data:`_OPT_TOL`)."""
+    return bound is not None and cost - bound <= _OPT_TOL * max(1.0, abs(cost))
+
+
 def _status(cost, bound) -> Status:
     if cost is None:
         return Status.NO_SOLUTION
-    if bound is not None and cost - bound <= _OPT_TOL * max(1.0, abs(cost)):
-        return Status.OPTIMAL
-    return Status.TIME_LIMIT
+    return Status.OPTIMAL if _proven(cost, bound) else Status.TIME_LIMIT
 
 
 def _hamiltonian_impossible(finite: np.ndarray) -> bool:
@@ -554,7 +557,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         best = _battery_search_start(inst, points, arcs, best,
                                      _part(deadline, 0.1, per * p * p), seed)
         log(f"battery-search {best[0]:.6g}")
-    if best is not None and best[0] - leg_bound <= _OPT_TOL * max(1.0, best[0]):
+    if best is not None and _proven(best[0], leg_bound):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():
         return done(best, leg_bound)
@@ -571,7 +574,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
-    if best is not None and best[0] - bound <= _OPT_TOL * max(1.0, best[0]):
+    if best is not None and _proven(best[0], bound):
         return done(best, bound, Status.OPTIMAL)
     if use_dp:
         reduced = milp.lp_reduced
@@ -657,7 +660,7 @@ def _solve_flights(arcs, flights, best, bound, deadline, log, done):
     if lp == np.inf:
         return None, None, None, Status.INFEASIBLE
     bound = max(bound, lp)
-    if best is not None and best[0] - bound <= _OPT_TOL * max(1.0, best[0]):
+    if best is not None and _proven(best[0], bound):
         return done(best, bound, Status.OPTIMAL)
     start = None if best is None else fm.columns_of(arcs, best[2])
     kind, x, sbound = flight_search(fm, deadline, start, log)
