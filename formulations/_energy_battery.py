@@ -25,7 +25,7 @@ from tourplan.deadline import Deadline
 
 from ._energy_arcs import Arcs, compatible
 from ._highs import new_highs, set_time_left
-from ._scip import DeadlineStop
+from ._scip import DeadlineStop, optimize, verdict
 
 __all__ = ["BatteryMILP", "scip_search", "add_rows", "sink_sides", "cut_rounds"]
 
@@ -469,9 +469,6 @@ def scip_search(milp: BatteryMILP, deadline: Deadline, chosen=None, energy=None,
     model.setParam("limits/gap", 0.0)
     model.setParam("limits/absgap", 1e-9)
     model.setParam("randomization/randomseedshift", 0)
-    left = deadline.limit()
-    if left is not None:
-        model.setParam("limits/time", max(float(left), 1e-3))
     byname = {v.name: v for v in model.getVars()}
     cols = [byname[f"c{i}"] for i in range(2 * n)]
     xs = cols[:n]
@@ -486,9 +483,7 @@ def scip_search(milp: BatteryMILP, deadline: Deadline, chosen=None, energy=None,
             model.setSolVal(sol, xs[a], 1.0)
             model.setSolVal(sol, cols[n + a], float(e))
         model.addSol(sol, free=True)
-    model.optimize()
-    status = model.getStatus()
-    dual = model.getDualbound()
+    status, dual = verdict(model, optimize(model, deadline, conn.stop))
     best = None
     if model.getNSols() > 0:
         s = model.getBestSol()
@@ -497,8 +492,4 @@ def scip_search(milp: BatteryMILP, deadline: Deadline, chosen=None, energy=None,
         if len(got) == milp.p and len(milp.cycles(got)) == 1:
             best = got
     log(f"SCIP {status}: {model.getNNodes()} nodes, {conn.ncuts} lazy cuts, bound {dual:.6g}")
-    if status == "infeasible":
-        return "infeasible", None, np.inf
-    if status == "optimal":
-        return "optimal", best, float(dual)
-    return "time", best, float(dual) if np.isfinite(dual) else -np.inf
+    return status, (None if status == "infeasible" else best), dual

@@ -60,7 +60,7 @@ from tourplan.zones import travel
 from ._energy_arcs import ENERGY_TOL, Arcs
 from ._energy_battery import add_rows, cut_rounds, sink_sides
 from ._highs import new_highs
-from ._scip import DeadlineStop
+from ._scip import DeadlineStop, optimize, verdict
 
 __all__ = ["Flights", "enumerate_flights", "FlightMILP", "scip_search", "MAX_FLIGHTS",
            "MAX_LOCATIONS"]
@@ -481,9 +481,6 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
     # probing took 2/3 of the search (23 of 35 s on a 25 + 10 instance), for nothing
     model.setParam("propagating/probing/maxprerounds", 0)
     model.setParams(params or {})
-    left = deadline.limit()
-    if left is not None:
-        model.setParam("limits/time", max(float(left), 1e-3))
     h = fm.h
     lp = h.getLp()
     ncol = fm.ncol
@@ -573,11 +570,7 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
         for j in np.flatnonzero(start).tolist():
             model.setSolVal(sol, xs[j], float(start[j]))
         model.addSol(sol, free=True)
-    model.optimize()
-    status = model.getStatus()
-    if status == "userinterrupt" and not stop.expired:
-        raise KeyboardInterrupt  # SCIP caught Ctrl-C (not the deadline): pass it on
-    dual = model.getDualbound()
+    status, dual = verdict(model, optimize(model, deadline, stop))
     best = None
     if model.getNSols() > 0:
         x = values(model, model.getBestSol())
@@ -585,8 +578,4 @@ def scip_search(fm: FlightMILP, deadline: Deadline, start: np.ndarray | None = N
             best = np.rint(x)
     log(f"SCIP {status}: {model.getNNodes()} nodes, {stats['cuts']} lazy cuts, "
         f"bound {dual:.6g}")
-    if status == "infeasible":
-        return "infeasible", None, np.inf
-    if status == "optimal":
-        return "optimal", best, float(dual)
-    return "time", best, float(dual) if np.isfinite(dual) else -np.inf
+    return status, (None if status == "infeasible" else best), dual

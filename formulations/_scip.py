@@ -5,13 +5,23 @@ subtour handler and the exact battery TSP's connectivity handler call it on
 entry, and past the deadline it interrupts the solve (SCIP then stops with
 status ``"userinterrupt"``, which the caller tells from a Ctrl-C by
 :attr:`DeadlineStop.expired`).
+
+:func:`optimize` runs a model against a deadline on any clock (SCIP's own limit
+counts its CPU seconds, in slices, with the deadline asked between them) and
+passes a Ctrl-C on; :func:`verdict` reads the outcome of a search for an
+optimum as ``(status, dual bound)``.
 """
 
 from __future__ import annotations
 
+import math
+
 from tourplan.deadline import Deadline
 
-__all__ = ["DeadlineStop"]
+__all__ = ["DeadlineStop", "optimize", "verdict"]
+
+SLICE = 0.5
+"""CPU seconds of SCIP between two checks of the caller's deadline in :func:`optimize`."""
 
 
 class DeadlineStop:
@@ -39,3 +49,75 @@ class DeadlineStop:
             model.interruptSolve()
             return True
         return False
+
+
+def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
+             cpu_limit: float | None = None) -> str:
+    """Run ``model.optimize()`` until it ends or ``deadline`` passes; SCIP's status.
+
+    SCIP keeps one clock for its own limit, the caller's deadline may be on any
+    (wall seconds, CPU seconds, a test's counted checks).  So SCIP counts CPU
+    seconds (``timing/clocktype`` 1), which a single-threaded search spends no
+    faster than wall time, and with a limited deadline it runs in slices of
+    :data:`SLICE` CPU seconds with the deadline asked between them: a wall
+    deadline under load is kept (some root phases, such as strong branching,
+    call no callback for a long time), and a CPU deadline is not cut short by a
+    wall limit.
+
+    Parameters
+    ----------
+    model
+        A ``pyscipopt.Model``, ready to solve (an earlier ``limits/time`` is
+        replaced).
+    deadline
+        The call's :class:`~tourplan.deadline.Deadline`.
+    stop
+        The :class:`DeadlineStop` the model's callbacks call, if any: a solve it
+        interrupted ended by the deadline.
+    cpu_limit
+        SCIP CPU seconds at most, besides the deadline (None: no cap).
+
+    Returns
+    -------
+    str
+        ``model.getStatus()``: ``"optimal"``, ``"infeasible"``, ``"timelimit"``,
+        ``"userinterrupt"`` (by ``stop``), ...
+
+    Raises
+    ------
+    KeyboardInterrupt
+        When SCIP caught a Ctrl-C (an interrupt that ``stop`` did not make).
+    """
+    model.setParam("timing/clocktype", 1)
+    if deadline.limit() is None:
+        if cpu_limit is not None:
+            model.setParam("limits/time", max(float(cpu_limit), 1e-3))
+        model.optimize()
+    else:
+        while True:
+            left = deadline.limit()
+            if cpu_limit is not None:
+                left = min(left, cpu_limit - model.getSolvingTime())
+            model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
+            model.optimize()
+            if model.getStatus() != "timelimit" or deadline.expired() or (
+                    cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
+                break
+    status = model.getStatus()
+    if status == "userinterrupt" and not (stop is not None and stop.expired):
+        raise KeyboardInterrupt  # SCIP caught Ctrl-C (not the deadline): pass it on
+    return status
+
+
+def verdict(model, status: str) -> tuple[str, float]:
+    """``(status, dual bound)`` of a finished search for an optimum.
+
+    ``"infeasible"`` with bound ``inf``, ``"optimal"`` with SCIP's dual bound,
+    else ``"time"`` with the dual bound (``-inf`` when SCIP has none).
+    """
+    if status == "infeasible":
+        return "infeasible", math.inf
+    dual = float(model.getDualbound())
+    if status == "optimal":
+        return "optimal", dual
+    return "time", dual if math.isfinite(dual) else -math.inf

@@ -13,7 +13,7 @@ import tourplan as tp
 from formulations import energy_tsp
 from formulations._energy_arcs import build_arcs, charge_order, tighten
 from formulations._energy_dp import DP_MAX_POINTS, solve_dp
-from tests.test_energy_exact_battery import brute_orders, check_stopped, instances, tiny
+from tests.test_energy_exact_battery import FINISH, brute_orders, check_stopped, instances, tiny
 from tourplan.deadline import Deadline
 
 CASES = list(instances())
@@ -99,9 +99,9 @@ def test_dp_agrees_with_the_milp(monkeypatch, seed):
     without the DP)."""
     inst, locs = tiny(seed, 8, 4, budget=6.5)
     monkeypatch.setattr(energy_tsp, "_FLIGHTS", False)  # the DP, not the flights' search
-    with_dp = energy_tsp.solve(inst, locs, "battery", 60)
+    with_dp = energy_tsp.solve(inst, locs, "battery", FINISH)
     monkeypatch.setattr(energy_tsp, "_DP", False)
-    milp = energy_tsp.solve(inst, locs, "battery", 60)
+    milp = energy_tsp.solve(inst, locs, "battery", FINISH)
     assert milp.status is tp.Status.OPTIMAL and with_dp.status is tp.Status.OPTIMAL
     assert with_dp.cost == pytest.approx(milp.cost, rel=1e-7)
     assert tp.simulate_route(inst, locs, None, with_dp.route, with_dp.cost, "battery").feasible
@@ -152,7 +152,7 @@ def test_dp_handing_over_to_the_milp_keeps_the_optimum(monkeypatch):
     monkeypatch.setattr(energy_tsp, "_DP_LABELS", 1)
     monkeypatch.setattr(energy_tsp, "_BEAMS", ())
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 8):
-        res = energy_tsp.solve(inst, locs, "battery", 30)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
         if np.isinf(ref):
             assert res.status is tp.Status.INFEASIBLE
         else:

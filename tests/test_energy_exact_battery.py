@@ -48,6 +48,14 @@ def check_stopped(res, ref, inst, locs) -> None:
         assert tp.simulate_route(inst, locs, None, res.route, res.cost, "battery").feasible
 
 
+FINISH = 600.0
+"""The time limit of a solve that a test expects to finish (proven optimal or infeasible).
+
+These tiny instances prove in well under a second once compiled, but numba compiles inside
+the first call: on a fresh clone under load that took 67 s of a 30 s limit, and the test saw
+TIME_LIMIT.  A limit that is never reached keeps the outcome independent of the load."""
+
+
 def brute_orders(inst, locs):
     """The shortest battery route over all orders, each charged by the battery DP."""
     points = np.vstack([inst.start, locs])
@@ -74,7 +82,7 @@ def test_exact_battery_equals_brute_force_over_orders():
     outcomes = set()
     for inst, locs in instances():
         ref = brute_orders(inst, locs)
-        res = energy_tsp.solve(inst, locs, "battery", 30)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
         outcomes.add(res.status)
         if np.isinf(ref):
             assert res.status is tp.Status.INFEASIBLE, res.summary()
@@ -109,7 +117,7 @@ def test_energy_bounds_hold_on_optimal_routes():
     """On every optimal route the energies flown respect each arc's arr_lo and dep_need."""
     checked = 0
     for inst, locs in instances():
-        res = energy_tsp.solve(inst, locs, "battery", 30)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
         if res.status is not tp.Status.OPTIMAL:
             continue
         points = np.vstack([inst.start, locs])

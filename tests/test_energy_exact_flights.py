@@ -15,7 +15,7 @@ from formulations import energy_tsp
 from formulations._energy_arcs import ENERGY_TOL, build_arcs, charge_order, tighten
 from formulations._energy_dp import solve_dp
 from formulations._energy_flights import FlightMILP, enumerate_flights, scip_search
-from tests.test_energy_exact_battery import brute_orders, check_stopped, instances, tiny
+from tests.test_energy_exact_battery import FINISH, brute_orders, check_stopped, instances, tiny
 from tourplan.deadline import Deadline
 from tourplan.models import BATTERY
 
@@ -103,7 +103,7 @@ def test_a_route_maps_to_flights_and_back():
     for (inst, locs), ref in zip(CASES, REF, strict=True):
         if np.isinf(ref):
             continue
-        res = energy_tsp.solve(inst, locs, "battery", 30)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
         points = np.vstack([inst.start, locs])
         arcs = tighten(build_arcs(inst, points))
         got = charge_order(arcs, res.order)
@@ -142,7 +142,7 @@ def test_flight_search_agrees_with_the_dp(seed, m, k, budget, reserve, depot):
 def test_solve_takes_the_flights_path_and_proves(capsys):
     """``energy_tsp.solve`` enumerates the flights and proves through them; simulated."""
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 6):
-        res = energy_tsp.solve(inst, locs, "battery", 30, verbose=True)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH, verbose=True)
         out = capsys.readouterr().out
         if np.isinf(ref):
             assert res.status is tp.Status.INFEASIBLE
@@ -158,7 +158,7 @@ def test_too_many_flights_fall_back_to_the_dp(monkeypatch, capsys):
     assert enumerate_flights(inst, np.vstack([inst.start, locs]), max_flights=1) is None
     monkeypatch.setattr(energy_tsp, "_MAX_FLIGHTS", 1)
     for (inst, locs), ref in itertools.islice(zip(CASES, REF, strict=True), 5):
-        res = energy_tsp.solve(inst, locs, "battery", 30, verbose=True)
+        res = energy_tsp.solve(inst, locs, "battery", FINISH, verbose=True)
         out = capsys.readouterr().out
         if np.isinf(ref):
             assert res.status is tp.Status.INFEASIBLE

@@ -10,6 +10,7 @@ from hypothesis import strategies as st
 
 import tourplan as tp
 from formulations import energy_tsp
+from tests.test_energy_exact_battery import FINISH
 from tourplan.energy.leg import _astar
 
 SIDE = 10.0
@@ -143,7 +144,7 @@ def check_plan(inst, locs, res):
     return sim
 
 
-def solved(inst, locs, model, time_limit=20, **kw):
+def solved(inst, locs, model, time_limit=FINISH, **kw):
     res = energy_tsp.solve(inst, locs, model, time_limit, **kw)
     assert res.method == f"exact-{model}" and res.model == model
     if res.status is tp.Status.INFEASIBLE:
@@ -243,14 +244,14 @@ def test_no_heuristic_leg_plan_beats_the_leg_optimum(seed):
     for tour in ("christofides", "greedy", "nearest-neighbour", "local-search"):
         plan = tp.plan(inst, tour=tour, energy="leg", preset="paper")
         if best is None:
-            best = energy_tsp.solve(inst, plan.locations, "leg", 30)
+            best = energy_tsp.solve(inst, plan.locations, "leg", FINISH)
             assert best.status is tp.Status.OPTIMAL
             check_plan(inst, plan.locations, best)
         assert plan.length >= best.cost * (1 - 1e-9), tour
     paper = tp.plan(inst, preset="paper")
     assert paper.length >= best.cost * (1 - 1e-9)
     warm = energy_tsp.exact_leg(inst, np.vstack([inst.start, paper.locations]), paper.order,
-                                time_limit=30)
+                                time_limit=FINISH)
     assert warm.cost == pytest.approx(best.cost, rel=1e-9) and warm.order is not None
 
 
@@ -281,7 +282,7 @@ def test_leg_infeasible_without_hamiltonian_cycle():
     locs = np.array([[-1.0, 0.3], [-1.0, -0.3], [1.0, 0.3], [1.0, -0.3]])
     inst = tp.Instance(pois=locs, radius=0.05, budget=1.2, start=(0.0, 0.0))
     for model in ("leg", "battery"):
-        res = energy_tsp.solve(inst, locs, model, 10)
+        res = energy_tsp.solve(inst, locs, model, FINISH)
         assert res.status is tp.Status.INFEASIBLE and res.route is None
     assert np.isinf(brute_leg(inst, locs)) and np.isinf(brute_battery(inst, locs))
 
@@ -291,7 +292,7 @@ def test_unreachable_location_is_infeasible_not_an_exception():
     far = np.vstack([locs, [[SIDE * 3, SIDE * 3]]])
     inst = inst.replace(pois=far)
     for model in ("leg", "battery"):
-        res = energy_tsp.solve(inst, far, model, 10)
+        res = energy_tsp.solve(inst, far, model, FINISH)
         assert res.status is tp.Status.INFEASIBLE and res.route is None and res.cost is None
 
 
