@@ -58,11 +58,14 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
     SCIP keeps one clock for its own limit, the caller's deadline may be on any
     (wall seconds, CPU seconds, a test's counted checks).  So SCIP counts CPU
     seconds (``timing/clocktype`` 1), which a single-threaded search spends no
-    faster than wall time, and with a limited deadline it runs in slices of
-    :data:`SLICE` CPU seconds with the deadline asked between them: a wall
-    deadline under load is kept (some root phases, such as strong branching,
-    call no callback for a long time), and a CPU deadline is not cut short by a
-    wall limit.
+    faster than wall time, and it runs in slices of :data:`SLICE` CPU seconds
+    with the deadline asked between them: a wall deadline under load is kept
+    (some root phases, such as strong branching, call no callback for a long
+    time), and a CPU deadline is not cut short by a wall limit.  The slices run
+    without a deadline too: SCIP notes a Ctrl-C at once but SoPlex does not look
+    at it inside an LP solve (a root LP of 19,360 columns ran on for minutes
+    after one), while it does stop at the slice's time limit; the next slice
+    then resumes from where the last stopped.
 
     Parameters
     ----------
@@ -89,20 +92,16 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
         When SCIP caught a Ctrl-C (an interrupt that ``stop`` did not make).
     """
     model.setParam("timing/clocktype", 1)
-    if deadline.limit() is None:
+    while True:
+        left = deadline.limit()
+        left = math.inf if left is None else left
         if cpu_limit is not None:
-            model.setParam("limits/time", max(float(cpu_limit), 1e-3))
+            left = min(left, cpu_limit - model.getSolvingTime())
+        model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
         model.optimize()
-    else:
-        while True:
-            left = deadline.limit()
-            if cpu_limit is not None:
-                left = min(left, cpu_limit - model.getSolvingTime())
-            model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
-            model.optimize()
-            if model.getStatus() != "timelimit" or deadline.expired() or (
-                    cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
-                break
+        if model.getStatus() != "timelimit" or deadline.expired() or (
+                cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
+            break
     status = model.getStatus()
     if status == "userinterrupt" and not (stop is not None and stop.expired):
         raise KeyboardInterrupt  # SCIP caught Ctrl-C (not the deadline): pass it on

@@ -60,6 +60,13 @@ def test_the_deadline_is_asked_between_slices(monkeypatch, k):
     assert verdict == "time" and bound <= m.getPrimalbound() + 1e-9
 
 
+def test_it_runs_in_slices_without_a_deadline_too():
+    """So that a Ctrl-C is honoured at a slice's end even inside one long LP solve."""
+    m = knapsack()
+    assert _scip.optimize(m, Deadline.of(None)) == "optimal"
+    assert m.getParam("limits/time") <= m.getSolvingTime() + _scip.SLICE
+
+
 def test_a_cpu_cap_stops_it_without_a_deadline():
     m = knapsack(3)
     assert _scip.optimize(m, Deadline.of(None), cpu_limit=1e-3) == "timelimit"
