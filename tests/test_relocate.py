@@ -7,6 +7,7 @@ from scipy.optimize import minimize
 
 import tourplan as tp
 from tourplan.geometry import coordinate_scale, coverage_tolerance
+from tourplan.models import TimeModel
 from tourplan.relocation import place, relocate, serviceability
 
 
@@ -302,3 +303,19 @@ def test_a_location_that_serves_no_poi_keeps_its_place():
     res = tp.relocate(inst, locs, np.array([0, 2]), np.array([0, 1, 2, 3, 0]), model="leg")
     assert np.array_equal(res.locations[1], locs[1])
     assert np.hypot(*(res.locations[[0, 2]] - inst.pois).T).max() <= 1.0
+
+
+def test_the_time_model_relocates_in_metres_of_flight():
+    """In the time model B is an energy: with 2 energy units per metre, B = 10 flies as far as
+    the battery model's B = 5, so both relocate the same (B used as a distance pulled
+    nothing: both POIs looked servable within a reach of 5 instead of 2.5)."""
+    pois = [[3.0, 0.0], [12.0, 0.0]]
+    kw = dict(pois=pois, radius=1.0, stations=[[0.0, 0.0]], start=(-30.0, 0.0))
+    battery = relocate(tp.Instance(budget=5.0, **kw), pois, [0, 1], [0, 1, 2, 0],
+                       model="battery", drop=False)
+    timed = relocate(tp.Instance(budget=10.0, **kw), pois, [0, 1], [0, 1, 2, 0],
+                     model=TimeModel(energy_per_metre=2.0), drop=False)
+    assert battery.pulled == 1
+    assert timed.pulled == battery.pulled
+    np.testing.assert_allclose(timed.locations, battery.locations, atol=1e-9)
+    assert [d["index"] for d in timed.unservable] == [d["index"] for d in battery.unservable]

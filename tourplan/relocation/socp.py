@@ -56,6 +56,11 @@ Energy models
     serviceability never gets worse.  The cost is the Euclidean tour length:
     the charging stops of the battery model are not planned here, and a
     servable location is necessary, not sufficient, for a battery plan.
+``"time"`` and other models
+    The rules of the model's kind (per segment as ``"leg"``, per flight as
+    ``"battery"``) on the distance one charge flies:
+    ``model.distance_instance(inst)`` (the time model's ``B`` is an energy,
+    ``B / energy_per_metre`` metres).
 
 Coverage tolerance
 ------------------
@@ -456,10 +461,12 @@ class _Problem:
     """The fixed data of one relocation: instance, model, tolerances, tour method."""
 
     def __init__(self, inst, model, tour, seed, deadline):
-        self.inst, self.seed, self.deadline = inst, seed, deadline
         # no energy model (euclidean), or one whose limit is per segment (routed legs,
         # segment caps) or per flight (locations kept within reach of a charge)
         self.model = None if model is None or model == EUCLIDEAN else ENERGY_MODELS.get(model)
+        # every rule below reads B as metres of flight (the time model's B is an energy)
+        self.inst = inst if self.model is None else self.model.distance_instance(inst)
+        self.seed, self.deadline = seed, deadline
         self.name = EUCLIDEAN if self.model is None else self.model.name
         self.routed = self.model is not None and self.model.per_segment
         self.reach = self.model is not None and not self.model.per_segment
@@ -588,6 +595,7 @@ def relocate(inst, locations, assignment=None, order=None, *, model: str | Energ
         scale = coordinate_scale(inst.pois, X, inst.stations, inst.start[None, :])
         _check_cover(inst, X, assign, scale)
         pb = _Problem(inst, model, tour, seed, deadline)
+        inst = pb.inst
         if pb.routed:
             input_cost, energy = pb.evaluate(X, order)
             if not np.isfinite(input_cost):
