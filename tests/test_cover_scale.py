@@ -380,3 +380,36 @@ def test_check_takes_the_points_scale_where_the_smallest_tolerance_fails():
     assert tp.cover(pts, 1.0, method=one_off(tol / 2)).cost == len(pts)
     with pytest.raises(tp.MethodError, match=r"left point 5 \(.*\) uncovered"):
         tp.cover(pts, 1.0, method=one_off(2 * tol))
+
+
+def test_check_at_the_points_scale_writes_no_distances_while_every_point_is_covered(
+        monkeypatch):
+    # far from the origin FastCover+ serves some points from a neighbour's disk within the
+    # tolerance at the points' scale only, so check_cover's check at scale 0 fails and it
+    # checks again at the points' scale: that second check asks for no distances either
+    # (it wrote n of them, 0.6 s of CPU at 10^7 points in the clustered box)
+    from tourplan.cover import base
+
+    calls = []
+    real = base.uncovered
+
+    def spy(*args, **kw):
+        out = real(*args, **kw)
+        calls.append((kw["scale"], kw.get("distances", True), len(out[0])))
+        return out
+
+    monkeypatch.setattr(base, "uncovered", spy)
+    s = grid.cell_size(1.0)
+    i0 = int(1e6 / s)
+    tol = coverage_tolerance(1.0, (i0 + 1) * s)
+    assert tol > 10 * coverage_tolerance(1.0, 0.0)
+    k = LARGE_CHECK // 2 + 1
+    j = 3 * np.arange(k)
+    left = np.column_stack([np.full(k, (i0 - 0.5) * s), (j + 0.5) * s])  # its cell's centre
+    beyond = left + [1.0 + tol / 2, 0.0]  # in cell i0, r + tol / 2 from the left centre
+    pts = np.stack([left, beyond], axis=1).reshape(-1, 2)
+    assert (np.floor(beyond[:, 0] / s) == i0).all()
+    res = tp.cover(pts, 1.0, method="fastcover+")
+    assert res.cost == k  # every second point served by its left neighbour's disk
+    assert [c[:2] for c in calls] == [(0.0, False), (coordinate_scale(pts), False)]
+    assert calls[0][2] == k and calls[1][2] == 0

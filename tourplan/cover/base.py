@@ -44,10 +44,14 @@ def check_cover(result: CoverResult, points: np.ndarray, radius: float | np.ndar
         raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
     # the tolerance at the points' scale (trusted), not at the centres' (the method's output);
     # a point within the tolerance at scale 0 (the smallest) is within it at any scale, so
-    # the points' scale (a sweep of them) is taken only when some point is not
+    # the points' scale (a sweep of them) is taken only when some point is not.  That check
+    # writes no distances either (``uncovered`` measures them all only when a point fails):
+    # FastCover+ serves a point from a neighbour's disk within the tolerance at the points'
+    # scale, so far from the origin some points fail at scale 0 in nearly every large cover
     bad, dist = uncovered(points, c, radius, scale=0.0, assignment=a, distances=False)
     if len(bad):
-        bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a)
+        bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a,
+                              distances=False)
     if len(bad):
         i = int(bad[0])
         raise MethodError(
