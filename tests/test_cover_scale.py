@@ -28,6 +28,7 @@ from tourplan.cover.grid import (
 from tourplan.geometry import LARGE_ARRAY, coordinate_scale, coverage_tolerance
 
 MODES = ["bitmap", "table", "wide"]
+PLUS_MODES = [*MODES, "buckets"]  # the bucketed table layout is FastCover+'s
 
 
 def assert_same(got, want):
@@ -66,7 +67,8 @@ def test_one_pass_equals_previous_paths(seed, radius):
             want = yardstick(pts, radius, plus)
             res = (fastcover_plus if plus else fastcover)(pts, radius)
             assert_same((res.centres, res.assignment), want)
-            for mode in MODES if name not in ("sparse", "mixed") else MODES[1:]:
+            modes = PLUS_MODES if plus else MODES
+            for mode in modes if name not in ("sparse", "mixed") else modes[1:]:
                 for ahead in (0, 1, 16):
                     assert_same(_grid_points(pts, radius, plus, ahead, mode), want)
 
@@ -143,7 +145,7 @@ def test_matches_reference_on_any_box(raw, radius, spread):
     want = fastcover_plus_reference(pts, radius)
     res = fastcover_plus(pts, radius)
     assert_same((res.centres, res.assignment), want)
-    for mode in ("table", "wide"):
+    for mode in ("table", "wide", "buckets"):
         assert_same(_grid_points(pts, radius, True, 16, mode), want)
     # FastCover: a disk per occupied cell, in order of first occupation
     s = cell_size(radius)
@@ -196,8 +198,65 @@ def test_clustered_and_huge_boxes_match_numpy(seed, n, radius, spread, parts):
         want = yardstick(pts, radius, plus)
         res = (fastcover_plus if plus else fastcover)(pts, radius)
         assert_same((res.centres, res.assignment), want)
-        for mode in ("table", "wide"):
+        for mode in ("table", "wide", "buckets") if plus else ("table", "wide"):
             assert_same(_grid_points(pts, radius, plus, 16, mode, parts), want)
+
+
+def spy_on(monkeypatch, name):
+    """The calls of the kernel ``grid.<name>`` (its arguments), recorded."""
+    calls = []
+    kernel = getattr(grid, name)
+
+    def spy(*args):
+        calls.append(args)
+        return kernel(*args)
+
+    monkeypatch.setattr(grid, name, spy)
+    return calls
+
+
+@pytest.mark.parametrize("slots", [16, 64, 256, 1 << 16])
+def test_bucketed_regions_give_the_same_cover(slots, monkeypatch):
+    # FastCover+ in a large box puts the points in order of their cell's region of the hash
+    # table (regions of `slots` slots; at most 256); probes wrap within a region.  Many
+    # regions at a small n here; regions of 16 slots fill up (16 cells of a 4 x 4 tile
+    # share one): the pass then takes the unbucketed table layout
+    monkeypatch.setattr(grid, "_BUCKET_SLOTS", slots)
+    inserted = spy_on(monkeypatch, "_bucket_insert")
+    fallback = spy_on(monkeypatch, "_insert_cells")
+    rng = np.random.default_rng(slots)
+    b = boxes(rng, 3000, 1.0)
+    for name in ("sparse", "dense", "mixed", "negative", "duplicates"):
+        pts = b[name]
+        inserted.clear()
+        fallback.clear()
+        want = yardstick(pts, 1.0, True)
+        for ahead in (0, 16):
+            assert_same(_grid_points(pts, 1.0, True, ahead, "buckets"), want)
+        regions = len(inserted[0][1]) - 1
+        assert regions == max(1, min(256, 8192 // slots))  # 3000 points: 8192 slots
+        if slots == 16 and name == "dense":
+            assert len(fallback) == 2  # a region filled up: the table layout
+        if slots >= 256:
+            assert not fallback
+    inserted.clear()
+    fallback.clear()
+    res = fastcover_plus(b["sparse"], 1.0)  # the default in a large box
+    assert inserted and (slots < 256 or not fallback)
+    assert_same((res.centres, res.assignment), yardstick(b["sparse"], 1.0, True))
+
+
+def test_bucketed_layout_needs_a_box_under_2_31_cells_a_side(monkeypatch):
+    # (ri, rj) share one int64 in a record: a box 2^32 cells high (but of fewer than 2^62
+    # cells) takes the unbucketed table layout, with the same cover
+    inserted = spy_on(monkeypatch, "_bucket_insert")
+    s = cell_size(1.0)
+    rng = np.random.default_rng(8)
+    pts = np.column_stack([rng.integers(0, 2**32, 500) * s, rng.uniform(0, 5 * s, 500)])
+    pts = np.concatenate([pts, pts[:50] + 0.3])
+    res = fastcover_plus(pts, 1.0)
+    assert not inserted
+    assert_same((res.centres, res.assignment), fastcover_plus_reference(pts, 1.0))
 
 
 def test_same_cover_on_one_thread_and_two():

@@ -500,6 +500,202 @@ def _scan(points, s):
             bounds[:, 3].max())
 
 
+# The bucketed table layout (FastCover+ in a large box, the default there): the hash table is
+# cut into regions of _BUCKET_SLOTS consecutive slots (at most _MAX_BUCKETS, bucket ids are
+# uint8), a cell's probes wrap within the region of its home slot, and the points are put in
+# order of their cell's region once (a counting sort, stable: input order within a region),
+# as 16-byte records in the centres' buffer (unused until phase 5).  The insertions and the
+# neighbour look-ups within a tile then stay in one region (512 KiB: a core's L2) at a time;
+# only a neighbour across a tile edge (about 1 point in 7) is a random read of the table.
+# The decision takes each point's record back in input order from its region's cursor.
+_BUCKET_SLOTS = 1 << 16
+_MAX_BUCKETS = 256
+_LOW = np.int64(0xFFFFFFFF)
+
+
+def _buckets(size: int) -> int:
+    """Regions of the hash table in the bucketed layout: a power of two (the table's size is
+    one), at most :data:`_MAX_BUCKETS`, of at least :data:`_BUCKET_SLOTS` slots where the
+    table has them.  Depends on the table's size only (not on the threads)."""
+    return max(1, min(_MAX_BUCKETS, size // _BUCKET_SLOTS))
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_count(points, s, ilo, jlo, mask, shift, bucket, hist):
+    """Each point's region (``bucket[t]``: its cell's home slot ``>> shift``) and, per chunk of
+    points, how many points each region has (``hist[chunk, region]``)."""
+    n = points.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            ri = np.int64(np.floor(points[t, 0] / s)) - ilo
+            rj = np.int64(np.floor(points[t, 1] / s)) - jlo
+            b = _home(ri, rj, mask) >> shift
+            bucket[t] = b
+            hist[c, b] += 1
+
+
+@numba.njit(cache=True)
+def _bucket_offsets(hist, start):
+    """Turn ``hist`` into each chunk's first record per region (regions in order, chunks in
+    order within a region: a stable sort) and ``start[b]`` into region ``b``'s first."""
+    nc, nb = hist.shape
+    r = 0
+    for b in range(nb):
+        start[b] = r
+        for c in range(nc):
+            k = hist[c, b]
+            hist[c, b] = r
+            r += k
+    start[nb] = r
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_scatter(points, s, lim2, ilo, jlo, mask, bucket, offsets, rec):
+    """Write each point's record at its region's next place: ``rec[r, 0]`` its cell ``(ri,
+    rj)`` as ``ri << 32 | rj``, ``rec[r, 1]`` its home slot and, in bits 32 to 35, which of
+    its 4 edge neighbours' centres cover it (left, right, below, above: bit ``q``)."""
+    n = points.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            px = points[t, 0]
+            py = points[t, 1]
+            i = np.int64(np.floor(px / s))
+            j = np.int64(np.floor(py / s))
+            covers = np.int64(0)
+            for q in range(4):
+                ni = i - 1 if q == 0 else i + 1 if q == 1 else i
+                nj = j - 1 if q == 2 else j + 1 if q == 3 else j
+                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (nj + 0.5) * s
+                if dx * dx + dy * dy <= lim2:
+                    covers |= np.int64(1) << q
+            b = bucket[t]
+            r = offsets[c, b]
+            offsets[c, b] = r + 1
+            rec[r, 0] = ((i - ilo) << 32) | (j - jlo)
+            rec[r, 1] = _home(i - ilo, j - jlo, mask) | (covers << 32)
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_insert(rec, start, table, w, pmask, ahead):
+    """Phase 1 of the bucketed layout, a region per task: insert each record's cell into the
+    region (linear probing within it) and put its slot in place of its home slot in
+    ``rec[r, 1]``.  Returns False when a region filled up (the caller then takes the unbucketed
+    table layout)."""
+    nb = start.shape[0] - 1
+    psize = pmask + 1
+    full = np.zeros(nb, np.bool_)
+    for b in numba.prange(nb):
+        count = 0
+        end = start[b + 1]
+        for r in range(start[b], end):
+            if ahead and r + ahead < end:
+                _prefetch(table, rec[r + ahead, 1] & _LOW)
+            c = rec[r, 0]
+            key = (c >> 32) * w + (c & _LOW) + 1
+            v = rec[r, 1]
+            k = v & _LOW
+            while True:
+                e = table[k, 0]
+                if e == 0:
+                    table[k, 0] = key
+                    count += 1
+                    break
+                if e == key:
+                    break
+                k = _next(k, pmask)
+            rec[r, 1] = (v & ~_LOW) | k
+            if count >= psize - 1:  # keep one empty slot: every probe sequence ends
+                full[b] = True
+                break
+    return not full.any()
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_neighbours(rec, start, table, w, pmask, ahead):
+    """Phase 2 of the bucketed layout, a region per task: for each record, the first of its
+    covering edge neighbours whose cell is occupied, as :func:`_neighbours` finds it; the
+    record becomes ``(code, own slot | that neighbour's slot << 32)``."""
+    nb = start.shape[0] - 1
+    mask = table.shape[0] - 1
+    for b in numba.prange(nb):
+        end = start[b + 1]
+        for r in range(start[b], end):
+            if ahead and r + ahead < end:
+                f = rec[r + ahead, 1] >> 32
+                if f:  # the home slot of a later record's first covering neighbour
+                    fc = rec[r + ahead, 0]
+                    fi = fc >> 32
+                    fj = fc & _LOW
+                    q = 0 if f & 1 else 1 if f & 2 else 2 if f & 4 else 3
+                    ni = fi - 1 if q == 0 else fi + 1 if q == 1 else fi
+                    nj = fj - 1 if q == 2 else fj + 1 if q == 3 else fj
+                    _prefetch(table, _home(ni, nj, mask))
+            v = rec[r, 1]
+            covers = v >> 32
+            code = 0
+            nb_slot = np.int64(0)
+            if covers:
+                c = rec[r, 0]
+                ri = c >> 32
+                rj = c & _LOW
+                for q in range(4):
+                    if (covers >> q) & 1:
+                        if code:
+                            code |= 8
+                            break
+                        ni = ri - 1 if q == 0 else ri + 1 if q == 1 else ri
+                        nj = rj - 1 if q == 2 else rj + 1 if q == 3 else rj
+                        k, present = _find(ni, nj, table, False, w, mask, pmask)
+                        if present:
+                            code = q + 1
+                            nb_slot = k
+            rec[r, 0] = code
+            rec[r, 1] = (v & _LOW) | (nb_slot << 32)
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_gather(rec, bucket, offsets, cell):
+    """Each point's record back in input order, chunk by chunk from the chunk's first record
+    per region: ``cell[t]`` its slots (own, low 32 bits; neighbour's, high) and ``bucket[t]``
+    (its region, no longer needed) its code: the input of :func:`_decide_table`."""
+    n = cell.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            b = bucket[t]
+            r = offsets[c, b]
+            offsets[c, b] = r + 1
+            cell[t] = rec[r, 1]
+            bucket[t] = rec[r, 0]
+
+
+def _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart, ahead):
+    """FastCover+'s phases 1 to 4 in the bucketed layout: ``(disks, need)``, or None when a
+    region filled up (``table`` is then cleared)."""
+    n = len(points)
+    size = table.shape[0]
+    nb = _buckets(size)
+    pmask = size // nb - 1
+    bucket = np.empty(n, np.uint8)  # each point's region, then its code
+    offsets = np.zeros(((n + _CHUNK - 1) // _CHUNK, nb), np.int64)
+    start = np.empty(nb + 1, np.int64)
+    _bucket_count(points, s, ilo, jlo, size - 1, pmask.bit_length(), bucket, offsets)
+    _bucket_offsets(offsets, start)
+    first = offsets.copy()  # (chunks x regions int64: 0.6 MiB at 10^7 points)
+    rec = centres.view(np.int64)  # the centres' buffer, unused until phase 5
+    _bucket_scatter(points, s, lim2, ilo, jlo, size - 1, bucket, offsets, rec)
+    if not _bucket_insert(rec, start, table, w, pmask, ahead):
+        table[:] = 0
+        return None
+    _bucket_neighbours(rec, start, table, w, pmask, ahead)
+    _bucket_gather(rec, bucket, first, cell)
+    del rec, offsets, first
+    bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
+    m = _decide_table(points, s, lim2, True, ilo, jlo, w, table, cell, bucket, bits, need,
+                      mstart, pmask, ahead)
+    return m, need
+
+
 # Boxes of at most this many cells per point (or 2^16 cells) take the bitmap and id array.
 DENSE_CELLS_PER_POINT = 8
 # The hash table has the first power of two of at least 3 n / 2 slots (load at most 2/3:
@@ -571,6 +767,12 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
         mode = "bitmap" if 64 * ntiles <= max(DENSE_CELLS_PER_POINT * n, 1 << 16) else "table"
         if mode == "table" and h * w >= 2**62:
             mode = "wide"
+        elif mode == "table" and plus:
+            mode = "buckets"
+    if mode == "buckets" and max(h, w) >= 2**31:  # (ri, rj) in one int64: the table layout
+        mode = "table"
+    if mode == "buckets" and not plus:
+        raise ValueError("mode 'buckets' is FastCover+'s")
     # every array in numpy (so large ones are backed by huge pages: page faults cost as
     # much as the pass), sized once (no growth)
     cell = np.empty(n, np.int64)  # slots, then the assignment
@@ -584,25 +786,40 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
     else:
         size = 1 << max(12, ((3 * n + 1) // 2 - 1).bit_length())
         table = np.zeros((size, 2 if mode == "wide" else 1), np.int64)
-        p = _parts(size, parts)
-        if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
-            table[:] = 0
-            p = 1
-            _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead)
-        pmask = size // p - 1
-        codes = np.zeros(n if plus else 0, np.uint8)
-        if plus:
-            _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead)
-        bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
-        m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need,
-                          mstart, pmask, ahead)
-        del bits, codes
+        done = None
+        if mode == "buckets":
+            done = _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart,
+                                  ahead)
+        if done is not None:
+            m, need = done
+        else:
+            m, need = _table(points, s, lim2, plus, ilo, jlo, w, table, cell, mstart, ahead,
+                             parts)
         ids = table[:, 0]  # the keys are no longer needed: the slots' disk ids
     _number(points, s, cell, ids, need, mstart, centres)
     _assign(cell, ids)
     del ids, need
     centres.resize((m, 2), refcheck=False)  # in place (the buffer is ours alone)
     return centres, cell
+
+
+def _table(points, s, lim2, plus, ilo, jlo, w, table, cell, mstart, ahead, parts):
+    """Phases 1 to 4 in the (unbucketed) table layout: ``(disks, need)``."""
+    n = len(points)
+    size = table.shape[0]
+    p = _parts(size, parts)
+    if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
+        table[:] = 0
+        p = 1
+        _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead)
+    pmask = size // p - 1
+    codes = np.zeros(n if plus else 0, np.uint8)
+    if plus:
+        _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead)
+    bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
+    m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need,
+                      mstart, pmask, ahead)
+    return m, need
 
 
 def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
