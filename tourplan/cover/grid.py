@@ -550,10 +550,10 @@ def _bucket_offsets(hist, start):
 
 
 @numba.njit(cache=True, parallel=True)
-def _bucket_scatter(points, s, lim2, ilo, jlo, mask, bucket, offsets, rec):
-    """Write each point's record at its region's next place: ``rec[r, 0]`` its cell ``(ri,
-    rj)`` as ``ri << 32 | rj``, ``rec[r, 1]`` its home slot and, in bits 32 to 35, which of
-    its 4 edge neighbours' centres cover it (left, right, below, above: bit ``q``)."""
+def _bucket_scatter(points, s, lim2, ilo, jlo, bucket, offsets, rec, covers):
+    """Write each point's record at its region's next place ``r``: ``rec[r]`` its cell ``(ri,
+    rj)`` as ``ri << 32 | rj``, ``covers[r]`` which of its 4 edge neighbours' centres cover
+    it (left, right, below, above: bit ``q``)."""
     n = points.shape[0]
     for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
         for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
@@ -561,28 +561,28 @@ def _bucket_scatter(points, s, lim2, ilo, jlo, mask, bucket, offsets, rec):
             py = points[t, 1]
             i = np.int64(np.floor(px / s))
             j = np.int64(np.floor(py / s))
-            covers = np.int64(0)
+            bits = 0
             for q in range(4):
                 ni = i - 1 if q == 0 else i + 1 if q == 1 else i
                 nj = j - 1 if q == 2 else j + 1 if q == 3 else j
                 dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
                 dy = py - (nj + 0.5) * s
                 if dx * dx + dy * dy <= lim2:
-                    covers |= np.int64(1) << q
+                    bits |= 1 << q
             b = bucket[t]
             r = offsets[c, b]
             offsets[c, b] = r + 1
-            rec[r, 0] = ((i - ilo) << 32) | (j - jlo)
-            rec[r, 1] = _home(i - ilo, j - jlo, mask) | (covers << 32)
+            rec[r] = ((i - ilo) << 32) | (j - jlo)
+            covers[r] = bits
 
 
 @numba.njit(cache=True, parallel=True)
 def _bucket_insert(rec, start, table, w, pmask, ahead):
     """Phase 1 of the bucketed layout, a region per task: insert each record's cell into the
-    region (linear probing within it) and put its slot in place of its home slot in
-    ``rec[r, 1]``.  Returns False when a region filled up (the caller then takes the unbucketed
-    table layout)."""
+    region (linear probing within it).  Returns False when a region filled up (the caller
+    then takes the unbucketed table layout)."""
     nb = start.shape[0] - 1
+    mask = table.shape[0] - 1
     psize = pmask + 1
     full = np.zeros(nb, np.bool_)
     for b in numba.prange(nb):
@@ -590,11 +590,13 @@ def _bucket_insert(rec, start, table, w, pmask, ahead):
         end = start[b + 1]
         for r in range(start[b], end):
             if ahead and r + ahead < end:
-                _prefetch(table, rec[r + ahead, 1] & _LOW)
-            c = rec[r, 0]
-            key = (c >> 32) * w + (c & _LOW) + 1
-            v = rec[r, 1]
-            k = v & _LOW
+                f = rec[r + ahead]
+                _prefetch(table, _home(f >> 32, f & _LOW, mask))
+            c = rec[r]
+            ri = c >> 32
+            rj = c & _LOW
+            key = ri * w + rj + 1
+            k = _home(ri, rj, mask)
             while True:
                 e = table[k, 0]
                 if e == 0:
@@ -604,7 +606,6 @@ def _bucket_insert(rec, start, table, w, pmask, ahead):
                 if e == key:
                     break
                 k = _next(k, pmask)
-            rec[r, 1] = (v & ~_LOW) | k
             if count >= psize - 1:  # keep one empty slot: every probe sequence ends
                 full[b] = True
                 break
@@ -612,50 +613,49 @@ def _bucket_insert(rec, start, table, w, pmask, ahead):
 
 
 @numba.njit(cache=True, parallel=True)
-def _bucket_neighbours(rec, start, table, w, pmask, ahead):
-    """Phase 2 of the bucketed layout, a region per task: for each record, the first of its
-    covering edge neighbours whose cell is occupied, as :func:`_neighbours` finds it; the
-    record becomes ``(code, own slot | that neighbour's slot << 32)``."""
+def _bucket_neighbours(rec, covers, start, table, w, pmask, ahead):
+    """Phase 2 of the bucketed layout, a region per task: each record's own slot and the first
+    of its covering edge neighbours whose cell is occupied, as :func:`_neighbours` finds it:
+    ``rec[r]`` becomes ``own slot | that neighbour's slot << 32`` and ``covers[r]`` the code."""
     nb = start.shape[0] - 1
     mask = table.shape[0] - 1
     for b in numba.prange(nb):
         end = start[b + 1]
         for r in range(start[b], end):
             if ahead and r + ahead < end:
-                f = rec[r + ahead, 1] >> 32
+                f = covers[r + ahead]
                 if f:  # the home slot of a later record's first covering neighbour
-                    fc = rec[r + ahead, 0]
+                    fc = rec[r + ahead]
                     fi = fc >> 32
                     fj = fc & _LOW
                     q = 0 if f & 1 else 1 if f & 2 else 2 if f & 4 else 3
                     ni = fi - 1 if q == 0 else fi + 1 if q == 1 else fi
                     nj = fj - 1 if q == 2 else fj + 1 if q == 3 else fj
                     _prefetch(table, _home(ni, nj, mask))
-            v = rec[r, 1]
-            covers = v >> 32
+            c = rec[r]
+            ri = c >> 32
+            rj = c & _LOW
+            own, _ = _find(ri, rj, table, False, w, mask, pmask)
+            bits = covers[r]
             code = 0
             nb_slot = np.int64(0)
-            if covers:
-                c = rec[r, 0]
-                ri = c >> 32
-                rj = c & _LOW
-                for q in range(4):
-                    if (covers >> q) & 1:
-                        if code:
-                            code |= 8
-                            break
-                        ni = ri - 1 if q == 0 else ri + 1 if q == 1 else ri
-                        nj = rj - 1 if q == 2 else rj + 1 if q == 3 else rj
-                        k, present = _find(ni, nj, table, False, w, mask, pmask)
-                        if present:
-                            code = q + 1
-                            nb_slot = k
-            rec[r, 0] = code
-            rec[r, 1] = (v & _LOW) | (nb_slot << 32)
+            for q in range(4):
+                if (bits >> q) & 1:
+                    if code:
+                        code |= 8
+                        break
+                    ni = ri - 1 if q == 0 else ri + 1 if q == 1 else ri
+                    nj = rj - 1 if q == 2 else rj + 1 if q == 3 else rj
+                    k, present = _find(ni, nj, table, False, w, mask, pmask)
+                    if present:
+                        code = q + 1
+                        nb_slot = k
+            rec[r] = own | (nb_slot << 32)
+            covers[r] = code
 
 
 @numba.njit(cache=True, parallel=True)
-def _bucket_gather(rec, bucket, offsets, cell):
+def _bucket_gather(rec, covers, bucket, offsets, cell):
     """Each point's record back in input order, chunk by chunk from the chunk's first record
     per region: ``cell[t]`` its slots (own, low 32 bits; neighbour's, high) and ``bucket[t]``
     (its region, no longer needed) its code: the input of :func:`_decide_table`."""
@@ -665,8 +665,8 @@ def _bucket_gather(rec, bucket, offsets, cell):
             b = bucket[t]
             r = offsets[c, b]
             offsets[c, b] = r + 1
-            cell[t] = rec[r, 1]
-            bucket[t] = rec[r, 0]
+            cell[t] = rec[r]
+            bucket[t] = covers[r]
 
 
 def _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart, ahead):
@@ -682,14 +682,16 @@ def _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart, a
     _bucket_count(points, s, ilo, jlo, size - 1, pmask.bit_length(), bucket, offsets)
     _bucket_offsets(offsets, start)
     first = offsets.copy()  # (chunks x regions int64: 0.6 MiB at 10^7 points)
-    rec = centres.view(np.int64)  # the centres' buffer, unused until phase 5
-    _bucket_scatter(points, s, lim2, ilo, jlo, size - 1, bucket, offsets, rec)
+    # the records in the centres' buffer (unused until phase 5): 9 of its 16 bytes a point
+    buf = centres.reshape(-1).view(np.uint8)
+    rec, covers = buf[: 8 * n].view(np.int64), buf[8 * n: 9 * n]
+    _bucket_scatter(points, s, lim2, ilo, jlo, bucket, offsets, rec, covers)
     if not _bucket_insert(rec, start, table, w, pmask, ahead):
         table[:] = 0
         return None
-    _bucket_neighbours(rec, start, table, w, pmask, ahead)
-    _bucket_gather(rec, bucket, first, cell)
-    del rec, offsets, first
+    _bucket_neighbours(rec, covers, start, table, w, pmask, ahead)
+    _bucket_gather(rec, covers, bucket, first, cell)
+    del rec, covers, buf, offsets, first
     bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
     m = _decide_table(points, s, lim2, True, ilo, jlo, w, table, cell, bucket, bits, need,
                       mstart, pmask, ahead)
@@ -739,9 +741,11 @@ def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AH
     parallel; the sequential decision in input order (phase 3, on a bitmap of cells or of
     slots: a few MB); the disks numbered and their centres written, then every point's disk
     looked up, in parallel (phases 4 and 5).  ``ahead``: points ahead prefetched;
-    ``mode``: ``"bitmap"``, ``"table"`` or ``"wide"`` forces that layout, for the tests;
-    default the bitmap in a box of at most ``max(8 n, 2^16)`` cells, the hash table else,
-    wide keys where ``ri * W + rj`` would not fit in int64."""
+    ``mode``: ``"bitmap"``, ``"table"``, ``"wide"`` or (FastCover+) ``"buckets"`` forces
+    that layout, for the tests; default the bitmap in a box of at most ``max(8 n, 2^16)``
+    cells, the hash table else: for FastCover+ bucketed (phases 1 and 2 on the points put in
+    order of their cell's region of the table, see :func:`_bucketed_plus`) in a box of
+    fewer than 2^31 cells a side, wide keys where ``ri * W + rj`` would not fit in int64."""
     n = len(points)
     if n == 0:
         return np.empty((0, 2)), np.empty(0, np.int64)
@@ -840,13 +844,15 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     neighbour in the order left, right, below, above.
 
     Runs in expected O(n) time and O(n) memory whatever the bounding box, in
-    compiled phases (no sorting), all but the point-by-point decision in
+    compiled phases (no comparison sort), all but the point-by-point decision in
     parallel on numba's threads from :data:`PARALLEL_POINTS` points: a scan for
     the coordinate scale and the cell bounds; in a box of more than
     ``max(8 n, 2^16)`` cells, every point's slot in an open-addressing hash
     table of the occupied cells (at least 3n/2 slots of 8 bytes) and its first
-    covering occupied neighbour's; the decision, on a bitmap of the placed
-    cells (8 x 8-cell tiles, one uint64 each) or of the placed slots; then the
+    covering occupied neighbour's, found with the points counting-sorted once
+    by their cell's region of the table (up to 256 regions of 2^16 slots, so
+    that the look-ups stay in a core's cache); the decision, on a bitmap of the
+    placed cells (8 x 8-cell tiles, one uint64 each) or of the placed slots; then the
     disks numbered and the assignment filled in.  The result does not depend
     on the number of threads.  See docs/cover.md, "FastCover+ at scale".
 
