@@ -421,9 +421,9 @@ def test_uncovered_without_distances_decides_as_hypot_at_the_limit():
 
 
 def test_check_takes_the_points_scale_where_the_smallest_tolerance_fails():
-    # check_cover first checks at scale 0 (the smallest tolerance) and sweeps the points for
-    # their scale only when a point fails: a point beyond r but within the tolerance at the
-    # points' scale is covered; one beyond that is not
+    # check_cover checks at the points' scale (trusted), however small the tolerance at
+    # scale 0: a point beyond r but within the tolerance at the points' scale is covered;
+    # one beyond that is not
     rng = np.random.default_rng(10)
     pts = rng.uniform(0, 500, (LARGE_CHECK + 9, 2)) + 1e6
     tol = coverage_tolerance(1.0, coordinate_scale(pts))
@@ -441,12 +441,12 @@ def test_check_takes_the_points_scale_where_the_smallest_tolerance_fails():
         tp.cover(pts, 1.0, method=one_off(2 * tol))
 
 
-def test_check_at_the_points_scale_writes_no_distances_while_every_point_is_covered(
-        monkeypatch):
+def test_check_writes_no_distances_where_only_the_points_scale_covers(monkeypatch):
     # far from the origin FastCover+ serves some points from a neighbour's disk within the
-    # tolerance at the points' scale only, so check_cover's check at scale 0 fails and it
-    # checks again at the points' scale: that second check asks for no distances either
-    # (it wrote n of them, 0.6 s of CPU at 10^7 points in the clustered box)
+    # tolerance at the points' scale only: check_cover checked at scale 0 first, failed, and
+    # measured every distance there and again at the points' scale (0.6 s of CPU at 10^7
+    # points in the clustered box); now it checks once at the points' scale, without
+    # distances while every point is covered
     from tourplan.cover import base
 
     calls = []
@@ -454,7 +454,7 @@ def test_check_at_the_points_scale_writes_no_distances_while_every_point_is_cove
 
     def spy(*args, **kw):
         out = real(*args, **kw)
-        calls.append((kw["scale"], kw.get("distances", True), len(out[0])))
+        calls.append((kw["scale"], kw.get("distances", True), len(out[0]), out[1] is None))
         return out
 
     monkeypatch.setattr(base, "uncovered", spy)
@@ -470,5 +470,5 @@ def test_check_at_the_points_scale_writes_no_distances_while_every_point_is_cove
     assert (np.floor(beyond[:, 0] / s) == i0).all()
     res = tp.cover(pts, 1.0, method="fastcover+")
     assert res.cost == k  # every second point served by its left neighbour's disk
-    assert [c[:2] for c in calls] == [(0.0, False), (coordinate_scale(pts), False)]
-    assert calls[0][2] == k and calls[1][2] == 0
+    assert calls == [(coordinate_scale(pts), False, 0, True)]
+    assert coverage_tolerance(1.0, 0.0) < tol / 2  # (not covered at scale 0)

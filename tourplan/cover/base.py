@@ -43,15 +43,12 @@ def check_cover(result: CoverResult, points: np.ndarray, radius: float | np.ndar
     if result.cost != len(c):
         raise MethodError(f"{who}: cost {result.cost} != {len(c)} centres")
     # the tolerance at the points' scale (trusted), not at the centres' (the method's output);
-    # a point within the tolerance at scale 0 (the smallest) is within it at any scale, so
-    # the points' scale (a sweep of them) is taken only when some point is not.  That check
-    # writes no distances either (``uncovered`` measures them all only when a point fails):
-    # FastCover+ serves a point from a neighbour's disk within the tolerance at the points'
-    # scale, so far from the origin some points fail at scale 0 in nearly every large cover
-    bad, dist = uncovered(points, c, radius, scale=0.0, assignment=a, distances=False)
-    if len(bad):
-        bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a,
-                              distances=False)
+    # one check at that scale, writing no distances while every point is covered.  (A check
+    # at scale 0 first, the smallest tolerance, saved the sweep of the points for their scale
+    # but failed far from the origin, where FastCover+ serves points from a neighbour's disk
+    # within the tolerance at the points' scale only, and then measured every distance.)
+    bad, dist = uncovered(points, c, radius, scale=coordinate_scale(points), assignment=a,
+                          distances=False)
     if len(bad):
         i = int(bad[0])
         raise MethodError(

@@ -511,6 +511,11 @@ def _scan(points, s):
 _BUCKET_SLOTS = 1 << 16
 _MAX_BUCKETS = 256
 _LOW = np.int64(0xFFFFFFFF)
+# Neighbour q's cell offset (q = 0..3: left, right, below, above; 4: the cell itself) and the
+# first neighbour in a 4-bit set of them (4 for none).
+_DI = np.array([-1, 1, 0, 0, 0], np.int64)
+_DJ = np.array([0, 0, -1, 1, 0], np.int64)
+_FIRST = np.array([4, 0, 1, 0, 2, 0, 1, 0, 3, 0, 1, 0, 2, 0, 1, 0], np.int64)
 
 
 def _buckets(size: int) -> int:
@@ -563,12 +568,9 @@ def _bucket_scatter(points, s, lim2, ilo, jlo, bucket, offsets, rec, covers):
             j = np.int64(np.floor(py / s))
             bits = 0
             for q in range(4):
-                ni = i - 1 if q == 0 else i + 1 if q == 1 else i
-                nj = j - 1 if q == 2 else j + 1 if q == 3 else j
-                dx = px - (ni + 0.5) * s  # the centre placed in cell (ni, nj)
-                dy = py - (nj + 0.5) * s
-                if dx * dx + dy * dy <= lim2:
-                    bits |= 1 << q
+                dx = px - (i + _DI[q] + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (j + _DJ[q] + 0.5) * s
+                bits |= np.int64(dx * dx + dy * dy <= lim2) << q
             b = bucket[t]
             r = offsets[c, b]
             offsets[c, b] = r + 1
@@ -623,33 +625,28 @@ def _bucket_neighbours(rec, covers, start, table, w, pmask, ahead):
         end = start[b + 1]
         for r in range(start[b], end):
             if ahead and r + ahead < end:
-                f = covers[r + ahead]
-                if f:  # the home slot of a later record's first covering neighbour
-                    fc = rec[r + ahead]
-                    fi = fc >> 32
-                    fj = fc & _LOW
-                    q = 0 if f & 1 else 1 if f & 2 else 2 if f & 4 else 3
-                    ni = fi - 1 if q == 0 else fi + 1 if q == 1 else fi
-                    nj = fj - 1 if q == 2 else fj + 1 if q == 3 else fj
-                    _prefetch(table, _home(ni, nj, mask))
+                # the home slot of a later record's first covering neighbour (its own if
+                # none: no branch)
+                fc = rec[r + ahead]
+                q = _FIRST[covers[r + ahead]]
+                _prefetch(table, _home((fc >> 32) + _DI[q], (fc & _LOW) + _DJ[q], mask))
             c = rec[r]
             ri = c >> 32
             rj = c & _LOW
             own, _ = _find(ri, rj, table, False, w, mask, pmask)
-            bits = covers[r]
+            bits = np.int64(covers[r])
             code = 0
             nb_slot = np.int64(0)
-            for q in range(4):
-                if (bits >> q) & 1:
-                    if code:
-                        code |= 8
-                        break
-                    ni = ri - 1 if q == 0 else ri + 1 if q == 1 else ri
-                    nj = rj - 1 if q == 2 else rj + 1 if q == 3 else rj
-                    k, present = _find(ni, nj, table, False, w, mask, pmask)
-                    if present:
-                        code = q + 1
-                        nb_slot = k
+            while bits:  # the covering neighbours in order (bit q: neighbour q)
+                if code:
+                    code |= 8
+                    break
+                q = _FIRST[bits]
+                bits &= bits - 1
+                k, present = _find(ri + _DI[q], rj + _DJ[q], table, False, w, mask, pmask)
+                if present:
+                    code = q + 1
+                    nb_slot = k
             rec[r] = own | (nb_slot << 32)
             covers[r] = code
 
