@@ -504,10 +504,11 @@ def _scan(points, s):
 # cut into regions of _BUCKET_SLOTS consecutive slots (at most _MAX_BUCKETS, bucket ids are
 # uint8), a cell's probes wrap within the region of its home slot, and the points are put in
 # order of their cell's region once (a counting sort, stable: input order within a region),
-# as 16-byte records in the centres' buffer (unused until phase 5).  The insertions and the
-# neighbour look-ups within a tile then stay in one region (512 KiB: a core's L2) at a time;
-# only a neighbour across a tile edge (about 1 point in 7) is a random read of the table.
-# The decision takes each point's record back in input order from its region's cursor.
+# as 9-byte records (the cell, 8 bytes; its covering neighbours, 1) in the centres' buffer
+# (unused until phase 5).  The insertions and the neighbour look-ups within a tile then stay
+# in one region (512 KiB: a core's L2) at a time; only a neighbour across a tile edge (about
+# 1 point in 7) is a random read of the table.  The records are gathered back in input order
+# (in parallel, chunk by chunk) for the unchanged sequential decision.
 _BUCKET_SLOTS = 1 << 16
 _MAX_BUCKETS = 256
 _LOW = np.int64(0xFFFFFFFF)
