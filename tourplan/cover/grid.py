@@ -500,6 +500,202 @@ def _scan(points, s):
             bounds[:, 3].max())
 
 
+# The bucketed table layout (FastCover+ in a large box, the default there): the hash table is
+# cut into regions of _BUCKET_SLOTS consecutive slots (at most _MAX_BUCKETS, bucket ids are
+# uint8), a cell's probes wrap within the region of its home slot, and the points are put in
+# order of their cell's region once (a counting sort, stable: input order within a region),
+# as 9-byte records (the cell, 8 bytes; its covering neighbours, 1) in the centres' buffer
+# (unused until phase 5).  The insertions and the neighbour look-ups within a tile then stay
+# in one region (512 KiB: a core's L2) at a time; only a neighbour across a tile edge (about
+# 1 point in 7) is a random read of the table.  The records are gathered back in input order
+# (in parallel, chunk by chunk) for the unchanged sequential decision.
+_BUCKET_SLOTS = 1 << 16
+_MAX_BUCKETS = 256
+_LOW = np.int64(0xFFFFFFFF)
+# Neighbour q's cell offset (q = 0..3: left, right, below, above; 4: the cell itself) and the
+# first neighbour in a 4-bit set of them (4 for none).
+_DI = np.array([-1, 1, 0, 0, 0], np.int64)
+_DJ = np.array([0, 0, -1, 1, 0], np.int64)
+_FIRST = np.array([4, 0, 1, 0, 2, 0, 1, 0, 3, 0, 1, 0, 2, 0, 1, 0], np.int64)
+
+
+def _buckets(size: int) -> int:
+    """Regions of the hash table in the bucketed layout: a power of two (the table's size is
+    one), at most :data:`_MAX_BUCKETS`, of at least :data:`_BUCKET_SLOTS` slots where the
+    table has them.  Depends on the table's size only (not on the threads)."""
+    return max(1, min(_MAX_BUCKETS, size // _BUCKET_SLOTS))
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_count(points, s, ilo, jlo, mask, shift, bucket, hist):
+    """Each point's region (``bucket[t]``: its cell's home slot ``>> shift``) and, per chunk of
+    points, how many points each region has (``hist[chunk, region]``)."""
+    n = points.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            ri = np.int64(np.floor(points[t, 0] / s)) - ilo
+            rj = np.int64(np.floor(points[t, 1] / s)) - jlo
+            b = _home(ri, rj, mask) >> shift
+            bucket[t] = b
+            hist[c, b] += 1
+
+
+@numba.njit(cache=True)
+def _bucket_offsets(hist, start):
+    """Turn ``hist`` into each chunk's first record per region (regions in order, chunks in
+    order within a region: a stable sort) and ``start[b]`` into region ``b``'s first."""
+    nc, nb = hist.shape
+    r = 0
+    for b in range(nb):
+        start[b] = r
+        for c in range(nc):
+            k = hist[c, b]
+            hist[c, b] = r
+            r += k
+    start[nb] = r
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_scatter(points, s, lim2, ilo, jlo, bucket, offsets, rec, covers):
+    """Write each point's record at its region's next place ``r``: ``rec[r]`` its cell ``(ri,
+    rj)`` as ``ri << 32 | rj``, ``covers[r]`` which of its 4 edge neighbours' centres cover
+    it (left, right, below, above: bit ``q``)."""
+    n = points.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            px = points[t, 0]
+            py = points[t, 1]
+            i = np.int64(np.floor(px / s))
+            j = np.int64(np.floor(py / s))
+            bits = 0
+            for q in range(4):
+                dx = px - (i + _DI[q] + 0.5) * s  # the centre placed in cell (ni, nj)
+                dy = py - (j + _DJ[q] + 0.5) * s
+                bits |= np.int64(dx * dx + dy * dy <= lim2) << q
+            b = bucket[t]
+            r = offsets[c, b]
+            offsets[c, b] = r + 1
+            rec[r] = ((i - ilo) << 32) | (j - jlo)
+            covers[r] = bits
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_insert(rec, start, table, w, pmask, ahead):
+    """Phase 1 of the bucketed layout, a region per task: insert each record's cell into the
+    region (linear probing within it).  Returns False when a region filled up (the caller
+    then takes the unbucketed table layout)."""
+    nb = start.shape[0] - 1
+    mask = table.shape[0] - 1
+    psize = pmask + 1
+    full = np.zeros(nb, np.bool_)
+    for b in numba.prange(nb):
+        count = 0
+        end = start[b + 1]
+        for r in range(start[b], end):
+            if ahead and r + ahead < end:
+                f = rec[r + ahead]
+                _prefetch(table, _home(f >> 32, f & _LOW, mask))
+            c = rec[r]
+            ri = c >> 32
+            rj = c & _LOW
+            key = ri * w + rj + 1
+            k = _home(ri, rj, mask)
+            while True:
+                e = table[k, 0]
+                if e == 0:
+                    table[k, 0] = key
+                    count += 1
+                    break
+                if e == key:
+                    break
+                k = _next(k, pmask)
+            if count >= psize - 1:  # keep one empty slot: every probe sequence ends
+                full[b] = True
+                break
+    return not full.any()
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_neighbours(rec, covers, start, table, w, pmask, ahead):
+    """Phase 2 of the bucketed layout, a region per task: each record's own slot and the first
+    of its covering edge neighbours whose cell is occupied, as :func:`_neighbours` finds it:
+    ``rec[r]`` becomes ``own slot | that neighbour's slot << 32`` and ``covers[r]`` the code."""
+    nb = start.shape[0] - 1
+    mask = table.shape[0] - 1
+    for b in numba.prange(nb):
+        end = start[b + 1]
+        for r in range(start[b], end):
+            if ahead and r + ahead < end:
+                # the home slot of a later record's first covering neighbour (its own if
+                # none: no branch)
+                fc = rec[r + ahead]
+                q = _FIRST[covers[r + ahead]]
+                _prefetch(table, _home((fc >> 32) + _DI[q], (fc & _LOW) + _DJ[q], mask))
+            c = rec[r]
+            ri = c >> 32
+            rj = c & _LOW
+            own, _ = _find(ri, rj, table, False, w, mask, pmask)
+            bits = np.int64(covers[r])
+            code = 0
+            nb_slot = np.int64(0)
+            while bits:  # the covering neighbours in order (bit q: neighbour q)
+                if code:
+                    code |= 8
+                    break
+                q = _FIRST[bits]
+                bits &= bits - 1
+                k, present = _find(ri + _DI[q], rj + _DJ[q], table, False, w, mask, pmask)
+                if present:
+                    code = q + 1
+                    nb_slot = k
+            rec[r] = own | (nb_slot << 32)
+            covers[r] = code
+
+
+@numba.njit(cache=True, parallel=True)
+def _bucket_gather(rec, covers, bucket, offsets, cell):
+    """Each point's record back in input order, chunk by chunk from the chunk's first record
+    per region: ``cell[t]`` its slots (own, low 32 bits; neighbour's, high) and ``bucket[t]``
+    (its region, no longer needed) its code: the input of :func:`_decide_table`."""
+    n = cell.shape[0]
+    for c in numba.prange((n + _CHUNK - 1) // _CHUNK):
+        for t in range(c * _CHUNK, min(n, (c + 1) * _CHUNK)):
+            b = bucket[t]
+            r = offsets[c, b]
+            offsets[c, b] = r + 1
+            cell[t] = rec[r]
+            bucket[t] = covers[r]
+
+
+def _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart, ahead):
+    """FastCover+'s phases 1 to 4 in the bucketed layout: ``(disks, need)``, or None when a
+    region filled up (``table`` is then cleared)."""
+    n = len(points)
+    size = table.shape[0]
+    nb = _buckets(size)
+    pmask = size // nb - 1
+    bucket = np.empty(n, np.uint8)  # each point's region, then its code
+    offsets = np.zeros(((n + _CHUNK - 1) // _CHUNK, nb), np.int64)
+    start = np.empty(nb + 1, np.int64)
+    _bucket_count(points, s, ilo, jlo, size - 1, pmask.bit_length(), bucket, offsets)
+    _bucket_offsets(offsets, start)
+    first = offsets.copy()  # (chunks x regions int64: 0.6 MiB at 10^7 points)
+    # the records in the centres' buffer (unused until phase 5): 9 of its 16 bytes a point
+    buf = centres.reshape(-1).view(np.uint8)
+    rec, covers = buf[: 8 * n].view(np.int64), buf[8 * n: 9 * n]
+    _bucket_scatter(points, s, lim2, ilo, jlo, bucket, offsets, rec, covers)
+    if not _bucket_insert(rec, start, table, w, pmask, ahead):
+        table[:] = 0
+        return None
+    _bucket_neighbours(rec, covers, start, table, w, pmask, ahead)
+    _bucket_gather(rec, covers, bucket, first, cell)
+    del rec, covers, buf, offsets, first
+    bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
+    m = _decide_table(points, s, lim2, True, ilo, jlo, w, table, cell, bucket, bits, need,
+                      mstart, pmask, ahead)
+    return m, need
+
+
 # Boxes of at most this many cells per point (or 2^16 cells) take the bitmap and id array.
 DENSE_CELLS_PER_POINT = 8
 # The hash table has the first power of two of at least 3 n / 2 slots (load at most 2/3:
@@ -543,9 +739,11 @@ def _grid_points(points: np.ndarray, radius: float, plus: bool, ahead: int = _AH
     parallel; the sequential decision in input order (phase 3, on a bitmap of cells or of
     slots: a few MB); the disks numbered and their centres written, then every point's disk
     looked up, in parallel (phases 4 and 5).  ``ahead``: points ahead prefetched;
-    ``mode``: ``"bitmap"``, ``"table"`` or ``"wide"`` forces that layout, for the tests;
-    default the bitmap in a box of at most ``max(8 n, 2^16)`` cells, the hash table else,
-    wide keys where ``ri * W + rj`` would not fit in int64."""
+    ``mode``: ``"bitmap"``, ``"table"``, ``"wide"`` or (FastCover+) ``"buckets"`` forces
+    that layout, for the tests; default the bitmap in a box of at most ``max(8 n, 2^16)``
+    cells, the hash table else: for FastCover+ bucketed (phases 1 and 2 on the points put in
+    order of their cell's region of the table, see :func:`_bucketed_plus`) in a box of
+    fewer than 2^31 cells a side, wide keys where ``ri * W + rj`` would not fit in int64."""
     n = len(points)
     if n == 0:
         return np.empty((0, 2)), np.empty(0, np.int64)
@@ -571,6 +769,12 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
         mode = "bitmap" if 64 * ntiles <= max(DENSE_CELLS_PER_POINT * n, 1 << 16) else "table"
         if mode == "table" and h * w >= 2**62:
             mode = "wide"
+        elif mode == "table" and plus:
+            mode = "buckets"
+    if mode == "buckets" and max(h, w) >= 2**31:  # (ri, rj) in one int64: the table layout
+        mode = "table"
+    if mode == "buckets" and not plus:
+        raise ValueError("mode 'buckets' is FastCover+'s")
     # every array in numpy (so large ones are backed by huge pages: page faults cost as
     # much as the pass), sized once (no growth)
     cell = np.empty(n, np.int64)  # slots, then the assignment
@@ -584,25 +788,40 @@ def _grid_layout(points, radius, plus, ahead, mode, parts):
     else:
         size = 1 << max(12, ((3 * n + 1) // 2 - 1).bit_length())
         table = np.zeros((size, 2 if mode == "wide" else 1), np.int64)
-        p = _parts(size, parts)
-        if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
-            table[:] = 0
-            p = 1
-            _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead)
-        pmask = size // p - 1
-        codes = np.zeros(n if plus else 0, np.uint8)
-        if plus:
-            _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead)
-        bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
-        m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need,
-                          mstart, pmask, ahead)
-        del bits, codes
+        done = None
+        if mode == "buckets":
+            done = _bucketed_plus(points, s, lim2, ilo, jlo, w, table, cell, centres, mstart,
+                                  ahead)
+        if done is not None:
+            m, need = done
+        else:
+            m, need = _table(points, s, lim2, plus, ilo, jlo, w, table, cell, mstart, ahead,
+                             parts)
         ids = table[:, 0]  # the keys are no longer needed: the slots' disk ids
     _number(points, s, cell, ids, need, mstart, centres)
     _assign(cell, ids)
     del ids, need
     centres.resize((m, 2), refcheck=False)  # in place (the buffer is ours alone)
     return centres, cell
+
+
+def _table(points, s, lim2, plus, ilo, jlo, w, table, cell, mstart, ahead, parts):
+    """Phases 1 to 4 in the (unbucketed) table layout: ``(disks, need)``."""
+    n = len(points)
+    size = table.shape[0]
+    p = _parts(size, parts)
+    if not _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead):
+        table[:] = 0
+        p = 1
+        _insert_cells(points, s, ilo, jlo, w, table, cell, p, ahead)
+    pmask = size // p - 1
+    codes = np.zeros(n if plus else 0, np.uint8)
+    if plus:
+        _neighbours(points, s, lim2, ilo, jlo, w, table, cell, codes, pmask, ahead)
+    bits, need = np.zeros(size >> 6, np.uint64), np.zeros(size >> 6, np.uint64)
+    m = _decide_table(points, s, lim2, plus, ilo, jlo, w, table, cell, codes, bits, need,
+                      mstart, pmask, ahead)
+    return m, need
 
 
 def _fastcover_plus_points(points: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -623,13 +842,15 @@ def fastcover_plus(points: np.ndarray, radius: float) -> CoverResult:
     neighbour in the order left, right, below, above.
 
     Runs in expected O(n) time and O(n) memory whatever the bounding box, in
-    compiled phases (no sorting), all but the point-by-point decision in
+    compiled phases (no comparison sort), all but the point-by-point decision in
     parallel on numba's threads from :data:`PARALLEL_POINTS` points: a scan for
     the coordinate scale and the cell bounds; in a box of more than
     ``max(8 n, 2^16)`` cells, every point's slot in an open-addressing hash
     table of the occupied cells (at least 3n/2 slots of 8 bytes) and its first
-    covering occupied neighbour's; the decision, on a bitmap of the placed
-    cells (8 x 8-cell tiles, one uint64 each) or of the placed slots; then the
+    covering occupied neighbour's, found with the points counting-sorted once
+    by their cell's region of the table (up to 256 regions of 2^16 slots, so
+    that the look-ups stay in a core's cache); the decision, on a bitmap of the
+    placed cells (8 x 8-cell tiles, one uint64 each) or of the placed slots; then the
     disks numbered and the assignment filled in.  The result does not depend
     on the number of threads.  See docs/cover.md, "FastCover+ at scale".
 
