@@ -126,7 +126,8 @@ from ..results import RelocateResult, Status, Stopwatch
 from .socp import EUCLIDEAN
 
 __all__ = ["solve_cetsp", "CetspTour", "best_point", "sequence_length", "bcd", "sequence_socp",
-           "locations_of", "split_long_legs", "bridge_remote_legs", "RADIUS_SHRINK"]
+           "locations_of", "split_long_legs", "bridge_remote_legs", "detour_stops",
+           "RADIUS_SHRINK"]
 
 RADIUS_SHRINK = 1e-9
 """Relative amount by which every radius is shrunk while optimising (rounding margin)."""
@@ -158,6 +159,9 @@ WORKERS = 2  # independent searches run at once under a time limit (threads; at 
 WORKER_SEED_STRIDE = 7919  # search w > 0 runs on seed + w * this
 PARALLEL_MIN_N = 30  # below this many disks one search (the perturbation cap ends it early)
 CHAINS = 1  # independent chains of searches each worker runs in turn (default)
+INITIAL_MOVES = "2-opt+or-opt"  # the local-search moves of the centres' and the stops' tours
+REORDER_MOVES = "2-opt+or-opt"  # ... and of the TSP re-order of the turn points
+SEGMENT_OR_OPT = 3  # longest chain of turn points an Or-opt move carries (1: single disks only)
 
 
 # ---------------------------------------------------------------------------
@@ -645,6 +649,111 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
     return k, moved
 
 
+@numba.njit(cache=True, nogil=True)
+def _segment_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark, longest):
+    """Move chains of 2 to ``longest`` consecutive turn points, as they are or reversed, to
+    cheaper segments next to the disks near either end (turn points fixed; the descent
+    afterwards moves them).  As in :func:`_disk_or_opt`, a move is kept only when every
+    passive disk is still met.  Starts at marked disks and leaves the marks set (the disk
+    Or-opt after it clears them).  Returns True if it moved."""
+    n = len(C)
+    pos = np.full(n, -1, dtype=np.int64)
+    for t in range(k):
+        pos[seq[t]] = t
+    seq0 = seq.copy()
+    P0 = P.copy()
+    mark0 = mark.copy()
+    idx = np.empty(k, dtype=np.int64)
+    moved = False
+    i = 0
+    while i < k:
+        if not mark[seq[i]]:
+            i += 1
+            continue
+        applied = False
+        for L in range(2, longest + 1):
+            j = i + L - 1  # the chain is positions i .. j
+            if j >= k:
+                break
+            ax, ay = _px(P, k, i - 1, dep)
+            bx, by = _px(P, k, j + 1, dep)
+            fx, fy = P[i, 0], P[i, 1]
+            lx, ly = P[j, 0], P[j, 1]
+            gain = (math.hypot(fx - ax, fy - ay) + math.hypot(bx - lx, by - ly)
+                    - math.hypot(bx - ax, by - ay))
+            if gain <= 1e-10 * (1.0 + gain):
+                continue
+            best, bt, brev = gain - 1e-10 * (1.0 + gain), -1, False
+            for end in (i, j):
+                for e in neigh[seq[end]]:
+                    pe = pos[e]
+                    if pe < 0 or (i <= pe and pe <= j):
+                        continue
+                    for t in (pe, pe + 1):  # segment t is between points t-1 and t
+                        if i <= t and t <= j + 1:
+                            continue
+                        sx, sy = _px(P, k, t - 1, dep)
+                        tx, ty = _px(P, k, t, dep)
+                        dst = math.hypot(tx - sx, ty - sy)
+                        c = math.hypot(fx - sx, fy - sy) + math.hypot(tx - lx, ty - ly) - dst
+                        if c < best:
+                            best, bt, brev = c, t, False
+                        c = math.hypot(lx - sx, ly - sy) + math.hypot(tx - fx, ty - fy) - dst
+                        if c < best:
+                            best, bt, brev = c, t, True
+            if bt < 0:
+                continue
+            seq0[:k] = seq[:k]
+            P0[:k] = P[:k]
+            mark0[:] = mark
+            m = 0
+            if bt < i:  # [0, bt) chain [bt, i) (j, k)
+                for t in range(bt):
+                    idx[m] = t
+                    m += 1
+            else:  # [0, i) (j, bt) chain [bt, k)
+                for t in range(i):
+                    idx[m] = t
+                    m += 1
+                for t in range(j + 1, bt):
+                    idx[m] = t
+                    m += 1
+            first = m
+            for u in range(L):
+                idx[m] = j - u if brev else i + u
+                m += 1
+            if bt < i:
+                for t in range(bt, i):
+                    idx[m] = t
+                    m += 1
+                for t in range(j + 1, k):
+                    idx[m] = t
+                    m += 1
+            else:
+                for t in range(bt, k):
+                    idx[m] = t
+                    m += 1
+            for t in range(k):
+                seq[t] = seq0[idx[t]]
+                P[t, 0], P[t, 1] = P0[idx[t], 0], P0[idx[t], 1]
+            # the chain's new neighbours and the old neighbours it left
+            _mark_around(seq, k, mark, first, first + L - 1)
+            lo = i if bt > j else i + L
+            _mark_around(seq, k, mark, lo - 1, lo - 1)
+            if len(_unmet(seq, k, P, C, R, active, dep, hint)) > 0:
+                seq[:k] = seq0[:k]  # a passive disk lost its segment: undo
+                P[:k] = P0[:k]
+                mark[:] = mark0
+                continue
+            moved = applied = True
+            for t in range(k):
+                pos[seq[t]] = t
+            break
+        if not applied:
+            i += 1
+    return moved
+
+
 # ---------------------------------------------------------------------------
 # the search (Python level)
 
@@ -723,7 +832,7 @@ def _initial(C, R, dep, seed, deadline, share=None, kicks=None):
         kicks = min(200 * n, 100000) if kicks is None else kicks
         order = improve(distance_matrix(pts), "greedy", kicks=kicks, seed=seed,
                         time_limit=_part(deadline, INITIAL_SHARE if share is None else share),
-                        moves="2-opt+or-opt")
+                        moves=INITIAL_MOVES)
         seq0 = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
         seq0 = np.arange(n, dtype=np.int64)
@@ -747,7 +856,7 @@ def _from_stops(C, R, dep, X, reps, seed, deadline, share):
     pts = np.vstack([dep, X])
     if m >= 3:
         order = improve(distance_matrix(pts), "greedy", kicks=min(200 * m, 100000), seed=seed,
-                        time_limit=_part(deadline, share), moves="2-opt+or-opt")
+                        time_limit=_part(deadline, share), moves=INITIAL_MOVES)
         idx = np.asarray(order[1:-1], dtype=np.int64) - 1
     else:
         idx = np.arange(m, dtype=np.int64)
@@ -767,6 +876,9 @@ def _local(st, C, R, dep, neigh, rounds=30):
     best = st.copy()
     for _ in range(rounds):
         a = _two_opt_nb(st.seq, st.k, st.P, dep, neigh, st.mark)
+        if SEGMENT_OR_OPT >= 2:
+            a |= _segment_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh, st.hint,
+                                 st.mark, SEGMENT_OR_OPT)
         st.k, b = _disk_or_opt(st.seq, st.k, st.P, C, R, st.active, dep, neigh, st.hint,
                                st.mark)
         st.k = _repair(st.seq, st.k, st.P, C, R, st.active, dep, st.hint, REPAIR_ROUNDS,
@@ -860,7 +972,7 @@ def _reorder(st, C, R, dep, seed, deadline):
     st = st.copy()
     pts = np.vstack([dep, st.P[:k]])
     order = improve(distance_matrix(pts), np.arange(k + 1), kicks=min(REORDER_KICKS * k, 20000),
-                    seed=seed, time_limit=_part(deadline, 0.02), moves="2-opt+or-opt")
+                    seed=seed, time_limit=_part(deadline, 0.02), moves=REORDER_MOVES)
     idx = np.asarray(order[1:-1], dtype=np.int64) - 1
     st.seq[:k] = st.seq[idx]
     st.P[:k] = st.P[idx]
@@ -871,15 +983,8 @@ def _reorder(st, C, R, dep, seed, deadline):
 
 
 def _met(st, C, R, dep, e):
-    k = st.k
-    if k == 0:
-        return False
-    pts = np.vstack([dep, st.P[:k], dep])
-    a, b = pts[:-1], pts[1:]
-    ab = b - a
-    L2 = np.einsum("ij,ij->i", ab, ab)
-    t = np.clip(np.einsum("ij,ij->i", C[e] - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
-    return bool((np.hypot(*(a + t[:, None] * ab - C[e]).T) <= R[e]).any())
+    """Is disk ``e`` met by the tour of ``st`` (never by a tour of no turn points)?"""
+    return st.k > 0 and bool(_met_any(st.P, st.k, C, R, dep, e))
 
 
 ITERATIONS_PER_DISK = 100
@@ -1478,6 +1583,85 @@ def bridge_remote_legs(inst, locations, assignment, order, hop: float):
     return Y, out, np.concatenate([[0], np.arange(1, len(Y) + 1), [0]]).astype(np.intp)
 
 
+def detour_stops(inst, locations, assignment, order, hop: float):
+    """Service stops that replace the leg model's detours through stations where shorter.
+
+    The leg model routes a leg ``u v`` longer than ``hop`` through stations, a detour.
+    A stop ``q`` in the disk of a POI, with ``|u q|`` and ``|q v|`` both within ``hop``,
+    flies the leg as ``u q v`` instead and serves that POI.  A POI qualifies when no
+    other stop serves it and either its location serves another POI too, or its
+    location serves only it and leaves the tour (the tour then goes straight past it,
+    which must be within ``hop``; never an end of the leg).  One change at a time, the
+    one that shortens the routed length most (the disk's point nearest both ends of
+    the leg), until none does.  ``locations`` in tour order (``order`` is ``0, 1, ...,
+    m, 0``).  Returns ``(locations, assignment, order)`` in that form, the input when
+    nothing shortens (or the tour cannot be routed).
+    """
+    X = np.asarray(locations, dtype=float).reshape(-1, 2)
+    assign = np.asarray(assignment, dtype=np.intp).copy()
+    order = np.asarray(order, dtype=np.intp)
+    if not len(inst.stations):
+        return X, assign, order
+    pois = np.asarray(inst.pois, dtype=float)
+    R = _radii(inst.radius, len(pois)) * (1.0 - 0.5 * RADIUS_SHRINK)
+    start = np.asarray(inst.start, dtype=float)
+    limit = hop * (1.0 - 1e-9)
+    Y = [*X]  # every location so far (a removed one stays here, unvisited)
+    tour = [int(i) - 1 for i in order[1:-1]]  # visited locations, in order
+    taken = np.zeros(len(pois), dtype=bool)
+    changed = False
+    for _ in range(len(pois)):
+        pts = np.vstack([start, *[Y[i] for i in tour], start])
+        try:
+            legs = np.asarray(route_legs(inst, np.vstack([start, *[Y[i] for i in tour]]),
+                                         np.r_[0:len(tour) + 1, 0]).legs, dtype=float)
+        except InfeasibleError:
+            break
+        direct = np.hypot(*np.diff(pts, axis=0).T)
+        count = np.bincount(assign, minlength=len(Y))
+        at = {loc: t for t, loc in enumerate(tour)}  # tour position of each location
+        best_gain, move = 1e-9 * float(legs.sum()), None
+        for j in np.flatnonzero(legs > direct * (1.0 + 1e-9) + 1e-12):
+            u, v = pts[j], pts[j + 1]
+            near = np.flatnonzero((np.hypot(*(pois - u).T) <= limit + R)
+                                  & (np.hypot(*(pois - v).T) <= limit + R) & ~taken)
+            for p in near:
+                x = int(assign[p])
+                gone = 0.0
+                if count[x] < 2:  # its location leaves the tour: straight past it
+                    t = at.get(x)
+                    if t is None or t + 1 in (j, j + 1):  # unvisited, or an end of leg j
+                        continue
+                    a_, b_ = pts[t], pts[t + 2]
+                    skip = math.hypot(*(b_ - a_))
+                    if skip > limit or legs[t] > direct[t] or legs[t + 1] > direct[t + 1]:
+                        continue
+                    gone = direct[t] + direct[t + 1] - skip
+                val, qx, qy = _best_point(float(u[0]), float(u[1]), float(v[0]), float(v[1]),
+                                          float(pois[p, 0]), float(pois[p, 1]), float(R[p]))
+                gain = legs[j] - val + gone
+                if gain > best_gain and math.hypot(qx - u[0], qy - u[1]) <= limit \
+                        and math.hypot(v[0] - qx, v[1] - qy) <= limit:
+                    best_gain, move = gain, (int(j), int(p), np.array([qx, qy]), count[x] < 2)
+        if move is None:
+            break
+        j, p, q, drop = move
+        x = int(assign[p])
+        Y.append(q)
+        tour.insert(j, len(Y) - 1)  # leg j runs from position j - 1 to position j
+        assign[p] = len(Y) - 1
+        taken[p] = True
+        if drop:
+            tour.remove(x)
+        changed = True
+    if not changed:
+        return X, assign, order
+    new = np.empty(len(Y), dtype=np.intp)
+    new[tour] = np.arange(len(tour))
+    return (np.array([Y[i] for i in tour], dtype=float), new[assign],
+            np.concatenate([[0], np.arange(1, len(tour) + 1), [0]]).astype(np.intp))
+
+
 def _cover_start(inst, locations, assignment):
     """The input cover as a start: each location with the POI it serves farthest away,
     pulled into that POI's (shrunk) disk; none when a POI is not within its location's
@@ -1559,7 +1743,9 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
             if hop is None:
                 return X, a, o
             # and a leg from a location with no station within B gets a stop that has one
-            return bridge_remote_legs(inst, *split_long_legs(inst, X, a, o, hop), hop)
+            X, a, o = bridge_remote_legs(inst, *split_long_legs(inst, X, a, o, hop), hop)
+            # and a leg the stations route with a detour gets a stop where that is shorter
+            return detour_stops(inst, X, a, o, hop)
 
         X, a, o = located(tour)
         cost = tour.length
