@@ -28,8 +28,11 @@ order moves
     nearest disks), and a disk Or-opt: an active disk is
     removed (gaining ``|a q| + |q b| - |a b|``) and re-inserted at its cheapest
     position among the segments next to its 12 nearest disks, with the exact
-    disk insertion cost (kept only when every passive disk stays met); each round
-    of moves is followed by the BCD and the repair of unmet disks.  Don't-look
+    disk insertion cost (kept only when every passive disk stays met), and a chain
+    Or-opt: 2 to :data:`SEGMENT_OR_OPT` consecutive turn points moved, as they are
+    or reversed, next to the disks nearest either end (turn points fixed, kept only
+    when every passive disk stays met); each round of moves is followed by the BCD
+    and the repair of unmet disks.  Don't-look
     bits: a disk is marked when its neighbours in the sequence change, the BCD,
     2-opt and Or-opt start from marked disks only, and a local optimum clears
     the marks, so the local search after a perturbation costs in proportion to
@@ -86,6 +89,9 @@ inside the disks of POIs it crosses, so that every part is within ``B`` at no
 added length (:func:`split_long_legs`), and a leg from a location with no station
 within ``B`` gets a stop off it, in a POI's disk with a station near
 (:func:`bridge_remote_legs`); each stop serves a POI another location served too.
+A leg the stations still route with a detour gets a stop in a POI's disk within ``B``
+of both its ends where that is shorter (:func:`detour_stops`; that POI's own location
+leaves the tour when it served only it).
 
 Under an energy model the result goes to the energy stage as usual (the leg
 model routes detours to stations on the chosen locations and order); with
