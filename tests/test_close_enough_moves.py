@@ -87,3 +87,26 @@ def test_detour_stops_keep_the_input_where_nothing_is_shorter():
     a = np.r_[a, 1]
     Y, b, p = ce.detour_stops(near, X, a, o, hop_limit(near))
     assert np.array_equal(Y, X) and np.array_equal(p, o) and np.array_equal(b, a)
+
+
+def test_an_untimed_relocation_gives_its_socp_steps_no_wall_clock_cap(monkeypatch):
+    # the SOCP steps had a 5 s wall-clock cap even without a time limit: on a loaded
+    # machine an untimed call stopped one early and returned another plan (seed 539789
+    # of the paper's n = 200: 402.52, then 402.49 in the same process)
+    import tourplan.relocation as relocation
+
+    inst, X, a, o = _detoured()
+    inst = inst.replace(stations=np.array([[2.5, -3.0], [6.0, 2.0], [0.5, 3.5]]))
+    limits = []
+    real = relocation.socp
+
+    def spy(*args, time_limit=None, **kwargs):
+        limits.append(time_limit)
+        return real(*args, time_limit=time_limit, **kwargs)
+
+    monkeypatch.setattr(relocation, "socp", spy)
+    ce.cetsp(inst, X, a, o, model="leg", iterations=20)
+    assert limits and all(t is None for t in limits)
+    limits.clear()
+    ce.cetsp(inst, X, a, o, model="leg", iterations=20, time_limit=60)
+    assert limits and all(t is not None for t in limits)  # a limited call keeps its cap

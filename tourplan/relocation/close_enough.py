@@ -1767,6 +1767,9 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
                     X, a, o, cost = Y, b, p, c
     status = Status.TIME_LIMIT if deadline.limited and deadline.remaining() <= 0 \
         else Status.FEASIBLE
+    # the SOCP steps take at most 5 s of a limited call; without a limit none (a wall-clock
+    # cap there made an untimed call's result depend on the machine's load)
+    capped = deadline.child(5.0) if deadline.limited else None
     if routed:
         if not tour.alternatives:
             cost = _routed(inst, X, o)
@@ -1774,12 +1777,12 @@ def cetsp(inst, locations, assignment, order, *, model: str = "leg", seed=0,
             # detours to stations: the SOCP relocation of these locations moves them inside
             # their regions with the detours' stations fixed and every segment capped at B
             # (never longer than its input)
-            moved = socp(inst, X, a, o, model=model, seed=seed, time_limit=deadline.child(5.0))
+            moved = socp(inst, X, a, o, model=model, seed=seed, time_limit=capped)
             if moved.cost < cost:
                 X, a, o, cost = moved.locations, moved.assignment, moved.order, moved.cost
         if fallback and (not np.isfinite(cost) or len(inst.stations)):
             other = socp(inst, locations, assignment, order, model=model, seed=seed,
-                         time_limit=None if not np.isfinite(cost) else deadline.child(5.0))
+                         time_limit=None if not np.isfinite(cost) else capped)
             if other.cost < cost:
                 return RelocateResult(locations=other.locations, assignment=other.assignment,
                                       order=other.order, cost=other.cost, status=other.status,
