@@ -333,7 +333,8 @@ _SCIP_PARAMS = {"separating/aggregation/freq": -1}
 # from 44.3 s in all (worst 13.5 s) to 8.0 s (worst 3.9 s).  Gomory cuts alone took 7 of the
 # 21 s on another; the root's cuts raised the bound by under half a disk there.
 _SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
-                      "nodeselection/dfs/stdpriority": 1_000_000}
+                      "nodeselection/dfs/stdpriority": 1_000_000,
+                      "separating/zerohalf/freq": 10, "separating/maxroundsroot": 3}
 _SCIP_SLICE = 0.5  # CPU seconds of SCIP between two checks of the caller's deadline
 _PROOF_GAP = 3.0
 """With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
@@ -764,11 +765,18 @@ def _covers(ptr, ind, n, cols) -> bool:
 
 
 SEARCH_STEPS = 400_000
-"""Local-search steps per component of ``n`` POIs: ``min(SEARCH_STEPS, 1000 n)`` (and at most a
-fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps found the
-optimum on all five, 100,000 on four (1-4 s each under load)."""
+"""Local-search steps per round on a component of ``n <=`` :data:`SEARCH_SCALE` POIs:
+``min(SEARCH_STEPS, 1000 n)`` (and at most a fifth of the time left); on five dense 500-POI
+instances (15 x 15) 400,000 steps found the optimum on all five, 100,000 on four (1-4 s each
+under load).  Larger components get ``n / SEARCH_SCALE`` times as many steps and as much
+patience."""
 SEARCH_PATIENCE = 150_000
-"""The local search stops after this many steps without a smaller cover."""
+"""The local search stops after this many steps without a smaller cover (scaled as
+:data:`SEARCH_STEPS` above :data:`SEARCH_SCALE` POIs)."""
+SEARCH_SCALE = 500
+"""Components of more POIs than this get proportionally more local-search steps and patience:
+on dense 2,000 POIs in 30 x 30 (seed 45310) 400,000 steps with a patience of 150,000 stopped at
+218 disks, 1,600,000 steps found 216 and 8,000,000 steps 215."""
 SEARCH_ROUNDS = 4
 """At most this many local-search rounds per component: the first from the greedy cover, each
 further one (a fresh seed, so fresh row weights and choices) from the best cover so far, while
@@ -777,32 +785,54 @@ optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first roun
 at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
+_WIDE_SEARCH_SHARE = 0.7
+"""Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
+local search, further rounds run until this share of the time left (on the deadline's clock)
+is spent, before SCIP: on dense 2,000 POIs SCIP's cuts and search raised the LP bound 208.30
+by 0.58 in 60 s of CPU (its rounded value not at all), while longer searches found covers 2-3
+disks smaller (seed 45310)."""
+
+
+def _scale(n: int) -> float:
+    return max(1.0, n / SEARCH_SCALE)
 
 
 def _search_steps(n: int, left: float | None) -> int:
-    steps = min(SEARCH_STEPS, 1000 * n)
+    steps = int(min(SEARCH_STEPS * _scale(n), 1000 * n))
     if left is not None:
         steps = min(steps, int(_SEARCH_SHARE * left / _STEP_SECONDS))
     return max(steps, 0)
 
 
-def _improve(k, ptr, ind, n, best, bounds, deadline) -> None:
+def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None) -> None:
     """``best[k]`` improved by rounds of local search (a step budget each, no clock), stopping
-    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`)."""
+    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`).
+
+    With ``until`` (seconds left on ``deadline``'s clock), rounds from fresh seeds (from
+    :data:`SEARCH_ROUNDS` on) continue, whether or not they improve, until only ``until``
+    seconds are left.
+    """
     from .cover_search import improve
 
     improved = True
-    for seed in range(SEARCH_ROUNDS):
-        if len(best[k]) <= bounds[k] or (seed >= 2 and not improved) or deadline.expired():
+    seed = 0 if until is None else SEARCH_ROUNDS  # seeds the first rounds did not use
+    while True:
+        if len(best[k]) <= bounds[k] or deadline.expired():
             break
-        steps = _search_steps(n, deadline.limit())
+        if until is None and (seed >= SEARCH_ROUNDS or (seed >= 2 and not improved)):
+            break
+        left = deadline.limit()
+        if until is not None and (left is None or left <= until):
+            break
+        steps = _search_steps(n, left if until is None else left - until)
         if not steps:
             break
         found = improve(ptr, ind, n, best[k], steps=steps, seed=seed, target=int(bounds[k]),
-                        patience=SEARCH_PATIENCE)
+                        patience=int(SEARCH_PATIENCE * _scale(n)))
         improved = len(found) < len(best[k]) and _covers(ptr, ind, n, found)
         if improved:
             best[k] = found
+        seed += 1
 
 
 def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
@@ -821,6 +851,11 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
     bounds[k] = max(bounds[k], _ceil(lb))
     if bounds[k] < len(best[k]):
         _improve(k, ptr, ind, n, best, bounds, deadline)
+    left = deadline.limit()
+    if len(best[k]) - lb > _PROOF_GAP and left is not None:
+        # a wide gap: SCIP would hardly raise the bound, a longer search lowers the cover
+        log(f"component {k}: incumbent {len(best[k])}, LP bound {lb:.3f}: searching on")
+        _improve(k, ptr, ind, n, best, bounds, deadline, until=(1 - _WIDE_SEARCH_SHARE) * left)
     ub = len(best[k])
     log(f"component {k} ({n} points): incumbent {ub} (local search), LP bound {lb:.3f}")
     if bounds[k] >= ub or deadline.expired():

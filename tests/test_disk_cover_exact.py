@@ -240,3 +240,49 @@ def test_scip_settings_follow_the_gap(monkeypatch):
                                     "infeasible": False}
     res = disk_cover.solve(pts, 1.0)
     assert seen == [False] and res.bound == 55 < res.cost == 56
+
+
+def test_large_components_get_more_local_search():
+    # 2,000 dense POIs: 400,000 steps with a patience of 150,000 stopped at 218 disks (seed
+    # 45310, 30 x 30), four times as many found 216: steps and patience scale with n above 500
+    assert disk_cover._search_steps(500, None) == disk_cover.SEARCH_STEPS
+    assert disk_cover._search_steps(2000, None) == 4 * disk_cover.SEARCH_STEPS
+    assert disk_cover._search_steps(100, None) == 100_000  # 1000 n below that
+    assert disk_cover._search_steps(2000, 1.0) == int(disk_cover._SEARCH_SHARE
+                                                      / disk_cover._STEP_SECONDS)
+
+
+def test_a_wide_gap_searches_on_until_its_share_of_the_time(monkeypatch):
+    # the incumbent more than _PROOF_GAP above the LP bound under a time limit: rounds from
+    # fresh seeds go on (improving or not) until 1 - _WIDE_SEARCH_SHARE of the time is left,
+    # then SCIP; the cover stays a cover and SCIP's bound phase runs
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # LP 54.5, optimum 56
+    now = [0.0]
+    seeds, proofs = [], []
+    real_improve = cover_search.improve
+
+    def spy(*args, seed=0, **kwargs):
+        seeds.append(seed)
+        now[0] += 5.0  # each round takes 5 s of the fake clock
+        if seed >= disk_cover.SEARCH_ROUNDS:  # the wide rounds: one real, the others keep
+            if seed > disk_cover.SEARCH_ROUNDS:  # their start (fast)
+                return np.asarray(args[3])
+        return real_improve(*args, seed=seed, **kwargs)
+
+    def no_scip(*args, **kwargs):
+        proofs.append(kwargs["proof"])
+        return {"sol": None, "bound": None, "optimal": False, "infeasible": False}
+
+    monkeypatch.setattr(cover_search, "improve", spy)
+    monkeypatch.setattr(disk_cover, "_run_scip", no_scip)
+    monkeypatch.setattr(disk_cover, "_PROOF_GAP", 0.5)
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(100.0, clock=lambda: now[0]))
+    first = [s for s in seeds if s < disk_cover.SEARCH_ROUNDS]
+    wide = seeds[len(first):]
+    # the wide phase starts with about 100 - 5 len(first) s left and stops at 30 % of that
+    left = 100.0 - 5.0 * len(first)
+    assert wide == list(range(disk_cover.SEARCH_ROUNDS, disk_cover.SEARCH_ROUNDS + len(wide)))
+    assert len(wide) == int(np.ceil(disk_cover._WIDE_SEARCH_SHARE * left / 5.0))
+    assert proofs == [False]
+    assert res.cost >= 56 and res.bound == 55
+    check_cover(res, pts, 1.0)
