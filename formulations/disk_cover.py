@@ -587,7 +587,9 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     2. the other components go to the ``solver`` with the time left.  With
        ``"scip"``: the LP bound (:func:`lp_dual`, rounded up), the local
        search's cover (:func:`formulations.cover_search.improve`, stopping at
-       that bound), reduced-cost fixing (:func:`fix_by_reduced_cost`) and
+       that bound; where it stays more than :data:`_PROOF_GAP` above the bound under a time
+       limit, further rounds for :data:`_WIDE_SEARCH_SHARE` of the time left), reduced-cost
+       fixing (:func:`fix_by_reduced_cost`) and
        SCIP looking for a cover smaller than the incumbent.  With
        ``"highs"``: the local search's cover, then HiGHS (which starts cold).
        Either proves optimality or returns its best cover and dual bound
