@@ -776,9 +776,14 @@ SEARCH_PATIENCE = 150_000
 """The local search stops after this many steps without a smaller cover (scaled as
 :data:`SEARCH_STEPS` above :data:`SEARCH_SCALE` POIs)."""
 SEARCH_SCALE = 500
-"""Components of more POIs than this get proportionally more local-search steps and patience:
-on dense 2,000 POIs in 30 x 30 (seed 45310) 400,000 steps with a patience of 150,000 stopped at
-218 disks, 1,600,000 steps found 216 and 8,000,000 steps 215."""
+"""Components of more POIs than this get proportionally more local-search steps and patience
+(see :func:`_scale`): on dense 2,000 POIs in 30 x 30 (seed 45310) 400,000 steps with a patience
+of 150,000 stopped at 218 disks, 1,600,000 steps found 216 and 8,000,000 steps 215."""
+SEARCH_DENSITY = 250.0
+"""A step's work grows with the component's column size times its row degree (about 200 on the
+dense 500- and 2,000-POI squares, 1.3-1.6 us a step; 4,365 on 3,000 POIs in 20 x 20, 11.4 us):
+above this product the scaling of :data:`SEARCH_SCALE` shrinks in proportion, so that a dense
+large component does not get hours of search (3,000 POIs in 20 x 20 keep 400,000 steps)."""
 SEARCH_ROUNDS = 4
 """At most this many local-search rounds per component: the first from the greedy cover, each
 further one (a fresh seed, so fresh row weights and choices) from the best cover so far, while
@@ -795,12 +800,15 @@ by 0.58 in 60 s of CPU (its rounded value not at all), while longer searches fou
 disks smaller (seed 45310)."""
 
 
-def _scale(n: int) -> float:
-    return max(1.0, n / SEARCH_SCALE)
+def _scale(n: int, nnz: int, m: int) -> float:
+    """The factor on :data:`SEARCH_STEPS` and :data:`SEARCH_PATIENCE` for a component of ``n``
+    POIs and ``m`` candidates with ``nnz`` entries."""
+    work = (nnz / max(m, 1)) * (nnz / max(n, 1))  # column size x row degree
+    return max(1.0, n / SEARCH_SCALE * min(1.0, SEARCH_DENSITY / max(work, 1.0)))
 
 
-def _search_steps(n: int, left: float | None) -> int:
-    steps = int(min(SEARCH_STEPS * _scale(n), 1000 * n))
+def _search_steps(n: int, left: float | None, scale: float = 1.0) -> int:
+    steps = int(min(SEARCH_STEPS * scale, 1000 * n))
     if left is not None:
         steps = min(steps, int(_SEARCH_SHARE * left / _STEP_SECONDS))
     return max(steps, 0)
@@ -816,6 +824,7 @@ def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None)
     """
     from .cover_search import improve
 
+    scale = _scale(n, len(ind), len(ptr) - 1)
     improved = True
     seed = 0 if until is None else SEARCH_ROUNDS  # seeds the first rounds did not use
     while True:
@@ -826,11 +835,11 @@ def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None)
         left = deadline.limit()
         if until is not None and (left is None or left <= until):
             break
-        steps = _search_steps(n, left if until is None else left - until)
+        steps = _search_steps(n, left if until is None else left - until, scale)
         if not steps:
             break
         found = improve(ptr, ind, n, best[k], steps=steps, seed=seed, target=int(bounds[k]),
-                        patience=int(SEARCH_PATIENCE * _scale(n)))
+                        patience=int(SEARCH_PATIENCE * scale))
         improved = len(found) < len(best[k]) and _covers(ptr, ind, n, found)
         if improved:
             best[k] = found

@@ -244,12 +244,17 @@ def test_scip_settings_follow_the_gap(monkeypatch):
 
 def test_large_components_get_more_local_search():
     # 2,000 dense POIs: 400,000 steps with a patience of 150,000 stopped at 218 disks (seed
-    # 45310, 30 x 30), four times as many found 216: steps and patience scale with n above 500
+    # 45310, 30 x 30), four times as many found 216: steps and patience scale with n above 500,
+    # less where a step costs more (3,000 POIs in 20 x 20: column size x row degree 4,365)
     assert disk_cover._search_steps(500, None) == disk_cover.SEARCH_STEPS
-    assert disk_cover._search_steps(2000, None) == 4 * disk_cover.SEARCH_STEPS
     assert disk_cover._search_steps(100, None) == 100_000  # 1000 n below that
-    assert disk_cover._search_steps(2000, 1.0) == int(disk_cover._SEARCH_SHARE
-                                                      / disk_cover._STEP_SECONDS)
+    assert disk_cover._scale(2000, 43083, 4579) == 4.0  # dense 2,000 (9.4 x 21.5)
+    assert disk_cover._scale(500, 10285, 1115) == 1.0
+    assert disk_cover._scale(3000, 502803, 19305) == 1.0
+    assert disk_cover._scale(4000, 2000, 1000) == 8.0  # sparse: more steps, each cheap
+    assert disk_cover._search_steps(2000, None, 4.0) == 4 * disk_cover.SEARCH_STEPS
+    assert disk_cover._search_steps(2000, 1.0, 4.0) == int(disk_cover._SEARCH_SHARE
+                                                           / disk_cover._STEP_SECONDS)
 
 
 def test_a_wide_gap_searches_on_until_its_share_of_the_time(monkeypatch):
