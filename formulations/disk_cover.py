@@ -335,7 +335,6 @@ _SCIP_PARAMS = {"separating/aggregation/freq": -1}
 _SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
                       "nodeselection/dfs/stdpriority": 1_000_000,
                       "separating/zerohalf/freq": 10, "separating/maxroundsroot": 3}
-_SCIP_SLICE = 0.5  # CPU seconds of SCIP between two checks of the caller's deadline
 _PROOF_GAP = 3.0
 """With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
 ``ub - lb <= _PROOF_GAP`` (the search for a cover smaller by one then has a small gap to
@@ -350,11 +349,13 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     ``proof`` selects the settings for proving (no cuts, depth first, see
     :data:`_SCIP_PROOF_PARAMS`).  ``time_limit`` (seconds) is SCIP's own limit, on its CPU
     clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked
-    after every LP SCIP solves (interrupting it once expired) and, with a limited
-    deadline, SCIP runs in slices of :data:`_SCIP_SLICE` CPU seconds with a check between
-    them (some root phases, such as strong branching and cut separation, solve no LP that
-    SCIP reports for a long time).  So the deadline is kept on any clock: a wall clock
-    under load, where SCIP's CPU time lags, as well as a CPU-time one.
+    after every LP SCIP solves (interrupting it once expired) and SCIP runs in slices of
+    :data:`formulations._scip.SLICE` CPU seconds with a check between them
+    (:func:`formulations._scip.optimize`; some root phases, such as strong branching and cut
+    separation, solve no LP that SCIP reports for a long time).  So the deadline is kept on
+    any clock: a wall clock under load, where SCIP's CPU time lags, as well as a CPU-time
+    one.  The slices run without a deadline too, so that a Ctrl-C (which SoPlex does not see
+    inside an LP solve) stops SCIP at the end of a slice and is raised as KeyboardInterrupt.
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
@@ -366,6 +367,10 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     exists.
     """
     from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
+
+    from tourplan.deadline import Deadline
+
+    from ._scip import optimize
 
     ptr = np.asarray(indptr, dtype=np.int64)
     ind = np.asarray(indices, dtype=np.int64)
@@ -379,9 +384,6 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
         mdl.setSeparating(SCIP_PARAMSETTING.OFF)
         for key, value in _SCIP_PROOF_PARAMS.items():
             mdl.setParam(key, value)
-    mdl.setParam("timing/clocktype", 1)  # CPU seconds, see above
-    if time_limit is not None:
-        mdl.setParam("limits/time", max(float(time_limit), 1e-3))
     stopper = None
     if deadline is not None:
         stopper = _scip_stop_class()(deadline)
@@ -397,25 +399,10 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     if start is not None and len(start):
         ub = len(start)
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
-    if deadline is None or deadline.limit() is None:
-        mdl.optimize()
-    else:
-        # SCIP in slices of _SCIP_SLICE CPU seconds, the deadline checked between them (and
-        # after every LP): SCIP's own limit runs on one clock, the deadline on any
-        while True:
-            left = deadline.limit()
-            if time_limit is not None:
-                left = min(left, time_limit - mdl.getSolvingTime())
-            mdl.setParam("limits/time",
-                         mdl.getSolvingTime() + max(min(_SCIP_SLICE, left), 1e-3))
-            mdl.optimize()
-            if mdl.getStatus() != "timelimit" or deadline.expired() or (
-                    time_limit is not None and mdl.getSolvingTime() >= time_limit):
-                break
-    status = mdl.getStatus()
-    if status == "userinterrupt" and not (stopper and stopper.stop.expired):
-        # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
-        raise KeyboardInterrupt
+    # SCIP on its CPU clock in slices, the deadline asked between them (and after every LP),
+    # with or without a deadline: a Ctrl-C inside a long root LP waits for the slice's end
+    status = optimize(mdl, Deadline.of(None) if deadline is None else deadline,
+                      stopper.stop if stopper is not None else None, cpu_limit=time_limit)
     best = None
     if mdl.getNSols() > 0:
         sol = mdl.getBestSol()
@@ -625,7 +612,7 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         Documented slack: the call returns within ``time_limit + 0.5 s`` plus
         the time of one greedy cover per component (measured: ``+0.3 s`` on a
         dense 3000-point instance, HiGHS).  With SCIP (in slices of
-        :data:`_SCIP_SLICE` CPU seconds, see :func:`_run_scip`), measured under a
+        :data:`formulations._scip.SLICE` CPU seconds, see :func:`_run_scip`), measured under a
         load average of 9-17 on 2 cores: up to ``+2.8 s`` on a 60 s wall limit
         (dense 2000 POIs) and ``+0.6 s`` on a 20 s one.
     threads

@@ -291,3 +291,58 @@ def test_a_wide_gap_searches_on_until_its_share_of_the_time(monkeypatch):
     assert proofs == [False]
     assert res.cost >= 56 and res.bound == 55
     check_cover(res, pts, 1.0)
+
+
+def test_scip_runs_in_slices_without_a_deadline_too(monkeypatch):
+    # SoPlex does not see a Ctrl-C inside an LP solve (a 3,000-POI root LP ran on for minutes
+    # after one) but stops at a slice's CPU limit: the cover's SCIP search, like the others,
+    # goes through formulations._scip.optimize, in slices, with or without a deadline
+    from formulations import _scip
+
+    seen = []
+    real = _scip.optimize
+
+    def spy(model, deadline, *args, **kwargs):
+        seen.append(deadline.limit())
+        status = real(model, deadline, *args, **kwargs)
+        seen.append(model.getParam("limits/time") <= model.getSolvingTime() + _scip.SLICE)
+        return status
+
+    monkeypatch.setattr(_scip, "optimize", spy)
+    ptr, ind, n = _random_cover_instance(3)
+    res = disk_cover._run_scip(ptr, ind, n, None)
+    assert seen == [None, True]
+    assert res["optimal"] and len(res["sol"]) == _brute_min(ptr, ind, n)
+
+
+def test_a_ctrl_c_in_the_cover_search_raises_keyboard_interrupt(monkeypatch):
+    # SIGINT at SCIP's first LP, no deadline: SCIP stops and the caller sees KeyboardInterrupt
+    import os
+    import signal
+
+    from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
+
+    from formulations import _scip
+
+    class CtrlC(Eventhdlr):
+        def eventinit(self):
+            self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexec(self, event):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    real = _scip.optimize
+
+    def optimize(model, *args, **kwargs):
+        model.includeEventhdlr(CtrlC(), "ctrl-c", "sends SIGINT at the first LP")
+        return real(model, *args, **kwargs)
+
+    monkeypatch.setattr(_scip, "optimize", optimize)
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # SCIP needs many LPs here
+    from tourplan.cover.candidates import build
+
+    cs = build(pts, 1.0)
+    (g,) = cs.comp_points()
+    ptr, ind = cs.submatrix(0, g)
+    with pytest.raises(KeyboardInterrupt):
+        disk_cover._run_scip(ptr, ind, len(g), None, proof=True)
