@@ -331,7 +331,10 @@ _SCIP_PARAMS = {"separating/aggregation/freq": -1}
 # without strong branching, depth first: on six hard dense 500-POI instances (seeds 1001,
 # 1002, 1005, 1014, 1016, 1018; incumbent 56-57, LP bound 53.9-55.5) SCIP's CPU time fell
 # from 44.3 s in all (worst 13.5 s) to 8.0 s (worst 3.9 s).  Gomory cuts alone took 7 of the
-# 21 s on another; the root's cuts raised the bound by under half a disk there.
+# 21 s on another; the root's cuts raised the bound by under half a disk there.  One
+# separator is kept: {0, 1/2}-cuts for 3 root rounds and at every 10th depth (seed 45312, LP
+# 54.84, optimum 57: 1,871 nodes and 8.2 s of CPU without them, 601 nodes and 5.0 s with them;
+# easy instances pay up to 1.4 s for them at the root).
 _SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
                       "nodeselection/dfs/stdpriority": 1_000_000,
                       "separating/zerohalf/freq": 10, "separating/maxroundsroot": 3}
@@ -757,8 +760,7 @@ SEARCH_STEPS = 400_000
 """Local-search steps per round on a component of ``n <=`` :data:`SEARCH_SCALE` POIs:
 ``min(SEARCH_STEPS, 1000 n)`` (and at most a fifth of the time left); on five dense 500-POI
 instances (15 x 15) 400,000 steps found the optimum on all five, 100,000 on four (1-4 s each
-under load).  Larger components get ``n / SEARCH_SCALE`` times as many steps and as much
-patience."""
+under load).  Larger components get more steps and patience, see :func:`_scale`."""
 SEARCH_PATIENCE = 150_000
 """The local search stops after this many steps without a smaller cover (scaled as
 :data:`SEARCH_STEPS` above :data:`SEARCH_SCALE` POIs)."""
@@ -782,9 +784,9 @@ _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 _WIDE_SEARCH_SHARE = 0.7
 """Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
 local search, further rounds run until this share of the time left (on the deadline's clock)
-is spent, before SCIP: on dense 2,000 POIs SCIP's cuts and search raised the LP bound 208.30
-by 0.58 in 60 s of CPU (its rounded value not at all), while longer searches found covers 2-3
-disks smaller (seed 45310)."""
+is spent, before SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and search raised the LP
+bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while 8,000,000 steps of
+local search found 215 disks against 218 after 400,000."""
 
 
 def _scale(n: int, nnz: int, m: int) -> float:
