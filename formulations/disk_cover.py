@@ -331,10 +331,13 @@ _SCIP_PARAMS = {"separating/aggregation/freq": -1}
 # without strong branching, depth first: on six hard dense 500-POI instances (seeds 1001,
 # 1002, 1005, 1014, 1016, 1018; incumbent 56-57, LP bound 53.9-55.5) SCIP's CPU time fell
 # from 44.3 s in all (worst 13.5 s) to 8.0 s (worst 3.9 s).  Gomory cuts alone took 7 of the
-# 21 s on another; the root's cuts raised the bound by under half a disk there.
+# 21 s on another; the root's cuts raised the bound by under half a disk there.  One
+# separator is kept: {0, 1/2}-cuts for 3 root rounds and at every 10th depth (seed 45312, LP
+# 54.84, optimum 57: 1,871 nodes and 8.2 s of CPU without them, 601 nodes and 5.0 s with them;
+# easy instances pay up to 1.4 s for them at the root).
 _SCIP_PROOF_PARAMS = {"branching/relpscost/maxreliable": 0,
-                      "nodeselection/dfs/stdpriority": 1_000_000}
-_SCIP_SLICE = 0.5  # CPU seconds of SCIP between two checks of the caller's deadline
+                      "nodeselection/dfs/stdpriority": 1_000_000,
+                      "separating/zerohalf/freq": 10, "separating/maxroundsroot": 3}
 _PROOF_GAP = 3.0
 """With an incumbent ``ub`` and an LP bound ``lb``, SCIP runs with the proof settings when
 ``ub - lb <= _PROOF_GAP`` (the search for a cover smaller by one then has a small gap to
@@ -349,11 +352,13 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     ``proof`` selects the settings for proving (no cuts, depth first, see
     :data:`_SCIP_PROOF_PARAMS`).  ``time_limit`` (seconds) is SCIP's own limit, on its CPU
     clock; ``deadline`` (a :class:`~tourplan.deadline.Deadline`, or None) is checked
-    after every LP SCIP solves (interrupting it once expired) and, with a limited
-    deadline, SCIP runs in slices of :data:`_SCIP_SLICE` CPU seconds with a check between
-    them (some root phases, such as strong branching and cut separation, solve no LP that
-    SCIP reports for a long time).  So the deadline is kept on any clock: a wall clock
-    under load, where SCIP's CPU time lags, as well as a CPU-time one.
+    after every LP SCIP solves (interrupting it once expired) and SCIP runs in slices of
+    :data:`formulations._scip.SLICE` CPU seconds with a check between them
+    (:func:`formulations._scip.optimize`; some root phases, such as strong branching and cut
+    separation, solve no LP that SCIP reports for a long time).  So the deadline is kept on
+    any clock: a wall clock under load, where SCIP's CPU time lags, as well as a CPU-time
+    one.  The slices run without a deadline too, so that a Ctrl-C (which SoPlex does not see
+    inside an LP solve) stops SCIP at the end of a slice and is raised as KeyboardInterrupt.
 
     ``start`` (a cover, or None) is the incumbent: SCIP receives the
     objective limit ``len(start) - 0.5`` (it accepts only solutions strictly
@@ -365,6 +370,10 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     exists.
     """
     from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
+
+    from tourplan.deadline import Deadline
+
+    from ._scip import optimize
 
     ptr = np.asarray(indptr, dtype=np.int64)
     ind = np.asarray(indices, dtype=np.int64)
@@ -378,9 +387,6 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
         mdl.setSeparating(SCIP_PARAMSETTING.OFF)
         for key, value in _SCIP_PROOF_PARAMS.items():
             mdl.setParam(key, value)
-    mdl.setParam("timing/clocktype", 1)  # CPU seconds, see above
-    if time_limit is not None:
-        mdl.setParam("limits/time", max(float(time_limit), 1e-3))
     stopper = None
     if deadline is not None:
         stopper = _scip_stop_class()(deadline)
@@ -396,25 +402,10 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     if start is not None and len(start):
         ub = len(start)
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
-    if deadline is None or deadline.limit() is None:
-        mdl.optimize()
-    else:
-        # SCIP in slices of _SCIP_SLICE CPU seconds, the deadline checked between them (and
-        # after every LP): SCIP's own limit runs on one clock, the deadline on any
-        while True:
-            left = deadline.limit()
-            if time_limit is not None:
-                left = min(left, time_limit - mdl.getSolvingTime())
-            mdl.setParam("limits/time",
-                         mdl.getSolvingTime() + max(min(_SCIP_SLICE, left), 1e-3))
-            mdl.optimize()
-            if mdl.getStatus() != "timelimit" or deadline.expired() or (
-                    time_limit is not None and mdl.getSolvingTime() >= time_limit):
-                break
-    status = mdl.getStatus()
-    if status == "userinterrupt" and not (stopper and stopper.stop.expired):
-        # SCIP caught Ctrl-C and stopped (not the deadline): pass it on
-        raise KeyboardInterrupt
+    # SCIP on its CPU clock in slices, the deadline asked between them (and after every LP),
+    # with or without a deadline: a Ctrl-C inside a long root LP waits for the slice's end
+    status = optimize(mdl, Deadline.of(None) if deadline is None else deadline,
+                      stopper.stop if stopper is not None else None, cpu_limit=time_limit)
     best = None
     if mdl.getNSols() > 0:
         sol = mdl.getBestSol()
@@ -586,7 +577,9 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     2. the other components go to the ``solver`` with the time left.  With
        ``"scip"``: the LP bound (:func:`lp_dual`, rounded up), the local
        search's cover (:func:`formulations.cover_search.improve`, stopping at
-       that bound), reduced-cost fixing (:func:`fix_by_reduced_cost`) and
+       that bound; where it stays more than :data:`_PROOF_GAP` above the bound under a time
+       limit, further rounds for :data:`_WIDE_SEARCH_SHARE` of the time left), reduced-cost
+       fixing (:func:`fix_by_reduced_cost`) and
        SCIP looking for a cover smaller than the incumbent.  With
        ``"highs"``: the local search's cover, then HiGHS (which starts cold).
        Either proves optimality or returns its best cover and dual bound
@@ -622,7 +615,7 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         Documented slack: the call returns within ``time_limit + 0.5 s`` plus
         the time of one greedy cover per component (measured: ``+0.3 s`` on a
         dense 3000-point instance, HiGHS).  With SCIP (in slices of
-        :data:`_SCIP_SLICE` CPU seconds, see :func:`_run_scip`), measured under a
+        :data:`formulations._scip.SLICE` CPU seconds, see :func:`_run_scip`), measured under a
         load average of 9-17 on 2 cores: up to ``+2.8 s`` on a 60 s wall limit
         (dense 2000 POIs) and ``+0.6 s`` on a 20 s one.
     threads
@@ -764,11 +757,22 @@ def _covers(ptr, ind, n, cols) -> bool:
 
 
 SEARCH_STEPS = 400_000
-"""Local-search steps per component of ``n`` POIs: ``min(SEARCH_STEPS, 1000 n)`` (and at most a
-fifth of the time left); on five dense 500-POI instances (15 x 15) 400,000 steps found the
-optimum on all five, 100,000 on four (1-4 s each under load)."""
+"""Local-search steps per round on a component of ``n <=`` :data:`SEARCH_SCALE` POIs:
+``min(SEARCH_STEPS, 1000 n)`` (and at most a fifth of the time left); on five dense 500-POI
+instances (15 x 15) 400,000 steps found the optimum on all five, 100,000 on four (1-4 s each
+under load).  Larger components get more steps and patience, see :func:`_scale`."""
 SEARCH_PATIENCE = 150_000
-"""The local search stops after this many steps without a smaller cover."""
+"""The local search stops after this many steps without a smaller cover (scaled as
+:data:`SEARCH_STEPS` above :data:`SEARCH_SCALE` POIs)."""
+SEARCH_SCALE = 500
+"""Components of more POIs than this get proportionally more local-search steps and patience
+(see :func:`_scale`): on dense 2,000 POIs in 30 x 30 (seed 45310) 400,000 steps with a patience
+of 150,000 stopped at 218 disks, 1,600,000 steps found 216 and 8,000,000 steps 215."""
+SEARCH_DENSITY = 250.0
+"""A step's work grows with the component's column size times its row degree (about 200 on the
+dense 500- and 2,000-POI squares, 1.3-1.6 us a step; 4,365 on 3,000 POIs in 20 x 20, 11.4 us):
+above this product the scaling of :data:`SEARCH_SCALE` shrinks in proportion, so that a dense
+large component does not get hours of search (3,000 POIs in 20 x 20 keep 400,000 steps)."""
 SEARCH_ROUNDS = 4
 """At most this many local-search rounds per component: the first from the greedy cover, each
 further one (a fresh seed, so fresh row weights and choices) from the best cover so far, while
@@ -777,32 +781,58 @@ optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first roun
 at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
+_WIDE_SEARCH_SHARE = 0.7
+"""Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
+local search, further rounds run until this share of the time left (on the deadline's clock)
+is spent, before SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and search raised the LP
+bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while 8,000,000 steps of
+local search found 215 disks against 218 after 400,000."""
 
 
-def _search_steps(n: int, left: float | None) -> int:
-    steps = min(SEARCH_STEPS, 1000 * n)
+def _scale(n: int, nnz: int, m: int) -> float:
+    """The factor on :data:`SEARCH_STEPS` and :data:`SEARCH_PATIENCE` for a component of ``n``
+    POIs and ``m`` candidates with ``nnz`` entries."""
+    work = (nnz / max(m, 1)) * (nnz / max(n, 1))  # column size x row degree
+    return max(1.0, n / SEARCH_SCALE * min(1.0, SEARCH_DENSITY / max(work, 1.0)))
+
+
+def _search_steps(n: int, left: float | None, scale: float = 1.0) -> int:
+    steps = int(min(SEARCH_STEPS * scale, 1000 * n))
     if left is not None:
         steps = min(steps, int(_SEARCH_SHARE * left / _STEP_SECONDS))
     return max(steps, 0)
 
 
-def _improve(k, ptr, ind, n, best, bounds, deadline) -> None:
+def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None) -> None:
     """``best[k]`` improved by rounds of local search (a step budget each, no clock), stopping
-    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`)."""
+    early at the bound ``bounds[k]`` (see :data:`SEARCH_ROUNDS`).
+
+    With ``until`` (seconds left on ``deadline``'s clock), rounds from fresh seeds (from
+    :data:`SEARCH_ROUNDS` on) continue, whether or not they improve, until only ``until``
+    seconds are left.
+    """
     from .cover_search import improve
 
+    scale = _scale(n, len(ind), len(ptr) - 1)
     improved = True
-    for seed in range(SEARCH_ROUNDS):
-        if len(best[k]) <= bounds[k] or (seed >= 2 and not improved) or deadline.expired():
+    seed = 0 if until is None else SEARCH_ROUNDS  # seeds the first rounds did not use
+    while True:
+        if len(best[k]) <= bounds[k] or deadline.expired():
             break
-        steps = _search_steps(n, deadline.limit())
+        if until is None and (seed >= SEARCH_ROUNDS or (seed >= 2 and not improved)):
+            break
+        left = deadline.limit()
+        if until is not None and (left is None or left <= until):
+            break
+        steps = _search_steps(n, left if until is None else left - until, scale)
         if not steps:
             break
         found = improve(ptr, ind, n, best[k], steps=steps, seed=seed, target=int(bounds[k]),
-                        patience=SEARCH_PATIENCE)
+                        patience=int(SEARCH_PATIENCE * scale))
         improved = len(found) < len(best[k]) and _covers(ptr, ind, n, found)
         if improved:
             best[k] = found
+        seed += 1
 
 
 def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
@@ -821,6 +851,11 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
     bounds[k] = max(bounds[k], _ceil(lb))
     if bounds[k] < len(best[k]):
         _improve(k, ptr, ind, n, best, bounds, deadline)
+    left = deadline.limit()
+    if len(best[k]) - lb > _PROOF_GAP and left is not None:
+        # a wide gap: SCIP would hardly raise the bound, a longer search lowers the cover
+        log(f"component {k}: incumbent {len(best[k])}, LP bound {lb:.3f}: searching on")
+        _improve(k, ptr, ind, n, best, bounds, deadline, until=(1 - _WIDE_SEARCH_SHARE) * left)
     ub = len(best[k])
     log(f"component {k} ({n} points): incumbent {ub} (local search), LP bound {lb:.3f}")
     if bounds[k] >= ub or deadline.expired():

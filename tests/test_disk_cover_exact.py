@@ -240,3 +240,109 @@ def test_scip_settings_follow_the_gap(monkeypatch):
                                     "infeasible": False}
     res = disk_cover.solve(pts, 1.0)
     assert seen == [False] and res.bound == 55 < res.cost == 56
+
+
+def test_large_components_get_more_local_search():
+    # 2,000 dense POIs: 400,000 steps with a patience of 150,000 stopped at 218 disks (seed
+    # 45310, 30 x 30), four times as many found 216: steps and patience scale with n above 500,
+    # less where a step costs more (3,000 POIs in 20 x 20: column size x row degree 4,365)
+    assert disk_cover._search_steps(500, None) == disk_cover.SEARCH_STEPS
+    assert disk_cover._search_steps(100, None) == 100_000  # 1000 n below that
+    assert disk_cover._scale(2000, 43083, 4579) == 4.0  # dense 2,000 (9.4 x 21.5)
+    assert disk_cover._scale(500, 10285, 1115) == 1.0
+    assert disk_cover._scale(3000, 502803, 19305) == 1.0
+    assert disk_cover._scale(4000, 2000, 1000) == 8.0  # sparse: more steps, each cheap
+    assert disk_cover._search_steps(2000, None, 4.0) == 4 * disk_cover.SEARCH_STEPS
+    assert disk_cover._search_steps(2000, 1.0, 4.0) == int(disk_cover._SEARCH_SHARE
+                                                           / disk_cover._STEP_SECONDS)
+
+
+def test_a_wide_gap_searches_on_until_its_share_of_the_time(monkeypatch):
+    # the incumbent more than _PROOF_GAP above the LP bound under a time limit: rounds from
+    # fresh seeds go on (improving or not) until 1 - _WIDE_SEARCH_SHARE of the time is left,
+    # then SCIP; the cover stays a cover and SCIP's bound phase runs
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # LP 54.5, optimum 56
+    now = [0.0]
+    seeds, proofs = [], []
+    real_improve = cover_search.improve
+
+    def spy(*args, seed=0, **kwargs):
+        seeds.append(seed)
+        now[0] += 5.0  # each round takes 5 s of the fake clock
+        if seed >= disk_cover.SEARCH_ROUNDS:  # the wide rounds: one real, the others keep
+            if seed > disk_cover.SEARCH_ROUNDS:  # their start (fast)
+                return np.asarray(args[3])
+        return real_improve(*args, seed=seed, **kwargs)
+
+    def no_scip(*args, **kwargs):
+        proofs.append(kwargs["proof"])
+        return {"sol": None, "bound": None, "optimal": False, "infeasible": False}
+
+    monkeypatch.setattr(cover_search, "improve", spy)
+    monkeypatch.setattr(disk_cover, "_run_scip", no_scip)
+    monkeypatch.setattr(disk_cover, "_PROOF_GAP", 0.5)
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(100.0, clock=lambda: now[0]))
+    first = [s for s in seeds if s < disk_cover.SEARCH_ROUNDS]
+    wide = seeds[len(first):]
+    # the wide phase starts with about 100 - 5 len(first) s left and stops at 30 % of that
+    left = 100.0 - 5.0 * len(first)
+    assert wide == list(range(disk_cover.SEARCH_ROUNDS, disk_cover.SEARCH_ROUNDS + len(wide)))
+    assert len(wide) == int(np.ceil(disk_cover._WIDE_SEARCH_SHARE * left / 5.0))
+    assert proofs == [False]
+    assert res.cost >= 56 and res.bound == 55
+    check_cover(res, pts, 1.0)
+
+
+def test_scip_runs_in_slices_without_a_deadline_too(monkeypatch):
+    # SoPlex does not see a Ctrl-C inside an LP solve (a 3,000-POI root LP ran on for minutes
+    # after one) but stops at a slice's CPU limit: the cover's SCIP search, like the others,
+    # goes through formulations._scip.optimize, in slices, with or without a deadline
+    from formulations import _scip
+
+    seen = []
+    real = _scip.optimize
+
+    def spy(model, deadline, *args, **kwargs):
+        seen.append(deadline.limit())
+        status = real(model, deadline, *args, **kwargs)
+        seen.append(model.getParam("limits/time") <= model.getSolvingTime() + _scip.SLICE)
+        return status
+
+    monkeypatch.setattr(_scip, "optimize", spy)
+    ptr, ind, n = _random_cover_instance(3)
+    res = disk_cover._run_scip(ptr, ind, n, None)
+    assert seen == [None, True]
+    assert res["optimal"] and len(res["sol"]) == _brute_min(ptr, ind, n)
+
+
+def test_a_ctrl_c_in_the_cover_search_raises_keyboard_interrupt(monkeypatch):
+    # SIGINT at SCIP's first LP, no deadline: SCIP stops and the caller sees KeyboardInterrupt
+    import os
+    import signal
+
+    from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
+
+    from formulations import _scip
+
+    class CtrlC(Eventhdlr):
+        def eventinit(self):
+            self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
+
+        def eventexec(self, event):
+            os.kill(os.getpid(), signal.SIGINT)
+
+    real = _scip.optimize
+
+    def optimize(model, *args, **kwargs):
+        model.includeEventhdlr(CtrlC(), "ctrl-c", "sends SIGINT at the first LP")
+        return real(model, *args, **kwargs)
+
+    monkeypatch.setattr(_scip, "optimize", optimize)
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois  # SCIP needs many LPs here
+    from tourplan.cover.candidates import build
+
+    cs = build(pts, 1.0)
+    (g,) = cs.comp_points()
+    ptr, ind = cs.submatrix(0, g)
+    with pytest.raises(KeyboardInterrupt):
+        disk_cover._run_scip(ptr, ind, len(g), None, proof=True)
