@@ -20,10 +20,14 @@ the same instances on that tree and prints the time ratio old / new.
 Usage::
 
     python benchmarks/tsp_exact.py [--quick] [--seeds 10] [--time 300]
-        [--old-tree /work/main] [--skip-paper] [--skip-tsplib] [--cpu]
+        [--old-tree /work/main] [--skip-paper] [--skip-tsplib] [--cpu] [--lkh]
 
 ``--cpu`` puts the time limit on each solve's CPU time (and SCIP's clock on
 CPU time), for runs on a loaded machine; the status line still shows both.
+``--lkh`` also runs LKH (``elkai``, a benchmark peer, never a library
+dependency) on each paper instance, untimed, and prints how far the exact
+tour is above LKH's: a tour stopped short of proof at or below LKH's points at
+the bound, not the incumbent.
 """
 
 from __future__ import annotations
@@ -60,10 +64,17 @@ if d.get("cpu"):  # the deadline on this process's CPU time, SCIP's clock too
 t = time.perf_counter()
 c = time.process_time()
 r = tsp.solve(X, metric=metric, time_limit=limit, seed=d["seed"])
-print(json.dumps({"m": len(X), "time": time.perf_counter() - t, "cpu": time.process_time() - c,
-                  "cost": float(r.cost),
-                  "bound": None if r.bound is None else float(r.bound),
-                  "status": r.status.name}))
+out = {"m": len(X), "time": time.perf_counter() - t, "cpu": time.process_time() - c,
+       "cost": float(r.cost), "bound": None if r.bound is None else float(r.bound),
+       "status": r.status.name}
+if d.get("lkh"):  # LKH's tour (elkai, a bench peer only) on the same points: is ours optimal?
+    import elkai
+    from tourplan.distances import distances, tour_length
+    D, _ = distances(X, metric)
+    scale = 1.0 if metric == "tsplib" else 1000.0
+    lkh = elkai.DistanceMatrix(np.rint(D * scale).astype(int).tolist()).solve_tsp(runs=10)
+    out["lkh"] = float(tour_length(D, np.asarray(lkh)))
+print(json.dumps(out))
 """
 
 
@@ -89,6 +100,8 @@ def line(label: str, r: dict, old: dict | None) -> str:
         s += (f" | old {old['status']:>10} {old['time']:7.1f} s (cpu {old['cpu']:6.1f}) gap "
               f"{gap(old):7.3%} ratio {old['time'] / r['time']:5.2f}x, cpu "
               f"{old['cpu'] / r['cpu']:5.2f}x")
+    if "lkh" in r:
+        s += f" | LKH {r['lkh']:.6g} ({r['cost'] / r['lkh'] - 1:+.4%})"
     return s
 
 
@@ -105,6 +118,9 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-tsplib", action="store_true")
     ap.add_argument("--cpu", action="store_true",
                     help="--time is CPU seconds of the solve (for a loaded machine), not wall")
+    ap.add_argument("--lkh", action="store_true",
+                    help="also run LKH (elkai, 10 runs; untimed) on each paper instance and "
+                         "print how far the exact tour is above it")
     args = ap.parse_args(argv)
     seeds = 2 if args.quick else args.seeds
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
@@ -116,7 +132,7 @@ def main(argv=None) -> int:
         proven = 0
         for seed in range(first, first + seeds):
             job = {"kind": "paper", "n": args.n, "seed": seed, "time": args.time,
-                   "cpu": args.cpu}
+                   "cpu": args.cpu, "lkh": args.lkh}
             r = run(HERE, job)
             old = run(args.old_tree, job) if args.old_tree else None
             proven += r["status"] == "OPTIMAL"
