@@ -21,13 +21,16 @@ Usage::
 
     python benchmarks/tsp_exact.py [--quick] [--seeds 10] [--time 300]
         [--old-tree /work/main] [--skip-paper] [--skip-tsplib] [--cpu] [--lkh]
+        [--scip KEY=VALUE ...]
 
 ``--cpu`` puts the time limit on each solve's CPU time (and SCIP's clock on
 CPU time), for runs on a loaded machine; the status line still shows both.
 ``--lkh`` also runs LKH (``elkai``, a benchmark peer, never a library
 dependency) on each paper instance, untimed, and prints how far the exact
 tour is above LKH's: a tour stopped short of proof at or below LKH's points at
-the bound, not the incumbent.
+the bound, not the incumbent.  ``--scip KEY=VALUE`` (repeatable) sets a SCIP
+parameter of the branch and cut (``formulations.tsp._SCIP_PARAMS``) in every
+solve, to compare a setting on fresh seeds without editing the code.
 """
 
 from __future__ import annotations
@@ -57,6 +60,7 @@ else:
     X, _, _ = read_tsplib(d["path"])
     metric = "tsplib"
 limit = d["time"]
+tsp._SCIP_PARAMS.update(d.get("scip", {}))
 if d.get("cpu"):  # the deadline on this process's CPU time, SCIP's clock too
     from tourplan.deadline import Deadline
     limit = Deadline(limit, clock=time.process_time)
@@ -121,7 +125,20 @@ def main(argv=None) -> int:
     ap.add_argument("--lkh", action="store_true",
                     help="also run LKH (elkai, 10 runs; untimed) on each paper instance and "
                          "print how far the exact tour is above it")
+    ap.add_argument("--scip", action="append", default=[], metavar="KEY=VALUE",
+                    help="a SCIP parameter for the branch and cut of both trees (repeatable; "
+                         "VALUE read as JSON), e.g. branching/relpscost/maxreliable=1")
     args = ap.parse_args(argv)
+    scip = {}
+    for item in args.scip:
+        key, sep, value = item.partition("=")
+        if not sep:
+            ap.error(f"--scip takes KEY=VALUE, got {item!r}")
+        try:
+            scip[key] = json.loads(value)
+        except json.JSONDecodeError:
+            ap.error(f"--scip {key}: VALUE must be JSON (a number, true/false or a quoted "
+                     f"string), got {value!r}")
     seeds = 2 if args.quick else args.seeds
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
     ok = True
@@ -132,7 +149,7 @@ def main(argv=None) -> int:
         proven = 0
         for seed in range(first, first + seeds):
             job = {"kind": "paper", "n": args.n, "seed": seed, "time": args.time,
-                   "cpu": args.cpu, "lkh": args.lkh}
+                   "cpu": args.cpu, "lkh": args.lkh, "scip": scip}
             r = run(HERE, job)
             old = run(args.old_tree, job) if args.old_tree else None
             proven += r["status"] == "OPTIMAL"
@@ -156,7 +173,7 @@ def main(argv=None) -> int:
         tot_new = tot_old = cpu_new = cpu_old = 0.0
         for name in names:
             job = {"kind": "tsplib", "path": str(root / f"{name}.tsp"), "seed": 0,
-                   "time": args.time, "cpu": args.cpu}
+                   "time": args.time, "cpu": args.cpu, "scip": scip}
             r = run(HERE, job)
             old = run(args.old_tree, job) if args.old_tree else None
             right = r["status"] == "OPTIMAL" and r["cost"] == optima[name]
