@@ -1007,7 +1007,7 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("branching/relpscost/sbiterquot", 0.1)
     # a pseudocost counts as reliable after one strong-branching look (default 5): on seed
     # 34930 strong branching still took 55 of 143 s; with 1, twice the nodes and bound
-    # 1033.28 against 1033.19 after 150 CPU s (optimum 1034.09, LKH's tour), five fresh
+    # 1033.28 against 1033.19 after 150 CPU s (tour 1034.09, as LKH's), five fresh
     # seeds proven in the same CPU time (6.9-20.7 s against 6.9-23.9 s)
     model.setParam("branching/relpscost/maxreliable", 1.0)
     left = deadline.limit()
