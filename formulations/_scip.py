@@ -52,7 +52,7 @@ class DeadlineStop:
 
 
 def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
-             cpu_limit: float | None = None) -> str:
+             cpu_limit: float | None = None, slices: bool = True) -> str:
     """Run ``model.optimize()`` until it ends or ``deadline`` passes; SCIP's status.
 
     SCIP keeps one clock for its own limit, the caller's deadline may be on any
@@ -79,6 +79,12 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
         interrupted ended by the deadline.
     cpu_limit
         SCIP CPU seconds at most, besides the deadline (None: no cap).
+    slices
+        False: one run with SCIP's limit at the deadline's time left (on its CPU
+        clock), for a search whose callbacks ask the deadline often and which a
+        resume slows: the exact TSP took 31.4 s in slices against 8.3 s in one
+        run (paper n = 1000, seed 51019).  A Ctrl-C is then seen only where SCIP
+        itself looks (between LPs).
 
     Returns
     -------
@@ -92,16 +98,24 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
         When SCIP caught a Ctrl-C (an interrupt that ``stop`` did not make).
     """
     model.setParam("timing/clocktype", 1)
-    while True:
+    if not slices:
         left = deadline.limit()
-        left = math.inf if left is None else left
         if cpu_limit is not None:
-            left = min(left, cpu_limit - model.getSolvingTime())
-        model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
+            left = cpu_limit if left is None else min(left, cpu_limit)
+        if left is not None:
+            model.setParam("limits/time", max(float(left), 1e-3))
         model.optimize()
-        if model.getStatus() != "timelimit" or deadline.expired() or (
-                cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
-            break
+    else:
+        while True:
+            left = deadline.limit()
+            left = math.inf if left is None else left
+            if cpu_limit is not None:
+                left = min(left, cpu_limit - model.getSolvingTime())
+            model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
+            model.optimize()
+            if model.getStatus() != "timelimit" or deadline.expired() or (
+                    cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
+                break
     status = model.getStatus()
     if status == "userinterrupt" and not (stop is not None and stop.expired):
         raise KeyboardInterrupt  # SCIP caught Ctrl-C (not the deadline): pass it on

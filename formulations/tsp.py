@@ -73,7 +73,7 @@ from tourplan.tour.local_search import improve, neighbour_lists, start_tour
 
 from . import _tsp_combs
 from ._highs import new_highs, set_time_left
-from ._scip import DeadlineStop
+from ._scip import DeadlineStop, optimize
 
 __all__ = ["solve", "lower_bound", "exact", "LOWER_BOUNDS"]
 
@@ -1011,9 +1011,6 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     # nodes, same bound (1059.10 against 1059.12); five fresh seeds proven in the same CPU
     # time (6.9-20.7 s against 6.9-23.9 s); docs/tsp.md "Measured in session 6"
     model.setParam("branching/relpscost/maxreliable", 1.0)
-    left = deadline.limit()
-    if left is not None:
-        model.setParam("limits/time", max(float(left), 1e-3))
     xs = [model.addVar(vtype="B", obj=float(D[a, b]), name=f"x{a}_{b}")
           for a, b in zip(ei.tolist(), ej.tolist(), strict=True)]
     inc = [[] for _ in range(m)]
@@ -1049,16 +1046,9 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
         model.includeHeur(heur, "lptours", "LP-guided local search and merge", "L",
                           priority=-1000, freq=_HEUR_FREQ, freqofs=0, maxdepth=-1,
                           timingmask=SCIP_HEURTIMING.AFTERLPNODE, usessubscip=True)
-    interrupted = False
-    try:
-        model.optimize()
-    except KeyboardInterrupt:
-        interrupted = True
-    status = model.getStatus()
-    if status == "userinterrupt" and not sub.stop.expired:
-        raise KeyboardInterrupt
-    if interrupted:
-        raise KeyboardInterrupt
+    # one run (not slices: a resume slowed the search 4x), SCIP's limit on its CPU clock; the
+    # subtour handler asks the deadline at every LP; a Ctrl-C raises
+    status = optimize(model, deadline, sub.stop, slices=False)
     if _SCIP_STATS is not None and len(ei) > 4 * m:
         model.writeStatistics(_SCIP_STATS)
     best_order, best = upper_order, upper

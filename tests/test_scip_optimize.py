@@ -151,3 +151,11 @@ def test_a_real_ctrl_c_in_a_battery_search_raises_keyboard_interrupt(monkeypatch
     milp = _energy_battery.BatteryMILP(tighten(build_arcs(inst, points)), len(points))
     with pytest.raises(KeyboardInterrupt):
         _energy_battery.scip_search(milp, Deadline(3600.0))
+
+
+def test_one_run_without_slices_gets_the_time_left():
+    m = knapsack()
+    assert _scip.optimize(m, Deadline(3600.0), slices=False) == "optimal"
+    assert m.getParam("limits/time") > 3000  # one limit, the deadline's, not a slice's
+    capped = knapsack(3)
+    assert _scip.optimize(capped, Deadline.of(None), cpu_limit=1e-3, slices=False) == "timelimit"
