@@ -290,12 +290,23 @@ def _read_until(proc, text: str, guard: float = 300.0) -> str:
 
 
 def _kill_group(proc) -> None:
-    """Kill the child's whole process group: the launcher forks, and killing the launcher
-    alone left its child solving on (an orphan that loaded the machine for 40 minutes)."""
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+    """Kill every process of the child's session: the launcher forks a worker into a process
+    group of its own, so killing the launcher, or its group, left the worker solving on (an
+    orphan that loaded the machine for 40 minutes).  The child was started in a new session,
+    so its session id is its pid, and the worker keeps it."""
+    pids = [proc.pid]
+    if os.path.isdir("/proc"):
+        for name in os.listdir("/proc"):
+            try:
+                if name.isdigit() and int(name) != proc.pid and os.getsid(int(name)) == proc.pid:
+                    pids.append(int(name))
+            except OSError:
+                continue  # gone meanwhile, or not ours to ask
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
     proc.wait()
 
 
