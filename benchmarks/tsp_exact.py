@@ -60,7 +60,8 @@ else:
     X, _, _ = read_tsplib(d["path"])
     metric = "tsplib"
 limit = d["time"]
-tsp._SCIP_PARAMS.update(d.get("scip", {}))
+if d.get("scip"):  # an older tree may have no _SCIP_PARAMS: asked only when set
+    tsp._SCIP_PARAMS.update(d["scip"])
 if d.get("cpu"):  # the deadline on this process's CPU time, SCIP's clock too
     from tourplan.deadline import Deadline
     limit = Deadline(limit, clock=time.process_time)
