@@ -1005,12 +1005,9 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     model.setParam("branching/relpscost/initcand", 10)
     model.setParam("branching/relpscost/maxlookahead", 4)
     model.setParam("branching/relpscost/sbiterquot", 0.1)
-    # a pseudocost counts as reliable after one strong-branching look (default 5): on seed
-    # 34930 strong branching still took 55 of 143 s; with 1, twice the nodes and bound
-    # 1033.28 against 1033.19 after 150 CPU s (tour 1034.09, as LKH's); on 34931 twice the
-    # nodes, same bound (1059.10 against 1059.12); five fresh seeds proven in the same CPU
-    # time (6.9-20.7 s against 6.9-23.9 s); docs/tsp.md "Measured in session 6"
-    model.setParam("branching/relpscost/maxreliable", 1.0)
+    # maxreliable (strong-branching looks before a pseudocost is trusted) stays SCIP's 5: 1
+    # halved strong branching but, quiet at 300 s, left 34930 / 34931 at 0.073 / 0.082 % gap
+    # against 0.059 / 0.064 % with 5 (docs/tsp.md "Session 6 on a quiet machine")
     xs = [model.addVar(vtype="B", obj=float(D[a, b]), name=f"x{a}_{b}")
           for a, b in zip(ei.tolist(), ej.tolist(), strict=True)]
     inc = [[] for _ in range(m)]
