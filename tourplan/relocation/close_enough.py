@@ -362,6 +362,15 @@ def _cheapest(P, k, C, R, dep, d):
 
 
 @numba.njit(cache=True, nogil=True)
+def _positions(seq, k, pos):
+    """``pos`` with ``pos[seq[t]] = t`` for the first ``k`` turn points (the inverse of
+    ``seq[:k]``; other entries as they were); returns ``pos``."""
+    for t in range(k):
+        pos[seq[t]] = t
+    return pos
+
+
+@numba.njit(cache=True, nogil=True)
 def _unmet(seq, k, P, C, R, active, dep, hint):
     """Passive disks not met by the tour.
 
@@ -370,9 +379,7 @@ def _unmet(seq, k, P, C, R, active, dep, hint):
     sequence leave it valid; the segments next to it are tried first."""
     n = len(C)
     out = np.empty(n, dtype=np.int64)
-    pos = np.full(n + 1, -1, dtype=np.int64)
-    for t in range(k):
-        pos[seq[t]] = t
+    pos = _positions(seq, k, np.full(n + 1, -1, dtype=np.int64))
     pos[n] = k
     m = 0
     for d in range(n):
@@ -525,9 +532,7 @@ def _reverse(seq, P, pos, lo, hi, k, mark):
 def _two_opt_nb(seq, k, P, dep, neigh, mark):
     """2-opt on the turn points with the disks' neighbour lists; True if it moved."""
     n = len(neigh)
-    pos = np.full(n, -1, dtype=np.int64)
-    for t in range(k):
-        pos[seq[t]] = t
+    pos = _positions(seq, k, np.full(n, -1, dtype=np.int64))
     moved = False
     improved = True
     rounds = 0
@@ -583,9 +588,7 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
     turn point away can leave disks its old segments crossed unmet, and inserting
     them again costs more than the move gained."""
     n = len(C)
-    pos = np.full(n, -1, dtype=np.int64)
-    for t in range(k):
-        pos[seq[t]] = t
+    pos = _positions(seq, k, np.full(n, -1, dtype=np.int64))
     seq0 = seq.copy()
     P0 = P.copy()
     moved = False
@@ -648,8 +651,7 @@ def _disk_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark):
             i += 1
             continue
         moved = True
-        for t in range(k):
-            pos[seq[t]] = t
+        _positions(seq, k, pos)
         if bj >= i:
             i += 1
     return k, moved
@@ -663,9 +665,7 @@ def _segment_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark, longest):
     passive disk is still met.  Starts at marked disks and leaves the marks set (the disk
     Or-opt after it clears them).  Returns True if it moved."""
     n = len(C)
-    pos = np.full(n, -1, dtype=np.int64)
-    for t in range(k):
-        pos[seq[t]] = t
+    pos = _positions(seq, k, np.full(n, -1, dtype=np.int64))
     seq0 = seq.copy()
     P0 = P.copy()
     mark0 = mark.copy()
@@ -752,8 +752,7 @@ def _segment_or_opt(seq, k, P, C, R, active, dep, neigh, hint, mark, longest):
                 mark[:] = mark0
                 continue
             moved = applied = True
-            for t in range(k):
-                pos[seq[t]] = t
+            _positions(seq, k, pos)
             break
         if not applied:
             i += 1
