@@ -404,7 +404,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
         mdl.setObjlimit(ub - 0.5)  # SCIP keeps only solutions strictly better than the limit
     # SCIP on its CPU clock in slices, the deadline asked between them (and after every LP),
     # with or without a deadline: a Ctrl-C inside a long root LP waits for the slice's end
-    status = optimize(mdl, Deadline.of(None) if deadline is None else deadline,
+    status = optimize(mdl, Deadline.of(deadline),
                       stopper.stop if stopper is not None else None, cpu_limit=time_limit)
     best = None
     if mdl.getNSols() > 0:
