@@ -43,6 +43,14 @@ alone on part 0's inputs (the auto cover and local-search tour), with 3 s of
 CPU per search thread (``Deadline(3, clock=time.thread_time)`` in a fresh
 thread, so other jobs' load does not shorten a search): one search
 (``workers=1``) beside the default (two threads); mean routed length.
+
+Part 6 (``--parts 6``, not run by default; issue 18, seventh session).  The reach
+of the close-enough search on part 0's n = 200 instances: ``--runs`` searches
+(``solve_cetsp``, one thread, seeds 0, 1, ...) of ``--cpu`` CPU seconds each
+(``Deadline(t, clock=time.thread_time)``) per instance, from the auto cover's
+start; the mean tour length of a run, and the mean over the instances of the
+best of the runs.  The second is what a search that always found the best of
+those basins would give (the tour alone: routing adds its detours).
 """
 
 from __future__ import annotations
@@ -132,6 +140,46 @@ def part5(base, seeds, seconds=3.0):
         if len(one) == seeds:
             break
     print(f"{'mean':>7} {statistics.mean(one):>11.2f} {statistics.mean(two):>8.2f}")
+
+
+def part6(base, seeds, runs, seconds):
+    """``runs`` single-thread close-enough searches of ``seconds`` CPU seconds each on the
+    first ``seeds`` routable n = 200 instances from ``base``: mean tour of a run, mean of
+    each instance's best run."""
+    import threading
+
+    from tourplan.deadline import Deadline
+    from tourplan.relocation.close_enough import _cover_start, solve_cetsp
+
+    print(f"\nPart 6: the close-enough search's reach, {runs} runs of {seconds:g} CPU s "
+          f"(one thread) per instance, n = 200, seeds from {base}")
+    print(f"{'seed':>7} {'mean run':>9} {'best run':>9} {'worst run':>10}")
+    means, bests = [], []
+    for seed in count(base):
+        inst = tp.Instance.paper(200, 10, 7, seed)
+        try:
+            tp.plan(inst, preset="paper", cover="ilp", tour="local-search", relocate=True)
+            p = tp.plan(inst, preset="paper", cover="auto", tour="local-search")
+        except tp.InfeasibleError:
+            continue
+        stops = _cover_start(inst, p.locations, p.cover.assignment)
+        lengths = []
+
+        def call(inst, stops, s, out):  # a fresh thread: its CPU clock starts at 0
+            out.append(solve_cetsp(inst.pois, inst.radius, inst.start, seed=s, workers=1,
+                                   stops=stops,
+                                   time_limit=Deadline(seconds, clock=time.thread_time)).length)
+
+        for run in range(runs):
+            t = threading.Thread(target=call, args=(inst, stops, run, lengths))
+            t.start()
+            t.join()
+        means.append(statistics.mean(lengths))
+        bests.append(min(lengths))
+        print(f"{seed:>7} {means[-1]:>9.2f} {bests[-1]:>9.2f} {max(lengths):>10.2f}", flush=True)
+        if len(means) == seeds:
+            break
+    print(f"{'mean':>7} {statistics.mean(means):>9.2f} {statistics.mean(bests):>9.2f}")
 
 
 def valid_plans(n, b, c, k, cover="ilp"):
@@ -249,6 +297,9 @@ def main():
     ap.add_argument("--big-seeds", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="2 seeds, 1 big seed")
     ap.add_argument("--parts", default="01234", help="which parts to run (default 01234)")
+    ap.add_argument("--runs", type=int, default=4, help="part 6: searches per instance")
+    ap.add_argument("--cpu", type=float, default=3.0,
+                    help="part 6: CPU seconds per search (one thread)")
     ap.add_argument("--base", type=int, default=None,
                     help="first seed of part 0 (default: a fresh random one, printed)")
     args = ap.parse_args()
@@ -257,7 +308,7 @@ def main():
     # compile the numba kernels and warm cvxpy up outside the timings
     p = tp.plan(tp.Instance.paper(60, 10, 7, 0), preset="paper", cover="ilp", tour="local-search")
     relocate(p.instance, p, model="leg")
-    if "0" in args.parts:  # and the close-enough heuristic's (the default preset's relocation)
+    if set("056") & set(args.parts):  # and the close-enough heuristic's (the default's relocation)
         tp.plan(tp.Instance.paper(60, 10, 7, 0), model="leg", seed=0)
     if "0" in args.parts:
         base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
@@ -273,6 +324,9 @@ def main():
     if "5" in args.parts:  # the relocation stage alone on a CPU clock (not in the default parts)
         base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
         part5(base, args.seeds)
+    if "6" in args.parts:  # the search's reach: best of several runs per instance, CPU clock
+        base = args.base if args.base is not None else int(np.random.default_rng().integers(10**6))
+        part6(base, args.seeds, args.runs, args.cpu)
 
 
 if __name__ == "__main__":
