@@ -102,19 +102,9 @@ def part0(base, seeds, big_seeds):
               f"{'/'.join(f'{x:.2f}' for x in np.mean(stages, axis=0)):>34} {used}", flush=True)
 
 
-def part5(base, seeds, seconds=3.0):
-    """The relocation stage alone (``cetsp``, leg model) with ``seconds`` of CPU per search
-    thread, one search (``workers=1``) beside the default (two), on the auto cover and
-    local-search tour of the first ``seeds`` routable seeds from ``base``."""
-    import threading
-
-    from tourplan.deadline import Deadline
-    from tourplan.relocation.close_enough import cetsp
-
-    print(f"\nPart 5: the cetsp relocation alone, {seconds:g} s of CPU per search thread, "
-          f"n = 200, seeds from {base}")
-    print(f"{'seed':>7} {'one search':>11} {'default':>8}")
-    one, two = [], []
+def _auto_plans(base):
+    """The routable n = 200 instances from ``base`` (the relocated ILP + local search routes)
+    with the paper preset's plan on the auto cover and a local-search tour: (seed, plan)."""
     for seed in count(base):
         inst = tp.Instance.paper(200, 10, 7, seed)
         try:
@@ -122,18 +112,39 @@ def part5(base, seeds, seconds=3.0):
             p = tp.plan(inst, preset="paper", cover="auto", tour="local-search")
         except tp.InfeasibleError:
             continue
-        row = []
-        for workers in (1, None):
-            box = []
+        yield seed, p
 
-            def call(inst, p, w, out):  # a fresh thread: its CPU clock starts at 0
-                out.append(cetsp(inst, p.locations, p.cover.assignment, p.order, model="leg",
-                                 workers=w, time_limit=Deadline(seconds, clock=time.thread_time)))
 
-            t = threading.Thread(target=call, args=(inst, p, workers, box))
-            t.start()
-            t.join()
-            row.append(box[0].cost)
+def _in_thread(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)`` in a fresh thread, so that a ``time.thread_time`` clock made
+    inside it starts at 0."""
+    import threading
+
+    box = []
+    t = threading.Thread(target=lambda: box.append(fn(*args, **kwargs)))
+    t.start()
+    t.join()
+    return box[0]
+
+
+def part5(base, seeds, seconds=3.0):
+    """The relocation stage alone (``cetsp``, leg model) with ``seconds`` of CPU per search
+    thread, one search (``workers=1``) beside the default (two), on the auto cover and
+    local-search tour of the first ``seeds`` routable seeds from ``base``."""
+    from tourplan.deadline import Deadline
+    from tourplan.relocation.close_enough import cetsp
+
+    print(f"\nPart 5: the cetsp relocation alone, {seconds:g} s of CPU per search thread, "
+          f"n = 200, seeds from {base}")
+    print(f"{'seed':>7} {'one search':>11} {'default':>8}")
+    one, two = [], []
+
+    def call(inst, p, w):  # in a fresh thread: its CPU clock starts at 0
+        return cetsp(inst, p.locations, p.cover.assignment, p.order, model="leg", workers=w,
+                     time_limit=Deadline(seconds, clock=time.thread_time)).cost
+
+    for seed, p in _auto_plans(base):
+        row = [_in_thread(call, p.instance, p, workers) for workers in (1, None)]
         one.append(row[0])
         two.append(row[1])
         print(f"{seed:>7} {row[0]:>11.2f} {row[1]:>8.2f}", flush=True)
@@ -146,8 +157,6 @@ def part6(base, seeds, runs, seconds):
     """``runs`` single-thread close-enough searches of ``seconds`` CPU seconds each on the
     first ``seeds`` routable n = 200 instances from ``base``: mean tour of a run, mean of
     each instance's best run."""
-    import threading
-
     from tourplan.deadline import Deadline
     from tourplan.relocation.close_enough import _cover_start, solve_cetsp
 
@@ -155,25 +164,14 @@ def part6(base, seeds, runs, seconds):
           f"(one thread) per instance, n = 200, seeds from {base}")
     print(f"{'seed':>7} {'mean run':>9} {'best run':>9} {'worst run':>10}")
     means, bests = [], []
-    for seed in count(base):
-        inst = tp.Instance.paper(200, 10, 7, seed)
-        try:
-            tp.plan(inst, preset="paper", cover="ilp", tour="local-search", relocate=True)
-            p = tp.plan(inst, preset="paper", cover="auto", tour="local-search")
-        except tp.InfeasibleError:
-            continue
-        stops = _cover_start(inst, p.locations, p.cover.assignment)
-        lengths = []
 
-        def call(inst, stops, s, out):  # a fresh thread: its CPU clock starts at 0
-            out.append(solve_cetsp(inst.pois, inst.radius, inst.start, seed=s, workers=1,
-                                   stops=stops,
-                                   time_limit=Deadline(seconds, clock=time.thread_time)).length)
+    def call(inst, stops, s):  # in a fresh thread: its CPU clock starts at 0
+        return solve_cetsp(inst.pois, inst.radius, inst.start, seed=s, workers=1, stops=stops,
+                           time_limit=Deadline(seconds, clock=time.thread_time)).length
 
-        for run in range(runs):
-            t = threading.Thread(target=call, args=(inst, stops, run, lengths))
-            t.start()
-            t.join()
+    for seed, p in _auto_plans(base):
+        stops = _cover_start(p.instance, p.locations, p.cover.assignment)
+        lengths = [_in_thread(call, p.instance, stops, run) for run in range(runs)]
         means.append(statistics.mean(lengths))
         bests.append(min(lengths))
         print(f"{seed:>7} {means[-1]:>9.2f} {bests[-1]:>9.2f} {max(lengths):>10.2f}", flush=True)
