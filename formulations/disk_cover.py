@@ -49,6 +49,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._cover_strips import STRIP_WIDTH, strip_bound
 from ._highs import new_highs, run_highs
 
 # tourplan is imported inside the functions: the HiGHS worker process (see _solve_hard) imports
@@ -274,6 +275,13 @@ def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float,
     (float, numpy.ndarray)
         The bound ``sum y`` (not rounded) and ``d`` (one per column).
     """
+    y, d = _lp_duals(indptr, indices, n, time_limit)
+    return float(y.sum()), d
+
+
+def _lp_duals(indptr, indices, n, time_limit: float | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`lp_dual`'s dual-feasible ``y`` (one per row, scaled) and reduced costs ``d``."""
     import highspy
 
     ptr = np.asarray(indptr, dtype=np.int64)
@@ -308,7 +316,7 @@ def lp_dual(indptr, indices, n, time_limit: float | None = None) -> tuple[float,
         y = np.zeros(n)
     load = np.bincount(np.repeat(np.arange(m), np.diff(ptr)), weights=y[ind], minlength=m)
     worst = max(1.0, float(load.max(initial=0.0)))
-    return float(y.sum() / worst), 1.0 - load / worst
+    return y / worst, 1.0 - load / worst
 
 
 def fix_by_reduced_cost(d: np.ndarray, lb: float, ub: int) -> np.ndarray:
@@ -731,7 +739,8 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         for k, ptr, ind, n in models:
             if deadline.expired():
                 break
-            _solve_scip(k, ptr, ind, n, best, bounds, deadline, log)
+            _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, cs.points[groups[k]],
+                        float(np.max(r)))
     elif models and not deadline.expired():
         left = deadline.limit()
         log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); "
@@ -781,12 +790,17 @@ optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first roun
 at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
-_WIDE_SEARCH_SHARE = 0.7
+_WIDE_SEARCH_SHARE = 0.4
 """Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
 local search, further rounds run until this share of the time left (on the deadline's clock)
 is spent, before SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and search raised the LP
 bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while 8,000,000 steps of
 local search found 215 disks against 218 after 400,000."""
+_STRIP_SHARE = 0.85
+"""After the wide search, the strip bound (:func:`formulations._cover_strips.strip_bound`) runs
+until this share of the time left is spent, before SCIP."""
+_STRIP_MIN = 3
+"""The strip bound runs only on components at least this many strips wide."""
 
 
 def _scale(n: int, nnz: int, m: int) -> float:
@@ -835,7 +849,8 @@ def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None)
         seed += 1
 
 
-def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
+def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, points=None,
+                radius: float = 1.0) -> None:
     """Component ``k`` by its LP bound, local search, reduced-cost fixing and SCIP; updates
     ``best, bounds``.
 
@@ -847,7 +862,8 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
     """
     from tourplan.cover.candidates import csr_rows
 
-    lb, d = lp_dual(ptr, ind, n, deadline.limit())
+    y, d = _lp_duals(ptr, ind, n, deadline.limit())
+    lb = float(y.sum())
     bounds[k] = max(bounds[k], _ceil(lb))
     if bounds[k] < len(best[k]):
         _improve(k, ptr, ind, n, best, bounds, deadline)
@@ -856,6 +872,12 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log) -> None:
         # a wide gap: SCIP would hardly raise the bound, a longer search lowers the cover
         log(f"component {k}: incumbent {len(best[k])}, LP bound {lb:.3f}: searching on")
         _improve(k, ptr, ind, n, best, bounds, deadline, until=(1 - _WIDE_SEARCH_SHARE) * left)
+        if points is not None and np.ptp(points[:, 0]) >= _STRIP_MIN * STRIP_WIDTH * radius:
+            # ... and the strips' integrality gaps raise the bound more than SCIP's cuts
+            sb = strip_bound(ptr, ind, points, y, d, deadline=deadline, radius=radius,
+                             until=(1 - _STRIP_SHARE) * deadline.limit())
+            bounds[k] = max(bounds[k], _ceil(sb))
+            log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f}")
     ub = len(best[k])
     log(f"component {k} ({n} points): incumbent {ub} (local search), LP bound {lb:.3f}")
     if bounds[k] >= ub or deadline.expired():
