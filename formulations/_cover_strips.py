@@ -44,16 +44,21 @@ if TYPE_CHECKING:
 
 __all__ = ["strip_bound", "natural_split"]
 
-STRIP_WIDTH = 8.0
+STRIP_WIDTH = 6.0
 """Width of a strip, in disk radii."""
 # SCIP's dual bound carries its tolerances: each strip's bound is lowered by this much
 _MARGIN = 1e-6
 
 
 def strips_of(points: np.ndarray, width: float) -> np.ndarray:
-    """The strip of every POI: ``floor((x - min x) / width)``."""
+    """The strip of every POI: the x range cut into ``round(range / width)`` (at least 1)
+    strips of equal width, numbered from the left."""
     x = points[:, 0]
-    return np.floor((x - x.min()) / width).astype(np.int64)
+    span = float(x.max() - x.min())
+    count = max(1, int(round(span / width)))
+    if span == 0.0:
+        return np.zeros(len(x), dtype=np.int64)
+    return np.minimum(np.floor((x - x.min()) * (count / span)), count - 1).astype(np.int64)
 
 
 def natural_split(ptr: np.ndarray, ind: np.ndarray, strip: np.ndarray, y: np.ndarray,
@@ -78,9 +83,10 @@ def natural_split(ptr: np.ndarray, ind: np.ndarray, strip: np.ndarray, y: np.nda
     return w
 
 
-def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline) -> float:
+def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> float:
     """SCIP's proven lower bound on one strip's weighted cover (``-inf`` if none), with at most
-    ``cpu_limit`` CPU seconds (None: no limit)."""
+    ``cpu_limit`` CPU seconds (None: no limit); ``cover`` (columns of a cover, or None) gives
+    SCIP a first solution, its columns touching the strip."""
     from pyscipopt import Model, quicksum
 
     from tourplan.deadline import Deadline
@@ -88,6 +94,8 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline) -> float:
     from ._scip import optimize
     from .disk_cover import _SCIP_PARAMS, _scip_stop_class
 
+    if not rows_mask.any():
+        return 0.0  # (SCIP calls a model without variables infeasible)
     m = len(ptr) - 1
     col = np.repeat(np.arange(m), np.diff(ptr))
     sel = rows_mask[ind]
@@ -106,6 +114,12 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline) -> float:
     cuts = np.flatnonzero(np.diff(rows)) + 1
     for group in np.split(cols_of, cuts):
         mdl.addCons(quicksum(x[int(c)] for c in group) >= 1)
+    if cover is not None:
+        sol = mdl.createSol()
+        for c in cover:
+            if int(c) in x:
+                mdl.setSolVal(sol, x[int(c)], 1.0)
+        mdl.addSol(sol)
     status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit)
     if status == "infeasible":  # cannot happen for a strip of a cover's component
         raise RuntimeError("a strip of POIs has no cover")
@@ -115,7 +129,8 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline) -> float:
 
 def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndarray,
                 d: np.ndarray, *, deadline: Deadline, until: float = 0.0,
-                width: float = STRIP_WIDTH, radius: float = 1.0) -> float:
+                width: float = STRIP_WIDTH, radius: float = 1.0,
+                cover: np.ndarray | None = None) -> float:
     """A lower bound on the smallest cover, by the strip decomposition (module docstring).
 
     Parameters
@@ -135,6 +150,9 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         limit: every strip is then solved to optimality).
     width, radius
         The strip width in units of ``radius``.
+    cover
+        Columns of a cover (or None): each strip's SCIP starts from its columns touching
+        the strip.
 
     Returns
     -------
@@ -155,6 +173,6 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         cap = None if left is None else (left - until) / (n_strips - j)
         lj = -np.inf
         if cap is None or (cap > 0 and not deadline.expired()):
-            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline)
+            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover)
         total += max(lj, lp) - _MARGIN
     return total

@@ -875,7 +875,7 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, points=None,
         if points is not None and np.ptp(points[:, 0]) >= _STRIP_MIN * STRIP_WIDTH * radius:
             # ... and the strips' integrality gaps raise the bound more than SCIP's cuts
             sb = strip_bound(ptr, ind, points, y, d, deadline=deadline, radius=radius,
-                             until=(1 - _STRIP_SHARE) * deadline.limit())
+                             until=(1 - _STRIP_SHARE) * deadline.limit(), cover=best[k])
             bounds[k] = max(bounds[k], _ceil(sb))
             log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f}")
     ub = len(best[k])

@@ -1,0 +1,124 @@
+"""The strip (Lagrangian-decomposition) lower bound of the exact disk cover: never above the
+optimum, never below the LP bound, and used by the wide-gap phase of ``disk_cover.solve``."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import tourplan as tp
+from formulations import _cover_strips, disk_cover
+from tourplan.cover import check_cover
+from tourplan.cover.candidates import build
+from tourplan.deadline import Deadline
+
+
+def _instance(seed, n_rows, n_cols):
+    """A random set cover (CSR of columns, every row coverable) with a random x per row."""
+    rng = np.random.default_rng(seed)
+    cols = [np.flatnonzero(rng.random(n_rows) < rng.uniform(0.15, 0.5)) for _ in range(n_cols)]
+    for p in range(n_rows):
+        if not any(p in c for c in cols):
+            j = int(rng.integers(n_cols))
+            cols[j] = np.union1d(cols[j], [p])
+    ptr = np.concatenate([[0], np.cumsum([len(c) for c in cols])]).astype(np.int64)
+    ind = np.concatenate(cols).astype(np.int64)
+    pts = np.column_stack([rng.uniform(0, 10, n_rows), np.zeros(n_rows)])
+    return ptr, ind, n_rows, pts
+
+
+def _brute_min(ptr, ind, n):
+    for k in range(len(ptr)):
+        for combo in itertools.combinations(range(len(ptr) - 1), k):
+            cov = np.zeros(n, bool)
+            for c in combo:
+                cov[ind[ptr[c]:ptr[c + 1]]] = True
+            if cov.all():
+                return k
+    raise AssertionError("no cover")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10**6), n_rows=st.integers(2, 10), n_cols=st.integers(2, 12),
+       width=st.sampled_from([1.5, 2.5, 4.0, 20.0]))
+def test_the_strip_bound_is_at_most_the_optimum_and_at_least_the_lp(seed, n_rows, n_cols, width):
+    # any partition of the rows into strips gives a valid bound (the proof in the module's
+    # docstring): against brute force on random set covers, every strip solved exactly
+    ptr, ind, n, pts = _instance(seed, n_rows, n_cols)
+    y, d = disk_cover._lp_duals(ptr, ind, n)
+    w = _cover_strips.natural_split(ptr, ind, _cover_strips.strips_of(pts, width), y, d)
+    assert np.all(w >= 0) and np.all(w.sum(axis=1) <= 1 + 1e-12)
+    bound = _cover_strips.strip_bound(ptr, ind, pts, y, d, deadline=Deadline.of(None),
+                                      width=width)
+    opt = _brute_min(ptr, ind, n)
+    assert y.sum() - 1e-4 <= bound <= opt + 1e-9
+
+
+def test_a_split_above_the_cost_is_caught():
+    # the check above can fail: giving every strip a disk's full cost (no split) "bounds"
+    # above the brute-force optimum on some of these instances
+    wrong = 0
+    for seed in range(40):
+        ptr, ind, n, pts = _instance(seed, 8, 10)
+        strip = _cover_strips.strips_of(pts, 2.5)
+        m = len(ptr) - 1
+        touch = np.zeros((m, strip.max() + 1))
+        np.add.at(touch, (np.repeat(np.arange(m), np.diff(ptr)), strip[ind]), 1.0)
+        full = sum(_cover_strips._strip_scip(ptr, ind, strip == j, (touch[:, j] > 0) * 1.0,
+                                             None, Deadline.of(None))
+                   for j in range(touch.shape[1]))
+        wrong += full > _brute_min(ptr, ind, n) + 1e-9
+    assert wrong > 0
+
+
+def test_the_strip_bound_of_a_dense_instance_lies_between_lp_and_optimum():
+    # 500 POIs in 15 x 15 (seed 1002: LP 54.5, optimum 56, proven by SCIP), strips 5 wide
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois
+    cs = build(pts, 1.0)
+    g = cs.comp_points()[0]
+    assert len(g) == len(cs.points)
+    ptr, ind = cs.submatrix(0, g)
+    y, d = disk_cover._lp_duals(ptr, ind, len(g))
+    bound = _cover_strips.strip_bound(ptr, ind, cs.points[g], y, d, width=5.0,
+                                      deadline=Deadline.of(None))
+    assert y.sum() - 1e-4 <= bound <= 56
+
+
+def test_strips_of_cuts_equal_widths():
+    pts = np.column_stack([np.linspace(0, 30, 61), np.zeros(61)])
+    strip = _cover_strips.strips_of(pts, 8.0)  # 30 / 8 rounds to 4 strips of 7.5
+    assert strip.min() == 0 and strip.max() == 3
+    assert np.array_equal(np.bincount(strip), [15, 15, 15, 16])
+    assert np.all(_cover_strips.strips_of(pts[:1], 8.0) == 0)
+
+
+@pytest.mark.parametrize("strips", [True, False])
+def test_a_wide_gap_on_a_wide_component_runs_the_strip_bound(monkeypatch, strips):
+    # the wide-gap phase (gap above _PROOF_GAP, a time limit) runs the strip bound on a
+    # component at least _STRIP_MIN strips wide; its rounded bound enters the result
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0, 1, (300, 2)) * [20.0, 5.0]
+    calls = []
+    real = _cover_strips.strip_bound
+
+    def spy(*args, **kwargs):
+        calls.append(kwargs["until"])
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(disk_cover, "strip_bound", spy)
+    monkeypatch.setattr(disk_cover, "_PROOF_GAP", 0.0)
+    monkeypatch.setattr(disk_cover, "_run_scip", lambda *a, **k: {
+        "sol": None, "bound": None, "optimal": False, "infeasible": False})
+    if not strips:
+        monkeypatch.setattr(disk_cover, "_STRIP_MIN", 4)  # 20 < 4 x 6: too narrow
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(30.0, clock=lambda: 0.0))
+    check_cover(res, pts, 1.0)
+    lp = disk_cover.lower_bound(pts, 1.0).value
+    assert len(calls) == (1 if strips else 0)
+    if strips:
+        assert calls[0] == pytest.approx((1 - disk_cover._STRIP_SHARE) * 30.0)
+    assert lp <= res.bound <= res.cost
