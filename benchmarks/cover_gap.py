@@ -127,10 +127,12 @@ def table(results: dict, targets: dict, ilp_only: bool,
         cpus = np.array([r["_cpu"] for r in runs])
         gaps = np.array([r["_gap"] for r in runs])
         seeds = ", ".join(str(r["_seed"]) for r in runs)
+        covers = ", ".join(f"{r['ilp'][0]:g} / {r['_ref']:g}" for r in runs)
         line = (f"{name}, n = {n} (seeds {seeds}): ILP proven optimal on {proven}/{len(runs)}; "
                 f"ILP wall time mean {walls.mean():.2f} s, max {walls.max():.2f} s; CPU time mean "
                 f"{cpus.mean():.2f} s, max {cpus.max():.2f} s "
-                f"(per seed {', '.join(f'{c:.2f}' for c in cpus)}); proven gaps "
+                f"(per seed {', '.join(f'{c:.2f}' for c in cpus)}); cover / bound "
+                f"{covers}; proven gaps "
                 f"{', '.join(f'{100 * g:.2f}' for g in gaps)} % (worst {100 * gaps.max():.2f} %)")
         target, limit = targets[(name, n)]
         if target == "proven":

@@ -586,8 +586,10 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
        ``"scip"``: the LP bound (:func:`lp_dual`, rounded up), the local
        search's cover (:func:`formulations.cover_search.improve`, stopping at
        that bound; where it stays more than :data:`_PROOF_GAP` above the bound under a time
-       limit, further rounds for :data:`_WIDE_SEARCH_SHARE` of the time left), reduced-cost
-       fixing (:func:`fix_by_reduced_cost`) and
+       limit, further rounds for :data:`_WIDE_SEARCH_SHARE` of the time left, then on a
+       component at least :data:`_STRIP_MIN` strips wide the strip bound,
+       :func:`formulations._cover_strips.strip_bound`, for :data:`_STRIP_SHARE` of what is
+       left), reduced-cost fixing (:func:`fix_by_reduced_cost`) and
        SCIP looking for a cover smaller than the incumbent.  With
        ``"highs"``: the local search's cover, then HiGHS (which starts cold).
        Either proves optimality or returns its best cover and dual bound
@@ -793,14 +795,18 @@ _SEARCH_SHARE = 0.2  # share of the time left the local search may take
 _WIDE_SEARCH_SHARE = 0.4
 """Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
 local search, further rounds run until this share of the time left (on the deadline's clock)
-is spent, before SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and search raised the LP
-bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while 8,000,000 steps of
-local search found 215 disks against 218 after 400,000."""
+is spent, before the strip bound and SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and
+search raised the LP bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while
+8,000,000 steps of local search found 215 disks against 218 after 400,000.  (0.7 before the
+strip bound; with 0.4 the covers on seeds 45310 and 55008-55010 stayed the same, see
+docs/cover.md.)"""
 _STRIP_SHARE = 0.85
 """After the wide search, the strip bound (:func:`formulations._cover_strips.strip_bound`) runs
-until this share of the time left is spent, before SCIP."""
+until this share of the time left is spent, before SCIP: on dense 2,000 POIs (seed 45310, LP
+208.30) strips 6 r wide gave 209.38 in 23 CPU s, SCIP on the whole component 208.88 in 120."""
 _STRIP_MIN = 3
-"""The strip bound runs only on components at least this many strips wide."""
+"""The strip bound runs only on components at least this many strips
+(:data:`formulations._cover_strips.STRIP_WIDTH` radii) wide."""
 
 
 def _scale(n: int, nnz: int, m: int) -> float:

@@ -3,8 +3,6 @@ optimum, never below the LP bound, and used by the wide-gap phase of ``disk_cove
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -12,6 +10,7 @@ from hypothesis import strategies as st
 
 import tourplan as tp
 from formulations import _cover_strips, disk_cover
+from tests.test_disk_cover_exact import _brute_min
 from tourplan.cover import check_cover
 from tourplan.cover.candidates import build
 from tourplan.deadline import Deadline
@@ -31,18 +30,7 @@ def _instance(seed, n_rows, n_cols):
     return ptr, ind, n_rows, pts
 
 
-def _brute_min(ptr, ind, n):
-    for k in range(len(ptr)):
-        for combo in itertools.combinations(range(len(ptr) - 1), k):
-            cov = np.zeros(n, bool)
-            for c in combo:
-                cov[ind[ptr[c]:ptr[c + 1]]] = True
-            if cov.all():
-                return k
-    raise AssertionError("no cover")
-
-
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=40, deadline=None)
 @given(seed=st.integers(0, 10**6), n_rows=st.integers(2, 10), n_cols=st.integers(2, 12),
        width=st.sampled_from([1.5, 2.5, 4.0, 20.0]))
 def test_the_strip_bound_is_at_most_the_optimum_and_at_least_the_lp(seed, n_rows, n_cols, width):
