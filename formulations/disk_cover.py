@@ -792,18 +792,19 @@ optimum 57 on a dense 500-POI instance (15 x 15, seed 1014) where the first roun
 at 58; it costs about 0.2 s of CPU there when it finds nothing."""
 _STEP_SECONDS = 5e-6  # seconds per local-search step (measured 2-8e-6 under load)
 _SEARCH_SHARE = 0.2  # share of the time left the local search may take
-_WIDE_SEARCH_SHARE = 0.4
+_WIDE_SEARCH_SHARE = 0.55
 """Where the incumbent stays more than :data:`_PROOF_GAP` disks above the LP bound after the
 local search, further rounds run until this share of the time left (on the deadline's clock)
 is spent, before the strip bound and SCIP: on dense 2,000 POIs (seed 45310) SCIP's cuts and
 search raised the LP bound 208.30 by 0.58 in 60 s of CPU (its rounded value not at all), while
 8,000,000 steps of local search found 215 disks against 218 after 400,000.  (0.7 before the
-strip bound; with 0.4 the covers on seeds 45310 and 55008-55010 stayed the same, see
-docs/cover.md.)"""
-_STRIP_SHARE = 0.85
+strip bound; with 0.55 the covers on seeds 55008-55010 stayed those of 0.7 at 60 CPU s, with
+0.4 one was a disk larger, see docs/cover.md.)"""
+_STRIP_SHARE = 0.95
 """After the wide search, the strip bound (:func:`formulations._cover_strips.strip_bound`) runs
-until this share of the time left is spent, before SCIP: on dense 2,000 POIs (seed 45310, LP
-208.30) strips 6 r wide gave 209.38 in 23 CPU s, SCIP on the whole component 208.88 in 120."""
+until this share of the time left is spent, before SCIP (which then rarely moves either
+number): on dense 2,000 POIs (seed 45310, LP 208.30) strips 6 r wide gave 209.38 in 23 CPU s,
+SCIP on the whole component 208.88 in 120."""
 _STRIP_MIN = 3
 """The strip bound runs only on components at least this many strips
 (:data:`formulations._cover_strips.STRIP_WIDTH` radii) wide."""
