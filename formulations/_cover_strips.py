@@ -42,7 +42,7 @@ import numpy as np
 if TYPE_CHECKING:
     from tourplan.deadline import Deadline
 
-__all__ = ["strip_bound", "natural_split"]
+__all__ = ["strip_bound", "natural_split", "strips_of"]
 
 STRIP_WIDTH = 6.0
 """Width of a strip, in disk radii."""
