@@ -91,8 +91,8 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> f
 
     from tourplan.deadline import Deadline
 
+    from ._cover_scip import _SCIP_PARAMS, _scip_stop_class
     from ._scip import optimize
-    from .disk_cover import _SCIP_PARAMS, _scip_stop_class
 
     if not rows_mask.any():
         return 0.0  # (SCIP calls a model without variables infeasible)

@@ -41,7 +41,6 @@ programs with quadratic objectives", arXiv:2405.12762, 2024.
 
 from __future__ import annotations
 
-import functools
 import math
 import sys
 import time
@@ -49,6 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._cover_scip import _SCIP_PARAMS, _scip_stop_class
 from ._cover_strips import STRIP_WIDTH, strip_bound
 from ._highs import new_highs, run_highs
 
@@ -331,9 +331,7 @@ def fix_by_reduced_cost(d: np.ndarray, lb: float, ub: int) -> np.ndarray:
     return np.asarray(d) <= (ub - 1) - lb + 1e-9
 
 
-# SCIP settings for the dense set covers (pyscipopt 6.3): its aggregation (c-MIR) separator
-# found no cut on them and took 40 % of the root time (500 POIs in 15 x 15)
-_SCIP_PARAMS = {"separating/aggregation/freq": -1}
+# SCIP's settings for the dense set covers are formulations._cover_scip._SCIP_PARAMS ...
 # ... and, where SCIP is to prove the incumbent optimal (a proof of infeasibility below the
 # objective limit, the gap small: see _PROOF_GAP), no cuts at all, branching on pseudo costs
 # without strong branching, depth first: on six hard dense 500-POI instances (seeds 1001,
@@ -430,32 +428,6 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
             bound = min(bound, float(ub))
     return {"sol": best, "bound": bound, "optimal": status == "optimal" or infeasible,
             "infeasible": infeasible}
-
-
-@functools.cache
-def _scip_stop_class():
-    """The SCIP event handler class that stops SCIP at a deadline (made on first use: pyscipopt
-    is imported lazily)."""
-    from pyscipopt import SCIP_EVENTTYPE, Eventhdlr
-
-    from ._scip import DeadlineStop
-
-    class ScipStop(Eventhdlr):
-        """Interrupts SCIP once ``deadline`` has expired (checked after every LP solve)."""
-
-        def __init__(self, deadline):
-            self.stop = DeadlineStop(deadline)
-
-        def eventinit(self):
-            self.model.catchEvent(SCIP_EVENTTYPE.LPSOLVED, self)
-
-        def eventexit(self):
-            self.model.dropEvent(SCIP_EVENTTYPE.LPSOLVED, self)
-
-        def eventexec(self, event):
-            self.stop(self.model)
-
-    return ScipStop
 
 
 def _worker() -> None:
