@@ -989,10 +989,14 @@ def _branch_and_cut(D, ei, ej, cuts, rows, upper_order, upper, bound, *, integra
     # more zero-half rounds at the root, and on denser rows (the subtour rows of large sets):
     # on a paper n = 1000 instance (616 locations) this closed a quarter of the gap between
     # SCIP's root bound and the optimum, for 6 s of separation
-    model.setParam("separating/zerohalf/maxroundsroot", 100)
+    # 400 rounds (not 100) with 100 stalled rounds allowed (not 30): the root bound rose from
+    # 1032.92 to 1033.31 on seed 34930 (optimum 1034.09), 1058.79 to 1059.00 on 34931,
+    # 1044.51 to 1044.91 on 55012 and 1054.74 to 1054.79 on 55016, for 7-12 CPU s more root;
+    # 2000 / 500 gave the same bound as 400 / 100 (docs/tsp.md "Session 7")
+    model.setParam("separating/zerohalf/maxroundsroot", 400)
     model.setParam("separating/zerohalf/maxsepacutsroot", 500)
     model.setParam("separating/zerohalf/maxrowdensity", 0.3)
-    model.setParam("separating/maxstallroundsroot", 30)
+    model.setParam("separating/maxstallroundsroot", 100)
     # the linear handler's knapsack-cover cuts on the subtour rows found nothing useful and
     # took 21 s of 155 on a paper n = 1000 instance; SCIP's own primal heuristics found no
     # tour there (the incumbent comes from the local search and the LP-tour heuristic)
