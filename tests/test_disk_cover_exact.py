@@ -23,9 +23,11 @@ def _random_cover_instance(seed, n_rows=9, n_cols=14):
     """A random set-cover instance (CSR of columns) in which every row has a column."""
     rng = np.random.default_rng(seed)
     cols = [np.flatnonzero(rng.random(n_rows) < rng.uniform(0.15, 0.5)) for _ in range(n_cols)]
-    for p in range(n_rows):  # every row coverable
-        if not any(p in c for c in cols):
-            cols[int(rng.integers(n_cols))] = np.union1d(cols[int(rng.integers(n_cols))], [p])
+    for p in range(n_rows):  # every row coverable (one column drawn: replacing a column by
+        if not any(p in c for c in cols):  # another plus p could uncover an earlier row)
+            j = int(rng.integers(n_cols))
+            cols[j] = np.union1d(cols[j], [p])
+    assert all(any(p in c for c in cols) for p in range(n_rows))
     cols = [np.unique(c) for c in cols]
     ptr = np.concatenate([[0], np.cumsum([len(c) for c in cols])]).astype(np.int64)
     ind = np.concatenate(cols).astype(np.int64) if cols else np.empty(0, np.int64)
