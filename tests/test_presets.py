@@ -169,7 +169,9 @@ def _plan_rows(inst, deadline):
 
 
 def test_the_report_plan_stage_gives_plan_over_whole_plan_bound():
-    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
+    # 50 stations (2 %): with 200 (8 %) the exact battery stage took 38 s here and 375 s in
+    # one CI run (the suite's slowest test by far)
+    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=2, seed=3)
     # no wall limit: under load a 30 s limit cut the whole-plan bound's row
     rows = _plan_rows(inst, Deadline.of(None))
     by = {(r.model, r.method): r for r in rows}
@@ -187,7 +189,7 @@ def test_the_report_plan_stage_gives_plan_over_whole_plan_bound():
 
 
 def test_the_report_plan_stage_says_when_a_limit_cut_the_search():
-    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
+    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=2, seed=3)
     rows = _plan_rows(inst, Deadline.after_checks(2))
     cut = [r for r in rows if r.status == "time_limit"]
     assert cut and all("a time limit cut the search" in r.note for r in cut)
