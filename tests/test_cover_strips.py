@@ -10,24 +10,19 @@ from hypothesis import strategies as st
 
 import tourplan as tp
 from formulations import _cover_strips, disk_cover
-from tests.test_disk_cover_exact import _brute_min
+from tests.test_disk_cover_exact import _brute_min, _random_cover_instance
 from tourplan.cover import check_cover
 from tourplan.cover.candidates import build
 from tourplan.deadline import Deadline
 
 
 def _instance(seed, n_rows, n_cols):
-    """A random set cover (CSR of columns, every row coverable) with a random x per row."""
-    rng = np.random.default_rng(seed)
-    cols = [np.flatnonzero(rng.random(n_rows) < rng.uniform(0.15, 0.5)) for _ in range(n_cols)]
-    for p in range(n_rows):
-        if not any(p in c for c in cols):
-            j = int(rng.integers(n_cols))
-            cols[j] = np.union1d(cols[j], [p])
-    ptr = np.concatenate([[0], np.cumsum([len(c) for c in cols])]).astype(np.int64)
-    ind = np.concatenate(cols).astype(np.int64)
-    pts = np.column_stack([rng.uniform(0, 10, n_rows), np.zeros(n_rows)])
-    return ptr, ind, n_rows, pts
+    """A random set cover (``_random_cover_instance``: CSR of columns, every row coverable)
+    with a random x per row."""
+    ptr, ind, n = _random_cover_instance(seed, n_rows, n_cols)
+    rng = np.random.default_rng([seed, 1])
+    pts = np.column_stack([rng.uniform(0, 10, n), np.zeros(n)])
+    return ptr, ind, n, pts
 
 
 @settings(max_examples=40, deadline=None)
