@@ -34,7 +34,8 @@ from tourplan.models import BATTERY
 from tourplan.route import Kind, Route
 from tourplan.zones import travel
 
-__all__ = ["Arcs", "build_arcs", "tighten", "charge_order", "route_of", "ENERGY_TOL"]
+__all__ = ["Arcs", "build_arcs", "tighten", "charge_order", "route_of", "station_bounds",
+           "ENERGY_TOL"]
 
 ENERGY_TOL = 1e-10
 """Relative slack (of ``Q``) on every energy comparison: far below the simulator's 1e-9."""
@@ -73,6 +74,10 @@ class Arcs:
         last charge on arrival at the head over each arc, and the least energy
         each arc needs on departure until the next charge (its own stretch
         and what the cheapest compatible continuation still needs).
+    station_ids
+        The instance's index of each charging point other than ``s`` (the
+        multigraph may be built on some of the stations only: ``build_arcs``'s
+        ``stations``).
     """
 
     tail: np.ndarray
@@ -93,6 +98,7 @@ class Arcs:
     by_pair: dict
     arr_lo: np.ndarray | None = None
     dep_need: np.ndarray | None = None
+    station_ids: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.tail)
@@ -117,21 +123,40 @@ def _pareto(dep, length, arr):
     return keep
 
 
-def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Arcs:
+def charge_nodes(inst, stations=None) -> tuple[np.ndarray, int, np.ndarray]:
+    """``(xy, depot_index, station_ids)``: the battery model's charging points restricted to
+    the stations ``stations`` (indices into ``inst.stations``; None: all), then ``s`` when
+    ``inst.depot_charges`` (``depot_index`` its row, else -1), and the instance's index of
+    each row before it."""
+    cxy = BATTERY.charge_nodes(inst)
+    k = inst.k
+    ids = np.arange(k) if stations is None else np.asarray(stations, dtype=np.intp).ravel()
+    if len(ids) and (ids.min() < 0 or ids.max() >= k or len(np.unique(ids)) < len(ids)):
+        raise ValueError(f"stations must be distinct indices into the {k} stations, got "
+                         f"{ids.tolist()!r}")
+    depot = len(cxy) > k
+    rows = np.concatenate([ids, [k]]) if depot else ids
+    return cxy[rows], (len(ids) if depot else -1), ids
+
+
+def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None,
+               stations=None) -> Arcs:
     """The multigraph of the battery model over ``points`` (row 0 the start ``s``).
 
     ``deadline`` (a :class:`~tourplan.deadline.Deadline`) is checked once per
     charging point while counting stops and once per tour point while
     building the arcs; past it :class:`~tourplan.deadline.DeadlineExpired` is
-    raised (a partial multigraph would lose routes).
+    raised (a partial multigraph would lose routes).  ``stations`` (indices into
+    ``inst.stations``, None: all) restricts the charging points to those stations (and
+    ``s`` when ``inst.depot_charges``): with the stations no optimal route uses left out
+    (:func:`station_bounds`) the multigraph still holds an optimal route.
     """
     check = (lambda: None) if deadline is None else deadline.check
     points = np.asarray(points, dtype=float).reshape(-1, 2)
     p = len(points)
     Q = BATTERY.usable(inst)
     tol = ENERGY_TOL * Q
-    cxy = BATTERY.charge_nodes(inst)  # the stations, then s when depot_charges
-    depot_index = inst.k if len(cxy) > inst.k else -1
+    cxy, depot_index, station_ids = charge_nodes(inst, stations)  # stations, then s
     kc = len(cxy)
     D = travel(inst, points)
     reach = np.zeros(p)
@@ -197,7 +222,65 @@ def build_arcs(inst, points: np.ndarray, deadline: Deadline | None = None) -> Ar
                 dep=arr_["dep"].astype(float), arr=arr_["arr"].astype(float),
                 stops=arr_["stops"].astype(np.intp), first=arr_["first"].astype(np.intp),
                 last=arr_["last"].astype(np.intp), reach=reach, Q=Q, points=points,
-                charge_xy=cxy, depot_index=depot_index, graph=graph, by_pair=by_pair)
+                charge_xy=cxy, depot_index=depot_index, graph=graph, by_pair=by_pair,
+                station_ids=station_ids)
+
+
+def station_bounds(inst, points: np.ndarray, dist: np.ndarray, bound: float,
+                   deadline: Deadline | None = None) -> np.ndarray:
+    r"""``(k,)``: a lower bound on the length of every route through ``points`` that stops at
+    each station (inf: no route reaches it).
+
+    ``dist`` is a ``(p, p)`` matrix between the tour points that no stretch of a route
+    between them undercuts, and ``bound`` a lower bound on every Hamiltonian cycle of
+    ``dist``: the relaxed leg model's legs (hops ``<= Q`` through the charging points)
+    and its 1-tree or TSP bound.  Let ``L(u, c)`` be the shortest path from ``u`` to
+    station ``c`` with hops ``<= Q`` through charging points.  A route is a closed walk;
+    between two charges it flies at most ``Q``, so between any two places it passes, it
+    flies at least their ``L`` (or ``dist``; every stretch between two charges is also a
+    hop ``<= Q`` by the triangle inequality).  A route stopping at ``c`` visits the tour
+    points and ``c`` in some order (first visits), with ``c`` between ``u`` and ``v``; the
+    cycle of the tour points with ``c`` cut out costs at least ``bound`` under ``dist``, so
+    the route is at least
+
+    .. math:: \text{bound} + \min_{u \ne v} L(u, c) + L(c, v) - \text{dist}(u, v).
+
+    A pair with ``dist(u, v)`` infinite gives no bound (minus infinity).  A station
+    ``L(s, c)`` cannot reach is never on a route (inf).  A station whose bound exceeds
+    the length of a known route is on no optimal route, so the search may leave it out.
+    ``deadline`` is asked once per tour point.
+    """
+    check = (lambda: None) if deadline is None else deadline.check
+    k = inst.k
+    if k == 0:
+        return np.empty(0)
+    points = np.asarray(points, dtype=float).reshape(-1, 2)
+    p = len(points)
+    Q = BATTERY.usable(inst)
+    tol = ENERGY_TOL * Q
+    cxy, _, _ = charge_nodes(inst)
+    SP = station_graph(cxy, Q, inst=inst).dist
+    dPC = travel(inst, points, cxy)
+    L = np.full((p, k), np.inf)  # tour point -> station, through charging points
+    for u in range(p):
+        check()
+        A = np.flatnonzero(dPC[u] <= Q + tol)
+        if len(A):
+            L[u] = (dPC[u, A][:, None] + SP[np.ix_(A, np.arange(k))]).min(axis=0)
+    dist = np.asarray(dist, dtype=float)
+    off = ~np.eye(p, dtype=bool)
+    out = np.full(k, np.inf)
+    for lo in range(0, k, 256):
+        check()
+        Lc = L[:, lo:lo + 256]  # (p, b)
+        both = Lc[:, None, :] + Lc[None, :, :]  # (p, p, b)
+        with np.errstate(invalid="ignore"):
+            term = np.where(np.isfinite(dist)[:, :, None], both - dist[:, :, None],
+                            np.where(np.isfinite(both), -np.inf, np.inf))
+        term[~off] = np.inf
+        out[lo:lo + 256] = bound + term.reshape(p * p, -1).min(axis=0)
+    out[~np.isfinite(L[0])] = np.inf
+    return out
 
 
 def _arcs_by_point(arcs: Arcs, p: int):
@@ -354,7 +437,8 @@ def route_of(arcs: Arcs, order, chosen) -> tuple[Route, np.ndarray]:
                     # a mid-route recharge at s (depot_charges)
                     wps.append((Kind.START, 0, *arcs.charge_xy[c]))
                 else:
-                    wps.append((Kind.STATION, c, *arcs.charge_xy[c]))
+                    sid = c if arcs.station_ids is None else int(arcs.station_ids[c])
+                    wps.append((Kind.STATION, sid, *arcs.charge_xy[c]))
         v = int(v)
         wps.append((Kind.START, 0, *pts[0]) if v == 0 else (Kind.SERVICE, v - 1, *pts[v]))
         legs.append(arcs.length[a])

@@ -57,7 +57,7 @@ from tourplan.deadline import Deadline
 from tourplan.models import BATTERY
 from tourplan.zones import travel
 
-from ._energy_arcs import ENERGY_TOL, Arcs
+from ._energy_arcs import ENERGY_TOL, Arcs, charge_nodes
 from ._energy_battery import add_rows, cut_rounds, sink_sides
 from ._highs import new_highs
 from ._scip import DeadlineStop, optimize, verdict
@@ -117,7 +117,7 @@ def _end_of(arcs: Arcs, c: int) -> int:
 
 
 def enumerate_flights(inst, points: np.ndarray, deadline: Deadline | None = None,
-                      max_flights: int = MAX_FLIGHTS) -> Flights | None:
+                      max_flights: int = MAX_FLIGHTS, stations=None) -> Flights | None:
     """Every non-dominated flight over ``points`` (row 0 ``s``); None past ``max_flights``
     columns or beyond :data:`MAX_LOCATIONS` locations.
 
@@ -125,6 +125,8 @@ def enumerate_flights(inst, points: np.ndarray, deadline: Deadline | None = None
     (:data:`tourplan.models.BATTERY`), as in
     :func:`~formulations._energy_arcs.build_arcs`.  ``deadline`` is checked once per
     layer and start; past it :class:`~tourplan.deadline.DeadlineExpired` is raised.
+    ``stations`` (indices into ``inst.stations``, None: all) restricts the end points as
+    ``build_arcs``'s does (station ``stations[i]`` is end ``i + 1``).
     """
     check = (lambda: None) if deadline is None else deadline.check
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -135,11 +137,11 @@ def enumerate_flights(inst, points: np.ndarray, deadline: Deadline | None = None
     Q = BATTERY.usable(inst)
     tol = ENERGY_TOL * Q
     # the end points: s, then the charge nodes other than s (s charges when depot_charges)
-    cxy = BATTERY.charge_nodes(inst)
-    ends = np.vstack([pts[:1], cxy[:inst.k]])
+    cxy, depot_index, ids = charge_nodes(inst, stations)
+    ends = np.vstack([pts[:1], cxy[:len(ids)]])
     ne = len(ends)
     charging = np.ones(ne, dtype=bool)
-    charging[0] = len(cxy) > inst.k
+    charging[0] = depot_index >= 0
     D = travel(inst, pts[1:])  # between locations (0-based)
     DE = travel(inst, pts[1:], ends)  # (m, ne)
     rho = DE.min(axis=1)

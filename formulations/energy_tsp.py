@@ -170,7 +170,7 @@ from tourplan.route import Kind, Route
 from tourplan.zones import expand_route
 
 from . import tsp
-from ._energy_arcs import build_arcs, charge_order, route_of, tighten
+from ._energy_arcs import build_arcs, charge_order, route_of, station_bounds, tighten
 from ._energy_battery import BatteryMILP, scip_search
 from ._energy_dp import DP_MAX_POINTS, penalties, solve_dp
 from ._energy_flights import MAX_LOCATIONS, FlightMILP, enumerate_flights
@@ -192,6 +192,8 @@ _DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MIL
 _BEAMS = (200, 2000)  # beam widths of the label setting's heuristic runs
 _SEARCH_SECONDS_PER_POINT2 = 0.004  # warm-start search time: this times (m + 1)^2 seconds
 _KICKS_PER_POINT = 10  # iterated local search kicks of the warm start, per tour point
+_STATIONS = True  # leave out the stations whose route bound exceeds a known route
+_STATION_SLACK = 1e-9  # relative margin of that test
 
 
 def _check_order(order, p: int, name: str = "warm_start") -> np.ndarray | None:
@@ -472,46 +474,101 @@ def _fixed_order_fallback(inst, points, candidates):
     return best[1], (plan.route, np.asarray(plan.legs, dtype=float))
 
 
+def _relaxed_legs(inst, points):
+    """``(relaxed instance, leg matrix)``: the leg model with hops ``<= Q`` over the battery
+    model's charging points, which relaxes it (every battery route is such a leg route)."""
+    Q = inst.usable_budget
+    cxy = inst.stations if not inst.depot_charges else np.vstack([inst.stations, inst.start])
+    relaxed = inst.replace(budget=Q, reserve=0.0, stations=cxy)
+    return relaxed, leg_matrix(relaxed, points)
+
+
+def _one_tree(dist: np.ndarray) -> float:
+    """A lower bound on every Hamiltonian cycle of ``dist`` (``p >= 2`` points): Held and
+    Karp's 1-tree ascent (milliseconds), both legs for two points."""
+    if len(dist) == 2:
+        return float(dist[0, 1] + dist[1, 0])
+    nn = _nearest_neighbour(dist)
+    return float(penalties(dist, float(dist[nn[:-1], nn[1:]].sum()))[1])
+
+
+def _useful_stations(inst, points, insertion, bound, candidates, log):
+    """The stations some optimal route may stop at (indices; None: all of them).
+
+    ``bound + insertion`` is :func:`~formulations._energy_arcs.station_bounds`: a lower
+    bound on every route through each station.  A station whose bound exceeds the
+    shortest fixed-order charging of the ``candidates`` (closed orders, over all the
+    stations) by more than ``_STATION_SLACK`` (relative: far above the round-off of the
+    bound's sums, far below the optimality tolerance) is on no route that short, so on
+    no optimal route.  Without a route only the stations no route reaches go.
+    """
+    if insertion is None or bound is None:
+        return None
+    ctx = BatteryContext(inst, points)
+    upper = min((ctx.cost(np.asarray(c, dtype=np.intp)) for c in candidates if c is not None),
+                default=np.inf)
+    keep = np.flatnonzero(bound + insertion <= upper + _STATION_SLACK * max(1.0, abs(upper)))
+    log(f"{len(keep)} of {inst.k} stations on some route of length <= {upper:.6g}")
+    return None if len(keep) == inst.k else keep
+
+
+def _multigraph(inst, points, deadline, keep, log):
+    """The tightened multigraph on the stations ``keep`` (None: all); DeadlineExpired."""
+    arcs = build_arcs(inst, points, deadline=deadline, stations=keep)
+    n_built = len(arcs)
+    arcs = tighten(arcs, deadline=deadline)
+    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations; "
+        f"{n_built - len(arcs)} dropped by the energy bounds)")
+    return arcs
+
+
+def _flights(inst, points, deadline, keep, log):
+    """The flights over the stations ``keep`` (None: all), or None (too many, or the
+    deadline passed)."""
+    try:
+        flights = enumerate_flights(inst, points, deadline=deadline, max_flights=_MAX_FLIGHTS,
+                                    stations=keep)
+    except DeadlineExpired:
+        flights = None
+    log("no flight search" if flights is None else f"{len(flights)} flights")
+    return flights
+
+
 def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     """``(order, (route, legs) or None, bound, status)``: leg bound, warm start, then the MILP."""
     p = len(points)
-    Q = inst.usable_budget
-    # the leg model with hops <= Q over the same charging points relaxes the battery model
-    cxy = inst.stations if not inst.depot_charges else np.vstack([inst.stations, inst.start])
-    relaxed = inst.replace(budget=Q, reserve=0.0, stations=cxy)
-    Lq = leg_matrix(relaxed, points)
+    relaxed, Lq = _relaxed_legs(inst, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
         return None, None, None, Status.INFEASIBLE
     # the leg bound first: it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
     use_dp = _DP and p <= DP_MAX_POINTS
     try_flights = _FLIGHTS and p - 1 <= MAX_LOCATIONS
-    if (use_dp or try_flights) and p > 2 and not deadline.expired():
-        # Held-Karp's 1-tree on the relaxed legs (milliseconds)
-        nn = _nearest_neighbour(Lq.dist)
-        lbound = penalties(Lq.dist, float(Lq.dist[nn[:-1], nn[1:]].sum()))[1]
-        lstatus = Status.TIME_LIMIT
-    # flights between charges (few at tight budgets): the set partitioning search below
-    flights = None
-    if try_flights:
+    if (use_dp or try_flights or p == 2) and not deadline.expired():
+        lbound, lstatus = _one_tree(Lq.dist), Status.TIME_LIMIT
+    # the stations on no optimal route (their bounds above a known route) are left out
+    insertion = None
+    if _STATIONS and inst.k and not deadline.expired():
         try:
-            flights = enumerate_flights(inst, points, deadline=deadline,
-                                        max_flights=_MAX_FLIGHTS)
+            insertion = station_bounds(inst, points, Lq.dist, 0.0, deadline=deadline)
         except DeadlineExpired:
-            flights = None
-        log("no flight search" if flights is None else f"{len(flights)} flights")
+            insertion = None
+    keep = _useful_stations(inst, points, insertion, lbound,
+                            (warm, _nearest_neighbour(Lq.dist)), log)
+    # flights between charges (few at tight budgets): the set partitioning search below
+    flights = _flights(inst, points, deadline, keep, log) if try_flights else None
     if not use_dp and flights is None and not deadline.expired():
         # the MILP's path: the relaxed legs' exact TSP (its share of the limit)
         _, lorder, _, tbound, lstatus = _solve_leg(relaxed, points, _part(deadline, 0.2), warm,
                                                    seed, False, L=Lq)
         if tbound is not None:
             lbound = tbound if lbound is None else max(lbound, tbound)
+        keep = _useful_stations(inst, points, insertion, lbound,
+                                (lorder, warm, _nearest_neighbour(Lq.dist)), log)
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
-        arcs = build_arcs(inst, points, deadline=deadline)
-        n_built = len(arcs)
-        arcs = tighten(arcs, deadline=deadline)
+        arcs = _multigraph(inst, points, deadline, keep, log)
     except DeadlineExpired:
         # no multigraph in time: the fixed-order DP of the candidate orders, the leg bound
         log("the time limit passed while building the arcs; fixed-order charging instead")
@@ -522,8 +579,6 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             unservable = diagnose(inst, points[1:], BATTERY)
             return None, None, lbound, Status.INFEASIBLE if unservable else Status.NO_SOLUTION
         return got[0], got[1], lbound, Status.TIME_LIMIT
-    log(f"{len(arcs)} arcs ({int(arcs.station.sum())} through stations; "
-        f"{n_built - len(arcs)} dropped by the energy bounds)")
     # every point needs an arc in and out
     if (np.bincount(arcs.tail, minlength=p) == 0).any() or (
             np.bincount(arcs.head, minlength=p) == 0).any():
@@ -557,6 +612,20 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
         best = _battery_search_start(inst, points, arcs, best,
                                      _part(deadline, 0.1, per * p * p), seed)
         log(f"battery-search {best[0]:.6g}")
+        # a shorter route than the first candidates' leaves out more stations
+        tighter = _useful_stations(inst, points, insertion, lbound, (best[1],), log)
+        if tighter is not None and len(tighter) < (inst.k if keep is None else len(keep)):
+            try:
+                arcs2 = _multigraph(inst, points, deadline, tighter, log)
+                flights2 = _flights(inst, points, deadline, tighter, log) if try_flights else None
+            except DeadlineExpired:
+                arcs2 = None
+            got = None if arcs2 is None else charge_order(arcs2, best[1])
+            # (the route charged over all the stations stops only at those kept: got is not
+            # None; the flights are rebuilt unless the deadline stopped them)
+            if got is not None and (flights2 is not None or flights is None):
+                keep, arcs, flights = tighter, arcs2, flights2
+                best = (got[0], best[1], got[1])
     if best is not None and _proven(best[0], leg_bound):
         return done(best, leg_bound, Status.OPTIMAL)
     if deadline.expired():

@@ -12,7 +12,7 @@ import pytest
 
 import tourplan as tp
 from formulations import energy_tsp
-from formulations._energy_arcs import build_arcs, charge_order, tighten
+from formulations._energy_arcs import build_arcs, charge_order, station_bounds, tighten
 from formulations._energy_battery import BatteryMILP, scip_search
 from tourplan.deadline import Deadline
 from tourplan.energy.battery import BatteryContext
@@ -162,3 +162,122 @@ def test_scip_search_stops_at_its_deadline():
     if chosen is not None:  # found before the first callback: a route, above the bound
         assert len(milp.cycles(chosen)) == 1
         assert bound <= milp.arcs.length[chosen].sum() * (1 + 1e-9)
+
+
+# ------------------------------------------------------------ stations on no optimal route
+def many_stations():
+    """Few locations among many stations, tight budgets (most stations on no short route)."""
+    for seed in range(12):
+        yield tiny(100 + seed, 4 + seed % 3, 30, budget=3.0 + 0.5 * (seed % 3),
+                   reserve=0.1 * (seed % 2), depot_charges=seed % 4 == 0)
+
+
+def _routes(inst, points):
+    """Every order charged on the multigraph of all stations: ``(length, stations stopped
+    at)`` of each route (the optimal ones among them)."""
+    arcs = tighten(build_arcs(inst, points))
+    for perm in itertools.permutations(range(1, len(points))):
+        got = charge_order(arcs, [0, *perm, 0])
+        if got is None:
+            continue
+        used = {c for a in got[1] if arcs.station[a]
+                for c in arcs.charge_points(arcs.first[a], arcs.last[a]) if c != arcs.depot_index}
+        yield got[0], used
+
+
+def _station_lbs(inst, points, bounds=station_bounds):
+    _, L = energy_tsp._relaxed_legs(inst, points)
+    return bounds(inst, points, L.dist, energy_tsp._one_tree(L.dist))
+
+
+def _no_subtraction(inst, points, dist, bound, deadline=None):
+    """A wrong station bound: the insertion's cost without the leg it replaces."""
+    return station_bounds(inst, points, np.zeros_like(dist), bound)
+
+
+def test_station_bounds_hold_on_every_route():
+    """No route stopping at a station is shorter than that station's bound; a wrong bound
+    (the replaced leg not subtracted) fails this on these instances."""
+    stops = wrong = 0
+    for inst, locs in many_stations():
+        points = np.vstack([inst.start, locs])
+        lb, bad = _station_lbs(inst, points), _station_lbs(inst, points, _no_subtraction)
+        for length, used in _routes(inst, points):
+            for c in used:
+                assert lb[c] <= length * (1 + 1e-9), (inst, c, lb[c], length)
+                wrong += bad[c] > length * (1 + 1e-9)
+                stops += 1
+    assert stops > 100 and wrong > 0
+
+
+def _spy_stations(monkeypatch):
+    """The station sets the multigraphs are built on (None: all), per call."""
+    seen = []
+    real = energy_tsp.build_arcs
+
+    def spy(inst, points, deadline=None, stations=None):
+        seen.append(None if stations is None else len(stations))
+        return real(inst, points, deadline=deadline, stations=stations)
+
+    monkeypatch.setattr(energy_tsp, "build_arcs", spy)
+    return seen
+
+
+def test_leaving_out_stations_keeps_the_optimum(monkeypatch):
+    """Few locations among 30 stations: the search leaves stations out on most instances and
+    still equals brute force (over every order, all stations, the battery DP)."""
+    seen = _spy_stations(monkeypatch)
+    left_out = 0
+    for inst, locs in many_stations():
+        ref = brute_orders(inst, locs)
+        seen.clear()
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
+        if np.isinf(ref):
+            assert res.status is tp.Status.INFEASIBLE, res.summary()
+            continue
+        assert res.status is tp.Status.OPTIMAL, res.summary()
+        assert res.cost == pytest.approx(ref, rel=1e-9), (inst, res.summary(), ref)
+        assert tp.simulate_route(inst, locs, None, res.route, res.cost, "battery").feasible
+        left_out += seen[-1] is not None and seen[-1] < inst.k
+    assert left_out >= 6
+
+
+def test_a_wrong_station_bound_loses_the_optimum(monkeypatch):
+    """The brute-force comparison above catches a wrong elimination: with the wrong bound some
+    optimum is lost (a longer route, or none)."""
+    monkeypatch.setattr(energy_tsp, "station_bounds", _no_subtraction)
+    lost = 0
+    for inst, locs in many_stations():
+        ref = brute_orders(inst, locs)
+        if np.isinf(ref):
+            continue
+        res = energy_tsp.solve(inst, locs, "battery", FINISH)
+        lost += res.cost is None or res.cost > ref * (1 + 1e-9)
+    assert lost >= 3
+
+
+def test_few_locations_among_200_stations_search_few_of_them(monkeypatch):
+    """The report's plan stage on paper n = 4 with 200 stations took 38 s and 375 s (issue 20):
+    the flights' SCIP search over every station.  The stations on no route as short as the
+    warm start are left out first; the optimum is the label setting's over all stations."""
+    inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
+    assert inst.k == 200
+    seen = []
+    real = energy_tsp.build_arcs
+
+    def spy(inst, points, deadline=None, stations=None):
+        # fail at once (not after minutes of search) when every station is searched
+        assert stations is not None and len(stations) <= 40, stations
+        seen.append(len(stations))
+        return real(inst, points, deadline=deadline, stations=stations)
+
+    monkeypatch.setattr(energy_tsp, "build_arcs", spy)
+    res = energy_tsp.solve(inst, inst.pois, "battery", Deadline.of(None))
+    assert res.status is tp.Status.OPTIMAL and seen
+    monkeypatch.undo()
+    monkeypatch.setattr(energy_tsp, "_STATIONS", False)
+    monkeypatch.setattr(energy_tsp, "_FLIGHTS", False)
+    ref = energy_tsp.solve(inst, inst.pois, "battery", Deadline.of(None))
+    assert ref.status is tp.Status.OPTIMAL
+    assert res.cost == pytest.approx(ref.cost, rel=1e-9)
+    assert tp.simulate_route(inst, inst.pois, None, res.route, res.cost, "battery").feasible
