@@ -22,8 +22,13 @@ Part 2: the leg model on the paper's n = 200 instances (FastCover+ cover,
 about 180 locations), and how far above it the paper pipeline is
 (``cost / optimum - 1``; "gap" is kept for ``|cost - bound| / |cost|``).
 
+Part 3 (``--many-stations SEEDS``): few locations among many stations, the exact battery
+TSP over the POIs of paper instances with n = 4 and 8 POIs and 200 stations
+(:func:`many_stations`).
+
 Usage: ``python benchmarks/energy_exact.py [--quick] [--seeds N] [--sizes 10,15]
-[--side 20 --budget 14] [--stations K] [--bstar F] [--models battery] [--first-seed S]``
+[--side 20 --budget 14] [--stations K] [--bstar F] [--models battery] [--first-seed S]
+[--many-stations SEEDS [--many-sizes 4,8] [--cpu] [--no-station-bound]]``
 (seeds are fresh from the clock unless given).  ``--stations K`` sets the number of
 stations (default 5 for 10 locations, else 10); ``--bstar F`` then sets each
 instance's budget to ``F`` times its fixed-location minimum budget
@@ -189,6 +194,44 @@ def paper_scale(seeds, time_limit, first=0):
     print()
 
 
+def many_stations(seeds, time_limit, first=0, sizes=(4, 8), stations_pct=8.0, cpu=False):
+    """Part 3: few locations among many stations (the report's plan stage, issue 20): paper
+    instances with ``n`` POIs, B = 35 %, 200 stations (8 %), the exact battery TSP over the
+    POIs without a warm start.  Before the stations on no optimal route were left out, n = 4
+    took 38-375 s (the flights' SCIP search over all 200 stations)."""
+    import contextlib
+    import io
+
+    from tourplan.deadline import Deadline
+
+    clock = "CPU" if cpu else "wall"
+    print(f"## Few locations, many stations: paper n = {', '.join(map(str, sizes))}, B = 35 %, "
+          f"C = {stations_pct:g} %, battery model, time limit {time_limit:g} {clock} s, seeds "
+          f"{first}..{first + seeds - 1}\n")
+    print("| n | seed | stations | searched | status | wall s | cpu s | length | bound |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n in sizes:
+        for seed in range(first, first + seeds):
+            inst = tp.Instance.paper(n, 35, stations_pct, seed)
+            limit = Deadline(time_limit, clock=time.process_time) if cpu else time_limit
+            buf = io.StringIO()
+            t0, c0 = time.perf_counter(), time.process_time()
+            with contextlib.redirect_stdout(buf):
+                res = energy_tsp.solve(inst, inst.pois, "battery", limit, verbose=True)
+            wall, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+            kept = [ln.split("] ")[1].split(" stations")[0] for ln in buf.getvalue().splitlines()
+                    if " stations on some route" in ln]
+            if res.route is not None:
+                sim = replay(inst, inst.pois, res.route, res.cost, "battery")
+                assert sim.feasible, sim.problems
+            cost = f"{res.cost:.2f}" if res.cost is not None else "-"
+            bound = f"{res.bound:.2f}" if res.bound is not None else "-"
+            searched = kept[-1].split(" of ")[0] if kept else str(inst.k)
+            print(f"| {n} | {seed} | {inst.k} | {searched} | {res.status.value} | {wall:.2f} | "
+                  f"{cpu_s:.2f} | {cost} | {bound} |", flush=True)
+    print()
+
+
 def main(argv=None):
     global SIDE, BUDGET
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -207,7 +250,16 @@ def main(argv=None):
     ap.add_argument("--bstar", type=float, default=None,
                     help="budget = this x the fixed-location minimum budget B* (battery)")
     ap.add_argument("--models", default="leg,battery", help="comma-separated: leg, battery")
+    ap.add_argument("--many-stations", type=int, default=0, metavar="SEEDS",
+                    help="part 3: paper n = 4 and 8 POIs among 200 stations, this many seeds")
+    ap.add_argument("--many-sizes", default="4,8", help="part 3's POI counts")
+    ap.add_argument("--cpu", action="store_true",
+                    help="part 3's time limit in CPU seconds (time.process_time)")
+    ap.add_argument("--no-station-bound", action="store_true",
+                    help="search every station (energy_tsp._STATIONS = False: the code before)")
     args = ap.parse_args(argv)
+    if args.no_station_bound:
+        energy_tsp._STATIONS = False
     SIDE, BUDGET = args.side, args.budget if args.budget is not None else 0.5 * args.side
     first = args.first_seed if args.first_seed is not None else int(time.time()) % 100000
     print(f"seeds from {first} (--first-seed {first} repeats this run)\n")
@@ -220,6 +272,9 @@ def main(argv=None):
         small(sizes, seeds, args.time_limit, first, args.stations, args.bstar, models)
     if paper_seeds:
         paper_scale(paper_seeds, 60.0, first)
+    if args.many_stations:
+        many_stations(args.many_stations, args.time_limit, first,
+                      [int(x) for x in args.many_sizes.split(",") if x], cpu=args.cpu)
 
 
 if __name__ == "__main__":

@@ -186,6 +186,7 @@ _FLIGHTS = True  # set partitioning over flights (SCIP) when they are few, befor
 _MAX_FLIGHTS = 50_000  # beyond this many flights the DP / MILP path instead
 _FLIGHT_SEARCH_SECONDS_PER_POINT2 = 0.001  # warm-start search time on the flights' path
 _DP = True  # label setting over (visited set, last point) up to DP_MAX_POINTS, then the MILP
+_DP_FIRST = 12  # up to this many tour points, among more stations, the DP before the flights
 _DP_FULL = 31  # up to this many tour points the DP has the whole limit
 _DP_SHARE = 0.25  # beyond, its share of the time left (the MILP goes on with its bound)
 _DP_LABELS = 150_000  # a DP layer beyond this many labels hands over to the MILP
@@ -555,6 +556,10 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             insertion = None
     keep = _useful_stations(inst, points, insertion, lbound,
                             (warm, _nearest_neighbour(Lq.dist)), log)
+    if use_dp and p <= _DP_FIRST and (inst.k if keep is None else len(keep)) > p - 1:
+        # few points among more stations: the label setting's states (at most 2^(p-1) (p-1))
+        # do not grow with the stations, the flights' hops grow with their square
+        try_flights = False
     # flights between charges (few at tight budgets): the set partitioning search below
     flights = _flights(inst, points, deadline, keep, log) if try_flights else None
     if not use_dp and flights is None and not deadline.expired():
