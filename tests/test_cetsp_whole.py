@@ -61,7 +61,7 @@ def test_best_point_is_the_least_sum_over_the_disk(xs, r):
 @pytest.mark.parametrize("n, seed, per_poi", [(6, 1, True), (6, 2, False), (5, 3, True)])
 def test_branch_and_bound_equals_brute_force_and_the_heuristic_is_close(n, seed, per_poi):
     C, r, s = _random(n, seed, per_poi)
-    opt = cetsp_bnb.solve(C, r, s, time_limit=60)
+    opt = cetsp_bnb.solve(C, r, s)  # no wall limit: a proof on <= 6 POIs, bounded
     assert opt.status == tp.Status.OPTIMAL
     brute = cetsp_bnb.brute_force(C, r, s)
     assert opt.length == pytest.approx(brute, rel=1e-6)
@@ -75,7 +75,7 @@ def test_branch_and_bound_equals_brute_force_and_the_heuristic_is_close(n, seed,
 
 def test_branch_and_bound_stopped_early_keeps_a_bound_below_the_optimum():
     C, r, s = _random(12, 7)
-    full = cetsp_bnb.solve(C, r, s, time_limit=60)
+    full = cetsp_bnb.solve(C, r, s)  # no wall limit: the proof is asserted
     assert full.status == tp.Status.OPTIMAL
     for k in (0, 2, 5):
         part = cetsp_bnb.solve(C, r, s, time_limit=Deadline.after_checks(k))
@@ -91,7 +91,7 @@ def test_branch_and_bound_stopped_early_keeps_a_bound_below_the_optimum():
 def test_whole_plan_is_never_shorter_than_the_proven_optimum():
     C, r, s = _random(9, 11, per_poi=False)
     inst = tp.Instance(pois=C, radius=float(r), budget=1e6, start=s)
-    opt = cetsp_bnb.solve(C, r, s, time_limit=60)
+    opt = cetsp_bnb.solve(C, r, s)  # no wall limit: the optimum is compared below
     p = tp.plan(inst, cover="fastcover+", tour="greedy", energy="leg", relocate="cetsp",
                 relocate_options={"iterations": 30}, seed=0)
     assert tp.simulate(p).feasible

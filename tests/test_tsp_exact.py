@@ -64,7 +64,7 @@ def test_read_tsplib_errors(tmp_path):
 
 def test_exact_proves_tsplib_optimum(instance):
     name, points, _ = instance
-    res = tsp.solve(points, metric="tsplib", time_limit=60)
+    res = tsp.solve(points, metric="tsplib")  # no wall limit (kroA100: 2.4 s under load 10)
     assert res.status is Status.OPTIMAL
     assert res.cost == OPTIMA[name]
     assert res.bound == OPTIMA[name]
@@ -158,7 +158,7 @@ def test_bound_le_exact_le_heuristic(m, seed):
     rng = np.random.default_rng(seed)
     # clustered points with duplicates: zero distances and ties
     pts = np.round(rng.normal(size=(m, 2)) * 3) + rng.integers(0, 3, size=(m, 1)) * 10
-    res = tsp.solve(pts, time_limit=30)
+    res = tsp.solve(pts)  # no wall limit: at most 40 points, bounded and fast
     assert res.status is Status.OPTIMAL
     for method in tsp.LOWER_BOUNDS:
         assert tsp.lower_bound(pts, method) <= res.cost * (1 + 1e-7) + 1e-9

@@ -151,7 +151,9 @@ def test_a_plan_with_zones_never_crosses_one_and_is_never_shorter(case):
     pois, zone = case
     plain = tp.Instance(pois=pois, radius=0.5, budget=1000.0)
     zoned = plain.replace(zones=[zone], zone_buffer=0.3)
-    kw = dict(cover=_own_cover, tour="exact", energy="leg", time_limit=20, preset="paper")
+    # no wall limit: the exact tours over a few disks are proven in milliseconds, and the
+    # comparison below needs both proven (a limit under load could cut one)
+    kw = dict(cover=_own_cover, tour="exact", energy="leg", preset="paper")
     p0, p1 = tp.plan(plain, **kw), tp.plan(zoned, **kw)
     sim = tp.simulate(p1)
     assert sim.feasible, sim.problems
@@ -349,6 +351,6 @@ def test_check_bounds_measures_tours_around_the_zones():
     from tourplan.bounds import REFUTED, check_bounds
 
     inst = _inst(zones=[TRI, BOX], pois=[[0, 0], [5, 5], [10, 0], [5, -4], [8, 3]])
-    p = tp.plan(inst, cover=_own_cover, tour="exact", energy="leg", time_limit=20)
+    p = tp.plan(inst, cover=_own_cover, tour="exact", energy="leg")  # no wall limit: 5 POIs
     tour_checks = [c for c in check_bounds(p, time_limit=10) if c.stage == "tour"]
     assert tour_checks and all(c.verdict != REFUTED for c in tour_checks), tour_checks
