@@ -88,6 +88,17 @@ proves it optimal (or proves that none exists) unless the time limit stops it.
     the multigraph.  Its LP bound is far tighter than the arc model's.  When
     the flights are too many, the label setting and the MILP below.
 
+    *Stations left out.*  Before the flights and the multigraph are built, the
+    stations on no optimal route are dropped: a route stopping at station ``c``
+    is at least the leg bound plus the cheapest insertion of ``c`` between two
+    tour points in the relaxed legs
+    (:func:`formulations._energy_arcs.station_bounds`), so a station whose bound
+    exceeds a known route (the fixed-order charging of the warm start, then of
+    the warm-start heuristics' route) is on none.  Up to ``_DP_FIRST`` tour
+    points among more stations than locations the label setting runs before
+    the flights: its states do not grow with the stations, the flights' hops
+    grow with their square.
+
     *Label setting.*  Up to :data:`formulations._energy_dp.DP_MAX_POINTS`
     tour points the optimum is searched by a dynamic programme over (set of
     locations visited, last location) with Pareto labels (length, energy
@@ -508,7 +519,8 @@ def _useful_stations(inst, points, insertion, bound, candidates, log):
     ctx = BatteryContext(inst, points)
     upper = min((ctx.cost(np.asarray(c, dtype=np.intp)) for c in candidates if c is not None),
                 default=np.inf)
-    keep = np.flatnonzero(bound + insertion <= upper + _STATION_SLACK * max(1.0, abs(upper)))
+    lb = bound + insertion
+    keep = np.flatnonzero(np.isfinite(lb) & (lb <= upper + _STATION_SLACK * max(1.0, abs(upper))))
     log(f"{len(keep)} of {inst.k} stations on some route of length <= {upper:.6g}")
     return None if len(keep) == inst.k else keep
 

@@ -210,12 +210,15 @@ def test_station_bounds_hold_on_every_route():
     assert stops > 100 and wrong > 0
 
 
-def _spy_stations(monkeypatch):
-    """The station sets the multigraphs are built on (None: all), per call."""
+def _spy_stations(monkeypatch, most=None):
+    """The numbers of stations the multigraphs are built on (None: all), per call; with
+    ``most``, a build on more fails at once (not after minutes of search)."""
     seen = []
     real = energy_tsp.build_arcs
 
     def spy(inst, points, deadline=None, stations=None):
+        if most is not None:
+            assert stations is not None and len(stations) <= most, stations
         seen.append(None if stations is None else len(stations))
         return real(inst, points, deadline=deadline, stations=stations)
 
@@ -262,16 +265,7 @@ def test_few_locations_among_200_stations_search_few_of_them(monkeypatch):
     warm start are left out first; the optimum is the label setting's over all stations."""
     inst = tp.Instance.paper(n=4, budget_pct=35, stations_pct=8, seed=3)
     assert inst.k == 200
-    seen = []
-    real = energy_tsp.build_arcs
-
-    def spy(inst, points, deadline=None, stations=None):
-        # fail at once (not after minutes of search) when every station is searched
-        assert stations is not None and len(stations) <= 40, stations
-        seen.append(len(stations))
-        return real(inst, points, deadline=deadline, stations=stations)
-
-    monkeypatch.setattr(energy_tsp, "build_arcs", spy)
+    seen = _spy_stations(monkeypatch, most=40)
     res = energy_tsp.solve(inst, inst.pois, "battery", Deadline.of(None))
     assert res.status is tp.Status.OPTIMAL and seen
     monkeypatch.undo()
