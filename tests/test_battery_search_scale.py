@@ -36,7 +36,9 @@ def _force_sparse(monkeypatch) -> None:
 
 @pytest.mark.parametrize("seed, depot", [(0, False), (1, True)])
 def test_battery_search_sparse_path_equals_the_dense_path(seed, depot, monkeypatch):
-    inst, pts, order = _case(seed, depot=depot)
+    # 60 POIs among the paper's 175 stations: the stations are what the sparse path is
+    # about (at n = 200 each search took about 20 CPU s, the suite's slowest test)
+    inst, pts, order = _case(seed, n=60, depot=depot)
     dense = bs.battery_search(inst, pts, order, seed=seed, max_rounds=3)
     _force_sparse(monkeypatch)
     got = bs.battery_search(inst, pts, order, seed=seed, max_rounds=3)
