@@ -83,10 +83,41 @@ def natural_split(ptr: np.ndarray, ind: np.ndarray, strip: np.ndarray, y: np.nda
     return w
 
 
-def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> float:
+def _optimize_in_thread(mdl, deadline: Deadline, cap: float | None, halt) -> str:
+    """``mdl`` solved off the main thread: SCIP without the GIL (``optimizeNogil``) in slices of
+    :data:`formulations._scip.SLICE` seconds on SCIP's wall clock, until it ends, ``deadline``
+    expires, ``cap`` seconds pass or ``halt`` (a :class:`threading.Event`) is set.
+
+    SCIP's CPU clock (``timing/clocktype`` 1, :func:`formulations._scip.optimize`) counts the
+    CPU time of the whole process, so beside another busy thread it would run twice as fast;
+    hence the wall clock here.  SCIP's own Ctrl-C handler is off (``misc/catchctrlc``): the
+    main thread gets the KeyboardInterrupt and sets ``halt``."""
+    from ._scip import SLICE
+
+    mdl.setParam("timing/clocktype", 2)
+    mdl.setParam("misc/catchctrlc", False)
+    while True:
+        left = deadline.limit()
+        left = np.inf if left is None else left
+        if cap is not None:
+            left = min(left, cap - mdl.getSolvingTime())
+        mdl.setParam("limits/time", mdl.getSolvingTime() + max(min(SLICE, left), 1e-3))
+        mdl.optimizeNogil()
+        status = mdl.getStatus()
+        if (status != "timelimit" or deadline.expired() or halt.is_set()
+                or (cap is not None and mdl.getSolvingTime() >= cap)):
+            return status
+
+
+def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None, halt=None,
+                found=None) -> float:
     """SCIP's proven lower bound on one strip's weighted cover (``-inf`` if none), with at most
     ``cpu_limit`` CPU seconds (None: no limit); ``cover`` (columns of a cover, or None) gives
-    SCIP a first solution, its columns touching the strip."""
+    SCIP a first solution, its columns touching the strip.
+
+    With ``halt`` (a :class:`threading.Event`) SCIP runs as off the main thread
+    (:func:`_optimize_in_thread`: ``cpu_limit`` then counts wall seconds).  ``found`` (a list,
+    or None) receives SCIP's best solution of the strip (its columns), if it has one."""
     from pyscipopt import Model, quicksum
 
     from tourplan.deadline import Deadline
@@ -120,9 +151,16 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> f
             if int(c) in x:
                 mdl.setSolVal(sol, x[int(c)], 1.0)
         mdl.addSol(sol)
-    status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit)
+    if halt is None:
+        status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit)
+    else:
+        status = _optimize_in_thread(mdl, Deadline.of(deadline), cpu_limit, halt)
     if status == "infeasible":  # cannot happen for a strip of a cover's component
         raise RuntimeError("a strip of POIs has no cover")
+    if found is not None and mdl.getNSols() > 0:
+        best = mdl.getBestSol()
+        found.append(np.array([c for c, v in x.items() if mdl.getSolVal(best, v) > 0.5],
+                              dtype=np.int64))
     bound = float(mdl.getDualbound())
     return bound if np.isfinite(bound) else -np.inf
 
@@ -130,7 +168,8 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> f
 def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndarray,
                 d: np.ndarray, *, deadline: Deadline, until: float = 0.0,
                 width: float = STRIP_WIDTH, radius: float = 1.0,
-                cover: np.ndarray | None = None) -> float:
+                cover: np.ndarray | None = None, halt=None,
+                found: list | None = None) -> float:
     """A lower bound on the smallest cover, by the strip decomposition (module docstring).
 
     Parameters
@@ -153,6 +192,12 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
     cover
         Columns of a cover (or None): each strip's SCIP starts from its columns touching
         the strip.
+    halt
+        A :class:`threading.Event`, or None: when given, the strips run as off the main
+        thread (SCIP without the GIL, on its wall clock, see :func:`_optimize_in_thread`) and
+        stop once it is set.
+    found
+        A list, or None: receives each strip's best solution (columns) that SCIP found.
 
     Returns
     -------
@@ -172,7 +217,8 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         left = deadline.limit()
         cap = None if left is None else (left - until) / (n_strips - j)
         lj = -np.inf
-        if cap is None or (cap > 0 and not deadline.expired()):
-            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover)
+        halted = halt is not None and halt.is_set()
+        if not halted and (cap is None or (cap > 0 and not deadline.expired())):
+            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover, halt, found)
         total += max(lj, lp) - _MARGIN
     return total

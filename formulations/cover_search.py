@@ -46,7 +46,7 @@ def _drop_redundant(ptr, ind, chosen_mask, cov):
                 cov[ind[t]] -= 1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _search(ptr, ind, tptr, tind, n, start, steps, seed, target, patience):
     m = len(ptr) - 1
     # a 64-bit LCG (Knuth's MMIX constants): the same steps on every platform

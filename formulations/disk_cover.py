@@ -710,11 +710,12 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
             bounds[k] = len(best[k])
 
     if models and solver == "scip":
+        workers = _workers(threads)
         for k, ptr, ind, n in models:
             if deadline.expired():
                 break
             _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, cs.points[groups[k]],
-                        float(np.max(r)))
+                        float(np.max(r)), workers)
     elif models and not deadline.expired():
         left = deadline.limit()
         log(f"{len(models)} component(s) need HiGHS (largest {models[-1][3]} points); "
@@ -728,6 +729,20 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
     return CoverResult(cost=cost, bound=float(bound), status=status, centres=cs.centres[chosen],
                        assignment=cs.assign(chosen), radius=r, method="ilp",
                        runtime=time.perf_counter() - t0)
+
+
+def _workers(threads: int | None) -> int:
+    """Threads of the SCIP path: ``threads``, or (None) the cores this process may use, at most
+    2 (the local search and the strip bound, see :func:`_search_beside_strips`)."""
+    import os
+
+    if threads is not None:
+        return max(1, int(threads))
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cores = os.cpu_count() or 1
+    return min(2, cores)
 
 
 def _covers(ptr, ind, n, cols) -> bool:
@@ -828,8 +843,31 @@ def _improve(k, ptr, ind, n, best, bounds, deadline, until: float | None = None)
         seed += 1
 
 
+def _search_beside_strips(k, ptr, ind, n, best, bounds, deadline, points, y, d, radius,
+                          until: float) -> float:
+    """The wide local search on ``best[k]`` in this thread while the strip bound runs in another
+    (SCIP without the GIL, :func:`formulations._cover_strips.strip_bound` with ``halt``), both
+    until ``until`` seconds are left on ``deadline``; returns the strip bound.
+
+    The strips start from the incumbent of the moment.  A KeyboardInterrupt (or any error)
+    here stops the strips within a slice of SCIP before it is raised."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor
+
+    halt = threading.Event()
+    with ThreadPoolExecutor(1, thread_name_prefix="cover-strips") as pool:
+        job = pool.submit(strip_bound, ptr, ind, points, y, d, deadline=deadline,
+                          radius=radius, until=until, cover=best[k].copy(), halt=halt)
+        try:
+            _improve(k, ptr, ind, n, best, bounds, deadline, until=until)
+        except BaseException:
+            halt.set()
+            raise
+        return job.result()
+
+
 def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, points=None,
-                radius: float = 1.0) -> None:
+                radius: float = 1.0, workers: int = 1) -> None:
     """Component ``k`` by its LP bound, local search, reduced-cost fixing and SCIP; updates
     ``best, bounds``.
 
@@ -850,8 +888,17 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, points=None,
     if len(best[k]) - lb > _PROOF_GAP and left is not None:
         # a wide gap: SCIP would hardly raise the bound, a longer search lowers the cover
         log(f"component {k}: incumbent {len(best[k])}, LP bound {lb:.3f}: searching on")
-        _improve(k, ptr, ind, n, best, bounds, deadline, until=(1 - _WIDE_SEARCH_SHARE) * left)
-        if points is not None and np.ptp(points[:, 0]) >= _STRIP_MIN * STRIP_WIDTH * radius:
+        wide = points is not None and np.ptp(points[:, 0]) >= _STRIP_MIN * STRIP_WIDTH * radius
+        if wide and workers >= 2:
+            # two threads: the local search and the strip bound at once, each to the same end
+            sb = _search_beside_strips(k, ptr, ind, n, best, bounds, deadline, points, y, d,
+                                       radius, until=(1 - _STRIP_SHARE) * left)
+            bounds[k] = max(bounds[k], _ceil(sb))
+            log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f} (threads)")
+        else:
+            _improve(k, ptr, ind, n, best, bounds, deadline,
+                     until=(1 - _WIDE_SEARCH_SHARE) * left)
+        if wide and workers < 2:
             # ... and the strips' integrality gaps raise the bound more than SCIP's cuts
             sb = strip_bound(ptr, ind, points, y, d, deadline=deadline, radius=radius,
                              until=(1 - _STRIP_SHARE) * deadline.limit(), cover=best[k])

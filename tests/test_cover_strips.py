@@ -3,6 +3,8 @@ optimum, never below the LP bound, and used by the wide-gap phase of ``disk_cove
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -79,10 +81,11 @@ def test_strips_of_cuts_equal_widths():
     assert np.all(_cover_strips.strips_of(pts[:1], 8.0) == 0)
 
 
-@pytest.mark.parametrize("strips", [True, False])
-def test_a_wide_gap_on_a_wide_component_runs_the_strip_bound(monkeypatch, strips):
+@pytest.mark.parametrize("strips, threads", [(True, 1), (True, 2), (False, 1), (False, 2)])
+def test_a_wide_gap_on_a_wide_component_runs_the_strip_bound(monkeypatch, strips, threads):
     # the wide-gap phase (gap above _PROOF_GAP, a time limit) runs the strip bound on a
-    # component at least _STRIP_MIN strips wide; its rounded bound enters the result
+    # component at least _STRIP_MIN strips wide; its rounded bound enters the result.  With
+    # two threads the strips run off the main thread (beside the local search), with one on it
     rng = np.random.default_rng(7)
     pts = rng.uniform(0, 1, (300, 2)) * [20.0, 5.0]
     calls = []
@@ -90,6 +93,8 @@ def test_a_wide_gap_on_a_wide_component_runs_the_strip_bound(monkeypatch, strips
 
     def spy(*args, **kwargs):
         calls.append(kwargs["until"])
+        assert (threading.current_thread() is threading.main_thread()) == (threads == 1)
+        assert (kwargs.get("halt") is None) == (threads == 1)
         return real(*args, **kwargs)
 
     monkeypatch.setattr(disk_cover, "strip_bound", spy)
@@ -98,10 +103,61 @@ def test_a_wide_gap_on_a_wide_component_runs_the_strip_bound(monkeypatch, strips
         "sol": None, "bound": None, "optimal": False, "infeasible": False})
     if not strips:
         monkeypatch.setattr(disk_cover, "_STRIP_MIN", 4)  # 20 < 4 x 6: too narrow
-    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(30.0, clock=lambda: 0.0))
+    res = disk_cover.solve(pts, 1.0, time_limit=Deadline(30.0, clock=lambda: 0.0),
+                           threads=threads)
     check_cover(res, pts, 1.0)
     lp = disk_cover.lower_bound(pts, 1.0).value
     assert len(calls) == (1 if strips else 0)
     if strips:
         assert calls[0] == pytest.approx((1 - disk_cover._STRIP_SHARE) * 30.0)
     assert lp <= res.bound <= res.cost
+
+
+def test_the_strips_off_the_main_thread_give_the_same_bound():
+    # SCIP without the GIL on its wall clock, in a thread, solves every strip as on the main
+    # thread (no limit: each to optimality); with the halt set no strip runs and each counts
+    # its share of the LP bound
+    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois
+    cs = build(pts, 1.0)
+    g = cs.comp_points()[0]
+    ptr, ind = cs.submatrix(0, g)
+    y, d = disk_cover._lp_duals(ptr, ind, len(g))
+    args = (ptr, ind, cs.points[g], y, d)
+    main = _cover_strips.strip_bound(*args, width=5.0, deadline=Deadline.of(None))
+    halt = threading.Event()
+    out = {}
+    worker = threading.Thread(target=lambda: out.update(b=_cover_strips.strip_bound(
+        *args, width=5.0, deadline=Deadline.of(None), halt=halt)))
+    worker.start()
+    worker.join()
+    assert out["b"] == pytest.approx(main, abs=1e-6)
+    assert main > y.sum() + 0.1  # the strips' integrality gaps count
+    halt.set()
+    stopped = _cover_strips.strip_bound(*args, width=5.0, deadline=Deadline.of(None), halt=halt)
+    assert stopped == pytest.approx(y.sum(), abs=1e-4)
+
+
+def test_a_ctrl_c_in_the_local_search_stops_the_strips(monkeypatch):
+    # KeyboardInterrupt in the main thread's search sets the halt: the strip thread ends
+    # within a slice of SCIP and the interrupt reaches the caller
+    rng = np.random.default_rng(7)
+    pts = rng.uniform(0, 1, (300, 2)) * [20.0, 5.0]
+    seen = []
+    real = _cover_strips.strip_bound
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs["halt"])
+        return real(*args, **kwargs)
+
+    def interrupted(*args, until=None, **kwargs):
+        if until is not None:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(disk_cover, "strip_bound", spy)
+    monkeypatch.setattr(disk_cover, "_improve", interrupted)
+    monkeypatch.setattr(disk_cover, "_PROOF_GAP", 0.0)
+    before = threading.active_count()
+    with pytest.raises(KeyboardInterrupt):
+        disk_cover.solve(pts, 1.0, time_limit=Deadline(30.0, clock=lambda: 0.0), threads=2)
+    assert len(seen) == 1 and seen[0].is_set()
+    assert threading.active_count() == before
