@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/cover_gap.py [--quick] [--seeds 10] [--first-seed S] [--time-limit T]
       [--setups paper,dense500,dense2000] [--solver scip|highs] [--ilp-only] [--cpu]
-      [--out FILE]
+      [--threads K] [--out FILE]
 
 Setups (r = 1, the paper's): ``paper`` -- POIs uniform in a 50 x 50 square for
 n in {100, 200, 500, 1000}; ``dense500`` -- n = 500 in a 15 x 15 square;
@@ -24,9 +24,13 @@ optimal in <= 10 s (their time limit), dense 2000 in 30 x 30 within 1 % (the
 proven gap ``(cost - bound) / cost``) in 60 s.  ``--time-limit`` overrides the
 setups' limits.  ``--quick`` is a smoke run (paper n = 100 and 200, dense 500,
 2 seeds).  The ILP's time is reported both as wall-clock and as CPU time of this process
-(``time.process_time``; the ILP is single-threaded, so on a loaded machine the CPU time is the
-fairer figure); ``--cpu`` gives the ILP a CPU-time deadline
+(``time.process_time``; a single-threaded ILP spends it no faster than wall time, so on a
+loaded machine it is the fairer figure); ``--cpu`` gives the ILP a CPU-time deadline
 (``Deadline(limit, clock=time.process_time)``) and judges the targets by CPU time.
+``--threads K`` passes ``threads=K`` to the ILP (default: its own, two threads where two
+cores are free for SCIP's wide-gap phase, see ``disk_cover.solve``; ``--threads 1`` is the
+sequential path).  With two threads the process's CPU time counts both, so ``--cpu`` then
+gives the search no more time than one thread had.
 """
 
 from __future__ import annotations
@@ -64,7 +68,7 @@ def setups(quick: bool, names: list[str]) -> list[tuple[str, int, float, float, 
 
 
 def run_instance(pts: np.ndarray, time_limit: float, solver: str, ilp_only: bool,
-                 cpu: bool = False) -> dict:
+                 cpu: bool = False, threads: int | None = None) -> dict:
     out = {}
     for m in [] if ilp_only else HEURISTICS:
         res = tp.cover(pts, 1.0, method=m)
@@ -72,7 +76,7 @@ def run_instance(pts: np.ndarray, time_limit: float, solver: str, ilp_only: bool
     limit = Deadline(time_limit, clock=time.process_time) if cpu else time_limit
     t0, c0 = time.perf_counter(), time.process_time()
     # = disk_cover.solve; timed here too: the limit counts the whole call
-    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=limit, solver=solver)
+    ilp = tp.cover(pts, 1.0, method="ilp", time_limit=limit, solver=solver, threads=threads)
     wall, secs = time.perf_counter() - t0, time.process_time() - c0
     out["ilp"] = (ilp.cost, secs if cpu else wall)
     out["_wall"], out["_cpu"] = wall, secs
@@ -161,6 +165,8 @@ def main(argv=None) -> None:
     ap.add_argument("--ilp-only", action="store_true", help="skip the heuristics and bounds")
     ap.add_argument("--cpu", action="store_true",
                     help="a CPU-time deadline for the ILP; targets judged by CPU time")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="threads of the ILP (default: its own; 1: the sequential phases)")
     ap.add_argument("--out", default=None, help="also write the table to this file")
     args = ap.parse_args(argv)
     names = [x for x in args.setups.split(",") if x]
@@ -182,13 +188,14 @@ def main(argv=None) -> None:
         for seed in tqdm(range(first, first + seeds), desc=f"{name} n={n}", leave=False,
                          file=sys.stderr):
             pts = tp.Instance.paper(n=n, seed=seed, side=side).pois
-            run = run_instance(pts, limit, args.solver, args.ilp_only, args.cpu)
+            run = run_instance(pts, limit, args.solver, args.ilp_only, args.cpu, args.threads)
             run["_seed"] = seed
             results[(name, n)].append(run)
     md, notes = table(results, targets, args.ilp_only, args.cpu)
     limits = ", ".join(f"{name} n={n}: {lim:g} s" for (name, n), (_, lim) in targets.items())
     header = (f"r = 1; {seeds} seeds per setup from {first} (tp.Instance.paper POIs); ILP solver "
-              f"{args.solver}, time limits {limits} ({'CPU' if args.cpu else 'wall clock'}); "
+              f"{args.solver} (threads {args.threads or 'default'}), time limits {limits} "
+              f"({'CPU' if args.cpu else 'wall clock'}); "
               f"ratio = disks / optimum (or / best bound "
               f"when not proven; for bounds, bound / reference and 'worst' is the smallest)")
     print(header)

@@ -601,7 +601,12 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
         load average of 9-17 on 2 cores: up to ``+2.8 s`` on a 60 s wall limit
         (dense 2000 POIs) and ``+0.6 s`` on a 20 s one.
     threads
-        HiGHS threads (None: HiGHS default); SCIP runs on one thread.
+        HiGHS threads (None: HiGHS default).  With SCIP: 1 runs every phase on this thread;
+        2 or more (None: 2 where the process may use two cores or more) run the wide-gap
+        phase's local search and strip bound at once, the strips in a second thread
+        (:func:`_search_beside_strips`; each SCIP is single-threaded).  Under a wall-clock
+        limit that gives each of them the time both shared; under a CPU-time deadline
+        (``time.process_time``, which counts every thread) it gains nothing.
     solver
         ``"scip"`` (default: it proved the dense covers faster) or ``"highs"``
         (:data:`SOLVERS`).  Under a time limit SCIP runs in this process
