@@ -117,9 +117,10 @@ def test_the_strips_off_the_main_thread_give_the_same_bound():
     # SCIP without the GIL on its wall clock, in a thread, solves every strip as on the main
     # thread (no limit: each to optimality); with the halt set no strip runs and each counts
     # its share of the LP bound
-    pts = tp.Instance.paper(n=500, seed=1002, side=15.0).pois
+    pts = tp.Instance.paper(n=250, seed=3, side=10.6).pois  # LP 28.75, strips 28.93
     cs = build(pts, 1.0)
     g = cs.comp_points()[0]
+    assert len(g) == len(cs.points)
     ptr, ind = cs.submatrix(0, g)
     y, d = disk_cover._lp_duals(ptr, ind, len(g))
     args = (ptr, ind, cs.points[g], y, d)
