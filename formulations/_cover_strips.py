@@ -109,15 +109,14 @@ def _optimize_in_thread(mdl, deadline: Deadline, cap: float | None, halt) -> str
             return status
 
 
-def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None, halt=None,
-                found=None) -> float:
+def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
+                halt=None) -> float:
     """SCIP's proven lower bound on one strip's weighted cover (``-inf`` if none), with at most
     ``cpu_limit`` CPU seconds (None: no limit); ``cover`` (columns of a cover, or None) gives
     SCIP a first solution, its columns touching the strip.
 
     With ``halt`` (a :class:`threading.Event`) SCIP runs as off the main thread
-    (:func:`_optimize_in_thread`: ``cpu_limit`` then counts wall seconds).  ``found`` (a list,
-    or None) receives SCIP's best solution of the strip (its columns), if it has one."""
+    (:func:`_optimize_in_thread`: ``cpu_limit`` then counts wall seconds)."""
     from pyscipopt import Model, quicksum
 
     from tourplan.deadline import Deadline
@@ -157,10 +156,6 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None, halt
         status = _optimize_in_thread(mdl, Deadline.of(deadline), cpu_limit, halt)
     if status == "infeasible":  # cannot happen for a strip of a cover's component
         raise RuntimeError("a strip of POIs has no cover")
-    if found is not None and mdl.getNSols() > 0:
-        best = mdl.getBestSol()
-        found.append(np.array([c for c, v in x.items() if mdl.getSolVal(best, v) > 0.5],
-                              dtype=np.int64))
     bound = float(mdl.getDualbound())
     return bound if np.isfinite(bound) else -np.inf
 
@@ -168,8 +163,7 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None, halt
 def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndarray,
                 d: np.ndarray, *, deadline: Deadline, until: float = 0.0,
                 width: float = STRIP_WIDTH, radius: float = 1.0,
-                cover: np.ndarray | None = None, halt=None,
-                found: list | None = None) -> float:
+                cover: np.ndarray | None = None, halt=None) -> float:
     """A lower bound on the smallest cover, by the strip decomposition (module docstring).
 
     Parameters
@@ -196,8 +190,6 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         A :class:`threading.Event`, or None: when given, the strips run as off the main
         thread (SCIP without the GIL, on its wall clock, see :func:`_optimize_in_thread`) and
         stop once it is set.
-    found
-        A list, or None: receives each strip's best solution (columns) that SCIP found.
 
     Returns
     -------
@@ -219,6 +211,6 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         lj = -np.inf
         halted = halt is not None and halt.is_set()
         if not halted and (cap is None or (cap > 0 and not deadline.expired())):
-            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover, halt, found)
+            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover, halt)
         total += max(lj, lp) - _MARGIN
     return total
