@@ -83,32 +83,6 @@ def natural_split(ptr: np.ndarray, ind: np.ndarray, strip: np.ndarray, y: np.nda
     return w
 
 
-def _optimize_in_thread(mdl, deadline: Deadline, cap: float | None, halt) -> str:
-    """``mdl`` solved off the main thread: SCIP without the GIL (``optimizeNogil``) in slices of
-    :data:`formulations._scip.SLICE` seconds on SCIP's wall clock, until it ends, ``deadline``
-    expires, ``cap`` seconds pass or ``halt`` (a :class:`threading.Event`) is set.
-
-    SCIP's CPU clock (``timing/clocktype`` 1, :func:`formulations._scip.optimize`) counts the
-    CPU time of the whole process, so beside another busy thread it would run twice as fast;
-    hence the wall clock here.  SCIP's own Ctrl-C handler is off (``misc/catchctrlc``): the
-    main thread gets the KeyboardInterrupt and sets ``halt``."""
-    from ._scip import SLICE
-
-    mdl.setParam("timing/clocktype", 2)
-    mdl.setParam("misc/catchctrlc", False)
-    while True:
-        left = deadline.limit()
-        left = np.inf if left is None else left
-        if cap is not None:
-            left = min(left, cap - mdl.getSolvingTime())
-        mdl.setParam("limits/time", mdl.getSolvingTime() + max(min(SLICE, left), 1e-3))
-        mdl.optimizeNogil()
-        status = mdl.getStatus()
-        if (status != "timelimit" or deadline.expired() or halt.is_set()
-                or (cap is not None and mdl.getSolvingTime() >= cap)):
-            return status
-
-
 def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
                 halt=None) -> float:
     """SCIP's proven lower bound on one strip's weighted cover (``-inf`` if none), with at most
@@ -116,7 +90,8 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
     SCIP a first solution, its columns touching the strip.
 
     With ``halt`` (a :class:`threading.Event`) SCIP runs as off the main thread
-    (:func:`_optimize_in_thread`: ``cpu_limit`` then counts wall seconds)."""
+    (:func:`formulations._scip.optimize` with ``halt``: ``cpu_limit`` then counts wall
+    seconds)."""
     from pyscipopt import Model, quicksum
 
     from tourplan.deadline import Deadline
@@ -150,10 +125,7 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
             if int(c) in x:
                 mdl.setSolVal(sol, x[int(c)], 1.0)
         mdl.addSol(sol)
-    if halt is None:
-        status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit)
-    else:
-        status = _optimize_in_thread(mdl, Deadline.of(deadline), cpu_limit, halt)
+    status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit, halt=halt)
     if status == "infeasible":  # cannot happen for a strip of a cover's component
         raise RuntimeError("a strip of POIs has no cover")
     bound = float(mdl.getDualbound())
@@ -188,8 +160,8 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         the strip.
     halt
         A :class:`threading.Event`, or None: when given, the strips run as off the main
-        thread (SCIP without the GIL, on its wall clock, see :func:`_optimize_in_thread`) and
-        stop once it is set.
+        thread (SCIP without the GIL, on its wall clock, see
+        :func:`formulations._scip.optimize`) and stop once it is set.
 
     Returns
     -------

@@ -52,7 +52,7 @@ class DeadlineStop:
 
 
 def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
-             cpu_limit: float | None = None, slices: bool = True) -> str:
+             cpu_limit: float | None = None, slices: bool = True, halt=None) -> str:
     """Run ``model.optimize()`` until it ends or ``deadline`` passes; SCIP's status.
 
     SCIP keeps one clock for its own limit, the caller's deadline may be on any
@@ -85,6 +85,12 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
         resume slows: the exact TSP took 31.4 s in slices against 8.3 s in one
         run (paper n = 1000, seed 51019).  A Ctrl-C is then seen only where SCIP
         itself looks (between LPs).
+    halt
+        A :class:`threading.Event`, or None: SCIP runs as off the main thread, without the
+        GIL (``optimizeNogil``), on its wall clock (its CPU clock counts every thread of
+        the process; ``cpu_limit`` then counts wall seconds), with its own Ctrl-C handler
+        off (the main thread gets the KeyboardInterrupt), and stops after the slice in
+        which the event is set.
 
     Returns
     -------
@@ -97,14 +103,17 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
     KeyboardInterrupt
         When SCIP caught a Ctrl-C (an interrupt that ``stop`` did not make).
     """
-    model.setParam("timing/clocktype", 1)
+    model.setParam("timing/clocktype", 1 if halt is None else 2)
+    if halt is not None:
+        model.setParam("misc/catchctrlc", False)
+    run = model.optimize if halt is None else model.optimizeNogil
     if not slices:
         left = deadline.limit()
         if cpu_limit is not None:
             left = cpu_limit if left is None else min(left, cpu_limit)
         if left is not None:
             model.setParam("limits/time", max(float(left), 1e-3))
-        model.optimize()
+        run()
     else:
         while True:
             left = deadline.limit()
@@ -112,9 +121,10 @@ def optimize(model, deadline: Deadline, stop: DeadlineStop | None = None,
             if cpu_limit is not None:
                 left = min(left, cpu_limit - model.getSolvingTime())
             model.setParam("limits/time", model.getSolvingTime() + max(min(SLICE, left), 1e-3))
-            model.optimize()
+            run()
             if model.getStatus() != "timelimit" or deadline.expired() or (
-                    cpu_limit is not None and model.getSolvingTime() >= cpu_limit):
+                    cpu_limit is not None and model.getSolvingTime() >= cpu_limit) or (
+                    halt is not None and halt.is_set()):
                 break
     status = model.getStatus()
     if status == "userinterrupt" and not (stop is not None and stop.expired):
