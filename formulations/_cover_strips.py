@@ -83,10 +83,15 @@ def natural_split(ptr: np.ndarray, ind: np.ndarray, strip: np.ndarray, y: np.nda
     return w
 
 
-def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> float:
+def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
+                halt=None) -> float:
     """SCIP's proven lower bound on one strip's weighted cover (``-inf`` if none), with at most
     ``cpu_limit`` CPU seconds (None: no limit); ``cover`` (columns of a cover, or None) gives
-    SCIP a first solution, its columns touching the strip."""
+    SCIP a first solution, its columns touching the strip.
+
+    With ``halt`` (a :class:`threading.Event`) SCIP runs as off the main thread
+    (:func:`formulations._scip.optimize` with ``halt``: ``cpu_limit`` then counts wall
+    seconds)."""
     from pyscipopt import Model, quicksum
 
     from tourplan.deadline import Deadline
@@ -120,7 +125,7 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> f
             if int(c) in x:
                 mdl.setSolVal(sol, x[int(c)], 1.0)
         mdl.addSol(sol)
-    status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit)
+    status = optimize(mdl, Deadline.of(deadline), stopper.stop, cpu_limit=cpu_limit, halt=halt)
     if status == "infeasible":  # cannot happen for a strip of a cover's component
         raise RuntimeError("a strip of POIs has no cover")
     bound = float(mdl.getDualbound())
@@ -130,7 +135,7 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None) -> f
 def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndarray,
                 d: np.ndarray, *, deadline: Deadline, until: float = 0.0,
                 width: float = STRIP_WIDTH, radius: float = 1.0,
-                cover: np.ndarray | None = None) -> float:
+                cover: np.ndarray | None = None, halt=None) -> float:
     """A lower bound on the smallest cover, by the strip decomposition (module docstring).
 
     Parameters
@@ -153,6 +158,10 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
     cover
         Columns of a cover (or None): each strip's SCIP starts from its columns touching
         the strip.
+    halt
+        A :class:`threading.Event`, or None: when given, the strips run as off the main
+        thread (SCIP without the GIL, on its wall clock, see
+        :func:`formulations._scip.optimize`) and stop once it is set.
 
     Returns
     -------
@@ -172,7 +181,8 @@ def strip_bound(ptr: np.ndarray, ind: np.ndarray, points: np.ndarray, y: np.ndar
         left = deadline.limit()
         cap = None if left is None else (left - until) / (n_strips - j)
         lj = -np.inf
-        if cap is None or (cap > 0 and not deadline.expired()):
-            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover)
+        halted = halt is not None and halt.is_set()
+        if not halted and (cap is None or (cap > 0 and not deadline.expired())):
+            lj = _strip_scip(ptr, ind, rows, w[:, j], cap, deadline, cover, halt)
         total += max(lj, lp) - _MARGIN
     return total
