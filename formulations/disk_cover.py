@@ -739,15 +739,11 @@ def solve(points, radius: float, *, time_limit: float | Deadline | None = None,
 def _workers(threads: int | None) -> int:
     """Threads of the SCIP path: ``threads``, or (None) the cores this process may use, at most
     2 (the local search and the strip bound, see :func:`_search_beside_strips`)."""
-    import os
+    from tourplan.cores import usable_cores
 
     if threads is not None:
         return max(1, int(threads))
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return min(2, cores)
+    return min(2, usable_cores())
 
 
 def _covers(ptr, ind, n, cols) -> bool:

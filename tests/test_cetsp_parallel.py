@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import tourplan as tp
+from tourplan import cores
 from tourplan.deadline import Deadline
 from tourplan.relocation import close_enough as ce
 from tourplan.relocation.close_enough import WORKER_SEED_STRIDE, solve_cetsp
@@ -49,12 +50,12 @@ def test_chains_split_the_perturbations_and_keep_the_shortest():
 
 
 def test_defaults_run_parallel_only_under_a_finite_time_limit(monkeypatch):
-    monkeypatch.setattr(ce.os, "sched_getaffinity", lambda _: {0, 1, 2, 3}, raising=False)
+    monkeypatch.setattr(cores.os, "sched_getaffinity", lambda _: {0, 1, 2, 3}, raising=False)
     assert ce._workers(None, Deadline(3.0), 200) == ce.WORKERS
     assert ce._workers(None, Deadline(None), 200) == 1  # deterministic without a limit
     assert ce._workers(None, Deadline(3.0), ce.PARALLEL_MIN_N - 1) == 1
     assert ce._chains(None) == ce.CHAINS
-    monkeypatch.setattr(ce.os, "sched_getaffinity", lambda _: {0}, raising=False)
+    monkeypatch.setattr(cores.os, "sched_getaffinity", lambda _: {0}, raising=False)
     assert ce._workers(None, Deadline(3.0), 200) == 1  # one core: one search at a time
 
 

@@ -205,7 +205,7 @@ def test_every_result_and_the_plan_round_trip(tmp_path, inst, good):
 # ----------------------------------------------------------------- imports
 
 CORE = {"errors", "geometry", "serial", "results", "registry", "instance", "route",
-        "distances", "unionfind", "tsplib", "simulate", "flights", "checks", "deadline",
+        "distances", "unionfind", "tsplib", "simulate", "flights", "checks", "deadline", "cores",
         "models", "cetsp", "geo", "zones"}
 STAGES = {"cover", "tour", "energy", "relocation"}
 

@@ -119,11 +119,11 @@ CETSP (ILS-BCD, MA-CETSP-BCD), 2026.
 from __future__ import annotations
 
 import math
-import os
 
 import numba
 import numpy as np
 
+from ..cores import usable_cores
 from ..deadline import Deadline
 from ..energy.leg import hop_limit, route_legs
 from ..errors import InfeasibleError
@@ -1135,11 +1135,7 @@ def _workers(workers, deadline, n) -> int:
         return int(workers)
     if not (deadline.limited and np.isfinite(deadline.remaining())) or n < PARALLEL_MIN_N:
         return 1
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    return max(1, min(WORKERS, cores))
+    return max(1, min(WORKERS, usable_cores()))
 
 
 def _chains(chains) -> int:
