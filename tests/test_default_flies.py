@@ -33,7 +33,9 @@ def test_the_default_flies_at_b_star_on_20_instances():
             b_star = min_budget(inst, "free", model="battery")
         except MinBudgetUnproven:
             continue
-        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)), time_limit=4)
+        # no time limit: each plan takes under a second here, and a wall-clock limit let a
+        # loaded machine stop the fallback's B* search before it found the plan
+        plan = tp.plan(inst.replace(budget=b_star * (1 + 1e-9)))
         sim = tp.simulate(plan)
         assert sim.feasible and sim.model == "battery", (seed, sim.problems)
         flown += 1

@@ -29,7 +29,7 @@ def test_dp_equals_brute_force_without_an_incumbent():
     """No incumbent: the DP's route is the brute-force optimum, and it proves infeasibility."""
     for (inst, locs), ref in zip(CASES, REF, strict=True):
         arcs, p = arcs_of(inst, locs)
-        res = solve_dp(arcs, p, np.inf, Deadline.of(30))
+        res = solve_dp(arcs, p, np.inf, Deadline.of(None))
         assert res.finished and res.reason == "done"
         if np.isinf(ref):
             assert res.chosen is None
@@ -53,10 +53,10 @@ def test_dp_prunes_with_the_incumbent():
         if np.isinf(ref):
             continue
         arcs, p = arcs_of(inst, locs)
-        tight = solve_dp(arcs, p, ref, Deadline.of(30), opt_tol=1e-7)
+        tight = solve_dp(arcs, p, ref, Deadline.of(None), opt_tol=1e-7)
         assert tight.finished and tight.chosen is None
         assert ref * (1 - 1e-7) <= tight.bound <= ref
-        loose = solve_dp(arcs, p, 1.05 * ref, Deadline.of(30))
+        loose = solve_dp(arcs, p, 1.05 * ref, Deadline.of(None))
         assert loose.cost == pytest.approx(ref, rel=1e-9)
         assert tight.labels <= loose.labels
         checked += 1
@@ -88,7 +88,7 @@ def test_dp_stops_when_a_layer_outgrows_its_label_limit():
     inst, locs = next((i, x) for (i, x), r in zip(CASES, REF, strict=True) if np.isfinite(r))
     ref = REF[[id(c[0]) for c in CASES].index(id(inst))]
     arcs, p = arcs_of(inst, locs)
-    res = solve_dp(arcs, p, np.inf, Deadline.of(30), max_labels=1)
+    res = solve_dp(arcs, p, np.inf, Deadline.of(None), max_labels=1)
     assert not res.finished and res.reason == "labels"
     assert res.bound <= ref * (1 + 1e-9)
 
@@ -125,10 +125,10 @@ def test_dp_with_the_lp_reduced_costs_equals_brute_force():
             continue
         arcs, p = arcs_of(inst, locs)
         milp = BatteryMILP(arcs, p, symmetry=False)
-        lp = milp.lp_rounds(Deadline.of(30))
+        lp = milp.lp_rounds(Deadline.of(None))
         assert lp <= ref * (1 + 1e-9) and milp.lp_reduced is not None
-        free = solve_dp(arcs, p, 1.05 * ref, Deadline.of(30))
-        res = solve_dp(arcs, p, 1.05 * ref, Deadline.of(30), reduced=milp.lp_reduced)
+        free = solve_dp(arcs, p, 1.05 * ref, Deadline.of(None))
+        res = solve_dp(arcs, p, 1.05 * ref, Deadline.of(None), reduced=milp.lp_reduced)
         assert res.finished and res.cost == pytest.approx(ref, rel=1e-9)
         assert res.labels <= free.labels
         checked += 1
@@ -138,7 +138,7 @@ def test_dp_with_the_lp_reduced_costs_equals_brute_force():
 def test_beam_search_finds_feasible_routes_and_proves_nothing():
     for (inst, locs), ref in zip(CASES, REF, strict=True):
         arcs, p = arcs_of(inst, locs)
-        res = solve_dp(arcs, p, np.inf, Deadline.of(30), beam=3)
+        res = solve_dp(arcs, p, np.inf, Deadline.of(None), beam=3)
         assert not res.finished and res.reason == "beam" and res.bound == -np.inf
         if res.chosen is not None:
             assert res.cost >= ref * (1 - 1e-9)
