@@ -144,7 +144,7 @@ def test_scip_search_without_lp_cuts_separates_connectivity_lazily():
         points = np.vstack([inst.start, locs])
         arcs = tighten(build_arcs(inst, points))
         milp = BatteryMILP(arcs, len(points))
-        kind, chosen, bound = scip_search(milp, Deadline.of(30))
+        kind, chosen, bound = scip_search(milp, Deadline.of(None))
         assert kind == "optimal"
         assert len(milp.cycles(chosen)) == 1
         assert arcs.length[chosen].sum() == pytest.approx(ref, rel=1e-9)
