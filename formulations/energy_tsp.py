@@ -495,17 +495,20 @@ def _relaxed_legs(inst, points):
     return relaxed, leg_matrix(relaxed, points)
 
 
-def _one_tree(dist: np.ndarray) -> float:
+def _one_tree(dist: np.ndarray, nn: np.ndarray) -> float:
     """A lower bound on every Hamiltonian cycle of ``dist`` (``p >= 2`` points): Held and
-    Karp's 1-tree ascent (milliseconds), both legs for two points."""
+    Karp's 1-tree ascent (milliseconds) from the closed order ``nn``'s length, both legs for
+    two points."""
     if len(dist) == 2:
         return float(dist[0, 1] + dist[1, 0])
-    nn = _nearest_neighbour(dist)
     return float(penalties(dist, float(dist[nn[:-1], nn[1:]].sum()))[1])
 
 
-def _useful_stations(inst, points, insertion, bound, candidates, log):
+def _useful_stations(inst, ctx, insertion, bound, candidates, log):
     """The stations some optimal route may stop at (indices; None: all of them).
+
+    ``ctx`` is the :class:`~tourplan.energy.battery.BatteryContext` of the tour points
+    (None when ``insertion`` is).
 
     ``bound + insertion`` is :func:`~formulations._energy_arcs.station_bounds`: a lower
     bound on every route through each station.  A station whose bound exceeds the
@@ -516,7 +519,6 @@ def _useful_stations(inst, points, insertion, bound, candidates, log):
     """
     if insertion is None or bound is None:
         return None
-    ctx = BatteryContext(inst, points)
     upper = min((ctx.cost(np.asarray(c, dtype=np.intp)) for c in candidates if c is not None),
                 default=np.inf)
     lb = bound + insertion
@@ -553,12 +555,13 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     relaxed, Lq = _relaxed_legs(inst, points)
     if _hamiltonian_impossible(np.isfinite(Lq.dist)):
         return None, None, None, Status.INFEASIBLE
+    nn = _nearest_neighbour(Lq.dist)  # a candidate order, and the 1-tree ascent's start
     # the leg bound first: it holds even when the arcs take too long
     lorder, lbound, lstatus = None, None, Status.NO_SOLUTION
     use_dp = _DP and p <= DP_MAX_POINTS
     try_flights = _FLIGHTS and p - 1 <= MAX_LOCATIONS
     if (use_dp or try_flights or p == 2) and not deadline.expired():
-        lbound, lstatus = _one_tree(Lq.dist), Status.TIME_LIMIT
+        lbound, lstatus = _one_tree(Lq.dist, nn), Status.TIME_LIMIT
     # the stations on no optimal route (their bounds above a known route) are left out
     insertion = None
     if _STATIONS and inst.k and not deadline.expired():
@@ -566,8 +569,8 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
             insertion = station_bounds(inst, points, Lq.dist, 0.0, deadline=deadline)
         except DeadlineExpired:
             insertion = None
-    keep = _useful_stations(inst, points, insertion, lbound,
-                            (warm, _nearest_neighbour(Lq.dist)), log)
+    ctx = None if insertion is None else BatteryContext(inst, points)
+    keep = _useful_stations(inst, ctx, insertion, lbound, (warm, nn), log)
     if use_dp and p <= _DP_FIRST and (inst.k if keep is None else len(keep)) > p - 1:
         # few points among more stations: the label setting's states (at most 2^(p-1) (p-1))
         # do not grow with the stations, the flights' hops grow with their square
@@ -580,8 +583,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
                                                    seed, False, L=Lq)
         if tbound is not None:
             lbound = tbound if lbound is None else max(lbound, tbound)
-        keep = _useful_stations(inst, points, insertion, lbound,
-                                (lorder, warm, _nearest_neighbour(Lq.dist)), log)
+        keep = _useful_stations(inst, ctx, insertion, lbound, (lorder, warm, nn), log)
     leg_bound = lbound if lbound is not None else -np.inf
     log(f"leg bound {leg_bound:.6g} ({lstatus.value})")
     try:
@@ -589,8 +591,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
     except DeadlineExpired:
         # no multigraph in time: the fixed-order DP of the candidate orders, the leg bound
         log("the time limit passed while building the arcs; fixed-order charging instead")
-        got = _fixed_order_fallback(inst, points,
-                                    (lorder, warm, _nearest_neighbour(Lq.dist)))
+        got = _fixed_order_fallback(inst, points, (lorder, warm, nn))
         if got is None:
             # locations no flight can serve (a closed-form test) still prove infeasibility
             unservable = diagnose(inst, points[1:], BATTERY)
@@ -609,7 +610,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
                 status or _status(best[0], bound))
 
     best = None  # (cost, order, chosen)
-    for cand in (lorder, warm, _nearest_neighbour(Lq.dist)):
+    for cand in (lorder, warm, nn):
         if cand is None:
             continue
         got = charge_order(arcs, cand)
@@ -630,7 +631,7 @@ def _solve_battery(inst, points, deadline, warm, seed, verbose, log):
                                      _part(deadline, 0.1, per * p * p), seed)
         log(f"battery-search {best[0]:.6g}")
         # a shorter route than the first candidates' leaves out more stations
-        tighter = _useful_stations(inst, points, insertion, lbound, (best[1],), log)
+        tighter = _useful_stations(inst, ctx, insertion, lbound, (best[1],), log)
         if tighter is not None and len(tighter) < (inst.k if keep is None else len(keep)):
             try:
                 arcs2 = _multigraph(inst, points, deadline, tighter, log)

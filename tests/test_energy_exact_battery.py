@@ -187,7 +187,8 @@ def _routes(inst, points):
 
 def _station_lbs(inst, points, bounds=station_bounds):
     _, L = energy_tsp._relaxed_legs(inst, points)
-    return bounds(inst, points, L.dist, energy_tsp._one_tree(L.dist))
+    return bounds(inst, points, L.dist,
+                  energy_tsp._one_tree(L.dist, energy_tsp._nearest_neighbour(L.dist)))
 
 
 def _no_subtraction(inst, points, dist, bound, deadline=None):
