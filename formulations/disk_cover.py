@@ -890,21 +890,22 @@ def _solve_scip(k, ptr, ind, n, best, bounds, deadline, log, points=None,
         # a wide gap: SCIP would hardly raise the bound, a longer search lowers the cover
         log(f"component {k}: incumbent {len(best[k])}, LP bound {lb:.3f}: searching on")
         wide = points is not None and np.ptp(points[:, 0]) >= _STRIP_MIN * STRIP_WIDTH * radius
+        sb, how = None, ""
         if wide and workers >= 2:
             # two threads: the local search and the strip bound at once, each to the same end
             sb = _search_beside_strips(k, ptr, ind, n, best, bounds, deadline, points, y, d,
                                        radius, until=(1 - _STRIP_SHARE) * left)
-            bounds[k] = max(bounds[k], _ceil(sb))
-            log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f} (threads)")
+            how = " (threads)"
         else:
             _improve(k, ptr, ind, n, best, bounds, deadline,
                      until=(1 - _WIDE_SEARCH_SHARE) * left)
-        if wide and workers < 2:
-            # ... and the strips' integrality gaps raise the bound more than SCIP's cuts
-            sb = strip_bound(ptr, ind, points, y, d, deadline=deadline, radius=radius,
-                             until=(1 - _STRIP_SHARE) * deadline.limit(), cover=best[k])
+            if wide:
+                # ... and the strips' integrality gaps raise the bound more than SCIP's cuts
+                sb = strip_bound(ptr, ind, points, y, d, deadline=deadline, radius=radius,
+                                 until=(1 - _STRIP_SHARE) * deadline.limit(), cover=best[k])
+        if sb is not None:
             bounds[k] = max(bounds[k], _ceil(sb))
-            log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f}")
+            log(f"component {k}: incumbent {len(best[k])}, strip bound {sb:.3f}{how}")
     ub = len(best[k])
     log(f"component {k} ({n} points): incumbent {ub} (local search), LP bound {lb:.3f}")
     if bounds[k] >= ub or deadline.expired():
