@@ -92,33 +92,14 @@ def _strip_scip(ptr, ind, rows_mask, cost, cpu_limit, deadline, cover=None,
     With ``halt`` (a :class:`threading.Event`) SCIP runs as off the main thread
     (:func:`formulations._scip.optimize` with ``halt``: ``cpu_limit`` then counts wall
     seconds)."""
-    from pyscipopt import Model, quicksum
-
     from tourplan.deadline import Deadline
 
-    from ._cover_scip import _SCIP_PARAMS, _scip_stop_class
+    from ._cover_scip import cover_model
     from ._scip import optimize
 
     if not rows_mask.any():
         return 0.0  # (SCIP calls a model without variables infeasible)
-    m = len(ptr) - 1
-    col = np.repeat(np.arange(m), np.diff(ptr))
-    sel = rows_mask[ind]
-    cols = np.unique(col[sel])
-    mdl = Model()
-    mdl.hideOutput()
-    mdl.setParam("randomization/randomseedshift", 0)
-    for key, value in _SCIP_PARAMS.items():
-        mdl.setParam(key, value)
-    stopper = _scip_stop_class()(Deadline.of(deadline))
-    mdl.includeEventhdlr(stopper, "deadline", "stops SCIP at the deadline")
-    x = {int(c): mdl.addVar(vtype="B", obj=float(cost[c])) for c in cols}
-    ent = np.flatnonzero(sel)
-    order = np.argsort(ind[ent], kind="stable")
-    rows, cols_of = ind[ent][order], col[ent][order]
-    cuts = np.flatnonzero(np.diff(rows)) + 1
-    for group in np.split(cols_of, cuts):
-        mdl.addCons(quicksum(x[int(c)] for c in group) >= 1)
+    mdl, x, stopper = cover_model(ptr, ind, rows_mask, cost, Deadline.of(deadline))
     if cover is not None:
         sol = mdl.createSol()
         for c in cover:

@@ -48,7 +48,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ._cover_scip import _SCIP_PARAMS, _scip_stop_class
+from ._cover_scip import cover_model
 from ._cover_strips import STRIP_WIDTH, strip_bound
 from ._highs import new_highs, run_highs
 
@@ -375,7 +375,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     start, ``bound`` is ``len(start)`` when SCIP proves that no smaller cover
     exists.
     """
-    from pyscipopt import SCIP_PARAMSETTING, Model, quicksum
+    from pyscipopt import SCIP_PARAMSETTING
 
     from tourplan.deadline import Deadline
 
@@ -384,25 +384,11 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     ptr = np.asarray(indptr, dtype=np.int64)
     ind = np.asarray(indices, dtype=np.int64)
     m = len(ptr) - 1
-    mdl = Model()
-    mdl.hideOutput()
-    mdl.setParam("randomization/randomseedshift", 0)
-    for key, value in _SCIP_PARAMS.items():
-        mdl.setParam(key, value)
+    mdl, x, stopper = cover_model(ptr, ind, np.ones(n, dtype=bool), np.ones(m), deadline)
     if proof:
         mdl.setSeparating(SCIP_PARAMSETTING.OFF)
         for key, value in _SCIP_PROOF_PARAMS.items():
             mdl.setParam(key, value)
-    stopper = None
-    if deadline is not None:
-        stopper = _scip_stop_class()(deadline)
-        mdl.includeEventhdlr(stopper, "deadline", "stops SCIP at the deadline")
-    x = [mdl.addVar(vtype="B", obj=1.0) for _ in range(m)]
-    order = np.argsort(ind, kind="stable")
-    col_of = np.repeat(np.arange(m), np.diff(ptr))[order]
-    cuts = np.searchsorted(ind[order], np.arange(n + 1))
-    for p in range(n):
-        mdl.addCons(quicksum(x[c] for c in col_of[cuts[p]:cuts[p + 1]]) >= 1)
     mdl.setObjIntegral()
     ub = None
     if start is not None and len(start):
@@ -415,7 +401,7 @@ def _run_scip(indptr, indices, n, time_limit, start=None, deadline=None,
     best = None
     if mdl.getNSols() > 0:
         sol = mdl.getBestSol()
-        chosen = [c for c in range(m) if mdl.getSolVal(sol, x[c]) > 0.5]
+        chosen = [c for c, v in x.items() if mdl.getSolVal(sol, v) > 0.5]
         if ub is None or len(chosen) < ub:
             best = chosen
     infeasible = status == "infeasible"
