@@ -31,6 +31,7 @@ import numpy as np
 
 import tourplan as tp
 from formulations import disk_cover
+from tourplan.cover.candidates import transpose
 from tourplan.deadline import Deadline
 
 CHECKPOINTS = (60, 120, 300, 600, 1200, 1800, 3600)
@@ -45,10 +46,8 @@ def _rows(pts: np.ndarray):
     cs = disk_cover.candidates(pts, 1.0)
     ptr, ind = np.asarray(cs.indptr, np.int64), np.asarray(cs.indices, np.int64)
     m, n = len(ptr) - 1, len(cs.points)
-    col_of = np.repeat(np.arange(m), np.diff(ptr))
-    order = np.argsort(ind, kind="stable")
-    cuts = np.searchsorted(ind[order], np.arange(n + 1))
-    rows = [col_of[order][cuts[p]:cuts[p + 1]] for p in range(n)]
+    tptr, tind = transpose(ptr, ind, n)
+    rows = [tind[tptr[p]:tptr[p + 1]] for p in range(n)]
     print(f"{n} distinct POIs, {m} candidates, {len(ind)} entries, {cs.n_components} "
           f"component(s)", flush=True)
     return ptr, ind, m, n, rows
